@@ -1,0 +1,89 @@
+"""What every CLI command shares: error handling, the console, --quiet."""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+import typer
+from rich.console import Console
+
+from workbench.errors import WorkbenchError
+
+
+@dataclass
+class _State:
+    debug: bool = False
+
+
+STATE = _State()
+console = Console(stderr=False, highlight=False)
+err_console = Console(stderr=True, highlight=False)
+
+QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
+
+
+def fail(error: WorkbenchError) -> None:
+    """Print a library error the way the CLI promises: one message, no traceback unless --debug."""
+    if STATE.debug:
+        traceback.print_exception(error)
+    err_console.print(f"[bold red]error:[/] {error}", markup=True, soft_wrap=True)
+    raise typer.Exit(code=error.exit_code)
+
+
+def run(app: typer.Typer, args: list[str] | None = None) -> int:
+    """Run the app and turn :class:`WorkbenchError` into an exit code (1, or 2 for usage)."""
+    try:
+        app(args=args, standalone_mode=False)
+    except WorkbenchError as error:
+        if STATE.debug:
+            traceback.print_exception(error)
+        err_console.print(f"error: {error}", markup=False, soft_wrap=True)
+        return error.exit_code
+    except typer.Exit as exit_:
+        return exit_.exit_code
+    except typer.Abort:
+        err_console.print("aborted")
+        return 130
+    except Exception as error:  # noqa: BLE001 - the CLI's promise: a message, exit 1
+        # click's usage errors carry their own exit code (2)
+        code = getattr(error, "exit_code", None)
+        if code is not None and hasattr(error, "show"):
+            error.show()
+            return int(code)
+        if STATE.debug:
+            traceback.print_exception(error)
+        else:
+            err_console.print(f"error: {type(error).__name__}: {error}", markup=False, soft_wrap=True)
+        return 1
+    return 0
+
+
+def guarded(func: Any) -> Any:
+    """Decorator for command bodies: WorkbenchError -> message + exit code (also under CliRunner)."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except WorkbenchError as error:
+            fail(error)
+
+    return wrapper
+
+
+def parse_float_list(text: str, option: str) -> list[float]:
+    """``"0.95,0.99"`` -> ``[0.95, 0.99]`` with an error naming the option."""
+    from workbench.errors import UsageError
+
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError(f"{option}: expected comma-separated numbers, got '{text}'") from None
+
+
+def stdout_is_terminal() -> bool:
+    return sys.stdout.isatty()

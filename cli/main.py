@@ -1,0 +1,48 @@
+"""The ``workbench`` command line: a thin typer app over :mod:`workbench.pipeline`.
+
+Each verb lives in its own module under ``cli/`` with a ``register(app)`` function, so that a
+command is a few lines (parse, build a config, call the library, print) and adding one touches
+one file.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from cli import _common
+
+app = typer.Typer(
+    name="workbench",
+    help="Predict safety misbehaviours of self-driving systems from the uncertainty of the driving network.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+@app.callback()
+def _root(
+    debug: bool = typer.Option(False, "--debug", help="Show tracebacks for errors."),
+) -> None:
+    _common.STATE.debug = debug
+
+
+def _register_all() -> None:
+    from cli import bench, demo, evaluate, info, ingest, score, simulate, train, view
+
+    for module in (ingest, info, simulate, train, score, evaluate, view, bench, demo):
+        module.register(app)
+
+
+_register_all()
+
+
+def main() -> None:
+    """Console-script entry point."""
+    sys.exit(_common.run(app))
+
+
+if __name__ == "__main__":
+    main()
