@@ -30,9 +30,20 @@ def _root(
 
 
 def _register_all() -> None:
-    from cli import bench, demo, evaluate, info, ingest, score, simulate, train, view
+    from cli import (
+        bench,
+        demo,
+        evaluate,
+        info,
+        ingest,
+        score,
+        simulate,
+        train,
+        train_selforacle,
+        view,
+    )
 
-    for module in (ingest, info, simulate, train, score, evaluate, view, bench, demo):
+    for module in (ingest, info, simulate, train, train_selforacle, score, evaluate, view, bench, demo):
         module.register(app)
 
 
