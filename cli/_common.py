@@ -36,7 +36,9 @@ def fail(error: WorkbenchError) -> None:
 def run(app: typer.Typer, args: list[str] | None = None) -> int:
     """Run the app and turn :class:`WorkbenchError` into an exit code (1, or 2 for usage)."""
     try:
-        app(args=args, standalone_mode=False)
+        # Without standalone mode click returns the code of a typer.Exit instead of raising it.
+        code = app(args=args, standalone_mode=False)
+        return code if isinstance(code, int) else 0
     except WorkbenchError as error:
         if STATE.debug:
             traceback.print_exception(error)
@@ -58,7 +60,6 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
         else:
             err_console.print(f"error: {type(error).__name__}: {error}", markup=False, soft_wrap=True)
         return 1
-    return 0
 
 
 def guarded(func: Any) -> Any:

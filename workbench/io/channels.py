@@ -26,15 +26,23 @@ SIMULATION_METADATA = "simulation"
 SCORER_METADATA_PREFIX = "scorer:"  # one record per scorer in a derived log: "scorer:<label>"
 SOURCE_METADATA = "source"  # derived logs: the source log's sha256 and path
 
+# Frame-table columns of the scalar and flag channels.
+STEERING_COLUMN = "steering"
+THROTTLE_COLUMN = "throttle"
+SPEED_COLUMN = "speed"
+BRAKE_COLUMN = "brake"
+CTE_COLUMN = "cte"
+OFF_TRACK_COLUMN = "off_track"
+
 # Scalar topics and the frame-table column each one becomes.
 SCALAR_COLUMNS: dict[str, str] = {
-    STEERING: "steering",
-    THROTTLE: "throttle",
-    SPEED: "speed",
-    BRAKE: "brake",
-    CTE: "cte",
+    STEERING: STEERING_COLUMN,
+    THROTTLE: THROTTLE_COLUMN,
+    SPEED: SPEED_COLUMN,
+    BRAKE: BRAKE_COLUMN,
+    CTE: CTE_COLUMN,
 }
-FLAG_COLUMNS: dict[str, str] = {OFF_TRACK: "off_track"}
+FLAG_COLUMNS: dict[str, str] = {OFF_TRACK: OFF_TRACK_COLUMN}
 
 # Frame-table columns that are always present.
 FRAME = "frame"

@@ -6,6 +6,7 @@ This is the only module that opens MCAP files. Everything downstream gets a pola
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -212,10 +213,9 @@ class LogWriter:
             self.close()
         else:
             self._closed = True
-            try:
+            # The temporary file is removed; the caller's exception propagates unchanged.
+            with contextlib.suppress(BaseException):
                 self._atomic.__exit__(exc_type, exc, tb)
-            except BaseException:
-                pass
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,140 @@
+"""``ingest``: turn logs recorded elsewhere into simulation logs of the workbench contract."""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from workbench.errors import ConfigError, LogFormatError
+from workbench.io import channels
+from workbench.io.mcap_log import LogWriter
+from workbench.io.metadata import ROLES, SimulationInfo
+from workbench.io.udacity import UdacityLog, frame_timestamps, read_udacity_log
+from workbench.progress import progress_bar
+
+_SCALAR_TOPICS = {
+    "steering": channels.STEERING,
+    "throttle": channels.THROTTLE,
+    "brake": channels.BRAKE,
+    "speed": channels.SPEED,
+    "cte": channels.CTE,
+}
+
+
+@dataclass(frozen=True)
+class UdacityIngestConfig:
+    """Options of ``workbench ingest udacity``; None means "derive from the log"."""
+
+    name: str | None = None
+    benchmark: str = "udacity"
+    role: str | None = None
+    fps: float | None = None
+    skip_missing_images: bool = False
+
+    def __post_init__(self) -> None:
+        if self.role is not None and self.role not in ROLES:
+            raise ConfigError(f"--role must be one of {', '.join(ROLES)}, got '{self.role}'")
+        if self.fps is not None and self.fps <= 0:
+            raise ConfigError(f"--fps must be positive, got {self.fps}")
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """What an ingest wrote."""
+
+    out: Path
+    frames: int
+    skipped_images: int
+    variant: str
+    timestamp_source: str
+    failures: int
+    seconds: float
+
+
+def default_role(name: str) -> str:
+    """A simulation whose name says ``nominal`` or ``Normal`` is nominal; others anomalous."""
+    return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
+
+
+def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None) -> SimulationInfo:
+    name = config.name or log.folder.resolve().name
+    first = log.first_row
+    track = first.get("track_name") or first.get("sim_name") or ""
+    model = first.get("self_driving_model") or first.get("model") or ""
+    return SimulationInfo(
+        name=name,
+        benchmark=config.benchmark,
+        role=config.role or default_role(name),
+        origin="udacity-csv",
+        simulator="udacity",
+        track=track,
+        driving_model=model,
+        fps=fps,
+        extra={
+            "csv_variant": log.variant,
+            "csv_header": log.header,
+            "csv_file": log.csv_path.name,
+            "timestamp_source": timestamp_source,
+            "skipped_images": len(log.skipped_images),
+            "speed_unit": "mph (as the Udacity simulator logs it)",
+        },
+    )
+
+
+def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestConfig | None = None, *, quiet: bool = False) -> IngestResult:
+    """Ingest a Udacity ``driving_log.csv`` (folder or file) into ``out`` (an ``.mcap`` log).
+
+    JPEG bytes are copied as they are. ``crashed`` becomes ``/track/off_track``, ``cte`` becomes
+    ``/track/cte`` when the variant has it. Nothing is written unless the whole log is good.
+    """
+    config = config or UdacityIngestConfig()
+    started = time.perf_counter()
+    log = read_udacity_log(source, skip_missing_images=config.skip_missing_images)
+    t_ns, timestamp_source = frame_timestamps(log, config.fps)
+    fps = config.fps
+    if fps is None and len(t_ns) > 1 and t_ns[-1] > 0:
+        fps = round((len(t_ns) - 1) / (t_ns[-1] / 1e9), 3)
+    info = _simulation_info(log, config, timestamp_source, fps)
+    out = Path(out)
+    failures = 0
+    previous_crashed = None
+    with LogWriter(out, info) as writer, progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet) as advance:
+        for row, t in zip(log.rows, t_ns, strict=True):
+            assert row.image is not None
+            try:
+                jpeg = row.image.read_bytes()
+            except OSError as error:
+                raise LogFormatError(f"{log.csv_path}: line {row.line}: cannot read image {row.image} ({error.strerror})") from None
+            _check_image_bytes(jpeg, f"{log.csv_path}: line {row.line}: image {row.image_name}")
+            writer.image(channels.CAMERA, t, jpeg, fmt="png" if jpeg[:4] == b"\x89PNG" else "jpeg")
+            for key, topic in _SCALAR_TOPICS.items():
+                if key in row.values:
+                    writer.scalar(topic, t, row.values[key])
+            if row.crashed is not None:
+                writer.flag(channels.OFF_TRACK, t, row.crashed)
+                failures += int(row.crashed and previous_crashed is False)
+                previous_crashed = row.crashed
+            advance(1)
+    return IngestResult(
+        out=out,
+        frames=len(log.rows),
+        skipped_images=len(log.skipped_images),
+        variant=log.variant,
+        timestamp_source=timestamp_source,
+        failures=failures,
+        seconds=time.perf_counter() - started,
+    )
+
+
+def _check_image_bytes(data: bytes, where: str) -> None:
+    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
+    if data[:3] == b"\xff\xd8\xff":
+        if b"\xff\xd9" not in data[-64:]:
+            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
+        return
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return
+    kind = "empty file" if not data else f"starts with {data[:4]!r}"
+    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")
