@@ -19,7 +19,7 @@ class _State:
 
 
 STATE = _State()
-console = Console(stderr=False, highlight=False)
+console = Console(stderr=False, highlight=False, soft_wrap=True)
 err_console = Console(stderr=True, highlight=False)
 
 QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
