@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -162,13 +163,15 @@ class LogWriter:
     def scalar(self, topic: str, t_ns: int, value: float) -> None:
         """One ``workbench.Scalar`` sample (steering, throttle, speed, cte, ...)."""
         value = float(value)
-        if not np.isfinite(value):
+        if not math.isfinite(value):
             raise SchemaError(f"{self.path}: {topic} at t={t_ns} ns: value {value} is not finite")
-        self.json(topic, channels.SCALAR_SCHEMA, t_ns, {"value": value})
+        # Built by hand: the payload is valid by construction, and scalars are most messages.
+        self.raw(self._json_channel(topic, channels.SCALAR_SCHEMA), t_ns, b'{"value": %s}' % repr(value).encode())
 
     def flag(self, topic: str, t_ns: int, value: bool) -> None:
         """One ``workbench.Flag`` sample (off-track)."""
-        self.json(topic, channels.FLAG_SCHEMA, t_ns, {"value": bool(value)})
+        payload = b'{"value": true}' if value else b'{"value": false}'
+        self.raw(self._json_channel(topic, channels.FLAG_SCHEMA), t_ns, payload)
 
     def condition(self, t_ns: int, name: str, intensity: float) -> None:
         """The driving condition in force from ``t_ns`` on."""

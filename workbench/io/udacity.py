@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import calendar
 import csv
+import os
 import re
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -130,11 +131,23 @@ def detect_variant(first_row: list[str], where: str) -> tuple[str, bool, tuple[s
     )
 
 
-def resolve_image(recorded: str, folder: Path, csv_path: Path) -> tuple[Path | None, str]:
-    """Find an image recorded as ``recorded`` (any OS's path) by its file name in ``IMG/``."""
+def image_index(folder: Path) -> dict[str, Path]:
+    """File name -> path of every file in ``folder/IMG`` (one listing instead of a stat per row)."""
+    img = folder / "IMG"
+    if not img.is_dir():
+        return {}
+    return {entry.name: Path(entry.path) for entry in os.scandir(img) if entry.is_file()}
+
+
+def resolve_image(recorded: str, folder: Path, csv_path: Path, index: dict[str, Path] | None = None) -> tuple[Path | None, str]:
+    """Find an image recorded as ``recorded`` (any OS's path) by its file name in ``IMG/``,
+    else by the recorded path relative to the CSV, else beside the CSV."""
     name = re.split(r"[\\/]", recorded.strip())[-1]
-    candidates = [folder / "IMG" / name, folder / name]
+    index = image_index(folder) if index is None else index
+    if name in index:
+        return index[name], name
     relative = recorded.strip().replace("\\", "/")
+    candidates = [folder / name]
     if relative and not relative.startswith("/") and not re.match(r"^[A-Za-z]:", relative):
         candidates.insert(0, csv_path.parent / relative)
     for candidate in candidates:
@@ -185,6 +198,7 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
     if not body:
         raise LogFormatError(f"{csv_path}: header only, no rows")
     index = {name: i for i, name in enumerate(columns)}
+    images = image_index(folder)
     log = UdacityLog(csv_path=csv_path, folder=folder, variant=variant, header=header, columns=columns, rows=[])
     log.first_row = dict(zip(columns, (c.strip() for c in body[0][1]), strict=False))
     for line, row in body:
@@ -204,7 +218,7 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
         if abs(values.get("steering", 0.0)) > 1.0 + 1e-9:
             raise LogFormatError(f"{where}: steering {values['steering']} outside [-1, 1]")
         crashed = _parse_bool(row[index["crashed"]], where) if "crashed" in index else None
-        image, name = resolve_image(row[index["center"]], folder, csv_path)
+        image, name = resolve_image(row[index["center"]], folder, csv_path, images)
         if image is None:
             if not skip_missing_images:
                 raise LogFormatError(
