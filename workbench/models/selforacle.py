@@ -1,0 +1,157 @@
+"""The SelfOracle VAE (Stocco et al., ICSE 2020) as in the ICST 2024 replication package.
+
+Input: the whole camera frame (no crop) resized to 80x160 RGB, scaled to [0, 1] and flattened to
+38,400 values. Encoder: dense 512 ReLU -> (z_mean, z_log_var), latent size 2. Decoder: dense 512
+ReLU -> dense 38,400 sigmoid. 39.4 M parameters (157 MB in fp32). Trained on nominal frames with
+the reconstruction error plus the KL divergence; the misbehaviour score of a frame is its
+reconstruction MSE (higher = less like the nominal training frames).
+
+Difference from upstream: the upstream scorer decodes a latent *sampled* from the encoder, so
+its scores are random; here the decoder gets ``z_mean``, so a frame always gets the same score.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from workbench.errors import ConfigError
+
+INPUT_HEIGHT, INPUT_WIDTH, INPUT_CHANNELS = 80, 160, 3
+INPUT_SIZE = INPUT_HEIGHT * INPUT_WIDTH * INPUT_CHANNELS
+
+
+@dataclass(frozen=True)
+class SelfOracleConfig:
+    """Architecture of the VAE."""
+
+    hidden: int = 512
+    latent: int = 2
+
+    def __post_init__(self) -> None:
+        if self.hidden < 1 or self.latent < 1:
+            raise ConfigError(f"hidden and latent sizes must be >= 1, got {self.hidden}, {self.latent}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class SelfOracleVAE(nn.Module):
+    """Dense VAE over flattened ``(B, 38400)`` inputs in [0, 1]."""
+
+    def __init__(self, config: SelfOracleConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or SelfOracleConfig()
+        hidden, latent = self.config.hidden, self.config.latent
+        self.enc = nn.Linear(INPUT_SIZE, hidden)
+        self.z_mean = nn.Linear(hidden, latent)
+        self.z_log_var = nn.Linear(hidden, latent)
+        self.dec = nn.Linear(latent, hidden)
+        self.out = nn.Linear(hidden, INPUT_SIZE)
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(B, 38400)`` -> ``(z_mean, z_log_var)``, each ``(B, latent)``."""
+        h = torch.relu(self.enc(x))
+        return self.z_mean(h), self.z_log_var(h)
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """``(B, latent)`` -> ``(B, 38400)`` reconstruction in [0, 1]."""
+        return torch.sigmoid(self.out(torch.relu(self.dec(z))))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Deterministic reconstruction (decoder of ``z_mean``)."""
+        return self.decode(self.encode(x)[0])
+
+    def reconstruction_error(self, x: torch.Tensor) -> torch.Tensor:
+        """Per-frame reconstruction MSE ``(B,)`` (higher = more anomalous)."""
+        return torch.mean((self.forward(x) - x) ** 2, dim=1)
+
+
+def preprocess_selforacle(frames: np.ndarray) -> torch.Tensor:
+    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` float32 in [0, 1] (whole frame, 80x160 RGB)."""
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise ValueError(f"expected a (B, H, W, 3) uint8 RGB batch, got {frames.shape} {frames.dtype}")
+    out = np.empty((len(frames), INPUT_HEIGHT, INPUT_WIDTH, 3), dtype=np.uint8)
+    for i, frame in enumerate(frames):
+        out[i] = cv2.resize(frame, (INPUT_WIDTH, INPUT_HEIGHT), interpolation=cv2.INTER_AREA)
+    return torch.from_numpy(out.reshape(len(frames), -1)).float().div_(255.0)
+
+
+@dataclass(frozen=True)
+class SelfOracleTraining:
+    """How the VAE is trained (seeded; the defaults are short enough for the demo)."""
+
+    epochs: int = 10
+    batch_size: int = 64
+    learning_rate: float = 1e-4
+    kl_weight: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ConfigError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+
+
+def vae_loss(model: SelfOracleVAE, x: torch.Tensor, kl_weight: float, generator: torch.Generator) -> torch.Tensor:
+    """Mean over the batch of the summed squared reconstruction error plus ``kl_weight`` x KL."""
+    z_mean, z_log_var = model.encode(x)
+    eps = torch.randn(z_mean.shape, generator=generator)
+    z = z_mean + torch.exp(0.5 * z_log_var) * eps
+    reconstruction = model.decode(z)
+    rec = torch.sum((reconstruction - x) ** 2, dim=1)
+    kl = -0.5 * torch.sum(1 + z_log_var - z_mean**2 - torch.exp(z_log_var), dim=1)
+    return torch.mean(rec + kl_weight * kl)
+
+
+def train_selforacle(
+    inputs: torch.Tensor,
+    training: SelfOracleTraining,
+    config: SelfOracleConfig | None = None,
+    on_epoch: Callable[[int, float], None] | None = None,
+) -> tuple[SelfOracleVAE, list[float]]:
+    """Train a VAE on nominal frames.
+
+    Args:
+        inputs: ``(N, 38400)`` float32 in [0, 1] (see :func:`preprocess_selforacle`).
+        training: epochs, batch size, learning rate, seed.
+        config: architecture.
+        on_epoch: called with (epoch, mean loss) after every epoch (progress bars).
+
+    Returns:
+        The trained model (eval mode) and the mean loss of every epoch.
+    """
+    if inputs.ndim != 2 or inputs.shape[1] != INPUT_SIZE or len(inputs) == 0:
+        raise ConfigError(f"expected (N, {INPUT_SIZE}) training inputs with N >= 1, got {tuple(inputs.shape)}")
+    torch.manual_seed(training.seed)  # initial weights
+    model = SelfOracleVAE(config)
+    generator = torch.Generator().manual_seed(training.seed)
+    optimiser = torch.optim.Adam(model.parameters(), lr=training.learning_rate)
+    losses: list[float] = []
+    n = len(inputs)
+    model.train()
+    for epoch in range(training.epochs):
+        order = torch.randperm(n, generator=generator)
+        total = 0.0
+        for start in range(0, n, training.batch_size):
+            batch = inputs[order[start : start + training.batch_size]]
+            optimiser.zero_grad(set_to_none=True)
+            loss = vae_loss(model, batch, training.kl_weight, generator)
+            loss.backward()
+            optimiser.step()
+            total += float(loss) * len(batch)
+        mean = total / n
+        if not math.isfinite(mean):
+            raise ConfigError(f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); lower the learning rate")
+        losses.append(mean)
+        if on_epoch is not None:
+            on_epoch(epoch + 1, mean)
+    model.eval()
+    return model, losses

@@ -1,0 +1,144 @@
+"""What every scorer shares: the protocol, the per-frame result and the sample reduction.
+
+A scorer is built from a frozen configuration and model files, takes batches of decoded camera
+frames (numpy ``(B, H, W, 3)`` RGB uint8, in log order) and returns, per frame, one
+:class:`FrameScores` per output. Most scorers have one output (key ``""``); ThirdEye has two
+(``"avg"`` and ``"avg_grad"``). Every score is "higher = more likely to misbehave".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from workbench.errors import ConfigError
+
+MAIN_OUTPUT = ""
+
+
+@dataclass(frozen=True)
+class FrameScores:
+    """One output of a scorer on a batch of ``B`` frames.
+
+    Attributes:
+        score: ``(B,)`` float64, finite and >= 0, higher = more uncertain / more anomalous.
+        mean: ``(B,)`` mean predicted steering over the samples or members (stochastic scorers).
+        variance: ``(B,)`` variance of the predictions (stochastic scorers; equals ``score``).
+        std: ``(B,)`` standard deviation of the predictions.
+        n_samples: samples (MC-Dropout) or members (ensemble) behind each statistic.
+        maps: ``(B, h, w)`` float32 maps in [0, 1] (ThirdEye attention), or None.
+    """
+
+    score: np.ndarray
+    mean: np.ndarray | None = None
+    variance: np.ndarray | None = None
+    std: np.ndarray | None = None
+    n_samples: int | None = None
+    maps: np.ndarray | None = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    def fields(self) -> dict[str, np.ndarray]:
+        """The per-frame statistics beside the score that are present: ``mean``, ``variance``, ``std``."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in ("mean", "variance", "std") and getattr(self, f.name) is not None}
+
+    @staticmethod
+    def concat(parts: list[FrameScores]) -> FrameScores:
+        """Join the results of consecutive batches."""
+        if not parts:
+            return FrameScores(score=np.zeros(0))
+
+        def cat(name: str) -> np.ndarray | None:
+            values = [getattr(p, name) for p in parts]
+            return None if values[0] is None else np.concatenate(values)
+
+        return FrameScores(
+            score=cat("score"),
+            mean=cat("mean"),
+            variance=cat("variance"),
+            std=cat("std"),
+            n_samples=parts[0].n_samples,
+            maps=cat("maps"),
+        )
+
+
+def sample_statistics(predictions: np.ndarray, ddof: int = 0) -> FrameScores:
+    """The shared reduction of stochastic scorers: predictions -> per-frame statistics.
+
+    Args:
+        predictions: ``(B, S)`` steering predictions, S samples (MC-Dropout) or members (ensemble).
+        ddof: delta degrees of freedom of the variance (0 = population variance, as the upstream
+            online code; the upstream offline ensemble evaluation used 1).
+
+    Returns:
+        :class:`FrameScores` with ``score = variance``, ``mean``, ``variance``, ``std``, ``n_samples = S``.
+
+    Example:
+        >>> sample_statistics(np.array([[0.0, 1.0]])).variance
+        array([0.25])
+    """
+    values = np.asarray(predictions, dtype=np.float64)
+    if values.ndim != 2:
+        raise ConfigError(f"expected (frames, samples) predictions, got shape {values.shape}")
+    n = values.shape[1]
+    if n - ddof < 1:
+        raise ConfigError(f"variance with ddof={ddof} needs more than {ddof} samples, got {n}")
+    mean = values.mean(axis=1)
+    variance = np.sum((values - mean[:, None]) ** 2, axis=1) / (n - ddof)
+    return FrameScores(score=variance, mean=mean, variance=variance, std=np.sqrt(variance), n_samples=n)
+
+
+@runtime_checkable
+class Scorer(Protocol):
+    """A misbehaviour scorer.
+
+    Attributes:
+        name: registry name (``deep_ensemble``, ...).
+        config: its frozen configuration.
+        outputs: names of its outputs (``("",)`` for one score; ThirdEye ``("avg", "avg_grad")``).
+    """
+
+    name: str
+    config: Any
+    outputs: tuple[str, ...]
+
+    def reset(self) -> None:
+        """Forget the state carried between frames and reseed: call at the start of every log."""
+        ...
+
+    def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
+        """Score a batch of consecutive frames.
+
+        Args:
+            frames: ``(B, H, W, 3)`` RGB uint8.
+
+        Returns:
+            One :class:`FrameScores` of length ``B`` per output name.
+        """
+        ...
+
+
+def check_frames(frames: np.ndarray) -> np.ndarray:
+    """Raise a clear error unless ``frames`` is a ``(B, H, W, 3)`` uint8 batch."""
+    if not isinstance(frames, np.ndarray) or frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        shape = getattr(frames, "shape", None)
+        raise ConfigError(f"a scorer takes a (B, H, W, 3) uint8 RGB batch, got {shape} {getattr(frames, 'dtype', type(frames))}")
+    return frames
+
+
+def model_file(path: str | Path, root: Path, what: str, how: str) -> Path:
+    """Resolve a model path (relative paths from the repository root); a missing one is a
+    :class:`~workbench.errors.ModelError` that says which command makes it."""
+    from workbench.errors import ModelError
+
+    resolved = Path(path)
+    if not resolved.is_absolute():
+        resolved = root / resolved
+    if not resolved.exists() and not resolved.with_suffix(".safetensors").exists():
+        raise ModelError(f"{resolved}: no {what} there; make it with `{how}` or pass model=PATH")
+    return resolved

@@ -1,0 +1,199 @@
+"""Deep Ensembles (Lakshminarayanan et al. 2017): the variance of N independently trained DAVE-2s.
+
+Score of a frame: the variance across members of the predicted steering, ddof 0 by default
+(population variance). The upstream *offline* evaluation of the replication package computed the
+ensemble variance with ddof=1 (``np.var(..., ddof=1)`` over the member predictions); set
+``ddof=1`` to reproduce its numbers exactly (it multiplies every score by N / (N - 1), which
+leaves thresholds fitted on the same scores and all detection decisions unchanged).
+
+The members run as one fused network: the first convolution of all members is one convolution
+with N x 24 filters on the shared input, the other convolutions are grouped convolutions with one
+group per member, and the dense layers are batched matrix products over stacked member weights.
+:func:`loop_predictions` is the plain loop over members that the fused network must equal.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from workbench.errors import ConfigError, ModelError
+from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames, sample_statistics
+
+DEFAULT_MODELS = "sample_logs/models/dave2-de5"
+TRAIN_HINT = "workbench train dave2 ... --members 5 (see docs/models.md)"
+
+
+@dataclass(frozen=True)
+class DeepEnsembleConfig:
+    """Configuration of the ``deep_ensemble`` scorer.
+
+    Attributes:
+        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository root).
+        members: use the first ``members`` members (0 = all in the folder).
+        ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
+        fused: run the members as one fused network (True) or as a loop over models.
+        max_rows: frames x members computed at once (bounds memory; does not change results).
+    """
+
+    model: str = DEFAULT_MODELS
+    members: int = 0
+    ddof: int = 0
+    fused: bool = True
+    max_rows: int = 512
+
+    def __post_init__(self) -> None:
+        if self.members < 0:
+            raise ConfigError(f"deep_ensemble: members must be >= 0 (0 = all), got {self.members}")
+        if self.ddof not in (0, 1):
+            raise ConfigError(f"deep_ensemble: ddof must be 0 or 1, got {self.ddof}")
+        if self.max_rows < 1:
+            raise ConfigError(f"deep_ensemble: max_rows must be >= 1, got {self.max_rows}")
+
+
+class FusedDave2Ensemble(nn.Module):
+    """N DAVE-2 members as one network: ``(B, 3, 80, 160)`` -> ``(B, N)`` steering predictions."""
+
+    def __init__(self, members: list[nn.Module]) -> None:
+        super().__init__()
+        from workbench.models.dave2 import CONV_LAYERS, DENSE_LAYERS
+
+        n = len(members)
+        activations = {m.config.activation for m in members}
+        if len(activations) != 1:
+            raise ModelError(f"deep_ensemble: members use different activations ({', '.join(sorted(activations))}); cannot fuse them")
+        self.n_members = n
+        self.act = members[0].act
+        convs = []
+        for index, name in enumerate(CONV_LAYERS):
+            layers = [getattr(m, name) for m in members]
+            first = layers[0]
+            # conv1 reads the shared input: one convolution with all members' filters;
+            # the later ones read each member's own channels: one group per member.
+            groups = 1 if index == 0 else n
+            conv = nn.Conv2d(
+                first.in_channels * (1 if index == 0 else n),
+                first.out_channels * n,
+                first.kernel_size,
+                stride=first.stride,
+                groups=groups,
+            )
+            conv.weight.data = torch.cat([layer.weight.data for layer in layers]).contiguous()
+            conv.bias.data = torch.cat([layer.bias.data for layer in layers]).contiguous()
+            convs.append(conv)
+        self.convs = nn.ModuleList(convs)
+        weights, biases = [], []
+        for name in DENSE_LAYERS:
+            layers = [getattr(m, name) for m in members]
+            # (N, in, out) so that x (N, B, in) @ W gives (N, B, out)
+            weights.append(nn.Parameter(torch.stack([layer.weight.data.t() for layer in layers]).contiguous()))
+            biases.append(nn.Parameter(torch.stack([layer.bias.data for layer in layers])[:, None, :].contiguous()))
+        self.weights = nn.ParameterList(weights)
+        self.biases = nn.ParameterList(biases)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for conv in self.convs:
+            x = self.act(conv(x))
+        batch = x.shape[0]
+        h = x.reshape(batch, self.n_members, -1).transpose(0, 1)  # (N, B, 64*3*13), member-major
+        last = len(self.weights) - 1
+        for index, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(bias, h, weight)
+            if index < last:
+                h = self.act(h)
+        return h[:, :, 0].t()
+
+
+def loop_predictions(members: list[nn.Module], x: torch.Tensor) -> torch.Tensor:
+    """The reference: ``(B, 3, 80, 160)`` -> ``(B, N)`` by running each member in turn."""
+    with torch.inference_mode():
+        return torch.cat([m(x) for m in members], dim=1)
+
+
+class DeepEnsembleScorer:
+    """Variance across the members of a DAVE-2 ensemble.
+
+    Args:
+        config: the configuration.
+        members: the member networks (:class:`~workbench.models.dave2.Dave2`), at least 2.
+    """
+
+    name = "deep_ensemble"
+    outputs = (MAIN_OUTPUT,)
+
+    def __init__(self, config: DeepEnsembleConfig, members: list[nn.Module]) -> None:
+        from workbench.models.dave2 import Dave2
+
+        if len(members) < 2:
+            raise ModelError(f"deep_ensemble needs at least 2 members, got {len(members)}")
+        for i, member in enumerate(members):
+            if not isinstance(member, Dave2):
+                raise ModelError(f"deep_ensemble member {i} is a {type(member).__name__}, expected a DAVE-2")
+        if len(members) - config.ddof < 1:
+            raise ConfigError(f"deep_ensemble: ddof={config.ddof} needs more than {config.ddof} members")
+        self.config = config
+        self.members = [m.eval().requires_grad_(False) for m in members]
+        self.fused = FusedDave2Ensemble(self.members).eval().requires_grad_(False) if config.fused else None
+
+    @classmethod
+    def from_files(cls, config: DeepEnsembleConfig, root: Path) -> DeepEnsembleScorer:
+        from workbench.models.checkpoints import load_checkpoint
+
+        members = [load_checkpoint(path, expect="dave2")[0] for path in member_paths(config, root)]
+        return cls(config, members)
+
+    def model_paths(self, root: Path) -> list[Path]:
+        return member_paths(self.config, root)
+
+    @property
+    def n_members(self) -> int:
+        return len(self.members)
+
+    def default_label(self) -> str:
+        return f"de{self.n_members}"
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def predictions(self, frames: np.ndarray) -> np.ndarray:
+        """``(B, H, W, 3)`` uint8 -> ``(B, N)`` member predictions."""
+        from workbench.models.preprocessing import preprocess_batch
+
+        frames = check_frames(frames)
+        per_chunk = max(1, self.config.max_rows // self.n_members)
+        out = np.empty((len(frames), self.n_members), dtype=np.float64)
+        with torch.inference_mode():
+            x = preprocess_batch(frames)
+            for start in range(0, len(frames), per_chunk):
+                chunk = x[start : start + per_chunk]
+                y = self.fused(chunk) if self.fused is not None else loop_predictions(self.members, chunk)
+                out[start : start + len(chunk)] = y.double().numpy()
+        return out
+
+    def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
+        """Per frame: variance across members (score), mean, std; n_samples = N."""
+        return {MAIN_OUTPUT: sample_statistics(self.predictions(frames), ddof=self.config.ddof)}
+
+    def flops_per_frame(self) -> int:
+        from workbench.scoring.cost import dave2_flops
+
+        return self.n_members * dave2_flops()
+
+
+def member_paths(config: DeepEnsembleConfig, root: Path) -> list[Path]:
+    """The member checkpoints the configuration selects."""
+    from workbench.models.checkpoints import ensemble_members
+    from workbench.scoring.base import model_file
+
+    folder = model_file(config.model, root, "DAVE-2 ensemble", TRAIN_HINT)
+    paths = ensemble_members(folder)
+    if config.members:
+        if config.members > len(paths):
+            raise ConfigError(f"deep_ensemble: members={config.members} but {folder} holds {len(paths)}")
+        paths = paths[: config.members]
+    return paths

@@ -1,0 +1,94 @@
+"""SelfOracle (Stocco et al., ICSE 2020) baseline: the reconstruction error of a VAE.
+
+Score of a frame: the mean squared error between the frame (80x160 RGB in [0, 1]) and the VAE's
+reconstruction of it; higher = less like the nominal frames the VAE was trained on. The model is
+:class:`workbench.models.selforacle.SelfOracleVAE`, trained by ``workbench train selforacle``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from workbench.errors import ConfigError, ModelError
+from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames
+
+DEFAULT_MODEL = "sample_logs/models/selforacle.safetensors"
+TRAIN_HINT = "workbench train selforacle NOMINAL.mcap --out sample_logs/models/selforacle.safetensors"
+
+
+@dataclass(frozen=True)
+class SelfOracleScorerConfig:
+    """Configuration of the ``selforacle`` scorer.
+
+    Attributes:
+        model: SelfOracle VAE checkpoint (relative paths from the repository root).
+        max_rows: frames computed at once (bounds memory; does not change results).
+    """
+
+    model: str = DEFAULT_MODEL
+    max_rows: int = 64
+
+    def __post_init__(self) -> None:
+        if self.max_rows < 1:
+            raise ConfigError(f"selforacle: max_rows must be >= 1, got {self.max_rows}")
+
+    def default_label(self) -> str:
+        return "selforacle"
+
+
+class SelfOracleScorer:
+    """Per-frame reconstruction MSE of a SelfOracle VAE."""
+
+    name = "selforacle"
+    outputs = (MAIN_OUTPUT,)
+
+    def __init__(self, config: SelfOracleScorerConfig, model: nn.Module) -> None:
+        from workbench.models.selforacle import SelfOracleVAE
+
+        if not isinstance(model, SelfOracleVAE):
+            raise ModelError(f"selforacle needs a SelfOracle VAE, got {type(model).__name__}")
+        self.config = config
+        self.model = model.eval().requires_grad_(False)
+
+    @classmethod
+    def from_files(cls, config: SelfOracleScorerConfig, root: Path) -> SelfOracleScorer:
+        from workbench.models.checkpoints import load_checkpoint
+
+        model, _card = load_checkpoint(resolve_model(config, root), expect="selforacle")
+        return cls(config, model)
+
+    def model_paths(self, root: Path) -> list[Path]:
+        return [resolve_model(self.config, root)]
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
+        """Per frame: the reconstruction MSE."""
+        from workbench.models.selforacle import preprocess_selforacle
+
+        frames = check_frames(frames)
+        out = np.empty(len(frames), dtype=np.float64)
+        with torch.inference_mode():
+            for start in range(0, len(frames), self.config.max_rows):
+                x = preprocess_selforacle(frames[start : start + self.config.max_rows])
+                out[start : start + len(x)] = self.model.reconstruction_error(x).double().numpy()
+        return {MAIN_OUTPUT: FrameScores(score=out)}
+
+    def flops_per_frame(self) -> int:
+        return 2 * sum(p.numel() for name, p in self.model.named_parameters() if name.endswith("weight"))
+
+    def model_bytes(self) -> int:
+        return sum(p.numel() * p.element_size() for p in self.model.parameters())
+
+
+def resolve_model(config: SelfOracleScorerConfig, root: Path) -> Path:
+    from workbench.scoring.base import model_file
+
+    return model_file(config.model, root, "SelfOracle VAE", TRAIN_HINT).with_suffix(".safetensors")
