@@ -1,0 +1,352 @@
+"""``view``: simulation and derived logs as rerun recordings (``.rrd``, native or web viewer).
+
+One recording per simulation, all under the application id ``misbehaviour-workbench`` and with
+a stable recording id per simulation name. ``save`` writes them into one ``.rrd`` file (several
+recordings are merged with ``rerun rrd merge``); ``spawn`` and ``serve`` stream them to a viewer
+bound to 127.0.0.1.
+
+Thresholds come from an evaluation results folder (``thresholds.parquet``) or, without one, are
+fitted on the fly on the nominal logs given, per benchmark, exactly as calibration does
+(:func:`workbench.evaluation.thresholds.window_aggregates`, one-second ``max`` windows, and
+:func:`~workbench.evaluation.thresholds.fit_gamma_threshold`).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import polars as pl
+
+from workbench.errors import CalibrationError, UsageError, WorkbenchError
+from workbench.io import channels
+from workbench.io.atomic import atomic_path
+from workbench.io.frame_table import FrameTable, read_frame_table
+from workbench.io.mcap_log import LogReader
+from workbench.progress import progress_bar
+from workbench.viz.timeline import Threshold, ViewConfig
+
+if TYPE_CHECKING:
+    from workbench.viz.viewer import ViewerProcess
+
+DEFAULT_PROTOCOL = "workbench"
+
+
+@dataclass(frozen=True)
+class ViewRequest:
+    """Options of ``workbench view``.
+
+    Attributes:
+        logs: simulation or derived logs (``.mcap``), one recording each.
+        mode: ``save`` (write ``out``), ``spawn`` (native viewer) or ``serve`` (web viewer).
+        out: the ``.rrd`` file to write (``save`` only).
+        results: an evaluation results folder with ``thresholds.parquet``; ``None`` fits the
+            thresholds on the nominal logs among ``logs``.
+        protocol: which protocol's thresholds to take when the table holds several
+            (default ``workbench``).
+        config: confidence, detection windows, road half-width default, attention opacity.
+        grpc_port, web_port: viewer ports (default: free ones), ``spawn``/``serve`` only.
+    """
+
+    logs: tuple[Path, ...]
+    mode: str = "save"
+    out: Path | None = None
+    results: Path | None = None
+    protocol: str | None = None
+    config: ViewConfig = field(default_factory=ViewConfig)
+    grpc_port: int | None = None
+    web_port: int | None = None
+
+    def __post_init__(self) -> None:
+        from workbench.viz.viewer import MODES
+
+        if not self.logs:
+            raise UsageError("view: give at least one .mcap log")
+        if self.mode not in MODES:
+            raise UsageError(f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'")
+        if self.mode == "save":
+            if self.out is None:
+                raise UsageError("view: --save needs an output path (OUT.rrd)")
+            if self.out.suffix != ".rrd":
+                raise UsageError(f"view: --save writes an .rrd file, got '{self.out}'")
+        elif self.out is not None:
+            raise UsageError("view: --save, --spawn and --serve exclude each other")
+        if self.results is not None and not (self.results / "thresholds.parquet").is_file():
+            raise UsageError(f"view: --results {self.results}: no thresholds.parquet in it (run `workbench evaluate` first)")
+
+
+@dataclass(frozen=True)
+class RecordingSummary:
+    """What was logged for one simulation."""
+
+    path: Path
+    name: str
+    role: str
+    benchmark: str
+    frames: int
+    images: int
+    attention_images: dict[str, int]
+    failures: int
+    alarm_starts: dict[str, int]
+    thresholds: dict[str, Threshold]
+    half_width_m: float
+    half_width_source: str
+
+
+@dataclass(frozen=True)
+class ViewResult:
+    """What ``view`` did: one summary per recording, where they went, how long it took."""
+
+    recordings: list[RecordingSummary]
+    mode: str
+    out: Path | None = None
+    url: str | None = None
+    seconds: float = 0.0
+    notes: list[str] = field(default_factory=list)
+    viewer: ViewerProcess | None = None  # spawn/serve: the viewer process (serve: wait on it)
+
+
+# ---------------------------------------------------------------------------------------------
+# Thresholds
+
+
+def thresholds_from_results(
+    table: pl.DataFrame,
+    labels: list[str],
+    benchmark: str,
+    confidence: float,
+    protocol: str | None,
+    source: str,
+) -> dict[str, Threshold]:
+    """The threshold of every scorer of one benchmark out of a ``thresholds`` table.
+
+    A scorer the table does not calibrate for this benchmark gets none (the viewer shows its
+    score without a line); other ambiguities (several models or aggregations) are errors.
+    """
+    from workbench.evaluation.thresholds import threshold_for
+
+    if protocol is None and "protocol" in table.columns and table["protocol"].n_unique() > 1:
+        protocol = DEFAULT_PROTOCOL
+    result = {}
+    for label in labels:
+        rows = table.filter((pl.col("scorer") == label) & (pl.col("benchmark") == benchmark))
+        if rows.height == 0:
+            continue
+        value = threshold_for(table, label, benchmark, confidence, protocol=protocol)
+        described = f"{source}" + (f", protocol {protocol}" if protocol else "")
+        result[label] = Threshold(value, described)
+    return result
+
+
+def fit_thresholds(
+    nominal: list[FrameTable], labels: list[str], confidence: float
+) -> dict[str, Threshold]:
+    """Fit every scorer's threshold on nominal frame tables of one benchmark.
+
+    Window aggregates (max over one-second windows) of each nominal simulation are pooled and
+    Gamma-fitted, as calibration does; a scorer none of the nominal logs carries gets none.
+
+    Raises:
+        CalibrationError: the fit is impossible (all-zero or constant nominal scores, ...).
+    """
+    from workbench.evaluation.thresholds import fit_gamma_threshold, window_aggregates
+
+    result = {}
+    for label in labels:
+        column = channels.score_column(label)
+        carrying = [t for t in nominal if column in t.df.columns]
+        if not carrying:
+            continue
+        aggregates = [
+            window_aggregates(t.df[channels.T_NS].to_numpy(), t.df[column].cast(pl.Float64).fill_null(np.nan).to_numpy()).value
+            for t in carrying
+        ]
+        names = ", ".join(t.simulation.name for t in carrying)
+        fit = fit_gamma_threshold(
+            np.concatenate(aggregates),
+            confidence,
+            where=f"scorer '{label}', benchmark '{carrying[0].simulation.benchmark}', nominal logs {names}",
+        )
+        result[label] = Threshold(
+            fit.threshold, f"Gamma fit on {len(carrying)} nominal log(s), {fit.n} one-second max windows"
+        )
+    return result
+
+
+def resolve_thresholds(
+    tables: list[FrameTable], request: ViewRequest
+) -> tuple[list[dict[str, Threshold]], list[str]]:
+    """Thresholds for each table (same order) and notes for the user about what is missing."""
+    confidence = request.config.confidence
+    notes: list[str] = []
+    if request.results is not None:
+        table = _load_thresholds(request.results)
+        source = f"{request.results / 'thresholds.parquet'}"
+        per_table = [
+            thresholds_from_results(table, t.score_labels, t.simulation.benchmark, confidence, request.protocol, source)
+            for t in tables
+        ]
+    else:
+        by_benchmark: dict[str, dict[str, Threshold]] = {}
+        for benchmark in sorted({t.simulation.benchmark for t in tables}):
+            group = [t for t in tables if t.simulation.benchmark == benchmark]
+            nominal = [t for t in group if t.simulation.role == "nominal"]
+            labels = sorted({label for t in group for label in t.score_labels})
+            if not labels:
+                continue
+            if not nominal:
+                notes.append(
+                    f"no thresholds for benchmark '{benchmark}': give --results DIR or its nominal logs"
+                )
+                by_benchmark[benchmark] = {}
+                continue
+            by_benchmark[benchmark] = fit_thresholds(nominal, labels, confidence)
+        per_table = [by_benchmark.get(t.simulation.benchmark, {}) for t in tables]
+    for t, found in zip(tables, per_table, strict=True):
+        missing = [label for label in t.score_labels if label not in found]
+        if missing and request.results is not None:
+            notes.append(
+                f"{t.simulation.name}: no threshold in {request.results} for {', '.join(missing)} "
+                f"(benchmark '{t.simulation.benchmark}')"
+            )
+    return per_table, notes
+
+
+def _load_thresholds(results: Path) -> pl.DataFrame:
+    path = results / "thresholds.parquet"
+    try:
+        from workbench.io.tables import load_thresholds
+    except ImportError:  # the evaluation tables module may not be installed in a partial checkout
+        load_thresholds = None
+    table = load_thresholds(results) if load_thresholds is not None else pl.read_parquet(path)
+    missing = {"scorer", "benchmark", "confidence", "threshold"} - set(table.columns)
+    if missing:
+        raise CalibrationError(f"{path}: not a thresholds table (missing columns {', '.join(sorted(missing))})")
+    return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Recording
+
+
+def _attention_labels(path: Path) -> list[str]:
+    with LogReader(path) as log:
+        return [t[len(channels.ATTENTION_PREFIX) :] for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX)]
+
+
+def _counted(batches: Iterator[Any], advance: Any) -> Iterator[tuple[np.ndarray, list[bytes]]]:
+    for batch in batches:
+        yield batch.t_ns, batch.jpeg
+        advance(len(batch.jpeg))
+
+
+def _log_one(
+    rec: Any, path: Path, table: FrameTable, thresholds: dict[str, Threshold], config: ViewConfig, advance: Any
+) -> RecordingSummary:
+    from workbench.viz.recording import ImageStream, SimulationView, log_simulation
+
+    with LogReader(path) as log:
+        attention_topics = sorted(t for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX))
+        view = SimulationView(
+            table=table,
+            camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
+            attention={
+                topic[len(channels.ATTENTION_PREFIX) :]: ImageStream(
+                    (b.t_ns, b.jpeg) for b in log.iter_camera(config.batch_frames, topic=topic)
+                )
+                for topic in attention_topics
+            },
+            thresholds=thresholds,
+        )
+        logged = log_simulation(rec, view, config)
+    info = table.simulation
+    return RecordingSummary(
+        path=path,
+        name=info.name,
+        role=info.role,
+        benchmark=info.benchmark,
+        frames=logged.frames,
+        images=logged.images,
+        attention_images=logged.attention_images,
+        failures=logged.onsets,
+        alarm_starts=logged.alarm_starts,
+        thresholds=thresholds,
+        half_width_m=logged.half_width_m,
+        half_width_source=logged.half_width_source,
+    )
+
+
+def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
+    """Build one recording per log and send them where ``request.mode`` says.
+
+    Returns at once; with ``serve`` the web viewer keeps running in ``result.viewer`` (the CLI
+    waits on it until Ctrl-C), with ``spawn`` the native viewer lives on by itself.
+
+    Args:
+        request: logs, mode and options.
+        quiet: no progress bar.
+    """
+    from workbench.viz.recording import build_blueprint, new_stream
+    from workbench.viz.viewer import rerun_executable, start_viewer
+
+    started = time.perf_counter()
+    paths = [Path(p) for p in request.logs]
+    tables = [read_frame_table(p) for p in paths]
+    names = [t.simulation.name for t in tables]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise UsageError(f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation")
+    per_table, notes = resolve_thresholds(tables, request)
+    labels = sorted({label for t in tables for label in t.score_labels})
+    attention = sorted({label for p in paths for label in _attention_labels(p)})
+    blueprint = build_blueprint(labels, attention)
+    total_frames = sum(t.n_frames for t in tables)
+
+    viewer = start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port) if request.mode != "save" else None
+    summaries: list[RecordingSummary] = []
+    with tempfile.TemporaryDirectory(prefix="workbench-view-") as tmp, progress_bar(total_frames, "view", quiet=quiet) as advance:
+        parts: list[Path] = []
+        for i, (path, table, thresholds) in enumerate(zip(paths, tables, per_table, strict=True)):
+            rec = new_stream(table.simulation.name)
+            if viewer is None:
+                part = Path(tmp) / f"{i:04d}.rrd"
+                rec.save(part, default_blueprint=blueprint)
+                parts.append(part)
+            else:
+                rec.connect_grpc(viewer.grpc_url, default_blueprint=blueprint)
+            summaries.append(_log_one(rec, path, table, thresholds, request.config, advance))
+            rec.flush()
+            rec.disconnect()
+        if viewer is None:
+            assert request.out is not None
+            with atomic_path(request.out) as target:
+                if len(parts) == 1:
+                    parts[0].replace(target)
+                else:
+                    _merge(rerun_executable(), parts, target)
+    result = ViewResult(
+        recordings=summaries,
+        mode=request.mode,
+        out=request.out,
+        url=(viewer.web_url or viewer.grpc_url) if viewer is not None else None,
+        seconds=time.perf_counter() - started,
+        notes=notes,
+        viewer=viewer,
+    )
+    return result
+
+
+def _merge(executable: str, parts: list[Path], out: Path) -> None:
+    """Several recordings into one ``.rrd`` (an ``.rrd`` holds any number of recordings, but a
+    file sink belongs to one stream, so each is written apart and merged)."""
+    done = subprocess.run(
+        [executable, "rrd", "merge", "-o", str(out), *map(str, parts)], capture_output=True, text=True
+    )
+    if done.returncode != 0:
+        raise WorkbenchError(f"view: `rerun rrd merge` failed ({done.returncode}): {done.stderr.strip()[-500:]}")

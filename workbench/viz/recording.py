@@ -1,0 +1,409 @@
+"""One simulation as a rerun recording, logged column by column, and the blueprint that lays it out.
+
+This is the only module that imports rerun (at call time: importing it costs about a second, and
+nothing else in the workbench should pay for it). Every series is sent with
+``RecordingStream.send_columns`` on two timelines, ``time`` (duration since the start of the run,
+from the log's nanosecond timestamps) and ``frame`` (the camera frame index); nothing is logged
+frame by frame from Python.
+
+Entity paths (relative to the recording root):
+
+===============================  =========================================================
+``camera/image``                 the front-camera JPEG as recorded (``EncodedImage``, no re-encode)
+``camera/attention/<label>``     ThirdEye attention maps, drawn over the image (opacity, draw order)
+``scores/<label>/score``         the ``/uncertainty/<label>`` series (higher = more uncertain)
+``scores/<label>/threshold``     its threshold at the chosen confidence: a horizontal line
+``scores/<label>/alarms``        frames above the threshold (markers)
+``scores/<label>/failures``      the score at each failure onset (markers)
+``driving/steering/applied``     steering command applied, in [-1, 1]
+``driving/steering/<label>``     mean predicted steering of a stochastic scorer
+``driving/cte/cte``              signed cross-track error (m, positive = right of centre)
+``driving/cte/left_edge``,       the road edges at -/+ half-width (horizontal lines)
+``driving/cte/right_edge``
+``driving/cte/off_track``        CTE at off-track frames (markers)
+``timeline/off_track``           off-track band (``StateChange`` lane)
+``timeline/detection_window``    the 1-3 s before each onset (``StateChange`` lane)
+``timeline/alarm/<label>``       when each scorer is above its threshold (``StateChange`` lane)
+``events``                       onsets, window openings and alarms (``TextLog``)
+``info``                         simulation metadata, thresholds and their sources (static)
+===============================  =========================================================
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import polars as pl
+
+from workbench.io import channels
+from workbench.io.frame_table import FrameTable
+from workbench.viz.timeline import (
+    Threshold,
+    Timeline,
+    ViewConfig,
+    build_timeline,
+    mask_changes,
+    road_half_width,
+)
+
+if TYPE_CHECKING:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+APPLICATION_ID = "misbehaviour-workbench"
+TIME = "time"
+FRAME = "frame"
+ALARM_STATE = "alarm"
+OFF_TRACK_STATE = "off track"
+
+# Colours (RGBA) chosen to read on rerun's dark theme.
+RED = (230, 60, 60, 255)
+ORANGE = (255, 160, 40, 255)
+YELLOW = (240, 220, 80, 255)
+GREY = (170, 170, 170, 255)
+BLUE = (90, 160, 255, 255)
+GREEN = (90, 200, 120, 255)
+SCORE_COLOURS = [(120, 200, 255, 255), (200, 140, 255, 255), (120, 230, 180, 255), (255, 200, 120, 255)]
+
+
+@dataclass
+class ImageStream:
+    """Encoded images of one channel in log order: ``t_ns`` and the bytes (JPEG or PNG).
+
+    ``batches`` yields ``(t_ns (B,) int64, data list[bytes])`` so that a long log never has to
+    sit in memory at once.
+    """
+
+    batches: Iterable[tuple[np.ndarray, list[bytes]]]
+
+
+@dataclass
+class SimulationView:
+    """What is drawn for one simulation.
+
+    Attributes:
+        table: its frame table (derived logs carry ``score:<label>`` columns).
+        camera: the front-camera frames.
+        attention: label -> attention-map images (ThirdEye), possibly empty.
+        thresholds: label -> threshold at ``config.confidence``; scorers without one get no line.
+    """
+
+    table: FrameTable
+    camera: ImageStream
+    attention: dict[str, ImageStream] = field(default_factory=dict)
+    thresholds: dict[str, Threshold] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LoggedSummary:
+    """What was logged for one simulation (for the CLI summary and the tests)."""
+
+    name: str
+    frames: int
+    images: int
+    attention_images: dict[str, int]
+    onsets: int
+    alarm_starts: dict[str, int]
+    half_width_m: float
+    half_width_source: str
+
+
+def recording_id(simulation_name: str) -> str:
+    """A stable recording id per simulation, so viewing a log twice replaces its recording."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"misbehaviour-workbench/{simulation_name}"))
+
+
+def new_stream(simulation_name: str) -> rr.RecordingStream:
+    """A recording stream of its own (not the global one) for one simulation."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(simulation_name))
+    rec.send_recording_name(simulation_name)
+    return rec
+
+
+def media_type(data: bytes) -> str:
+    """``image/png`` or ``image/jpeg`` from the magic bytes (attention maps may be either)."""
+    return "image/png" if data[:8] == b"\x89PNG\r\n\x1a\n" else "image/jpeg"
+
+
+def _times(t_ns: np.ndarray, frames: np.ndarray) -> list[Any]:
+    import rerun as rr
+
+    return [
+        rr.TimeColumn(TIME, duration=np.asarray(t_ns, dtype=np.int64).astype("timedelta64[ns]")),
+        rr.TimeColumn(FRAME, sequence=np.asarray(frames, dtype=np.int64)),
+    ]
+
+
+def _send_scalars(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: np.ndarray) -> int:
+    """Send a scalar series; frames whose value is NaN (null in the table) are left out."""
+    import rerun as rr
+
+    values = np.asarray(values, dtype=np.float64)
+    keep = np.isfinite(values)
+    if not keep.any():
+        return 0
+    rec.send_columns(path, indexes=_times(t_ns[keep], frames[keep]), columns=rr.Scalars.columns(scalars=values[keep]), strict=True)
+    return int(keep.sum())
+
+
+def _send_hline(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, value: float) -> None:
+    """A horizontal line across the run: the same value at the first and the last frame."""
+    ends = np.array([0, len(t_ns) - 1])
+    _send_scalars(rec, path, t_ns[ends], ends, np.full(2, value))
+
+
+def _send_states(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: list[str]) -> None:
+    import rerun as rr
+
+    if len(frames):
+        rec.send_columns(path, indexes=_times(t_ns[frames], frames), columns=rr.StateChange.columns(state=values), strict=True)
+
+
+def _column(df: pl.DataFrame, name: str) -> np.ndarray:
+    return df[name].cast(pl.Float64).to_numpy() if name in df.columns else np.full(df.height, np.nan)
+
+
+def _send_images(
+    rec: rr.RecordingStream,
+    path: str,
+    stream: ImageStream,
+    frame_t_ns: np.ndarray,
+) -> int:
+    """Send encoded images as they are; each gets the index of the camera frame at or before it."""
+    import rerun as rr
+
+    count = 0
+    for t_ns, data in stream.batches:
+        if not data:
+            continue
+        frames = np.maximum(np.searchsorted(frame_t_ns, t_ns, side="right") - 1, 0)
+        rec.send_columns(
+            path,
+            indexes=_times(t_ns, frames),
+            columns=rr.EncodedImage.columns(blob=data, media_type=[media_type(d) for d in data]),
+            strict=True,
+        )
+        count += len(data)
+    return count
+
+
+def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewConfig) -> LoggedSummary:
+    """Log one simulation into ``rec`` (columnar); returns what was logged.
+
+    Args:
+        rec: the simulation's own recording stream, already connected to a sink.
+        view: frame table, camera frames, attention maps and thresholds.
+        config: confidence, detection windows, road half-width default, attention opacity.
+    """
+    import rerun as rr
+
+    df = view.table.df
+    info = view.table.simulation
+    n = df.height
+    t_ns = df[channels.T_NS].to_numpy().astype(np.int64)
+    frames = np.arange(n, dtype=np.int64)
+    timeline = build_timeline(df, view.thresholds, config)
+    half_width, half_width_source = road_half_width(info.extra, config.default_half_width_m)
+    labels = view.table.score_labels
+
+    _log_static_styles(rec, labels, view, config, half_width, half_width_source)
+    _log_info(rec, view, config, timeline, half_width, half_width_source)
+
+    images = _send_images(rec, "camera/image", view.camera, t_ns)
+    attention_counts = {
+        label: _send_images(rec, f"camera/attention/{label}", stream, t_ns) for label, stream in view.attention.items()
+    }
+    if n == 0:
+        return LoggedSummary(info.name, 0, images, attention_counts, 0, {}, half_width, half_width_source)
+
+    # Driving: steering (applied and predicted) and CTE with the road edges.
+    _send_scalars(rec, "driving/steering/applied", t_ns, frames, _column(df, "steering"))
+    for label in labels:
+        mean = channels.score_column(label, "mean")
+        if mean in df.columns:
+            _send_scalars(rec, f"driving/steering/{label}", t_ns, frames, _column(df, mean))
+    cte = _column(df, "cte")
+    if np.isfinite(cte).any():
+        _send_scalars(rec, "driving/cte/cte", t_ns, frames, cte)
+        _send_hline(rec, "driving/cte/left_edge", t_ns, -half_width)
+        _send_hline(rec, "driving/cte/right_edge", t_ns, half_width)
+    off_track = df["off_track"].fill_null(False).to_numpy().astype(bool)
+    if off_track.any():
+        marks = np.where(off_track, np.nan_to_num(cte, nan=0.0), np.nan)
+        _send_scalars(rec, "driving/cte/off_track", t_ns, frames, marks)
+
+    # Scores, thresholds, alarms and failures.
+    for label in labels:
+        score = _column(df, channels.score_column(label))
+        _send_scalars(rec, f"scores/{label}/score", t_ns, frames, score)
+        threshold = view.thresholds.get(label)
+        if threshold is not None:
+            _send_hline(rec, f"scores/{label}/threshold", t_ns, threshold.value)
+            alarm = timeline.alarms[label]
+            _send_scalars(rec, f"scores/{label}/alarms", t_ns, frames, np.where(alarm, score, np.nan))
+            alarm_frames, alarm_states = mask_changes(alarm, ALARM_STATE)
+            _send_states(rec, f"timeline/alarm/{label}", t_ns, alarm_frames, alarm_states)
+        if timeline.onsets.size:
+            marks = np.full(n, np.nan)
+            marks[timeline.onsets] = np.nan_to_num(score[timeline.onsets], nan=0.0)
+            _send_scalars(rec, f"scores/{label}/failures", t_ns, frames, marks)
+
+    # Bands on the state timeline.
+    off_frames, off_states = mask_changes(off_track, OFF_TRACK_STATE)
+    _send_states(rec, "timeline/off_track", t_ns, off_frames, off_states)
+    window_frames, window_states = mask_changes(
+        timeline.in_window(n), f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
+    )
+    _send_states(rec, "timeline/detection_window", t_ns, window_frames, window_states)
+
+    if timeline.events:
+        event_frames = np.array([e.frame for e in timeline.events], dtype=np.int64)
+        rec.send_columns(
+            "events",
+            indexes=_times(np.array([e.t_ns for e in timeline.events], dtype=np.int64), event_frames),
+            columns=rr.TextLog.columns(text=[e.text for e in timeline.events], level=[e.level for e in timeline.events]),
+            strict=True,
+        )
+    return LoggedSummary(
+        name=info.name,
+        frames=n,
+        images=images,
+        attention_images=attention_counts,
+        onsets=int(timeline.onsets.size),
+        alarm_starts={label: int(s.size) for label, s in timeline.alarm_starts.items()},
+        half_width_m=half_width,
+        half_width_source=half_width_source,
+    )
+
+
+def _log_static_styles(
+    rec: rr.RecordingStream,
+    labels: list[str],
+    view: SimulationView,
+    config: ViewConfig,
+    half_width: float,
+    half_width_source: str,
+) -> None:
+    """Names, colours and markers of every series, logged once as static data."""
+    import rerun as rr
+
+    def line(path: str, name: str, colour: tuple[int, ...], width: float = 1.5) -> None:
+        rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=width), static=True)
+
+    def points(path: str, name: str, colour: tuple[int, ...], marker: str, size: float) -> None:
+        rec.log(path, rr.SeriesPoints(names=name, colors=colour, markers=marker, marker_sizes=size), static=True)
+
+    for label in view.attention:
+        # Attention is drawn over the frame; opacity and draw order are per entity, set once.
+        rec.log(
+            f"camera/attention/{label}",
+            rr.EncodedImage.from_fields(opacity=config.attention_opacity, draw_order=1.0),
+            static=True,
+        )
+    line("driving/steering/applied", "steering applied", BLUE)
+    columns = view.table.df.columns
+    for i, label in enumerate(labels):
+        colour = SCORE_COLOURS[i % len(SCORE_COLOURS)]
+        if channels.score_column(label, "mean") in columns:
+            line(f"driving/steering/{label}", f"steering predicted ({label} mean)", colour, 1.0)
+        line(f"scores/{label}/score", f"{label} score", colour)
+        threshold = view.thresholds.get(label)
+        if threshold is not None:
+            line(f"scores/{label}/threshold", f"threshold {threshold.value:.4g} (conf {config.confidence:g})", RED, 1.0)
+            points(f"scores/{label}/alarms", "alarm (score >= threshold)", ORANGE, "Circle", 2.5)
+            rec.log(
+                f"timeline/alarm/{label}",
+                rr.StateConfiguration(values=[ALARM_STATE], labels=[f"{label} alarm"], colors=[ORANGE]),
+                static=True,
+            )
+        points(f"scores/{label}/failures", "failure onset", RED, "Cross", 6.0)
+    line("driving/cte/cte", "CTE (m)", GREEN)
+    edge = f"road edge ±{half_width:g} m ({half_width_source})"
+    line("driving/cte/left_edge", edge, GREY, 1.0)
+    line("driving/cte/right_edge", edge, GREY, 1.0)
+    points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
+    rec.log("timeline/off_track", rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]), static=True)
+    window = f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
+    rec.log("timeline/detection_window", rr.StateConfiguration(values=[window], colors=[YELLOW]), static=True)
+
+
+def _log_info(
+    rec: rr.RecordingStream,
+    view: SimulationView,
+    config: ViewConfig,
+    timeline: Timeline,
+    half_width: float,
+    half_width_source: str,
+) -> None:
+    import rerun as rr
+
+    info = view.table.simulation
+    lines = [
+        f"# {info.name}",
+        "",
+        f"- benchmark **{info.benchmark}**, role **{info.role}**, origin {info.origin}",
+        f"- simulator {info.simulator or '-'}, track {info.track or '-'}, condition {info.condition or '-'}",
+        f"- driving model {info.driving_model or '-'}",
+        f"- {view.table.n_frames} frames, {len(timeline.onsets)} failures",
+        f"- road half-width {half_width:g} m ({half_width_source})",
+        f"- detection windows: {config.ttf_max_s:g} to {config.ttf_min_s:g} s before each onset",
+        "",
+        f"## Thresholds (confidence {config.confidence:g})",
+        "",
+    ]
+    labels = view.table.score_labels
+    for label in labels:
+        threshold = view.thresholds.get(label)
+        described = f"{threshold.value:.6g} ({threshold.source})" if threshold else "none (no calibration given)"
+        lines.append(f"- **{label}**: {described}")
+    if not labels:
+        lines.append("- no `/uncertainty/*` channel in this log")
+    rec.log("info", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True)
+
+
+def build_blueprint(labels: list[str], attention_labels: list[str] | None = None) -> rrb.Blueprint:
+    """The default layout: camera (with attention overlay), event log and metadata on the left;
+    stacked time series (one per scorer, then steering, CTE) and the state bands on the right.
+
+    Built from the scorer labels only, so it is independent of the data and the same for every
+    simulation viewed together.
+    """
+    import rerun.blueprint as rrb
+
+    score_views = [
+        rrb.TimeSeriesView(origin=f"/scores/{label}", name=f"{label}: score and threshold") for label in labels
+    ]
+    camera_name = "camera" + (" + attention" if attention_labels else "")
+    left = rrb.Vertical(
+        rrb.Spatial2DView(origin="/camera", name=camera_name),
+        rrb.Tabs(
+            rrb.TextLogView(origin="/events", name="events"),
+            rrb.TextDocumentView(origin="/info", name="simulation"),
+        ),
+        row_shares=[3, 2],
+    )
+    right = rrb.Vertical(
+        *score_views,
+        rrb.TimeSeriesView(origin="/driving/steering", name="steering"),
+        rrb.TimeSeriesView(origin="/driving/cte", name="cross-track error"),
+        rrb.StateTimelineView(origin="/timeline", name="off track · detection windows · alarms"),
+        row_shares=[2] * len(score_views) + [2, 2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(left, right, column_shares=[2, 3]),
+        rrb.TimePanel(timeline=TIME),
+        rrb.SelectionPanel(expanded=False),
+        rrb.BlueprintPanel(expanded=False),
+        collapse_panels=False,
+    )
+
+
+def camera_stream(batches: Iterator[Any]) -> ImageStream:
+    """An :class:`ImageStream` over :class:`workbench.io.CameraBatch` objects."""
+    return ImageStream((batch.t_ns, batch.jpeg) for batch in batches)

@@ -1,0 +1,264 @@
+"""What the viewer marks on the timeline, computed without rerun: failure onsets, alarms,
+detection windows and the text-log events that describe them.
+
+Pure functions over numpy arrays and a polars frame table, so that they are tested by hand and
+the recording code in :mod:`workbench.viz.recording` only has to turn them into columns.
+
+Conventions (those of ``PROTOCOL.md``):
+
+- a failure's **onset** is a frame ``f`` with ``off_track[f-1] == 0`` and ``off_track[f] == 1``
+  (frame 0 is never an onset: nothing says the car was on track before it);
+- an **alarm** is a frame whose score is at or above its threshold (as in
+  :mod:`workbench.evaluation.thresholds`); an alarm *starts* at a false->true edge of that
+  condition. With the default ``max`` window aggregation a frame is an alarm exactly when the
+  one-second window holding it is; with ``mean`` aggregation the windows fire later than frames;
+- the **detection windows** of a failure are the TTF seconds before its onset in which a
+  warning counts as a prediction: ``[onset - ttf_max, onset - ttf_min)`` seconds (1 to 3 s by
+  default), clipped at the start of the run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+
+from workbench.errors import ConfigError
+from workbench.io import channels
+
+DEFAULT_ROAD_HALF_WIDTH_M = 3.0
+"""Road half-width (m) for the CTE limit lines when a log's metadata gives none (the built-in
+simulator's default track half-width)."""
+
+HALF_WIDTH_KEYS = ("road_half_width_m", "road_half_width", "half_width_m", "half_width", "track_half_width")
+"""Keys of ``SimulationInfo.extra`` that may carry the road half-width in metres (first wins)."""
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    """How a simulation is drawn.
+
+    Attributes:
+        confidence: confidence level of the thresholds shown, in (0, 1).
+        ttf_min_s: detection windows end this many seconds before an onset.
+        ttf_max_s: detection windows start this many seconds before an onset.
+        default_half_width_m: road half-width (metres) when the metadata has none.
+        attention_opacity: opacity of ThirdEye attention maps drawn over the camera, in [0, 1].
+        batch_frames: camera frames sent per ``send_columns`` call (bounds memory, not speed).
+    """
+
+    confidence: float = 0.999
+    ttf_min_s: float = 1.0
+    ttf_max_s: float = 3.0
+    default_half_width_m: float = DEFAULT_ROAD_HALF_WIDTH_M
+    attention_opacity: float = 0.5
+    batch_frames: int = 256
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.confidence < 1.0:
+            raise ConfigError(f"confidence must be in (0, 1), got {self.confidence}")
+        if not 0.0 <= self.ttf_min_s < self.ttf_max_s:
+            raise ConfigError(
+                f"detection window: expected 0 <= ttf_min_s < ttf_max_s, got {self.ttf_min_s} and {self.ttf_max_s}"
+            )
+        if not self.default_half_width_m > 0:
+            raise ConfigError(f"default_half_width_m must be positive, got {self.default_half_width_m}")
+        if not 0.0 <= self.attention_opacity <= 1.0:
+            raise ConfigError(f"attention_opacity must be in [0, 1], got {self.attention_opacity}")
+        if self.batch_frames < 1:
+            raise ConfigError(f"batch_frames must be at least 1, got {self.batch_frames}")
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """A calibrated threshold of one scorer: the value and where it came from (for the legend)."""
+
+    value: float
+    source: str  # e.g. "results/thresholds.parquet" or "fitted on 3 nominal logs"
+
+
+@dataclass(frozen=True)
+class Event:
+    """One line of the viewer's text log, at a frame."""
+
+    frame: int
+    t_ns: int
+    level: str  # rerun TextLog level: "ERROR", "WARN", "INFO"
+    text: str
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """Everything the viewer marks on one simulation's timeline.
+
+    Attributes:
+        onsets: ``(k,)`` frame indexes of failure onsets.
+        windows: ``(w, 2)`` frame ranges ``[start, end)`` of the detection windows, one per onset
+            whose window is not empty after clipping (in onset order).
+        window_onsets: ``(w,)`` the onset each window belongs to.
+        alarms: label -> ``(n,)`` bool, frame at or above the scorer's threshold.
+        alarm_starts: label -> frame indexes where an alarm starts.
+        events: text-log events in frame order (ties: onsets, then windows, then alarms).
+    """
+
+    onsets: np.ndarray
+    windows: np.ndarray
+    window_onsets: np.ndarray
+    alarms: dict[str, np.ndarray] = field(default_factory=dict)
+    alarm_starts: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+
+    def in_window(self, n_frames: int) -> np.ndarray:
+        """``(n,)`` bool: frame lies in some detection window."""
+        mask = np.zeros(n_frames, dtype=bool)
+        for start, end in self.windows:
+            mask[start:end] = True
+        return mask
+
+
+def rising_edges(flags: np.ndarray) -> np.ndarray:
+    """Frame indexes ``f >= 1`` with ``flags[f-1] == False`` and ``flags[f] == True``.
+
+    Args:
+        flags: ``(n,)`` bool (nulls already replaced by False).
+    """
+    flags = np.asarray(flags, dtype=bool)
+    return np.flatnonzero(~flags[:-1] & flags[1:]) + 1
+
+
+def onset_frames(off_track: np.ndarray) -> np.ndarray:
+    """Failure onsets: false->true edges of the off-track flag (``(n,)`` bool)."""
+    return rising_edges(off_track)
+
+
+def alarm_starts(alarm: np.ndarray) -> np.ndarray:
+    """Frames where an alarm starts: frame 0 if it is already above threshold, then every
+    false->true edge (unlike an onset, an alarm at the first frame is a real warning)."""
+    alarm = np.asarray(alarm, dtype=bool)
+    starts = rising_edges(alarm)
+    return np.concatenate([[0], starts]) if alarm.size and alarm[0] else starts
+
+
+def detection_windows(
+    t_ns: np.ndarray, onsets: np.ndarray, ttf_min_s: float, ttf_max_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ranges of the detection windows ``[onset - ttf_max, onset - ttf_min)`` seconds.
+
+    Args:
+        t_ns: ``(n,)`` strictly increasing frame timestamps (ns).
+        onsets: ``(k,)`` onset frame indexes.
+        ttf_min_s, ttf_max_s: the window in seconds before each onset.
+
+    Returns:
+        ``((w, 2) int64 [start, end) frame ranges, (w,) onset of each)``; windows that are empty
+        (onset closer to the start than ``ttf_min_s``) are left out.
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    onsets = np.asarray(onsets, dtype=np.int64)
+    onset_t = t_ns[onsets]
+    starts = np.searchsorted(t_ns, onset_t - round(ttf_max_s * 1e9), side="left")
+    ends = np.searchsorted(t_ns, onset_t - round(ttf_min_s * 1e9), side="left")
+    keep = ends > starts
+    return np.stack([starts[keep], ends[keep]], axis=1).reshape(-1, 2), onsets[keep]
+
+
+def _seconds(t_ns: int) -> str:
+    return f"{t_ns / 1e9:.2f} s"
+
+
+def build_timeline(
+    df: pl.DataFrame, thresholds: dict[str, Threshold], config: ViewConfig
+) -> Timeline:
+    """Onsets, detection windows, alarms and text events of one simulation.
+
+    Args:
+        df: frame table (``frame``, ``t_ns``, ``off_track``, ``score:<label>``, ...).
+        thresholds: label -> threshold; scorers without one get no alarms.
+        config: windows and confidence.
+    """
+    t_ns = df[channels.T_NS].to_numpy()
+    n = df.height
+    off_track = df["off_track"].fill_null(False).to_numpy().astype(bool) if n else np.zeros(0, bool)
+    onsets = onset_frames(off_track)
+    windows, window_onsets = detection_windows(t_ns, onsets, config.ttf_min_s, config.ttf_max_s)
+    events: list[tuple[int, int, Event]] = []
+    for k, f in enumerate(onsets, start=1):
+        events.append((int(f), 0, Event(int(f), int(t_ns[f]), "ERROR", f"failure #{k}: off track at {_seconds(t_ns[f])} (frame {f})")))
+    onset_number = {int(f): k for k, f in enumerate(onsets, start=1)}
+    for (start, end), f in zip(windows, window_onsets, strict=True):
+        events.append(
+            (
+                int(start),
+                1,
+                Event(
+                    int(start),
+                    int(t_ns[start]),
+                    "INFO",
+                    f"detection window of failure #{onset_number[int(f)]} opens "
+                    f"({config.ttf_max_s:g} to {config.ttf_min_s:g} s before its onset, frames {start}-{end - 1})",
+                ),
+            )
+        )
+    alarms: dict[str, np.ndarray] = {}
+    starts_by_label: dict[str, np.ndarray] = {}
+    for label, threshold in thresholds.items():
+        column = channels.score_column(label)
+        if column not in df.columns:
+            continue
+        scores = df[column].to_numpy().astype(np.float64)
+        # A frame without a score (null -> NaN) never raises an alarm.
+        above = np.nan_to_num(scores, nan=-np.inf) >= threshold.value
+        alarms[label] = above
+        starts = alarm_starts(above)
+        starts_by_label[label] = starts
+        for f in starts:
+            following = onsets[onsets > f]
+            lead = ""
+            if following.size:
+                dt = (t_ns[following[0]] - t_ns[f]) / 1e9
+                lead = f"; failure #{onset_number[int(following[0])]} follows in {dt:.2f} s"
+            events.append(
+                (
+                    int(f),
+                    2,
+                    Event(
+                        int(f),
+                        int(t_ns[f]),
+                        "WARN",
+                        f"{label} alarm: score {scores[f]:.4g} >= threshold {threshold.value:.4g} "
+                        f"(confidence {config.confidence:g}) at {_seconds(t_ns[f])} (frame {f}){lead}",
+                    ),
+                )
+            )
+    events.sort(key=lambda item: (item[0], item[1]))
+    return Timeline(
+        onsets=onsets,
+        windows=windows,
+        window_onsets=window_onsets,
+        alarms=alarms,
+        alarm_starts=starts_by_label,
+        events=[e for _f, _o, e in events],
+    )
+
+
+def road_half_width(extra: dict[str, object], default: float) -> tuple[float, str]:
+    """The road half-width in metres and where it came from (a metadata key or ``"default"``)."""
+    for key in HALF_WIDTH_KEYS:
+        value = extra.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
+            return float(value), f"metadata extra.{key}"
+    return default, "default"
+
+
+def mask_changes(mask: np.ndarray, label: str) -> tuple[np.ndarray, list[str]]:
+    """Run-length encode a bool mask for rerun's state timeline: ``(frames where it changes,
+    new states)``, the state being ``label`` where true and ``""`` (a reset: a gap) elsewhere;
+    the leading gap is dropped (nothing to reset yet)."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.size == 0:
+        return np.zeros(0, np.int64), []
+    change = np.flatnonzero(np.diff(mask.astype(np.int8)) != 0) + 1
+    frames = np.concatenate([[0], change]) if mask[0] else change
+    values = [label if mask[f] else "" for f in frames]
+    return frames.astype(np.int64), values
