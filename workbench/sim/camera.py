@@ -1,0 +1,233 @@
+"""The front camera: a pinhole camera over a textured ground plane.
+
+The road is painted once into a top-down texture (asphalt, edge lines, dashed centre line, dirt
+shoulders, grass) with a mipmap pyramid. The camera's ground lookup (where each pixel's ray meets
+the ground, in the car's frame) is computed once; a frame is then one rigid transform of those
+points by the car's pose and one ``cv2.remap`` gather per mipmap level, each pixel reading the
+level whose texel matches its footprint (so distant markings do not alias). The fourth texture
+channel is a material code (0 grass and shoulder, 128 asphalt, 255 lane marking) that the
+weather effects use (lit markings at night, wet asphalt in rain, snow cover).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from workbench.errors import ConfigError
+from workbench.sim.observation import IMAGE_HEIGHT, IMAGE_WIDTH
+from workbench.sim.track import Track
+
+GRASS = (62, 112, 48)
+SHOULDER = (150, 128, 92)
+ASPHALT = (88, 88, 94)
+EDGE_LINE = (236, 236, 236)
+CENTRE_LINE = (228, 196, 52)
+SKY_TOP = (78, 128, 200)
+SKY_HORIZON = (170, 198, 228)
+HOOD = (38, 52, 84)
+M_GROUND, M_ASPHALT, M_MARKING = 0, 128, 255
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """Pinhole camera fixed to the car.
+
+    Attributes:
+        width, height: image size in pixels (320 x 160 as the Udacity simulator).
+        focal: focal length in pixels (160: 90 degrees horizontal field of view).
+        height_m: height of the camera above the ground, metres.
+        pitch_deg: downward tilt, degrees (puts the horizon near row 45, inside the sky crop).
+        max_distance: ground farther than this is not drawn (sky), metres.
+        hood_rows: rows at the bottom covered by the car's bonnet (inside DAVE-2's bottom crop).
+        texel: texture resolution, metres per texel.
+    """
+
+    width: int = IMAGE_WIDTH
+    height: int = IMAGE_HEIGHT
+    focal: float = 160.0
+    height_m: float = 1.5
+    pitch_deg: float = 12.0
+    max_distance: float = 150.0
+    hood_rows: int = 18
+    texel: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or not self.focal > 0 or not self.texel > 0:
+            raise ConfigError(f"CameraParams: sizes must be positive, got {self}")
+
+
+@dataclass(frozen=True, eq=False)
+class GroundLookup:
+    """Per-pixel geometry of the camera, fixed to the car.
+
+    Arrays are ``(H, W)``: ``forward``/``left`` ground point in the car frame (metres; 0 for sky),
+    ``distance`` from the camera along the ray (metres; ``max_distance`` for sky), ``sky`` and
+    ``hood`` masks, ``bearing`` (angle of the ground point off the car's axis, radians) and
+    ``level`` (mipmap level that matches the pixel's ground footprint).
+    """
+
+    forward: np.ndarray
+    left: np.ndarray
+    distance: np.ndarray
+    sky: np.ndarray
+    hood: np.ndarray
+    bearing: np.ndarray
+    level: np.ndarray
+    horizon_row: float
+
+
+def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
+    """Intersect every pixel's ray with the ground plane (done once per camera)."""
+    h, w, f = camera.height, camera.width, camera.focal
+    u = (np.arange(w) + 0.5 - w / 2) / f
+    v = (np.arange(h) + 0.5 - h / 2) / f
+    du, dv = np.meshgrid(u, v)
+    pitch = math.radians(camera.pitch_deg)
+    # ray = forward_axis + dv * down_axis + du * right_axis, with the camera pitched down
+    down = math.sin(pitch) + dv * math.cos(pitch)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(down > 1e-6, camera.height_m / down, np.inf)
+    forward = t * (math.cos(pitch) - dv * math.sin(pitch))
+    left = -t * du
+    distance = t * np.sqrt(1.0 + du**2 + dv**2)
+    sky = ~np.isfinite(t) | (distance > camera.max_distance)
+    forward = np.where(sky, 0.0, forward)
+    left = np.where(sky, 0.0, left)
+    distance = np.where(sky, camera.max_distance, distance)
+    # hood: a shallow arc over the bottom rows, where the bonnet hides the road
+    rows = np.arange(h)[:, None]
+    arc = h - camera.hood_rows + (camera.hood_rows * 0.45) * (2 * (np.arange(w)[None, :] + 0.5) / w - 1) ** 2
+    hood = rows >= arc
+    # ground footprint of a pixel in texels -> mipmap level
+    # the area of the pixel's ground footprint (|Jacobian|) picks the level: the max of its
+    # sides would blur the far road sideways, where the footprint is long and thin
+    fr, fc = np.gradient(forward), np.gradient(left)
+    foot = np.sqrt(np.abs(fr[0] * fc[1] - fr[1] * fc[0])) / camera.texel
+    with np.errstate(divide="ignore"):
+        level = np.clip(np.round(np.log2(np.maximum(foot, 1.0))), 0, levels - 1).astype(np.int8)
+    level[sky] = levels - 1
+    bearing = np.arctan2(left, np.maximum(forward, 1e-6))
+    horizon_row = h / 2 - f * math.tan(pitch)
+    return GroundLookup(forward, left, distance, sky, hood, bearing, level, horizon_row)
+
+
+@lru_cache(maxsize=4)
+def _texture_cached(key: tuple, track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
+    return _build_texture(track, texel, margin)
+
+
+def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
+    """Paint the road into a top-down RGBA texture (A = material code) and its mipmaps.
+
+    Returns the pyramid (level 0 first) and the world coordinates (x0, y1) of texel (0, 0)'s
+    corner: ``col = (x - x0) / texel``, ``row = (y1 - y) / texel``.
+    """
+    xmin, ymin, xmax, ymax = track.bounds
+    x0, y1 = xmin - margin, ymax + margin
+    cols = int(math.ceil((xmax - xmin + 2 * margin) / texel))
+    rows = int(math.ceil((ymax - ymin + 2 * margin) / texel))
+    shift = 3
+    scale = (1 << shift) / texel
+
+    def px(points: np.ndarray) -> np.ndarray:
+        return np.round(np.stack([(points[:, 0] - x0) * scale, (y1 - points[:, 1]) * scale], axis=1)).astype(np.int32)
+
+    def thick(metres: float) -> int:
+        return max(1, int(round(metres / texel)))
+
+    rgb = np.empty((rows, cols, 3), np.uint8)
+    rgb[:] = GRASS
+    mat = np.zeros((rows, cols), np.uint8)
+    centre = px(track.points)
+
+    def stroke(points: np.ndarray, width_m: float, colour: tuple[int, int, int], code: int, closed: bool = True) -> None:
+        cv2.polylines(rgb, [points], closed, colour, thick(width_m), cv2.LINE_AA, shift)
+        cv2.polylines(mat, [points], closed, code, thick(width_m), cv2.LINE_AA, shift)
+
+    stroke(centre, 2 * (track.half_width + track.shoulder), SHOULDER, M_GROUND)
+    stroke(centre, 2 * track.half_width, ASPHALT, M_ASPHALT)
+    for side in (-1.0, 1.0):
+        stroke(px(track.offset_polyline(side * (track.half_width - 0.3))), 0.16, EDGE_LINE, M_MARKING)
+    # dashed centre line: 3 m painted every 9 m
+    spacing = track.length / len(track.points)
+    on, period = int(round(3.0 / spacing)), int(round(9.0 / spacing))
+    n = len(track.points)
+    dashes = [centre[np.arange(start, start + on + 1) % n] for start in range(0, n - on, period)]
+    cv2.polylines(rgb, dashes, False, CENTRE_LINE, thick(0.14), cv2.LINE_AA, shift)
+    cv2.polylines(mat, dashes, False, M_MARKING, thick(0.14), cv2.LINE_AA, shift)
+
+    # texture: grass patches at a few metres, fine grain on every surface (gives motion cues)
+    rng = np.random.default_rng(12345)
+    coarse = cv2.resize(rng.normal(0, 1, (max(2, rows // 60), max(2, cols // 60))).astype(np.float32), (cols, rows), interpolation=cv2.INTER_CUBIC)
+    fine = rng.normal(0, 1, (rows, cols)).astype(np.float32)
+    grass_weight = (mat == M_GROUND).astype(np.float32)
+    gain = 1.0 + 0.10 * coarse * grass_weight + 0.05 * fine
+    tex = np.clip(rgb.astype(np.float32) * gain[..., None], 0, 255).astype(np.uint8)
+    rgba = np.dstack([tex, mat])
+    pyramid = [rgba]
+    while min(pyramid[-1].shape[:2]) > 64 and len(pyramid) < 8:
+        pyramid.append(cv2.pyrDown(pyramid[-1]))
+    return pyramid, (x0, y1)
+
+
+class GroundRenderer:
+    """Renders the RGBA view (A = material) of a track from a car pose.
+
+    Args:
+        track: the road to draw.
+        camera: camera parameters.
+    """
+
+    def __init__(self, track: Track, camera: CameraParams | None = None, margin: float = 25.0) -> None:
+        self.track = track
+        self.camera = camera or CameraParams()
+        key = (track.name, track.points.shape, float(track.points.sum()), track.half_width, track.shoulder)
+        self.pyramid, (self._x0, self._y1) = _texture_cached(key, track, self.camera.texel, margin)
+        self.lookup = ground_lookup(self.camera, len(self.pyramid))
+        lk = self.lookup
+        ground = ~lk.sky
+        flat_level = lk.level.ravel()
+        idx = np.flatnonzero(ground.ravel())
+        order = idx[np.argsort(flat_level[idx], kind="stable")]
+        self._order = order
+        self._fwd = lk.forward.ravel()[order].astype(np.float64)
+        self._left = lk.left.ravel()[order].astype(np.float64)
+        levels = flat_level[order]
+        self._bands = [(int(lv), int(a), int(b)) for lv in np.unique(levels) for a, b in [np.searchsorted(levels, [lv, lv + 1])]]
+        h, w = self.camera.height, self.camera.width
+        rows = np.arange(h, dtype=np.float32)[:, None]
+        frac = np.clip((rows - 0) / max(lk.horizon_row, 1.0), 0, 1)
+        sky = (1 - frac)[..., None] * np.array(SKY_TOP, np.float32) + frac[..., None] * np.array(SKY_HORIZON, np.float32)
+        self._sky = np.broadcast_to(sky, (h, w, 3)).reshape(-1, 3)[lk.sky.ravel()].astype(np.uint8)
+        self._sky_idx = np.flatnonzero(lk.sky.ravel())
+        self._border = (*GRASS, M_GROUND)
+
+    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """``(H, W, 4)`` uint8: RGB of the view from pose ``(x, y, yaw)`` and the material code."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        wx = x + c * self._fwd - s * self._left
+        wy = y + s * self._fwd + c * self._left
+        col = ((wx - self._x0) / self.camera.texel).astype(np.float32)
+        row = ((self._y1 - wy) / self.camera.texel).astype(np.float32)
+        h, w = self.camera.height, self.camera.width
+        out = np.empty((h * w, 4), np.uint8)
+        gathered = []
+        for level, a, b in self._bands:
+            k = float(1 << level)
+            mx = ((col[a:b] + 0.5) / k - 0.5).reshape(1, -1)
+            my = ((row[a:b] + 0.5) / k - 0.5).reshape(1, -1)
+            gathered.append(
+                cv2.remap(self.pyramid[level], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=self._border)[0]
+            )
+        out[self._order] = np.concatenate(gathered)
+        out[self._sky_idx, :3] = self._sky
+        out[self._sky_idx, 3] = M_GROUND
+        view = out.reshape(h, w, 4)
+        view[self.lookup.hood, :3] = HOOD
+        view[self.lookup.hood, 3] = M_GROUND
+        return view
