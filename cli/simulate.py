@@ -1,9 +1,72 @@
-"""`workbench simulate` (being built)."""
+"""`workbench simulate`: record closed-loop runs of the built-in lane-keeping simulator."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from cli._common import QUIET_OPTION, console, guarded
+
+
+@guarded
+def simulate(
+    out: Path = typer.Option(..., "--out", "-o", help="The .mcap log to write (a folder with --campaign)."),
+    driver: str | None = typer.Option(None, help="'expert' (default) or the path of a trained model (checkpoint or ensemble folder)."),
+    track: str | None = typer.Option(None, help="lake (default), twisty, oval, or seed:<n>."),
+    condition: str | None = typer.Option(None, help="nominal (default), fog, rain, snow, night, combined with '+', each with :0.4 or :ramp(0,1)."),
+    laps: float | None = typer.Option(None, help="Run length in laps (default 1)."),
+    duration: float | None = typer.Option(None, "--duration", help="Run length in seconds, instead of laps."),
+    seed: int | None = typer.Option(None, help="Seed of the driver noise and the weather particles (default 0)."),
+    fps: float | None = typer.Option(None, help="Frames per second (default 20)."),
+    direction: str | None = typer.Option(None, help="normal (default) or reverse."),
+    speed: float | None = typer.Option(None, help="Cruising speed in m/s (default 8)."),
+    recovery_every: float | None = typer.Option(None, "--recovery-every", help="Displace the car off centre every so many seconds (recovery training data)."),
+    name: str | None = typer.Option(None, help="Simulation name (default: from driver, track, condition, direction, seed)."),
+    benchmark: str | None = typer.Option(None, help="Benchmark of the run (default 'workbench')."),
+    role: str | None = typer.Option(None, help="nominal or anomalous (default: nominal for the nominal condition, anomalous otherwise)."),
+    campaign: Path | None = typer.Option(None, "--campaign", help="A campaign TOML (see campaigns/README.md): record all its runs into the --out folder, skipping those already recorded."),
+    force: bool = typer.Option(False, "--force", help="With --campaign: record again runs that are already recorded."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Drive the built-in simulator in closed loop and record the run(s) as MCAP logs."""
+    from workbench.errors import UsageError
+    from workbench.pipeline import simulate as pipeline
+
+    per_run = {
+        "driver": driver, "track": track, "condition": condition, "laps": laps, "duration_s": duration,
+        "seed": seed, "fps": fps, "direction": direction, "speed": speed,
+        "recovery_every_s": recovery_every, "name": name, "benchmark": benchmark, "role": role,
+    }
+    given = {k: v for k, v in per_run.items() if v is not None}
+    if campaign is not None:
+        if given:
+            raise UsageError(f"--campaign takes the runs from the file; drop {', '.join('--' + k.replace('_s', '').replace('_', '-') for k in given)}")
+        runs = pipeline.load_campaign(campaign)
+        result = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force)
+        failures = sum(r.episode.failures for r in result.runs if r.episode)
+        console.print(
+            f"campaign {campaign}: {len(result.runs)} runs into {out}: {result.count('recorded')} recorded, "
+            f"{result.count('replaced')} re-recorded (spec changed), {result.count('skipped')} already there; "
+            f"{failures} failures in the recorded runs; {result.seconds:.1f} s"
+        )
+        return
+    if out.suffix != ".mcap":
+        raise UsageError(f"--out {out}: expected a .mcap file (or use --campaign FILE --out DIR)")
+    data = dict(given)
+    data.setdefault("role", "nominal" if (condition or "nominal").strip().lower() == "nominal" else "anomalous")
+    data.setdefault("name", out.stem)
+    runs = pipeline.parse_campaign({"runs": [data]}, Path.cwd(), where="simulate")
+    result = pipeline.simulate(runs[0], out, quiet=quiet)
+    ep = result.episode
+    assert ep is not None
+    truncated = " (stopped at the frame cap)" if ep.truncated else ""
+    console.print(
+        f"wrote {out}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
+        f"{ep.mean_abs_cte:.2f} m{truncated}; {result.seconds:.1f} s ({result.fps:.0f} frames/s)"
+    )
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the app."""
+    """Add the `simulate` command to the app."""
+    app.command("simulate")(simulate)

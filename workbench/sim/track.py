@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -252,6 +252,12 @@ PRESETS = ("lake", "twisty", "oval")
 
 
 def make_track(name: str) -> Track:
+    """A track by name (see :func:`_make_track`); cached, as generating one takes ~0.1 s."""
+    return _make_track(name.strip().lower())
+
+
+@lru_cache(maxsize=16)
+def _make_track(name: str) -> Track:
     """A track by name: a preset (``lake``, ``twisty``, ``oval``) or ``seed:<n>``.
 
     Raises:

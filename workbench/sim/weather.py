@@ -50,7 +50,7 @@ def weather_maps(lookup: GroundLookup) -> WeatherMaps:
     ground = (~lookup.sky & ~lookup.hood).astype(np.float32)
     cone = np.exp(-((lookup.bearing / 0.42) ** 2)).astype(np.float32)
     wide = np.exp(-((lookup.bearing / 0.75) ** 2)).astype(np.float32)
-    headlight = ground * cone * 1.5 / (1.0 + (d / 11.0) ** 2)
+    headlight = ground * cone * 1.25 / (1.0 + (d / 11.0) ** 2)
     retro = ground * wide * 2.2 / (1.0 + (d / 28.0) ** 2)
     sheen = ground * (d / (d + 9.0))
     return WeatherMaps(
@@ -114,7 +114,7 @@ def apply_weather(
         rgb += (NIGHT_SKY - rgb) * (night * sky)
 
     # 3. atmosphere: fog, plus the haze of falling snow or rain
-    beta = 0.11 * fog + 0.035 * snow + 0.03 * rain
+    beta = 0.14 * fog + 0.035 * snow + 0.03 * rain
     if beta > 0:
         transmission = np.exp(-beta * maps.distance)[..., None]
         haze = (fog * FOG + snow * SNOW + rain * RAIN_SKY) / max(fog + snow + rain, 1e-6)

@@ -1,0 +1,62 @@
+"""Render the documentation frames: one nominal frame and one per condition, as PNG files.
+
+Run ``python -m workbench.sim.gallery docs/images`` to regenerate ``docs/images/sim_*.png``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from workbench.sim.conditions import parse_condition
+from workbench.sim.simulator import LaneKeepingSimulator
+from workbench.sim.track import make_track
+
+GALLERY = {
+    "nominal": "nominal",
+    "fog": "fog:0.6",
+    "rain": "rain:0.8",
+    "snow": "snow:0.8",
+    "night": "night:1",
+    "night_fog": "night:1+fog:0.5",
+}
+
+
+def render_frame(condition: str, track: str = "lake", s: float = 40.0, seed: int = 0) -> np.ndarray:
+    """One ``(160, 320, 3)`` RGB frame at ``s`` metres along ``track`` under ``condition``."""
+    sim = LaneKeepingSimulator(make_track(track), parse_condition(condition), start_s=s)
+    return sim.reset(seed).image
+
+
+def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Path]:
+    """Write ``sim_<name>.png`` for each gallery entry and ``sim_conditions.png`` (all in one
+    grid, at twice the size); return the paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    frames = []
+    for name, condition in GALLERY.items():
+        image = render_frame(condition, track, s)
+        frames.append((name, condition, image))
+        path = folder / f"sim_{name}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        paths.append(path)
+    tiles = []
+    for _name, condition, image in frames:
+        tile = cv2.resize(image, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+        cv2.putText(tile, condition, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+        tiles.append(tile)
+    rows = [np.hstack(tiles[i : i + 2]) for i in range(0, len(tiles), 2)]
+    grid = np.vstack(rows)
+    path = folder / "sim_conditions.png"
+    cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+    paths.append(path)
+    return paths
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")
+    for written in write_gallery(out):
+        print(written)
