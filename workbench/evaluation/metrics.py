@@ -1,0 +1,86 @@
+"""Detection metrics from counts (precision, recall, F3, FPR) and threshold-free AUCs.
+
+Counts follow the paper: TP = detected failures, FN = missed (detectable) failures, FP / TN =
+windows without a failure that do / do not raise an alarm. Every ratio is 0 when TP is 0 (the
+replication package's convention, kept by both protocols), so no table holds NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+
+def _ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr) -> pl.Expr:
+    return pl.when(tp > 0).then(num.cast(pl.Float64) / den.cast(pl.Float64)).otherwise(0.0)
+
+
+def metric_exprs(tp: str = "tp", fn: str = "fn", fp: str = "fp", tn: str = "tn") -> list[pl.Expr]:
+    """Polars expressions for ``precision``, ``recall``, ``f3`` and ``fpr`` from count columns.
+
+    ``F3 = TP / (TP + 0.1 FP + 0.9 FN)`` (F-beta with beta = 3, recall weighted 9 times precision).
+    """
+    TP, FN, FP, TN = pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn)
+    return [
+        _ratio(TP, TP + FP, TP).alias("precision"),
+        _ratio(TP, TP + FN, TP).alias("recall"),
+        _ratio(TP, TP + 0.1 * FP + 0.9 * FN, TP).alias("f3"),
+        _ratio(FP, FP + TN, TP).alias("fpr"),
+    ]
+
+
+def detection_metrics(tp: int, fn: int, fp: int, tn: int) -> dict[str, float]:
+    """The same metrics for one set of counts (plain Python, for tests and notebooks)."""
+    row = pl.DataFrame({"tp": [tp], "fn": [fn], "fp": [fp], "tn": [tn]}).select(metric_exprs())
+    return {k: float(v[0]) for k, v in row.to_dict().items()}
+
+
+def auc_roc(positives: np.ndarray, negatives: np.ndarray) -> float:
+    """Area under the ROC curve: P(score of a positive > score of a negative), ties count 1/2.
+
+    Args:
+        positives: ``(p,)`` scores of positive items (higher = more uncertain).
+        negatives: ``(q,)`` scores of negative items.
+
+    Returns:
+        The AUC in [0, 1]; NaN when either side is empty.
+    """
+    from scipy.stats import rankdata
+
+    pos = np.asarray(positives, dtype=np.float64)
+    neg = np.asarray(negatives, dtype=np.float64)
+    pos, neg = pos[~np.isnan(pos)], neg[~np.isnan(neg)]
+    if pos.size == 0 or neg.size == 0:
+        return float("nan")
+    ranks = rankdata(np.concatenate([pos, neg]))
+    u = ranks[: pos.size].sum() - pos.size * (pos.size + 1) / 2.0
+    return float(u / (pos.size * neg.size))
+
+
+def auc_pr(positives: np.ndarray, negatives: np.ndarray) -> float:
+    """Area under the precision-recall curve by the trapezoidal rule over every distinct
+    threshold, with the end point (recall 0, precision 1): what the replication package computes
+    with scikit-learn's ``precision_recall_curve`` and ``auc``.
+
+    Returns:
+        The area in [0, 1]; NaN when there is no positive or no negative.
+    """
+    pos = np.asarray(positives, dtype=np.float64)
+    neg = np.asarray(negatives, dtype=np.float64)
+    pos, neg = pos[~np.isnan(pos)], neg[~np.isnan(neg)]
+    if pos.size == 0 or neg.size == 0:
+        return float("nan")
+    scores = np.concatenate([pos, neg])
+    labels = np.concatenate([np.ones(pos.size), np.zeros(neg.size)])
+    order = np.argsort(-scores, kind="mergesort")
+    scores, labels = scores[order], labels[order]
+    last_of_value = np.flatnonzero(np.append(np.diff(scores) != 0, True))
+    tp = np.cumsum(labels)[last_of_value]
+    fp = (last_of_value + 1) - tp
+    precision = tp / (tp + fp)
+    recall = tp / pos.size
+    # scikit-learn stops at full recall and appends (recall 0, precision 1)
+    stop = int(np.searchsorted(tp, pos.size)) + 1
+    precision = np.concatenate([[1.0], precision[:stop]])
+    recall = np.concatenate([[0.0], recall[:stop]])
+    return float(np.trapezoid(precision, recall))

@@ -1,0 +1,251 @@
+"""Reader of the ICST 2024 replication-package layout (``shared/icst2024`` or a full clone).
+
+Layout (upstream repository ``misbehaviour-prediction-with-uncertainty-quantification``):
+
+- ``plots/uncertainty/<METHOD>/<benchmark>/<simulation>/<model>.csv`` and, for top-level
+  nominal runs, ``plots/uncertainty/<METHOD>/<simulation>/<model>.csv``: one row per camera
+  frame, column ``0`` = the score (variance of the predicted steering angle; higher = more
+  uncertain).
+- ``results/**/<model>.csv``: the published evaluation, with a ``FailureIDs`` column (onset
+  frames) per simulation (Windows separators: ``icse20\\DAVE2-Track1-DayNight``).
+- ``failures.csv`` (shared subset only): ``simulation,failure_onsets``.
+
+The per-frame off-track series were not published; :func:`frame_table` rebuilds one from the
+onsets (one second of frames, cut short before the next onset so that every onset stays one).
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from workbench.errors import LogFormatError
+
+SCORES_DIR = Path("plots") / "uncertainty"
+RESULTS_DIR = Path("results")
+FAILURES_FILE = "failures.csv"
+SCORE_CSV_COLUMN = "0"
+
+# The calibration groups of the paper (README of shared/icst2024).
+CALIBRATION: dict[str, tuple[str, ...]] = {
+    "icse20": ("icse20/DAVE2-Track1-Normal",),
+    "ood": ("gauss-journal-track1-nominal",),
+    "mutants": ("gauss-journal-track1-nominal",),
+}
+NOMINAL_SIMULATIONS = ("icse20/DAVE2-Track1-Normal", "gauss-journal-track1-nominal")
+
+
+def find_score_files(data_dir: str | Path) -> pl.DataFrame:
+    """Every score CSV under ``plots/uncertainty``.
+
+    Returns:
+        Columns ``method`` (``DE``/``MC``/...), ``simulation`` (``icse20/DAVE2-Track1-Fog`` or a
+        top-level name), ``benchmark`` (the first path part), ``model`` (the CSV's stem), ``path``.
+
+    Raises:
+        LogFormatError: no ``plots/uncertainty`` folder or no CSV in it.
+    """
+    root = Path(data_dir) / SCORES_DIR
+    if not root.is_dir():
+        raise LogFormatError(f"{data_dir}: expected the replication-package folder {SCORES_DIR}/<METHOD>/..., not found")
+    rows = []
+    for path in sorted(root.glob("*/**/*.csv")):
+        parts = path.relative_to(root).parts
+        if len(parts) not in (3, 4):
+            continue
+        method, *sim_parts, _ = parts
+        rows.append({"method": method, "simulation": "/".join(sim_parts), "benchmark": sim_parts[0], "model": path.stem, "path": str(path)})
+    if not rows:
+        raise LogFormatError(f"{root}: no score CSV found (expected <METHOD>/<benchmark>/<simulation>/<model>.csv)")
+    return pl.DataFrame(rows)
+
+
+def _parse_id_list(text: str | None, where: str) -> list[int]:
+    if text is None or text.strip() in ("", "[]"):
+        return []
+    try:
+        value = ast.literal_eval(text.strip())
+    except (ValueError, SyntaxError):
+        raise LogFormatError(f"{where}: expected a list of frame numbers like '[12, 40]', got {text[:60]!r}") from None
+    if isinstance(value, int):
+        value = [value]
+    return [int(v) for v in value]
+
+
+def _simulation_name(text: str) -> str:
+    return text.replace("\\", "/").strip("/")
+
+
+def read_failures(data_dir: str | Path) -> dict[str, list[int]]:
+    """Failure onsets (frame numbers) per anomalous simulation.
+
+    From ``failures.csv`` when present, otherwise from the ``FailureIDs`` column of the
+    ``results/**/*.csv`` files (the first file, in sorted path order, that names a simulation).
+
+    Raises:
+        LogFormatError: neither source exists, or a list cannot be parsed.
+    """
+    data_dir = Path(data_dir)
+    file = data_dir / FAILURES_FILE
+    if file.is_file():
+        table = pl.read_csv(file, schema_overrides={"failure_onsets": pl.String})
+        for column in ("simulation", "failure_onsets"):
+            if column not in table.columns:
+                raise LogFormatError(f"{file}: expected a column '{column}', found {', '.join(table.columns)}")
+        return {
+            _simulation_name(row["simulation"]): sorted(_parse_id_list(row["failure_onsets"], f"{file}: row {i + 2}"))
+            for i, row in enumerate(table.iter_rows(named=True))
+        }
+    onsets: dict[str, list[int]] = {}
+    results = sorted((data_dir / RESULTS_DIR).glob("**/*.csv")) if (data_dir / RESULTS_DIR).is_dir() else []
+    for path in results:
+        try:
+            table = pl.read_csv(path, infer_schema=False)
+        except Exception:  # noqa: BLE001 - other CSVs under results/ are not ours to judge
+            continue
+        if "FailureIDs" not in table.columns or "simulation_name" not in table.columns:
+            continue
+        for i, row in enumerate(table.select("simulation_name", "FailureIDs").iter_rows()):
+            name = _simulation_name(row[0])
+            if name not in onsets:
+                onsets[name] = sorted(_parse_id_list(row[1], f"{path}: row {i + 2}"))
+    if not onsets:
+        raise LogFormatError(
+            f"{data_dir}: no failure onsets found (expected {FAILURES_FILE} or results/**/*.csv with a FailureIDs column)"
+        )
+    return onsets
+
+
+def read_scores(path: str | Path) -> np.ndarray:
+    """The per-frame scores of one score CSV, ``(n,)`` float64."""
+    try:
+        table = pl.read_csv(path, columns=[SCORE_CSV_COLUMN], schema_overrides={SCORE_CSV_COLUMN: pl.Float64})
+    except Exception as error:  # noqa: BLE001 - polars raises several types for bad CSVs
+        raise LogFormatError(f"{path}: expected a CSV with a numeric column '{SCORE_CSV_COLUMN}': {error}") from None
+    return table[SCORE_CSV_COLUMN].to_numpy()
+
+
+def off_track_from_onsets(n_frames: int, onsets: list[int], run_frames: int) -> np.ndarray:
+    """Rebuild an off-track series: ``run_frames`` frames from each onset, cut one frame before
+    the next onset (so that each onset stays a false-to-true edge) and at the end of the run.
+
+    Returns:
+        ``(n_frames,)`` bool.
+
+    Raises:
+        LogFormatError: an onset outside ``[1, n_frames)``.
+    """
+    off = np.zeros(n_frames, dtype=bool)
+    ordered = sorted(set(onsets))
+    for onset in ordered:
+        if not 1 <= onset < n_frames:
+            raise LogFormatError(f"failure onset {onset} outside the simulation's frames [1, {n_frames})")
+    starts = np.asarray(ordered, dtype=np.int64)
+    if starts.size == 0:
+        return off
+    limits = np.append(starts[1:] - 1, n_frames)
+    ends = np.minimum(starts + run_frames, limits)
+    delta = np.zeros(n_frames + 1, dtype=np.int64)
+    np.add.at(delta, starts, 1)
+    np.add.at(delta, ends, -1)
+    return np.cumsum(delta[:-1]) > 0
+
+
+def frame_table(
+    files: pl.DataFrame,
+    onsets: dict[str, list[int]],
+    *,
+    fps: float,
+    nominal: tuple[str, ...] = NOMINAL_SIMULATIONS,
+    label: str | None = None,
+) -> pl.DataFrame:
+    """The long frame table of one model's score CSVs (the rows of ``find_score_files`` for it).
+
+    Args:
+        files: rows of :func:`find_score_files` for one model.
+        onsets: :func:`read_failures`; simulations neither in it nor in ``nominal`` are left out.
+        fps: the frame rate of the rebuilt timestamps (``t_ns = frame * 1e9 / fps``) and of the
+            off-track runs (one second).
+        nominal: names of the nominal simulations.
+        label: scorer label of the score column (default: the method folder, ``DE``/``MC``).
+
+    Returns:
+        Columns ``simulation``, ``benchmark``, ``role``, ``frame``, ``t_ns``, ``off_track``,
+        ``score:<label>``.
+    """
+    parts = []
+    for row in files.iter_rows(named=True):
+        name = row["simulation"]
+        if name not in nominal and name not in onsets:
+            continue
+        scores = read_scores(row["path"])
+        n = scores.size
+        role = "nominal" if name in nominal else "anomalous"
+        try:
+            off = off_track_from_onsets(n, onsets.get(name, []) if role == "anomalous" else [], int(round(fps)))
+        except LogFormatError as error:
+            raise LogFormatError(f"{row['path']}: {error}") from None
+        frame = np.arange(n, dtype=np.int64)
+        parts.append(
+            pl.DataFrame(
+                {
+                    "simulation": pl.Series([name] * n, dtype=pl.String),
+                    "benchmark": pl.Series([row["benchmark"]] * n, dtype=pl.String),
+                    "role": pl.Series([role] * n, dtype=pl.String),
+                    "frame": frame,
+                    "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
+                    "off_track": off,
+                    f"score:{label or row['method']}": scores,
+                }
+            )
+        )
+    if not parts:
+        return pl.DataFrame()
+    return pl.concat(parts)
+
+
+def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> pl.DataFrame:
+    """The published evaluation rows under ``results/<fps_folder>/t<conf>/<model>.csv``.
+
+    Returns:
+        Columns ``model``, ``simulation``, ``confidence`` (``t999`` -> 0.999), ``ttf``,
+        ``threshold``, ``failures``, ``detected``, ``undetected``, ``undetectable`` and the lists
+        ``failure_ids``, ``detected_ids``, ``undetected_ids``, ``undetectable_ids``; empty when
+        the folder is absent.
+    """
+    root = Path(data_dir) / RESULTS_DIR / fps_folder
+    rows = []
+    for path in sorted(root.glob("t*/*.csv")):
+        match = re.fullmatch(r"t(\d+)", path.parent.name)
+        if not match:
+            continue
+        confidence = float("0." + match.group(1))
+        table = pl.read_csv(path, infer_schema=False)
+        for i, r in enumerate(table.iter_rows(named=True)):
+            where = f"{path}: row {i + 2}"
+            rows.append(
+                {
+                    "model": r["model"],
+                    "simulation": _simulation_name(r["simulation_name"]),
+                    "confidence": confidence,
+                    "ttf": float(r["ttm"]),
+                    "threshold": float(r["threshold"]),
+                    "failures": int(r["failures"]),
+                    "detected": int(r["detected"]),
+                    "undetected": int(r["undetected"]),
+                    "undetectable": int(r["undetectable"]),
+                    "failure_ids": _parse_id_list(r["FailureIDs"], where),
+                    "detected_ids": _parse_id_list(r["detected_failure_ids"], where),
+                    "undetected_ids": _parse_id_list(r["undetected_failure_ids"], where),
+                    "undetectable_ids": _parse_id_list(r["undetectable_failure_ids"], where),
+                }
+            )
+    schema = {"model": pl.String, "simulation": pl.String, "confidence": pl.Float64, "ttf": pl.Float64, "threshold": pl.Float64,
+              "failures": pl.Int64, "detected": pl.Int64, "undetected": pl.Int64, "undetectable": pl.Int64,
+              "failure_ids": pl.List(pl.Int64), "detected_ids": pl.List(pl.Int64), "undetected_ids": pl.List(pl.Int64),
+              "undetectable_ids": pl.List(pl.Int64)}
+    return pl.DataFrame(rows, schema=schema)

@@ -1,0 +1,186 @@
+"""`workbench evaluate`: derived logs -> frame tables -> both protocols -> Parquet result tables."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+
+from workbench import __version__
+from workbench.errors import CalibrationError, UsageError
+from workbench.evaluation import EvaluationConfig, EvaluationResult, evaluate_frames
+from workbench.evaluation.protocols import SCORE_PREFIX, score_labels
+from workbench.evaluation.stats import compare_methods
+from workbench.progress import progress_bar
+
+PROTOCOL_CHOICES = ("workbench", "icst2024", "both")
+
+
+def protocols_of(choice: str) -> tuple[str, ...]:
+    """``"both"`` -> both protocols (faithful first), otherwise the one named."""
+    if choice not in PROTOCOL_CHOICES:
+        raise UsageError(f"--protocol must be one of {', '.join(PROTOCOL_CHOICES)}, got '{choice}'")
+    return ("icst2024", "workbench") if choice == "both" else (choice,)
+
+
+@dataclass(frozen=True)
+class EvaluateOptions:
+    """What `evaluate` does besides the protocol configuration.
+
+    Attributes:
+        protocols: protocols to run (each result row names its protocol).
+        benchmark: override the benchmark of every input.
+        nominal: simulation names (or log file stems) to treat as nominal; when given, every
+            other input is anomalous. Default: the role in each log's metadata.
+        scorers: restrict to these scorer labels (default: every /uncertainty/<label> channel).
+    """
+
+    protocols: tuple[str, ...] = ("workbench",)
+    benchmark: str | None = None
+    nominal: tuple[str, ...] | None = None
+    scorers: tuple[str, ...] | None = None
+
+
+@dataclass
+class EvaluationRun:
+    """What an evaluation wrote, plus the headline numbers for the CLI."""
+
+    out_dir: Path
+    tables: dict[str, pl.DataFrame]
+    seconds: float
+    n_simulations: int
+    scorers: list[str]
+    notes: list[str] = field(default_factory=list)
+
+    def headline(self) -> pl.DataFrame:
+        """Best-confidence F3 (micro, averaged over ttf) per protocol, scorer and benchmark."""
+        s = self.tables["summary"]
+        keys = [k for k in ("model", "protocol", "scorer", "benchmark") if k in s.columns]
+        return (
+            s.filter((pl.col("level") != "simulation") & (pl.col("averaging") == "micro") & pl.col("ttf").is_null())
+            .sort("f3", descending=True)
+            .group_by(keys, maintain_order=True)
+            .first()
+            .select(*keys, "confidence", "precision", "recall", "f3")
+            .sort(keys)
+        )
+
+
+def run_protocols(frames: pl.DataFrame, base: EvaluationConfig, protocols: Sequence[str], *, scorers: Sequence[str] | None = None) -> dict[str, pl.DataFrame]:
+    """Evaluate one frame table under each protocol; tables concatenated (``protocol`` column).
+
+    The ``frames`` table is protocol-free and kept once.
+    """
+    results: list[EvaluationResult] = []
+    for protocol in protocols:
+        config = replace(base, protocol=protocol, fps=base.fps if protocol == "icst2024" else None)
+        results.append(evaluate_frames(frames, config, scorers=list(scorers) if scorers else None))
+    tables: dict[str, pl.DataFrame] = {"frames": results[0].frames}
+    for name in EvaluationResult.TABLES:
+        if name == "frames":
+            continue
+        tables[name] = pl.concat([getattr(r, name) for r in results], how="diagonal_relaxed")
+    return tables
+
+
+def select_frame_columns(df: pl.DataFrame) -> pl.DataFrame:
+    """Identity, time, off-track and the ``score:<label>`` columns of a frame table."""
+    keep = ["simulation", "benchmark", "role", "frame", "t_ns", "off_track"]
+    return df.select(*keep, *[SCORE_PREFIX + s for s in score_labels(df.columns)])
+
+
+def evaluate_logs(
+    logs: Sequence[str | Path],
+    out_dir: str | Path,
+    config: EvaluationConfig | None = None,
+    options: EvaluateOptions | None = None,
+    *,
+    quiet: bool = True,
+) -> EvaluationRun:
+    """Read derived logs, evaluate them and write the result tables into ``out_dir``.
+
+    Raises:
+        UsageError: no log, or the same simulation twice.
+        CalibrationError: see :func:`workbench.evaluation.evaluate_frames`.
+    """
+    from workbench.io import read_frame_table
+    from workbench.io.tables import write_results
+
+    config = config or EvaluationConfig()
+    options = options or EvaluateOptions()
+    if not logs:
+        raise UsageError("evaluate needs at least one log")
+    started = time.perf_counter()
+    parts, inputs = [], []
+    nominal = set(options.nominal) if options.nominal is not None else None
+    with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
+        for path in logs:
+            table = read_frame_table(path)
+            info = table.simulation
+            changes: dict[str, Any] = {}
+            if options.benchmark:
+                changes["benchmark"] = options.benchmark
+            if nominal is not None:
+                changes["role"] = "nominal" if (info.name in nominal or Path(path).stem in nominal) else "anomalous"
+            if changes:
+                table.simulation = info.replace(**changes)
+            df = select_frame_columns(table.with_identity())
+            if not score_labels(df.columns):
+                raise CalibrationError(f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)")
+            parts.append(df)
+            inputs.append({"path": str(path), "simulation": table.simulation.name, "benchmark": table.simulation.benchmark,
+                           "role": table.simulation.role, "scorers": table.score_labels})
+            advance(1)
+    names = [i["simulation"] for i in inputs]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
+    frames = pl.concat(parts, how="diagonal_relaxed")
+    if options.scorers:
+        missing_logs = [i["path"] for i in inputs if not set(options.scorers) <= set(i["scorers"])]
+        if missing_logs:
+            raise CalibrationError(
+                f"log(s) without the channel of scorer(s) {', '.join(options.scorers)}: {', '.join(missing_logs)}"
+            )
+    tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
+    seconds = time.perf_counter() - started
+    run = {
+        "command": "evaluate",
+        "workbench_version": __version__,
+        "protocols": list(options.protocols),
+        "config": config.to_dict(),
+        "inputs": inputs,
+        "overrides": {"benchmark": options.benchmark, "nominal": sorted(nominal) if nominal else None},
+        "seconds": round(seconds, 3),
+    }
+    write_results(out_dir, tables, run)
+    scorers = sorted(tables["thresholds"]["scorer"].unique().to_list())
+    return EvaluationRun(Path(out_dir), tables, seconds, len(inputs), scorers)
+
+
+def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None:
+    """``["ood=nom1,nom2", ...]`` -> ``{"ood": ("nom1", "nom2")}``; None when empty."""
+    if not items:
+        return None
+    mapping: dict[str, tuple[str, ...]] = {}
+    for item in items:
+        benchmark, sep, sims = item.partition("=")
+        names = tuple(s.strip() for s in sims.split(",") if s.strip())
+        if not sep or not benchmark.strip() or not names:
+            raise UsageError(f"--calibrate expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'")
+        mapping[benchmark.strip()] = names
+    return mapping
+
+
+def compare_across(summary: pl.DataFrame, key: str) -> pl.DataFrame:
+    """Comparisons over per-simulation F3 (averaged over ttf) between the values of ``key``."""
+    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null())
+    return compare_methods(per_sim.select("protocol", key, "benchmark", "confidence", "simulation", "f3"), key=key)
+
+
+def merge_mapping(mapping: Mapping[str, Sequence[str]] | None) -> dict[str, tuple[str, ...]] | None:
+    return None if mapping is None else {k: tuple(v) for k, v in mapping.items()}
