@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import CalibrationError, UsageError, WorkbenchError
+from workbench.errors import UsageError, WorkbenchError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
 from workbench.io.frame_table import FrameTable, read_frame_table
@@ -219,16 +219,9 @@ def resolve_thresholds(
 
 
 def _load_thresholds(results: Path) -> pl.DataFrame:
-    path = results / "thresholds.parquet"
-    try:
-        from workbench.io.tables import load_thresholds
-    except ImportError:  # the evaluation tables module may not be installed in a partial checkout
-        load_thresholds = None
-    table = load_thresholds(results) if load_thresholds is not None else pl.read_parquet(path)
-    missing = {"scorer", "benchmark", "confidence", "threshold"} - set(table.columns)
-    if missing:
-        raise CalibrationError(f"{path}: not a thresholds table (missing columns {', '.join(sorted(missing))})")
-    return table
+    from workbench.io.tables import load_thresholds
+
+    return load_thresholds(results)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,225 @@
+"""``workbench view``: .rrd files of synthetic derived logs, checked with the rerun CLI."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from workbench.evaluation.thresholds import fit_gamma_threshold, window_aggregates
+from workbench.io import LogReader, channels, read_frame_table
+from workbench.pipeline.view import ViewRequest, view
+from workbench.viz.recording import build_blueprint, recording_id
+from workbench.viz.timeline import ViewConfig
+from workbench.viz.viewer import rerun_executable
+
+RERUN = rerun_executable()
+CHUNK = re.compile(r"^Chunk\(\S+\) with (\d+) rows \([^)]*\) - (\S+) - data columns: \[(.*)\]$")
+
+
+def rrd(*args: str | Path) -> str:
+    done = subprocess.run([RERUN, "rrd", *map(str, args)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return done.stdout + done.stderr
+
+
+def rows_per_entity(path: Path) -> dict[tuple[str, str], int]:
+    """(entity, first data column) -> rows, from ``rerun rrd print``."""
+    rows: Counter[tuple[str, str]] = Counter()
+    for line in rrd("print", path).splitlines():
+        match = CHUNK.match(line.strip())
+        if match:
+            rows[(match.group(2), match.group(3).split()[0])] += int(match.group(1))
+    return dict(rows)
+
+
+def scalar_rows(rows: dict[tuple[str, str], int], entity: str) -> int:
+    return rows.get((entity, "Scalars:scalars"), 0)
+
+
+@pytest.fixture
+def anomalous(tmp_path: Path, write_log) -> Path:
+    scores = np.r_[np.full(20, 0.1), np.full(5, 2.0), np.full(35, 0.1)]
+    return write_log(tmp_path / "anom.mcap", name="anom", scores={"mcd": scores}, attention="te")
+
+
+@pytest.fixture
+def nominal(tmp_path: Path, write_log) -> Path:
+    rng = np.random.default_rng(1)
+    return write_log(
+        tmp_path / "nom.mcap", name="nom", role="nominal", n_frames=100, off_track=[], scores={"mcd": rng.gamma(2.0, 0.1, 100)}
+    )
+
+
+def test_rrd_holds_every_series_with_the_expected_row_counts(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+    out = tmp_path / "anom.rrd"
+    result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, config=ViewConfig(confidence=0.99)), quiet=True)
+    assert "no thresholds for benchmark 'bench'" in result.notes[0]  # no nominal log, no results
+    assert "verified without error" in rrd("verify", out)
+    rows = rows_per_entity(out)
+    assert rows[("/camera/image", "EncodedImage:blob")] == 60
+    assert rows[("/camera/attention/te", "EncodedImage:blob")] == 60
+    for entity in ("/scores/mcd/score", "/driving/steering/applied", "/driving/steering/mcd", "/driving/cte/cte"):
+        assert scalar_rows(rows, entity) == 60, entity
+    assert scalar_rows(rows, "/driving/cte/left_edge") == 2 and scalar_rows(rows, "/driving/cte/right_edge") == 2
+    assert scalar_rows(rows, "/driving/cte/off_track") == 10  # frames 40..49
+    assert scalar_rows(rows, "/scores/mcd/failures") == 1
+    assert scalar_rows(rows, "/scores/mcd/threshold") == 0  # nothing to calibrate on
+    assert rows[("/timeline/off_track", "StateChange:state")] == 2  # on at 40, reset at 50
+    assert rows[("/timeline/detection_window", "StateChange:state")] == 2  # frames 0..19 (0-2 s before 40)
+    assert rows[("/events", "TextLog:level")] == 2  # window opens, failure
+    stats = rrd("stats", out)
+    assert "num_entity_paths" in stats
+
+
+def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+    out = tmp_path / "both.rrd"
+    result = view(ViewRequest(logs=(nominal, anomalous), mode="save", out=out, config=ViewConfig(confidence=0.99)), quiet=True)
+    table = read_frame_table(nominal)
+    expected = fit_gamma_threshold(window_aggregates(table.df["t_ns"].to_numpy(), table.df["score:mcd"].to_numpy()).value, 0.99)
+    by_name = {r.name: r for r in result.recordings}
+    assert by_name["anom"].thresholds["mcd"].value == pytest.approx(expected.threshold, rel=1e-12)
+    assert by_name["anom"].alarm_starts == {"mcd": 1}
+    assert by_name["anom"].failures == 1 and by_name["nom"].failures == 0
+
+    # One file, one recording per simulation, with the stable ids; checked through rerun itself.
+    assert "verified without error" in rrd("verify", out)
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(out)
+    stores = {s.recording_id: s for s in reader.recordings()}
+    assert set(stores) == {recording_id("nom"), recording_id("anom")}
+    counts: Counter[str] = Counter()
+    blobs: list[bytes] = []
+    for chunk in reader.stream(store=stores[recording_id("anom")]):
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names or "EncodedImage:blob" in batch.schema.names:
+            counts[chunk.entity_path] += chunk.num_rows
+        if chunk.entity_path == "/camera/image":
+            blobs += [bytes(np.asarray(cell, dtype=np.uint8)) for cell in batch.column("EncodedImage:blob").to_pylist() for cell in cell]
+            frames = batch.column("frame").to_pylist()
+            assert frames == sorted(frames)
+    alarms = int((read_frame_table(anomalous).df["score:mcd"] >= expected.threshold).sum())
+    assert counts["/scores/mcd/threshold"] == 2
+    assert counts["/scores/mcd/alarms"] == alarms == 5
+    # The JPEG bytes are the recorded ones, not decoded and re-encoded.
+    with LogReader(anomalous) as log:
+        recorded = [data for batch in log.iter_camera(64) for data in batch.jpeg]
+    assert blobs == recorded
+
+
+def test_thresholds_from_an_evaluation_results_folder(tmp_path: Path, anomalous: Path) -> None:
+    results = tmp_path / "results"
+    results.mkdir()
+    pl.DataFrame(
+        {
+            "scorer": ["mcd", "mcd", "mcd"],
+            "benchmark": ["bench", "bench", "other"],
+            "confidence": [0.999, 0.999, 0.999],
+            "threshold": [1.5, 7.0, 0.01],
+            "protocol": ["workbench", "icst2024", "workbench"],
+            "aggregation": ["max", "max", "max"],
+            "shape": [2.0, 2.0, 2.0],
+            "scale": [0.1, 0.1, 0.1],
+            "n_windows": [30, 30, 30],
+        }
+    ).write_parquet(results / "thresholds.parquet")
+    out = tmp_path / "r.rrd"
+    result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, results=results), quiet=True)
+    (rec,) = result.recordings
+    assert rec.thresholds["mcd"].value == 1.5  # workbench protocol by default
+    assert "protocol workbench" in rec.thresholds["mcd"].source
+    result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, results=results, protocol="icst2024"), quiet=True)
+    assert result.recordings[0].thresholds["mcd"].value == 7.0 and result.recordings[0].alarm_starts == {"mcd": 0}
+
+
+def test_cli_saves_beside_the_log_and_reports(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+    runner = CliRunner()
+    done = runner.invoke(app, ["view", str(anomalous), "--quiet", "--half-width", "2.5"])
+    assert done.exit_code == 0, done.output
+    assert anomalous.with_suffix(".rrd").is_file()
+    assert "road half-width 2.5 m (default)" in done.output
+    out = tmp_path / "all.rrd"
+    done = runner.invoke(app, ["view", str(nominal), str(anomalous), "--save", str(out), "--confidence", "0.95", "-q"])
+    assert done.exit_code == 0, done.output
+    assert "2 recording(s)" in done.output and "thresholds @ 0.95: mcd" in done.output
+
+
+def test_half_width_from_the_log_metadata(tmp_path: Path, write_log) -> None:
+    log = write_log(tmp_path / "w.mcap", extra={"road_half_width_m": 4.0})
+    result = view(ViewRequest(logs=(log,), mode="save", out=tmp_path / "w.rrd"), quiet=True)
+    assert (result.recordings[0].half_width_m, result.recordings[0].half_width_source) == (4.0, "metadata extra.road_half_width_m")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--save", "x.rrd", "--spawn"], "choose one of"),
+        (["--save", "x.txt"], "writes an .rrd file"),
+        (["--results", "nowhere"], "no thresholds.parquet"),
+        (["--confidence", "1.5"], "confidence must be in (0, 1)"),
+    ],
+)
+def test_cli_usage_errors(tmp_path: Path, anomalous: Path, args: list[str], message: str) -> None:
+    done = CliRunner().invoke(app, ["view", str(anomalous), *args])
+    assert done.exit_code in (1, 2) and message in done.output, done.output
+
+
+def test_several_logs_need_an_output_and_distinct_names(tmp_path: Path, anomalous: Path, write_log) -> None:
+    twin = write_log(tmp_path / "twin.mcap", name="anom")
+    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin)])
+    assert done.exit_code == 2 and "--save OUT.rrd" in done.output
+    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t.rrd")])
+    assert done.exit_code == 2 and "same simulation name" in done.output
+    assert not (tmp_path / "t.rrd").exists()
+
+
+def test_a_log_without_camera_is_a_clear_error(tmp_path: Path) -> None:
+    from workbench.io import LogWriter, SimulationInfo
+
+    path = tmp_path / "nocam.mcap"
+    with LogWriter(path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")) as log:
+        log.scalar(channels.STEERING, 0, 0.0)
+    done = CliRunner().invoke(app, ["view", str(path), "--save", str(tmp_path / "x.rrd")])
+    assert done.exit_code == 1 and "/camera/front" in done.output
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_blueprint_has_one_score_view_per_scorer() -> None:
+    import rerun.blueprint as rrb
+
+    blueprint = build_blueprint(["de5", "mcd"], ["te"])
+    assert isinstance(blueprint, rrb.Blueprint)
+
+    def views(item):
+        if hasattr(item, "origin"):
+            yield type(item).__name__, str(item.origin)
+        else:
+            for child in item.contents:
+                yield from views(child)
+
+    assert sorted(views(blueprint.root_container)) == sorted(
+        [
+            ("Spatial2DView", "/camera"),
+            ("TextLogView", "/events"),
+            ("TextDocumentView", "/info"),
+            ("TimeSeriesView", "/scores/de5"),
+            ("TimeSeriesView", "/scores/mcd"),
+            ("TimeSeriesView", "/driving/steering"),
+            ("TimeSeriesView", "/driving/cte"),
+            ("StateTimelineView", "/timeline"),
+        ]
+    )
+
+
+def test_the_cli_does_not_import_rerun() -> None:
+    code = "import sys, cli.main; sys.exit(1 if any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules) else 0)"
+    assert subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2]).returncode == 0
