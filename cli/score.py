@@ -1,9 +1,47 @@
-"""`workbench score` (being built)."""
+"""`workbench score LOG.mcap... --scorer NAME[:k=v,...] --out DIR`."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from cli._common import QUIET_OPTION, console, guarded
+
+SCORER_HELP = (
+    "NAME[:key=value,...], repeatable. Names: deep_ensemble, mc_dropout, selforacle, thirdeye; "
+    "options are the fields of the scorer's config (e.g. mc_dropout:samples=64,rate=0.1) plus "
+    "label=... (default de5, mcd_s32, selforacle, thirdeye_avg/_avg_grad). See docs/scoring.md."
+)
+
+
+@guarded
+def score(
+    logs: list[Path] = typer.Argument(..., help="Simulation logs (.mcap); never modified."),
+    scorer: list[str] = typer.Option(..., "--scorer", "-s", help=SCORER_HELP),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder of the derived logs (OUT/<log name>)."),
+    force: bool = typer.Option(False, "--force", help="Recompute scorers already in the output."),
+    scores_only: bool = typer.Option(False, "--scores-only", help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) instead of a full derived log."),
+    batch_size: int = typer.Option(64, "--batch-size", help="Frames decoded and scored at once."),
+    executor: str = typer.Option("local", "--executor", help="local (in-process) or ray (one task per log and scorer)."),
+    address: str | None = typer.Option(None, "--address", help="Ray cluster address (default: start a local Ray)."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Score every camera frame of each log and write derived logs with /uncertainty/<label> channels."""
+    from workbench.pipeline.score import ScoreOptions, score_logs
+    from workbench.scoring import parse_scorer_spec
+
+    specs = [parse_scorer_spec(text) for text in scorer]
+    options = ScoreOptions(
+        out_dir=out, force=force, scores_only=scores_only, batch_size=batch_size, executor=executor, address=address
+    )
+    for result in score_logs(logs, specs, options, quiet=quiet):
+        done = ", ".join(result.computed) or "nothing new"
+        extra = f"; up to date: {', '.join(result.skipped)}" if result.skipped else ""
+        kept = f"; kept: {', '.join(result.kept)}" if result.kept else ""
+        console.print(f"{result.output}: {result.n_frames} frames, scored {done}{extra}{kept}")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the app."""
+    """Add `score` to the app."""
+    app.command("score")(score)

@@ -146,7 +146,7 @@ def train_selforacle(
             loss = vae_loss(model, batch, training.kl_weight, generator)
             loss.backward()
             optimiser.step()
-            total += float(loss) * len(batch)
+            total += float(loss.detach()) * len(batch)
         mean = total / n
         if not math.isfinite(mean):
             raise ConfigError(f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); lower the learning rate")

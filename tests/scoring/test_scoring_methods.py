@@ -1,0 +1,250 @@
+"""Method-level tests with answers that can be checked by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.scoring.scoring_factories import dave2
+from workbench.errors import ConfigError, ModelError, UnknownScorerError
+from workbench.models.preprocessing import preprocess_batch
+from workbench.scoring import (
+    get_scorer,
+    make_spec,
+    parse_scorer_spec,
+    sample_statistics,
+    scorer_names,
+)
+from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer, loop_predictions
+from workbench.scoring.mc_dropout import MCDropoutConfig, MCDropoutScorer
+from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer
+
+
+def frames(n=5, seed=0, shape=(40, 80)):
+    return np.random.default_rng(seed).integers(0, 256, (n, *shape, 3), dtype=np.uint8)
+
+
+# -- the shared reduction ---------------------------------------------------------------------
+
+
+def test_sample_statistics_by_hand():
+    result = sample_statistics(np.array([[0.0, 1.0], [2.0, 2.0], [1.0, 3.0]]))
+    np.testing.assert_allclose(result.mean, [0.5, 2.0, 2.0])
+    np.testing.assert_allclose(result.variance, [0.25, 0.0, 1.0])  # population variance
+    np.testing.assert_allclose(result.std, [0.5, 0.0, 1.0])
+    assert result.n_samples == 2
+    np.testing.assert_allclose(sample_statistics(np.array([[0.0, 1.0]]), ddof=1).variance, [0.5])
+    with pytest.raises(ConfigError, match="ddof=1"):
+        sample_statistics(np.array([[1.0]]), ddof=1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=2, max_size=9), st.sampled_from([0, 1]))
+def test_sample_statistics_matches_numpy(values, ddof):
+    result = sample_statistics(np.array([values]), ddof=ddof)
+    assert result.score[0] >= 0
+    np.testing.assert_allclose(result.variance, [np.var(values, ddof=ddof)], atol=1e-12)
+
+
+# -- deep ensembles ---------------------------------------------------------------------------
+
+
+def test_fused_ensemble_equals_the_loop_over_members():
+    members = [dave2(seed) for seed in range(4)]
+    x = preprocess_batch(frames(6))
+    scorer = DeepEnsembleScorer(DeepEnsembleConfig(max_rows=8), members)  # 2 frames per chunk
+    fused = scorer.predictions(frames(6))
+    loop = loop_predictions(members, x).double().numpy()
+    assert fused.shape == (6, 4)
+    np.testing.assert_allclose(fused, loop, atol=1e-6, rtol=0)
+    looped = DeepEnsembleScorer(DeepEnsembleConfig(fused=False), members).predictions(frames(6))
+    np.testing.assert_allclose(fused, looped, atol=1e-6, rtol=0)
+
+
+def test_fused_ensemble_equals_the_loop_with_another_activation():
+    from workbench.models.dave2 import Dave2, Dave2Config
+
+    torch.manual_seed(0)
+    members = [Dave2(Dave2Config(activation="elu")) for _ in range(3)]
+    fused = DeepEnsembleScorer(DeepEnsembleConfig(), members).predictions(frames(3))
+    np.testing.assert_allclose(fused, loop_predictions(members, preprocess_batch(frames(3))).numpy(), atol=1e-6)
+
+
+def test_identical_members_give_zero_variance():
+    member = dave2(1)
+    clones = [dave2(1) for _ in range(3)]
+    assert all(torch.equal(member.conv1.weight, c.conv1.weight) for c in clones)
+    result = DeepEnsembleScorer(DeepEnsembleConfig(), clones).score(frames(4))[""]
+    np.testing.assert_allclose(result.score, 0.0, atol=1e-14)
+    assert result.n_samples == 3
+
+
+def test_ddof_one_scales_the_ensemble_variance_by_n_over_n_minus_one():
+    members = [dave2(seed) for seed in range(3)]
+    zero = DeepEnsembleScorer(DeepEnsembleConfig(ddof=0), members).score(frames(3))[""].score
+    one = DeepEnsembleScorer(DeepEnsembleConfig(ddof=1), members).score(frames(3))[""].score
+    np.testing.assert_allclose(one, zero * 3 / 2)
+
+
+def test_an_ensemble_needs_two_dave2_members():
+    with pytest.raises(ModelError, match="at least 2"):
+        DeepEnsembleScorer(DeepEnsembleConfig(), [dave2(0)])
+
+
+# -- MC-Dropout -------------------------------------------------------------------------------
+
+
+def test_mc_dropout_with_rate_zero_gives_zero_variance():
+    scorer = MCDropoutScorer(MCDropoutConfig(samples=8, rate=0.0), dave2(0, dropout=0.2))
+    result = scorer.score(frames(3))[""]
+    np.testing.assert_allclose(result.score, 0.0, atol=1e-14)
+    # and the mean is the deterministic network's prediction
+    model = dave2(0)
+    with torch.inference_mode():
+        expected = model(preprocess_batch(frames(3)))[:, 0].double().numpy()
+    np.testing.assert_allclose(result.mean, expected, atol=1e-6)
+
+
+def test_mc_dropout_shares_conv1_and_draws_fresh_masks_per_sample():
+    scorer = MCDropoutScorer(MCDropoutConfig(samples=16), dave2(0, dropout=0.3))
+    predictions = scorer.predictions(frames(2))
+    assert predictions.shape == (2, 16)
+    assert len(np.unique(predictions[0])) == 16  # no two samples share their masks
+
+
+def test_mc_dropout_masks_drop_the_configured_fraction():
+    from workbench.scoring.mc_dropout import PerFrameDropout
+    from workbench.scoring.seeding import frame_generator
+
+    dropout = PerFrameDropout(0.25)
+    dropout.generators = [frame_generator(0, 0), frame_generator(0, 1)]
+    dropout.rows_per_frame = 1
+    out = dropout(torch.ones(2, 100_000))
+    kept = out != 0
+    assert abs(1 - kept.float().mean().item() - 0.25) < 0.01
+    np.testing.assert_allclose(out[kept].numpy(), 1 / 0.75, rtol=1e-6)  # inverted dropout scaling
+
+
+def test_mc_dropout_refuses_a_model_without_dropout():
+    with pytest.raises(ModelError, match="without dropout"):
+        MCDropoutScorer(MCDropoutConfig(), dave2(0))
+
+
+# -- ThirdEye ---------------------------------------------------------------------------------
+
+
+def test_thirdeye_maps_are_normalised_and_avg_grad_starts_at_zero():
+    scorer = ThirdEyeScorer(ThirdEyeConfig(smooth_samples=2, maps=True), dave2(0))
+    batch = frames(4)
+    out = scorer.score(batch)
+    maps = out["avg"].maps
+    assert maps.shape == (4, 80, 160)
+    # min-max normalised (up to tf-keras-vis' epsilon of 1e-7, not small beside untrained gradients)
+    assert maps.min() >= 0 and maps.max() <= 1 and (maps.max(axis=(1, 2)) > 0.9).all()
+    assert (maps.min(axis=(1, 2)) == 0).all()
+    np.testing.assert_allclose(out["avg"].score, maps.mean(axis=(1, 2)), rtol=1e-6)
+    grad = out["avg_grad"].score
+    assert grad[0] == 0.0
+    np.testing.assert_allclose(grad[1], np.abs(maps[1] - maps[0]).mean(), rtol=1e-5)
+    # the previous map is carried into the next batch, and forgotten by reset()
+    assert scorer.score(batch[:1])["avg_grad"].score[0] > 0
+    scorer.reset()
+    assert scorer.score(batch[:1])["avg_grad"].score[0] == 0.0
+
+
+def test_thirdeye_without_noise_is_the_plain_gradient():
+    model = dave2(0)
+    scorer = ThirdEyeScorer(ThirdEyeConfig(smooth_samples=1, smooth_noise=0.0), model)
+    maps = scorer.attention_maps(frames(1))
+    x = preprocess_batch(frames(1)).requires_grad_(True)
+    (grad,) = torch.autograd.grad(model(x).sum(), x)
+    saliency = grad.abs().amax(dim=1)[0]
+    expected = (saliency - saliency.min()) / (saliency.max() - saliency.min() + 1e-7)
+    np.testing.assert_allclose(maps[0], expected.numpy(), atol=1e-6)
+
+
+# -- SelfOracle -------------------------------------------------------------------------------
+
+
+def test_selforacle_training_lowers_the_loss_and_scores_novel_frames_higher():
+    from workbench.models.selforacle import (
+        SelfOracleConfig,
+        SelfOracleTraining,
+        preprocess_selforacle,
+        train_selforacle,
+    )
+    from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
+
+    nominal = np.zeros((16, 40, 80, 3), dtype=np.uint8) + np.arange(80, dtype=np.uint8)[None, None, :, None]
+    model, losses = train_selforacle(
+        preprocess_selforacle(nominal), SelfOracleTraining(epochs=15, batch_size=8, learning_rate=3e-3), SelfOracleConfig(hidden=16)
+    )
+    assert losses[-1] < losses[0]
+    scorer = SelfOracleScorer(SelfOracleScorerConfig(), model)
+    seen = scorer.score(nominal[:2])[""].score
+    novel = scorer.score(frames(2))[""].score
+    assert novel.min() > seen.max()
+
+
+def test_selforacle_vae_has_the_published_size():
+    from workbench.models.selforacle import SelfOracleVAE
+
+    assert 39_000_000 < sum(p.numel() for p in SelfOracleVAE().parameters()) < 39_700_000
+
+
+# -- registry and specs -----------------------------------------------------------------------
+
+
+def test_unknown_scorer_lists_the_known_ones():
+    with pytest.raises(UnknownScorerError) as error:
+        get_scorer("mc_droput")
+    assert "mc_droput" in str(error.value)
+    for name in scorer_names():
+        assert name in str(error.value)
+
+
+def test_spec_options_labels_and_errors(models):
+    spec = parse_scorer_spec(f"mc_dropout:model={models['mcd']},samples=64,rate=0.1")
+    assert spec.label == "mcd_s64" and spec.config.samples == 64 and spec.config.rate == 0.1
+    assert parse_scorer_spec(f"deep_ensemble:model={models['ensemble']}").label == "de3"
+    assert parse_scorer_spec(f"deep_ensemble:model={models['ensemble']},members=2").label == "de2"
+    assert parse_scorer_spec(f"thirdeye:model={models['member']}").output_labels() == {
+        "avg": "thirdeye_avg",
+        "avg_grad": "thirdeye_avg_grad",
+    }
+    assert parse_scorer_spec(f"selforacle:model={models['selforacle']},label=so").label == "so"
+    with pytest.raises(ConfigError, match="unknown option 'sample'.*samples"):
+        parse_scorer_spec("mc_dropout:sample=3")
+    with pytest.raises(ConfigError, match="samples=.many."):
+        parse_scorer_spec("mc_dropout:samples=many")
+    with pytest.raises(ConfigError, match="samples must be >= 2"):
+        parse_scorer_spec("mc_dropout:samples=1")
+    with pytest.raises(ConfigError, match="label"):
+        parse_scorer_spec(f"selforacle:model={models['selforacle']},label=a/b")
+
+
+def test_missing_default_models_name_the_command_that_makes_them(tmp_path):
+    with pytest.raises(ModelError, match="dave2-de5.*workbench train"):
+        make_spec("deep_ensemble", DeepEnsembleConfig(), root=tmp_path)
+    spec = make_spec("mc_dropout", MCDropoutConfig(), root=tmp_path)
+    with pytest.raises(ModelError, match="dave2-mcd.*workbench train"):
+        spec.build(tmp_path)
+    spec = parse_scorer_spec("selforacle")
+    with pytest.raises(ModelError, match="workbench train selforacle"):
+        spec.build(tmp_path)
+
+
+def test_a_checkpoint_of_the_wrong_architecture_is_refused(models, tmp_path):
+    # a SelfOracle VAE where a DAVE-2 is expected, and a DAVE-2 state dict under a VAE card
+    with pytest.raises(ModelError, match="expected a dave2 checkpoint"):
+        parse_scorer_spec(f"thirdeye:model={models['selforacle']}").build()
+    import shutil
+
+    wrong = tmp_path / "wrong.safetensors"
+    shutil.copy(models["member"], wrong)
+    shutil.copy(models["selforacle"].with_suffix(".json"), wrong.with_suffix(".json"))
+    with pytest.raises(ModelError, match="do not fit the selforacle architecture"):
+        parse_scorer_spec(f"selforacle:model={wrong}").build()

@@ -1,0 +1,409 @@
+"""`workbench score`: run scorers over logs and write derived logs.
+
+For every input ``LOG.mcap`` the derived log ``OUT/LOG.mcap`` holds every source message copied
+byte for byte, one ``/uncertainty/<label>`` channel per scorer output (ThirdEye optionally also
+``/attention/<label>`` PNG images), a ``scorer:<label>`` metadata record per channel (config,
+model hashes, source hash) and a ``source`` record. ``--scores-only`` writes ``OUT/LOG.scores.mcap``
+instead: the simulation record, the source reference and the uncertainty channels, no camera.
+
+Resume: a scorer whose channels the existing output already holds with the same configuration,
+model hashes and source hash is not run again; channels of other scorers in that output are
+kept. ``force`` recomputes everything requested.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench import __version__
+from workbench.errors import LogFormatError, UsageError, WorkbenchError
+from workbench.io import channels
+from workbench.io.atomic import sha256_file
+from workbench.progress import progress_bar
+from workbench.scoring.registry import REPO_ROOT, ScorerSpec
+
+SIDECAR_SUFFIX = ".scores.mcap"
+
+
+@dataclass(frozen=True)
+class ScoreOptions:
+    """How ``score_logs`` runs.
+
+    Attributes:
+        out_dir: folder of the derived logs (never the folder of an input with the same name).
+        force: recompute scorers whose results are already in the output.
+        scores_only: write the small ``.scores.mcap`` sidecar instead of a full derived log.
+        batch_size: frames decoded and scored at once.
+        executor: ``local`` or ``ray``.
+        address: Ray cluster address (None = a local Ray instance).
+        root: where relative model paths are resolved (the repository root).
+    """
+
+    out_dir: Path
+    force: bool = False
+    scores_only: bool = False
+    batch_size: int = 64
+    executor: str = "local"
+    address: str | None = None
+    root: Path = REPO_ROOT
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1:
+            raise UsageError(f"--batch-size must be >= 1, got {self.batch_size}")
+
+
+@dataclass
+class ScorerRun:
+    """The result of one (log, scorer) task: what goes into the derived log."""
+
+    spec: ScorerSpec
+    t_ns: np.ndarray  # (n,) camera timestamps
+    outputs: dict[str, dict[str, Any]]  # output -> {"score": (n,), "mean": (n,), ..., "n_samples": int}
+    images: dict[str, list[bytes]]  # output -> n PNG attention maps (ThirdEye with maps=1)
+    model_sha256: dict[str, str]
+    source_sha256: str
+    seconds: float
+
+
+@dataclass
+class LogScoreResult:
+    """What ``score_logs`` did with one input."""
+
+    source: Path
+    output: Path
+    n_frames: int
+    computed: list[str] = field(default_factory=list)  # channel labels written now
+    kept: list[str] = field(default_factory=list)  # channel labels kept from the existing output
+    skipped: list[str] = field(default_factory=list)  # up to date, not recomputed
+    seconds: float = 0.0
+
+    @property
+    def status(self) -> str:
+        return "written" if self.computed else "up to date"
+
+
+def model_hashes(spec: ScorerSpec, root: Path) -> dict[str, str]:
+    """Model file (relative to ``root`` where possible) -> sha256."""
+    hashes = {}
+    for path in spec.model_paths(root):
+        try:
+            name = str(path.resolve().relative_to(root.resolve()))
+        except ValueError:
+            name = str(path)
+        hashes[name] = sha256_file(path)
+    return hashes
+
+
+def scorer_record(spec: ScorerSpec, output: str, model_sha256: dict[str, str], source_sha256: str) -> dict[str, Any]:
+    """The ``scorer:<label>`` metadata record of one output channel."""
+    config = spec.config_dict()
+    if len(spec.outputs) > 1:
+        config["output"] = output
+    return {
+        "label": spec.output_labels()[output],
+        "scorer": spec.name,
+        "config": config,
+        "model_sha256": model_sha256,
+        "source_sha256": source_sha256,
+        "workbench_version": __version__,
+    }
+
+
+def run_scorer(
+    log_path: str,
+    spec: ScorerSpec,
+    batch_size: int,
+    root: str,
+    source_sha256: str,
+    progress: Callable[[int], None] | None = None,
+) -> ScorerRun:
+    """Score every camera frame of one log with one scorer (the unit of work of an executor).
+
+    Raises:
+        MissingChannelError: the log has no ``/camera/front``.
+        LogFormatError: a frame is not a decodable image (names the frame).
+        ModelError: a model file is missing or of the wrong architecture.
+    """
+    from workbench.io.mcap_log import LogReader
+
+    started = time.perf_counter()
+    root_path = Path(root)
+    hashes = model_hashes(spec, root_path)
+    scorer = spec.build(root_path)
+    scorer.reset()
+    times: list[np.ndarray] = []
+    parts: dict[str, list[Any]] = {o: [] for o in spec.outputs}
+    images: dict[str, list[bytes]] = {}
+    with LogReader(log_path) as log:
+        for batch in log.iter_camera(batch_size=batch_size):
+            frames = batch.decode(f"{log_path}: {channels.CAMERA}")
+            results = scorer.score(frames)
+            for output in spec.outputs:
+                result = results[output]
+                bad = np.flatnonzero(~np.isfinite(result.score) | (result.score < 0))
+                if bad.size:
+                    frame = int(batch.frame[bad[0]])
+                    raise WorkbenchError(
+                        f"{log_path}: scorer '{spec.label}' gave frame {frame} the score "
+                        f"{result.score[bad[0]]}; expected a finite, non-negative number"
+                    )
+                parts[output].append(result)
+                if result.maps is not None:
+                    images.setdefault(output, []).extend(encode_map(m) for m in result.maps)
+            times.append(batch.t_ns)
+            if progress is not None:
+                progress(len(frames))
+    from workbench.scoring.base import FrameScores
+
+    outputs: dict[str, dict[str, Any]] = {}
+    for output, results in parts.items():
+        joined = FrameScores.concat(results)
+        outputs[output] = {"score": joined.score, **joined.fields(), "n_samples": joined.n_samples}
+    return ScorerRun(
+        spec=spec,
+        t_ns=np.concatenate(times) if times else np.zeros(0, np.int64),
+        outputs=outputs,
+        images=images,
+        model_sha256=hashes,
+        source_sha256=source_sha256,
+        seconds=time.perf_counter() - started,
+    )
+
+
+def encode_map(attention: np.ndarray) -> bytes:
+    """An ``(h, w)`` map in [0, 1] -> PNG bytes (a colour map, so that it can be looked at)."""
+    import cv2
+
+    grey = np.clip(attention * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    ok, png = cv2.imencode(".png", cv2.applyColorMap(grey, cv2.COLORMAP_JET))
+    if not ok:
+        raise LogFormatError("could not encode an attention map as PNG")
+    return png.tobytes()
+
+
+# ---------------------------------------------------------------------------------------------
+# Planning: what to compute for each input
+
+
+@dataclass
+class _Plan:
+    source: Path
+    output: Path
+    source_sha256: str
+    n_frames: int
+    compute: list[ScorerSpec]
+    skipped: list[str]
+    kept: list[str]  # labels to copy from the existing output
+    existing: Path | None
+
+
+def output_path(source: Path, options: ScoreOptions) -> Path:
+    name = source.stem + SIDECAR_SUFFIX if options.scores_only else source.name
+    return Path(options.out_dir) / name
+
+
+def _existing_records(path: Path) -> dict[str, dict[str, Any]]:
+    """``label -> scorer record`` of an existing output (empty if it is unreadable)."""
+    from workbench.io.mcap_log import LogReader
+    from workbench.io.metadata import decode_record
+
+    try:
+        with LogReader(path) as log:
+            return {
+                name[len(channels.SCORER_METADATA_PREFIX) :]: decode_record(record, "workbench.ScorerMetadata")
+                for name, record in log.metadata().items()
+                if name.startswith(channels.SCORER_METADATA_PREFIX)
+            }
+    except WorkbenchError:
+        return {}
+
+
+def _same_run(found: dict[str, Any] | None, expected: dict[str, Any]) -> bool:
+    """Same scorer, configuration, model files and source (the workbench version may differ)."""
+    keys = ("label", "scorer", "config", "model_sha256", "source_sha256")
+    return found is not None and all(found.get(k) == expected[k] for k in keys)
+
+
+def _plan(source: Path, specs: Sequence[ScorerSpec], hashes: dict[str, dict[str, str]], options: ScoreOptions) -> _Plan:
+    from workbench.io.mcap_log import LogReader
+
+    source = source.resolve()
+    output = output_path(source, options).resolve()
+    if output == source:
+        raise UsageError(f"{source}: the output would overwrite the input; choose another --out folder")
+    with LogReader(source) as log:
+        n_frames = log.require(channels.CAMERA).message_count
+    source_sha = sha256_file(source)
+    existing = _existing_records(output) if output.exists() else {}
+    # an output made from another version of the source is replaced entirely
+    existing = {k: v for k, v in existing.items() if v.get("source_sha256") == source_sha}
+    compute: list[ScorerSpec] = []
+    skipped: list[str] = []
+    for spec in specs:
+        labels = spec.output_labels()
+        up_to_date = not options.force and all(
+            _same_run(existing.get(label), scorer_record(spec, output_name, hashes[spec.label], source_sha))
+            for output_name, label in labels.items()
+        )
+        if up_to_date:
+            skipped.extend(labels.values())
+        else:
+            compute.append(spec)
+    requested = {label for spec in specs for label in spec.output_labels().values()}
+    kept = [label for label in existing if label not in requested or label in skipped]
+    return _Plan(source, output, source_sha, n_frames, compute, skipped, sorted(kept), output if existing else None)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> None:
+    """Write the derived log (or sidecar) of one input atomically."""
+    from workbench.io import schemas
+    from workbench.io.copy import copy_messages, copy_metadata
+    from workbench.io.mcap_log import LogReader, LogWriter
+
+    new_labels = {label for run in runs for label in run.spec.output_labels().values()}
+    replaced = new_labels | set(plan.kept)
+
+    def owned_topic(topic: str) -> bool:
+        for prefix in (channels.UNCERTAINTY_PREFIX, channels.ATTENTION_PREFIX):
+            if topic.startswith(prefix) and topic[len(prefix) :] in replaced:
+                return True
+        return False
+
+    def owned_record(name: str) -> bool:
+        if name == channels.SOURCE_METADATA:
+            return True
+        return name.startswith(channels.SCORER_METADATA_PREFIX) and name[len(channels.SCORER_METADATA_PREFIX) :] in replaced
+
+    # every new message, in time order, written just before the first source message after it
+    pending: list[tuple[int, int, Callable[[LogWriter], None]]] = []
+    for run in runs:
+        labels = run.spec.output_labels()
+        for output, values in run.outputs.items():
+            label = labels[output]
+            stats = {k: values[k] for k in ("mean", "variance", "std") if values.get(k) is not None}
+            n_samples = values.get("n_samples")
+            for i, t in enumerate(run.t_ns):
+                fields: dict[str, Any] = {k: float(v[i]) for k, v in stats.items()}
+                if n_samples is not None:
+                    fields["n_samples"] = int(n_samples)
+                pending.append((int(t), len(pending), _score_writer(label, int(t), float(values["score"][i]), fields)))
+            for i, png in enumerate(run.images.get(output, [])):
+                pending.append((int(run.t_ns[i]), len(pending), _image_writer(label, int(run.t_ns[i]), png)))
+    pending.sort(key=lambda item: (item[0], item[1]))
+    cursor = 0
+
+    with LogReader(plan.source) as source, LogWriter(plan.output, None) as writer:
+
+        def flush(before: int | None) -> None:
+            nonlocal cursor
+            while cursor < len(pending) and (before is None or pending[cursor][0] < before):
+                pending[cursor][2](writer)
+                cursor += 1
+
+        if scores_only:
+            writer.metadata(channels.SIMULATION_METADATA, source.metadata()[channels.SIMULATION_METADATA])
+            flush(None)
+        else:
+            copy_metadata(source, writer, skip=owned_record)
+            copy_messages(source, writer, skip_topic=owned_topic, before_message=flush)
+            flush(None)
+        if plan.kept and plan.existing is not None:
+            kept_topics = {p + label for label in plan.kept for p in (channels.UNCERTAINTY_PREFIX, channels.ATTENTION_PREFIX)}
+            kept_records = {channels.SCORER_METADATA_PREFIX + label for label in plan.kept}
+            with LogReader(plan.existing) as old:
+                copy_messages(old, writer, skip_topic=lambda topic: topic not in kept_topics)
+                copy_metadata(old, writer, skip=lambda name: name not in kept_records)
+        for run in runs:
+            for output in run.spec.outputs:
+                record = scorer_record(run.spec, output, run.model_sha256, run.source_sha256)
+                schemas.validate("workbench.ScorerMetadata", record, f"{plan.output}: metadata scorer:{record['label']}")
+                writer.metadata(channels.SCORER_METADATA_PREFIX + record["label"], record)
+        writer.metadata(channels.SOURCE_METADATA, {"path": str(plan.source), "sha256": plan.source_sha256})
+
+
+def _score_writer(label: str, t: int, value: float, fields: dict[str, Any]) -> Callable[[Any], None]:
+    return lambda writer: writer.score(label, t, value, **fields)
+
+
+def _image_writer(label: str, t: int, png: bytes) -> Callable[[Any], None]:
+    return lambda writer: writer.image(channels.attention_topic(label), t, png, fmt="png")
+
+
+# ---------------------------------------------------------------------------------------------
+# The verb
+
+
+def score_logs(
+    logs: Sequence[str | Path],
+    specs: Sequence[ScorerSpec],
+    options: ScoreOptions,
+    *,
+    quiet: bool = True,
+) -> list[LogScoreResult]:
+    """Score every log with every scorer and write the derived logs.
+
+    Args:
+        logs: input simulation logs (never modified).
+        specs: the scorers (see :func:`workbench.scoring.parse_scorer_spec`).
+        options: output folder, resume/force, batch size, executor.
+        quiet: no progress bar (the bar counts frames x scorers).
+
+    Returns:
+        One :class:`LogScoreResult` per input, in order.
+    """
+    from workbench.distributed import make_executor
+
+    if not logs:
+        raise UsageError("no input logs given")
+    if not specs:
+        raise UsageError("no --scorer given")
+    labels = [label for spec in specs for label in spec.output_labels().values()]
+    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    if duplicates:
+        raise UsageError(f"two scorers write the same channel label(s) {', '.join(duplicates)}; set label=... on one of them")
+    sources = [Path(p) for p in logs]
+    names = [p.name for p in sources]
+    clashes = sorted({n for n in names if names.count(n) > 1})
+    if clashes:
+        raise UsageError(f"inputs with the same file name would write the same output: {', '.join(clashes)}")
+    executor = make_executor(options.executor, options.address)
+    started = time.perf_counter()
+    hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
+    plans = [_plan(source, specs, hashes, options) for source in sources]
+    tasks = [
+        (str(plan.source), spec, options.batch_size, str(options.root), plan.source_sha256)
+        for plan in plans
+        for spec in plan.compute
+    ]
+    weights = [plan.n_frames for plan in plans for _spec in plan.compute]
+    with progress_bar(sum(weights), f"score ({executor.name})", quiet=quiet or not tasks) as advance:
+        runs = executor.map(run_scorer, tasks, weights, advance)
+    results = []
+    index = 0
+    for plan in plans:
+        mine = runs[index : index + len(plan.compute)]
+        index += len(plan.compute)
+        if mine:
+            write_output(plan, mine, options.scores_only)
+        results.append(
+            LogScoreResult(
+                source=plan.source,
+                output=plan.output,
+                n_frames=plan.n_frames,
+                computed=[label for run in mine for label in run.spec.output_labels().values()],
+                kept=[label for label in plan.kept if label not in plan.skipped],
+                skipped=plan.skipped,
+                seconds=time.perf_counter() - started,
+            )
+        )
+    return results
