@@ -1,9 +1,156 @@
-"""`workbench evaluate` (being built)."""
+"""`workbench evaluate`, `workbench replicate icst2024` and `workbench report`."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from cli._common import QUIET_OPTION, console, guarded, parse_float_list
+
+PROTOCOL_HELP = "workbench (corrected, default), icst2024 (faithful to the paper's package) or both."
+CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
+TTF_HELP = "Comma-separated times to failure, seconds."
+
+
+def _print_headline(run_tables: dict, title: str) -> None:
+    import polars as pl
+
+    from workbench.pipeline.evaluate import EvaluationRun
+
+    table = EvaluationRun(Path("."), run_tables, 0.0, 0, []).headline()
+    console.print(title)
+    with pl.Config(tbl_rows=60, tbl_cols=12, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3):
+        console.print(str(table))
+
+
+@guarded
+def evaluate(
+    logs: list[Path] = typer.Argument(..., help="Derived logs (.mcap) with /uncertainty/<scorer> channels."),
+    out: Path = typer.Option(..., "--out", "-o", help="Results folder (Parquet tables + run.json)."),
+    protocol: str = typer.Option("workbench", "--protocol", help=PROTOCOL_HELP),
+    confidence: str = typer.Option("0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP),
+    ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
+    aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
+    fps: float | None = typer.Option(None, "--fps", help="icst2024 only: fixed frame rate (default: max(frame) // max(time))."),
+    benchmark: str | None = typer.Option(None, "--benchmark", help="Override the benchmark of every log."),
+    nominal: list[str] = typer.Option([], "--nominal", help="Simulation name or log stem to treat as nominal (repeatable); the others become anomalous."),
+    calibrate: list[str] = typer.Option([], "--calibrate", help="BENCHMARK=NOMINAL_SIM[,...]: calibrate a benchmark on these nominal simulations (repeatable)."),
+    scorer: list[str] = typer.Option([], "--scorer", "-s", help="Evaluate only these scorer labels (repeatable)."),
+    report: bool = typer.Option(False, "--report", help="Also write the HTML/Markdown report into OUT."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
+    from workbench.evaluation import EvaluationConfig
+    from workbench.pipeline.evaluate import (
+        EvaluateOptions,
+        evaluate_logs,
+        parse_calibration,
+        protocols_of,
+    )
+
+    config = EvaluationConfig(
+        confidences=tuple(parse_float_list(confidence, "--confidence")),
+        ttfs=tuple(parse_float_list(ttf, "--ttf")),
+        aggregation=aggregation,
+        fps=fps,
+        calibration=parse_calibration(calibrate),
+    )
+    options = EvaluateOptions(
+        protocols=protocols_of(protocol),
+        benchmark=benchmark,
+        nominal=tuple(nominal) if nominal else None,
+        scorers=tuple(scorer) if scorer else None,
+    )
+    run = evaluate_logs(logs, out, config, options, quiet=quiet)
+    console.print(f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s")
+    _print_headline(run.tables, "best confidence per scorer and benchmark (micro, mean over TTF):")
+    if report:
+        from workbench.pipeline.report import write_report
+
+        result = write_report(out)
+        console.print(f"report: {result.html}")
+
+
+replicate_app = typer.Typer(help="Re-derive published results from their replication packages.", no_args_is_help=True)
+
+
+@replicate_app.command("icst2024")
+@guarded
+def replicate_icst2024(
+    data_dir: Path = typer.Argument(..., help="Replication-package folder (shared/icst2024 or a clone of the upstream repository)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Results folder."),
+    protocol: str = typer.Option("both", "--protocol", help=PROTOCOL_HELP.replace("(corrected, default)", "(corrected)") + " Default both."),
+    fps: int = typer.Option(35, "--fps", help="Fixed frame rate of the faithful protocol and of the rebuilt timestamps."),
+    off_track_run_s: float = typer.Option(0.0, "--off-track-run-s", help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest consistent with the onsets)."),
+    model: list[str] = typer.Option([], "--model", help="Only these models (score CSV stems; repeatable)."),
+    confidence: str = typer.Option("0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP),
+    ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
+    aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
+    report: bool = typer.Option(True, "--report/--no-report", help="Write the HTML/Markdown report into OUT."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Evaluate the published score traces of the ICST 2024 paper with both protocols."""
+    import polars as pl
+
+    from workbench.pipeline.evaluate import protocols_of
+    from workbench.pipeline.replicate import ReplicateOptions, protocol_deltas
+    from workbench.pipeline.replicate import replicate_icst2024 as run_replication
+
+    options = ReplicateOptions(
+        protocols=protocols_of(protocol),
+        fps=fps,
+        off_track_run_s=off_track_run_s,
+        models=tuple(model) if model else None,
+        confidences=tuple(parse_float_list(confidence, "--confidence")),
+        ttfs=tuple(parse_float_list(ttf, "--ttf")),
+        aggregation=aggregation,
+    )
+    run = run_replication(data_dir, out, options, quiet=quiet)
+    n_sims = run.tables["simulations"]["simulation"].n_unique()
+    console.print(
+        f"{run.out_dir}: {len(run.models)} models, {n_sims} simulations, protocols {', '.join(options.protocols)}: "
+        f"evaluation {run.evaluate_seconds:.2f} s, total {run.seconds:.2f} s"
+    )
+    for note in run.skipped:
+        console.print(f"  skipped: {note}")
+    if "conformance" in run.tables and run.tables["conformance"].height:
+        c = run.tables["conformance"]
+        console.print(
+            f"conformance with the published {fps}_fps results: max threshold relative error "
+            f"{c['max_threshold_rel_error'].max():.2e}, outcome agreement {c['agreement'].min():.4f} (worst model/confidence)"
+        )
+    deltas = protocol_deltas(run.tables["summary"])
+    if deltas.height:
+        mean = deltas.group_by("model", "benchmark", maintain_order=True).agg(pl.col("delta_recall", "delta_f3").mean())
+        console.print("corrected - faithful (macro over simulations, mean over TTF and confidence levels):")
+        with pl.Config(tbl_rows=60, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3):
+            console.print(str(mean))
+    if report:
+        from workbench.pipeline.report import write_report
+
+        result = write_report(out)
+        console.print(f"report: {result.html}")
+
+
+@guarded
+def report(
+    results: Path = typer.Argument(..., help="Results folder written by evaluate or replicate."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Where to write report.html and report.md (default: RESULTS)."),
+    max_timelines: int = typer.Option(24, "--max-timelines", help="At most this many simulation timelines."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Self-contained HTML report (figures embedded) and its Markdown twin, from the Parquet tables."""
+    from workbench.pipeline.report import ReportOptions, write_report
+
+    result = write_report(results, ReportOptions(out_dir=out, max_timelines=max_timelines), quiet=quiet)
+    console.print(f"{result.html}\n{result.markdown}")
+    for note in result.notes:
+        console.print(f"  note: {note}")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to the app."""
+    """Add `evaluate`, `replicate` (group) and `report` to the app."""
+    app.command("evaluate")(evaluate)
+    app.add_typer(replicate_app, name="replicate")
+    app.command("report")(report)

@@ -430,15 +430,20 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
             schema={"simulation": pl.String, "benchmark": pl.String, "failure": pl.Int64, "onset_frame": pl.Int64,
                     "onset_t_ns": pl.Int64, "ttf": pl.Float64, "lo": pl.Int64, "hi": pl.Int64,
                     "detectable": pl.Boolean, "reason": pl.String, "window_first_frame": pl.Int64,
-                    "window_last_frame": pl.Int64}
+                    "window_last_frame": pl.Int64, "window_start_ns": pl.Int64, "window_end_ns": pl.Int64}
         )
     result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))
-    lo_g, hi_g, det = result["lo"].to_numpy(), result["hi"].to_numpy(), result["detectable"].to_numpy()
-    first = np.where(det, frame[np.minimum(lo_g, len(frame) - 1)], -1)
-    last = np.where(det, frame[np.clip(hi_g - 1, 0, len(frame) - 1)], -1)
+    lo_g, hi_g = result["lo"].to_numpy(), result["hi"].to_numpy()
+    first_row = np.minimum(lo_g, len(frame) - 1)
+    last_row = np.clip(hi_g - 1, 0, len(frame) - 1)
     return result.with_columns(
-        pl.Series("window_first_frame", first).replace(-1, None),
-        pl.Series("window_last_frame", last).replace(-1, None),
+        pl.Series("window_first_frame", frame[first_row]),
+        pl.Series("window_last_frame", frame[last_row]),
+        pl.Series("window_start_ns", t[first_row]),
+        pl.Series("window_end_ns", t[last_row]),
+    ).with_columns(
+        [pl.when(pl.col("detectable")).then(pl.col(c)).otherwise(None).alias(c)
+         for c in ("window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns")]
     )
 
 
@@ -495,7 +500,7 @@ def score_failures(df: pl.DataFrame, fw: pl.DataFrame, labels: list[str], thresh
         )
         .select(
             "protocol", "scorer", "simulation", "benchmark", "confidence", "ttf", "failure", "onset_frame",
-            "onset_t_ns", "window_first_frame", "window_last_frame", "window_score", "score", "threshold",
+            "onset_t_ns", "window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns", "window_score", "score", "threshold",
             "outcome", "reason",
         )
         .sort("scorer", "simulation", "confidence", "ttf", "failure")
@@ -512,7 +517,7 @@ def mark_eligible(windows: pl.DataFrame, df: pl.DataFrame, guard_s: float) -> pl
     holds no off-track frame and does not overlap the ``guard_s`` seconds before an onset."""
     onsets = df.filter(pl.col("onset") & (pl.col("role") == "anomalous")).select("simulation", pl.col("t_ns").alias("next_onset_ns")).sort("next_onset_ns")
     guard = int(round(guard_s * NS_PER_S))
-    with_next = windows.sort("start_ns").join_asof(onsets, left_on="start_ns", right_on="next_onset_ns", by="simulation", strategy="forward")
+    with_next = windows.sort("start_ns").join_asof(onsets, left_on="start_ns", right_on="next_onset_ns", by="simulation", strategy="forward", check_sortedness=False)
     near = pl.col("next_onset_ns").is_not_null() & ((pl.col("next_onset_ns") - guard) < pl.col("end_ns"))
     return with_next.with_columns(
         pl.when(pl.col("role") == "anomalous").then(~pl.col("off_track") & ~near).otherwise(pl.lit(False)).alias("eligible")
@@ -616,19 +621,33 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
     frame ``i + fps*s`` is; scores are the raw per-frame scores.
     """
     rows = []
-    first = failures.filter(pl.col("confidence") == config.confidences[0])
-    nominal = windows.filter(pl.col("role") == "nominal").select("scorer", "simulation", "value").join(groups, on="simulation")
-    for (scorer, benchmark, ttf), group in first.group_by(["scorer", "benchmark", "ttf"], maintain_order=True):
-        pos = group.filter(pl.col("outcome") != "undetectable")["window_score"].drop_nulls().to_numpy()
-        neg = nominal.filter((pl.col("scorer") == scorer) & (pl.col("benchmark") == benchmark))["value"].drop_nulls().to_numpy()
-        rows.append({"level": "window", "scorer": scorer, "benchmark": benchmark, "simulation": None, "ttf": ttf,
+    positives = (
+        failures.filter((pl.col("confidence") == config.confidences[0]) & (pl.col("outcome") != "undetectable"))
+        .group_by("scorer", "benchmark", "ttf", maintain_order=True)
+        .agg(pl.col("window_score").drop_nulls().alias("pos"))
+    )
+    negatives = (
+        windows.filter(pl.col("role") == "nominal")
+        .select("scorer", "simulation", "value")
+        .join(groups, on="simulation")
+        .group_by("scorer", "benchmark")
+        .agg(pl.col("value").drop_nulls().alias("neg"))
+    )
+    for r in positives.join(negatives, on=["scorer", "benchmark"], how="left").iter_rows(named=True):
+        pos = np.asarray(r["pos"], dtype=np.float64)
+        neg = np.asarray(r["neg"] or [], dtype=np.float64)
+        rows.append({"level": "window", "scorer": r["scorer"], "benchmark": r["benchmark"], "simulation": None, "ttf": r["ttf"],
                      "n_positive": int(pos.size), "n_negative": int(neg.size), "auc_roc": auc_roc(pos, neg), "auc_pr": auc_pr(pos, neg)})
     fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
-    for (name,), sim in df.filter(pl.col("role") == "anomalous").group_by(["simulation"], maintain_order=True):
-        off = sim["off_track"].to_numpy()
+    anomalous = df.filter(pl.col("role") == "anomalous")
+    off_all = anomalous["off_track"].to_numpy()
+    score_all = {s: anomalous[SCORE_PREFIX + s].fill_null(np.nan).to_numpy().astype(np.float64) for s in labels}
+    bounds = anomalous.group_by("simulation", maintain_order=True).agg(pl.col("benchmark").first(), pl.len().alias("n"))
+    begin = 0
+    for name, benchmark, n in bounds.iter_rows():
+        off = off_all[begin : begin + n]
         for ttf in config.ttfs:
             span = int(round(fps_of[name] * ttf))
-            n = off.size
             starts = np.zeros(n, dtype=np.int64)
             if n > span:
                 starts[: n - span] = (~off[: n - span] & off[span:]).astype(np.int64)
@@ -637,10 +656,11 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
             j = np.arange(n)
             label = (cum[j + 1] - cum[np.maximum(j - span, 0)]) > 0
             for scorer in labels:
-                s = sim[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy().astype(np.float64)
-                rows.append({"level": "frame", "scorer": scorer, "benchmark": sim["benchmark"][0], "simulation": name, "ttf": ttf,
+                s = score_all[scorer][begin : begin + n]
+                rows.append({"level": "frame", "scorer": scorer, "benchmark": benchmark, "simulation": name, "ttf": ttf,
                              "n_positive": int(label.sum()), "n_negative": int((~label).sum()),
                              "auc_roc": auc_roc(s[label], s[~label]), "auc_pr": auc_pr(s[label], s[~label])})
+        begin += n
     schema = {"level": pl.String, "scorer": pl.String, "benchmark": pl.String, "simulation": pl.String, "ttf": pl.Float64,
               "n_positive": pl.Int64, "n_negative": pl.Int64, "auc_roc": pl.Float64, "auc_pr": pl.Float64}
     return pl.DataFrame(rows, schema=schema).with_columns(pl.lit(config.protocol).alias("protocol"))

@@ -11,7 +11,8 @@ Layout (upstream repository ``misbehaviour-prediction-with-uncertainty-quantific
 - ``failures.csv`` (shared subset only): ``simulation,failure_onsets``.
 
 The per-frame off-track series were not published; :func:`frame_table` rebuilds one from the
-onsets (one second of frames, cut short before the next onset so that every onset stays one).
+onsets (runs of a chosen length, one frame by default, cut short before the next onset so that
+every onset stays one).
 """
 
 from __future__ import annotations
@@ -162,16 +163,19 @@ def frame_table(
     fps: float,
     nominal: tuple[str, ...] = NOMINAL_SIMULATIONS,
     label: str | None = None,
+    off_track_run_frames: int = 1,
 ) -> pl.DataFrame:
     """The long frame table of one model's score CSVs (the rows of ``find_score_files`` for it).
 
     Args:
         files: rows of :func:`find_score_files` for one model.
         onsets: :func:`read_failures`; simulations neither in it nor in ``nominal`` are left out.
-        fps: the frame rate of the rebuilt timestamps (``t_ns = frame * 1e9 / fps``) and of the
-            off-track runs (one second).
+        fps: the frame rate of the rebuilt timestamps (``t_ns = frame * 1e9 / fps``).
         nominal: names of the nominal simulations.
         label: scorer label of the score column (default: the method folder, ``DE``/``MC``).
+        off_track_run_frames: length of each rebuilt off-track run (cut before the next onset).
+            The default, one frame, is the shortest run consistent with the onsets: the
+            published decisions agree best with it (docs/evaluation.md).
 
     Returns:
         Columns ``simulation``, ``benchmark``, ``role``, ``frame``, ``t_ns``, ``off_track``,
@@ -186,7 +190,7 @@ def frame_table(
         n = scores.size
         role = "nominal" if name in nominal else "anomalous"
         try:
-            off = off_track_from_onsets(n, onsets.get(name, []) if role == "anomalous" else [], int(round(fps)))
+            off = off_track_from_onsets(n, onsets.get(name, []) if role == "anomalous" else [], off_track_run_frames)
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
         frame = np.arange(n, dtype=np.int64)

@@ -1,0 +1,85 @@
+"""`workbench report DIR`: HTML + Markdown report from a results folder's Parquet tables."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import polars as pl
+
+from workbench.errors import ConfigError
+
+BENCH_SCORERS = "bench_scorers"
+REQUIRED = ("summary", "thresholds", "failures", "frames")
+OPTIONAL = ("comparisons", "auc", "simulations", "conformance")
+FIGURE_DIR = "report_figures"
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """Where to write and how much to draw.
+
+    Attributes:
+        out_dir: folder of ``report.html``, ``report.md`` and ``report_figures/`` (default: the
+            results folder).
+        max_timelines: at most this many timelines (one per anomalous simulation and method).
+    """
+
+    out_dir: Path | None = None
+    max_timelines: int = 24
+
+    def __post_init__(self) -> None:
+        if self.max_timelines < 0:
+            raise ConfigError(f"max_timelines must be >= 0, got {self.max_timelines}")
+
+
+@dataclass
+class ReportResult:
+    html: Path
+    markdown: Path
+    figures: list[Path]
+    notes: list[str] = field(default_factory=list)
+
+
+def write_report(results_dir: str | Path, options: ReportOptions | None = None, *, quiet: bool = True) -> ReportResult:
+    """Read the tables of ``results_dir`` and write the report (atomically, file by file).
+
+    Raises:
+        LogFormatError: a required table is missing or unreadable.
+    """
+    from workbench.io.atomic import atomic_output
+    from workbench.io.tables import has_table, read_run, read_table
+    from workbench.progress import progress_bar
+    from workbench.report.render import build_report, to_html, to_markdown
+
+    options = options or ReportOptions()
+    results_dir = Path(results_dir)
+    out = options.out_dir or results_dir
+    with progress_bar(3, "report", quiet=quiet) as advance:
+        tables = {name: read_table(results_dir, name) for name in REQUIRED}
+        tables.update({name: read_table(results_dir, name) for name in OPTIONAL if has_table(results_dir, name)})
+        bench = read_table(results_dir, BENCH_SCORERS) if has_table(results_dir, BENCH_SCORERS) else None
+        run = read_run(results_dir)
+        advance(1)
+        report = build_report(tables, run, max_timelines=options.max_timelines, bench_scorers=bench)
+        advance(1)
+        figure_paths = []
+        for name, png in report.figures().items():
+            path = out / FIGURE_DIR / f"{name}.png"
+            with atomic_output(path) as handle:
+                handle.write(png)
+            figure_paths.append(path)
+        html_path, md_path = out / "report.html", out / "report.md"
+        with atomic_output(html_path, "w") as handle:
+            handle.write(to_html(report))
+        with atomic_output(md_path, "w") as handle:
+            handle.write(to_markdown(report, FIGURE_DIR))
+        advance(1)
+    return ReportResult(html_path, md_path, figure_paths, report.notes)
+
+
+def summary_frame(results_dir: str | Path) -> pl.DataFrame:
+    """The ``summary`` table of a results folder (for notebooks)."""
+    from workbench.io.tables import read_table
+
+    return read_table(results_dir, "summary")

@@ -1,0 +1,97 @@
+"""The report's figures (matplotlib, Agg backend), returned as PNG bytes."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import polars as pl
+
+OUTCOME_COLOURS = {"detected": "#2e7d32", "missed": "#c62828", "undetectable": "#9e9e9e"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    _pyplot().close(fig)
+    return buffer.getvalue()
+
+
+def f3_confidence_figure(curves: pl.DataFrame) -> bytes:
+    """F3 (all benchmarks, mean over TTF) against the confidence level, one line per method and
+    one panel per protocol (the paper's Fig. 5)."""
+    plt = _pyplot()
+    protocols = curves["protocol"].unique().sort().to_list()
+    fig, axes = plt.subplots(1, len(protocols), figsize=(5.5 * len(protocols), 3.6), squeeze=False, sharey=True)
+    for ax, protocol in zip(axes[0], protocols, strict=True):
+        sub = curves.filter(pl.col("protocol") == protocol)
+        levels = sorted(sub["confidence"].unique().to_list())
+        for method in sub["method"].unique().sort().to_list():
+            m = sub.filter(pl.col("method") == method).sort("confidence")
+            x = [levels.index(c) for c in m["confidence"].to_list()]
+            ax.plot(x, (m["f3"] * 100).to_list(), marker="o", label=method)
+        ax.set_xticks(range(len(levels)), [f"{c:g}" for c in levels])
+        ax.set_xlabel("confidence level")
+        ax.set_title(f"protocol {protocol}")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("F3 (%)")
+    axes[0][-1].legend(fontsize=7, loc="best")
+    return _png(fig)
+
+
+def timeline_figure(
+    t_s: np.ndarray,
+    score: np.ndarray,
+    off_track: np.ndarray,
+    threshold: float,
+    failures: pl.DataFrame,
+    fps: float,
+    title: str,
+) -> bytes:
+    """One anomalous simulation: the score, the threshold, the off-track frames, each onset and
+    its detection window (coloured by outcome) for every TTF.
+
+    Args:
+        t_s: ``(n,)`` frame times in seconds.
+        score: ``(n,)`` per-frame scores (higher = more uncertain).
+        off_track: ``(n,)`` bool.
+        threshold: the threshold drawn.
+        failures: rows of the ``failures`` table of this simulation, method and confidence.
+        fps: frames per second, to place frame-numbered windows on the time axis.
+        title: figure title.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 2.6))
+    ax.plot(t_s, score, lw=0.7, color="#1565c0", label="score")
+    ax.axhline(threshold, color="#ef6c00", lw=1, ls="--", label=f"threshold {threshold:.3g}")
+    if off_track.any():
+        top = np.nanmax(score) if np.isfinite(np.nanmax(score)) else 1.0
+        ax.fill_between(t_s, 0, top, where=off_track, color="#ffcdd2", alpha=0.6, step="mid", label="off track", lw=0)
+    ttfs = sorted(failures["ttf"].unique().to_list())
+    for row in failures.iter_rows(named=True):
+        onset = row["onset_t_ns"] / 1e9
+        ax.axvline(onset, color="#b71c1c", lw=0.8)
+        if row["window_start_ns"] is None:
+            continue
+        # the window holds frames up to window_end_ns: draw it to the end of that frame
+        start, end = row["window_start_ns"] / 1e9, row["window_end_ns"] / 1e9 + 1.0 / fps
+        level = ttfs.index(row["ttf"])
+        ax.axvspan(start, end, ymin=0.02 + 0.08 * level, ymax=0.08 + 0.08 * level, color=OUTCOME_COLOURS[row["outcome"]], alpha=0.9)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("score")
+    ax.set_title(title, fontsize=9)
+    handles = [plt.Line2D([], [], color=c, lw=6) for c in OUTCOME_COLOURS.values()]
+    first = ax.legend(loc="upper left", fontsize=7)
+    ax.add_artist(first)
+    ax.legend(handles, [f"window: {k}" for k in OUTCOME_COLOURS], loc="upper right", fontsize=7)
+    ax.grid(alpha=0.2)
+    return _png(fig)

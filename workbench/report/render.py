@@ -1,0 +1,234 @@
+"""Build the report from the result tables: one document model rendered to HTML and Markdown.
+
+The HTML is self-contained (PNG figures embedded as base64); the Markdown twin links the same
+PNGs, written beside it. Everything comes from the Parquet tables, so a report can be rebuilt
+without rescoring.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from workbench.report import figures
+from workbench.report import tables as rt
+
+
+@dataclass
+class Block:
+    kind: str  # "h2" | "p" | "table" | "figure"
+    text: str = ""
+    table: pl.DataFrame | None = None
+    png: bytes = b""
+    name: str = ""
+
+
+@dataclass
+class Report:
+    title: str
+    blocks: list[Block] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def h2(self, text: str) -> None:
+        self.blocks.append(Block("h2", text))
+
+    def p(self, text: str) -> None:
+        self.blocks.append(Block("p", text))
+
+    def table(self, df: pl.DataFrame) -> None:
+        self.blocks.append(Block("table", table=df))
+
+    def figure(self, png: bytes, name: str, caption: str) -> None:
+        self.blocks.append(Block("figure", text=caption, png=png, name=name))
+
+    def figures(self) -> dict[str, bytes]:
+        return {b.name: b.png for b in self.blocks if b.kind == "figure"}
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        if np.isnan(value):
+            return "n/a"
+        return f"{value:.4g}" if abs(value) < 1e-2 and value != 0 else f"{value:.3f}".rstrip("0").rstrip(".") if not float(value).is_integer() else f"{value:.0f}"
+    if isinstance(value, list):
+        return ", ".join(map(str, value))
+    return str(value)
+
+
+def to_markdown(report: Report, figure_dir: str) -> str:
+    """The Markdown twin; figures are linked as ``<figure_dir>/<name>.png``."""
+    lines = [f"# {report.title}", ""]
+    for block in report.blocks:
+        if block.kind == "h2":
+            lines += [f"## {block.text}", ""]
+        elif block.kind == "p":
+            lines += [block.text, ""]
+        elif block.kind == "figure":
+            lines += [f"![{block.text}]({figure_dir}/{block.name}.png)", "", f"*{block.text}*", ""]
+        elif block.kind == "table" and block.table is not None:
+            df = block.table
+            if df.height == 0:
+                lines += ["(no rows)", ""]
+                continue
+            lines.append("| " + " | ".join(df.columns) + " |")
+            lines.append("|" + "|".join("---" for _ in df.columns) + "|")
+            for row in df.iter_rows():
+                lines.append("| " + " | ".join(_fmt(v).replace("|", "\\|") for v in row) + " |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;font-size:12px;margin:0.5em 0 1.5em}
+th,td{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#f0f0f0}
+td:first-child,th:first-child{text-align:left}img{max-width:100%}figcaption{font-size:12px;color:#555}
+h2{border-bottom:1px solid #ddd;padding-bottom:0.2em;margin-top:1.6em}
+"""
+
+
+def to_html(report: Report) -> str:
+    """Self-contained HTML: styles inline, figures as base64 PNG."""
+    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
+           f"<h1>{html.escape(report.title)}</h1>"]
+    for block in report.blocks:
+        if block.kind == "h2":
+            out.append(f"<h2>{html.escape(block.text)}</h2>")
+        elif block.kind == "p":
+            out.append(f"<p>{html.escape(block.text)}</p>")
+        elif block.kind == "figure":
+            data = base64.b64encode(block.png).decode("ascii")
+            out.append(f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>")
+        elif block.kind == "table" and block.table is not None:
+            df = block.table
+            if df.height == 0:
+                out.append("<p>(no rows)</p>")
+                continue
+            head = "".join(f"<th>{html.escape(c)}</th>" for c in df.columns)
+            body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in row) + "</tr>" for row in df.iter_rows())
+            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def _timelines(report: Report, frames: pl.DataFrame, failures: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame, sims: pl.DataFrame, max_timelines: int) -> None:
+    frames = rt.with_method(frames) if "model" in frames.columns else frames
+    failures = rt.with_method(failures)
+    thresholds = rt.with_method(thresholds)
+    protocol = "workbench" if "workbench" in failures["protocol"].unique().to_list() else failures["protocol"][0]
+    chosen = best.filter(pl.col("protocol") == protocol)
+    candidates = (
+        failures.filter(pl.col("protocol") == protocol)
+        .select("method", "scorer", "simulation", "benchmark").unique()
+        .join(chosen.select("method", "confidence"), on="method")
+        .sort("simulation", "method")
+    )
+    total = candidates.height
+    if total == 0:
+        report.p("No anomalous simulation with failures to draw.")
+        return
+    # spread the cap over simulations first: one method per simulation, round-robin over methods
+    methods = candidates["method"].unique().sort().to_list()
+    sims_list = candidates["simulation"].unique().sort().to_list()
+    picked = []
+    for i, sim in enumerate(sims_list):
+        options = candidates.filter(pl.col("simulation") == sim)
+        want = methods[i % len(methods)]
+        row = options.filter(pl.col("method") == want)
+        picked.append((row if row.height else options).row(0, named=True))
+        if len(picked) >= max_timelines:
+            break
+    shown = len(picked)
+    if shown < total:
+        message = f"Showing {shown} of {total} timelines (simulation x method): one method per simulation, in turn; raise --max-timelines for more."
+        report.p(message)
+        report.notes.append(message)
+    fps_of = {}
+    if sims.height:
+        keyed = rt.with_method(sims) if "model" in sims.columns else sims
+        for r in keyed.filter(pl.col("protocol") == protocol).iter_rows(named=True):
+            fps_of[(r.get("method"), r["simulation"])] = r["fps"]
+            fps_of[(None, r["simulation"])] = r["fps"]
+    for k, row in enumerate(picked):
+        method, scorer, sim, confidence = row["method"], row["scorer"], row["simulation"], row["confidence"]
+        f = frames.filter(pl.col("simulation") == sim)
+        if "method" in f.columns:
+            f = f.filter(pl.col("method") == method)
+        column = f"score:{scorer}"
+        if column not in f.columns or f.height == 0:
+            continue
+        th = thresholds.filter((pl.col("protocol") == protocol) & (pl.col("method") == method) & (pl.col("scorer") == scorer)
+                               & (pl.col("benchmark") == row["benchmark"]) & ((pl.col("confidence") - confidence).abs() < 1e-12))
+        fl = failures.filter((pl.col("protocol") == protocol) & (pl.col("method") == method) & (pl.col("simulation") == sim)
+                             & ((pl.col("confidence") - confidence).abs() < 1e-12))
+        fps = fps_of.get((method, sim)) or fps_of.get((None, sim)) or 1.0
+        counts = fl.group_by("outcome").len().sort("outcome")
+        summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
+        png = figures.timeline_figure(
+            f["t_ns"].to_numpy() / 1e9,
+            f[column].fill_null(np.nan).to_numpy(),
+            f["off_track"].to_numpy(),
+            float(th["threshold"][0]) if th.height else float("nan"),
+            fl,
+            float(fps),
+            f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
+        )
+        report.figure(png, f"timeline_{k:03d}", f"{sim}, {method}: score, threshold, onsets (red) and detection windows per TTF (bars, bottom up)")
+
+
+def build_report(tables: dict[str, pl.DataFrame], run: dict[str, Any], *, max_timelines: int = 24, bench_scorers: pl.DataFrame | None = None) -> Report:
+    """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
+    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
+    summary = tables["summary"]
+    report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
+    protocols = sorted(summary["protocol"].unique().to_list())
+    methods = sorted(rt.with_method(summary)["method"].unique().to_list())
+    config = run.get("config", {})
+    report.p(
+        f"Protocols: {', '.join(protocols)}. Methods: {', '.join(methods)}. Confidence levels: "
+        f"{', '.join(f'{c:g}' for c in config.get('confidences', []))}; times to failure (s): "
+        f"{', '.join(f'{t:g}' for t in config.get('ttfs', []))}; window aggregate: {config.get('aggregation', '?')}. "
+        "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
+    )
+    best = rt.best_confidence(summary)
+    report.h2("Table I: precision, recall and F3 per benchmark and time to failure")
+    report.p("Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF).")
+    report.table(rt.table_one(summary))
+    report.h2("F3 against the confidence level (Fig. 5)")
+    report.figure(figures.f3_confidence_figure(rt.f3_by_confidence(summary)), "f3_confidence", "F3 over all benchmarks (micro, mean over TTF) per confidence level")
+    deltas = rt.protocol_deltas(summary)
+    if deltas.height:
+        report.h2("Corrected against faithful protocol")
+        report.p("Recall and F3 per method and benchmark, mean over simulations (macro), TTF and confidence levels; Δ = workbench - icst2024.")
+        report.table(deltas)
+    if "conformance" in tables and tables["conformance"].height:
+        report.h2("Conformance with the published results")
+        report.p("Thresholds against the published ones (relative error) and agreement of the per-failure outcomes published as detected or missed.")
+        report.table(tables["conformance"])
+    report.h2("Comparisons between methods (Mann-Whitney U, Cohen's d over per-simulation F3)")
+    comparisons = rt.comparisons_table(tables.get("comparisons", pl.DataFrame()), best)
+    if comparisons.height:
+        report.table(comparisons)
+    else:
+        report.p("Only one method: nothing to compare.")
+    if "auc" in tables and tables["auc"].height:
+        report.h2("Threshold-free metrics")
+        report.p("Window level: detection windows of detectable failures against nominal windows. frame_*: mean over simulations of the per-frame variant of the replication package.")
+        report.table(rt.auc_table(tables["auc"]))
+    if bench_scorers is not None and bench_scorers.height:
+        report.h2("Scorer cost")
+        report.p("From bench_scorers.parquet (workbench bench scorers).")
+        report.table(bench_scorers)
+    report.h2("Timelines of the anomalous simulations")
+    _timelines(report, tables["frames"], tables["failures"], tables["thresholds"], best, tables.get("simulations", pl.DataFrame()), max_timelines)
+    report.h2("Thresholds")
+    th = rt.with_method(tables["thresholds"]).select("protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows")
+    report.table(th.sort("protocol", "method", "benchmark", "confidence"))
+    return report
