@@ -1,9 +1,39 @@
-"""`workbench train selforacle` (being built)."""
+"""`workbench train selforacle LOG.mcap... --out PATH`: the SelfOracle VAE baseline."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+from cli._common import QUIET_OPTION, console, guarded
+from cli.train import train_app
+
+
+@guarded
+def selforacle(
+    logs: list[Path] = typer.Argument(..., help="Nominal simulation logs (.mcap); every camera frame is a training sample."),
+    out: Path = typer.Option(..., "--out", "-o", help="Checkpoint to write (.safetensors + .json card; 157 MB)."),
+    epochs: int = typer.Option(10, "--epochs", help="Training epochs."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial weights, the shuffling and the latent noise."),
+    batch_size: int = typer.Option(64, "--batch-size"),
+    learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
+    every: int = typer.Option(1, "--every", help="Use every k-th frame of each log."),
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Train the SelfOracle VAE (dense 512, latent 2) on nominal frames; the score is its reconstruction MSE."""
+    from workbench.pipeline.train_selforacle import train_selforacle_from_logs
+
+    result = train_selforacle_from_logs(
+        logs, out, epochs=epochs, seed=seed, batch_size=batch_size, learning_rate=learning_rate, every=every, threads=threads, quiet=quiet
+    )
+    console.print(
+        f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, loss {result.losses[0]:.1f} -> "
+        f"{result.losses[-1]:.1f} in {result.seconds:.1f} s"
+    )
 
 
 def register(app: typer.Typer) -> None:
     """Add `selforacle` to the `train` group (see cli/train.py)."""
+    train_app.command("selforacle")(selforacle)

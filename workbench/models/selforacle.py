@@ -73,14 +73,19 @@ class SelfOracleVAE(nn.Module):
         return torch.mean((self.forward(x) - x) ** 2, dim=1)
 
 
-def preprocess_selforacle(frames: np.ndarray) -> torch.Tensor:
-    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` float32 in [0, 1] (whole frame, 80x160 RGB)."""
+def selforacle_pixels(frames: np.ndarray) -> np.ndarray:
+    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` uint8: the whole frame resized to 80x160, flattened."""
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
         raise ValueError(f"expected a (B, H, W, 3) uint8 RGB batch, got {frames.shape} {frames.dtype}")
     out = np.empty((len(frames), INPUT_HEIGHT, INPUT_WIDTH, 3), dtype=np.uint8)
     for i, frame in enumerate(frames):
         out[i] = cv2.resize(frame, (INPUT_WIDTH, INPUT_HEIGHT), interpolation=cv2.INTER_AREA)
-    return torch.from_numpy(out.reshape(len(frames), -1)).float().div_(255.0)
+    return out.reshape(len(frames), -1)
+
+
+def preprocess_selforacle(frames: np.ndarray) -> torch.Tensor:
+    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` float32 in [0, 1] (the VAE's input)."""
+    return torch.from_numpy(selforacle_pixels(frames)).float().div_(255.0)
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,8 @@ def train_selforacle(
     """Train a VAE on nominal frames.
 
     Args:
-        inputs: ``(N, 38400)`` float32 in [0, 1] (see :func:`preprocess_selforacle`).
+        inputs: ``(N, 38400)`` float32 in [0, 1] (see :func:`preprocess_selforacle`), or uint8
+            pixels (:func:`selforacle_pixels`), scaled batch by batch (a quarter of the memory).
         training: epochs, batch size, learning rate, seed.
         config: architecture.
         on_epoch: called with (epoch, mean loss) after every epoch (progress bars).
@@ -142,6 +148,8 @@ def train_selforacle(
         total = 0.0
         for start in range(0, n, training.batch_size):
             batch = inputs[order[start : start + training.batch_size]]
+            if batch.dtype == torch.uint8:
+                batch = batch.float().div_(255.0)
             optimiser.zero_grad(set_to_none=True)
             loss = vae_loss(model, batch, training.kl_weight, generator)
             loss.backward()
