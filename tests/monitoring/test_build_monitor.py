@@ -1,0 +1,61 @@
+"""`build_monitor`: a real scorer with the threshold an evaluation folder holds for its label."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+import pytest
+
+from workbench.errors import CalibrationError
+from workbench.io.tables import write_results
+from workbench.models.checkpoints import save_checkpoint
+from workbench.models.dave2 import Dave2, Dave2Config
+from workbench.pipeline.monitor import build_monitor
+
+
+def _thresholds(tmp_path, rows):
+    base = {"shape": 2.0, "scale": 0.1, "n_windows": 30, "aggregation": "max"}
+    table = pl.DataFrame([{**base, **r} for r in rows])
+    write_results(tmp_path / "results", {"thresholds": table}, {"protocol": "workbench"})
+    return tmp_path / "results"
+
+
+@pytest.fixture
+def mcd_model(tmp_path):
+    import torch
+
+    torch.manual_seed(0)
+    model = Dave2(Dave2Config(dropout_rate=0.2))
+    return save_checkpoint(model, tmp_path / "mcd", {"architecture": "dave2", "config": model.config.to_dict()})
+
+
+def test_monitor_gets_the_threshold_of_its_label_protocol_and_confidence(tmp_path, mcd_model):
+    results = _thresholds(
+        tmp_path,
+        [
+            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.5, "protocol": "workbench"},
+            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 9.0, "protocol": "icst2024"},
+            {"scorer": "mon", "benchmark": "ood", "confidence": 0.99, "threshold": 0.2, "protocol": "workbench"},
+        ],
+    )
+    monitor = build_monitor(f"mc_dropout:model={mcd_model},samples=4,label=mon", results, 0.999, failsafe="slow")
+    assert monitor.config.threshold == 0.5 and monitor.label == "mon"
+    assert monitor.config.failsafe.mode == "slow" and monitor.config.calibration["benchmark"] == "ood"
+    frame = np.zeros((1, 160, 320, 3), np.uint8)
+    assert monitor.scorer.score(frame)[monitor.scorer.outputs[0]].score.shape == (1,)
+
+
+def test_ambiguous_or_missing_calibration_is_a_clear_error(tmp_path, mcd_model):
+    results = _thresholds(
+        tmp_path,
+        [
+            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.5, "protocol": "workbench"},
+            {"scorer": "mon", "benchmark": "icse20", "confidence": 0.999, "threshold": 0.6, "protocol": "workbench"},
+        ],
+    )
+    spec = f"mc_dropout:model={mcd_model},samples=4,label=mon"
+    with pytest.raises(CalibrationError, match="benchmarks \\['icse20', 'ood'\\]; choose one with --calibration-benchmark"):
+        build_monitor(spec, results, 0.999)
+    assert build_monitor(spec, results, 0.999, benchmark="icse20").config.threshold == 0.6
+    with pytest.raises(CalibrationError, match="no threshold for scorer 'mon', benchmark 'ood', confidence 0.95"):
+        build_monitor(spec, results, 0.95, benchmark="ood")
