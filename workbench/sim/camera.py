@@ -104,10 +104,11 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
     arc = h - camera.hood_rows + (camera.hood_rows * 0.45) * (2 * (np.arange(w)[None, :] + 0.5) / w - 1) ** 2
     hood = rows >= arc
     # ground footprint of a pixel in texels -> mipmap level
-    # the area of the pixel's ground footprint (|Jacobian|) picks the level: the max of its
-    # sides would blur the far road sideways, where the footprint is long and thin
+    # the shorter side of the pixel's ground footprint picks the level: far away the footprint
+    # is long in depth and thin across, and lane lines run in depth, so sizing the level by the
+    # long side (or the area) would blur them away sideways
     fr, fc = np.gradient(forward), np.gradient(left)
-    foot = np.sqrt(np.abs(fr[0] * fc[1] - fr[1] * fc[0])) / camera.texel
+    foot = np.minimum(np.hypot(fr[0], fc[0]), np.hypot(fr[1], fc[1])) / camera.texel
     with np.errstate(divide="ignore"):
         level = np.clip(np.round(np.log2(np.maximum(foot, 1.0))), 0, levels - 1).astype(np.int8)
     level[sky] = levels - 1

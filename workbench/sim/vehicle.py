@@ -75,6 +75,9 @@ def step_bicycle(state: VehicleState, steering: float, throttle: float, dt: floa
 
 def cruise_throttle(speed: float, target_speed: float, params: VehicleParams) -> float:
     """Throttle in [-1, 1] of a proportional controller holding ``target_speed`` (m/s),
-    with a feed-forward term that cancels the drag at the target."""
+    with a feed-forward term that cancels the drag at the target. A target of 0 brakes fully
+    (a proportional brake would only approach the halt geometrically)."""
+    if target_speed <= 0.0:
+        return -1.0 if speed > 0.0 else 0.0
     feed_forward = params.drag * target_speed / params.max_accel
     return min(1.0, max(-1.0, feed_forward + params.speed_gain * (target_speed - speed)))
