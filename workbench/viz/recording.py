@@ -376,8 +376,11 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
     """
     import rerun.blueprint as rrb
 
+    # Legends in the top-left corner cover the start of the run, the least interesting part.
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)
     score_views = [
-        rrb.TimeSeriesView(origin=f"/scores/{label}", name=f"{label}: score and threshold") for label in labels
+        rrb.TimeSeriesView(origin=f"/scores/{label}", name=f"{label}: score and threshold", plot_legend=legend)
+        for label in labels
     ]
     camera_name = "camera" + (" + attention" if attention_labels else "")
     left = rrb.Vertical(
@@ -390,14 +393,15 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
     )
     right = rrb.Vertical(
         *score_views,
-        rrb.TimeSeriesView(origin="/driving/steering", name="steering"),
-        rrb.TimeSeriesView(origin="/driving/cte", name="cross-track error"),
+        rrb.TimeSeriesView(origin="/driving/steering", name="steering", plot_legend=legend),
+        rrb.TimeSeriesView(origin="/driving/cte", name="cross-track error", plot_legend=legend),
         rrb.StateTimelineView(origin="/timeline", name="off track · detection windows · alarms"),
-        row_shares=[2] * len(score_views) + [2, 2, 1],
+        row_shares=[3] * len(score_views) + [2, 2, 2],
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, right, column_shares=[2, 3]),
-        rrb.TimePanel(timeline=TIME),
+        # Collapsed: the time slider stays, the stream tree (a click away) leaves room for plots.
+        rrb.TimePanel(timeline=TIME, state="collapsed"),
         rrb.SelectionPanel(expanded=False),
         rrb.BlueprintPanel(expanded=False),
         collapse_panels=False,

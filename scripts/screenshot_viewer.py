@@ -1,0 +1,149 @@
+#!/usr/bin/env python
+"""Render a screenshot of the rerun viewer showing logs, headless (for docs/images/viewer.png).
+
+    .venv/bin/python scripts/screenshot_viewer.py LOG.mcap... --out docs/images/viewer.png \
+        [--at SECONDS] [--confidence 0.999] [--results DIR] [--size 1600x900]
+
+Steps: ``workbench view --save`` writes an ``.rrd``; the native rerun viewer is started on a
+virtual X display (``Xvfb``, started here when ``$DISPLAY`` is unset) with Mesa's software Vulkan
+driver (lavapipe), bound to 127.0.0.1; the viewer is driven over gRPC with
+``rerun.experimental.ViewerClient``: open the file, put the time cursor on the first alarm of
+the first anomalous log (or ``--at``), pause, save a screenshot. Every process started here is
+stopped at the end.
+
+Needs (Debian/Ubuntu): ``apt-get install -y xvfb mesa-vulkan-drivers libvulkan1 xdotool``
+(``xdotool`` optional: it parks the pointer so that no hover tooltip hides the plots).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+LAVAPIPE = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
+
+
+def _start_xvfb(width: int, height: int, env: dict[str, str]) -> subprocess.Popen | None:
+    if env.get("DISPLAY"):
+        return None
+    if shutil.which("Xvfb") is None:
+        sys.exit("no $DISPLAY and no Xvfb: apt-get install -y xvfb mesa-vulkan-drivers libvulkan1")
+    display = ":" + str(90 + os.getpid() % 9)
+    xvfb = subprocess.Popen(
+        ["Xvfb", display, "-screen", "0", f"{width}x{height}x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    env["DISPLAY"] = display
+    time.sleep(1.5)
+    if xvfb.poll() is not None:
+        sys.exit(f"Xvfb {display} exited with {xvfb.returncode}")
+    return xvfb
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("logs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "images" / "viewer.png")
+    parser.add_argument("--at", type=float, default=None, help="time (s) to show; default: first alarm")
+    parser.add_argument("--confidence", type=float, default=0.999)
+    parser.add_argument("--results", type=Path, default=None)
+    parser.add_argument("--size", default="1600x900", help="window size in points")
+    parser.add_argument("--settle", type=float, default=20.0, help="seconds to let the software renderer draw")
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.size.split("x"))
+
+    from workbench.pipeline.view import ViewRequest, view
+    from workbench.viz.timeline import ViewConfig, build_timeline
+    from workbench.viz.viewer import free_port, rerun_executable, wait_for_port
+
+    work = Path(tempfile.mkdtemp(prefix="viewer-shot-"))
+    rrd = work / "view.rrd"
+    result = view(
+        ViewRequest(logs=tuple(args.logs), out=rrd, results=args.results, config=ViewConfig(confidence=args.confidence)),
+        quiet=True,
+    )
+    at = args.at
+    if at is None:
+        from workbench.io import read_frame_table
+
+        anomalous = [(p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"] or list(
+            zip(args.logs, result.recordings, strict=True)
+        )
+        path, rec = anomalous[0]
+        df = read_frame_table(path).df
+        timeline = build_timeline(df, rec.thresholds, ViewConfig(confidence=args.confidence))
+        starts = sorted(int(s) for v in timeline.alarm_starts.values() for s in v)
+        frame = starts[0] if starts else (int(timeline.onsets[0]) if timeline.onsets.size else df.height // 2)
+        at = float(df["t_ns"][frame]) / 1e9 + 0.5  # just after the warning fires
+    print(f"showing {rrd} at t = {at:.2f} s")
+
+    env = dict(os.environ)
+    env.setdefault("XDG_RUNTIME_DIR", str(work))
+    if Path(LAVAPIPE).exists():
+        env.setdefault("VK_ICD_FILENAMES", LAVAPIPE)
+    xvfb = _start_xvfb(width, height, env)
+    port = free_port()
+    viewer = subprocess.Popen(
+        [rerun_executable(), "--bind", "127.0.0.1", "--port", str(port), "--window-size", args.size, "--hide-welcome-screen"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=open(work / "viewer.log", "w"),  # noqa: SIM115 - closed with the process
+    )
+    try:
+        wait_for_port(port, timeout_s=60, process=viewer)
+        if shutil.which("xdotool"):
+            subprocess.run(["xdotool", "mousemove", str(width - 2), str(height - 2)], env=env, check=False)
+        from rerun.experimental import ViewerClient
+
+        client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+        client.open(str(rrd))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                client.set_time("time", duration=at, play_state="paused")
+                break
+            except Exception:  # noqa: BLE001 - the recording may still be loading
+                time.sleep(1.0)
+        time.sleep(args.settle)
+        shot = work / "shot.png"
+        for _attempt in range(3):
+            try:
+                client.save_screenshot(str(shot))
+                break
+            except Exception as error:  # noqa: BLE001 - a slow software frame can miss the 15 s
+                print(f"screenshot attempt failed: {error}")
+        if not shot.exists():
+            print((work / "viewer.log").read_text()[-2000:])
+            return 1
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        # The viewer renders at 2 pixels per point; halve it for the README.
+        import cv2
+
+        image = cv2.imread(str(shot))
+        if image.shape[1] > width:
+            image = cv2.resize(image, (width, round(image.shape[0] * width / image.shape[1])), interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(args.out), image)
+        print(f"wrote {args.out} ({image.shape[1]}x{image.shape[0]})")
+        return 0
+    finally:
+        for process in (viewer, xvfb):
+            if process is not None and process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
