@@ -139,12 +139,12 @@ def _timelines(report: Report, frames: pl.DataFrame, failures: pl.DataFrame, thr
     sims_list = candidates["simulation"].unique().sort().to_list()
     picked = []
     for i, sim in enumerate(sims_list):
+        if len(picked) >= max_timelines:
+            break
         options = candidates.filter(pl.col("simulation") == sim)
         want = methods[i % len(methods)]
         row = options.filter(pl.col("method") == want)
         picked.append((row if row.height else options).row(0, named=True))
-        if len(picked) >= max_timelines:
-            break
     shown = len(picked)
     if shown < total:
         message = f"Showing {shown} of {total} timelines (simulation x method): one method per simulation, in turn; raise --max-timelines for more."
