@@ -191,44 +191,44 @@ class GroundRenderer:
         self.pyramid, (self._x0, self._y1) = _texture_cached(key, track, self.camera.texel, margin)
         self.lookup = ground_lookup(self.camera, len(self.pyramid))
         lk = self.lookup
-        ground = ~lk.sky
-        flat_level = lk.level.ravel()
-        idx = np.flatnonzero(ground.ravel())
-        order = idx[np.argsort(flat_level[idx], kind="stable")]
-        self._order = order
-        self._fwd = lk.forward.ravel()[order].astype(np.float64)
-        self._left = lk.left.ravel()[order].astype(np.float64)
-        levels = flat_level[order]
-        self._bands = [(int(lv), int(a), int(b)) for lv in np.unique(levels) for a, b in [np.searchsorted(levels, [lv, lv + 1])]]
         h, w = self.camera.height, self.camera.width
+        # the frame starts as a copy of the fixed part (sky, bonnet); the ground pixels are
+        # gathered per mipmap level, each level's points pre-scaled to its texel size
+        drawn = (~lk.sky & ~lk.hood).ravel()
+        flat_level = lk.level.ravel()
+        idx = np.flatnonzero(drawn)
+        self._order = idx[np.argsort(flat_level[idx], kind="stable")]
+        levels = flat_level[self._order]
+        fwd = lk.forward.ravel()[self._order] / self.camera.texel
+        left = lk.left.ravel()[self._order] / self.camera.texel
+        self._bands = []
+        for level in np.unique(levels):
+            a, b = np.searchsorted(levels, [level, level + 1])
+            k = float(1 << int(level))
+            self._bands.append((int(level), k, (fwd[a:b] / k).astype(np.float32)[None], (left[a:b] / k).astype(np.float32)[None]))
         rows = np.arange(h, dtype=np.float32)[:, None]
-        frac = np.clip((rows - 0) / max(lk.horizon_row, 1.0), 0, 1)
+        frac = np.clip(rows / max(lk.horizon_row, 1.0), 0, 1)
         sky = (1 - frac)[..., None] * np.array(SKY_TOP, np.float32) + frac[..., None] * np.array(SKY_HORIZON, np.float32)
-        self._sky = np.broadcast_to(sky, (h, w, 3)).reshape(-1, 3)[lk.sky.ravel()].astype(np.uint8)
-        self._sky_idx = np.flatnonzero(lk.sky.ravel())
+        base = np.zeros((h, w, 4), np.uint8)
+        base[..., :3] = np.broadcast_to(np.round(sky).astype(np.uint8), (h, w, 3))
+        base[lk.hood, :3] = HOOD
+        base[..., 3] = M_GROUND
+        self._base = base.reshape(-1).view(np.uint32)
         self._border = (*GRASS, M_GROUND)
 
     def render(self, x: float, y: float, yaw: float) -> np.ndarray:
         """``(H, W, 4)`` uint8: RGB of the view from pose ``(x, y, yaw)`` and the material code."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        wx = x + c * self._fwd - s * self._left
-        wy = y + s * self._fwd + c * self._left
-        col = ((wx - self._x0) / self.camera.texel).astype(np.float32)
-        row = ((self._y1 - wy) / self.camera.texel).astype(np.float32)
-        h, w = self.camera.height, self.camera.width
-        out = np.empty((h * w, 4), np.uint8)
+        c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
+        col0 = (x - self._x0) / self.camera.texel
+        row0 = (self._y1 - y) / self.camera.texel
         gathered = []
-        for level, a, b in self._bands:
-            k = float(1 << level)
-            mx = ((col[a:b] + 0.5) / k - 0.5).reshape(1, -1)
-            my = ((row[a:b] + 0.5) / k - 0.5).reshape(1, -1)
+        for level, k, fwd, left in self._bands:
+            # world = pose + R(yaw) @ (fwd, left); texture row axis points south
+            mx = (fwd * c - left * s) + np.float32((col0 + 0.5) / k - 0.5)
+            my = np.float32((row0 + 0.5) / k - 0.5) - (fwd * s + left * c)
             gathered.append(
                 cv2.remap(self.pyramid[level], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=self._border)[0]
             )
-        out[self._order] = np.concatenate(gathered)
-        out[self._sky_idx, :3] = self._sky
-        out[self._sky_idx, 3] = M_GROUND
-        view = out.reshape(h, w, 4)
-        view[self.lookup.hood, :3] = HOOD
-        view[self.lookup.hood, 3] = M_GROUND
-        return view
+        out = self._base.copy()
+        out[self._order] = np.concatenate(gathered).view(np.uint32).ravel()
+        return out.view(np.uint8).reshape(self.camera.height, self.camera.width, 4)

@@ -30,6 +30,7 @@ SNOW = np.array([236, 240, 246], np.float32)
 FOG = np.array([200, 204, 210], np.float32)
 NIGHT_SKY = np.array([8, 10, 24], np.float32)
 RAIN_SKY = np.array([118, 124, 132], np.float32)
+SNOW_SKY = np.array([200, 204, 212], np.float32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,43 +87,46 @@ def apply_weather(
     night = intensities.get("night", 0.0)
     fog = intensities.get("fog", 0.0)
     if snow <= 0 and rain <= 0 and night <= 0 and fog <= 0:
-        return np.ascontiguousarray(view[..., :3])
-    rgb = view[..., :3].astype(np.float32)
-    code = view[..., 3].astype(np.float32)
-    marking = np.clip((code - 128.0) / 127.0, 0.0, 1.0)
-    road = np.clip(code / 128.0, 0.0, 1.0)
+        return cv2.cvtColor(view, cv2.COLOR_RGBA2RGB)
+    # planar (3, H, W) float32: per-pixel weights broadcast over whole contiguous planes,
+    # several times faster than over the last axis of an interleaved image
+    r, g, b, code_u8 = cv2.split(view)
+    rgb = np.stack([r, g, b]).astype(np.float32)
+    code = code_u8.astype(np.float32)
+    marking = np.clip((code - 128.0) * (1.0 / 127.0), 0.0, 1.0)
+    road = np.clip(code * (1.0 / 128.0), 0.0, 1.0)
     ground = (1.0 - maps.sky) * (1.0 - maps.hood)
-    sky = maps.sky[..., None]
+    sky = maps.sky
+
+    def blend(colour: np.ndarray, weight: np.ndarray | float) -> None:
+        nonlocal rgb
+        rgb += (colour[:, None, None] - rgb) * weight
 
     # 1. ground cover
     if snow > 0:
-        cover = snow * ground * (0.85 * (1.0 - road) + 0.5 * road)
-        rgb += (SNOW - rgb) * cover[..., None]
-        rgb += (np.array([200, 204, 212], np.float32) - rgb) * (0.6 * snow * sky)
+        blend(SNOW, snow * ground * (0.85 - 0.35 * road))
+        blend(SNOW_SKY, 0.6 * snow * sky)
     if rain > 0:
         rgb *= 1.0 - 0.35 * rain
-        rgb += (RAIN_SKY * (1.0 - 0.35 * rain) - rgb) * (0.8 * rain * sky)
+        blend(RAIN_SKY * (1.0 - 0.35 * rain), 0.8 * rain * sky)
         # wet asphalt mirrors the (grey) sky, more at grazing angles far ahead
-        mirror = (0.55 * rain * maps.sheen * road * (1.0 - marking))[..., None]
-        rgb += (RAIN_SKY - rgb) * mirror
+        blend(RAIN_SKY, 0.55 * rain * maps.sheen * road * (1.0 - marking))
 
     # 2. light
     ambient = 1.0 - 0.93 * night
     if night > 0:
-        light = ambient + night * (maps.headlight + marking * maps.retro)
-        rgb *= light[..., None]
-        rgb += (NIGHT_SKY - rgb) * (night * sky)
+        rgb *= ambient + night * (maps.headlight + marking * maps.retro)
+        blend(NIGHT_SKY, night * sky)
 
     # 3. atmosphere: fog, plus the haze of falling snow or rain
     beta = 0.14 * fog + 0.035 * snow + 0.03 * rain
     if beta > 0:
-        transmission = np.exp(-beta * maps.distance)[..., None]
+        transmission = np.exp(-beta * maps.distance)
         haze = (fog * FOG + snow * SNOW + rain * RAIN_SKY) / max(fog + snow + rain, 1e-6)
-        haze = haze * (ambient + 0.12 * night)
-        rgb = rgb * transmission + haze * (1.0 - transmission)
+        blend(haze * (ambient + 0.12 * night), 1.0 - transmission)
 
     # 4. particles
-    h, w = rgb.shape[:2]
+    _, h, w = rgb.shape
     particle_light = max(ambient, 0.45 * night)
     if rain > 0:
         layer = np.zeros((h, w), np.uint8)
@@ -135,22 +139,20 @@ def apply_weather(
         ends = np.stack([x0 + tilt * length, y0 + length], axis=1)
         lines = np.round(np.stack([starts, ends], axis=1)).astype(np.int32)
         cv2.polylines(layer, list(lines), False, 255, 1, cv2.LINE_AA)
-        alpha = (layer.astype(np.float32) / 255.0 * 0.45)[..., None]
-        rgb += (np.float32(210.0 * particle_light) - rgb) * alpha
+        rgb += (np.float32(210.0 * particle_light) - rgb) * (layer * np.float32(0.45 / 255.0))
     if snow > 0:
-        layer = np.zeros((h, w), np.uint8)
         n = int(900 * snow)
         xs = rng.integers(0, w, n)
         ys = rng.integers(0, h, n)
-        layer[ys, xs] = 255
         big = rng.random(n) < 0.3
-        layer[np.minimum(ys[big] + 1, h - 1), xs[big]] = 255
-        layer[ys[big], np.minimum(xs[big] + 1, w - 1)] = 255
-        layer[np.minimum(ys[big] + 1, h - 1), np.minimum(xs[big] + 1, w - 1)] = 255
-        alpha = (layer.astype(np.float32) / 255.0 * 0.85)[..., None]
-        rgb += (SNOW * particle_light - rgb) * alpha
+        xs = np.concatenate([xs, np.minimum(xs[big] + 1, w - 1), xs[big], np.minimum(xs[big] + 1, w - 1)])
+        ys = np.concatenate([ys, ys[big], np.minimum(ys[big] + 1, h - 1), np.minimum(ys[big] + 1, h - 1)])
+        flake = (SNOW * particle_light)[:, None]
+        rgb[:, ys, xs] += (flake - rgb[:, ys, xs]) * 0.85
 
     # 5. lens: water on the glass blurs the whole frame
+    out = np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+    image = cv2.merge([out[0], out[1], out[2]])
     if rain > 0:
-        rgb = cv2.GaussianBlur(rgb, (0, 0), 0.5 + 1.3 * rain)
-    return np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+        image = cv2.GaussianBlur(image, (0, 0), 0.5 + 1.3 * rain)
+    return image

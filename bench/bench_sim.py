@@ -1,0 +1,104 @@
+"""Simulator throughput on one core: rendering per condition, and a full closed-loop step.
+
+    .venv/bin/python bench/bench_sim.py [--frames 400] [--track lake]
+
+Figures (median of 5 repeats, frames per second, one thread):
+- render: ground-plane remap only (texture gather per mipmap level);
+- frame: render + the condition's weather effects (what the driver sees);
+- closed loop: expert act + physics + render + weather + JPEG encode + MCAP write of every
+  channel, i.e. ``simulate`` end to end without the CLI start-up;
+- physics only: the loop without rendering (what the expert-lap tests use).
+Target: >= 100 frames/s for the frame and the closed-loop step (20 Hz is real time; 5x real
+time or better).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cv2  # noqa: E402
+
+cv2.setNumThreads(1)
+
+from workbench.pipeline.simulate import RunSpec, simulate  # noqa: E402
+from workbench.sim.conditions import parse_condition  # noqa: E402
+from workbench.sim.drivers import ExpertDriver  # noqa: E402
+from workbench.sim.episode import EpisodeSpec, build_simulator, run_episode  # noqa: E402
+from workbench.sim.simulator import LaneKeepingSimulator  # noqa: E402
+from workbench.sim.track import make_track  # noqa: E402
+from workbench.sim.weather import apply_weather  # noqa: E402
+
+CONDITIONS = ("nominal", "fog:0.6", "rain:0.8", "snow:0.8", "night:1", "night:1+fog:0.5+rain:0.5")
+
+
+def _median_rate(fn, frames: int, repeats: int = 5) -> float:  # noqa: ANN001
+    rates = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        fn(frames)
+        rates.append(frames / (time.perf_counter() - started))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--track", default="lake")
+    args = parser.parse_args()
+    track = make_track(args.track)
+    n = args.frames
+    started = time.perf_counter()
+    sim = LaneKeepingSimulator(track)
+    print(f"track {args.track}: {track.length:.0f} m lap; texture {sim.renderer.pyramid[0].shape[1]}x{sim.renderer.pyramid[0].shape[0]} texels, built in {time.perf_counter() - started:.2f} s")
+    poses = [track.pose_at(i * 0.4) for i in range(n)]
+    renderer = sim.renderer
+
+    def render(k: int) -> None:
+        for x, y, yaw in poses[:k]:
+            renderer.render(x, y, yaw)
+
+    render_rate = _median_rate(render, n)
+    print(f"render (remap only)                 {render_rate:8.0f} frames/s  ({1000 / render_rate:.2f} ms)")
+    import numpy as np
+
+    for text in CONDITIONS:
+        intensities = parse_condition(text).intensities(0.0)
+        maps = sim._maps
+
+        def frame(k: int, intensities: dict = intensities, maps=maps) -> None:  # noqa: ANN001
+            for i, (x, y, yaw) in enumerate(poses[:k]):
+                apply_weather(renderer.render(x, y, yaw), maps, intensities, np.random.default_rng([0, i]))
+
+        rate = _median_rate(frame, n)
+        print(f"frame  {text:28s} {rate:8.0f} frames/s  ({1000 / rate:.2f} ms)")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for text in ("nominal", "night:1+fog:0.5+rain:0.5"):
+            rates = []
+            for r in range(3):
+                spec = EpisodeSpec(track=args.track, condition=text, duration_s=n / 20.0)
+                result = simulate(RunSpec(f"bench{r}", "bench", "nominal", "expert", spec), Path(tmp) / f"b{r}.mcap")
+                rates.append(result.fps)
+            size = (Path(tmp) / "b0.mcap").stat().st_size / n / 1024
+            print(f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)")
+
+    spec = EpisodeSpec(track=args.track, laps=3)
+    physics = build_simulator(spec, render=False)
+    started = time.perf_counter()
+    result = run_episode(spec, ExpertDriver(physics.track), simulator=physics)
+    rate = result.frames / (time.perf_counter() - started)
+    print(f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)")
+    print(f"real time at 20 Hz: closed loop runs {statistics.median(rates) / 20:.0f}x faster than real time")
+
+
+if __name__ == "__main__":
+    main()
