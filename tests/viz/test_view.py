@@ -223,3 +223,66 @@ def test_blueprint_has_one_score_view_per_scorer() -> None:
 def test_the_cli_does_not_import_rerun() -> None:
     code = "import sys, cli.main; sys.exit(1 if any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules) else 0)"
     assert subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2]).returncode == 0
+
+
+def test_attention_maps_are_placed_on_the_rows_the_network_sees() -> None:
+    from workbench.models import preprocessing
+    from workbench.viz.recording import DAVE2_CROP_OF_160, attention_placement
+
+    assert DAVE2_CROP_OF_160 == (preprocessing.CROP_TOP, preprocessing.CROP_BOTTOM)
+    # 160x320 frame, 80x160 map of rows 60..134: twice as wide, 75/80 as high, from row 60.
+    assert attention_placement((160, 320), (80, 160)) == ((0.0, 60.0), (2.0, 75 / 80))
+    assert attention_placement((24, 48), (24, 48)) == ((0.0, 0.0), (1.0, 1.0))
+
+
+def test_attention_transform_is_logged(tmp_path: Path, anomalous: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "att.rrd"
+    view(ViewRequest(logs=(anomalous,), mode="save", out=out), quiet=True)
+    (store,) = RrdReader(out).recordings()
+    columns = {
+        name
+        for chunk in RrdReader(out).stream(store=store)
+        if chunk.entity_path == "/camera/attention/te"
+        for name in chunk.to_record_batch().schema.names
+    }
+    assert {"EncodedImage:blob", "EncodedImage:opacity", "Transform3D:scale"} <= columns
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses (hex, as /proc/net/tcp writes them) listening on ``port``."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.rsplit(":", 1)
+            if state == "0A" and int(hex_port, 16) == port:
+                found.add(address)
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")
+def test_serve_binds_the_web_viewer_and_grpc_to_localhost_only(tmp_path: Path, anomalous: Path) -> None:
+    from urllib.parse import urlparse
+    from urllib.request import urlopen
+
+    result = view(ViewRequest(logs=(anomalous,), mode="serve"), quiet=True)
+    viewer = result.viewer
+    try:
+        assert viewer is not None and result.url is not None
+        web = urlparse(result.url)
+        grpc = urlparse(viewer.grpc_url.replace("rerun+http", "http"))
+        assert web.hostname == grpc.hostname == "127.0.0.1"
+        with urlopen(f"http://127.0.0.1:{web.port}/", timeout=10) as page:
+            assert page.status == 200
+        for port in (web.port, grpc.port):
+            assert _listening_addresses(port) == {"0100007F"}, port  # 127.0.0.1, nothing else
+    finally:
+        if viewer is not None:
+            viewer.stop()
+    assert viewer.process.poll() is not None

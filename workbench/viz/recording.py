@@ -67,6 +67,10 @@ YELLOW = (240, 220, 80, 255)
 GREY = (170, 170, 170, 255)
 BLUE = (90, 160, 255, 255)
 GREEN = (90, 200, 120, 255)
+# Rows (top, bottom) of a 160-row camera frame that the DAVE-2 input leaves out (sky, hood): the
+# crop of workbench.models.preprocessing, repeated here because viz must not import torch
+# (tests/viz check that the two agree).
+DAVE2_CROP_OF_160 = (60, 25)
 SCORE_COLOURS = [(120, 200, 255, 255), (200, 140, 255, 255), (120, 230, 180, 255), (255, 200, 120, 255)]
 
 
@@ -169,19 +173,37 @@ def _column(df: pl.DataFrame, name: str) -> np.ndarray:
     return df[name].cast(pl.Float64).to_numpy() if name in df.columns else np.full(df.height, np.nan)
 
 
+def _image_shape(data: bytes) -> tuple[int, int]:
+    """(height, width) of an encoded image (decoded once, for geometry only)."""
+    from workbench.io import decode_jpeg
+
+    height, width = decode_jpeg(data, "image").shape[:2]
+    return int(height), int(width)
+
+
 def _send_images(
     rec: rr.RecordingStream,
     path: str,
     stream: ImageStream,
     frame_t_ns: np.ndarray,
-) -> int:
-    """Send encoded images as they are; each gets the index of the camera frame at or before it."""
+    on_first: Any = None,
+) -> tuple[int, tuple[int, int] | None]:
+    """Send encoded images as they are; each gets the index of the camera frame at or before it.
+
+    Returns the number of images and the (height, width) of the first; ``on_first(shape)`` is
+    called with it before anything is sent (to log the entity's placement first).
+    """
     import rerun as rr
 
     count = 0
+    shape = None
     for t_ns, data in stream.batches:
         if not data:
             continue
+        if shape is None:
+            shape = _image_shape(data[0])
+            if on_first is not None:
+                on_first(shape)
         frames = np.maximum(np.searchsorted(frame_t_ns, t_ns, side="right") - 1, 0)
         rec.send_columns(
             path,
@@ -190,7 +212,24 @@ def _send_images(
             strict=True,
         )
         count += len(data)
-    return count
+    return count, shape
+
+
+def attention_placement(camera_hw: tuple[int, int], map_hw: tuple[int, int]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Where an attention map lies on the camera frame: ``((tx, ty), (sx, sy))`` in pixels.
+
+    ThirdEye maps are computed on the DAVE-2 input, the frame with the sky and the hood cropped
+    (:data:`DAVE2_CROP_OF_160` rows of a 160-row frame, proportionally for other sizes) and
+    resized; the map is scaled back onto the rows it came from. A map of the camera's own size
+    lies on the whole frame.
+    """
+    height, width = camera_hw
+    map_h, map_w = map_hw
+    if (map_h, map_w) == (height, width):
+        return (0.0, 0.0), (1.0, 1.0)
+    top = round(height * DAVE2_CROP_OF_160[0] / 160)
+    bottom = height - round(height * DAVE2_CROP_OF_160[1] / 160)
+    return (0.0, float(top)), (width / map_w, (bottom - top) / map_h)
 
 
 def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewConfig) -> LoggedSummary:
@@ -215,10 +254,21 @@ def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewCo
     _log_static_styles(rec, labels, view, config, half_width, half_width_source)
     _log_info(rec, view, config, timeline, half_width, half_width_source)
 
-    images = _send_images(rec, "camera/image", view.camera, t_ns)
-    attention_counts = {
-        label: _send_images(rec, f"camera/attention/{label}", stream, t_ns) for label, stream in view.attention.items()
-    }
+    images, camera_hw = _send_images(rec, "camera/image", view.camera, t_ns)
+    attention_counts = {}
+    for label, stream in view.attention.items():
+
+        def place(map_hw: tuple[int, int], label: str = label) -> None:
+            if camera_hw is None:
+                return
+            translation, scale = attention_placement(camera_hw, map_hw)
+            rec.log(
+                f"camera/attention/{label}",
+                rr.Transform3D(translation=[*translation, 0.0], scale=[*scale, 1.0]),
+                static=True,
+            )
+
+        attention_counts[label], _shape = _send_images(rec, f"camera/attention/{label}", stream, t_ns, place)
     if n == 0:
         return LoggedSummary(info.name, 0, images, attention_counts, 0, {}, half_width, half_width_source)
 
