@@ -286,3 +286,15 @@ def test_serve_binds_the_web_viewer_and_grpc_to_localhost_only(tmp_path: Path, a
         if viewer is not None:
             viewer.stop()
     assert viewer.process.poll() is not None
+
+
+@pytest.mark.slow
+def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+    results = tmp_path / "results"
+    done = CliRunner().invoke(app, ["evaluate", str(nominal), str(anomalous), "--out", str(results), "--confidence", "0.99", "-q"])
+    assert done.exit_code == 0, done.output
+    config = ViewConfig(confidence=0.99)
+    from_results = view(ViewRequest(logs=(anomalous,), out=tmp_path / "a.rrd", results=results, config=config), quiet=True)
+    fitted = view(ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b.rrd", config=config), quiet=True)
+    expected = {r.name: r for r in fitted.recordings}["anom"].thresholds["mcd"].value
+    assert from_results.recordings[0].thresholds["mcd"].value == pytest.approx(expected, rel=1e-9)
