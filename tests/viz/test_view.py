@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
 import subprocess
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -298,3 +301,38 @@ def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(tmp_path: Pat
     fitted = view(ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b.rrd", config=config), quiet=True)
     expected = {r.name: r for r in fitted.recordings}["anom"].thresholds["mcd"].value
     assert from_results.recordings[0].thresholds["mcd"].value == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    shutil.which("Xvfb") is None or not Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json").exists(),
+    reason="needs Xvfb and Mesa's software Vulkan driver (apt-get install xvfb mesa-vulkan-drivers)",
+)
+def test_spawn_streams_every_recording_to_a_native_viewer(tmp_path: Path, anomalous: Path, nominal: Path, monkeypatch) -> None:
+    display = f":{50 + os.getpid() % 40}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"], stderr=subprocess.DEVNULL)
+    monkeypatch.setenv("DISPLAY", display)
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    monkeypatch.setenv("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
+    viewer = None
+    try:
+        time.sleep(1.0)
+        result = view(ViewRequest(logs=(nominal, anomalous), mode="spawn"), quiet=True)
+        viewer = result.viewer
+        assert viewer is not None and viewer.grpc_url.startswith("rerun+http://127.0.0.1:")
+        from rerun.experimental import ViewerClient
+
+        client = ViewerClient.connect(viewer.grpc_url)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            state = client.get_state()
+            if len(state.recordings) == 2:
+                break
+            time.sleep(0.5)
+        assert {r.store_id.rsplit(":", 1)[1] for r in state.recordings} == {recording_id("nom"), recording_id("anom")}
+        assert any(v.origin == "/scores/mcd" for v in state.views)
+    finally:
+        if viewer is not None:
+            viewer.stop()
+        xvfb.terminate()
+        xvfb.wait(timeout=10)
