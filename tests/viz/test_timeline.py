@@ -118,3 +118,14 @@ def test_windows_lie_before_their_onset_within_the_ttf_range(off: list[bool], tt
         assert 0 <= start < end <= onset
         lead_s = (t[onset] - t[start:end]) / 1e9
         assert (lead_s <= ttf[1] + 1e-9).all() and (lead_s > ttf[0] - 1e-9).all()
+
+
+def test_condition_changes_are_events() -> None:
+    df = _table([0, 0, 0, 0], [0.0] * 4).with_columns(
+        pl.Series("condition", ["fog", "fog", "rain", None]), pl.Series("condition_intensity", [0.4, 0.5, 1.0, None])
+    )
+    events = build_timeline(df, {}, ViewConfig()).events
+    assert [(e.frame, e.text) for e in events] == [
+        (0, "condition fog (intensity 0.40) from 0.00 s"),
+        (2, "condition rain (intensity 1.00) from 0.20 s"),
+    ]

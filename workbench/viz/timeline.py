@@ -99,7 +99,7 @@ class Timeline:
         window_onsets: ``(w,)`` the onset each window belongs to.
         alarms: label -> ``(n,)`` bool, frame at or above the scorer's threshold.
         alarm_starts: label -> frame indexes where an alarm starts.
-        events: text-log events in frame order (ties: onsets, then windows, then alarms).
+        events: text-log events in frame order (ties: condition changes, onsets, windows, alarms).
     """
 
     onsets: np.ndarray
@@ -200,6 +200,14 @@ def build_timeline(
                 ),
             )
         )
+    if channels.CONDITION_NAME in df.columns and df[channels.CONDITION_NAME].null_count() < n:
+        names = df[channels.CONDITION_NAME].fill_null("")
+        intensity = df[channels.CONDITION_INTENSITY].cast(pl.Float64).fill_null(np.nan).to_numpy() if channels.CONDITION_INTENSITY in df.columns else np.full(n, np.nan)
+        # A ramp changes the intensity every frame; only a change of condition is an event.
+        changes = np.flatnonzero(((names != names.shift(1)).fill_null(True) & (names != "")).to_numpy())
+        for f in changes:
+            level = "" if np.isnan(intensity[f]) else f" (intensity {intensity[f]:.2f})"
+            events.append((int(f), -1, Event(int(f), int(t_ns[f]), "INFO", f"condition {names[int(f)]}{level} from {_seconds(t_ns[f])}")))
     alarms: dict[str, np.ndarray] = {}
     starts_by_label: dict[str, np.ndarray] = {}
     for label, threshold in thresholds.items():
