@@ -97,7 +97,7 @@ def main() -> None:
     result = run_episode(spec, ExpertDriver(physics.track), simulator=physics)
     rate = result.frames / (time.perf_counter() - started)
     print(f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)")
-    print(f"real time at 20 Hz: closed loop runs {statistics.median(rates) / 20:.0f}x faster than real time")
+    print(f"real time at 20 Hz: the closed loop under the heaviest condition runs {statistics.median(rates) / 20:.0f}x faster than real time")
 
 
 if __name__ == "__main__":

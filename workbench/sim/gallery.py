@@ -53,7 +53,35 @@ def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Pa
     path = folder / "sim_conditions.png"
     cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
     paths.append(path)
+    path = folder / "sim_tracks.png"
+    cv2.imwrite(str(path), cv2.cvtColor(track_maps(), cv2.COLOR_RGB2BGR))
+    paths.append(path)
     return paths
+
+
+def track_maps(size: int = 360) -> np.ndarray:
+    """Top-down maps of the presets side by side (the road texture, scaled), start marked."""
+    from workbench.sim.camera import GroundRenderer
+    from workbench.sim.track import PRESETS
+
+    tiles = []
+    for name in PRESETS:
+        track = make_track(name)
+        renderer = GroundRenderer(track)
+        level = min(3, len(renderer.pyramid) - 1)
+        texture = np.ascontiguousarray(renderer.pyramid[level][..., :3])
+        scale = size / max(texture.shape[:2])
+        tile = np.full((size, size, 3), 255, np.uint8)
+        small = cv2.resize(texture, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        tile[: small.shape[0], : small.shape[1]] = small
+        x, y, heading = track.pose_at(0.0)
+        texel = renderer.camera.texel * (1 << level) / scale
+        px = (int((x - renderer._x0) / texel), int((renderer._y1 - y) / texel))
+        tip = (int(px[0] + 25 * np.cos(heading)), int(px[1] - 25 * np.sin(heading)))
+        cv2.arrowedLine(tile, px, tip, (220, 30, 30), 3, cv2.LINE_AA, tipLength=0.4)
+        cv2.putText(tile, f"{name} ({track.length:.0f} m)", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.65, (255, 255, 255), 2, cv2.LINE_AA)
+        tiles.append(tile)
+    return np.hstack(tiles)
 
 
 if __name__ == "__main__":

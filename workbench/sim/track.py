@@ -268,8 +268,9 @@ def _make_track(name: str) -> Track:
         # a gentle loop about 360 m long, bends no tighter than 35 m
         return Track.generate(3, mean_radius=58.0, harmonics=3, roughness=0.16, min_radius=35.0, name="lake")
     if key == "twisty":
-        # tight bends in both directions, down to 16 m radius
-        return Track.generate(11, mean_radius=62.0, harmonics=7, roughness=0.5, min_radius=16.0, name="twisty")
+        # lobes with tight bends both ways (about 135 degrees of right turns per lap), down to
+        # 15 m radius; seed chosen among a dozen for the most right-hand turning
+        return Track.generate(1, mean_radius=70.0, harmonics=5, roughness=0.7, min_radius=15.0, name="twisty")
     if key == "oval":
         return Track.oval()
     if key.startswith("seed:"):
