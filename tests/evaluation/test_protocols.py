@@ -191,3 +191,20 @@ def test_two_scorers_are_compared():
     assert (c["method_a"] == "a").all() and (c["method_b"] == "b").all()
     assert result.auc.filter(pl.col("level") == "window").height == 2 * 2
     assert result.auc.filter(pl.col("level") == "frame").height == 4 * 2 * 2
+
+
+def test_faithful_fps_is_max_frame_over_whole_seconds():
+    # 100 frames at 10 fps: max(frame) = 99, max(time) = 9 whole seconds -> 11 fps (the package's rule)
+    frames = pl.concat([make_frames("nom", scores=nominal_scores(300), role="nominal"), make_frames("anom", scores=np.ones(100), onsets=[60])])
+    result = evaluate_frames(frames, EvaluationConfig(protocol="icst2024"))
+    fps = dict(result.simulations.select("simulation", "fps").iter_rows())
+    assert fps == {"nom": 299 // 29, "anom": 11.0}
+    corrected = evaluate_frames(frames, EvaluationConfig())
+    assert dict(corrected.simulations.select("simulation", "fps").iter_rows())["anom"] == pytest.approx(10.0)
+
+
+def test_nominal_only_inputs_still_give_thresholds():
+    frames = make_frames("nom", scores=nominal_scores(300), role="nominal", benchmark="track1")
+    result = evaluate_frames(frames, EvaluationConfig(confidences=(0.95, 0.99)))
+    assert result.thresholds.select("benchmark", "confidence").rows() == [("track1", 0.95), ("track1", 0.99)]
+    assert result.failures.height == 0

@@ -159,15 +159,21 @@ def simulation_table(df: pl.DataFrame, config: EvaluationConfig) -> pl.DataFrame
 
 
 def calibration_groups(sims: pl.DataFrame, calibration: Mapping[str, tuple[str, ...]] | None) -> pl.DataFrame:
-    """``(benchmark, simulation)`` pairs: which nominal simulations calibrate each benchmark with
-    anomalous simulations.
+    """``(benchmark, simulation)`` pairs: which nominal simulations calibrate each benchmark (every
+    benchmark of an anomalous simulation, and of a nominal one or of the mapping).
 
     Raises:
         CalibrationError: a benchmark without nominal simulation, or a named simulation that is
             absent or not nominal.
     """
     nominal = sims.filter(pl.col("role") == "nominal")
-    benchmarks = sims.filter(pl.col("role") == "anomalous")["benchmark"].unique().sort().to_list()
+    benchmarks = set(sims.filter(pl.col("role") == "anomalous")["benchmark"].to_list())
+    if calibration is None:
+        # nominal-only benchmarks are calibrated too: thresholds for an online monitor
+        benchmarks |= set(nominal["benchmark"].to_list())
+    else:
+        benchmarks |= set(calibration)
+    benchmarks = sorted(benchmarks)
     pairs: list[tuple[str, str]] = []
     for benchmark in benchmarks:
         if calibration is not None and benchmark in calibration:

@@ -94,8 +94,9 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
             mine = files.filter(pl.col("model") == model)
             present = set(mine["simulation"].to_list())
             # each benchmark needs its calibration run; drop the benchmarks a model lacks it for
-            usable = {b: sims for b, sims in icst2024.CALIBRATION.items() if set(sims) <= present}
-            lacking = sorted(set(icst2024.CALIBRATION) - set(usable))
+            evaluable = {b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets}
+            usable = {b: sims for b, sims in icst2024.CALIBRATION.items() if set(sims) <= present and b in evaluable}
+            lacking = sorted((set(icst2024.CALIBRATION) & evaluable) - set(usable))
             if not usable:
                 skipped.append(f"{model}: no nominal run ({', '.join(icst2024.NOMINAL_SIMULATIONS)})")
                 advance(1)
