@@ -104,3 +104,15 @@ def test_conformance_with_the_published_35_fps_results():
     assert table["n_decided"].sum() > 1000
     assert table["n_agree"].sum() / table["n_decided"].sum() >= 0.995
     assert table["agreement"].min() >= 0.995
+
+
+def test_replicate_skips_models_it_cannot_read_and_says_why(tmp_path):
+    from workbench.pipeline.replicate import ReplicateOptions, replicate_icst2024
+
+    root = write_layout(tmp_path / "pkg")
+    odd = root / "plots" / "uncertainty" / "DE" / "icse20" / "DAVE2-Track1-Fog" / "DE_top_10.csv"
+    pl.DataFrame({"loss": [1.0, 2.0]}).write_csv(odd)
+    (root / "plots" / "uncertainty" / "DE" / "icse20" / "DAVE2-Track1-Fog" / "plot.png").write_bytes(b"png")
+    run = replicate_icst2024(root, tmp_path / "out", ReplicateOptions(confidences=(0.95,), protocols=("workbench",)))
+    assert "DE_top_10" not in run.models and len(run.models) == 2
+    assert any(note.startswith("DE_top_10: no nominal run") for note in run.skipped)

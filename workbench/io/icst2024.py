@@ -81,11 +81,12 @@ def _simulation_name(text: str) -> str:
     return text.replace("\\", "/").strip("/")
 
 
-def read_failures(data_dir: str | Path) -> dict[str, list[int]]:
+def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, list[int]]:
     """Failure onsets (frame numbers) per anomalous simulation.
 
     From ``failures.csv`` when present, otherwise from the ``FailureIDs`` column of the
-    ``results/**/*.csv`` files (the first file, in sorted path order, that names a simulation).
+    ``results/**/*.csv`` files: the first file that names a simulation, files under
+    ``results/<prefer>/`` first, then in sorted path order.
 
     Raises:
         LogFormatError: neither source exists, or a list cannot be parsed.
@@ -103,6 +104,7 @@ def read_failures(data_dir: str | Path) -> dict[str, list[int]]:
         }
     onsets: dict[str, list[int]] = {}
     results = sorted((data_dir / RESULTS_DIR).glob("**/*.csv")) if (data_dir / RESULTS_DIR).is_dir() else []
+    results.sort(key=lambda p: prefer not in p.relative_to(data_dir).parts)  # stable: sorted within each group
     for path in results:
         try:
             table = pl.read_csv(path, infer_schema=False)

@@ -70,7 +70,7 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
     options = options or ReplicateOptions()
     started = time.perf_counter()
     files = icst2024.find_score_files(data_dir)
-    onsets = icst2024.read_failures(data_dir)
+    onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
     models = sorted(files["model"].unique().to_list())
     if options.models:
         unknown = [m for m in options.models if m not in models]
@@ -102,7 +102,12 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
                 advance(1)
                 continue
             keep = mine.filter(pl.col("benchmark").is_in(list(usable)) | pl.col("simulation").is_in(list(icst2024.NOMINAL_SIMULATIONS)))
-            frames = icst2024.frame_table(keep, onsets, fps=options.fps, off_track_run_frames=run_frames)
+            try:
+                frames = icst2024.frame_table(keep, onsets, fps=options.fps, off_track_run_frames=run_frames)
+            except LogFormatError as error:  # a full clone holds CSVs of other shapes: skip, say why
+                skipped.append(f"{model}: {error}")
+                advance(1)
+                continue
             if frames.height == 0 or frames.filter(pl.col("role") == "anomalous").height == 0:
                 skipped.append(f"{model}: no anomalous simulation with known failure onsets")
                 advance(1)
