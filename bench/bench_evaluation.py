@@ -36,12 +36,19 @@ def main() -> None:
     files = icst2024.find_score_files(args.data_dir)
     onsets = icst2024.read_failures(args.data_dir)
     models = sorted(files["model"].unique().to_list())
-    frames = {m: icst2024.frame_table(files.filter(pl.col("model") == m), onsets, fps=35) for m in models}
+    frames = {
+        m: icst2024.frame_table(files.filter(pl.col("model") == m), onsets, fps=35) for m in models
+    }
     read_s = time.perf_counter() - t0
     n_sims = frames[models[0]]["simulation"].n_unique()
     base = EvaluationConfig(fps=35, calibration=icst2024.CALIBRATION)
-    configs = {p: replace(base, protocol=p, fps=35 if p == "icst2024" else None) for p in ("icst2024", "workbench")}
-    evaluate_frames(frames[models[0]], configs["icst2024"], compare=False)  # warm-up: imports, scipy
+    configs = {
+        p: replace(base, protocol=p, fps=35 if p == "icst2024" else None)
+        for p in ("icst2024", "workbench")
+    }
+    evaluate_frames(
+        frames[models[0]], configs["icst2024"], compare=False
+    )  # warm-up: imports, scipy
 
     best: dict[str, float] = {}
     summaries = []
@@ -51,34 +58,67 @@ def main() -> None:
             out = [evaluate_frames(frames[m], config) for m in models]
             best[protocol] = min(best.get(protocol, float("inf")), time.perf_counter() - t)
             if repeat == 0:
-                summaries += [r.summary.with_columns(pl.lit(m).alias("model")) for m, r in zip(models, out, strict=True)]
+                summaries += [
+                    r.summary.with_columns(pl.lit(m).alias("model"))
+                    for m, r in zip(models, out, strict=True)
+                ]
     total = sum(best.values())
-    print(f"data: {len(models)} models, {n_sims} simulations, {len(base.confidences)} confidence levels, {len(base.ttfs)} TTF")
+    print(
+        f"data: {len(models)} models, {n_sims} simulations, {len(base.confidences)} confidence levels, {len(base.ttfs)} TTF"
+    )
     print(f"read + build frame tables: {read_s:.2f} s")
     for protocol, seconds in best.items():
-        print(f"evaluate, protocol {protocol}: {seconds:.2f} s (best of {args.repeat}; {seconds / len(models):.2f} s per model)")
+        print(
+            f"evaluate, protocol {protocol}: {seconds:.2f} s (best of {args.repeat}; {seconds / len(models):.2f} s per model)"
+        )
     print(f"evaluate, both protocols, all models: {total:.2f} s")
 
     summary = pl.concat(summaries, how="diagonal_relaxed")
     per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_not_null())
-    nominal_only = per_sim.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")).select(
-        "model", "protocol", "benchmark", "simulation", "confidence", "ttf", *[e for e in metric_exprs() if e.meta.output_name() == "f3"]
-    ).rename({"f3": "f3_nominal_fp"})
-    per_sim = per_sim.join(nominal_only, on=["model", "protocol", "benchmark", "simulation", "confidence", "ttf"])
-    mean = per_sim.group_by("model", "benchmark", "protocol").agg(pl.col("recall", "f3", "f3_nominal_fp").mean())
-    wide = mean.pivot(on="protocol", index=["model", "benchmark"], values=["recall", "f3", "f3_nominal_fp"])
+    nominal_only = (
+        per_sim.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
+        .select(
+            "model",
+            "protocol",
+            "benchmark",
+            "simulation",
+            "confidence",
+            "ttf",
+            *[e for e in metric_exprs() if e.meta.output_name() == "f3"],
+        )
+        .rename({"f3": "f3_nominal_fp"})
+    )
+    per_sim = per_sim.join(
+        nominal_only, on=["model", "protocol", "benchmark", "simulation", "confidence", "ttf"]
+    )
+    mean = per_sim.group_by("model", "benchmark", "protocol").agg(
+        pl.col("recall", "f3", "f3_nominal_fp").mean()
+    )
+    wide = mean.pivot(
+        on="protocol", index=["model", "benchmark"], values=["recall", "f3", "f3_nominal_fp"]
+    )
     table = wide.select(
-        "model", "benchmark",
+        "model",
+        "benchmark",
         (pl.col("recall_icst2024") * 100).round(1).alias("Re faithful"),
         (pl.col("recall_workbench") * 100).round(1).alias("Re corrected"),
         ((pl.col("recall_workbench") - pl.col("recall_icst2024")) * 100).round(1).alias("dRe"),
         (pl.col("f3_icst2024") * 100).round(1).alias("F3 faithful"),
         (pl.col("f3_workbench") * 100).round(1).alias("F3 corrected"),
         ((pl.col("f3_workbench") - pl.col("f3_icst2024")) * 100).round(1).alias("dF3"),
-        ((pl.col("f3_nominal_fp_workbench") - pl.col("f3_icst2024")) * 100).round(1).alias("dF3 w/o anomalous FP"),
+        ((pl.col("f3_nominal_fp_workbench") - pl.col("f3_icst2024")) * 100)
+        .round(1)
+        .alias("dF3 w/o anomalous FP"),
     ).sort("model", "benchmark")
     print("\nrecall and F3 (percent), mean over simulations, TTF (1, 2, 3) and confidence levels:")
-    with pl.Config(tbl_rows=100, tbl_cols=20, fmt_str_lengths=40, tbl_width_chars=220, tbl_hide_dataframe_shape=True, tbl_hide_column_data_types=True):
+    with pl.Config(
+        tbl_rows=100,
+        tbl_cols=20,
+        fmt_str_lengths=40,
+        tbl_width_chars=220,
+        tbl_hide_dataframe_shape=True,
+        tbl_hide_column_data_types=True,
+    ):
         print(table)
 
 

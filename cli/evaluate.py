@@ -8,7 +8,9 @@ import typer
 
 from cli._common import QUIET_OPTION, console, guarded, parse_float_list
 
-PROTOCOL_HELP = "workbench (corrected, default), icst2024 (faithful to the paper's package) or both."
+PROTOCOL_HELP = (
+    "workbench (corrected, default), icst2024 (faithful to the paper's package) or both."
+)
 CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
 TTF_HELP = "Comma-separated times to failure, seconds."
 
@@ -20,24 +22,52 @@ def _print_headline(run_tables: dict, title: str) -> None:
 
     table = EvaluationRun(Path("."), run_tables, 0.0, 0, []).headline()
     console.print(title)
-    with pl.Config(tbl_rows=60, tbl_cols=12, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3):
+    with pl.Config(
+        tbl_rows=60,
+        tbl_cols=12,
+        fmt_str_lengths=40,
+        tbl_hide_dataframe_shape=True,
+        float_precision=3,
+    ):
         console.print(str(table))
 
 
 @guarded
 def evaluate(
-    logs: list[Path] = typer.Argument(..., help="Derived logs (.mcap) with /uncertainty/<scorer> channels."),
-    out: Path = typer.Option(..., "--out", "-o", help="Results folder (Parquet tables + run.json)."),
+    logs: list[Path] = typer.Argument(
+        ..., help="Derived logs (.mcap) with /uncertainty/<scorer> channels."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Results folder (Parquet tables + run.json)."
+    ),
     protocol: str = typer.Option("workbench", "--protocol", help=PROTOCOL_HELP),
-    confidence: str = typer.Option("0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP),
+    confidence: str = typer.Option(
+        "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
+    ),
     ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
     aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
-    fps: float | None = typer.Option(None, "--fps", help="icst2024 only: fixed frame rate (default: max(frame) // max(time))."),
-    benchmark: str | None = typer.Option(None, "--benchmark", help="Override the benchmark of every log."),
-    nominal: list[str] = typer.Option([], "--nominal", help="Simulation name or log stem to treat as nominal (repeatable); the others become anomalous."),
-    calibrate: list[str] = typer.Option([], "--calibrate", help="BENCHMARK=NOMINAL_SIM[,...]: calibrate a benchmark on these nominal simulations (repeatable)."),
-    scorer: list[str] = typer.Option([], "--scorer", "-s", help="Evaluate only these scorer labels (repeatable)."),
-    report: bool = typer.Option(False, "--report", help="Also write the HTML/Markdown report into OUT."),
+    fps: float | None = typer.Option(
+        None, "--fps", help="icst2024 only: fixed frame rate (default: max(frame) // max(time))."
+    ),
+    benchmark: str | None = typer.Option(
+        None, "--benchmark", help="Override the benchmark of every log."
+    ),
+    nominal: list[str] = typer.Option(
+        [],
+        "--nominal",
+        help="Simulation name or log stem to treat as nominal (repeatable); the others become anomalous.",
+    ),
+    calibrate: list[str] = typer.Option(
+        [],
+        "--calibrate",
+        help="BENCHMARK=NOMINAL_SIM[,...]: calibrate a benchmark on these nominal simulations (repeatable).",
+    ),
+    scorer: list[str] = typer.Option(
+        [], "--scorer", "-s", help="Evaluate only these scorer labels (repeatable)."
+    ),
+    report: bool = typer.Option(
+        False, "--report", help="Also write the HTML/Markdown report into OUT."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
@@ -63,7 +93,9 @@ def evaluate(
         scorers=tuple(scorer) if scorer else None,
     )
     run = evaluate_logs(logs, out, config, options, quiet=quiet)
-    console.print(f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s")
+    console.print(
+        f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s"
+    )
     _print_headline(run.tables, "best confidence per scorer and benchmark (micro, mean over TTF):")
     if report:
         from workbench.pipeline.report import write_report
@@ -72,22 +104,43 @@ def evaluate(
         console.print(f"report: {result.html}")
 
 
-replicate_app = typer.Typer(help="Re-derive published results from their replication packages.", no_args_is_help=True)
+replicate_app = typer.Typer(
+    help="Re-derive published results from their replication packages.", no_args_is_help=True
+)
 
 
 @replicate_app.command("icst2024")
 @guarded
 def replicate_icst2024(
-    data_dir: Path = typer.Argument(..., help="Replication-package folder (shared/icst2024 or a clone of the upstream repository)."),
+    data_dir: Path = typer.Argument(
+        ...,
+        help="Replication-package folder (shared/icst2024 or a clone of the upstream repository).",
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="Results folder."),
-    protocol: str = typer.Option("both", "--protocol", help=PROTOCOL_HELP.replace("(corrected, default)", "(corrected)") + " Default both."),
-    fps: int = typer.Option(35, "--fps", help="Fixed frame rate of the faithful protocol and of the rebuilt timestamps."),
-    off_track_run_s: float = typer.Option(0.0, "--off-track-run-s", help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest consistent with the onsets)."),
-    model: list[str] = typer.Option([], "--model", help="Only these models (score CSV stems; repeatable)."),
-    confidence: str = typer.Option("0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP),
+    protocol: str = typer.Option(
+        "both",
+        "--protocol",
+        help=PROTOCOL_HELP.replace("(corrected, default)", "(corrected)") + " Default both.",
+    ),
+    fps: int = typer.Option(
+        35, "--fps", help="Fixed frame rate of the faithful protocol and of the rebuilt timestamps."
+    ),
+    off_track_run_s: float = typer.Option(
+        0.0,
+        "--off-track-run-s",
+        help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest consistent with the onsets).",
+    ),
+    model: list[str] = typer.Option(
+        [], "--model", help="Only these models (score CSV stems; repeatable)."
+    ),
+    confidence: str = typer.Option(
+        "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
+    ),
     ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
     aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
-    report: bool = typer.Option(True, "--report/--no-report", help="Write the HTML/Markdown report into OUT."),
+    report: bool = typer.Option(
+        True, "--report/--no-report", help="Write the HTML/Markdown report into OUT."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Evaluate the published score traces of the ICST 2024 paper with both protocols."""
@@ -122,9 +175,15 @@ def replicate_icst2024(
         )
     deltas = protocol_deltas(run.tables["summary"])
     if deltas.height:
-        mean = deltas.group_by("model", "benchmark", maintain_order=True).agg(pl.col("delta_recall", "delta_f3").mean())
-        console.print("corrected - faithful (macro over simulations, mean over TTF and confidence levels):")
-        with pl.Config(tbl_rows=60, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3):
+        mean = deltas.group_by("model", "benchmark", maintain_order=True).agg(
+            pl.col("delta_recall", "delta_f3").mean()
+        )
+        console.print(
+            "corrected - faithful (macro over simulations, mean over TTF and confidence levels):"
+        )
+        with pl.Config(
+            tbl_rows=60, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3
+        ):
             console.print(str(mean))
     if report:
         from workbench.pipeline.report import write_report
@@ -136,14 +195,20 @@ def replicate_icst2024(
 @guarded
 def report(
     results: Path = typer.Argument(..., help="Results folder written by evaluate or replicate."),
-    out: Path | None = typer.Option(None, "--out", "-o", help="Where to write report.html and report.md (default: RESULTS)."),
-    max_timelines: int = typer.Option(24, "--max-timelines", help="At most this many simulation timelines."),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help="Where to write report.html and report.md (default: RESULTS)."
+    ),
+    max_timelines: int = typer.Option(
+        24, "--max-timelines", help="At most this many simulation timelines."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Self-contained HTML report (figures embedded) and its Markdown twin, from the Parquet tables."""
     from workbench.pipeline.report import ReportOptions, write_report
 
-    result = write_report(results, ReportOptions(out_dir=out, max_timelines=max_timelines), quiet=quiet)
+    result = write_report(
+        results, ReportOptions(out_dir=out, max_timelines=max_timelines), quiet=quiet
+    )
     console.print(f"{result.html}\n{result.markdown}")
     for note in result.notes:
         console.print(f"  note: {note}")

@@ -26,19 +26,59 @@ def _logs(tmp_path: Path, *, with_b: bool = True, nominal: bool = True) -> list[
         scores = {"a": rng.gamma(4, 0.25, 120)}
         if with_b:
             scores["b"] = rng.gamma(4, 0.5, 120)
-        paths.append(write_log(tmp_path / "nom.mcap", make_simulation(name="nom", role="nominal", n_frames=120, fps=10, scores=scores, image_shape=(4, 4))))
+        paths.append(
+            write_log(
+                tmp_path / "nom.mcap",
+                make_simulation(
+                    name="nom",
+                    role="nominal",
+                    n_frames=120,
+                    fps=10,
+                    scores=scores,
+                    image_shape=(4, 4),
+                ),
+            )
+        )
     for k in range(2):
         s = {"a": rng.gamma(4, 0.25, 100) + np.where(np.arange(100) > 55, 5.0, 0.0)}
         if with_b:
             s["b"] = rng.gamma(4, 0.5, 100)
-        paths.append(write_log(tmp_path / f"anom{k}.mcap", make_simulation(name=f"anom{k}", n_frames=100, fps=10, onsets=[70], off_track_frames=5, scores=s, image_shape=(4, 4))))
+        paths.append(
+            write_log(
+                tmp_path / f"anom{k}.mcap",
+                make_simulation(
+                    name=f"anom{k}",
+                    n_frames=100,
+                    fps=10,
+                    onsets=[70],
+                    off_track_frames=5,
+                    scores=s,
+                    image_shape=(4, 4),
+                ),
+            )
+        )
     return paths
 
 
 def test_evaluate_writes_every_table(tmp_path):
     logs = _logs(tmp_path)
     out = tmp_path / "res"
-    result = runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(out), "--protocol", "both", "--confidence", "0.9,0.99", "--ttf", "1,2", "-q"])
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            *map(str, logs),
+            "--out",
+            str(out),
+            "--protocol",
+            "both",
+            "--confidence",
+            "0.9,0.99",
+            "--ttf",
+            "1,2",
+            "-q",
+        ],
+    )
     assert result.exit_code == 0, result.output
     for name in ("frames", "windows", "thresholds", "failures", "summary", "comparisons", "auc"):
         assert (out / f"{name}.parquet").is_file()
@@ -46,7 +86,9 @@ def test_evaluate_writes_every_table(tmp_path):
     assert run["protocols"] == ["icst2024", "workbench"] and len(run["inputs"]) == 3
     th = load_thresholds(out)
     assert set(th["scorer"]) == {"a", "b"} and set(th["protocol"]) == {"icst2024", "workbench"}
-    assert threshold_for(th, "a", "bench", 0.99, protocol="workbench") > threshold_for(th, "a", "bench", 0.9, protocol="workbench")
+    assert threshold_for(th, "a", "bench", 0.99, protocol="workbench") > threshold_for(
+        th, "a", "bench", 0.9, protocol="workbench"
+    )
     failures = pl.read_parquet(out / "failures.parquet")
     assert failures.height == 2 * 2 * 2 * 2 * 2  # sims x scorers x levels x ttf x protocols
     assert "best confidence" in result.output
@@ -55,10 +97,19 @@ def test_evaluate_writes_every_table(tmp_path):
 def test_evaluate_report_flag_and_report_command(tmp_path):
     logs = _logs(tmp_path)
     out = tmp_path / "res"
-    assert runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(out), "--report", "-q"]).exit_code == 0
+    assert (
+        runner.invoke(
+            app, ["evaluate", *map(str, logs), "--out", str(out), "--report", "-q"]
+        ).exit_code
+        == 0
+    )
     assert (out / "report.html").is_file()
-    pl.DataFrame({"scorer": ["a", "b"], "ms_per_frame": [1.5, 3.0]}).write_parquet(out / "bench_scorers.parquet")
-    result = runner.invoke(app, ["report", str(out), "--out", str(tmp_path / "rep"), "--max-timelines", "1", "-q"])
+    pl.DataFrame({"scorer": ["a", "b"], "ms_per_frame": [1.5, 3.0]}).write_parquet(
+        out / "bench_scorers.parquet"
+    )
+    result = runner.invoke(
+        app, ["report", str(out), "--out", str(tmp_path / "rep"), "--max-timelines", "1", "-q"]
+    )
     assert result.exit_code == 0, result.output
     html = (tmp_path / "rep" / "report.html").read_text()
     assert "data:image/png;base64," in html and "ms_per_frame" in html
@@ -73,36 +124,82 @@ def test_calibration_errors_are_clear(tmp_path):
     assert result.exit_code == 1
     assert "has no nominal simulation" in result.output and "Traceback" not in result.output
     # a nominal run given as such by option calibrates
-    ok = runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(tmp_path / "r2"), "--nominal", "anom0", "-q"])
+    ok = runner.invoke(
+        app,
+        ["evaluate", *map(str, logs), "--out", str(tmp_path / "r2"), "--nominal", "anom0", "-q"],
+    )
     assert ok.exit_code == 0, ok.output
 
 
 def test_log_without_the_scorer_channel(tmp_path):
     logs = _logs(tmp_path)
-    bare = write_log(tmp_path / "bare.mcap", make_simulation(name="bare", n_frames=30, fps=10, onsets=[20], image_shape=(4, 4)))
-    result = runner.invoke(app, ["evaluate", *map(str, logs), str(bare), "--out", str(tmp_path / "r")])
+    bare = write_log(
+        tmp_path / "bare.mcap",
+        make_simulation(name="bare", n_frames=30, fps=10, onsets=[20], image_shape=(4, 4)),
+    )
+    result = runner.invoke(
+        app, ["evaluate", *map(str, logs), str(bare), "--out", str(tmp_path / "r")]
+    )
     assert result.exit_code == 1 and "no /uncertainty/<scorer> channel" in result.output
     # a log that has scorer 'a' but not 'b', beside logs with both
-    only_a = write_log(tmp_path / "only_a.mcap", make_simulation(name="only_a", n_frames=60, fps=10, onsets=[40], scores={"a": np.ones(60)}, image_shape=(4, 4)))
-    result = runner.invoke(app, ["evaluate", *map(str, logs), str(only_a), "--out", str(tmp_path / "r3")])
+    only_a = write_log(
+        tmp_path / "only_a.mcap",
+        make_simulation(
+            name="only_a",
+            n_frames=60,
+            fps=10,
+            onsets=[40],
+            scores={"a": np.ones(60)},
+            image_shape=(4, 4),
+        ),
+    )
+    result = runner.invoke(
+        app, ["evaluate", *map(str, logs), str(only_a), "--out", str(tmp_path / "r3")]
+    )
     assert result.exit_code == 1 and "only_a lacks 'b'" in result.output, result.output
-    result = runner.invoke(app, ["evaluate", *map(str, logs), str(only_a), "--out", str(tmp_path / "r4"), "--scorer", "b"])
-    assert result.exit_code == 1 and "without the channel of scorer(s) b" in result.output, result.output
-    assert runner.invoke(app, ["evaluate", *map(str, logs), str(only_a), "--out", str(tmp_path / "r5"), "--scorer", "a", "-q"]).exit_code == 0
+    result = runner.invoke(
+        app,
+        ["evaluate", *map(str, logs), str(only_a), "--out", str(tmp_path / "r4"), "--scorer", "b"],
+    )
+    assert result.exit_code == 1 and "without the channel of scorer(s) b" in result.output, (
+        result.output
+    )
+    assert (
+        runner.invoke(
+            app,
+            [
+                "evaluate",
+                *map(str, logs),
+                str(only_a),
+                "--out",
+                str(tmp_path / "r5"),
+                "--scorer",
+                "a",
+                "-q",
+            ],
+        ).exit_code
+        == 0
+    )
 
 
 def test_bad_options_are_usage_errors(tmp_path):
     logs = _logs(tmp_path)
-    result = runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(tmp_path / "r"), "--protocol", "nope"])
+    result = runner.invoke(
+        app, ["evaluate", *map(str, logs), "--out", str(tmp_path / "r"), "--protocol", "nope"]
+    )
     assert result.exit_code == 2 and "--protocol" in result.output
-    result = runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(tmp_path / "r"), "--confidence", "0.9,x"])
+    result = runner.invoke(
+        app, ["evaluate", *map(str, logs), "--out", str(tmp_path / "r"), "--confidence", "0.9,x"]
+    )
     assert result.exit_code == 2
 
 
 def test_replicate_cli_on_a_miniature_layout(tmp_path):
     root = write_layout(tmp_path / "pkg")
     out = tmp_path / "out"
-    result = runner.invoke(app, ["replicate", "icst2024", str(root), "--out", str(out), "--confidence", "0.95", "-q"])
+    result = runner.invoke(
+        app, ["replicate", "icst2024", str(root), "--out", str(out), "--confidence", "0.95", "-q"]
+    )
     assert result.exit_code == 0, result.output
     assert "2 models" in result.output and (out / "report.html").is_file()
     assert "model" in load_thresholds(out).columns
@@ -112,7 +209,9 @@ def test_replicate_cli_on_a_miniature_layout(tmp_path):
 @pytest.mark.skipif(not (SHARED / "plots").is_dir(), reason="shared/icst2024 not present")
 def test_replicate_cli_on_the_shared_data(tmp_path):
     out = tmp_path / "out"
-    result = runner.invoke(app, ["replicate", "icst2024", str(SHARED), "--out", str(out), "--no-report", "-q"])
+    result = runner.invoke(
+        app, ["replicate", "icst2024", str(SHARED), "--out", str(out), "--no-report", "-q"]
+    )
     assert result.exit_code == 0, result.output
     assert "6 models, 55 simulations" in result.output
     conformance = pl.read_parquet(out / "conformance.parquet")

@@ -20,7 +20,10 @@ PUBLISHED_MODELS = ("dave2-track1-DE_5", "dave2-p10-track1-mcd_5_S32")
 def test_off_track_runs_are_cut_before_the_next_onset():
     off = icst2024.off_track_from_onsets(12, [2, 5, 10], run_frames=4)
     assert np.flatnonzero(off).tolist() == [2, 3, 5, 6, 7, 8, 10, 11]
-    assert np.flatnonzero(icst2024.off_track_from_onsets(6, [1, 3], run_frames=1)).tolist() == [1, 3]
+    assert np.flatnonzero(icst2024.off_track_from_onsets(6, [1, 3], run_frames=1)).tolist() == [
+        1,
+        3,
+    ]
     with pytest.raises(LogFormatError, match="outside"):
         icst2024.off_track_from_onsets(5, [7], run_frames=1)
 
@@ -40,14 +43,19 @@ def write_layout(root: Path, *, failures_csv: bool = True, n: int = 140) -> Path
             path.parent.mkdir(parents=True, exist_ok=True)
             pl.DataFrame({"0": rng.gamma(4.0, 0.001, n)}).write_csv(path)
     if failures_csv:
-        rows = [{"simulation": k, "failure_onsets": str(v)} for k, v in sims.items() if v is not None]
+        rows = [
+            {"simulation": k, "failure_onsets": str(v)} for k, v in sims.items() if v is not None
+        ]
         pl.DataFrame(rows).write_csv(root / "failures.csv")
     else:
         out = root / "results" / "35_fps" / "t95"
         out.mkdir(parents=True)
         pl.DataFrame(
-            {"model": ["dave2-track1-DE_5"] * 2, "simulation_name": ["icse20\\DAVE2-Track1-Fog", "ood\\xai-track1-rain-10"],
-             "FailureIDs": ["[40, 90]", "[70]"]}
+            {
+                "model": ["dave2-track1-DE_5"] * 2,
+                "simulation_name": ["icse20\\DAVE2-Track1-Fog", "ood\\xai-track1-rain-10"],
+                "FailureIDs": ["[40, 90]", "[70]"],
+            }
         ).write_csv(out / "dave2-track1-DE_5.csv")
     return root
 
@@ -58,15 +66,22 @@ def test_layout_reader(tmp_path):
     assert set(files["model"]) == {"dave2-track1-DE_5", "dave2-p10-track1-mcd_5_S32"}
     assert "gauss-journal-track1-nominal" in files["simulation"].to_list()
     assert icst2024.read_failures(root)["icse20/DAVE2-Track1-Fog"] == [40, 90]
-    frames = icst2024.frame_table(files.filter(pl.col("model") == "dave2-track1-DE_5"), icst2024.read_failures(root), fps=35)
-    assert frames.filter(pl.col("role") == "nominal")["simulation"].unique().sort().to_list() == sorted(icst2024.NOMINAL_SIMULATIONS)
+    frames = icst2024.frame_table(
+        files.filter(pl.col("model") == "dave2-track1-DE_5"), icst2024.read_failures(root), fps=35
+    )
+    assert frames.filter(pl.col("role") == "nominal")[
+        "simulation"
+    ].unique().sort().to_list() == sorted(icst2024.NOMINAL_SIMULATIONS)
     assert frames.filter(pl.col("off_track"))["frame"].to_list() == [40, 90, 70]
     assert frames["t_ns"][35] == 1_000_000_000
 
 
 def test_failures_from_the_results_csvs_when_failures_csv_is_absent(tmp_path):
     root = write_layout(tmp_path, failures_csv=False)
-    assert icst2024.read_failures(root) == {"icse20/DAVE2-Track1-Fog": [40, 90], "ood/xai-track1-rain-10": [70]}
+    assert icst2024.read_failures(root) == {
+        "icse20/DAVE2-Track1-Fog": [40, 90],
+        "ood/xai-track1-rain-10": [70],
+    }
     with pytest.raises(LogFormatError, match="plots/uncertainty"):
         icst2024.find_score_files(tmp_path / "nothing")
 
@@ -79,13 +94,17 @@ def test_replicate_on_a_miniature_layout(tmp_path):
     assert sorted(run.models) == ["dave2-p10-track1-mcd_5_S32", "dave2-track1-DE_5"]
     th = run.tables["thresholds"]
     assert set(th["protocol"]) == {"icst2024", "workbench"}
-    assert th.group_by("model", "protocol").len()["len"].to_list() == [4] * 4  # 2 benchmarks x 2 levels
+    assert (
+        th.group_by("model", "protocol").len()["len"].to_list() == [4] * 4
+    )  # 2 benchmarks x 2 levels
     assert {"model", "scorer"} <= set(run.tables["failures"].columns)
     assert set(run.tables["comparisons"]["method_a"]) == {"dave2-p10-track1-mcd_5_S32"}
     assert (tmp_path / "out" / "run.json").is_file()
 
 
-@pytest.mark.skipif(not (SHARED / "results" / "35_fps").is_dir(), reason="shared/icst2024 not present")
+@pytest.mark.skipif(
+    not (SHARED / "results" / "35_fps").is_dir(), reason="shared/icst2024 not present"
+)
 def test_conformance_with_the_published_35_fps_results():
     files = icst2024.find_score_files(SHARED)
     onsets = icst2024.read_failures(SHARED)
@@ -112,7 +131,11 @@ def test_replicate_skips_models_it_cannot_read_and_says_why(tmp_path):
     root = write_layout(tmp_path / "pkg")
     odd = root / "plots" / "uncertainty" / "DE" / "icse20" / "DAVE2-Track1-Fog" / "DE_top_10.csv"
     pl.DataFrame({"loss": [1.0, 2.0]}).write_csv(odd)
-    (root / "plots" / "uncertainty" / "DE" / "icse20" / "DAVE2-Track1-Fog" / "plot.png").write_bytes(b"png")
-    run = replicate_icst2024(root, tmp_path / "out", ReplicateOptions(confidences=(0.95,), protocols=("workbench",)))
+    (
+        root / "plots" / "uncertainty" / "DE" / "icse20" / "DAVE2-Track1-Fog" / "plot.png"
+    ).write_bytes(b"png")
+    run = replicate_icst2024(
+        root, tmp_path / "out", ReplicateOptions(confidences=(0.95,), protocols=("workbench",))
+    )
     assert "DE_top_10" not in run.models and len(run.models) == 2
     assert any(note.startswith("DE_top_10: no nominal run") for note in run.skipped)

@@ -30,7 +30,12 @@ def test_cohens_d_and_labels():
     assert cohens_d(a, b) == pytest.approx(-1.0)
     assert cohens_d(np.ones(3), np.ones(4)) == 0.0
     assert math.isnan(cohens_d(np.ones(1), np.ones(4)))
-    assert [effect_size_label(d) for d in (0.1, -0.3, 0.6, 2.0)] == ["negligible", "small", "medium", "large"]
+    assert [effect_size_label(d) for d in (0.1, -0.3, 0.6, 2.0)] == [
+        "negligible",
+        "small",
+        "medium",
+        "large",
+    ]
 
 
 def test_mann_whitney_matches_scipy_and_handles_constants():

@@ -28,7 +28,9 @@ def _frames(n, onsets, run, seed, scale):
     # onsets that a long run swallowed are not onsets any more: count them from the series
     off = anomalous["off_track"].to_numpy()
     true_onsets = int((off[1:] & ~off[:-1]).sum())
-    return pl.concat([make_frames("nom", scores=nominal_scores(200, seed + 1), role="nominal"), anomalous]), true_onsets
+    return pl.concat(
+        [make_frames("nom", scores=nominal_scores(200, seed + 1), role="nominal"), anomalous]
+    ), true_onsets
 
 
 CONFIGS = [
@@ -48,17 +50,27 @@ def test_outcomes_add_up_to_onsets_and_higher_confidence_never_adds_detections(c
         counts = f.group_by("confidence", "ttf").len()
         assert counts.height == (len(config.confidences) * len(config.ttfs) if n_onsets else 0)
         assert (counts["len"] == n_onsets).all()
-        summary = result.summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_not_null())
+        summary = result.summary.filter(
+            (pl.col("level") == "simulation") & pl.col("ttf").is_not_null()
+        )
         assert ((summary["tp"] + summary["fn"] + summary["undetectable"]) == n_onsets).all()
         detected = {
-            c: set(f.filter((pl.col("confidence") == c) & (pl.col("outcome") == "detected")).select("ttf", "failure").iter_rows())
+            c: set(
+                f.filter((pl.col("confidence") == c) & (pl.col("outcome") == "detected"))
+                .select("ttf", "failure")
+                .iter_rows()
+            )
             for c in config.confidences
         }
         levels = sorted(config.confidences)
         for low, high in zip(levels, levels[1:], strict=False):
             assert detected[high] <= detected[low]
         # undetectability does not depend on the threshold
-        undetectable = f.filter(pl.col("outcome") == "undetectable").group_by("ttf", "failure").agg(pl.col("confidence").n_unique())
+        undetectable = (
+            f.filter(pl.col("outcome") == "undetectable")
+            .group_by("ttf", "failure")
+            .agg(pl.col("confidence").n_unique())
+        )
         assert (undetectable["confidence"] == len(levels)).all()
         for metric in ("precision", "recall", "f3", "fpr"):
             assert result.summary[metric].is_between(0.0, 1.0).all()

@@ -20,23 +20,44 @@ def _frames(name, scores, role="anomalous", onsets=(), fps=10.0):
     off = np.zeros(n, dtype=bool)
     for o in onsets:
         off[o] = True
-    return pl.DataFrame({
-        "simulation": [name] * n, "benchmark": ["b"] * n, "role": [role] * n,
-        "frame": np.arange(n), "t_ns": (np.arange(n) * 1e9 / fps).astype(np.int64), "off_track": off,
-        **{f"score:{k}": v for k, v in scores.items()},
-    })
+    return pl.DataFrame(
+        {
+            "simulation": [name] * n,
+            "benchmark": ["b"] * n,
+            "role": [role] * n,
+            "frame": np.arange(n),
+            "t_ns": (np.arange(n) * 1e9 / fps).astype(np.int64),
+            "off_track": off,
+            **{f"score:{k}": v for k, v in scores.items()},
+        }
+    )
 
 
 @pytest.fixture(scope="module")
 def results():
     rng = np.random.default_rng(0)
-    parts = [_frames("nom", {"x": rng.gamma(4, 0.25, 200), "y": rng.gamma(4, 0.25, 200)}, role="nominal")]
+    parts = [
+        _frames("nom", {"x": rng.gamma(4, 0.25, 200), "y": rng.gamma(4, 0.25, 200)}, role="nominal")
+    ]
     for k in range(3):
-        parts.append(_frames(f"a{k}", {"x": rng.gamma(4, 0.25, 120) + 3.0, "y": rng.gamma(4, 0.25, 120)}, onsets=[50, 100]))
+        parts.append(
+            _frames(
+                f"a{k}",
+                {"x": rng.gamma(4, 0.25, 120) + 3.0, "y": rng.gamma(4, 0.25, 120)},
+                onsets=[50, 100],
+            )
+        )
     frames = pl.concat(parts)
     tables = {}
     for protocol in ("icst2024", "workbench"):
-        r = evaluate_frames(frames, EvaluationConfig(protocol=protocol, fps=10 if protocol == "icst2024" else None, confidences=(0.9, 0.99)))
+        r = evaluate_frames(
+            frames,
+            EvaluationConfig(
+                protocol=protocol,
+                fps=10 if protocol == "icst2024" else None,
+                confidences=(0.9, 0.99),
+            ),
+        )
         for name, df in r.tables().items():
             tables.setdefault(name, []).append(df)
     tables = {k: pl.concat(v, how="diagonal_relaxed") for k, v in tables.items()}
@@ -50,10 +71,18 @@ def test_table_one_uses_each_methods_best_confidence(results):
     t1 = rt.table_one(results["summary"])
     assert {"Pr@1", "Re@1", "F3@1", "F3@avg"} <= set(t1.columns)
     assert t1["benchmark"].to_list()[-1] == "all"
-    x = t1.filter((pl.col("method") == "x") & (pl.col("benchmark") == "all") & (pl.col("protocol") == "workbench"))
+    x = t1.filter(
+        (pl.col("method") == "x")
+        & (pl.col("benchmark") == "all")
+        & (pl.col("protocol") == "workbench")
+    )
     summary = results["summary"].filter(
-        (pl.col("level") == "all") & (pl.col("averaging") == "micro") & pl.col("ttf").is_null() & (pl.col("scorer") == "x")
-        & (pl.col("protocol") == "workbench") & (pl.col("confidence") == x["confidence"][0])
+        (pl.col("level") == "all")
+        & (pl.col("averaging") == "micro")
+        & pl.col("ttf").is_null()
+        & (pl.col("scorer") == "x")
+        & (pl.col("protocol") == "workbench")
+        & (pl.col("confidence") == x["confidence"][0])
     )
     assert x["F3@avg"][0] == pytest.approx(round(summary["f3"][0] * 100, 1))
 
@@ -61,11 +90,20 @@ def test_table_one_uses_each_methods_best_confidence(results):
 def test_protocol_deltas_need_both_protocols(results):
     d = rt.protocol_deltas(results["summary"])
     assert set(d["method"]) == {"x", "y"} and "ΔF3" in d.columns
-    assert rt.protocol_deltas(results["summary"].filter(pl.col("protocol") == "workbench")).height == 0
+    assert (
+        rt.protocol_deltas(results["summary"].filter(pl.col("protocol") == "workbench")).height == 0
+    )
 
 
 def test_documents_embed_and_link_the_figures(results):
-    report = build_report(results, {"command": "evaluate", "config": {"confidences": [0.9, 0.99], "ttfs": [1, 2, 3], "aggregation": "max"}}, max_timelines=2)
+    report = build_report(
+        results,
+        {
+            "command": "evaluate",
+            "config": {"confidences": [0.9, 0.99], "ttfs": [1, 2, 3], "aggregation": "max"},
+        },
+        max_timelines=2,
+    )
     html = to_html(report)
     md = to_markdown(report, "figs")
     names = list(report.figures())

@@ -45,9 +45,13 @@ class EvaluationConfig:
 
     def __post_init__(self) -> None:
         if self.protocol not in PROTOCOLS:
-            raise ConfigError(f"protocol must be one of {', '.join(PROTOCOLS)}, got '{self.protocol}'")
+            raise ConfigError(
+                f"protocol must be one of {', '.join(PROTOCOLS)}, got '{self.protocol}'"
+            )
         if self.aggregation not in AGGREGATIONS:
-            raise ConfigError(f"aggregation must be one of {', '.join(AGGREGATIONS)}, got '{self.aggregation}'")
+            raise ConfigError(
+                f"aggregation must be one of {', '.join(AGGREGATIONS)}, got '{self.aggregation}'"
+            )
         object.__setattr__(self, "confidences", tuple(float(c) for c in self.confidences))
         object.__setattr__(self, "ttfs", tuple(float(s) for s in self.ttfs))
         if not self.confidences:
@@ -61,18 +65,24 @@ class EvaluationConfig:
             raise ConfigError("at least one time to failure is needed")
         for s in self.ttfs:
             if not s >= 1.0 or not math.isfinite(s):
-                raise ConfigError(f"times to failure must be >= 1 s (the window is [onset-s, onset-s+1)), got {s}")
+                raise ConfigError(
+                    f"times to failure must be >= 1 s (the window is [onset-s, onset-s+1)), got {s}"
+                )
         if len(set(self.ttfs)) != len(self.ttfs):
             raise ConfigError(f"times to failure repeat: {self.ttfs}")
         if self.fps is not None:
             if not self.fps > 0:
                 raise ConfigError(f"fps must be > 0, got {self.fps}")
             if self.protocol == "icst2024" and float(self.fps) != int(self.fps):
-                raise ConfigError(f"the icst2024 protocol counts frames: fps must be whole, got {self.fps}")
+                raise ConfigError(
+                    f"the icst2024 protocol counts frames: fps must be whole, got {self.fps}"
+                )
         if self.protocol == "icst2024":
             for s in self.ttfs:
                 if s != int(s):
-                    raise ConfigError(f"the icst2024 protocol needs whole-second times to failure, got {s}")
+                    raise ConfigError(
+                        f"the icst2024 protocol needs whole-second times to failure, got {s}"
+                    )
         if self.window_s <= 0:
             raise ConfigError(f"window_s must be > 0, got {self.window_s}")
         if self.guard_s < 0:
@@ -82,7 +92,9 @@ class EvaluationConfig:
             for benchmark, sims in self.calibration.items():
                 sims = (sims,) if isinstance(sims, str) else tuple(sims)
                 if not sims:
-                    raise ConfigError(f"calibration of benchmark '{benchmark}' names no nominal simulation")
+                    raise ConfigError(
+                        f"calibration of benchmark '{benchmark}' names no nominal simulation"
+                    )
                 fixed[str(benchmark)] = sims
             object.__setattr__(self, "calibration", fixed)
 
@@ -94,7 +106,9 @@ class EvaluationConfig:
             "ttfs": list(self.ttfs),
             "aggregation": self.aggregation,
             "fps": self.fps,
-            "calibration": None if self.calibration is None else {k: list(v) for k, v in self.calibration.items()},
+            "calibration": None
+            if self.calibration is None
+            else {k: list(v) for k, v in self.calibration.items()},
             "window_s": self.window_s,
             "guard_s": self.guard_s,
         }

@@ -40,7 +40,11 @@ OUTCOMES = ("detected", "missed", "undetectable")
 
 def score_labels(columns: list[str] | tuple[str, ...]) -> list[str]:
     """Scorer labels of the ``score:<label>`` columns (not ``score:<label>:<field>``)."""
-    return [c[len(SCORE_PREFIX) :] for c in columns if c.startswith(SCORE_PREFIX) and ":" not in c[len(SCORE_PREFIX) :]]
+    return [
+        c[len(SCORE_PREFIX) :]
+        for c in columns
+        if c.startswith(SCORE_PREFIX) and ":" not in c[len(SCORE_PREFIX) :]
+    ]
 
 
 @dataclass
@@ -58,7 +62,16 @@ class EvaluationResult:
     config: EvaluationConfig
     notes: list[str] = field(default_factory=list)
 
-    TABLES = ("frames", "windows", "thresholds", "failures", "summary", "auc", "simulations", "comparisons")
+    TABLES = (
+        "frames",
+        "windows",
+        "thresholds",
+        "failures",
+        "summary",
+        "auc",
+        "simulations",
+        "comparisons",
+    )
 
     def tables(self) -> dict[str, pl.DataFrame]:
         """Name -> table, in the order they are written."""
@@ -69,7 +82,9 @@ class EvaluationResult:
 # input
 
 
-def prepare_frames(frames: pl.DataFrame, scorers: list[str] | None = None) -> tuple[pl.DataFrame, list[str]]:
+def prepare_frames(
+    frames: pl.DataFrame, scorers: list[str] | None = None
+) -> tuple[pl.DataFrame, list[str]]:
     """Validate the long frame table and sort it; add ``pos`` (row within its simulation) and
     ``onset`` (``off_track`` rises from false to true; frame 0 is never an onset).
 
@@ -79,7 +94,9 @@ def prepare_frames(frames: pl.DataFrame, scorers: list[str] | None = None) -> tu
     """
     missing = [c for c in REQUIRED if c not in frames.columns]
     if missing:
-        raise SchemaError(f"frame table lacks the column(s) {', '.join(missing)} (has: {', '.join(frames.columns)})")
+        raise SchemaError(
+            f"frame table lacks the column(s) {', '.join(missing)} (has: {', '.join(frames.columns)})"
+        )
     labels = score_labels(frames.columns)
     if scorers is not None:
         unknown = [s for s in scorers if s not in labels]
@@ -89,21 +106,36 @@ def prepare_frames(frames: pl.DataFrame, scorers: list[str] | None = None) -> tu
             )
         labels = list(scorers)
     if not labels:
-        raise CalibrationError(f"frame table has no 'score:<label>' column (columns: {', '.join(frames.columns)})")
-    bad_roles = frames.filter(~pl.col("role").is_in(["nominal", "anomalous"]))["role"].unique().to_list()
+        raise CalibrationError(
+            f"frame table has no 'score:<label>' column (columns: {', '.join(frames.columns)})"
+        )
+    bad_roles = (
+        frames.filter(~pl.col("role").is_in(["nominal", "anomalous"]))["role"].unique().to_list()
+    )
     if bad_roles:
         raise SchemaError(f"role must be 'nominal' or 'anomalous', found {bad_roles}")
-    per_sim = frames.group_by("simulation").agg(pl.col("benchmark").n_unique().alias("b"), pl.col("role").n_unique().alias("r"))
+    per_sim = frames.group_by("simulation").agg(
+        pl.col("benchmark").n_unique().alias("b"), pl.col("role").n_unique().alias("r")
+    )
     ambiguous = per_sim.filter((pl.col("b") > 1) | (pl.col("r") > 1))["simulation"].to_list()
     if ambiguous:
-        raise SchemaError(f"simulation(s) {', '.join(map(str, ambiguous))} appear with several benchmarks or roles")
+        raise SchemaError(
+            f"simulation(s) {', '.join(map(str, ambiguous))} appear with several benchmarks or roles"
+        )
     df = (
         frames.select(*REQUIRED, *[pl.col(SCORE_PREFIX + s).cast(pl.Float64) for s in labels])
-        .with_columns(pl.col("off_track").cast(pl.Boolean).fill_null(False), pl.col("t_ns").cast(pl.Int64), pl.col("frame").cast(pl.Int64))
+        .with_columns(
+            pl.col("off_track").cast(pl.Boolean).fill_null(False),
+            pl.col("t_ns").cast(pl.Int64),
+            pl.col("frame").cast(pl.Int64),
+        )
         .sort("simulation", "frame")
         .with_columns(pl.int_range(pl.len()).over("simulation").alias("pos"))
         .with_columns(
-            (pl.col("off_track") & ~pl.col("off_track").shift(1, fill_value=True).over("simulation")).alias("onset")
+            (
+                pl.col("off_track")
+                & ~pl.col("off_track").shift(1, fill_value=True).over("simulation")
+            ).alias("onset")
         )
     )
     # A scorer that a simulation lacks entirely is a missing channel, not a column of nulls.
@@ -115,7 +147,9 @@ def prepare_frames(frames: pl.DataFrame, scorers: list[str] | None = None) -> tu
         .sort("scorer", "simulation")
     )
     if empty.height:
-        pairs = "; ".join(f"{r['simulation']} lacks '{r['scorer']}'" for r in empty.head(10).iter_rows(named=True))
+        pairs = "; ".join(
+            f"{r['simulation']} lacks '{r['scorer']}'" for r in empty.head(10).iter_rows(named=True)
+        )
         raise CalibrationError(
             f"{empty.height} simulation(s) have no scores of a scorer (no /uncertainty/<scorer> channel?): {pairs}"
         )
@@ -142,12 +176,17 @@ def simulation_table(df: pl.DataFrame, config: EvaluationConfig) -> pl.DataFrame
             fps = pl.lit(float(int(config.fps)))
         else:
             seconds = pl.col("t_last_ns") // NS_PER_S
-            fps = pl.when(seconds > 0).then((pl.col("max_frame") // seconds).cast(pl.Float64)).otherwise(None)
+            fps = (
+                pl.when(seconds > 0)
+                .then((pl.col("max_frame") // seconds).cast(pl.Float64))
+                .otherwise(None)
+            )
     else:
         span = (pl.col("t_last_ns") - pl.col("t_first_ns")).cast(pl.Float64) / NS_PER_S
         fps = pl.when(span > 0).then((pl.col("n_frames") - 1) / span).otherwise(None)
     sims = sims.with_columns(
-        ((pl.col("t_last_ns") - pl.col("t_first_ns")) / NS_PER_S).alias("duration_s"), fps.alias("fps")
+        ((pl.col("t_last_ns") - pl.col("t_first_ns")) / NS_PER_S).alias("duration_s"),
+        fps.alias("fps"),
     ).drop("max_frame")
     bad = sims.filter(pl.col("fps").is_null() | (pl.col("fps") < 1))["simulation"].to_list()
     if bad:
@@ -158,7 +197,9 @@ def simulation_table(df: pl.DataFrame, config: EvaluationConfig) -> pl.DataFrame
     return sims
 
 
-def calibration_groups(sims: pl.DataFrame, calibration: Mapping[str, tuple[str, ...]] | None) -> pl.DataFrame:
+def calibration_groups(
+    sims: pl.DataFrame, calibration: Mapping[str, tuple[str, ...]] | None
+) -> pl.DataFrame:
     """``(benchmark, simulation)`` pairs: which nominal simulations calibrate each benchmark (every
     benchmark of an anomalous simulation, and of a nominal one or of the mapping).
 
@@ -182,7 +223,9 @@ def calibration_groups(sims: pl.DataFrame, calibration: Mapping[str, tuple[str, 
             absent = [n for n in names if n not in known]
             if absent:
                 anomalous = set(sims.filter(pl.col("role") == "anomalous")["simulation"].to_list())
-                kind = "an anomalous simulation" if absent[0] in anomalous else "not among the inputs"
+                kind = (
+                    "an anomalous simulation" if absent[0] in anomalous else "not among the inputs"
+                )
                 raise CalibrationError(
                     f"benchmark '{benchmark}' is calibrated on {', '.join(absent)}, which is {kind}"
                     f" (nominal simulations present: {', '.join(sorted(known)) or 'none'})"
@@ -196,7 +239,9 @@ def calibration_groups(sims: pl.DataFrame, calibration: Mapping[str, tuple[str, 
                     " add one with role 'nominal' or give a calibration mapping)"
                 )
         pairs.extend((benchmark, n) for n in names)
-    return pl.DataFrame(pairs, schema={"benchmark": pl.String, "simulation": pl.String}, orient="row")
+    return pl.DataFrame(
+        pairs, schema={"benchmark": pl.String, "simulation": pl.String}, orient="row"
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,13 +257,17 @@ def _long_scores(df: pl.DataFrame, labels: list[str]) -> pl.DataFrame:
     ).with_columns(pl.col("scorer").str.slice(len(SCORE_PREFIX)))
 
 
-def corrected_windows(df: pl.DataFrame, labels: list[str], config: EvaluationConfig) -> pl.DataFrame:
+def corrected_windows(
+    df: pl.DataFrame, labels: list[str], config: EvaluationConfig
+) -> pl.DataFrame:
     """Non-overlapping windows of ``config.window_s`` seconds of simulation time (window k holds
     the frames with ``k <= t / window_s < k + 1``), aggregated the same way for every role from
     the raw scores; the last, partial window is kept."""
     window_ns = config.window_s * NS_PER_S
     agg = pl.col("score").max() if config.aggregation == "max" else pl.col("score").mean()
-    long = _long_scores(df, labels).with_columns((pl.col("t_ns") / window_ns).floor().cast(pl.Int64).alias("window"))
+    long = _long_scores(df, labels).with_columns(
+        (pl.col("t_ns") / window_ns).floor().cast(pl.Int64).alias("window")
+    )
     return (
         long.group_by("scorer", "simulation", "window", maintain_order=True)
         .agg(
@@ -238,7 +287,9 @@ def corrected_windows(df: pl.DataFrame, labels: list[str], config: EvaluationCon
     )
 
 
-def faithful_nominal_windows(df: pl.DataFrame, sims: pl.DataFrame, labels: list[str], names: list[str], aggregation: str) -> pl.DataFrame:
+def faithful_nominal_windows(
+    df: pl.DataFrame, sims: pl.DataFrame, labels: list[str], names: list[str], aggregation: str
+) -> pl.DataFrame:
     """The replication package's nominal aggregates of each simulation in ``names``.
 
     With ``n`` frames and ``nw = n // fps``: drop the last ``n - nw*fps - 1`` rows when ``n`` is
@@ -257,11 +308,24 @@ def faithful_nominal_windows(df: pl.DataFrame, sims: pl.DataFrame, labels: list[
         sim = sim.head(keep)
         cols = [SCORE_PREFIX + s for s in labels]
         smoothed = sim.select(
-            "simulation", "benchmark", "role", "frame", "t_ns", "off_track", "pos",
+            "simulation",
+            "benchmark",
+            "role",
+            "frame",
+            "t_ns",
+            "off_track",
+            "pos",
             *[pl.col(c).rolling_mean(fps, min_samples=1).alias(c) for c in cols],
         )
         prior = [pl.col(c).shift(1) for c in cols]
-        roll = [(p.rolling_max(fps, min_samples=1) if aggregation == "max" else p.rolling_mean(fps, min_samples=1)).alias(c) for p, c in zip(prior, cols, strict=True)]
+        roll = [
+            (
+                p.rolling_max(fps, min_samples=1)
+                if aggregation == "max"
+                else p.rolling_mean(fps, min_samples=1)
+            ).alias(c)
+            for p, c in zip(prior, cols, strict=True)
+        ]
         emitted = (
             smoothed.with_columns(
                 *roll,
@@ -269,9 +333,16 @@ def faithful_nominal_windows(df: pl.DataFrame, sims: pl.DataFrame, labels: list[
                 pl.col("t_ns").shift(fps).alias("start_ns"),
                 pl.col("frame").shift(1).alias("last_frame"),
                 pl.col("t_ns").shift(1).alias("end_ns"),
-                pl.col("off_track").cast(pl.Int64).shift(1).rolling_max(fps, min_samples=1).cast(pl.Boolean).alias("window_off_track"),
+                pl.col("off_track")
+                .cast(pl.Int64)
+                .shift(1)
+                .rolling_max(fps, min_samples=1)
+                .cast(pl.Boolean)
+                .alias("window_off_track"),
             )
-            .filter(((pl.col("pos") > 0) & (pl.col("pos") % fps == 0)) | (pl.col("pos") == keep - 1))
+            .filter(
+                ((pl.col("pos") > 0) & (pl.col("pos") % fps == 0)) | (pl.col("pos") == keep - 1)
+            )
             .with_columns(pl.int_range(pl.len()).alias("window"))
         )
         parts.append(emitted)
@@ -280,20 +351,45 @@ def faithful_nominal_windows(df: pl.DataFrame, sims: pl.DataFrame, labels: list[
     wide = pl.concat(parts)
     return (
         wide.unpivot(
-            index=["simulation", "benchmark", "role", "window", "first_frame", "last_frame", "start_ns", "end_ns", "window_off_track"],
+            index=[
+                "simulation",
+                "benchmark",
+                "role",
+                "window",
+                "first_frame",
+                "last_frame",
+                "start_ns",
+                "end_ns",
+                "window_off_track",
+            ],
             on=[SCORE_PREFIX + s for s in labels],
             variable_name="scorer",
             value_name="value",
         )
-        .with_columns(pl.col("scorer").str.slice(len(SCORE_PREFIX)), pl.lit(None, dtype=pl.Int64).alias("n_frames"))
+        .with_columns(
+            pl.col("scorer").str.slice(len(SCORE_PREFIX)),
+            pl.lit(None, dtype=pl.Int64).alias("n_frames"),
+        )
         .rename({"window_off_track": "off_track"})
         .with_columns(pl.col("first_frame").fill_null(0), pl.col("start_ns").fill_null(0))
     )
 
 
 WINDOW_COLUMNS = [
-    "protocol", "scorer", "simulation", "benchmark", "role", "window", "start_ns", "end_ns",
-    "first_frame", "last_frame", "n_frames", "off_track", "value", "eligible",
+    "protocol",
+    "scorer",
+    "simulation",
+    "benchmark",
+    "role",
+    "window",
+    "start_ns",
+    "end_ns",
+    "first_frame",
+    "last_frame",
+    "n_frames",
+    "off_track",
+    "value",
+    "eligible",
 ]
 
 
@@ -301,17 +397,25 @@ WINDOW_COLUMNS = [
 # calibration
 
 
-def fit_thresholds(windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str], config: EvaluationConfig) -> pl.DataFrame:
+def fit_thresholds(
+    windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str], config: EvaluationConfig
+) -> pl.DataFrame:
     """One row per (scorer, benchmark, confidence) from the nominal windows of each benchmark's
     calibration simulations (Gamma fit once per scorer and benchmark, quantile per level)."""
     rows = []
-    nominal = windows.filter(pl.col("role") == "nominal").join(groups, on="simulation", suffix="_calibrated")
+    nominal = windows.filter(pl.col("role") == "nominal").join(
+        groups, on="simulation", suffix="_calibrated"
+    )
     for benchmark in groups["benchmark"].unique().sort().to_list():
         names = groups.filter(pl.col("benchmark") == benchmark)["simulation"].to_list()
         for scorer in labels:
-            values = nominal.filter((pl.col("benchmark_calibrated") == benchmark) & (pl.col("scorer") == scorer))["value"]
+            values = nominal.filter(
+                (pl.col("benchmark_calibrated") == benchmark) & (pl.col("scorer") == scorer)
+            )["value"]
             where = f"scorer '{scorer}', benchmark '{benchmark}', nominal simulation(s) {', '.join(names)}"
-            fit = fit_gamma_threshold(values.drop_nulls().to_numpy(), config.confidences[0], where=where)
+            fit = fit_gamma_threshold(
+                values.drop_nulls().to_numpy(), config.confidences[0], where=where
+            )
             for confidence in config.confidences:
                 at = fit.at(confidence)
                 rows.append(
@@ -332,9 +436,17 @@ def fit_thresholds(windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str
     return pl.DataFrame(
         rows,
         schema={
-            "protocol": pl.String, "scorer": pl.String, "benchmark": pl.String, "confidence": pl.Float64,
-            "threshold": pl.Float64, "shape": pl.Float64, "scale": pl.Float64, "n_windows": pl.Int64,
-            "n_fitted": pl.Int64, "aggregation": pl.String, "nominal_simulations": pl.List(pl.String),
+            "protocol": pl.String,
+            "scorer": pl.String,
+            "benchmark": pl.String,
+            "confidence": pl.Float64,
+            "threshold": pl.Float64,
+            "shape": pl.Float64,
+            "scale": pl.Float64,
+            "n_windows": pl.Int64,
+            "n_fitted": pl.Int64,
+            "aggregation": pl.String,
+            "nominal_simulations": pl.List(pl.String),
         },
     )
 
@@ -343,7 +455,9 @@ def fit_thresholds(windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str
 # failures
 
 
-def _range_reduce(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, how: str) -> tuple[np.ndarray, np.ndarray]:
+def _range_reduce(
+    values: np.ndarray, lo: np.ndarray, hi: np.ndarray, how: str
+) -> tuple[np.ndarray, np.ndarray]:
     """(aggregate, count of non-NaN) of ``values[lo_k:hi_k]`` for every k, NaN ignored;
     requires ``lo_k < hi_k``."""
     if lo.size == 0:
@@ -366,7 +480,14 @@ def _onsets(df: pl.DataFrame, sims: pl.DataFrame) -> pl.DataFrame:
     return (
         df.with_row_index("row")
         .filter(pl.col("onset") & (pl.col("role") == "anomalous"))
-        .select("simulation", "benchmark", pl.col("frame").alias("onset_frame"), pl.col("t_ns").alias("onset_t_ns"), "pos", "row")
+        .select(
+            "simulation",
+            "benchmark",
+            pl.col("frame").alias("onset_frame"),
+            pl.col("t_ns").alias("onset_t_ns"),
+            "pos",
+            "row",
+        )
         .join(sims.select("simulation", "fps", "t_first_ns", "n_frames"), on="simulation")
         .with_columns(pl.int_range(pl.len()).over("simulation").alias("failure"))
     )
@@ -384,7 +505,13 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
     off = df["off_track"].to_numpy().astype(np.int64)
     t = df["t_ns"].to_numpy()
     frame = df["frame"].to_numpy()
-    sim_start = dict(zip(sims["simulation"].to_list(), np.concatenate([[0], np.cumsum(sims["n_frames"].to_numpy())[:-1]]).tolist(), strict=True))
+    sim_start = dict(
+        zip(
+            sims["simulation"].to_list(),
+            np.concatenate([[0], np.cumsum(sims["n_frames"].to_numpy())[:-1]]).tolist(),
+            strict=True,
+        )
+    )
     # sims is in the order of df (group_by maintain_order over a sorted frame)
     out = []
     for ttf in config.ttfs:
@@ -399,7 +526,9 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
                 fps = int(group["fps"][0])
                 a, b = int(fps * ttf), int(fps * (ttf - 1))
                 work = off[start : start + n].copy()
-                for j, f in enumerate(pos):  # sequential by definition: accepted windows are written into `work`
+                for j, f in enumerate(
+                    pos
+                ):  # sequential by definition: accepted windows are written into `work`
                     if f - a < 0:
                         reason[j] = "before_start"
                     elif work[f - a : f - b + 1].sum() > 2:
@@ -418,12 +547,18 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
                 before = w0 < ts[0]
                 overlaps = (cum[hi] - cum[lo]) > 0
                 empty = hi <= lo
-                reason = np.where(before, "before_start", np.where(overlaps, "overlaps_failure", np.where(empty, "no_frames", None)))
+                reason = np.where(
+                    before,
+                    "before_start",
+                    np.where(overlaps, "overlaps_failure", np.where(empty, "no_frames", None)),
+                )
             detectable = np.array([r is None for r in reason])
             glo = np.where(detectable, lo + start, 0)
             ghi = np.where(detectable, hi + start, 0)
             out.append(
-                group.select("simulation", "benchmark", "failure", "onset_frame", "onset_t_ns").with_columns(
+                group.select(
+                    "simulation", "benchmark", "failure", "onset_frame", "onset_t_ns"
+                ).with_columns(
                     pl.lit(ttf).alias("ttf"),
                     pl.Series("lo", glo, dtype=pl.Int64),
                     pl.Series("hi", ghi, dtype=pl.Int64),
@@ -433,10 +568,22 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
             )
     if not out:
         return pl.DataFrame(
-            schema={"simulation": pl.String, "benchmark": pl.String, "failure": pl.Int64, "onset_frame": pl.Int64,
-                    "onset_t_ns": pl.Int64, "ttf": pl.Float64, "lo": pl.Int64, "hi": pl.Int64,
-                    "detectable": pl.Boolean, "reason": pl.String, "window_first_frame": pl.Int64,
-                    "window_last_frame": pl.Int64, "window_start_ns": pl.Int64, "window_end_ns": pl.Int64}
+            schema={
+                "simulation": pl.String,
+                "benchmark": pl.String,
+                "failure": pl.Int64,
+                "onset_frame": pl.Int64,
+                "onset_t_ns": pl.Int64,
+                "ttf": pl.Float64,
+                "lo": pl.Int64,
+                "hi": pl.Int64,
+                "detectable": pl.Boolean,
+                "reason": pl.String,
+                "window_first_frame": pl.Int64,
+                "window_last_frame": pl.Int64,
+                "window_start_ns": pl.Int64,
+                "window_end_ns": pl.Int64,
+            }
         )
     result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))
     lo_g, hi_g = result["lo"].to_numpy(), result["hi"].to_numpy()
@@ -448,12 +595,20 @@ def failure_windows(df: pl.DataFrame, sims: pl.DataFrame, config: EvaluationConf
         pl.Series("window_start_ns", t[first_row]),
         pl.Series("window_end_ns", t[last_row]),
     ).with_columns(
-        [pl.when(pl.col("detectable")).then(pl.col(c)).otherwise(None).alias(c)
-         for c in ("window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns")]
+        [
+            pl.when(pl.col("detectable")).then(pl.col(c)).otherwise(None).alias(c)
+            for c in ("window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns")
+        ]
     )
 
 
-def score_failures(df: pl.DataFrame, fw: pl.DataFrame, labels: list[str], thresholds: pl.DataFrame, config: EvaluationConfig) -> pl.DataFrame:
+def score_failures(
+    df: pl.DataFrame,
+    fw: pl.DataFrame,
+    labels: list[str],
+    thresholds: pl.DataFrame,
+    config: EvaluationConfig,
+) -> pl.DataFrame:
     """Outcome of every (failure, scorer, confidence, ttf).
 
     ``window_score`` aggregates the failure's own window; ``score`` is what is compared with the
@@ -481,7 +636,9 @@ def score_failures(df: pl.DataFrame, fw: pl.DataFrame, labels: list[str], thresh
             if config.aggregation == "max":
                 accumulated = pl.col("window_score").cum_max().over(keys)
             else:
-                accumulated = pl.col("_sum").cum_sum().over(keys) / pl.col("_n").cum_sum().over(keys)
+                accumulated = pl.col("_sum").cum_sum().over(keys) / pl.col("_n").cum_sum().over(
+                    keys
+                )
             scored = scored.with_columns(accumulated.alias("score"))
         else:
             scored = scored.with_columns(pl.col("window_score").alias("score"))
@@ -505,9 +662,24 @@ def score_failures(df: pl.DataFrame, fw: pl.DataFrame, labels: list[str], thresh
             pl.lit(config.protocol).alias("protocol"),
         )
         .select(
-            "protocol", "scorer", "simulation", "benchmark", "confidence", "ttf", "failure", "onset_frame",
-            "onset_t_ns", "window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns", "window_score", "score", "threshold",
-            "outcome", "reason",
+            "protocol",
+            "scorer",
+            "simulation",
+            "benchmark",
+            "confidence",
+            "ttf",
+            "failure",
+            "onset_frame",
+            "onset_t_ns",
+            "window_first_frame",
+            "window_last_frame",
+            "window_start_ns",
+            "window_end_ns",
+            "window_score",
+            "score",
+            "threshold",
+            "outcome",
+            "reason",
         )
         .sort("scorer", "simulation", "confidence", "ttf", "failure")
     )
@@ -521,16 +693,34 @@ def score_failures(df: pl.DataFrame, fw: pl.DataFrame, labels: list[str], thresh
 def mark_eligible(windows: pl.DataFrame, df: pl.DataFrame, guard_s: float) -> pl.DataFrame:
     """Corrected protocol: a window of an anomalous run counts as a possible false alarm when it
     holds no off-track frame and does not overlap the ``guard_s`` seconds before an onset."""
-    onsets = df.filter(pl.col("onset") & (pl.col("role") == "anomalous")).select("simulation", pl.col("t_ns").alias("next_onset_ns")).sort("next_onset_ns")
+    onsets = (
+        df.filter(pl.col("onset") & (pl.col("role") == "anomalous"))
+        .select("simulation", pl.col("t_ns").alias("next_onset_ns"))
+        .sort("next_onset_ns")
+    )
     guard = int(round(guard_s * NS_PER_S))
-    with_next = windows.sort("start_ns").join_asof(onsets, left_on="start_ns", right_on="next_onset_ns", by="simulation", strategy="forward", check_sortedness=False)
-    near = pl.col("next_onset_ns").is_not_null() & ((pl.col("next_onset_ns") - guard) < pl.col("end_ns"))
+    with_next = windows.sort("start_ns").join_asof(
+        onsets,
+        left_on="start_ns",
+        right_on="next_onset_ns",
+        by="simulation",
+        strategy="forward",
+        check_sortedness=False,
+    )
+    near = pl.col("next_onset_ns").is_not_null() & (
+        (pl.col("next_onset_ns") - guard) < pl.col("end_ns")
+    )
     return with_next.with_columns(
-        pl.when(pl.col("role") == "anomalous").then(~pl.col("off_track") & ~near).otherwise(pl.lit(False)).alias("eligible")
+        pl.when(pl.col("role") == "anomalous")
+        .then(~pl.col("off_track") & ~near)
+        .otherwise(pl.lit(False))
+        .alias("eligible")
     ).drop("next_onset_ns")
 
 
-def _false_alarms(windows: pl.DataFrame, thresholds: pl.DataFrame, groups: pl.DataFrame) -> tuple[pl.DataFrame, pl.DataFrame]:
+def _false_alarms(
+    windows: pl.DataFrame, thresholds: pl.DataFrame, groups: pl.DataFrame
+) -> tuple[pl.DataFrame, pl.DataFrame]:
     th = thresholds.select("scorer", "benchmark", "confidence", "threshold")
     nominal = (
         windows.filter(pl.col("role") == "nominal")
@@ -538,24 +728,47 @@ def _false_alarms(windows: pl.DataFrame, thresholds: pl.DataFrame, groups: pl.Da
         .join(groups, on="simulation")
         .join(th, on=["scorer", "benchmark"])
         .group_by("scorer", "benchmark", "confidence")
-        .agg((pl.col("value") > pl.col("threshold")).sum().cast(pl.Int64).alias("fp_nominal"),
-             (pl.col("value") <= pl.col("threshold")).sum().cast(pl.Int64).alias("tn_nominal"))
+        .agg(
+            (pl.col("value") > pl.col("threshold")).sum().cast(pl.Int64).alias("fp_nominal"),
+            (pl.col("value") <= pl.col("threshold")).sum().cast(pl.Int64).alias("tn_nominal"),
+        )
     )
     anomalous = (
         windows.filter(pl.col("eligible"))
         .select("scorer", "simulation", "benchmark", "value")
         .join(th, on=["scorer", "benchmark"])
         .group_by("scorer", "simulation", "confidence")
-        .agg((pl.col("value") > pl.col("threshold")).sum().cast(pl.Int64).alias("fp_anomalous"),
-             (pl.col("value") <= pl.col("threshold")).sum().cast(pl.Int64).alias("tn_anomalous"))
+        .agg(
+            (pl.col("value") > pl.col("threshold")).sum().cast(pl.Int64).alias("fp_anomalous"),
+            (pl.col("value") <= pl.col("threshold")).sum().cast(pl.Int64).alias("tn_anomalous"),
+        )
     )
     return nominal, anomalous
 
 
-COUNT_COLUMNS = ("failures", "tp", "fn", "undetectable", "fp_nominal", "tn_nominal", "fp_anomalous", "tn_anomalous", "fp", "tn")
+COUNT_COLUMNS = (
+    "failures",
+    "tp",
+    "fn",
+    "undetectable",
+    "fp_nominal",
+    "tn_nominal",
+    "fp_anomalous",
+    "tn_anomalous",
+    "fp",
+    "tn",
+)
 
 
-def summarise(failures: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.DataFrame, groups: pl.DataFrame, sims: pl.DataFrame, labels: list[str], config: EvaluationConfig) -> pl.DataFrame:
+def summarise(
+    failures: pl.DataFrame,
+    windows: pl.DataFrame,
+    thresholds: pl.DataFrame,
+    groups: pl.DataFrame,
+    sims: pl.DataFrame,
+    labels: list[str],
+    config: EvaluationConfig,
+) -> pl.DataFrame:
     """Per simulation, per benchmark (micro: pooled counts; macro: mean of per-simulation
     metrics) and over all benchmarks, for each ttf and averaged over them (``ttf`` null)."""
     anomalous = sims.filter(pl.col("role") == "anomalous").select("simulation", "benchmark")
@@ -575,24 +788,55 @@ def summarise(failures: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.Data
         grid.join(counts, on=["scorer", "simulation", "confidence", "ttf"], how="left")
         .join(nominal, on=["scorer", "benchmark", "confidence"], how="left")
         .join(anom, on=["scorer", "simulation", "confidence"], how="left")
-        .with_columns(pl.col("onsets", "tp", "fn", "undetectable", "fp_nominal", "tn_nominal", "fp_anomalous", "tn_anomalous").fill_null(0))
+        .with_columns(
+            pl.col(
+                "onsets",
+                "tp",
+                "fn",
+                "undetectable",
+                "fp_nominal",
+                "tn_nominal",
+                "fp_anomalous",
+                "tn_anomalous",
+            ).fill_null(0)
+        )
         .with_columns((pl.col("tp") + pl.col("fn")).alias("failures"))
     )
     if config.protocol == "workbench":
-        per_sim = per_sim.with_columns((pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"), (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"))
+        per_sim = per_sim.with_columns(
+            (pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"),
+            (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"),
+        )
     else:
-        per_sim = per_sim.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
-    per_sim = per_sim.with_columns(*metric_exprs(), pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging"))
+        per_sim = per_sim.with_columns(
+            pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
+        )
+    per_sim = per_sim.with_columns(
+        *metric_exprs(), pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging")
+    )
 
     def pooled(frame: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
         # the nominal counts of a benchmark are shared by its simulations: count them once
-        nominal_once = frame.group_by(list(dict.fromkeys([*keys, "benchmark"]))).agg(pl.col("fp_nominal").first(), pl.col("tn_nominal").first()).group_by(keys).agg(pl.col("fp_nominal").sum(), pl.col("tn_nominal").sum())
-        sums = frame.group_by(keys).agg(pl.col("failures", "tp", "fn", "undetectable", "fp_anomalous", "tn_anomalous").sum(), pl.len().alias("n_simulations"))
+        nominal_once = (
+            frame.group_by(list(dict.fromkeys([*keys, "benchmark"])))
+            .agg(pl.col("fp_nominal").first(), pl.col("tn_nominal").first())
+            .group_by(keys)
+            .agg(pl.col("fp_nominal").sum(), pl.col("tn_nominal").sum())
+        )
+        sums = frame.group_by(keys).agg(
+            pl.col("failures", "tp", "fn", "undetectable", "fp_anomalous", "tn_anomalous").sum(),
+            pl.len().alias("n_simulations"),
+        )
         out = sums.join(nominal_once, on=keys)
         if config.protocol == "workbench":
-            out = out.with_columns((pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"), (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"))
+            out = out.with_columns(
+                (pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"),
+                (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"),
+            )
         else:
-            out = out.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
+            out = out.with_columns(
+                pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
+            )
         micro = out.with_columns(*metric_exprs(), pl.lit("micro").alias("averaging"))
         macro_metrics = frame.group_by(keys).agg(pl.col("precision", "recall", "f3", "fpr").mean())
         macro = out.join(macro_metrics, on=keys).with_columns(pl.lit("macro").alias("averaging"))
@@ -600,16 +844,55 @@ def summarise(failures: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.Data
 
     keys = ["scorer", "confidence", "ttf"]
     bench = pooled(per_sim, [*keys, "benchmark"]).with_columns(pl.lit("benchmark").alias("level"))
-    everything = pooled(per_sim, keys).with_columns(pl.lit("all").alias("benchmark"), pl.lit("all").alias("level"))
-    per_ttf = pl.concat([per_sim.with_columns(pl.lit(1, dtype=pl.UInt32).alias("n_simulations")).drop("onsets"), bench, everything], how="diagonal_relaxed")
+    everything = pooled(per_sim, keys).with_columns(
+        pl.lit("all").alias("benchmark"), pl.lit("all").alias("level")
+    )
+    per_ttf = pl.concat(
+        [
+            per_sim.with_columns(pl.lit(1, dtype=pl.UInt32).alias("n_simulations")).drop("onsets"),
+            bench,
+            everything,
+        ],
+        how="diagonal_relaxed",
+    )
     group_keys = ["level", "averaging", "scorer", "benchmark", "simulation", "confidence"]
-    averaged = per_ttf.group_by(group_keys, maintain_order=True).agg(
-        pl.col("precision", "recall", "f3", "fpr").mean(), pl.col("n_simulations").first()
-    ).with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))
-    summary = pl.concat([per_ttf, averaged], how="diagonal_relaxed").with_columns(pl.lit(config.protocol).alias("protocol"))
-    order = ["protocol", "level", "averaging", "scorer", "benchmark", "simulation", "confidence", "ttf", "n_simulations", *COUNT_COLUMNS, "precision", "recall", "f3", "fpr"]
-    return summary.select(order).with_columns(pl.col("n_simulations").cast(pl.Int64)).sort(
-        "scorer", "level", "averaging", "benchmark", "simulation", "confidence", "ttf", nulls_last=True
+    averaged = (
+        per_ttf.group_by(group_keys, maintain_order=True)
+        .agg(pl.col("precision", "recall", "f3", "fpr").mean(), pl.col("n_simulations").first())
+        .with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))
+    )
+    summary = pl.concat([per_ttf, averaged], how="diagonal_relaxed").with_columns(
+        pl.lit(config.protocol).alias("protocol")
+    )
+    order = [
+        "protocol",
+        "level",
+        "averaging",
+        "scorer",
+        "benchmark",
+        "simulation",
+        "confidence",
+        "ttf",
+        "n_simulations",
+        *COUNT_COLUMNS,
+        "precision",
+        "recall",
+        "f3",
+        "fpr",
+    ]
+    return (
+        summary.select(order)
+        .with_columns(pl.col("n_simulations").cast(pl.Int64))
+        .sort(
+            "scorer",
+            "level",
+            "averaging",
+            "benchmark",
+            "simulation",
+            "confidence",
+            "ttf",
+            nulls_last=True,
+        )
     )
 
 
@@ -617,7 +900,15 @@ def summarise(failures: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.Data
 # threshold-free metrics
 
 
-def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFrame, groups: pl.DataFrame, sims: pl.DataFrame, labels: list[str], config: EvaluationConfig) -> pl.DataFrame:
+def threshold_free(
+    df: pl.DataFrame,
+    failures: pl.DataFrame,
+    windows: pl.DataFrame,
+    groups: pl.DataFrame,
+    sims: pl.DataFrame,
+    labels: list[str],
+    config: EvaluationConfig,
+) -> pl.DataFrame:
     """AUC-ROC and AUC-PR.
 
     ``window`` level, per (scorer, benchmark, ttf): positives are the detection-window
@@ -628,7 +919,9 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
     """
     rows = []
     positives = (
-        failures.filter((pl.col("confidence") == config.confidences[0]) & (pl.col("outcome") != "undetectable"))
+        failures.filter(
+            (pl.col("confidence") == config.confidences[0]) & (pl.col("outcome") != "undetectable")
+        )
         .group_by("scorer", "benchmark", "ttf", maintain_order=True)
         .agg(pl.col("window_score").drop_nulls().alias("pos"))
     )
@@ -639,16 +932,34 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
         .group_by("scorer", "benchmark")
         .agg(pl.col("value").drop_nulls().alias("neg"))
     )
-    for r in positives.join(negatives, on=["scorer", "benchmark"], how="left").iter_rows(named=True):
+    for r in positives.join(negatives, on=["scorer", "benchmark"], how="left").iter_rows(
+        named=True
+    ):
         pos = np.asarray(r["pos"], dtype=np.float64)
         neg = np.asarray(r["neg"] or [], dtype=np.float64)
-        rows.append({"level": "window", "scorer": r["scorer"], "benchmark": r["benchmark"], "simulation": None, "ttf": r["ttf"],
-                     "n_positive": int(pos.size), "n_negative": int(neg.size), "auc_roc": auc_roc(pos, neg), "auc_pr": auc_pr(pos, neg)})
+        rows.append(
+            {
+                "level": "window",
+                "scorer": r["scorer"],
+                "benchmark": r["benchmark"],
+                "simulation": None,
+                "ttf": r["ttf"],
+                "n_positive": int(pos.size),
+                "n_negative": int(neg.size),
+                "auc_roc": auc_roc(pos, neg),
+                "auc_pr": auc_pr(pos, neg),
+            }
+        )
     fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
     anomalous = df.filter(pl.col("role") == "anomalous")
     off_all = anomalous["off_track"].to_numpy()
-    score_all = {s: anomalous[SCORE_PREFIX + s].fill_null(np.nan).to_numpy().astype(np.float64) for s in labels}
-    bounds = anomalous.group_by("simulation", maintain_order=True).agg(pl.col("benchmark").first(), pl.len().alias("n"))
+    score_all = {
+        s: anomalous[SCORE_PREFIX + s].fill_null(np.nan).to_numpy().astype(np.float64)
+        for s in labels
+    }
+    bounds = anomalous.group_by("simulation", maintain_order=True).agg(
+        pl.col("benchmark").first(), pl.len().alias("n")
+    )
     begin = 0
     for name, benchmark, n in bounds.iter_rows():
         off = off_all[begin : begin + n]
@@ -663,12 +974,31 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
             label = (cum[j + 1] - cum[np.maximum(j - span, 0)]) > 0
             for scorer in labels:
                 s = score_all[scorer][begin : begin + n]
-                rows.append({"level": "frame", "scorer": scorer, "benchmark": benchmark, "simulation": name, "ttf": ttf,
-                             "n_positive": int(label.sum()), "n_negative": int((~label).sum()),
-                             "auc_roc": auc_roc(s[label], s[~label]), "auc_pr": auc_pr(s[label], s[~label])})
+                rows.append(
+                    {
+                        "level": "frame",
+                        "scorer": scorer,
+                        "benchmark": benchmark,
+                        "simulation": name,
+                        "ttf": ttf,
+                        "n_positive": int(label.sum()),
+                        "n_negative": int((~label).sum()),
+                        "auc_roc": auc_roc(s[label], s[~label]),
+                        "auc_pr": auc_pr(s[label], s[~label]),
+                    }
+                )
         begin += n
-    schema = {"level": pl.String, "scorer": pl.String, "benchmark": pl.String, "simulation": pl.String, "ttf": pl.Float64,
-              "n_positive": pl.Int64, "n_negative": pl.Int64, "auc_roc": pl.Float64, "auc_pr": pl.Float64}
+    schema = {
+        "level": pl.String,
+        "scorer": pl.String,
+        "benchmark": pl.String,
+        "simulation": pl.String,
+        "ttf": pl.Float64,
+        "n_positive": pl.Int64,
+        "n_negative": pl.Int64,
+        "auc_roc": pl.Float64,
+        "auc_pr": pl.Float64,
+    }
     return pl.DataFrame(rows, schema=schema).with_columns(pl.lit(config.protocol).alias("protocol"))
 
 
@@ -676,7 +1006,13 @@ def threshold_free(df: pl.DataFrame, failures: pl.DataFrame, windows: pl.DataFra
 # the whole evaluation
 
 
-def evaluate_frames(frames: pl.DataFrame, config: EvaluationConfig | None = None, *, scorers: list[str] | None = None, compare: bool = True) -> EvaluationResult:
+def evaluate_frames(
+    frames: pl.DataFrame,
+    config: EvaluationConfig | None = None,
+    *,
+    scorers: list[str] | None = None,
+    compare: bool = True,
+) -> EvaluationResult:
     """Evaluate every scorer of a long frame table under one protocol.
 
     Args:
@@ -696,17 +1032,27 @@ def evaluate_frames(frames: pl.DataFrame, config: EvaluationConfig | None = None
     groups = calibration_groups(sims, config.calibration)
     if config.protocol == "icst2024":
         names = groups["simulation"].unique().sort().to_list()
-        windows = faithful_nominal_windows(df, sims, labels, names, config.aggregation).with_columns(pl.lit(False).alias("eligible"))
+        windows = faithful_nominal_windows(
+            df, sims, labels, names, config.aggregation
+        ).with_columns(pl.lit(False).alias("eligible"))
     else:
         windows = mark_eligible(corrected_windows(df, labels, config), df, config.guard_s)
-    windows = windows.with_columns(pl.lit(config.protocol).alias("protocol")).select(WINDOW_COLUMNS).sort("scorer", "simulation", "window")
+    windows = (
+        windows.with_columns(pl.lit(config.protocol).alias("protocol"))
+        .select(WINDOW_COLUMNS)
+        .sort("scorer", "simulation", "window")
+    )
     thresholds = fit_thresholds(windows, groups, labels, config)
     fw = failure_windows(df, sims, config)
     failures = score_failures(df, fw, labels, thresholds, config)
     summary = summarise(failures, windows, thresholds, groups, sims, labels, config)
     auc = threshold_free(df, failures, windows, groups, sims, labels, config)
-    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null()).select("protocol", "scorer", "benchmark", "confidence", "simulation", "f3")
-    comparisons = compare_methods(per_sim, key="scorer") if compare else compare_methods(per_sim.head(0))
+    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null()).select(
+        "protocol", "scorer", "benchmark", "confidence", "simulation", "f3"
+    )
+    comparisons = (
+        compare_methods(per_sim, key="scorer") if compare else compare_methods(per_sim.head(0))
+    )
     out_frames = df.drop("pos")
     return EvaluationResult(
         frames=out_frames,

@@ -37,7 +37,9 @@ def cohens_d(a: np.ndarray, b: np.ndarray) -> float:
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.size < 2 or b.size < 2:
         return float("nan")
-    pooled = math.sqrt(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / (a.size + b.size - 2))
+    pooled = math.sqrt(
+        ((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / (a.size + b.size - 2)
+    )
     diff = float(a.mean() - b.mean())
     if pooled == 0:
         return 0.0 if diff == 0 else math.copysign(math.inf, diff)
@@ -86,7 +88,9 @@ def compare_methods(per_simulation: pl.DataFrame, key: str = "scorer") -> pl.Dat
     for (protocol, benchmark, confidence), group in data.group_by(
         ["protocol", "benchmark", "confidence"], maintain_order=True
     ):
-        values = {m: group.filter(pl.col(key) == m).sort("simulation")["f3"].to_numpy() for m in methods}
+        values = {
+            m: group.filter(pl.col(key) == m).sort("simulation")["f3"].to_numpy() for m in methods
+        }
         for a, b in combinations(methods, 2):
             if values[a].size == 0 or values[b].size == 0:
                 continue
@@ -110,4 +114,6 @@ def compare_methods(per_simulation: pl.DataFrame, key: str = "scorer") -> pl.Dat
                     "effect_size": effect_size_label(d),
                 }
             )
-    return pl.DataFrame(rows, schema=COMPARISON_SCHEMA).sort("protocol", "benchmark", "confidence", "method_a", "method_b")
+    return pl.DataFrame(rows, schema=COMPARISON_SCHEMA).sort(
+        "protocol", "benchmark", "confidence", "method_a", "method_b"
+    )

@@ -44,7 +44,9 @@ class GammaThreshold:
 
     def at(self, confidence: float) -> GammaThreshold:
         """The same fit at another confidence level (no refit)."""
-        return GammaThreshold(_ppf(confidence, self.shape, self.scale), self.shape, self.scale, self.n, confidence)
+        return GammaThreshold(
+            _ppf(confidence, self.shape, self.scale), self.shape, self.scale, self.n, confidence
+        )
 
 
 def _check_confidence(confidence: float) -> None:
@@ -59,7 +61,9 @@ def _ppf(confidence: float, shape: float, scale: float) -> float:
     return float(gamma.ppf(confidence, shape, loc=0.0, scale=scale))
 
 
-def fit_gamma_threshold(aggregates: np.ndarray, confidence: float, *, where: str = "") -> GammaThreshold:
+def fit_gamma_threshold(
+    aggregates: np.ndarray, confidence: float, *, where: str = ""
+) -> GammaThreshold:
     """Fit ``Gamma(loc=0)`` to the non-zero aggregates and take its ``confidence`` quantile.
 
     Args:
@@ -81,7 +85,9 @@ def fit_gamma_threshold(aggregates: np.ndarray, confidence: float, *, where: str
     label = f" ({where})" if where else ""
     values = np.asarray(aggregates, dtype=np.float64).ravel()
     if np.isnan(values).any():
-        raise CalibrationError(f"cannot fit a threshold{label}: {int(np.isnan(values).sum())} aggregates are NaN")
+        raise CalibrationError(
+            f"cannot fit a threshold{label}: {int(np.isnan(values).sum())} aggregates are NaN"
+        )
     if (values < 0).any():
         raise CalibrationError(
             f"cannot fit a threshold{label}: a Gamma fit needs scores >= 0, found minimum {values.min():.6g}"
@@ -97,10 +103,18 @@ def fit_gamma_threshold(aggregates: np.ndarray, confidence: float, *, where: str
             warnings.simplefilter("ignore", RuntimeWarning)
             shape, _loc, scale = gamma.fit(nonzero, floc=0)
     except Exception as error:  # scipy raises several types (FitError, ValueError, ...)
-        raise CalibrationError(f"Gamma fit failed{label}: {type(error).__name__}: {error}") from None
+        raise CalibrationError(
+            f"Gamma fit failed{label}: {type(error).__name__}: {error}"
+        ) from None
     if not (np.isfinite(shape) and np.isfinite(scale) and shape > 0 and scale > 0):
         raise CalibrationError(f"Gamma fit failed{label}: shape={shape}, scale={scale}")
-    return GammaThreshold(_ppf(confidence, float(shape), float(scale)), float(shape), float(scale), int(nonzero.size), confidence)
+    return GammaThreshold(
+        _ppf(confidence, float(shape), float(scale)),
+        float(shape),
+        float(scale),
+        int(nonzero.size),
+        confidence,
+    )
 
 
 @dataclass(frozen=True)
@@ -145,7 +159,9 @@ def window_aggregates(
         The aggregates of every window that holds at least one scored frame.
     """
     if aggregation not in AGGREGATIONS:
-        raise CalibrationError(f"aggregation must be one of {', '.join(AGGREGATIONS)}, got '{aggregation}'")
+        raise CalibrationError(
+            f"aggregation must be one of {', '.join(AGGREGATIONS)}, got '{aggregation}'"
+        )
     if window_s <= 0:
         raise CalibrationError(f"window length must be > 0 s, got {window_s}")
     t = np.asarray(t_ns, dtype=np.int64)
@@ -206,7 +222,11 @@ def threshold_for(
             f" (available: {listed or 'none'})"
         )
     if rows.height > 1:
-        extra = [c for c in ("model", "protocol", "aggregation") if c in rows.columns and rows[c].n_unique() > 1]
+        extra = [
+            c
+            for c in ("model", "protocol", "aggregation")
+            if c in rows.columns and rows[c].n_unique() > 1
+        ]
         raise CalibrationError(
             f"{rows.height} thresholds match scorer '{scorer}', benchmark '{benchmark}', confidence "
             f"{confidence}; restrict by {', '.join(extra) or 'model/protocol'}"

@@ -52,16 +52,28 @@ def find_score_files(data_dir: str | Path) -> pl.DataFrame:
     """
     root = Path(data_dir) / SCORES_DIR
     if not root.is_dir():
-        raise LogFormatError(f"{data_dir}: expected the replication-package folder {SCORES_DIR}/<METHOD>/..., not found")
+        raise LogFormatError(
+            f"{data_dir}: expected the replication-package folder {SCORES_DIR}/<METHOD>/..., not found"
+        )
     rows = []
     for path in sorted(root.glob("*/**/*.csv")):
         parts = path.relative_to(root).parts
         if len(parts) not in (3, 4):
             continue
         method, *sim_parts, _ = parts
-        rows.append({"method": method, "simulation": "/".join(sim_parts), "benchmark": sim_parts[0], "model": path.stem, "path": str(path)})
+        rows.append(
+            {
+                "method": method,
+                "simulation": "/".join(sim_parts),
+                "benchmark": sim_parts[0],
+                "model": path.stem,
+                "path": str(path),
+            }
+        )
     if not rows:
-        raise LogFormatError(f"{root}: no score CSV found (expected <METHOD>/<benchmark>/<simulation>/<model>.csv)")
+        raise LogFormatError(
+            f"{root}: no score CSV found (expected <METHOD>/<benchmark>/<simulation>/<model>.csv)"
+        )
     return pl.DataFrame(rows)
 
 
@@ -71,7 +83,9 @@ def _parse_id_list(text: str | None, where: str) -> list[int]:
     try:
         value = ast.literal_eval(text.strip())
     except (ValueError, SyntaxError):
-        raise LogFormatError(f"{where}: expected a list of frame numbers like '[12, 40]', got {text[:60]!r}") from None
+        raise LogFormatError(
+            f"{where}: expected a list of frame numbers like '[12, 40]', got {text[:60]!r}"
+        ) from None
     if isinstance(value, int):
         value = [value]
     return [int(v) for v in value]
@@ -97,14 +111,24 @@ def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, lis
         table = pl.read_csv(file, schema_overrides={"failure_onsets": pl.String})
         for column in ("simulation", "failure_onsets"):
             if column not in table.columns:
-                raise LogFormatError(f"{file}: expected a column '{column}', found {', '.join(table.columns)}")
+                raise LogFormatError(
+                    f"{file}: expected a column '{column}', found {', '.join(table.columns)}"
+                )
         return {
-            _simulation_name(row["simulation"]): sorted(_parse_id_list(row["failure_onsets"], f"{file}: row {i + 2}"))
+            _simulation_name(row["simulation"]): sorted(
+                _parse_id_list(row["failure_onsets"], f"{file}: row {i + 2}")
+            )
             for i, row in enumerate(table.iter_rows(named=True))
         }
     onsets: dict[str, list[int]] = {}
-    results = sorted((data_dir / RESULTS_DIR).glob("**/*.csv")) if (data_dir / RESULTS_DIR).is_dir() else []
-    results.sort(key=lambda p: prefer not in p.relative_to(data_dir).parts)  # stable: sorted within each group
+    results = (
+        sorted((data_dir / RESULTS_DIR).glob("**/*.csv"))
+        if (data_dir / RESULTS_DIR).is_dir()
+        else []
+    )
+    results.sort(
+        key=lambda p: prefer not in p.relative_to(data_dir).parts
+    )  # stable: sorted within each group
     for path in results:
         try:
             table = pl.read_csv(path, infer_schema=False)
@@ -126,9 +150,13 @@ def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, lis
 def read_scores(path: str | Path) -> np.ndarray:
     """The per-frame scores of one score CSV, ``(n,)`` float64."""
     try:
-        table = pl.read_csv(path, columns=[SCORE_CSV_COLUMN], schema_overrides={SCORE_CSV_COLUMN: pl.Float64})
+        table = pl.read_csv(
+            path, columns=[SCORE_CSV_COLUMN], schema_overrides={SCORE_CSV_COLUMN: pl.Float64}
+        )
     except Exception as error:  # noqa: BLE001 - polars raises several types for bad CSVs
-        raise LogFormatError(f"{path}: expected a CSV with a numeric column '{SCORE_CSV_COLUMN}': {error}") from None
+        raise LogFormatError(
+            f"{path}: expected a CSV with a numeric column '{SCORE_CSV_COLUMN}': {error}"
+        ) from None
     return table[SCORE_CSV_COLUMN].to_numpy()
 
 
@@ -146,7 +174,9 @@ def off_track_from_onsets(n_frames: int, onsets: list[int], run_frames: int) -> 
     ordered = sorted(set(onsets))
     for onset in ordered:
         if not 1 <= onset < n_frames:
-            raise LogFormatError(f"failure onset {onset} outside the simulation's frames [1, {n_frames})")
+            raise LogFormatError(
+                f"failure onset {onset} outside the simulation's frames [1, {n_frames})"
+            )
     starts = np.asarray(ordered, dtype=np.int64)
     if starts.size == 0:
         return off
@@ -192,7 +222,9 @@ def frame_table(
         n = scores.size
         role = "nominal" if name in nominal else "anomalous"
         try:
-            off = off_track_from_onsets(n, onsets.get(name, []) if role == "anomalous" else [], off_track_run_frames)
+            off = off_track_from_onsets(
+                n, onsets.get(name, []) if role == "anomalous" else [], off_track_run_frames
+            )
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
         frame = np.arange(n, dtype=np.int64)
@@ -250,8 +282,19 @@ def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> 
                     "undetectable_ids": _parse_id_list(r["undetectable_failure_ids"], where),
                 }
             )
-    schema = {"model": pl.String, "simulation": pl.String, "confidence": pl.Float64, "ttf": pl.Float64, "threshold": pl.Float64,
-              "failures": pl.Int64, "detected": pl.Int64, "undetected": pl.Int64, "undetectable": pl.Int64,
-              "failure_ids": pl.List(pl.Int64), "detected_ids": pl.List(pl.Int64), "undetected_ids": pl.List(pl.Int64),
-              "undetectable_ids": pl.List(pl.Int64)}
+    schema = {
+        "model": pl.String,
+        "simulation": pl.String,
+        "confidence": pl.Float64,
+        "ttf": pl.Float64,
+        "threshold": pl.Float64,
+        "failures": pl.Int64,
+        "detected": pl.Int64,
+        "undetected": pl.Int64,
+        "undetectable": pl.Int64,
+        "failure_ids": pl.List(pl.Int64),
+        "detected_ids": pl.List(pl.Int64),
+        "undetected_ids": pl.List(pl.Int64),
+        "undetectable_ids": pl.List(pl.Int64),
+    }
     return pl.DataFrame(rows, schema=schema)

@@ -19,7 +19,17 @@ from workbench.io.atomic import atomic_output, atomic_path
 
 RUN_FILE = "run.json"
 THRESHOLDS = "thresholds"
-THRESHOLD_COLUMNS = ("scorer", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows", "protocol", "aggregation")
+THRESHOLD_COLUMNS = (
+    "scorer",
+    "benchmark",
+    "confidence",
+    "threshold",
+    "shape",
+    "scale",
+    "n_windows",
+    "protocol",
+    "aggregation",
+)
 
 
 def write_table(df: pl.DataFrame, path: str | Path) -> Path:
@@ -30,7 +40,9 @@ def write_table(df: pl.DataFrame, path: str | Path) -> Path:
     return path
 
 
-def write_results(out_dir: str | Path, tables: dict[str, pl.DataFrame], run: dict[str, Any]) -> list[Path]:
+def write_results(
+    out_dir: str | Path, tables: dict[str, pl.DataFrame], run: dict[str, Any]
+) -> list[Path]:
     """Write every table and then ``run.json`` into ``out_dir`` (created if needed)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -49,7 +61,11 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
     """
     path = Path(results_dir) / f"{name}.parquet"
     if not path.is_file():
-        present = sorted(p.stem for p in Path(results_dir).glob("*.parquet")) if Path(results_dir).is_dir() else []
+        present = (
+            sorted(p.stem for p in Path(results_dir).glob("*.parquet"))
+            if Path(results_dir).is_dir()
+            else []
+        )
         raise LogFormatError(
             f"{results_dir}: no table '{name}' ({path.name} missing; tables present: {', '.join(present) or 'none'})"
         )
@@ -88,5 +104,7 @@ def load_thresholds(results_dir: str | Path) -> pl.DataFrame:
     table = read_table(results_dir, THRESHOLDS)
     missing = [c for c in THRESHOLD_COLUMNS if c not in table.columns]
     if missing:
-        raise LogFormatError(f"{results_dir}/{THRESHOLDS}.parquet lacks the column(s) {', '.join(missing)}")
+        raise LogFormatError(
+            f"{results_dir}/{THRESHOLDS}.parquet lacks the column(s) {', '.join(missing)}"
+        )
     return table

@@ -61,7 +61,11 @@ class EvaluationRun:
         s = self.tables["summary"]
         keys = [k for k in ("model", "protocol", "scorer", "benchmark") if k in s.columns]
         return (
-            s.filter((pl.col("level") != "simulation") & (pl.col("averaging") == "micro") & pl.col("ttf").is_null())
+            s.filter(
+                (pl.col("level") != "simulation")
+                & (pl.col("averaging") == "micro")
+                & pl.col("ttf").is_null()
+            )
             .sort("f3", descending=True)
             .group_by(keys, maintain_order=True)
             .first()
@@ -70,7 +74,13 @@ class EvaluationRun:
         )
 
 
-def run_protocols(frames: pl.DataFrame, base: EvaluationConfig, protocols: Sequence[str], *, scorers: Sequence[str] | None = None) -> dict[str, pl.DataFrame]:
+def run_protocols(
+    frames: pl.DataFrame,
+    base: EvaluationConfig,
+    protocols: Sequence[str],
+    *,
+    scorers: Sequence[str] | None = None,
+) -> dict[str, pl.DataFrame]:
     """Evaluate one frame table under each protocol; tables concatenated (``protocol`` column).
 
     The ``frames`` table is protocol-free and kept once.
@@ -125,15 +135,28 @@ def evaluate_logs(
             if options.benchmark:
                 changes["benchmark"] = options.benchmark
             if nominal is not None:
-                changes["role"] = "nominal" if (info.name in nominal or Path(path).stem in nominal) else "anomalous"
+                changes["role"] = (
+                    "nominal"
+                    if (info.name in nominal or Path(path).stem in nominal)
+                    else "anomalous"
+                )
             if changes:
                 table.simulation = info.replace(**changes)
             df = select_frame_columns(table.with_identity())
             if not score_labels(df.columns):
-                raise CalibrationError(f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)")
+                raise CalibrationError(
+                    f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
+                )
             parts.append(df)
-            inputs.append({"path": str(path), "simulation": table.simulation.name, "benchmark": table.simulation.benchmark,
-                           "role": table.simulation.role, "scorers": table.score_labels})
+            inputs.append(
+                {
+                    "path": str(path),
+                    "simulation": table.simulation.name,
+                    "benchmark": table.simulation.benchmark,
+                    "role": table.simulation.role,
+                    "scorers": table.score_labels,
+                }
+            )
             advance(1)
     names = [i["simulation"] for i in inputs]
     dupes = sorted({n for n in names if names.count(n) > 1})
@@ -154,7 +177,10 @@ def evaluate_logs(
         "protocols": list(options.protocols),
         "config": config.to_dict(),
         "inputs": inputs,
-        "overrides": {"benchmark": options.benchmark, "nominal": sorted(nominal) if nominal else None},
+        "overrides": {
+            "benchmark": options.benchmark,
+            "nominal": sorted(nominal) if nominal else None,
+        },
         "seconds": round(seconds, 3),
     }
     write_results(out_dir, tables, run)
@@ -171,7 +197,9 @@ def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None
         benchmark, sep, sims = item.partition("=")
         names = tuple(s.strip() for s in sims.split(",") if s.strip())
         if not sep or not benchmark.strip() or not names:
-            raise UsageError(f"--calibrate expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'")
+            raise UsageError(
+                f"--calibrate expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'"
+            )
         mapping[benchmark.strip()] = names
     return mapping
 
@@ -179,7 +207,9 @@ def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None
 def compare_across(summary: pl.DataFrame, key: str) -> pl.DataFrame:
     """Comparisons over per-simulation F3 (averaged over ttf) between the values of ``key``."""
     per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null())
-    return compare_methods(per_sim.select("protocol", key, "benchmark", "confidence", "simulation", "f3"), key=key)
+    return compare_methods(
+        per_sim.select("protocol", key, "benchmark", "confidence", "simulation", "f3"), key=key
+    )
 
 
 def merge_mapping(mapping: Mapping[str, Sequence[str]] | None) -> dict[str, tuple[str, ...]] | None:

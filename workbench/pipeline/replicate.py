@@ -57,7 +57,13 @@ class ReplicationRun:
     skipped: list[str] = field(default_factory=list)
 
 
-def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: ReplicateOptions | None = None, *, quiet: bool = True) -> ReplicationRun:
+def replicate_icst2024(
+    data_dir: str | Path,
+    out_dir: str | Path,
+    options: ReplicateOptions | None = None,
+    *,
+    quiet: bool = True,
+) -> ReplicationRun:
     """Evaluate every model of a replication-package folder and write the tables to ``out_dir``.
 
     Raises:
@@ -75,7 +81,9 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
     if options.models:
         unknown = [m for m in options.models if m not in models]
         if unknown:
-            raise LogFormatError(f"{data_dir}: no score CSV of model(s) {', '.join(unknown)} (models: {', '.join(models)})")
+            raise LogFormatError(
+                f"{data_dir}: no score CSV of model(s) {', '.join(unknown)} (models: {', '.join(models)})"
+            )
         models = list(options.models)
     base = EvaluationConfig(
         confidences=options.confidences,
@@ -94,17 +102,34 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
             mine = files.filter(pl.col("model") == model)
             present = set(mine["simulation"].to_list())
             # each benchmark needs its calibration run; drop the benchmarks a model lacks it for
-            evaluable = {b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets}
-            usable = {b: sims for b, sims in icst2024.CALIBRATION.items() if set(sims) <= present and b in evaluable}
+            evaluable = {
+                b
+                for b, name in zip(mine["benchmark"], mine["simulation"], strict=True)
+                if name in onsets
+            }
+            usable = {
+                b: sims
+                for b, sims in icst2024.CALIBRATION.items()
+                if set(sims) <= present and b in evaluable
+            }
             lacking = sorted((set(icst2024.CALIBRATION) & evaluable) - set(usable))
             if not usable:
-                skipped.append(f"{model}: no nominal run ({', '.join(icst2024.NOMINAL_SIMULATIONS)})")
+                skipped.append(
+                    f"{model}: no nominal run ({', '.join(icst2024.NOMINAL_SIMULATIONS)})"
+                )
                 advance(1)
                 continue
-            keep = mine.filter(pl.col("benchmark").is_in(list(usable)) | pl.col("simulation").is_in(list(icst2024.NOMINAL_SIMULATIONS)))
+            keep = mine.filter(
+                pl.col("benchmark").is_in(list(usable))
+                | pl.col("simulation").is_in(list(icst2024.NOMINAL_SIMULATIONS))
+            )
             try:
-                frames = icst2024.frame_table(keep, onsets, fps=options.fps, off_track_run_frames=run_frames)
-            except LogFormatError as error:  # a full clone holds CSVs of other shapes: skip, say why
+                frames = icst2024.frame_table(
+                    keep, onsets, fps=options.fps, off_track_run_frames=run_frames
+                )
+            except (
+                LogFormatError
+            ) as error:  # a full clone holds CSVs of other shapes: skip, say why
                 skipped.append(f"{model}: {error}")
                 advance(1)
                 continue
@@ -113,13 +138,19 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
                 advance(1)
                 continue
             if lacking:
-                skipped.append(f"{model}: benchmark(s) {', '.join(lacking)} left out (no calibration run)")
-            config = EvaluationConfig(**{**base.to_dict(), "calibration": usable, "protocol": "workbench"})
+                skipped.append(
+                    f"{model}: benchmark(s) {', '.join(lacking)} left out (no calibration run)"
+                )
+            config = EvaluationConfig(
+                **{**base.to_dict(), "calibration": usable, "protocol": "workbench"}
+            )
             t0 = time.perf_counter()
             tables = run_protocols(frames, config, options.protocols)
             eval_seconds += time.perf_counter() - t0
             for name, df in tables.items():
-                collected.setdefault(name, []).append(df.select(pl.lit(model).alias("model"), pl.all()))
+                collected.setdefault(name, []).append(
+                    df.select(pl.lit(model).alias("model"), pl.all())
+                )
             evaluated.append(model)
             advance(1)
     if not evaluated:
@@ -132,7 +163,9 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
     if published.height and "icst2024" in options.protocols:
         faithful = tables["failures"].filter(pl.col("protocol") == "icst2024")
         th = tables["thresholds"].filter(pl.col("protocol") == "icst2024")
-        tables["conformance"] = conformance(faithful, th, published.filter(pl.col("model").is_in(evaluated)))
+        tables["conformance"] = conformance(
+            faithful, th, published.filter(pl.col("model").is_in(evaluated))
+        )
     seconds = time.perf_counter() - started
     run = {
         "command": "replicate icst2024",
@@ -154,7 +187,11 @@ def replicate_icst2024(data_dir: str | Path, out_dir: str | Path, options: Repli
 def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
     """Per model and benchmark: recall and F3 (macro: mean over simulations, averaged over ttf)
     under each protocol and the change corrected - faithful, at every confidence level."""
-    macro = summary.filter((pl.col("level") == "benchmark") & (pl.col("averaging") == "macro") & pl.col("ttf").is_null())
+    macro = summary.filter(
+        (pl.col("level") == "benchmark")
+        & (pl.col("averaging") == "macro")
+        & pl.col("ttf").is_null()
+    )
     wide = macro.select("model", "benchmark", "confidence", "protocol", "recall", "f3").pivot(
         on="protocol", index=["model", "benchmark", "confidence"], values=["recall", "f3"]
     )

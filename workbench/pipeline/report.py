@@ -41,7 +41,9 @@ class ReportResult:
     notes: list[str] = field(default_factory=list)
 
 
-def write_report(results_dir: str | Path, options: ReportOptions | None = None, *, quiet: bool = True) -> ReportResult:
+def write_report(
+    results_dir: str | Path, options: ReportOptions | None = None, *, quiet: bool = True
+) -> ReportResult:
     """Read the tables of ``results_dir`` and write the report (atomically, file by file).
 
     Raises:
@@ -57,8 +59,18 @@ def write_report(results_dir: str | Path, options: ReportOptions | None = None, 
     out = options.out_dir or results_dir
     with progress_bar(3, "report", quiet=quiet) as advance:
         tables = {name: read_table(results_dir, name) for name in REQUIRED}
-        tables.update({name: read_table(results_dir, name) for name in OPTIONAL if has_table(results_dir, name)})
-        bench = read_table(results_dir, BENCH_SCORERS) if has_table(results_dir, BENCH_SCORERS) else None
+        tables.update(
+            {
+                name: read_table(results_dir, name)
+                for name in OPTIONAL
+                if has_table(results_dir, name)
+            }
+        )
+        bench = (
+            read_table(results_dir, BENCH_SCORERS)
+            if has_table(results_dir, BENCH_SCORERS)
+            else None
+        )
         run = read_run(results_dir)
         advance(1)
         report = build_report(tables, run, max_timelines=options.max_timelines, bench_scorers=bench)

@@ -31,7 +31,9 @@ def f3_confidence_figure(curves: pl.DataFrame) -> bytes:
     one panel per protocol (the paper's Fig. 5)."""
     plt = _pyplot()
     protocols = curves["protocol"].unique().sort().to_list()
-    fig, axes = plt.subplots(1, len(protocols), figsize=(5.5 * len(protocols), 3.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(
+        1, len(protocols), figsize=(5.5 * len(protocols), 3.6), squeeze=False, sharey=True
+    )
     for ax, protocol in zip(axes[0], protocols, strict=True):
         sub = curves.filter(pl.col("protocol") == protocol)
         levels = sorted(sub["confidence"].unique().to_list())
@@ -75,7 +77,17 @@ def timeline_figure(
     ax.axhline(threshold, color="#ef6c00", lw=1, ls="--", label=f"threshold {threshold:.3g}")
     if off_track.any():
         top = np.nanmax(score) if np.isfinite(np.nanmax(score)) else 1.0
-        ax.fill_between(t_s, 0, top, where=off_track, color="#ffcdd2", alpha=0.6, step="mid", label="off track", lw=0)
+        ax.fill_between(
+            t_s,
+            0,
+            top,
+            where=off_track,
+            color="#ffcdd2",
+            alpha=0.6,
+            step="mid",
+            label="off track",
+            lw=0,
+        )
     ttfs = sorted(failures["ttf"].unique().to_list())
     for row in failures.iter_rows(named=True):
         onset = row["onset_t_ns"] / 1e9
@@ -85,7 +97,14 @@ def timeline_figure(
         # the window holds frames up to window_end_ns: draw it to the end of that frame
         start, end = row["window_start_ns"] / 1e9, row["window_end_ns"] / 1e9 + 1.0 / fps
         level = ttfs.index(row["ttf"])
-        ax.axvspan(start, end, ymin=0.02 + 0.08 * level, ymax=0.08 + 0.08 * level, color=OUTCOME_COLOURS[row["outcome"]], alpha=0.9)
+        ax.axvspan(
+            start,
+            end,
+            ymin=0.02 + 0.08 * level,
+            ymax=0.08 + 0.08 * level,
+            color=OUTCOME_COLOURS[row["outcome"]],
+            alpha=0.9,
+        )
     ax.set_xlabel("time (s)")
     ax.set_ylabel("score")
     ax.set_title(title, fontsize=9)

@@ -56,7 +56,13 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         if np.isnan(value):
             return "n/a"
-        return f"{value:.4g}" if abs(value) < 1e-2 and value != 0 else f"{value:.3f}".rstrip("0").rstrip(".") if not float(value).is_integer() else f"{value:.0f}"
+        return (
+            f"{value:.4g}"
+            if abs(value) < 1e-2 and value != 0
+            else f"{value:.3f}".rstrip("0").rstrip(".")
+            if not float(value).is_integer()
+            else f"{value:.0f}"
+        )
     if isinstance(value, list):
         return ", ".join(map(str, value))
     return str(value)
@@ -96,8 +102,10 @@ h2{border-bottom:1px solid #ddd;padding-bottom:0.2em;margin-top:1.6em}
 
 def to_html(report: Report) -> str:
     """Self-contained HTML: styles inline, figures as base64 PNG."""
-    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
-           f"<h1>{html.escape(report.title)}</h1>"]
+    out = [
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{html.escape(report.title)}</h1>",
+    ]
     for block in report.blocks:
         if block.kind == "h2":
             out.append(f"<h2>{html.escape(block.text)}</h2>")
@@ -105,28 +113,46 @@ def to_html(report: Report) -> str:
             out.append(f"<p>{html.escape(block.text)}</p>")
         elif block.kind == "figure":
             data = base64.b64encode(block.png).decode("ascii")
-            out.append(f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>")
+            out.append(
+                f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>"
+            )
         elif block.kind == "table" and block.table is not None:
             df = block.table
             if df.height == 0:
                 out.append("<p>(no rows)</p>")
                 continue
             head = "".join(f"<th>{html.escape(c)}</th>" for c in df.columns)
-            body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in row) + "</tr>" for row in df.iter_rows())
+            body = "".join(
+                "<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in row) + "</tr>"
+                for row in df.iter_rows()
+            )
             out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
     out.append("</body></html>")
     return "\n".join(out)
 
 
-def _timelines(report: Report, frames: pl.DataFrame, failures: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame, sims: pl.DataFrame, max_timelines: int) -> None:
+def _timelines(
+    report: Report,
+    frames: pl.DataFrame,
+    failures: pl.DataFrame,
+    thresholds: pl.DataFrame,
+    best: pl.DataFrame,
+    sims: pl.DataFrame,
+    max_timelines: int,
+) -> None:
     frames = rt.with_method(frames) if "model" in frames.columns else frames
     failures = rt.with_method(failures)
     thresholds = rt.with_method(thresholds)
-    protocol = "workbench" if "workbench" in failures["protocol"].unique().to_list() else failures["protocol"][0]
+    protocol = (
+        "workbench"
+        if "workbench" in failures["protocol"].unique().to_list()
+        else failures["protocol"][0]
+    )
     chosen = best.filter(pl.col("protocol") == protocol)
     candidates = (
         failures.filter(pl.col("protocol") == protocol)
-        .select("method", "scorer", "simulation", "benchmark").unique()
+        .select("method", "scorer", "simulation", "benchmark")
+        .unique()
         .join(chosen.select("method", "confidence"), on="method")
         .sort("simulation", "method")
     )
@@ -157,17 +183,31 @@ def _timelines(report: Report, frames: pl.DataFrame, failures: pl.DataFrame, thr
             fps_of[(r.get("method"), r["simulation"])] = r["fps"]
             fps_of[(None, r["simulation"])] = r["fps"]
     for k, row in enumerate(picked):
-        method, scorer, sim, confidence = row["method"], row["scorer"], row["simulation"], row["confidence"]
+        method, scorer, sim, confidence = (
+            row["method"],
+            row["scorer"],
+            row["simulation"],
+            row["confidence"],
+        )
         f = frames.filter(pl.col("simulation") == sim)
         if "method" in f.columns:
             f = f.filter(pl.col("method") == method)
         column = f"score:{scorer}"
         if column not in f.columns or f.height == 0:
             continue
-        th = thresholds.filter((pl.col("protocol") == protocol) & (pl.col("method") == method) & (pl.col("scorer") == scorer)
-                               & (pl.col("benchmark") == row["benchmark"]) & ((pl.col("confidence") - confidence).abs() < 1e-12))
-        fl = failures.filter((pl.col("protocol") == protocol) & (pl.col("method") == method) & (pl.col("simulation") == sim)
-                             & ((pl.col("confidence") - confidence).abs() < 1e-12))
+        th = thresholds.filter(
+            (pl.col("protocol") == protocol)
+            & (pl.col("method") == method)
+            & (pl.col("scorer") == scorer)
+            & (pl.col("benchmark") == row["benchmark"])
+            & ((pl.col("confidence") - confidence).abs() < 1e-12)
+        )
+        fl = failures.filter(
+            (pl.col("protocol") == protocol)
+            & (pl.col("method") == method)
+            & (pl.col("simulation") == sim)
+            & ((pl.col("confidence") - confidence).abs() < 1e-12)
+        )
         fps = fps_of.get((method, sim)) or fps_of.get((None, sim)) or 1.0
         counts = fl.group_by("outcome").len().sort("outcome")
         summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
@@ -180,10 +220,20 @@ def _timelines(report: Report, frames: pl.DataFrame, failures: pl.DataFrame, thr
             float(fps),
             f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
         )
-        report.figure(png, f"timeline_{k:03d}", f"{sim}, {method}: score, threshold, onsets (red) and detection windows per TTF (bars, bottom up)")
+        report.figure(
+            png,
+            f"timeline_{k:03d}",
+            f"{sim}, {method}: score, threshold, onsets (red) and detection windows per TTF (bars, bottom up)",
+        )
 
 
-def build_report(tables: dict[str, pl.DataFrame], run: dict[str, Any], *, max_timelines: int = 24, bench_scorers: pl.DataFrame | None = None) -> Report:
+def build_report(
+    tables: dict[str, pl.DataFrame],
+    run: dict[str, Any],
+    *,
+    max_timelines: int = 24,
+    bench_scorers: pl.DataFrame | None = None,
+) -> Report:
     """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
     ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
     summary = tables["summary"]
@@ -199,18 +249,28 @@ def build_report(tables: dict[str, pl.DataFrame], run: dict[str, Any], *, max_ti
     )
     best = rt.best_confidence(summary)
     report.h2("Table I: precision, recall and F3 per benchmark and time to failure")
-    report.p("Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF).")
+    report.p(
+        "Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF)."
+    )
     report.table(rt.table_one(summary))
     report.h2("F3 against the confidence level (Fig. 5)")
-    report.figure(figures.f3_confidence_figure(rt.f3_by_confidence(summary)), "f3_confidence", "F3 over all benchmarks (micro, mean over TTF) per confidence level")
+    report.figure(
+        figures.f3_confidence_figure(rt.f3_by_confidence(summary)),
+        "f3_confidence",
+        "F3 over all benchmarks (micro, mean over TTF) per confidence level",
+    )
     deltas = rt.protocol_deltas(summary)
     if deltas.height:
         report.h2("Corrected against faithful protocol")
-        report.p("Recall and F3 per method and benchmark, mean over simulations (macro), TTF and confidence levels; Δ = workbench - icst2024.")
+        report.p(
+            "Recall and F3 per method and benchmark, mean over simulations (macro), TTF and confidence levels; Δ = workbench - icst2024."
+        )
         report.table(deltas)
     if "conformance" in tables and tables["conformance"].height:
         report.h2("Conformance with the published results")
-        report.p("Thresholds against the published ones (relative error) and agreement of the per-failure outcomes published as detected or missed.")
+        report.p(
+            "Thresholds against the published ones (relative error) and agreement of the per-failure outcomes published as detected or missed."
+        )
         report.table(tables["conformance"])
     report.h2("Comparisons between methods (Mann-Whitney U, Cohen's d over per-simulation F3)")
     comparisons = rt.comparisons_table(tables.get("comparisons", pl.DataFrame()), best)
@@ -220,15 +280,27 @@ def build_report(tables: dict[str, pl.DataFrame], run: dict[str, Any], *, max_ti
         report.p("Only one method: nothing to compare.")
     if "auc" in tables and tables["auc"].height:
         report.h2("Threshold-free metrics")
-        report.p("Window level: detection windows of detectable failures against nominal windows. frame_*: mean over simulations of the per-frame variant of the replication package.")
+        report.p(
+            "Window level: detection windows of detectable failures against nominal windows. frame_*: mean over simulations of the per-frame variant of the replication package."
+        )
         report.table(rt.auc_table(tables["auc"]))
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
         report.p("From bench_scorers.parquet (workbench bench scorers).")
         report.table(bench_scorers)
     report.h2("Timelines of the anomalous simulations")
-    _timelines(report, tables["frames"], tables["failures"], tables["thresholds"], best, tables.get("simulations", pl.DataFrame()), max_timelines)
+    _timelines(
+        report,
+        tables["frames"],
+        tables["failures"],
+        tables["thresholds"],
+        best,
+        tables.get("simulations", pl.DataFrame()),
+        max_timelines,
+    )
     report.h2("Thresholds")
-    th = rt.with_method(tables["thresholds"]).select("protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows")
+    th = rt.with_method(tables["thresholds"]).select(
+        "protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows"
+    )
     report.table(th.sort("protocol", "method", "benchmark", "confidence"))
     return report

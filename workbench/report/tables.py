@@ -19,7 +19,9 @@ def with_method(df: pl.DataFrame) -> pl.DataFrame:
 
 
 def _overall(summary: pl.DataFrame, averaging: str) -> pl.DataFrame:
-    return summary.filter((pl.col("level") == "all") & (pl.col("averaging") == averaging) & pl.col("ttf").is_null())
+    return summary.filter(
+        (pl.col("level") == "all") & (pl.col("averaging") == averaging) & pl.col("ttf").is_null()
+    )
 
 
 def best_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
@@ -49,14 +51,29 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
         best.select("protocol", "method", "confidence"), on=["protocol", "method", "confidence"]
     )
     rows = rows.with_columns(
-        pl.when(pl.col("ttf").is_null()).then(pl.lit("avg")).otherwise(pl.col("ttf").cast(pl.Float64).map_elements(lambda v: f"{v:g}", return_dtype=pl.String)).alias("ttf_label")
+        pl.when(pl.col("ttf").is_null())
+        .then(pl.lit("avg"))
+        .otherwise(
+            pl.col("ttf").cast(pl.Float64).map_elements(lambda v: f"{v:g}", return_dtype=pl.String)
+        )
+        .alias("ttf_label")
     )
     ttfs = [f"{v:g}" for v in sorted(rows["ttf"].drop_nulls().unique().to_list())] + ["avg"]
     long = rows.select(
-        "protocol", "method", "confidence", "benchmark", "ttf_label",
-        (pl.col("precision") * 100).alias("Pr"), (pl.col("recall") * 100).alias("Re"), (pl.col("f3") * 100).alias("F3"),
+        "protocol",
+        "method",
+        "confidence",
+        "benchmark",
+        "ttf_label",
+        (pl.col("precision") * 100).alias("Pr"),
+        (pl.col("recall") * 100).alias("Re"),
+        (pl.col("f3") * 100).alias("F3"),
     )
-    wide = long.pivot(on="ttf_label", index=["protocol", "method", "confidence", "benchmark"], values=["Pr", "Re", "F3"])
+    wide = long.pivot(
+        on="ttf_label",
+        index=["protocol", "method", "confidence", "benchmark"],
+        values=["Pr", "Re", "F3"],
+    )
     ordered = []
     for t in ttfs:
         for m in ("Pr", "Re", "F3"):
@@ -64,13 +81,19 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
             if name in wide.columns:
                 ordered.append(pl.col(name).round(1).alias(f"{m}@{t}"))
     bench_order = pl.when(pl.col("benchmark") == "all").then(1).otherwise(0)
-    return wide.sort(["protocol", "method", bench_order, "benchmark"]).select("protocol", "method", "confidence", "benchmark", *ordered)
+    return wide.sort(["protocol", "method", bench_order, "benchmark"]).select(
+        "protocol", "method", "confidence", "benchmark", *ordered
+    )
 
 
 def f3_by_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     """F3 over every benchmark (averaged over TTF) per protocol, method and confidence (Fig. 5)."""
     s = with_method(summary)
-    return _overall(s, averaging).select("protocol", "method", "confidence", "f3", "precision", "recall").sort("protocol", "method", "confidence")
+    return (
+        _overall(s, averaging)
+        .select("protocol", "method", "confidence", "f3", "precision", "recall")
+        .sort("protocol", "method", "confidence")
+    )
 
 
 def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
@@ -79,11 +102,16 @@ def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
     s = with_method(summary)
     if set(s["protocol"].unique().to_list()) != {"icst2024", "workbench"}:
         return pl.DataFrame()
-    macro = s.filter((pl.col("level") == "benchmark") & (pl.col("averaging") == "macro") & pl.col("ttf").is_null())
+    macro = s.filter(
+        (pl.col("level") == "benchmark")
+        & (pl.col("averaging") == "macro")
+        & pl.col("ttf").is_null()
+    )
     mean = macro.group_by("method", "benchmark", "protocol").agg(pl.col("recall", "f3").mean())
     wide = mean.pivot(on="protocol", index=["method", "benchmark"], values=["recall", "f3"])
     return wide.select(
-        "method", "benchmark",
+        "method",
+        "benchmark",
         (pl.col("recall_icst2024") * 100).round(1).alias("Re icst2024"),
         (pl.col("recall_workbench") * 100).round(1).alias("Re workbench"),
         ((pl.col("recall_workbench") - pl.col("recall_icst2024")) * 100).round(1).alias("ΔRe"),
@@ -102,9 +130,16 @@ def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataF
         comparisons.filter(pl.col("benchmark") == "all")
         .join(mode, on=["protocol", "confidence"])
         .select(
-            "protocol", "confidence", "method_a", "method_b",
-            (pl.col("mean_f3_a") * 100).round(1).alias("F3 a"), (pl.col("mean_f3_b") * 100).round(1).alias("F3 b"),
-            pl.col("p_value").round(4).alias("p"), "significant", pl.col("cohens_d").round(2).alias("d"), "effect_size",
+            "protocol",
+            "confidence",
+            "method_a",
+            "method_b",
+            (pl.col("mean_f3_a") * 100).round(1).alias("F3 a"),
+            (pl.col("mean_f3_b") * 100).round(1).alias("F3 b"),
+            pl.col("p_value").round(4).alias("p"),
+            "significant",
+            pl.col("cohens_d").round(2).alias("d"),
+            "effect_size",
         )
         .sort("protocol", "method_a", "method_b")
     )
@@ -116,9 +151,16 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
     if auc.height == 0:
         return auc
     a = with_method(auc)
-    window = a.filter(pl.col("level") == "window").select("protocol", "method", "benchmark", "ttf", "auc_roc", "auc_pr", "n_positive", "n_negative")
-    frame = a.filter(pl.col("level") == "frame").group_by("protocol", "method", "benchmark", "ttf").agg(
-        pl.col("auc_roc").mean().alias("frame_auc_roc"), pl.col("auc_pr").mean().alias("frame_auc_pr")
+    window = a.filter(pl.col("level") == "window").select(
+        "protocol", "method", "benchmark", "ttf", "auc_roc", "auc_pr", "n_positive", "n_negative"
+    )
+    frame = (
+        a.filter(pl.col("level") == "frame")
+        .group_by("protocol", "method", "benchmark", "ttf")
+        .agg(
+            pl.col("auc_roc").mean().alias("frame_auc_roc"),
+            pl.col("auc_pr").mean().alias("frame_auc_pr"),
+        )
     )
     return (
         window.join(frame, on=["protocol", "method", "benchmark", "ttf"], how="left")
