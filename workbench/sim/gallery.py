@@ -32,8 +32,8 @@ def render_frame(condition: str, track: str = "lake", s: float = 40.0, seed: int
 
 
 def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Path]:
-    """Write ``sim_<name>.png`` for each gallery entry and ``sim_conditions.png`` (all in one
-    grid, at twice the size); return the paths."""
+    """Write ``sim_<name>.png`` for each gallery entry, ``sim_conditions.png`` (all in one
+    labelled grid) and ``sim_tracks.png`` (maps of the presets); return the paths."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     frames = []
@@ -45,8 +45,8 @@ def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Pa
         paths.append(path)
     tiles = []
     for _name, condition, image in frames:
-        tile = cv2.resize(image, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
-        cv2.putText(tile, condition, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+        tile = image.copy()
+        cv2.putText(tile, condition, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         tiles.append(tile)
     rows = [np.hstack(tiles[i : i + 2]) for i in range(0, len(tiles), 2)]
     grid = np.vstack(rows)
@@ -59,7 +59,7 @@ def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Pa
     return paths
 
 
-def track_maps(size: int = 360) -> np.ndarray:
+def track_maps(size: int = 240) -> np.ndarray:
     """Top-down maps of the presets side by side (the road texture, scaled), start marked."""
     from workbench.sim.camera import GroundRenderer
     from workbench.sim.track import PRESETS
@@ -77,9 +77,9 @@ def track_maps(size: int = 360) -> np.ndarray:
         x, y, heading = track.pose_at(0.0)
         texel = renderer.camera.texel * (1 << level) / scale
         px = (int((x - renderer._x0) / texel), int((renderer._y1 - y) / texel))
-        tip = (int(px[0] + 25 * np.cos(heading)), int(px[1] - 25 * np.sin(heading)))
-        cv2.arrowedLine(tile, px, tip, (220, 30, 30), 3, cv2.LINE_AA, tipLength=0.4)
-        cv2.putText(tile, f"{name} ({track.length:.0f} m)", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.65, (255, 255, 255), 2, cv2.LINE_AA)
+        tip = (int(px[0] + 18 * np.cos(heading)), int(px[1] - 18 * np.sin(heading)))
+        cv2.arrowedLine(tile, px, tip, (220, 30, 30), 2, cv2.LINE_AA, tipLength=0.4)
+        cv2.putText(tile, f"{name} ({track.length:.0f} m)", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
         tiles.append(tile)
     return np.hstack(tiles)
 
