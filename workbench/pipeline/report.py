@@ -58,12 +58,15 @@ def write_report(
     results_dir = Path(results_dir)
     out = options.out_dir or results_dir
     with progress_bar(3, "report", quiet=quiet) as advance:
+        run = read_run(results_dir)
+        # a table left over from an earlier run into the same folder is not this run's
+        listed = set(run.get("tables", OPTIONAL))
         tables = {name: read_table(results_dir, name) for name in REQUIRED}
         tables.update(
             {
                 name: read_table(results_dir, name)
                 for name in OPTIONAL
-                if has_table(results_dir, name)
+                if name in listed and has_table(results_dir, name)
             }
         )
         bench = (
@@ -71,7 +74,6 @@ def write_report(
             if has_table(results_dir, BENCH_SCORERS)
             else None
         )
-        run = read_run(results_dir)
         advance(1)
         report = build_report(tables, run, max_timelines=options.max_timelines, bench_scorers=bench)
         advance(1)
