@@ -326,7 +326,8 @@ def test_spawn_streams_every_recording_to_a_native_viewer(tmp_path: Path, anomal
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             state = client.get_state()
-            if len(state.recordings) == 2:
+            # The blueprint's views appear once the viewer has applied it, after the data.
+            if len(state.recordings) == 2 and any(v.origin == "/scores/mcd" for v in state.views):
                 break
             time.sleep(0.5)
         assert {r.store_id.rsplit(":", 1)[1] for r in state.recordings} == {recording_id("nom"), recording_id("anom")}
