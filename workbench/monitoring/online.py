@@ -61,6 +61,7 @@ class MonitorReport:
     alarms: int = 0  # alarm onsets (false -> true edges)
     alarm_frames: int = 0
     interventions: int = 0
+    intervention_s: float = 0.0  # time spent with the fail-safe engaged
     latency_ms_p50: float = float("nan")
     latency_ms_p99: float = float("nan")
     latency_ms_max: float = float("nan")
@@ -134,6 +135,7 @@ class OnlineMonitor:
         report = self.report
         if self._failsafe is not None:
             report.interventions = self._failsafe.interventions
+            report.intervention_s = self._failsafe.engaged_frames * report.frame_period_ms / 1000.0
         if self._latencies:
             values = np.asarray(self._latencies)
             report.latency_ms_p50 = float(np.percentile(values, 50))
