@@ -78,3 +78,28 @@ def test_unknown_track_lists_the_options() -> None:
         make_track("monza")
     with pytest.raises(ConfigError):
         make_track("seed:x")
+
+
+def _brute_force_distance(track: Track, x: float, y: float) -> float:
+    a = track.points
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    t = np.clip(((np.array([x, y]) - a) * ab).sum(axis=1) / (ab**2).sum(axis=1), 0, 1)
+    foot = a + ab * t[:, None]
+    return float(np.hypot(*(np.array([x, y]) - foot).T).min())
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.sampled_from(["lake", "twisty"]),
+    st.floats(min_value=0.0, max_value=1.0),
+    st.floats(min_value=-8.0, max_value=8.0),
+)
+def test_projection_is_the_exact_distance_to_the_centreline(name: str, fraction: float, offset: float) -> None:
+    track = make_track(name)
+    x, y, heading = track.pose_at(fraction * track.length)
+    # a point `offset` metres to the right of the road at that spot
+    px, py = x + offset * math.sin(heading), y - offset * math.cos(heading)
+    proj = track.project(px, py)
+    assert abs(proj.cte) == pytest.approx(_brute_force_distance(track, px, py), abs=1e-9)
+    assert proj.cte == pytest.approx(offset, abs=0.02)  # bends of >= 15 m radius: tiny foot shift

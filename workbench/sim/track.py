@@ -138,8 +138,11 @@ class Track:
         i = int(candidates[best])
         t = tangents[i]
         offset = np.array([x, y]) - foot[best]
-        # right of the direction of travel: the tangent turned clockwise, (t_y, -t_x)
-        cte = float(offset[0] * t[1] - offset[1] * t[0])
+        # the magnitude is the distance to the foot point (at a vertex on the outside of a bend
+        # the foot is the vertex itself, not a perpendicular foot); the sign says which side:
+        # right of the direction of travel is the tangent turned clockwise, (t_y, -t_x)
+        side = float(offset[0] * t[1] - offset[1] * t[0])
+        cte = math.copysign(math.sqrt(float(dist2[best])), side)
         s = float((self.s[i] + along[best]) % self.length)
         return Projection(s=s, cte=cte, heading=float(self.headings[i]), segment=i)
 
