@@ -210,3 +210,20 @@ def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: st
     path.write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_campaign(path)
+
+
+def test_the_documented_example_campaign_parses(tmp_path: Path) -> None:
+    import re
+
+    readme = Path(__file__).resolve().parents[2] / "campaigns" / "README.md"
+    text = re.search(r"```toml\n(.*?)```", readme.read_text(), re.S).group(1)
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "dave2-s0").write_bytes(b"weights")
+    (tmp_path / "campaigns").mkdir()
+    path = tmp_path / "campaigns" / "my_campaign.toml"
+    path.write_text(text)
+    runs = load_campaign(path)
+    assert len(runs) == 2 * 3 + 5 * 2
+    assert runs[0].name == "train-lake-s0" and runs[0].episode.recovery_every_s == 4
+    assert {r.benchmark for r in runs} == {"training", "workbench-v1"}
+    assert runs[-1].name == "dave2-s0-lake-night-fog-0.5-s1" and runs[-1].episode.laps == 2
