@@ -123,9 +123,36 @@ def test_mc_dropout_masks_drop_the_configured_fraction():
     dropout.generators = [frame_generator(0, 0), frame_generator(0, 1)]
     dropout.rows_per_frame = 1
     out = dropout(torch.ones(2, 100_000))
-    kept = out != 0
-    assert abs(1 - kept.float().mean().item() - 0.25) < 0.01
-    np.testing.assert_allclose(out[kept].numpy(), 1 / 0.75, rtol=1e-6)  # inverted dropout scaling
+    for row in out:  # each frame's generator drops its own quarter
+        assert abs((row == 0).float().mean().item() - 0.25) < 0.01
+    assert set(out.unique().tolist()) == {0.0, 1.0}  # the 1 / (1 - rate) scale lives in the weights
+
+
+def test_mc_dropout_equals_inverted_dropout_computed_by_hand():
+    from workbench.models.dave2 import CONV_LAYERS, DENSE_LAYERS
+    from workbench.scoring.seeding import frame_generator
+
+    rate, samples = 0.3, 4
+    scorer = MCDropoutScorer(MCDropoutConfig(samples=samples, seed=5), dave2(0, dropout=rate))
+    batch = frames(2)
+    predictions = scorer.predictions(batch)
+    reference = dave2(0, dropout=rate)
+    threshold = round(rate * 2**31)
+    for frame in range(2):
+        generator = frame_generator(5, frame)
+
+        def drop(h, generator=generator):
+            bits = torch.empty_like(h, dtype=torch.int32).random_(generator=generator)
+            return h * (bits >= threshold) / (1 - rate)
+
+        with torch.inference_mode():
+            h = drop(torch.relu(reference.conv1(preprocess_batch(batch[frame : frame + 1]))).repeat_interleave(samples, 0))
+            for name in CONV_LAYERS[1:] + DENSE_LAYERS[:-1]:
+                if name == "fc1":
+                    h = torch.flatten(h, 1)
+                h = drop(torch.relu(getattr(reference, name)(h)))
+            expected = reference.fc4(h)[:, 0].double().numpy()
+        np.testing.assert_allclose(predictions[frame], expected, rtol=1e-5, atol=1e-6)
 
 
 def test_mc_dropout_refuses_a_model_without_dropout():

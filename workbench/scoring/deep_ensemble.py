@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -137,8 +138,13 @@ class DeepEnsembleScorer:
         if len(members) - config.ddof < 1:
             raise ConfigError(f"deep_ensemble: ddof={config.ddof} needs more than {config.ddof} members")
         self.config = config
-        self.members = [m.eval().requires_grad_(False) for m in members]
-        self.fused = FusedDave2Ensemble(self.members).eval().requires_grad_(False) if config.fused else None
+        # channels_last (NHWC) convolutions are 1.3-2x faster on CPU than NCHW here, fused or not
+        self.members = [m.eval().requires_grad_(False).to(memory_format=torch.channels_last) for m in members]
+        self.fused = (
+            FusedDave2Ensemble(self.members).eval().requires_grad_(False).to(memory_format=torch.channels_last)
+            if config.fused
+            else None
+        )
 
     @classmethod
     def from_files(cls, config: DeepEnsembleConfig, root: Path) -> DeepEnsembleScorer:
@@ -147,8 +153,10 @@ class DeepEnsembleScorer:
         members = [load_checkpoint(path, expect="dave2")[0] for path in member_paths(config, root)]
         return cls(config, members)
 
-    def model_paths(self, root: Path) -> list[Path]:
-        return member_paths(self.config, root)
+    @staticmethod
+    def model_paths(config: Any, root: Path) -> list[Path]:
+        """The model files ``config`` selects (without loading them)."""
+        return member_paths(config, root)
 
     @property
     def n_members(self) -> int:
@@ -170,7 +178,7 @@ class DeepEnsembleScorer:
         with torch.inference_mode():
             x = preprocess_batch(frames)
             for start in range(0, len(frames), per_chunk):
-                chunk = x[start : start + per_chunk]
+                chunk = x[start : start + per_chunk].contiguous(memory_format=torch.channels_last)
                 y = self.fused(chunk) if self.fused is not None else loop_predictions(self.members, chunk)
                 out[start : start + len(chunk)] = y.double().numpy()
         return out

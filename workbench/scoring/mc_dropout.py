@@ -9,7 +9,8 @@ published method. The masks come from a generator seeded per frame from ``(seed,
 so a frame's score does not depend on the batch size or on which machine scored it, and the
 masks are drawn as raw 31-bit integers compared with ``rate * 2**31`` (about twice as fast on CPU
 as ``torch.nn.functional.dropout``, which draws one Bernoulli variate at a time; drop rate exact
-to 2**-31).
+to 2**-31). The inverted-dropout scale is folded into the next layer's weights, so applying a
+mask is one in-place pass.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -65,7 +67,12 @@ class MCDropoutConfig:
 
 
 class PerFrameDropout(nn.Module):
-    """Dropout whose masks come from one generator per frame (``rows_per_frame`` rows each)."""
+    """Dropout whose masks come from one generator per frame (``rows_per_frame`` rows each).
+
+    It only zeroes: the inverted-dropout scale 1 / (1 - rate) is folded into the weights of the
+    layer after each dropout (see :class:`MCDropoutScorer`), which saves two passes over every
+    activation. It works in place on activations that nothing else reads.
+    """
 
     def __init__(self, rate: float) -> None:
         super().__init__()
@@ -78,12 +85,12 @@ class PerFrameDropout(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.rate == 0.0:
             return x
-        bits = torch.empty(x.shape, dtype=torch.int32)
+        bits = torch.empty_like(x, dtype=torch.int32)
         step = self.rows_per_frame
         for i, generator in enumerate(self.generators):
             # default random_ on int32 draws uniformly from [0, 2**31 - 1]
             bits[i * step : (i + 1) * step].random_(generator=generator)
-        return torch.where(bits >= self.threshold, x * self.scale, 0.0)
+        return x.masked_fill_(bits < self.threshold, 0.0)
 
 
 class MCDropoutScorer:
@@ -115,6 +122,15 @@ class MCDropoutScorer:
         self.model.requires_grad_(False)
         self.dropout = PerFrameDropout(rate)
         self.model.dropout = self.dropout
+        if isinstance(self.model.act, nn.ReLU):
+            self.model.act = nn.ReLU(inplace=True)
+        if rate > 0:
+            # every layer after a dropout reads scaled activations: scale its weights instead
+            from workbench.models.dave2 import CONV_LAYERS, DENSE_LAYERS
+
+            with torch.no_grad():
+                for name in CONV_LAYERS[1:] + DENSE_LAYERS:
+                    getattr(self.model, name).weight.mul_(self.dropout.scale)
         self._next_frame = 0
 
     @classmethod
@@ -124,8 +140,10 @@ class MCDropoutScorer:
         model, _card = load_checkpoint(resolve_model(config, root), expect="dave2")
         return cls(config, model)
 
-    def model_paths(self, root: Path) -> list[Path]:
-        return [resolve_model(self.config, root)]
+    @staticmethod
+    def model_paths(config: Any, root: Path) -> list[Path]:
+        """The model files ``config`` selects (without loading them)."""
+        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         self._next_frame = 0

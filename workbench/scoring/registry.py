@@ -96,11 +96,7 @@ class ScorerSpec:
 
     def model_paths(self, root: Path = REPO_ROOT) -> list[Path]:
         """The model files this scorer reads (without loading them)."""
-        entry = get_scorer(self.name)
-        # model_paths only needs the config; a bare instance avoids loading weights
-        scorer = object.__new__(entry.scorer_cls)
-        scorer.config = self.config
-        return scorer.model_paths(root)
+        return get_scorer(self.name).scorer_cls.model_paths(self.config, root)
 
 
 def validate_label(label: str) -> str:

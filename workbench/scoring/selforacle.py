@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -63,8 +64,10 @@ class SelfOracleScorer:
         model, _card = load_checkpoint(resolve_model(config, root), expect="selforacle")
         return cls(config, model)
 
-    def model_paths(self, root: Path) -> list[Path]:
-        return [resolve_model(self.config, root)]
+    @staticmethod
+    def model_paths(config: Any, root: Path) -> list[Path]:
+        """The model files ``config`` selects (without loading them)."""
+        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""

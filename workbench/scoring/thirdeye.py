@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -92,8 +93,10 @@ class ThirdEyeScorer:
         model, _card = load_checkpoint(resolve_model(config, root), expect="dave2")
         return cls(config, model)
 
-    def model_paths(self, root: Path) -> list[Path]:
-        return [resolve_model(self.config, root)]
+    @staticmethod
+    def model_paths(config: Any, root: Path) -> list[Path]:
+        """The model files ``config`` selects (without loading them)."""
+        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         self._previous = None
