@@ -55,6 +55,18 @@ class Dave2(nn.Module):
         self.fc4 = nn.Linear(10, 1)
         self.act = ACTIVATIONS[self.config.activation]()
         self.dropout = nn.Dropout(self.config.dropout_rate)
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Keras' defaults, as the upstream model: Glorot-uniform kernels, zero biases.
+
+        torch's default (Kaiming-uniform with a = sqrt(5)) starts the small dense head with
+        narrower weights; trained briefly at lr 1e-4 the ReLUs of ``fc3`` then tend to die and
+        the network predicts one constant steering for most frames."""
+        for name in CONV_LAYERS + DENSE_LAYERS:
+            layer = getattr(self, name)
+            nn.init.xavier_uniform_(layer.weight)
+            nn.init.zeros_(layer.bias)
 
     @property
     def has_dropout(self) -> bool:
