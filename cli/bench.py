@@ -34,8 +34,9 @@ def scorers(
         config = replace(config, min_calls=min_calls)
     result = bench_scorers(config, out, quiet=quiet)
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
-    for column in ("case", "batch", "ms/frame", "bound ms", "ratio", "GFLOP/frame", "peak GFLOP/s", "peak RSS MB", "model MB"):
-        table.add_column(column, justify="left" if column == "case" else "right")
+    table.add_column("case", no_wrap=True, min_width=10)
+    for column in ("batch", "ms/frame", "bound ms", "ratio", "GFLOP/frame", "peak GFLOP/s", "peak RSS MB", "model MB"):
+        table.add_column(column, justify="right")
     for row in result.iter_rows(named=True):
         table.add_row(
             row["case"],

@@ -12,7 +12,6 @@ weights), frames are random 160x320 RGB images (the simulator's camera).
 
 from __future__ import annotations
 
-import multiprocessing
 import platform
 import resource
 import time
@@ -195,23 +194,19 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
     return rows
 
 
-def _child(case: BenchCase, config: BenchScorersConfig, queue: Any) -> None:
-    try:
-        queue.put(("ok", measure_case(case, config)))
-    except BaseException as error:  # noqa: BLE001 - reported to the parent
-        queue.put(("error", f"{type(error).__name__}: {error}"))
-
-
 def _isolated(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
-    context = multiprocessing.get_context("spawn")
-    queue = context.Queue()
-    process = context.Process(target=_child, args=(case, config, queue))
-    process.start()
-    status, payload = queue.get()
-    process.join()
-    if status != "ok":
-        raise ConfigError(f"bench case {case.name} failed: {payload}")
-    return payload
+    """``measure_case`` in a fresh interpreter (``python -m workbench.pipeline.bench``)."""
+    import json
+    import subprocess
+    import sys
+
+    request = json.dumps({"case": asdict(case), "config": {**asdict(config), "cases": []}})
+    done = subprocess.run(
+        [sys.executable, "-m", "workbench.pipeline.bench"], input=request, capture_output=True, text=True, check=False
+    )
+    if done.returncode != 0:
+        raise ConfigError(f"bench case {case.name} failed: {done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def bench_scorers(config: BenchScorersConfig, out_dir: str | Path, *, quiet: bool = True) -> pl.DataFrame:
@@ -247,3 +242,20 @@ def online_speedup(table: pl.DataFrame) -> float | None:
 
     fused, loop = at("de5"), at("de5_loop")
     return loop / fused if fused and loop else None
+
+
+def _main() -> None:
+    """Child side of :func:`_isolated`: one case from stdin, its rows as JSON on stdout."""
+    import json
+    import sys
+
+    request = json.loads(sys.stdin.read())
+    config_fields = request["config"]
+    config_fields["batch_sizes"] = tuple(config_fields["batch_sizes"])
+    config_fields["cases"] = ()
+    rows = measure_case(BenchCase(**request["case"]), BenchScorersConfig(**config_fields))
+    print(json.dumps(rows))
+
+
+if __name__ == "__main__":
+    _main()

@@ -1,0 +1,33 @@
+"""`workbench bench scorers --quick`: the table has every case, the bound and the ratio."""
+
+from __future__ import annotations
+
+import polars as pl
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from workbench.pipeline.bench import QUICK_CASES
+from workbench.scoring.cost import dave2_flops
+
+
+@pytest.mark.slow
+def test_quick_bench_writes_the_table(tmp_path):
+    result = CliRunner().invoke(app, ["bench", "scorers", "--quick", "--out", str(tmp_path), "-q"])
+    assert result.exit_code == 0, result.output
+    table = pl.read_parquet(tmp_path / "bench_scorers.parquet")
+    assert table["case"].unique(maintain_order=True).to_list() == [c.name for c in QUICK_CASES]
+    assert sorted(table["batch"].unique().to_list()) == [1, 8]
+    assert (table["ms_per_frame"] > 0).all() and (table["matmul_peak_gflops"] > 0).all()
+    de5 = table.filter(pl.col("case") == "de5").row(0, named=True)
+    assert de5["flop_per_frame"] == 5 * dave2_flops()
+    assert de5["bound_ms_per_frame"] == pytest.approx(de5["flop_per_frame"] / de5["matmul_peak_gflops"] / 1e6)
+    assert de5["ratio_to_bound"] == pytest.approx(de5["ms_per_frame"] / de5["bound_ms_per_frame"])
+    assert 7.0 < de5["model_mb"] < 8.5  # 5 x 386,619 fp32 parameters
+    assert "fused is" in result.output and "de5_loop" in result.output
+
+
+def test_flop_counts_of_dave2():
+    # 55.7 MFLOP per frame (PERFORMANCE-NOTES), conv2 the largest layer
+    assert dave2_flops() == pytest.approx(55.66e6, rel=1e-3)
+    assert dave2_flops(skip=("conv1",)) == pytest.approx(55.66e6 - 10.67e6, rel=1e-3)
