@@ -117,3 +117,12 @@ def test_combination_applies_both_effects(scene: dict) -> None:
 def test_particles_follow_the_seed() -> None:
     assert np.array_equal(frame("snow:0.5", seed=3), frame("snow:0.5", seed=3))
     assert not np.array_equal(frame("snow:0.5", seed=3), frame("snow:0.5", seed=4))
+
+
+def test_a_road_and_its_reverse_share_one_texture() -> None:
+    from workbench.sim.camera import _build_texture
+
+    track = make_track("oval")
+    forward, origin = _build_texture(track, 0.1, 5.0)
+    backward, origin_back = _build_texture(track.reversed(), 0.1, 5.0)
+    assert origin == origin_back and np.array_equal(forward[0], backward[0])

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -103,7 +102,6 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
     rows = np.arange(h)[:, None]
     arc = h - camera.hood_rows + (camera.hood_rows * 0.45) * (2 * (np.arange(w)[None, :] + 0.5) / w - 1) ** 2
     hood = rows >= arc
-    # ground footprint of a pixel in texels -> mipmap level
     # the shorter side of the pixel's ground footprint picks the level: far away the footprint
     # is long in depth and thin across, and lane lines run in depth, so sizing the level by the
     # long side (or the area) would blur them away sideways
@@ -117,9 +115,25 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
     return GroundLookup(forward, left, distance, sky, hood, bearing, level, horizon_row)
 
 
-@lru_cache(maxsize=4)
-def _texture_cached(key: tuple, track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
-    return _build_texture(track, texel, margin)
+_TEXTURES: dict[tuple, tuple[list[np.ndarray], tuple[float, float]]] = {}
+
+
+def _texture(track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
+    """The texture of ``track``'s road, built once per road (a few seconds) and kept for the
+    last few roads; both directions of a road share it."""
+    key = (track.name, len(track.points), round(float(track.points.sum()), 6), track.half_width, track.shoulder, texel, margin)
+    if key not in _TEXTURES:
+        if len(_TEXTURES) >= 4:
+            _TEXTURES.pop(next(iter(_TEXTURES)))
+        _TEXTURES[key] = _build_texture(track, texel, margin)
+    return _TEXTURES[key]
+
+
+def _canonical(track: Track) -> Track:
+    """The road counter-clockwise, so that a road and its reverse paint the same texture."""
+    x, y = track.points[:, 0], track.points[:, 1]
+    area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return track if area >= 0 else track.reversed()
 
 
 def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
@@ -128,6 +142,7 @@ def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.n
     Returns the pyramid (level 0 first) and the world coordinates (x0, y1) of texel (0, 0)'s
     corner: ``col = (x - x0) / texel``, ``row = (y1 - y) / texel``.
     """
+    track = _canonical(track)
     xmin, ymin, xmax, ymax = track.bounds
     x0, y1 = xmin - margin, ymax + margin
     cols = int(math.ceil((xmax - xmin + 2 * margin) / texel))
@@ -187,8 +202,7 @@ class GroundRenderer:
     def __init__(self, track: Track, camera: CameraParams | None = None, margin: float = 25.0) -> None:
         self.track = track
         self.camera = camera or CameraParams()
-        key = (track.name, track.points.shape, float(track.points.sum()), track.half_width, track.shoulder)
-        self.pyramid, (self._x0, self._y1) = _texture_cached(key, track, self.camera.texel, margin)
+        self.pyramid, (self._x0, self._y1) = _texture(track, self.camera.texel, margin)
         self.lookup = ground_lookup(self.camera, len(self.pyramid))
         lk = self.lookup
         h, w = self.camera.height, self.camera.width

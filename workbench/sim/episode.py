@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 SIMULATOR_NAME = "workbench-lanekeeping"
 # Bump when the rendering or the physics change what a spec records, so that resumed
 # campaigns re-record instead of keeping logs of an older simulator.
-SIMULATOR_VERSION = "3"
+SIMULATOR_VERSION = "4"
 DIRECTIONS = ("normal", "reverse")
 
 
