@@ -22,7 +22,7 @@ def simulate(
     direction: str | None = typer.Option(None, help="normal (default) or reverse."),
     speed: float | None = typer.Option(None, help="Cruising speed in m/s (default 8)."),
     recovery_every: float | None = typer.Option(None, "--recovery-every", help="Displace the car off centre every so many seconds (recovery training data)."),
-    name: str | None = typer.Option(None, help="Simulation name (default: from driver, track, condition, direction, seed)."),
+    name: str | None = typer.Option(None, help="Simulation name (default: the --out file name without .mcap)."),
     benchmark: str | None = typer.Option(None, help="Benchmark of the run (default 'workbench')."),
     role: str | None = typer.Option(None, help="nominal or anomalous (default: nominal for the nominal condition, anomalous otherwise)."),
     campaign: Path | None = typer.Option(None, "--campaign", help="A campaign TOML (see campaigns/README.md): record all its runs into the --out folder, skipping those already recorded."),
@@ -56,7 +56,7 @@ def simulate(
     data = dict(given)
     data.setdefault("role", "nominal" if (condition or "nominal").strip().lower() == "nominal" else "anomalous")
     data.setdefault("name", out.stem)
-    runs = pipeline.parse_campaign({"runs": [data]}, Path.cwd(), where="simulate")
+    runs = pipeline.parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     result = pipeline.simulate(runs[0], out, quiet=quiet)
     ep = result.episode
     assert ep is not None

@@ -254,7 +254,9 @@ def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     raise ConfigError(f"{where}: driver '{ref}' is neither 'expert' nor an existing model path (looked at {looked})")
 
 
-def parse_campaign(data: dict[str, Any], base: Path, *, where: str = "campaign", cwd: Path | None = None) -> list[RunSpec]:
+def parse_campaign(
+    data: dict[str, Any], base: Path, *, where: str = "campaign", cwd: Path | None = None, name_groups: bool = True
+) -> list[RunSpec]:
     """Expand a parsed campaign (the TOML as a dict) into runs, in file order.
 
     Args:
@@ -262,6 +264,7 @@ def parse_campaign(data: dict[str, Any], base: Path, *, where: str = "campaign",
         base: folder that relative driver paths are resolved against first (the file's).
         where: name of the source in error messages.
         cwd: second folder for relative driver paths (default: the current directory).
+        name_groups: say which ``[[runs]]`` table an error is in (off for the one-run CLI).
 
     Raises:
         ConfigError: unknown keys, bad values, missing models, duplicate run names.
@@ -277,7 +280,7 @@ def parse_campaign(data: dict[str, Any], base: Path, *, where: str = "campaign",
     runs: list[RunSpec] = []
     seen: dict[str, str] = {}
     for g, group in enumerate(groups):
-        gwhere = f"{where}: [[runs]] #{g + 1}"
+        gwhere = f"{where}: [[runs]] #{g + 1}" if name_groups else where
         if not isinstance(group, dict):
             raise ConfigError(f"{gwhere}: expected a table")
         unknown = sorted(set(group) - _ALLOWED)
