@@ -43,12 +43,12 @@ def simulate(
         if given:
             raise UsageError(f"--campaign takes the runs from the file; drop {', '.join('--' + k.replace('_s', '').replace('_', '-') for k in given)}")
         runs = pipeline.load_campaign(campaign)
-        result = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force)
-        failures = sum(r.episode.failures for r in result.runs if r.episode)
+        done = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force)
+        failures = sum(r.episode.failures for r in done.runs if r.episode)
         console.print(
-            f"campaign {campaign}: {len(result.runs)} runs into {out}: {result.count('recorded')} recorded, "
-            f"{result.count('replaced')} re-recorded (spec changed), {result.count('skipped')} already there; "
-            f"{failures} failures in the recorded runs; {result.seconds:.1f} s"
+            f"campaign {campaign}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
+            f"{done.count('replaced')} re-recorded (spec changed), {done.count('skipped')} already there; "
+            f"{failures} failures in the recorded runs; {done.seconds:.1f} s"
         )
         return
     if out.suffix != ".mcap":

@@ -103,3 +103,10 @@ def test_projection_is_the_exact_distance_to_the_centreline(name: str, fraction:
     proj = track.project(px, py)
     assert abs(proj.cte) == pytest.approx(_brute_force_distance(track, px, py), abs=1e-9)
     assert proj.cte == pytest.approx(offset, abs=0.02)  # bends of >= 15 m radius: tiny foot shift
+
+
+def test_lake_is_gentle_and_twisty_bends_both_ways() -> None:
+    lake = make_track("lake").curvature_smooth()
+    twisty = make_track("twisty").curvature_smooth()
+    assert np.abs(lake).max() < 1 / 30 and lake.min() > -1 / 200  # left bends only, wide
+    assert twisty.max() > 1 / 20 and twisty.min() < -1 / 20  # tight bends to the left and right

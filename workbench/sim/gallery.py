@@ -28,7 +28,9 @@ GALLERY = {
 def render_frame(condition: str, track: str = "lake", s: float = 40.0, seed: int = 0) -> np.ndarray:
     """One ``(160, 320, 3)`` RGB frame at ``s`` metres along ``track`` under ``condition``."""
     sim = LaneKeepingSimulator(make_track(track), parse_condition(condition), start_s=s)
-    return sim.reset(seed).image
+    image = sim.reset(seed).image
+    assert image is not None  # the simulator renders
+    return image
 
 
 def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Path]:

@@ -176,7 +176,7 @@ class LaneKeepingSimulator:
         fraction = self.ramp_fraction()
         intensities = self.condition.intensities(fraction)
         image = None
-        if self.renderer is not None:
+        if self.renderer is not None and self._maps is not None:
             view = self.renderer.render(self.state.x, self.state.y, self.state.yaw)
             rng = np.random.default_rng([self._seed, self.frame, 77])
             image = apply_weather(view, self._maps, intensities, rng)

@@ -11,7 +11,7 @@ and ``seed:<n>`` for any seed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -54,7 +54,6 @@ class Track:
     points: np.ndarray
     half_width: float = 3.0
     shoulder: float = 1.2
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
