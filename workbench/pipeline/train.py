@@ -160,10 +160,10 @@ def _progress(quiet: bool, total_epochs: int, members: int) -> Iterator[Any]:
         def on_epoch(record: EpochRecord) -> None:
             state["val"] = record.val_loss
             mark = "*" if record.improved else ""
-            progress.update(
-                state["task"],
-                status=f"epoch {record.epoch} loss {record.train_loss:.4f} val {record.val_loss:.4f}{mark}",
-            )
+            status = f"epoch {record.epoch} loss {record.train_loss:.4f} val {record.val_loss:.4f}{mark}"
+            progress.update(state["task"], status=status)
+            if not console.is_terminal:  # a log file gets one line per epoch instead of a live bar
+                console.print(f"{progress.tasks[state['task']].description}: {status} ({record.seconds:.1f} s)")
 
         yield (on_step, on_epoch, start_member)
 
@@ -269,3 +269,46 @@ def train_dave2_models(
         with atomic_path(out / "ensemble.json") as tmp:
             tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     return Dave2TrainResult(out, checkpoints, val_losses, epochs, int(len(data.images)), time.perf_counter() - started)
+
+
+@dataclass(frozen=True)
+class DriveCheck:
+    """How a model drove a closed-loop check run (no log is written)."""
+
+    model: str
+    laps: float
+    frames: int
+    failures: int
+    failure_frames: tuple[int, ...]
+    laps_before_first_failure: float  # all laps when it never failed
+    mean_abs_cte: float
+    max_abs_cte: float
+    seconds: float
+
+
+def drive_check(
+    model: str | Path, *, laps: float = 1.0, track: str = "lake", condition: str = "nominal", seed: int = 0
+) -> DriveCheck:
+    """Drive ``model`` for ``laps`` laps in the built-in simulator (cruising speed) and report
+    its failures: the "does it still drive" check of mutants and of the nominal model."""
+    from workbench.models.driving import load_driver
+    from workbench.sim.episode import EpisodeSpec, build_simulator, run_episode
+
+    started = time.perf_counter()
+    spec = EpisodeSpec(track=track, condition=condition, seed=seed, laps=laps)
+    driver = load_driver(model)
+    sim = build_simulator(spec)
+    result = run_episode(spec, driver, simulator=sim)
+    frames_per_lap = sim.track.length / spec.speed * spec.fps
+    before = result.failure_frames[0] / frames_per_lap if result.failures else result.laps
+    return DriveCheck(
+        model=str(model),
+        laps=result.laps,
+        frames=result.frames,
+        failures=result.failures,
+        failure_frames=result.failure_frames,
+        laps_before_first_failure=min(before, result.laps),
+        mean_abs_cte=result.mean_abs_cte,
+        max_abs_cte=result.max_abs_cte,
+        seconds=time.perf_counter() - started,
+    )
