@@ -27,6 +27,8 @@ def simulate(
     role: str | None = typer.Option(None, help="nominal or anomalous (default: nominal for the nominal condition, anomalous otherwise)."),
     campaign: Path | None = typer.Option(None, "--campaign", help="A campaign TOML (see campaigns/README.md): record all its runs into the --out folder, skipping those already recorded."),
     force: bool = typer.Option(False, "--force", help="With --campaign: record again runs that are already recorded."),
+    executor: str = typer.Option("local", "--executor", help="With --campaign: local (in-process) or ray (one task per run)."),
+    address: str | None = typer.Option(None, "--address", help="With --executor ray: the cluster address (default: a local Ray)."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Drive the built-in simulator in closed loop and record the run(s) as MCAP logs."""
@@ -43,7 +45,7 @@ def simulate(
         if given:
             raise UsageError(f"--campaign takes the runs from the file; drop {', '.join('--' + k.replace('_s', '').replace('_', '-') for k in given)}")
         runs = pipeline.load_campaign(campaign)
-        done = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force)
+        done = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force, executor=executor, address=address)
         failures = sum(r.episode.failures for r in done.runs if r.episode)
         console.print(
             f"campaign {campaign}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
@@ -51,6 +53,8 @@ def simulate(
             f"{failures} failures in the recorded runs; {done.seconds:.1f} s"
         )
         return
+    if executor != "local" or address is not None:
+        raise UsageError("--executor and --address apply to --campaign runs only")
     if out.suffix != ".mcap":
         raise UsageError(f"--out {out}: expected a .mcap file (or use --campaign FILE --out DIR)")
     data = dict(given)

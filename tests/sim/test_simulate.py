@@ -227,3 +227,19 @@ def test_the_documented_example_campaign_parses(tmp_path: Path) -> None:
     assert runs[0].name == "train-lake-s0" and runs[0].episode.recovery_every_s == 4
     assert {r.benchmark for r in runs} == {"training", "workbench-v1"}
     assert runs[-1].name == "dave2-s0-lake-night-fog-0.5-s1" and runs[-1].episode.laps == 2
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_ray_campaign_records_the_same_bytes_as_local(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    runs = [_run(f"r{seed}", seed=seed, duration_s=0.5, condition="rain:0.4") for seed in (0, 1)]
+    local = simulate_campaign(runs, tmp_path / "local", quiet=True)
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    try:
+        remote = simulate_campaign(runs, tmp_path / "ray", quiet=True, executor="ray")
+    finally:
+        ray.shutdown()
+    assert [r.status for r in remote.runs] == ["recorded", "recorded"]
+    for a, b in zip(local.runs, remote.runs, strict=True):
+        assert a.out.read_bytes() == b.out.read_bytes()

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import ConfigError, LogFormatError, ModelError
+from workbench.errors import ConfigError, LogFormatError
 from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
 from workbench.progress import progress_bar
@@ -97,35 +97,32 @@ class RunResult:
 
 @dataclass
 class _DriverCache:
-    """Loads each model once per campaign (and hashes it without loading when possible)."""
+    """Loads each model once (per process) and knows its identity without loading it.
 
-    loaded: dict[Path, Driver] = field(default_factory=dict)
-    hashes: dict[Path, tuple[str, str]] = field(default_factory=dict)
+    Models are keyed by path *and* checkpoint hash, so a model retrained in place is loaded
+    again; hashing a checkpoint takes milliseconds, loading it much longer.
+    """
+
+    loaded: dict[tuple[Path, str], Driver] = field(default_factory=dict)
 
     def identity(self, run: RunSpec) -> tuple[str, str]:
+        """(name, sha256) that the log records for the run's driver."""
         if run.is_expert:
             return EXPERT, ""
         path = run.driver_path
         assert path is not None
-        if path not in self.hashes:
-            try:
-                from workbench.models.driving import driver_sha256
+        from workbench.models.driving import driver_sha256
 
-                name = path.name if path.is_dir() else path.with_suffix("").name
-                self.hashes[path] = (name, driver_sha256(path))
-            except ImportError:  # pragma: no cover - an older models package
-                driver = self.model(path)
-                self.hashes[path] = (driver.name, driver.sha256)
-        return self.hashes[path]
+        name = path.name if path.is_dir() else path.with_suffix("").name
+        return name, driver_sha256(path)
 
     def model(self, path: Path) -> Driver:
-        if path not in self.loaded:
-            try:
-                from workbench.models.driving import load_driver
-            except ImportError as error:  # pragma: no cover - the models package is part of the install
-                raise ModelError(f"cannot load driving model {path}: {error}") from None
-            self.loaded[path] = load_driver(path)
-        return self.loaded[path]
+        from workbench.models.driving import driver_sha256, load_driver
+
+        key = (path, driver_sha256(path))
+        if key not in self.loaded:
+            self.loaded[key] = load_driver(path)
+        return self.loaded[key]
 
 
 def _digest(run: RunSpec, driver_name: str, driver_sha: str) -> str:
@@ -354,46 +351,77 @@ class CampaignResult:
         return sum(1 for r in self.runs if r.status == status)
 
 
+_PROCESS_DRIVERS = _DriverCache()  # models loaded once per process (per worker under Ray)
+
+
+def record_run(run: RunSpec, out: Path, replaced: bool, progress: Callable[[int], None] | None = None) -> RunResult:
+    """Record one campaign run (the unit of work of an executor).
+
+    Args:
+        run: the run.
+        out: its log.
+        replaced: a log with another spec was there (reported as ``replaced``).
+        progress: ``advance(n_frames)`` as frames are recorded (the local executor's bar).
+    """
+    total = expected_frames(run.episode)
+    state = {"done": 0}
+
+    def tick(fraction: float) -> None:
+        now = min(total, int(fraction * total))
+        if progress is not None and now > state["done"]:
+            progress(now - state["done"])
+        state["done"] = max(state["done"], now)
+
+    result = simulate(run, out, on_progress=tick, _cache=_PROCESS_DRIVERS)
+    if progress is not None and state["done"] < total:
+        progress(total - state["done"])
+    if replaced:
+        result = RunResult(result.name, result.out, "replaced", result.episode, result.seconds)
+    return result
+
+
 def simulate_campaign(
     runs: Sequence[RunSpec],
     out_dir: Path,
     *,
     quiet: bool = False,
     force: bool = False,
-    on_run: Callable[[RunResult], None] | None = None,
+    executor: str = "local",
+    address: str | None = None,
 ) -> CampaignResult:
     """Record every run into ``out_dir/<name>.mcap``, skipping those already recorded with the
     same spec (unless ``force``). Each log is written atomically, so an interrupted campaign
-    resumes where it stopped."""
+    resumes where it stopped.
+
+    Args:
+        runs: the campaign's runs (:func:`load_campaign`).
+        out_dir: folder of the logs.
+        quiet: no progress bar.
+        force: record every run again.
+        executor: ``local`` (in this process, one run after the other) or ``ray`` (one task per
+            run; ``out_dir`` and the model paths must be reachable from every node).
+        address: the Ray cluster (None: a local Ray instance).
+    """
+    from workbench.distributed import make_executor
+
+    pool = make_executor(executor, address)
     out_dir = Path(out_dir)
-    cache = _DriverCache()
     started = time.perf_counter()
-    totals = [expected_frames(run.episode) for run in runs]
-    results: list[RunResult] = []
-    with progress_bar(sum(totals), f"campaign ({len(runs)} runs)", quiet=quiet) as advance:
-        for run, total in zip(runs, totals, strict=True):
-            out = out_dir / f"{run.name}.mcap"
-            name, sha = cache.identity(run)
-            was_there = out.exists()
-            existing = recorded_spec_hash(out) if was_there else None
-            if not force and existing == _digest(run, name, sha):
-                result = RunResult(run.name, out, "skipped")
-                advance(total)
-            else:
-                state = {"done": 0}
-
-                def tick(fraction: float, total: int = total, state: dict = state) -> None:
-                    now = min(total, int(fraction * total))
-                    if now > state["done"]:
-                        advance(now - state["done"])
-                        state["done"] = now
-
-                result = simulate(run, out, on_progress=tick, _cache=cache)
-                if state["done"] < total:
-                    advance(total - state["done"])
-                if was_there:
-                    result = RunResult(result.name, result.out, "replaced", result.episode, result.seconds)
-            results.append(result)
-            if on_run is not None:
-                on_run(result)
-    return CampaignResult(out_dir, tuple(results), time.perf_counter() - started)
+    results: dict[int, RunResult] = {}
+    tasks: list[tuple[RunSpec, Path, bool]] = []
+    weights: list[int] = []
+    order: list[int] = []
+    for i, run in enumerate(runs):
+        out = out_dir / f"{run.name}.mcap"
+        name, sha = _PROCESS_DRIVERS.identity(run)
+        was_there = out.exists()
+        if not force and was_there and recorded_spec_hash(out) == _digest(run, name, sha):
+            results[i] = RunResult(run.name, out, "skipped")
+            continue
+        tasks.append((run, out, was_there))
+        weights.append(expected_frames(run.episode))
+        order.append(i)
+    with progress_bar(sum(weights), f"campaign: {len(tasks)} of {len(runs)} runs to record ({pool.name})", quiet=quiet or not tasks) as advance:
+        for i, result in zip(order, pool.map(record_run, tasks, weights, advance), strict=True):
+            results[i] = result
+    return CampaignResult(out_dir, tuple(results[i] for i in range(len(runs))), time.perf_counter() - started)
