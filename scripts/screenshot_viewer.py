@@ -72,14 +72,16 @@ def main() -> int:
         ViewRequest(logs=tuple(args.logs), out=rrd, results=args.results, config=ViewConfig(confidence=args.confidence)),
         quiet=True,
     )
+    from workbench.io import read_frame_table
+    from workbench.viz.recording import recording_id
+
+    anomalous = [(p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"] or list(
+        zip(args.logs, result.recordings, strict=True)
+    )
+    path, rec = anomalous[0]
+    shown = recording_id(rec.name)
     at = args.at
     if at is None:
-        from workbench.io import read_frame_table
-
-        anomalous = [(p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"] or list(
-            zip(args.logs, result.recordings, strict=True)
-        )
-        path, rec = anomalous[0]
         df = read_frame_table(path).df
         timeline = build_timeline(df, rec.thresholds, ViewConfig(confidence=args.confidence))
         starts = sorted(int(s) for v in timeline.alarm_starts.values() for s in v)
@@ -108,12 +110,22 @@ def main() -> int:
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
         client.open(str(rrd))
         deadline = time.monotonic() + 60
+        problem: Exception | None = None
         while time.monotonic() < deadline:
             try:
-                client.set_time("time", duration=at, play_state="paused")
+                # Show the anomalous recording (the viewer opens the first one of the file).
+                # Files opened this way load through the viewer's catalog, which renames the
+                # application part of the store id; the recording id is kept.
+                (target,) = [r for r in client.get_state().recordings if r.store_id.endswith(shown)]
+                client.set_location(target.location)
+                client.set_time("time", duration=at, play_state="paused", recording=target.store_id)
                 break
-            except Exception:  # noqa: BLE001 - the recording may still be loading
+            except Exception as error:  # noqa: BLE001 - the recording may still be loading
+                problem = error
                 time.sleep(1.0)
+        else:
+            print(f"could not select the recording and time in the viewer: {problem!r}")
+            return 1
         time.sleep(args.settle)
         shot = work / "shot.png"
         for _attempt in range(3):
