@@ -38,12 +38,13 @@ def _register_all() -> None:
         ingest,
         score,
         simulate,
+        study,
         train,
         train_selforacle,
         view,
     )
 
-    for module in (ingest, info, simulate, train, train_selforacle, score, evaluate, view, bench, demo):
+    for module in (ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo):
         module.register(app)
 
 

@@ -29,6 +29,13 @@ def simulate(
     force: bool = typer.Option(False, "--force", help="With --campaign: record again runs that are already recorded."),
     executor: str = typer.Option("local", "--executor", help="With --campaign: local (in-process) or ray (one task per run)."),
     address: str | None = typer.Option(None, "--address", help="With --executor ray: the cluster address (default: a local Ray)."),
+    monitor: str | None = typer.Option(None, "--monitor", help="Score every frame online with this scorer (NAME[:k=v,...], as in `workbench score`) and raise alarms."),
+    calibration: Path | None = typer.Option(None, "--calibration", help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds."),
+    confidence: float = typer.Option(0.999, "--confidence", help="With --monitor: confidence level of the threshold."),
+    calibration_benchmark: str | None = typer.Option(None, "--calibration-benchmark", help="With --monitor: which benchmark's threshold (needed when the folder has several)."),
+    failsafe: str | None = typer.Option(None, "--failsafe", help="With --monitor: act on alarms, 'slow' (to --safe-speed) or 'stop'; resume after --quiet-period."),
+    safe_speed: float = typer.Option(3.0, "--safe-speed", help="With --failsafe slow: speed while an alarm is on, m/s."),
+    quiet_period: float = typer.Option(2.0, "--quiet-period", help="With --failsafe: seconds without alarm before cruising again."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Drive the built-in simulator in closed loop and record the run(s) as MCAP logs."""
@@ -41,6 +48,8 @@ def simulate(
         "recovery_every_s": recovery_every, "name": name, "benchmark": benchmark, "role": role,
     }
     given = {k: v for k, v in per_run.items() if v is not None}
+    if campaign is not None and monitor is not None:
+        raise UsageError("--monitor runs one simulation; for a campaign with and without the fail-safe use `workbench study failsafe`")
     if campaign is not None:
         if given:
             raise UsageError(f"--campaign takes the runs from the file; drop {', '.join('--' + k.replace('_s', '').replace('_', '-') for k in given)}")
@@ -61,7 +70,28 @@ def simulate(
     data.setdefault("role", "nominal" if (condition or "nominal").strip().lower() == "nominal" else "anomalous")
     data.setdefault("name", out.stem)
     runs = pipeline.parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
-    result = pipeline.simulate(runs[0], out, quiet=quiet)
+    monitors = []
+    if monitor is not None:
+        if calibration is None:
+            raise UsageError("--monitor needs --calibration RESULTS_DIR (thresholds from `workbench evaluate`)")
+        from workbench.pipeline.monitor import build_monitor
+
+        monitors.append(
+            build_monitor(
+                monitor, calibration, confidence, benchmark=calibration_benchmark, failsafe=failsafe, safe_speed=safe_speed, quiet_s=quiet_period
+            )
+        )
+    elif failsafe is not None or calibration is not None:
+        raise UsageError("--calibration and --failsafe go with --monitor SCORER")
+    result = pipeline.simulate(runs[0], out, quiet=quiet, monitors=monitors)
+    for online in monitors:
+        report = online.report
+        console.print(
+            f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence {confidence}), "
+            f"{report.alarms} alarms over {report.alarm_frames} frames, {report.interventions} fail-safe interventions; "
+            f"latency p50 {report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
+            f"(frame period {report.frame_period_ms:.0f} ms)"
+        )
     ep = result.episode
     assert ep is not None
     truncated = " (stopped at the frame cap)" if ep.truncated else ""

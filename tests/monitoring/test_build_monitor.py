@@ -59,3 +59,23 @@ def test_ambiguous_or_missing_calibration_is_a_clear_error(tmp_path, mcd_model):
     assert build_monitor(spec, results, 0.999, benchmark="icse20").config.threshold == 0.6
     with pytest.raises(CalibrationError, match="no threshold for scorer 'mon', benchmark 'ood', confidence 0.95"):
         build_monitor(spec, results, 0.95, benchmark="ood")
+
+
+def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mcd_model):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+    from workbench.io import read_frame_table
+
+    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.0, "protocol": "workbench"}])
+    out = tmp_path / "run.mcap"
+    args = ["simulate", "--duration", "1.5", "--condition", "fog:0.5", "--out", str(out), "--quiet"]
+    monitor = ["--monitor", f"mc_dropout:model={mcd_model},samples=4,label=mon", "--calibration", str(results)]
+    result = CliRunner().invoke(app, args + monitor + ["--failsafe", "stop"])
+    assert result.exit_code == 0, result.output
+    assert "monitor mon: threshold 0 (confidence 0.999)" in result.output and "latency p50" in result.output
+    df = read_frame_table(out).df
+    assert df.height == 30 and (df["score:mon:threshold"] == 0.0).all()
+    assert df["score:mon:alarm"].to_list() == (df["score:mon"] > 0).to_list()
+    missing = CliRunner().invoke(app, args + ["--monitor", "mc_dropout"])
+    assert missing.exit_code == 2 and "--calibration" in missing.output

@@ -1,0 +1,58 @@
+"""`workbench study failsafe`: a campaign with and without the online monitor's fail-safe."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from cli._common import QUIET_OPTION, console, guarded
+
+study_app = typer.Typer(help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True)
+
+
+@study_app.command("failsafe")
+@guarded
+def failsafe(
+    campaign: Path = typer.Option(..., "--campaign", help="Campaign TOML (campaigns/README.md)."),
+    monitor: str = typer.Option(..., "--monitor", help="Scorer of the online monitor (NAME[:k=v,...])."),
+    calibration: Path = typer.Option(..., "--calibration", help="`workbench evaluate` results folder with the scorer's thresholds."),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for baseline/ and failsafe/ logs and failsafe.parquet."),
+    confidence: float = typer.Option(0.999, "--confidence", help="Confidence level of the threshold."),
+    calibration_benchmark: str | None = typer.Option(None, "--calibration-benchmark", help="Which benchmark's threshold, when the folder has several."),
+    mode: str = typer.Option("slow", "--failsafe", help="slow or stop."),
+    safe_speed: float = typer.Option(3.0, "--safe-speed", help="Speed while an alarm is on (slow), m/s."),
+    quiet_period: float = typer.Option(2.0, "--quiet-period", help="Seconds without alarm before cruising again."),
+    only: str | None = typer.Option(None, "--only", help="Only runs whose name contains this text."),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
+    from rich.table import Table
+
+    from workbench.errors import UsageError
+    from workbench.pipeline.failsafe import failsafe_study
+    from workbench.pipeline.monitor import build_monitor
+    from workbench.pipeline.simulate import load_campaign
+
+    runs = [r for r in load_campaign(campaign) if only is None or only in r.name]
+    if not runs:
+        raise UsageError(f"{campaign}: no run{' matches --only ' + only if only else ''}")
+    def make_monitor():  # a fresh monitor (scorer state, alarm, fail-safe) for every run
+        return build_monitor(monitor, calibration, confidence, benchmark=calibration_benchmark, failsafe=mode, safe_speed=safe_speed, quiet_s=quiet_period)
+
+    study = failsafe_study(runs, make_monitor, out, quiet=quiet)
+    table = Table("role", "runs", "failures without", "failures with", "prevented", "new", "interventions", "engaged s", "latency p50 ms", "p99 ms", "frame ms")
+    for row in study.totals().iter_rows(named=True):
+        table.add_row(
+            row["role"], str(row["runs"]), str(row["failures_without"]), str(row["failures_with"]), str(row["prevented"]),
+            str(row["new_failures"]), str(row["interventions"]), f"{row['intervention_s']:.1f}",
+            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}", f"{row['frame_period_ms']:.0f}",
+        )  # fmt: skip
+    console.print(table)
+    label, threshold = study.table["monitor"][0], study.table["threshold"][0]
+    console.print(f"threshold {threshold:.4g} ({label} at {confidence}); table {out / 'failsafe.parquet'}; {study.seconds:.0f} s")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `study` group to the app."""
+    app.add_typer(study_app, name="study")
