@@ -22,7 +22,7 @@ def test_quick_bench_writes_the_table(tmp_path):
     de5 = table.filter(pl.col("case") == "de5").row(0, named=True)
     assert de5["flop_per_frame"] == 5 * dave2_flops()
     assert de5["bound_ms_per_frame"] == pytest.approx(de5["flop_per_frame"] / de5["matmul_peak_gflops"] / 1e6)
-    assert de5["ratio_to_bound"] == pytest.approx(de5["ms_per_frame"] / de5["bound_ms_per_frame"])
+    assert de5["best_ms_per_frame"] <= de5["ms_per_frame"] and de5["ratio_to_bound"] > 0
     assert 7.0 < de5["model_mb"] < 8.5  # 5 x 386,619 fp32 parameters
     assert "fused is" in result.output and "de5_loop" in result.output
 

@@ -1,13 +1,14 @@
 """`workbench bench scorers`: the cost of every scorer (the paper's RQ4), measured in one run.
 
-For each case (DE 5/10/50, the loop over the 5 members of DE5 as a reference, MC-Dropout S
-32/64/128, SelfOracle, ThirdEye) and each batch size (1 = online monitoring, 64 = offline): the
-median milliseconds per frame (preprocessing included), the peak resident memory of a process
-that only builds and runs that scorer, and the model size. Beside it, measured in the same
-process seconds before, the machine's fp32 matrix-multiply peak, the scorer's FLOPs per frame
-(convolutions and dense layers only) and the lower bound they imply (FLOPs / peak), and the
-ratio measured / bound. Models are randomly initialised (the cost does not depend on the
-weights), frames are random 160x320 RGB images (the simulator's camera).
+For each case (DE 5/10/50 fused and as a loop over members, MC-Dropout S 32/64/128, SelfOracle,
+ThirdEye) and each batch size (1 = online monitoring, 64 = offline): the median (and best)
+milliseconds per frame, preprocessing included; the peak resident memory of a fresh process that
+only builds and runs that scorer; the model size. Beside it, measured in the same process: the
+fp32 matrix-multiply rate, the scorer's FLOPs per frame (convolutions and dense layers only), the
+lower bound they imply (FLOPs / rate) and the ratio measured / bound. The machine is shared and
+its speed drifts, so every timed call is paired with a matrix product timed right after it, and
+the ratio is the median over calls. Models are randomly initialised (the cost does not depend on
+the weights); frames are random 160x320 RGB images (the simulator's camera).
 """
 
 from __future__ import annotations
@@ -146,31 +147,49 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
+def _matmul_gflops(a: Any, b: Any, out: Any) -> float:
+    import torch
+
+    start = time.perf_counter()
+    torch.mm(a, b, out=out)
+    return 2 * a.shape[0] ** 3 / (time.perf_counter() - start) / 1e9
+
+
 def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
-    """Time one case at every batch size; one row per batch size."""
+    """Time one case at every batch size; one row per batch size.
+
+    The machine is shared, so its speed drifts: every timed call of the scorer is paired with a
+    768x768 fp32 matrix product timed right after it, and the ratio to the FLOP bound is the
+    median over calls of (call time) / (FLOPs / the paired matmul rate).
+    """
     import torch
 
     torch.set_num_threads(config.threads)
     rss_start = _rss_mb()
-    peak = matmul_peak_gflops()
+    peak_before = matmul_peak_gflops()
     scorer = build_case(case, config.seed)
     flops = int(scorer.flops_per_frame())
     rng = np.random.default_rng(config.seed)
+    n = 768
+    a, b, product = torch.randn(n, n), torch.randn(n, n), torch.empty(n, n)
     rows = []
     for batch in config.batch_sizes:
         frames = rng.integers(0, 256, (batch, *FRAME_SHAPE), dtype=np.uint8)
         scorer.reset()
         scorer.score(frames)  # warm-up (allocations, lazy initialisation)
         times: list[float] = []
+        peaks: list[float] = []
         spent = 0.0
         while len(times) < config.min_calls or spent < config.min_seconds:
             start = time.perf_counter()
             scorer.score(frames)
             elapsed = time.perf_counter() - start
+            peaks.append(_matmul_gflops(a, b, product))
             times.append(elapsed / batch * 1e3)
             spent += elapsed
-        median = float(np.median(times))
-        bound = flops / (peak * 1e9) * 1e3
+        ms = np.asarray(times)
+        gflops = np.asarray(peaks)
+        bounds = flops / (gflops * 1e9) * 1e3
         rows.append(
             {
                 "case": case.name,
@@ -178,12 +197,14 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
                 "size": case.size,
                 "fused": case.fused,
                 "batch": batch,
-                "ms_per_frame": median,
+                "ms_per_frame": float(np.median(ms)),
+                "best_ms_per_frame": float(ms.min()),
                 "calls": len(times),
                 "flop_per_frame": flops,
-                "matmul_peak_gflops": peak,
-                "bound_ms_per_frame": bound,
-                "ratio_to_bound": median / bound,
+                "matmul_peak_gflops": float(np.median(gflops)),
+                "matmul_peak_before_gflops": peak_before,
+                "bound_ms_per_frame": float(flops / (np.median(gflops) * 1e9) * 1e3),
+                "ratio_to_bound": float(np.median(ms / bounds)),
                 "model_mb": model_bytes(scorer) / 1e6,
             }
         )
