@@ -337,3 +337,14 @@ def test_spawn_streams_every_recording_to_a_native_viewer(tmp_path: Path, anomal
             viewer.stop()
         xvfb.terminate()
         xvfb.wait(timeout=10)
+
+
+def test_a_scores_only_sidecar_is_refused_with_what_to_do(tmp_path: Path) -> None:
+    from workbench.io import LogWriter, SimulationInfo
+
+    path = tmp_path / "x.scores.mcap"
+    with LogWriter(path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")) as log:
+        log.metadata(channels.SOURCE_METADATA, {"path": "runs/x.mcap", "sha256": "0" * 64})
+        log.score("mcd", 0, 0.1)
+    done = CliRunner().invoke(app, ["view", str(path), "--save", str(tmp_path / "x.rrd")])
+    assert done.exit_code == 2 and "scores-only sidecar of runs/x.mcap" in done.output, done.output

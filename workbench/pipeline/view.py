@@ -228,6 +228,19 @@ def _load_thresholds(results: Path) -> pl.DataFrame:
 # Recording
 
 
+def _check_viewable(path: Path) -> None:
+    """A scores-only sidecar has no camera: say so, and what to view instead."""
+    with LogReader(path) as log:
+        if channels.CAMERA in log.topics():
+            return
+        source = log.metadata().get(channels.SOURCE_METADATA, {}).get("path")
+    if source:
+        raise UsageError(
+            f"view: {path} has no camera frames: it is a scores-only sidecar of {source}; "
+            "view a full derived log (`workbench score` without --scores-only)"
+        )
+
+
 def _attention_labels(path: Path) -> list[str]:
     with LogReader(path) as log:
         return [t[len(channels.ATTENTION_PREFIX) :] for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX)]
@@ -290,6 +303,8 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
 
     started = time.perf_counter()
     paths = [Path(p) for p in request.logs]
+    for path in paths:
+        _check_viewable(path)
     tables = [read_frame_table(p) for p in paths]
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
