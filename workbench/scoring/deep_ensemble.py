@@ -39,14 +39,15 @@ class DeepEnsembleConfig:
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
-        max_rows: frames x members computed at once (bounds memory; does not change results).
+        max_rows: frames x members computed at once (bounds memory and keeps the
+            activations in cache: small chunks measured fastest; does not change results).
     """
 
     model: str = DEFAULT_MODELS
     members: int = 0
     ddof: int = 0
     fused: bool = True
-    max_rows: int = 512
+    max_rows: int = 100
 
     def __post_init__(self) -> None:
         if self.members < 0:

@@ -42,7 +42,8 @@ class MCDropoutConfig:
         rate: dropout rate at inference; None = the rate the model was trained with.
         seed: seed of the dropout masks (with the frame index).
         ddof: delta degrees of freedom of the variance (0 = population variance).
-        max_rows: frames x samples computed at once (bounds memory; does not change results).
+        max_rows: frames x samples computed at once (bounds memory and keeps the
+            activations in cache: small chunks measured fastest; does not change results).
     """
 
     model: str = DEFAULT_MODEL
@@ -50,7 +51,7 @@ class MCDropoutConfig:
     rate: float | None = None
     seed: int = 0
     ddof: int = 0
-    max_rows: int = 512
+    max_rows: int = 32
 
     def __post_init__(self) -> None:
         if self.samples < 2:

@@ -47,7 +47,8 @@ class ThirdEyeConfig:
         smooth_noise: noise standard deviation as a fraction of the input's range (0.2 as upstream).
         seed: seed of the noise (with the frame index).
         maps: also return the attention maps (for the ``/attention/<label>`` image channel).
-        max_rows: frames x samples computed at once (bounds memory; does not change results).
+        max_rows: frames x samples computed at once (bounds memory and keeps the
+            activations in cache: small chunks measured fastest; does not change results).
     """
 
     model: str = DEFAULT_MODEL
@@ -55,7 +56,7 @@ class ThirdEyeConfig:
     smooth_noise: float = 0.2
     seed: int = 0
     maps: bool = False
-    max_rows: int = 320
+    max_rows: int = 40
 
     def __post_init__(self) -> None:
         if self.smooth_samples < 1:
