@@ -27,7 +27,7 @@ MODELS=sample_logs/models
 # split, 60 % augmented, early stopping) with every 2nd frame and at most 10 epochs, to fit
 # the CPU budget of this machine.
 RECIPE=(--every 2 --epochs 10 --patience 3 --threads 1)
-MUTANTS=(${MUTANTS:-change_label:0.5 reduce_training:0.1 change_epochs:1 add_regularisation:l2=0.001})
+MUTANTS=(${MUTANTS:-change_label:0.5 change_epochs:1 change_label:0.3})
 export OMP_NUM_THREADS=1
 
 started=$(date +%s)
