@@ -48,6 +48,7 @@ class Simulation:
     role: str = "anomalous"
     scores: dict[str, np.ndarray] = field(default_factory=dict)
     image_shape: tuple[int, int] = (16, 32)
+    distinct_frames: int = 8  # camera images cycle through this many (real scorers want more)
     seed: int = 0
 
     @property
@@ -80,7 +81,7 @@ def write_log(path: Path, sim: Simulation) -> Path:
     info = SimulationInfo(
         name=sim.name, benchmark=sim.benchmark, role=sim.role, origin="test-factory", fps=sim.fps, seed=sim.seed
     )
-    frames = [make_jpeg(sim.seed * 100_003 + i, *sim.image_shape) for i in range(min(sim.n_frames, 8))]
+    frames = [make_jpeg(sim.seed * 100_003 + i, *sim.image_shape) for i in range(min(sim.n_frames, sim.distinct_frames))]
     with LogWriter(path, info) as log:
         log.condition(0, "nominal" if sim.role == "nominal" else "fog", 0.0 if sim.role == "nominal" else 0.5)
         for i, (t, steer, cte, off) in enumerate(zip(sim.t_ns, sim.steering, sim.cte, sim.off_track, strict=True)):
