@@ -7,8 +7,9 @@
 Steps: ``workbench view --save`` writes an ``.rrd``; the native rerun viewer is started on a
 virtual X display (``Xvfb``, started here when ``$DISPLAY`` is unset) with Mesa's software Vulkan
 driver (lavapipe), bound to 127.0.0.1; the viewer is driven over gRPC with
-``rerun.experimental.ViewerClient``: open the file, put the time cursor on the first alarm of
-the first anomalous log (or ``--at``), pause, save a screenshot. Every process started here is
+``rerun.experimental.ViewerClient``: open the files, show the first anomalous log with the time
+cursor just after its first warning inside a detection window (else its first warning, else its
+first failure; or ``--at``), pause, save a screenshot. Every process started here is
 stopped at the end.
 
 Needs (Debian/Ubuntu): ``apt-get install -y xvfb mesa-vulkan-drivers libvulkan1 xdotool``
@@ -26,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -37,17 +40,20 @@ def _start_xvfb(width: int, height: int, env: dict[str, str]) -> subprocess.Pope
         return None
     if shutil.which("Xvfb") is None:
         sys.exit("no $DISPLAY and no Xvfb: apt-get install -y xvfb mesa-vulkan-drivers libvulkan1")
-    display = ":" + str(90 + os.getpid() % 9)
-    xvfb = subprocess.Popen(
-        ["Xvfb", display, "-screen", "0", f"{width}x{height}x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    env["DISPLAY"] = display
-    time.sleep(1.5)
-    if xvfb.poll() is not None:
-        sys.exit(f"Xvfb {display} exited with {xvfb.returncode}")
-    return xvfb
+    # A display number nobody uses (Xvfb refuses a taken one: try the next).
+    for number in range(90, 130):
+        if Path(f"/tmp/.X11-unix/X{number}").exists() or Path(f"/tmp/.X{number}-lock").exists():
+            continue
+        xvfb = subprocess.Popen(
+            ["Xvfb", f":{number}", "-screen", "0", f"{width}x{height}x24", "-nolisten", "tcp"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        time.sleep(1.5)
+        if xvfb.poll() is None:
+            env["DISPLAY"] = f":{number}"
+            return xvfb
+    sys.exit("could not start Xvfb on any display from :90 to :129")
 
 
 def main() -> int:
@@ -57,6 +63,7 @@ def main() -> int:
     parser.add_argument("--at", type=float, default=None, help="time (s) to show; default: first alarm")
     parser.add_argument("--confidence", type=float, default=0.999)
     parser.add_argument("--results", type=Path, default=None)
+    parser.add_argument("--scorers", default=None, help="comma-separated scorer labels to show (default: all)")
     parser.add_argument("--size", default="1600x900", help="window size in points")
     parser.add_argument("--settle", type=float, default=20.0, help="seconds to let the software renderer draw")
     args = parser.parse_args()
@@ -67,9 +74,14 @@ def main() -> int:
     from workbench.viz.viewer import free_port, rerun_executable, wait_for_port
 
     work = Path(tempfile.mkdtemp(prefix="viewer-shot-"))
-    rrd = work / "view.rrd"
     result = view(
-        ViewRequest(logs=tuple(args.logs), out=rrd, results=args.results, config=ViewConfig(confidence=args.confidence)),
+        ViewRequest(
+            logs=tuple(args.logs),
+            out=work / "rrd",
+            results=args.results,
+            config=ViewConfig(confidence=args.confidence),
+            scorers=None if args.scorers is None else tuple(args.scorers.split(",")),
+        ),
         quiet=True,
     )
     from workbench.io import read_frame_table
@@ -84,10 +96,14 @@ def main() -> int:
     if at is None:
         df = read_frame_table(path).df
         timeline = build_timeline(df, rec.thresholds, ViewConfig(confidence=args.confidence))
-        starts = sorted(int(s) for v in timeline.alarm_starts.values() for s in v)
-        frame = starts[0] if starts else (int(timeline.onsets[0]) if timeline.onsets.size else df.height // 2)
-        at = float(df["t_ns"][frame]) / 1e9 + 0.5  # just after the warning fires
-    print(f"showing {rrd} at t = {at:.2f} s")
+        # The moment worth a picture: a warning inside a detection window (it predicts the
+        # failure that follows), else the first warning, else the first failure.
+        window = timeline.in_window(df.height)
+        alarms = sorted(int(s) for v in timeline.alarms.values() for s in np.flatnonzero(v))
+        predicting = [f for f in alarms if window[f]]
+        frame = (predicting or alarms or [int(f) for f in timeline.onsets] or [df.height // 2])[0]
+        at = float(df["t_ns"][frame]) / 1e9 + 0.25
+    print(f"showing {rec.name} at t = {at:.2f} s")
 
     env = dict(os.environ)
     env.setdefault("XDG_RUNTIME_DIR", str(work))
@@ -108,12 +124,12 @@ def main() -> int:
         from rerun.experimental import ViewerClient
 
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-        client.open(str(rrd))
+        client.open([str(p) for p in result.outputs])
         deadline = time.monotonic() + 60
         problem: Exception | None = None
         while time.monotonic() < deadline:
             try:
-                # Show the anomalous recording (the viewer opens the first one of the file).
+                # Show the anomalous recording (the viewer opens the first file's).
                 # Files opened this way load through the viewer's catalog, which renames the
                 # application part of the store id; the recording id is kept.
                 (target,) = [r for r in client.get_state().recordings if r.store_id.endswith(shown)]
@@ -144,7 +160,11 @@ def main() -> int:
         image = cv2.imread(str(shot))
         if image.shape[1] > width:
             image = cv2.resize(image, (width, round(image.shape[0] * width / image.shape[1])), interpolation=cv2.INTER_AREA)
-        cv2.imwrite(str(args.out), image)
+        # A 256-colour palette keeps the UI crisp at a third of the bytes.
+        from PIL import Image
+
+        palette = Image.fromarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB)).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+        palette.save(args.out, optimize=True)
         print(f"wrote {args.out} ({image.shape[1]}x{image.shape[0]})")
         return 0
     finally:

@@ -84,8 +84,9 @@ def test_rrd_holds_every_series_with_the_expected_row_counts(tmp_path: Path, ano
 
 
 def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
-    out = tmp_path / "both.rrd"
+    out = tmp_path / "both"
     result = view(ViewRequest(logs=(nominal, anomalous), mode="save", out=out, config=ViewConfig(confidence=0.99)), quiet=True)
+    assert result.outputs == [out / "nom.rrd", out / "anom.rrd"]
     table = read_frame_table(nominal)
     expected = fit_gamma_threshold(window_aggregates(table.df["t_ns"].to_numpy(), table.df["score:mcd"].to_numpy()).value, 0.99)
     by_name = {r.name: r for r in result.recordings}
@@ -93,16 +94,18 @@ def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: 
     assert by_name["anom"].alarm_starts == {"mcd": 1}
     assert by_name["anom"].failures == 1 and by_name["nom"].failures == 0
 
-    # One file, one recording per simulation, with the stable ids; checked through rerun itself.
-    assert "verified without error" in rrd("verify", out)
+    # One file per simulation, each holding its recording under the stable id; read back
+    # through rerun itself.
     from rerun.chunk import RrdReader
 
-    reader = RrdReader(out)
-    stores = {s.recording_id: s for s in reader.recordings()}
-    assert set(stores) == {recording_id("nom"), recording_id("anom")}
+    for name in ("nom", "anom"):
+        assert "verified without error" in rrd("verify", out / f"{name}.rrd")
+        assert [s.recording_id for s in RrdReader(out / f"{name}.rrd").recordings()] == [recording_id(name)]
+    reader = RrdReader(out / "anom.rrd")
+    (store,) = reader.recordings()
     counts: Counter[str] = Counter()
     blobs: list[bytes] = []
-    for chunk in reader.stream(store=stores[recording_id("anom")]):
+    for chunk in reader.stream(store=store):
         batch = chunk.to_record_batch()
         if "Scalars:scalars" in batch.schema.names or "EncodedImage:blob" in batch.schema.names:
             counts[chunk.entity_path] += chunk.num_rows
@@ -150,10 +153,11 @@ def test_cli_saves_beside_the_log_and_reports(tmp_path: Path, anomalous: Path, n
     assert done.exit_code == 0, done.output
     assert anomalous.with_suffix(".rrd").is_file()
     assert "road half-width 2.5 m (default)" in done.output
-    out = tmp_path / "all.rrd"
+    out = tmp_path / "all"
     done = runner.invoke(app, ["view", str(nominal), str(anomalous), "--save", str(out), "--confidence", "0.95", "-q"])
     assert done.exit_code == 0, done.output
     assert "2 recording(s)" in done.output and "thresholds @ 0.95: mcd" in done.output
+    assert sorted(p.name for p in out.iterdir()) == ["anom.rrd", "nom.rrd"]
 
 
 def test_half_width_from_the_log_metadata(tmp_path: Path, write_log) -> None:
@@ -166,7 +170,7 @@ def test_half_width_from_the_log_metadata(tmp_path: Path, write_log) -> None:
     "args, message",
     [
         (["--save", "x.rrd", "--spawn"], "choose one of"),
-        (["--save", "x.txt"], "writes an .rrd file"),
+        (["--save", "x.txt"], "takes an .rrd file or a folder"),
         (["--results", "nowhere"], "no thresholds.parquet"),
         (["--confidence", "1.5"], "confidence must be in (0, 1)"),
     ],
@@ -176,13 +180,13 @@ def test_cli_usage_errors(tmp_path: Path, anomalous: Path, args: list[str], mess
     assert done.exit_code in (1, 2) and message in done.output, done.output
 
 
-def test_several_logs_need_an_output_and_distinct_names(tmp_path: Path, anomalous: Path, write_log) -> None:
+def test_several_logs_need_a_folder_and_distinct_names(tmp_path: Path, anomalous: Path, write_log) -> None:
     twin = write_log(tmp_path / "twin.mcap", name="anom")
-    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin)])
-    assert done.exit_code == 2 and "--save OUT.rrd" in done.output
     done = CliRunner().invoke(app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t.rrd")])
+    assert done.exit_code == 2 and "--save takes a folder" in done.output
+    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t")])
     assert done.exit_code == 2 and "same simulation name" in done.output
-    assert not (tmp_path / "t.rrd").exists()
+    assert not (tmp_path / "t").exists()
 
 
 def test_a_log_without_camera_is_a_clear_error(tmp_path: Path) -> None:
@@ -298,7 +302,7 @@ def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(tmp_path: Pat
     assert done.exit_code == 0, done.output
     config = ViewConfig(confidence=0.99)
     from_results = view(ViewRequest(logs=(anomalous,), out=tmp_path / "a.rrd", results=results, config=config), quiet=True)
-    fitted = view(ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b.rrd", config=config), quiet=True)
+    fitted = view(ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b", config=config), quiet=True)
     expected = {r.name: r for r in fitted.recordings}["anom"].thresholds["mcd"].value
     assert from_results.recordings[0].thresholds["mcd"].value == pytest.approx(expected, rel=1e-9)
 
@@ -348,3 +352,15 @@ def test_a_scores_only_sidecar_is_refused_with_what_to_do(tmp_path: Path) -> Non
         log.score("mcd", 0, 0.1)
     done = CliRunner().invoke(app, ["view", str(path), "--save", str(tmp_path / "x.rrd")])
     assert done.exit_code == 2 and "scores-only sidecar of runs/x.mcap" in done.output, done.output
+
+
+def test_scorers_option_keeps_only_the_chosen_channels(tmp_path: Path, write_log) -> None:
+    log = write_log(tmp_path / "two.mcap", scores={"mcd": np.linspace(0, 1, 60), "de5": np.linspace(1, 0, 60)}, attention="te")
+    out = tmp_path / "one.rrd"
+    done = CliRunner().invoke(app, ["view", str(log), "--save", str(out), "--scorers", "de5", "-q"])
+    assert done.exit_code == 0, done.output
+    entities = {entity for entity, _column in rows_per_entity(out)}
+    assert "/scores/de5/score" in entities
+    assert not any(e.startswith(("/scores/mcd", "/driving/steering/mcd", "/camera/attention")) for e in entities)
+    done = CliRunner().invoke(app, ["view", str(log), "--save", str(out), "--scorers", "nope"])
+    assert done.exit_code == 2 and "scorers present: de5, mcd" in done.output

@@ -1,9 +1,9 @@
 """``view``: simulation and derived logs as rerun recordings (``.rrd``, native or web viewer).
 
 One recording per simulation, all under the application id ``misbehaviour-workbench`` and with
-a stable recording id per simulation name. ``save`` writes them into one ``.rrd`` file (several
-recordings are merged with ``rerun rrd merge``); ``spawn`` and ``serve`` stream them to a viewer
-bound to 127.0.0.1.
+a stable recording id per simulation name. ``save`` writes one ``.rrd`` file per simulation (the
+rerun 0.41 viewer loads files through its catalog, which shows only one recording of a file that
+holds several); ``spawn`` and ``serve`` stream them to a viewer bound to 127.0.0.1.
 
 Thresholds come from an evaluation results folder (``thresholds.parquet``) or, without one, are
 fitted on the fly on the nominal logs given, per benchmark, exactly as calibration does
@@ -13,8 +13,7 @@ fitted on the fly on the nominal logs given, per benchmark, exactly as calibrati
 
 from __future__ import annotations
 
-import subprocess
-import tempfile
+import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import UsageError, WorkbenchError
+from workbench.errors import UsageError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
 from workbench.io.frame_table import FrameTable, read_frame_table
@@ -44,14 +43,17 @@ class ViewRequest:
 
     Attributes:
         logs: simulation or derived logs (``.mcap``), one recording each.
-        mode: ``save`` (write ``out``), ``spawn`` (native viewer) or ``serve`` (web viewer).
-        out: the ``.rrd`` file to write (``save`` only).
+        mode: ``save`` (write ``.rrd`` files), ``spawn`` (native viewer) or ``serve`` (web viewer).
+        out: ``save`` only: the ``.rrd`` file of a single log, or a folder that gets one
+            ``<simulation>.rrd`` per log; ``None`` writes ``LOG.rrd`` beside each log.
         results: an evaluation results folder with ``thresholds.parquet``; ``None`` fits the
             thresholds on the nominal logs among ``logs``.
         protocol: which protocol's thresholds to take when the table holds several
             (default ``workbench``).
         config: confidence, detection windows, road half-width default, attention opacity.
         grpc_port, web_port: viewer ports (default: free ones), ``spawn``/``serve`` only.
+        scorers: show only these scorer labels (their scores and attention maps); ``None``
+            shows every ``/uncertainty/*`` and ``/attention/*`` channel.
     """
 
     logs: tuple[Path, ...]
@@ -62,6 +64,7 @@ class ViewRequest:
     config: ViewConfig = field(default_factory=ViewConfig)
     grpc_port: int | None = None
     web_port: int | None = None
+    scorers: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         from workbench.viz.viewer import MODES
@@ -71,10 +74,12 @@ class ViewRequest:
         if self.mode not in MODES:
             raise UsageError(f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'")
         if self.mode == "save":
-            if self.out is None:
-                raise UsageError("view: --save needs an output path (OUT.rrd)")
-            if self.out.suffix != ".rrd":
-                raise UsageError(f"view: --save writes an .rrd file, got '{self.out}'")
+            if self.out is not None and self.out.suffix == ".rrd" and len(self.logs) > 1:
+                raise UsageError(
+                    f"view: {len(self.logs)} logs make one .rrd each; --save takes a folder, got '{self.out}'"
+                )
+            if self.out is not None and self.out.suffix and self.out.suffix != ".rrd":
+                raise UsageError(f"view: --save takes an .rrd file or a folder, got '{self.out}'")
         elif self.out is not None:
             raise UsageError("view: --save, --spawn and --serve exclude each other")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
@@ -105,7 +110,7 @@ class ViewResult:
 
     recordings: list[RecordingSummary]
     mode: str
-    out: Path | None = None
+    outputs: list[Path] = field(default_factory=list)  # save: one .rrd per recording, in order
     url: str | None = None
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
@@ -241,9 +246,30 @@ def _check_viewable(path: Path) -> None:
         )
 
 
-def _attention_labels(path: Path) -> list[str]:
+def _attention_labels(path: Path, selected: tuple[str, ...] | None = None) -> list[str]:
     with LogReader(path) as log:
-        return [t[len(channels.ATTENTION_PREFIX) :] for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX)]
+        labels = [t[len(channels.ATTENTION_PREFIX) :] for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX)]
+    return [label for label in labels if selected is None or label in selected]
+
+
+def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list[FrameTable]:
+    """The tables with only the score columns of ``selected`` labels (each must exist somewhere)."""
+    present = sorted({label for t in tables for label in t.score_labels})
+    unknown = [label for label in selected if label not in present]
+    if unknown:
+        raise UsageError(
+            f"view: --scorers {', '.join(unknown)}: not in the logs given (scorers present: {', '.join(present) or 'none'})"
+        )
+    result = []
+    for table in tables:
+        drop = [
+            c
+            for c in table.df.columns
+            for label in table.score_labels
+            if label not in selected and (c == channels.score_column(label) or c.startswith(channels.score_column(label) + ":"))
+        ]
+        result.append(FrameTable(df=table.df.drop(drop), simulation=table.simulation, scorers=table.scorers, path=table.path))
+    return result
 
 
 def _counted(batches: Iterator[Any], advance: Any) -> Iterator[tuple[np.ndarray, list[bytes]]]:
@@ -253,12 +279,18 @@ def _counted(batches: Iterator[Any], advance: Any) -> Iterator[tuple[np.ndarray,
 
 
 def _log_one(
-    rec: Any, path: Path, table: FrameTable, thresholds: dict[str, Threshold], config: ViewConfig, advance: Any
+    rec: Any,
+    path: Path,
+    table: FrameTable,
+    thresholds: dict[str, Threshold],
+    config: ViewConfig,
+    advance: Any,
+    selected: tuple[str, ...] | None,
 ) -> RecordingSummary:
     from workbench.viz.recording import ImageStream, SimulationView, log_simulation
 
     with LogReader(path) as log:
-        attention_topics = sorted(t for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX))
+        attention_topics = [channels.ATTENTION_PREFIX + label for label in _attention_labels(path, selected)]
         view = SimulationView(
             table=table,
             camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
@@ -299,62 +331,59 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
         quiet: no progress bar.
     """
     from workbench.viz.recording import build_blueprint, new_stream
-    from workbench.viz.viewer import rerun_executable, start_viewer
+    from workbench.viz.viewer import start_viewer
 
     started = time.perf_counter()
     paths = [Path(p) for p in request.logs]
     for path in paths:
         _check_viewable(path)
     tables = [read_frame_table(p) for p in paths]
+    if request.scorers is not None:
+        tables = _select_scorers(tables, request.scorers)
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise UsageError(f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation")
     per_table, notes = resolve_thresholds(tables, request)
     labels = sorted({label for t in tables for label in t.score_labels})
-    attention = sorted({label for p in paths for label in _attention_labels(p)})
+    attention = sorted({label for p in paths for label in _attention_labels(p, request.scorers)})
     blueprint = build_blueprint(labels, attention)
     total_frames = sum(t.n_frames for t in tables)
 
+    outputs = [_output_path(request, path, table.simulation.name) for path, table in zip(paths, tables, strict=True)]
     viewer = start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port) if request.mode != "save" else None
     summaries: list[RecordingSummary] = []
-    with tempfile.TemporaryDirectory(prefix="workbench-view-") as tmp, progress_bar(total_frames, "view", quiet=quiet) as advance:
-        parts: list[Path] = []
+    with progress_bar(total_frames, "view", quiet=quiet) as advance:
         for i, (path, table, thresholds) in enumerate(zip(paths, tables, per_table, strict=True)):
             rec = new_stream(table.simulation.name)
             if viewer is None:
-                part = Path(tmp) / f"{i:04d}.rrd"
-                rec.save(part, default_blueprint=blueprint)
-                parts.append(part)
+                # Each file appears complete or not at all.
+                with atomic_path(outputs[i]) as tmp:
+                    rec.save(tmp, default_blueprint=blueprint)
+                    summaries.append(_log_one(rec, path, table, thresholds, request.config, advance, request.scorers))
+                    rec.flush()
+                    rec.disconnect()
             else:
                 rec.connect_grpc(viewer.grpc_url, default_blueprint=blueprint)
-            summaries.append(_log_one(rec, path, table, thresholds, request.config, advance))
-            rec.flush()
-            rec.disconnect()
-        if viewer is None:
-            assert request.out is not None
-            with atomic_path(request.out) as target:
-                if len(parts) == 1:
-                    parts[0].replace(target)
-                else:
-                    _merge(rerun_executable(), parts, target)
-    result = ViewResult(
+                summaries.append(_log_one(rec, path, table, thresholds, request.config, advance, request.scorers))
+                rec.flush()
+                rec.disconnect()
+    return ViewResult(
         recordings=summaries,
         mode=request.mode,
-        out=request.out,
+        outputs=outputs if viewer is None else [],
         url=(viewer.web_url or viewer.grpc_url) if viewer is not None else None,
         seconds=time.perf_counter() - started,
         notes=notes,
         viewer=viewer,
     )
-    return result
 
 
-def _merge(executable: str, parts: list[Path], out: Path) -> None:
-    """Several recordings into one ``.rrd`` (an ``.rrd`` holds any number of recordings, but a
-    file sink belongs to one stream, so each is written apart and merged)."""
-    done = subprocess.run(
-        [executable, "rrd", "merge", "-o", str(out), *map(str, parts)], capture_output=True, text=True
-    )
-    if done.returncode != 0:
-        raise WorkbenchError(f"view: `rerun rrd merge` failed ({done.returncode}): {done.stderr.strip()[-500:]}")
+def _output_path(request: ViewRequest, log: Path, name: str) -> Path:
+    """Where ``save`` writes the recording of ``log``: beside it, the given file, or
+    ``<folder>/<simulation name>.rrd``."""
+    if request.out is None:
+        return log.with_suffix(".rrd")
+    if request.out.suffix == ".rrd":
+        return request.out
+    return request.out / (re.sub(r"[^A-Za-z0-9_.+=:-]", "_", name) + ".rrd")

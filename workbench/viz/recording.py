@@ -439,14 +439,15 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
             rrb.TextLogView(origin="/events", name="events"),
             rrb.TextDocumentView(origin="/info", name="simulation"),
         ),
-        row_shares=[3, 2],
+        row_shares=[1, 1],
     )
     right = rrb.Vertical(
         *score_views,
         rrb.TimeSeriesView(origin="/driving/steering", name="steering", plot_legend=legend),
         rrb.TimeSeriesView(origin="/driving/cte", name="cross-track error", plot_legend=legend),
         rrb.StateTimelineView(origin="/timeline", name="off track · detection windows · alarms"),
-        row_shares=[3] * len(score_views) + [2, 2, 2],
+        # The state view needs room for one lane per alarm plus off-track and windows.
+        row_shares=[2] * len(score_views) + [2, 2, 3],
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, right, column_shares=[2, 3]),
