@@ -3,9 +3,10 @@
 
     .venv/bin/python bench/bench_view.py [--frames 1000] [--fps 20]
 
-The log: 160x320 JPEG camera frames (textured, about the size of simulator frames), steering,
-CTE, off-track with three failures, two scorers (one stochastic, with mean/variance fields) and
-a ThirdEye-like attention channel. Prints the time of each stage of ``view --save`` against the
+The log has the channels of a scored sample log: 160x320 JPEG camera frames (textured, about
+the size of simulator frames), steering, throttle, speed, brake, a fog ramp, CTE, off-track with
+three failures, four scorers (two stochastic, with mean/variance fields) and a ThirdEye-like
+80x160 PNG attention channel. Prints the time of each stage of ``view --save`` against the
 duration of the run it replays (frames / fps), and, for scale, the same data logged frame by
 frame with ``rr.log`` instead of the columnar ``send_columns`` (logging stage alone).
 """
@@ -41,20 +42,26 @@ def make_log(path: Path, n: int, fps: float, seed: int = 0) -> None:
             frame = np.roll(base, i, axis=1)
             log.camera(t, cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
             log.scalar(channels.STEERING, t, float(np.sin(i / 30)))
+            log.scalar(channels.THROTTLE, t, 0.3)
+            log.scalar(channels.SPEED, t, 8.0)
+            log.scalar(channels.BRAKE, t, 0.0)
+            log.condition(t, "fog", i / n)
             log.scalar(channels.CTE, t, 3.5 if off[i] else float(np.sin(i / 50)))
             log.flag(channels.OFF_TRACK, t, bool(off[i]))
             score = float(rng.gamma(2.0, 0.05) + (1.0 if np.any(off[i + int(fps) : i + 2 * int(fps)]) else 0.0))
             log.score("mcd", t, score, mean=float(np.sin(i / 30)), variance=score, std=score**0.5, n_samples=32)
-            log.score("de5", t, score * 0.5)
+            log.score("de5", t, score * 0.5, mean=float(np.sin(i / 30)), variance=score * 0.5, std=(score * 0.5) ** 0.5, n_samples=5)
+            log.score("thirdeye_avg", t, 0.2 + 0.1 * score)
+            log.score("thirdeye_avg_grad", t, 0.05 * score)
             heat = cv2.applyColorMap(cv2.resize(frame[:, :, 0], (160, 80)), cv2.COLORMAP_JET)
-            log.image(channels.attention_topic("thirdeye"), t, cv2.imencode(".jpg", heat)[1].tobytes())
+            log.image(channels.attention_topic("thirdeye_avg"), t, cv2.imencode(".png", heat)[1].tobytes(), fmt="png")
 
 
 def _inputs(path: Path) -> tuple[object, list[bytes], list[bytes]]:
     table = read_frame_table(path)
     with LogReader(path) as log:
         jpegs = [data for batch in log.iter_camera(256) for data in batch.jpeg]
-        heat = [data for batch in log.iter_camera(256, topic=channels.attention_topic("thirdeye")) for data in batch.jpeg]
+        heat = [data for batch in log.iter_camera(256, topic=channels.attention_topic("thirdeye_avg")) for data in batch.jpeg]
     return table, jpegs, heat
 
 
@@ -73,11 +80,11 @@ def columnar(path: Path, rrd: Path) -> float:
     t_ns = table.df["t_ns"].to_numpy()
     start = time.perf_counter()
     rec = new_stream("columnar")
-    rec.save(rrd, default_blueprint=build_blueprint(table.score_labels, ["thirdeye"]))
+    rec.save(rrd, default_blueprint=build_blueprint(table.score_labels, ["thirdeye_avg"]))
     view = SimulationView(
         table,
         ImageStream([(t_ns, jpegs)]),
-        {"thirdeye": ImageStream([(t_ns, heat)])},
+        {"thirdeye_avg": ImageStream([(t_ns, heat)])},
         {"mcd": Threshold(0.6, "bench"), "de5": Threshold(0.3, "bench")},
     )
     log_simulation(rec, view, ViewConfig())
@@ -138,7 +145,7 @@ def main() -> None:
 
         rec = result.recordings[0]
         print(f"log: {args.frames} frames at {args.fps:g} Hz = {duration:.1f} s of driving, {size:.1f} MB MCAP "
-              f"({rec.images} camera + {sum(rec.attention_images.values())} attention images, 2 scorers, {rec.failures} failures)")
+              f"({rec.images} camera + {sum(rec.attention_images.values())} attention images, 4 scorers, {rec.failures} failures)")
         print(f"import rerun:                  {import_s:6.2f} s")
         print(f"read frame table (part of view): {table_s:5.2f} s")
         print(f"view --save (whole command):   {view_s:6.2f} s -> {out.stat().st_size / 1e6:.1f} MB .rrd")
