@@ -148,6 +148,8 @@ def simulation_info(run: RunSpec, driver_name: str, driver_sha: str) -> Simulati
         extra={
             "spec": spec.to_dict(),
             "spec_hash": _digest(run, driver_name, driver_sha),
+            # the off-track limit of |cte|, for viewers and reports of the log alone
+            "road_half_width_m": make_track(spec.track).half_width,
             "simulator_version": SIMULATOR_VERSION,
             "driver": run.driver,
             "expert_noise": run.expert_noise if run.is_expert else None,
