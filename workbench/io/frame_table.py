@@ -107,8 +107,13 @@ def read_frame_table(path: str | Path) -> FrameTable:
     path = Path(path)
     with LogReader(path) as log:
         simulation = log.simulation()
-        frame_t = log.camera_times()
         topics = log.topics()
+        wanted = [
+            t
+            for t in topics
+            if t in channels.SCALAR_COLUMNS or t in channels.FLAG_COLUMNS or t == channels.CONDITION or t.startswith(channels.UNCERTAINTY_PREFIX)
+        ]
+        frame_t, messages = log.read_frames_and_json(wanted)
         n = len(frame_t)
         columns: dict[str, pl.Series] = {
             channels.FRAME: pl.Series(np.arange(n, dtype=np.int64)),
@@ -116,13 +121,13 @@ def read_frame_table(path: str | Path) -> FrameTable:
         }
         for topic, column in {**channels.SCALAR_COLUMNS, **channels.FLAG_COLUMNS}.items():
             dtype = BASE_SCHEMA[column]
-            if topic in topics:
-                times, vals = _json_values(log, topic, "value")
-                columns[column] = align_to_frames(frame_t, times, vals, dtype)
+            if topic in messages:
+                times, payloads = messages[topic]
+                columns[column] = align_to_frames(frame_t, times, [p["value"] for p in payloads], dtype)
             else:
                 columns[column] = pl.Series(values=[None] * n, dtype=dtype)
-        if channels.CONDITION in topics:
-            times, payloads = _json_payloads(log, channels.CONDITION)
+        if channels.CONDITION in messages:
+            times, payloads = messages[channels.CONDITION]
             columns[channels.CONDITION_NAME] = align_to_frames(frame_t, times, [p["name"] for p in payloads], pl.String)
             columns[channels.CONDITION_INTENSITY] = align_to_frames(
                 frame_t, times, [float(p["intensity"]) for p in payloads], pl.Float64
@@ -133,9 +138,9 @@ def read_frame_table(path: str | Path) -> FrameTable:
         else:
             columns[channels.CONDITION_NAME] = pl.Series(values=[None] * n, dtype=pl.String)
             columns[channels.CONDITION_INTENSITY] = pl.Series(values=[None] * n, dtype=pl.Float64)
-        for topic in sorted(t for t in topics if t.startswith(channels.UNCERTAINTY_PREFIX)):
+        for topic in sorted(t for t in messages if t.startswith(channels.UNCERTAINTY_PREFIX)):
             label = topic[len(channels.UNCERTAINTY_PREFIX) :]
-            times, payloads = _json_payloads(log, topic)
+            times, payloads = messages[topic]
             fields = sorted({k for p in payloads for k, v in p.items() if isinstance(v, (int, float))})
             for name in ["value"] + [f for f in fields if f != "value"]:
                 column = channels.score_column(label) if name == "value" else channels.score_column(label, name)
@@ -150,20 +155,6 @@ def read_frame_table(path: str | Path) -> FrameTable:
             if name.startswith(channels.SCORER_METADATA_PREFIX)
         }
     return FrameTable(df=pl.DataFrame(columns), simulation=simulation, scorers=scorers, path=path)
-
-
-def _json_payloads(log: LogReader, topic: str) -> tuple[np.ndarray, list[dict[str, Any]]]:
-    times: list[int] = []
-    payloads: list[dict[str, Any]] = []
-    for t, payload in log.iter_json(topic):
-        times.append(t)
-        payloads.append(payload)
-    return np.asarray(times, dtype=np.int64), payloads
-
-
-def _json_values(log: LogReader, topic: str, key: str) -> tuple[np.ndarray, list[Any]]:
-    times, payloads = _json_payloads(log, topic)
-    return times, [p[key] for p in payloads]
 
 
 def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = None) -> FrameTable:

@@ -379,13 +379,39 @@ class LogReader:
         """(log_time, payload) of a JSON topic, each payload validated against its schema."""
         self._check_schema(topic)
         for schema, _channel, message in self.iter_raw([topic], start_ns, end_ns):
-            where = f"{self.path}: {topic} message at t={message.log_time} ns"
-            try:
-                payload = json.loads(message.data)
-            except ValueError:
-                raise SchemaError(f"{where}: not valid JSON") from None
-            schemas.validate(schema.name, payload, where)
-            yield message.log_time, payload
+            yield message.log_time, self._payload(schema, topic, message)
+
+    def _payload(self, schema: Any, topic: str, message: Any) -> dict[str, Any]:
+        where = f"{self.path}: {topic} message at t={message.log_time} ns"
+        try:
+            payload = json.loads(message.data)
+        except ValueError:
+            raise SchemaError(f"{where}: not valid JSON") from None
+        schemas.validate(schema.name, payload, where)
+        return payload
+
+    def read_frames_and_json(self, topics: list[str]) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, list[dict[str, Any]]]]]:
+        """Camera timestamps and every message of the JSON ``topics``, in one pass over the file
+        (each chunk is decompressed once, not once per topic).
+
+        Returns:
+            ``(camera_t_ns, {topic: (t_ns, payloads)})``; camera timestamps are checked to
+            strictly increase and payloads validated against their schemas.
+        """
+        self.require(channels.CAMERA)
+        for topic in topics:
+            self._check_schema(topic)
+        camera: list[int] = []
+        found: dict[str, tuple[list[int], list[dict[str, Any]]]] = {t: ([], []) for t in topics}
+        for schema, channel, message in self.iter_raw([channels.CAMERA, *topics]):
+            if channel.topic == channels.CAMERA:
+                camera.append(message.log_time)
+                continue
+            times, payloads = found[channel.topic]
+            times.append(message.log_time)
+            payloads.append(self._payload(schema, channel.topic, message))
+        camera_t = self._increasing(np.asarray(camera, dtype=np.int64))
+        return camera_t, {t: (np.asarray(ts, dtype=np.int64), ps) for t, (ts, ps) in found.items()}
 
     def _check_schema(self, topic: str) -> None:
         for channel in self._summary.channels.values():
@@ -405,6 +431,9 @@ class LogReader:
         times = np.fromiter(
             (message.log_time for _s, _c, message in self.iter_raw([channels.CAMERA])), dtype=np.int64
         )
+        return self._increasing(times)
+
+    def _increasing(self, times: np.ndarray) -> np.ndarray:
         bad = np.flatnonzero(np.diff(times) <= 0)
         if bad.size:
             i = int(bad[0]) + 1
