@@ -152,3 +152,16 @@ def test_inputs_are_never_modified(tmp_path):
     before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
     _ingest(folder, tmp_path / "o.mcap")
     assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+
+
+def test_shipped_udacity_example_ingests(tmp_path):
+    from tests.factories import REPO
+
+    folder = REPO / "sample_logs" / "udacity-example"
+    if not folder.is_dir():
+        pytest.skip("sample_logs/udacity-example not generated")
+    result = _ingest(folder, tmp_path / "example.mcap")
+    assert (result.variant, result.timestamp_source, result.frames, result.failures) == ("uq21", "image file names", 120, 1)
+    table = read_frame_table(tmp_path / "example.mcap")
+    assert table.measured_fps() == pytest.approx(20.0)
+    assert table.df["cte"].null_count() == 0 and table.df["off_track"].sum() > 0
