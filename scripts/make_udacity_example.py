@@ -1,11 +1,11 @@
 """Write sample_logs/udacity-example/: a Udacity-simulator-style log folder for the README's
 `workbench ingest udacity` example.
 
-It is the first seconds of a workbench simulation log exported in the 21-column driving_log.csv
+It is six seconds of a workbench simulation log exported in the 21-column driving_log.csv
 form of the ICST'24 replication package, with Windows image paths as that simulator writes
 them on Windows and timestamped image names; the JPEG bytes are the recorded ones.
 
-    .venv/bin/python scripts/make_udacity_example.py [sample_logs/mutant.mcap] [--frames 120]
+    .venv/bin/python scripts/make_udacity_example.py [sample_logs/mutant.mcap] [--start 250] [--frames 120]
 """
 
 from __future__ import annotations
@@ -32,14 +32,15 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("log", nargs="?", default="sample_logs/mutant.mcap")
     parser.add_argument("--frames", type=int, default=120)
+    parser.add_argument("--start", type=int, default=250, help="first frame (the default window holds the mutant's failure)")
     parser.add_argument("--out", default="sample_logs/udacity-example")
     args = parser.parse_args()
     out = Path(args.out)
     shutil.rmtree(out, ignore_errors=True)
     (out / "IMG").mkdir(parents=True)
-    table = read_frame_table(args.log).df.head(args.frames)
+    table = read_frame_table(args.log).df.slice(args.start, args.frames)
     with LogReader(args.log) as reader:
-        jpegs = [j for batch in reader.iter_camera(64) for j in batch.jpeg][: args.frames]
+        jpegs = [j for batch in reader.iter_camera(64) for j in batch.jpeg][args.start : args.start + args.frames]
     start = datetime(2021, 2, 3, 12, 0, 0)
     rows, obes, distance = [], 0, 0.0
     previous = False
