@@ -120,3 +120,10 @@ def test_write_report_from_a_results_folder(tmp_path, results):
     out = write_report(tmp_path, ReportOptions(max_timelines=0))
     assert out.html.is_file() and out.markdown.is_file()
     assert not any(p.name.startswith("timeline") for p in out.figures)
+
+
+def test_table_cells_keep_confidence_levels_apart():
+    from workbench.report.render import _fmt
+
+    assert [_fmt(c) for c in (0.95, 0.999, 0.9999, 0.99999)] == ["0.95", "0.999", "0.9999", "0.99999"]
+    assert (_fmt(16.2), _fmt(100.0), _fmt(0.0004321), _fmt(None)) == ("16.2", "100", "0.0004321", "")

@@ -56,13 +56,9 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         if np.isnan(value):
             return "n/a"
-        return (
-            f"{value:.4g}"
-            if abs(value) < 1e-2 and value != 0
-            else f"{value:.3f}".rstrip("0").rstrip(".")
-            if not float(value).is_integer()
-            else f"{value:.0f}"
-        )
+        # Six significant digits: confidence levels such as 0.99999 must not print as "1"
+        # (the tables round their own metrics before they get here).
+        return f"{value:.0f}" if float(value).is_integer() else f"{value:.6g}"
     if isinstance(value, list):
         return ", ".join(map(str, value))
     return str(value)
