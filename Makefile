@@ -27,7 +27,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check workbench cli tests
 
 bench: $(STAMP)
-	$(PY) bench/run_all.py
+	$(PY) bench/run_all.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) demo_out
