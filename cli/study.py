@@ -23,7 +23,7 @@ def failsafe(
     mode: str = typer.Option("slow", "--failsafe", help="slow or stop."),
     safe_speed: float = typer.Option(3.0, "--safe-speed", help="Speed while an alarm is on (slow), m/s."),
     quiet_period: float = typer.Option(2.0, "--quiet-period", help="Seconds without alarm before cruising again."),
-    only: str | None = typer.Option(None, "--only", help="Only runs whose name contains this text."),
+    only: list[str] | None = typer.Option(None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
@@ -34,9 +34,9 @@ def failsafe(
     from workbench.pipeline.monitor import build_monitor
     from workbench.pipeline.simulate import load_campaign
 
-    runs = [r for r in load_campaign(campaign) if only is None or only in r.name]
+    runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
-        raise UsageError(f"{campaign}: no run{' matches --only ' + only if only else ''}")
+        raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
     def make_monitor():  # a fresh monitor (scorer state, alarm, fail-safe) for every run
         return build_monitor(monitor, calibration, confidence, benchmark=calibration_benchmark, failsafe=mode, safe_speed=safe_speed, quiet_s=quiet_period)
 
