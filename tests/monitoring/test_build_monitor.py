@@ -79,3 +79,21 @@ def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mc
     assert df["score:mon:alarm"].to_list() == (df["score:mon"] > 0).to_list()
     missing = CliRunner().invoke(app, args + ["--monitor", "mc_dropout"])
     assert missing.exit_code == 2 and "--calibration" in missing.output
+
+
+def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.0, "protocol": "workbench"}])
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n')
+    out = tmp_path / "study"
+    args = ["study", "failsafe", "--campaign", str(campaign), "--monitor", f"mc_dropout:model={mcd_model},samples=4,label=mon"]
+    result = CliRunner().invoke(app, args + ["--calibration", str(results), "--out", str(out), "--only", "fog", "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert "threshold 0 (mon at 0.999)" in result.output
+    assert sorted(p.name for p in (out / "failsafe").iterdir()) == ["a-fog-0.5.mcap"]
+    none = CliRunner().invoke(app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"])
+    assert none.exit_code == 2 and "no run matches --only snow" in none.output
