@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -129,6 +129,37 @@ def check_frames(frames: np.ndarray) -> np.ndarray:
         shape = getattr(frames, "shape", None)
         raise ConfigError(f"a scorer takes a (B, H, W, 3) uint8 RGB batch, got {shape} {getattr(frames, 'dtype', type(frames))}")
     return frames
+
+
+class SingleCheckpointScorer:
+    """What scorers built on one checkpoint (``config.model``) share: finding and loading it.
+
+    Subclasses set ``architecture`` (the model card's, checked on load), ``model_description``
+    and ``train_hint`` (the command that makes a missing checkpoint), and take
+    ``(config, model)`` in ``__init__``.
+    """
+
+    architecture: ClassVar[str]
+    model_description: ClassVar[str]
+    train_hint: ClassVar[str]
+
+    @classmethod
+    def checkpoint(cls, config: Any, root: Path) -> Path:
+        """The weights file ``config.model`` names (relative paths from ``root``)."""
+        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(".safetensors")
+
+    @classmethod
+    def from_files(cls, config: Any, root: Path) -> Any:
+        """Load the checkpoint and build the scorer."""
+        from workbench.models.checkpoints import load_checkpoint
+
+        model, _card = load_checkpoint(cls.checkpoint(config, root), expect=cls.architecture)
+        return cls(config, model)  # type: ignore[call-arg]
+
+    @classmethod
+    def model_paths(cls, config: Any, root: Path) -> list[Path]:
+        """The model files ``config`` selects (without loading them)."""
+        return [cls.checkpoint(config, root)]
 
 
 def model_file(path: str | Path, root: Path, what: str, how: str) -> Path:

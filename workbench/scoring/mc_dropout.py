@@ -17,15 +17,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames, sample_statistics
+from workbench.scoring.base import (
+    MAIN_OUTPUT,
+    FrameScores,
+    SingleCheckpointScorer,
+    check_frames,
+    sample_statistics,
+)
 from workbench.scoring.seeding import frame_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-mcd.safetensors"
@@ -94,7 +98,7 @@ class PerFrameDropout(nn.Module):
         return x.masked_fill_(bits < self.threshold, 0.0)
 
 
-class MCDropoutScorer:
+class MCDropoutScorer(SingleCheckpointScorer):
     """MC-Dropout over a DAVE-2 with dropout after every hidden layer.
 
     Args:
@@ -102,6 +106,10 @@ class MCDropoutScorer:
         model: a :class:`~workbench.models.dave2.Dave2`; its weights are used, its dropout
             module replaced by :class:`PerFrameDropout` at ``config.rate`` (or the model's rate).
     """
+
+    architecture = "dave2"
+    model_description = "MC-Dropout DAVE-2 checkpoint"
+    train_hint = TRAIN_HINT
 
     name = "mc_dropout"
     outputs = (MAIN_OUTPUT,)
@@ -133,18 +141,6 @@ class MCDropoutScorer:
                 for name in CONV_LAYERS[1:] + DENSE_LAYERS:
                     getattr(self.model, name).weight.mul_(self.dropout.scale)
         self._next_frame = 0
-
-    @classmethod
-    def from_files(cls, config: MCDropoutConfig, root: Path) -> MCDropoutScorer:
-        from workbench.models.checkpoints import load_checkpoint
-
-        model, _card = load_checkpoint(resolve_model(config, root), expect="dave2")
-        return cls(config, model)
-
-    @staticmethod
-    def model_paths(config: Any, root: Path) -> list[Path]:
-        """The model files ``config`` selects (without loading them)."""
-        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         self._next_frame = 0
@@ -184,7 +180,3 @@ class MCDropoutScorer:
         return dave2_layer_flops()["conv1"] + self.config.samples * dave2_flops(skip=("conv1",))
 
 
-def resolve_model(config: MCDropoutConfig, root: Path) -> Path:
-    from workbench.scoring.base import model_file
-
-    return model_file(config.model, root, "MC-Dropout DAVE-2 checkpoint", TRAIN_HINT).with_suffix(".safetensors")

@@ -9,15 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames
+from workbench.scoring.base import MAIN_OUTPUT, FrameScores, SingleCheckpointScorer, check_frames
 
 DEFAULT_MODEL = "sample_logs/models/selforacle.safetensors"
 TRAIN_HINT = "workbench train selforacle NOMINAL.mcap --out sample_logs/models/selforacle.safetensors"
@@ -43,8 +41,12 @@ class SelfOracleScorerConfig:
         return "selforacle"
 
 
-class SelfOracleScorer:
+class SelfOracleScorer(SingleCheckpointScorer):
     """Per-frame reconstruction MSE of a SelfOracle VAE."""
+
+    architecture = "selforacle"
+    model_description = "SelfOracle VAE"
+    train_hint = TRAIN_HINT
 
     name = "selforacle"
     outputs = (MAIN_OUTPUT,)
@@ -56,18 +58,6 @@ class SelfOracleScorer:
             raise ModelError(f"selforacle needs a SelfOracle VAE, got {type(model).__name__}")
         self.config = config
         self.model = model.eval().requires_grad_(False)
-
-    @classmethod
-    def from_files(cls, config: SelfOracleScorerConfig, root: Path) -> SelfOracleScorer:
-        from workbench.models.checkpoints import load_checkpoint
-
-        model, _card = load_checkpoint(resolve_model(config, root), expect="selforacle")
-        return cls(config, model)
-
-    @staticmethod
-    def model_paths(config: Any, root: Path) -> list[Path]:
-        """The model files ``config`` selects (without loading them)."""
-        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -91,7 +81,3 @@ class SelfOracleScorer:
         return sum(p.numel() * p.element_size() for p in self.model.parameters())
 
 
-def resolve_model(config: SelfOracleScorerConfig, root: Path) -> Path:
-    from workbench.scoring.base import model_file
-
-    return model_file(config.model, root, "SelfOracle VAE", TRAIN_HINT).with_suffix(".safetensors")

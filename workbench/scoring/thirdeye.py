@@ -20,15 +20,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import FrameScores, check_frames
+from workbench.scoring.base import FrameScores, SingleCheckpointScorer, check_frames
 from workbench.scoring.seeding import frame_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-de5/member_00.safetensors"
@@ -70,8 +68,12 @@ class ThirdEyeConfig:
         return "thirdeye"
 
 
-class ThirdEyeScorer:
+class ThirdEyeScorer(SingleCheckpointScorer):
     """SmoothGrad attention-map scores of a DAVE-2 (``avg`` and ``avg_grad``)."""
+
+    architecture = "dave2"
+    model_description = "DAVE-2 checkpoint"
+    train_hint = TRAIN_HINT
 
     name = "thirdeye"
     outputs = (AVG, AVG_GRAD)
@@ -86,18 +88,6 @@ class ThirdEyeScorer:
         self.model = model.eval().requires_grad_(False)
         self._previous: np.ndarray | None = None
         self._next_frame = 0
-
-    @classmethod
-    def from_files(cls, config: ThirdEyeConfig, root: Path) -> ThirdEyeScorer:
-        from workbench.models.checkpoints import load_checkpoint
-
-        model, _card = load_checkpoint(resolve_model(config, root), expect="dave2")
-        return cls(config, model)
-
-    @staticmethod
-    def model_paths(config: Any, root: Path) -> list[Path]:
-        """The model files ``config`` selects (without loading them)."""
-        return [resolve_model(config, root)]
 
     def reset(self) -> None:
         self._previous = None
@@ -154,7 +144,3 @@ class ThirdEyeScorer:
         return 2 * self.config.smooth_samples * dave2_flops()
 
 
-def resolve_model(config: ThirdEyeConfig, root: Path) -> Path:
-    from workbench.scoring.base import model_file
-
-    return model_file(config.model, root, "DAVE-2 checkpoint", TRAIN_HINT).with_suffix(".safetensors")
