@@ -760,6 +760,17 @@ COUNT_COLUMNS = (
 )
 
 
+def _with_false_alarms(frame: pl.DataFrame, protocol: str) -> pl.DataFrame:
+    """``fp``/``tn``: the corrected protocol counts false alarms on nominal and anomalous runs,
+    the faithful one on nominal runs only."""
+    if protocol == "workbench":
+        return frame.with_columns(
+            (pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"),
+            (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"),
+        )
+    return frame.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
+
+
 def summarise(
     failures: pl.DataFrame,
     windows: pl.DataFrame,
@@ -802,16 +813,7 @@ def summarise(
         )
         .with_columns((pl.col("tp") + pl.col("fn")).alias("failures"))
     )
-    if config.protocol == "workbench":
-        per_sim = per_sim.with_columns(
-            (pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"),
-            (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"),
-        )
-    else:
-        per_sim = per_sim.with_columns(
-            pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
-        )
-    per_sim = per_sim.with_columns(
+    per_sim = _with_false_alarms(per_sim, config.protocol).with_columns(
         *metric_exprs(), pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging")
     )
 
@@ -827,16 +829,7 @@ def summarise(
             pl.col("failures", "tp", "fn", "undetectable", "fp_anomalous", "tn_anomalous").sum(),
             pl.len().alias("n_simulations"),
         )
-        out = sums.join(nominal_once, on=keys)
-        if config.protocol == "workbench":
-            out = out.with_columns(
-                (pl.col("fp_nominal") + pl.col("fp_anomalous")).alias("fp"),
-                (pl.col("tn_nominal") + pl.col("tn_anomalous")).alias("tn"),
-            )
-        else:
-            out = out.with_columns(
-                pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
-            )
+        out = _with_false_alarms(sums.join(nominal_once, on=keys), config.protocol)
         micro = out.with_columns(*metric_exprs(), pl.lit("micro").alias("averaging"))
         macro_metrics = frame.group_by(keys).agg(pl.col("precision", "recall", "f3", "fpr").mean())
         macro = out.join(macro_metrics, on=keys).with_columns(pl.lit("macro").alias("averaging"))
