@@ -82,12 +82,6 @@ def score_labels(columns: list[str] | tuple[str, ...]) -> list[str]:
 
 def validate_label(label: str) -> str:
     """Scorer labels become topic and column names: keep them to [A-Za-z0-9_.-]."""
-    import re
+    from workbench.names import validate_name
 
-    if not re.fullmatch(r"[A-Za-z0-9_.\-]+", label):
-        from workbench.errors import ConfigError
-
-        raise ConfigError(
-            f"scorer label '{label}' may contain only letters, digits, '_', '.' and '-'"
-        )
-    return label
+    return validate_name(label)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -20,6 +19,7 @@ from typing import Any
 from workbench.errors import ConfigError, LogFormatError
 from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
+from workbench.names import to_name, validate_name
 from workbench.progress import progress_bar
 from workbench.sim.drivers import Driver, ExpertDriver
 from workbench.sim.episode import (
@@ -62,8 +62,7 @@ class RunSpec:
     expert_noise: float = 0.02
 
     def __post_init__(self) -> None:
-        if not re.fullmatch(r"[A-Za-z0-9_.\-]+", self.name):
-            raise ConfigError(f"run name '{self.name}' may contain only letters, digits, '_', '.' and '-'")
+        validate_name(self.name, "run name")
         if self.role not in ROLES:
             raise ConfigError(f"run '{self.name}': role must be one of {', '.join(ROLES)}, got '{self.role}'")
         if not self.benchmark:
@@ -237,10 +236,6 @@ _RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
 _ALLOWED = _EPISODE_KEYS | _RUN_KEYS
 
 
-def _label(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.\-]+", "-", text).strip("-") or "x"
-
-
 def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     if ref == EXPERT:
         return None
@@ -316,7 +311,7 @@ def parse_campaign(
                 )
             except (KeyError, IndexError, ValueError) as error:
                 raise ConfigError(f"{gwhere}: bad name template '{template}' ({error}); placeholders: {', '.join(('driver', 'track', 'condition', 'seed', 'direction', 'benchmark', 'role'))}") from None
-            name = _label(name)
+            name = to_name(name)
             if name in seen:
                 raise ConfigError(f"{gwhere}: run name '{name}' is also produced by {seen[name]}; make the name template tell the runs apart")
             seen[name] = gwhere

@@ -7,7 +7,6 @@ and one :class:`ScorerEntry` below.
 from __future__ import annotations
 
 import dataclasses
-import re
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import ConfigError, UnknownScorerError
+from workbench.names import validate_name
 from workbench.scoring.base import MAIN_OUTPUT, Scorer
 from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer, member_paths
 from workbench.scoring.mc_dropout import MCDropoutConfig, MCDropoutScorer
@@ -101,9 +101,7 @@ class ScorerSpec:
 
 def validate_label(label: str) -> str:
     """Labels become topic and column names (``/uncertainty/<label>``): [A-Za-z0-9_.-] only."""
-    if not re.fullmatch(r"[A-Za-z0-9_.\-]+", label):
-        raise ConfigError(f"scorer label '{label}' may contain only letters, digits, '_', '.' and '-'")
-    return label
+    return validate_name(label)
 
 
 def _convert(text: str, kind: Any, option: str, scorer: str) -> Any:
