@@ -126,6 +126,19 @@ def test_a_corrupt_jpeg_names_its_frame_and_leaves_no_output(specs, tmp_path):
     assert not out.exists() or not list(out.iterdir())  # no output, not even a temporary file
 
 
+def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, tmp_path):
+    bad = tmp_path / "in" / "zz-corrupt.mcap"
+    with LogWriter(bad, SimulationInfo(name="z", benchmark="b", role="nominal", origin="test")) as log:
+        for i in range(3):
+            log.camera(i * 50_000_000, b"not a jpeg" if i == 2 else make_jpeg(i, 40, 80))
+    out = tmp_path / "out"
+    with pytest.raises(LogFormatError, match="frame 2"):
+        score_logs([tiny_log, bad], [specs["deep_ensemble"]], ScoreOptions(out_dir=out))
+    assert sorted(p.name for p in out.iterdir()) == ["sim.mcap"]  # the first log is done
+    [again] = score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=out))
+    assert again.status == "up to date"
+
+
 def test_output_over_the_input_is_refused(specs, tiny_log):
     from workbench.errors import UsageError
 

@@ -380,30 +380,34 @@ def score_logs(
     started = time.perf_counter()
     hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
     plans = [_plan(source, specs, hashes, options) for source in sources]
-    tasks = [
-        (str(plan.source), spec, options.batch_size, str(options.root), plan.source_sha256)
-        for plan in plans
-        for spec in plan.compute
-    ]
-    weights = [plan.n_frames for plan in plans for _spec in plan.compute]
-    with progress_bar(sum(weights), f"score ({executor.name})", quiet=quiet or not tasks) as advance:
-        runs = executor.map(run_scorer, tasks, weights, advance)
+    def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
+        return [(str(p.source), spec, options.batch_size, str(options.root), p.source_sha256) for p in group for spec in p.compute]
+
+    # In-process, each log's output is written as soon as its scorers are done, so an
+    # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed
+    # executor gets every task at once to run them side by side.
+    groups = [[plan] for plan in plans] if executor.name == "local" else [plans]
+    total = sum(plan.n_frames * len(plan.compute) for plan in plans)
     results = []
-    index = 0
-    for plan in plans:
-        mine = runs[index : index + len(plan.compute)]
-        index += len(plan.compute)
-        if mine:
-            write_output(plan, mine, options.scores_only)
-        results.append(
-            LogScoreResult(
-                source=plan.source,
-                output=plan.output,
-                n_frames=plan.n_frames,
-                computed=[label for run in mine for label in run.spec.output_labels().values()],
-                kept=[label for label in plan.kept if label not in plan.skipped],
-                skipped=plan.skipped,
-                seconds=time.perf_counter() - started,
-            )
-        )
+    with progress_bar(total, f"score ({executor.name})", quiet=quiet or total == 0) as advance:
+        for group in groups:
+            weights = [plan.n_frames for plan in group for _spec in plan.compute]
+            runs = executor.map(run_scorer, tasks_of(group), weights, advance)
+            index = 0
+            for plan in group:
+                mine = runs[index : index + len(plan.compute)]
+                index += len(plan.compute)
+                if mine:
+                    write_output(plan, mine, options.scores_only)
+                results.append(
+                    LogScoreResult(
+                        source=plan.source,
+                        output=plan.output,
+                        n_frames=plan.n_frames,
+                        computed=[label for run in mine for label in run.spec.output_labels().values()],
+                        kept=[label for label in plan.kept if label not in plan.skipped],
+                        skipped=plan.skipped,
+                        seconds=time.perf_counter() - started,
+                    )
+                )
     return results
