@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 import traceback
 from dataclasses import dataclass
 from typing import Any
@@ -84,7 +83,3 @@ def parse_float_list(text: str, option: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"{option}: expected comma-separated numbers, got '{text}'") from None
-
-
-def stdout_is_terminal() -> bool:
-    return sys.stdout.isatty()

@@ -168,3 +168,15 @@ def test_metadata_values_are_strings_readable_in_foxglove(tmp_path):
         record = reader.metadata()["simulation"]
     assert record["name"] == "sim" and record["role"] == "anomalous"
     assert json.loads(record["fps"]) == 20.0
+
+
+def test_parquet_cache_of_frame_tables(tmp_path):
+    from workbench.io import read_frame_table_cached
+
+    path = write_log(tmp_path / "log.mcap", make_simulation(n_frames=12, onsets=[6], scores={"x": np.arange(12.0)}))
+    first = read_frame_table_cached(path, tmp_path / "cache")
+    assert len(list((tmp_path / "cache").glob("*.parquet"))) == 1
+    again = read_frame_table_cached(path, tmp_path / "cache")  # from the cache
+    assert again.df.equals(first.df) and again.simulation == first.simulation
+    write_log(path, make_simulation(n_frames=9))  # a changed log gets a new key
+    assert read_frame_table_cached(path, tmp_path / "cache").n_frames == 9
