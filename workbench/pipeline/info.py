@@ -6,8 +6,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.frame_table import read_frame_table
 from workbench.io.mcap_log import LogReader
@@ -40,12 +39,6 @@ class LogSummary:
         return asdict(self)
 
 
-def off_track_onsets(off_track: np.ndarray) -> np.ndarray:
-    """Frames ``f`` with ``off_track[f-1] == 0`` and ``off_track[f] == 1`` (nulls count as 0)."""
-    flags = np.nan_to_num(np.asarray(off_track, dtype=float), nan=0.0) > 0
-    return np.flatnonzero(~flags[:-1] & flags[1:]) + 1
-
-
 def log_info(path: str | Path) -> LogSummary:
     """Summarise one log; raises :class:`~workbench.errors.LogFormatError` for a bad file."""
     path = Path(path)
@@ -53,7 +46,7 @@ def log_info(path: str | Path) -> LogSummary:
     with LogReader(path) as log:
         topics = log.topics()
         metadata = log.metadata()
-    onsets = off_track_onsets(table.df[channels.OFF_TRACK_COLUMN].to_numpy()) if table.n_frames else np.array([], int)
+    onsets = onset_frames(table.df[channels.OFF_TRACK_COLUMN].to_numpy())
     t = table.df[channels.T_NS].to_numpy()
     return LogSummary(
         path=str(path),

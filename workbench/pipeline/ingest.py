@@ -7,7 +7,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from workbench.errors import ConfigError, LogFormatError
+from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
@@ -98,8 +101,6 @@ def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestCon
         fps = round((len(t_ns) - 1) / (t_ns[-1] / 1e9), 3)
     info = _simulation_info(log, config, timestamp_source, fps)
     out = Path(out)
-    failures = 0
-    previous_crashed = None
     with LogWriter(out, info) as writer, progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet) as advance:
         for row, t in zip(log.rows, t_ns, strict=True):
             assert row.image is not None
@@ -114,8 +115,6 @@ def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestCon
                     writer.scalar(topic, t, row.values[key])
             if row.crashed is not None:
                 writer.flag(channels.OFF_TRACK, t, row.crashed)
-                failures += int(row.crashed and previous_crashed is False)
-                previous_crashed = row.crashed
             advance(1)
     return IngestResult(
         out=out,
@@ -123,7 +122,7 @@ def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestCon
         skipped_images=len(log.skipped_images),
         variant=log.variant,
         timestamp_source=timestamp_source,
-        failures=failures,
+        failures=len(onset_frames(np.array([row.crashed for row in log.rows]))),
         seconds=time.perf_counter() - started,
     )
 

@@ -25,6 +25,7 @@ import numpy as np
 import polars as pl
 
 from workbench.errors import ConfigError
+from workbench.evaluation.events import onset_frames, rising_edges
 from workbench.io import channels
 
 DEFAULT_ROAD_HALF_WIDTH_M = 3.0
@@ -115,21 +116,6 @@ class Timeline:
         for start, end in self.windows:
             mask[start:end] = True
         return mask
-
-
-def rising_edges(flags: np.ndarray) -> np.ndarray:
-    """Frame indexes ``f >= 1`` with ``flags[f-1] == False`` and ``flags[f] == True``.
-
-    Args:
-        flags: ``(n,)`` bool (nulls already replaced by False).
-    """
-    flags = np.asarray(flags, dtype=bool)
-    return np.flatnonzero(~flags[:-1] & flags[1:]) + 1
-
-
-def onset_frames(off_track: np.ndarray) -> np.ndarray:
-    """Failure onsets: false->true edges of the off-track flag (``(n,)`` bool)."""
-    return rising_edges(off_track)
 
 
 def alarm_starts(alarm: np.ndarray) -> np.ndarray:
