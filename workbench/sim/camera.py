@@ -100,7 +100,11 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
     distance = np.where(sky, camera.max_distance, distance)
     # hood: a shallow arc over the bottom rows, where the bonnet hides the road
     rows = np.arange(h)[:, None]
-    arc = h - camera.hood_rows + (camera.hood_rows * 0.45) * (2 * (np.arange(w)[None, :] + 0.5) / w - 1) ** 2
+    arc = (
+        h
+        - camera.hood_rows
+        + (camera.hood_rows * 0.45) * (2 * (np.arange(w)[None, :] + 0.5) / w - 1) ** 2
+    )
     hood = rows >= arc
     # the shorter side of the pixel's ground footprint picks the level: far away the footprint
     # is long in depth and thin across, and lane lines run in depth, so sizing the level by the
@@ -118,10 +122,20 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
 _TEXTURES: dict[tuple, tuple[list[np.ndarray], tuple[float, float]]] = {}
 
 
-def _texture(track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
+def _texture(
+    track: Track, texel: float, margin: float
+) -> tuple[list[np.ndarray], tuple[float, float]]:
     """The texture of ``track``'s road, built once per road (a few seconds) and kept for the
     last few roads; both directions of a road share it."""
-    key = (track.name, len(track.points), round(float(track.points.sum()), 6), track.half_width, track.shoulder, texel, margin)
+    key = (
+        track.name,
+        len(track.points),
+        round(float(track.points.sum()), 6),
+        track.half_width,
+        track.shoulder,
+        texel,
+        margin,
+    )
     if key not in _TEXTURES:
         if len(_TEXTURES) >= 4:
             _TEXTURES.pop(next(iter(_TEXTURES)))
@@ -136,7 +150,9 @@ def _canonical(track: Track) -> Track:
     return track if area >= 0 else track.reversed()
 
 
-def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.ndarray], tuple[float, float]]:
+def _build_texture(
+    track: Track, texel: float, margin: float
+) -> tuple[list[np.ndarray], tuple[float, float]]:
     """Paint the road into a top-down RGBA texture (A = material code) and its mipmaps.
 
     Returns the pyramid (level 0 first) and the world coordinates (x0, y1) of texel (0, 0)'s
@@ -151,7 +167,9 @@ def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.n
     scale = (1 << shift) / texel
 
     def px(points: np.ndarray) -> np.ndarray:
-        return np.round(np.stack([(points[:, 0] - x0) * scale, (y1 - points[:, 1]) * scale], axis=1)).astype(np.int32)
+        return np.round(
+            np.stack([(points[:, 0] - x0) * scale, (y1 - points[:, 1]) * scale], axis=1)
+        ).astype(np.int32)
 
     def thick(metres: float) -> int:
         return max(1, int(round(metres / texel)))
@@ -161,14 +179,22 @@ def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.n
     mat = np.zeros((rows, cols), np.uint8)
     centre = px(track.points)
 
-    def stroke(points: np.ndarray, width_m: float, colour: tuple[int, int, int], code: int, closed: bool = True) -> None:
+    def stroke(
+        points: np.ndarray,
+        width_m: float,
+        colour: tuple[int, int, int],
+        code: int,
+        closed: bool = True,
+    ) -> None:
         cv2.polylines(rgb, [points], closed, colour, thick(width_m), cv2.LINE_AA, shift)
         cv2.polylines(mat, [points], closed, code, thick(width_m), cv2.LINE_AA, shift)
 
     stroke(centre, 2 * (track.half_width + track.shoulder), SHOULDER, M_GROUND)
     stroke(centre, 2 * track.half_width, ASPHALT, M_ASPHALT)
     for side in (-1.0, 1.0):
-        stroke(px(track.offset_polyline(side * (track.half_width - 0.3))), 0.16, EDGE_LINE, M_MARKING)
+        stroke(
+            px(track.offset_polyline(side * (track.half_width - 0.3))), 0.16, EDGE_LINE, M_MARKING
+        )
     # dashed centre line: 3 m painted every 9 m
     spacing = track.length / len(track.points)
     on, period = int(round(3.0 / spacing)), int(round(9.0 / spacing))
@@ -179,7 +205,11 @@ def _build_texture(track: Track, texel: float, margin: float) -> tuple[list[np.n
 
     # texture: grass patches at a few metres, fine grain on every surface (gives motion cues)
     rng = np.random.default_rng(12345)
-    coarse = cv2.resize(rng.normal(0, 1, (max(2, rows // 60), max(2, cols // 60))).astype(np.float32), (cols, rows), interpolation=cv2.INTER_CUBIC)
+    coarse = cv2.resize(
+        rng.normal(0, 1, (max(2, rows // 60), max(2, cols // 60))).astype(np.float32),
+        (cols, rows),
+        interpolation=cv2.INTER_CUBIC,
+    )
     fine = rng.normal(0, 1, (rows, cols)).astype(np.float32)
     grass_weight = (mat == M_GROUND).astype(np.float32)
     gain = 1.0 + 0.10 * coarse * grass_weight + 0.05 * fine
@@ -199,7 +229,9 @@ class GroundRenderer:
         camera: camera parameters.
     """
 
-    def __init__(self, track: Track, camera: CameraParams | None = None, margin: float = 25.0) -> None:
+    def __init__(
+        self, track: Track, camera: CameraParams | None = None, margin: float = 25.0
+    ) -> None:
         self.track = track
         self.camera = camera or CameraParams()
         self.pyramid, (self._x0, self._y1) = _texture(track, self.camera.texel, margin)
@@ -219,10 +251,19 @@ class GroundRenderer:
         for level in np.unique(levels):
             a, b = np.searchsorted(levels, [level, level + 1])
             k = float(1 << int(level))
-            self._bands.append((int(level), k, (fwd[a:b] / k).astype(np.float32)[None], (left[a:b] / k).astype(np.float32)[None]))
+            self._bands.append(
+                (
+                    int(level),
+                    k,
+                    (fwd[a:b] / k).astype(np.float32)[None],
+                    (left[a:b] / k).astype(np.float32)[None],
+                )
+            )
         rows = np.arange(h, dtype=np.float32)[:, None]
         frac = np.clip(rows / max(lk.horizon_row, 1.0), 0, 1)
-        sky = (1 - frac)[..., None] * np.array(SKY_TOP, np.float32) + frac[..., None] * np.array(SKY_HORIZON, np.float32)
+        sky = (1 - frac)[..., None] * np.array(SKY_TOP, np.float32) + frac[..., None] * np.array(
+            SKY_HORIZON, np.float32
+        )
         base = np.zeros((h, w, 4), np.uint8)
         base[..., :3] = np.broadcast_to(np.round(sky).astype(np.uint8), (h, w, 3))
         base[lk.hood, :3] = HOOD
@@ -241,7 +282,14 @@ class GroundRenderer:
             mx = (fwd * c - left * s) + np.float32((col0 + 0.5) / k - 0.5)
             my = np.float32((row0 + 0.5) / k - 0.5) - (fwd * s + left * c)
             gathered.append(
-                cv2.remap(self.pyramid[level], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=self._border)[0]
+                cv2.remap(
+                    self.pyramid[level],
+                    mx,
+                    my,
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=self._border,
+                )[0]
             )
         out = self._base.copy()
         out[self._order] = np.concatenate(gathered).view(np.uint32).ravel()

@@ -93,7 +93,9 @@ class ExpertDriver:
         wheel = math.atan2(2.0 * self.vehicle.wheelbase * math.sin(alpha), max(distance, 1e-6))
         steering = -wheel / self.vehicle.max_wheel_angle
         if self.noise > 0:
-            self._state = self._alpha * self._state + math.sqrt(1 - self._alpha**2) * self.noise * float(self._rng.normal())
+            self._state = self._alpha * self._state + math.sqrt(
+                1 - self._alpha**2
+            ) * self.noise * float(self._rng.normal())
             steering += self._state
         return float(min(1.0, max(-1.0, steering)))
 

@@ -48,7 +48,16 @@ def write_gallery(folder: Path, track: str = "lake", s: float = 40.0) -> list[Pa
     tiles = []
     for _name, condition, image in frames:
         tile = image.copy()
-        cv2.putText(tile, condition, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            tile,
+            condition,
+            (6, 16),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
         tiles.append(tile)
     rows = [np.hstack(tiles[i : i + 2]) for i in range(0, len(tiles), 2)]
     grid = np.vstack(rows)
@@ -81,7 +90,16 @@ def track_maps(size: int = 240) -> np.ndarray:
         px = (int((x - renderer._x0) / texel), int((renderer._y1 - y) / texel))
         tip = (int(px[0] + 18 * np.cos(heading)), int(px[1] - 18 * np.sin(heading)))
         cv2.arrowedLine(tile, px, tip, (220, 30, 30), 2, cv2.LINE_AA, tipLength=0.4)
-        cv2.putText(tile, f"{name} ({track.length:.0f} m)", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            tile,
+            f"{name} ({track.length:.0f} m)",
+            (6, 18),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
         tiles.append(tile)
     return np.hstack(tiles)
 

@@ -81,7 +81,10 @@ class LaneKeepingSimulator:
         if not fps > 0:
             raise ConfigError(f"simulator: fps must be > 0, got {fps}")
         if hold_s < 0 or respawn_ahead < 0 or speed < 0:
-            raise ConfigError(f"simulator: hold_s, respawn_ahead and speed must be >= 0, got {hold_s}, {respawn_ahead}, {speed}")
+            raise ConfigError(
+                "simulator: hold_s, respawn_ahead and speed must be >= 0, "
+                f"got {hold_s}, {respawn_ahead}, {speed}"
+            )
         self.track = track
         self.condition = condition or Condition()
         self.fps = float(fps)
@@ -116,7 +119,10 @@ class LaneKeepingSimulator:
 
     def step(self, steering: float, throttle: float) -> Observation:
         if not (math.isfinite(steering) and math.isfinite(throttle)):
-            raise ConfigError(f"simulator frame {self.frame}: steering {steering} and throttle {throttle} must be finite")
+            raise ConfigError(
+                f"simulator frame {self.frame}: steering {steering} and throttle {throttle} "
+                "must be finite"
+            )
         self._steering = min(1.0, max(-1.0, float(steering)))
         self._throttle = min(1.0, max(-1.0, float(throttle)))
         self.state = step_bicycle(self.state, self._steering, self._throttle, self.dt, self.vehicle)
@@ -141,7 +147,10 @@ class LaneKeepingSimulator:
         proj = self.track.project(self.state.x, self.state.y)
         x, y, heading = self.track.pose_at(proj.s)
         self.state = VehicleState(
-            x + lateral * math.sin(heading), y - lateral * math.cos(heading), _wrap(heading + heading_error), self.state.speed
+            x + lateral * math.sin(heading),
+            y - lateral * math.cos(heading),
+            _wrap(heading + heading_error),
+            self.state.speed,
         )
         self._advance_progress()
         return self._observe(respawned=False)

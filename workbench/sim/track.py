@@ -58,7 +58,9 @@ class Track:
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 8:
-            raise ConfigError(f"track '{self.name}': expected (N>=8, 2) centreline points, got {pts.shape}")
+            raise ConfigError(
+                f"track '{self.name}': expected (N>=8, 2) centreline points, got {pts.shape}"
+            )
         if not (self.half_width > 0):
             raise ConfigError(f"track '{self.name}': half_width must be > 0, got {self.half_width}")
         seg = np.roll(pts, -1, axis=0) - pts
@@ -169,7 +171,9 @@ class Track:
     # -- constructors -----------------------------------------------------------------------
 
     @staticmethod
-    def from_closed_curve(name: str, curve: np.ndarray, spacing: float = DEFAULT_SPACING, **kw: float) -> Track:
+    def from_closed_curve(
+        name: str, curve: np.ndarray, spacing: float = DEFAULT_SPACING, **kw: float
+    ) -> Track:
         """Resample a densely sampled closed curve ``(M, 2)`` at uniform arc-length ``spacing``."""
         curve = np.asarray(curve, dtype=np.float64)
         closed = np.vstack([curve, curve[:1]])
@@ -181,7 +185,13 @@ class Track:
         return Track(name, pts, **kw)
 
     @staticmethod
-    def oval(straight: float = 60.0, radius: float = 25.0, spacing: float = DEFAULT_SPACING, name: str = "oval", **kw: float) -> Track:
+    def oval(
+        straight: float = 60.0,
+        radius: float = 25.0,
+        spacing: float = DEFAULT_SPACING,
+        name: str = "oval",
+        **kw: float,
+    ) -> Track:
         """Two straights of length ``straight`` joined by half circles of ``radius``,
         counter-clockwise, starting at ``(-straight/2, -radius)`` heading +x."""
         pieces = []
@@ -207,7 +217,8 @@ class Track:
         half_width: float = 3.0,
         shoulder: float = 1.2,
     ) -> Track:
-        """A smooth star-shaped loop from ``seed``: ``r(theta) = R (1 + sum_k a_k cos(k theta + phi_k))``.
+        """A smooth star-shaped loop from ``seed``:
+        ``r(theta) = R (1 + sum_k a_k cos(k theta + phi_k))``.
 
         The amplitudes are shrunk until the tightest bend has a radius of at least ``min_radius``
         and the road never comes within a road width of itself elsewhere, so every generated
@@ -219,15 +230,22 @@ class Track:
         phase = rng.uniform(0, 2 * math.pi, size=harmonics)
         theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
         for _ in range(60):
-            r = mean_radius * (1 + (amp[:, None] * np.cos(k[:, None] * theta + phase[:, None])).sum(axis=0))
+            r = mean_radius * (
+                1 + (amp[:, None] * np.cos(k[:, None] * theta + phase[:, None])).sum(axis=0)
+            )
             curve = np.stack([r * np.cos(theta), r * np.sin(theta)], axis=1)
             track = Track.from_closed_curve(
                 name or f"seed:{seed}", curve, half_width=half_width, shoulder=shoulder
             )
-            if np.max(np.abs(track.curvature_smooth())) <= 1.0 / min_radius and track.clearance() > 2 * (half_width + shoulder) + 4.0:
+            if (
+                np.max(np.abs(track.curvature_smooth())) <= 1.0 / min_radius
+                and track.clearance() > 2 * (half_width + shoulder) + 4.0
+            ):
                 return track
             amp *= 0.85
-        raise ConfigError(f"could not generate a drivable track from seed {seed}")  # pragma: no cover
+        raise ConfigError(
+            f"could not generate a drivable track from seed {seed}"
+        )  # pragma: no cover
 
     # -- checks -----------------------------------------------------------------------------
 
@@ -268,11 +286,15 @@ def _make_track(name: str) -> Track:
     key = name.strip().lower()
     if key == "lake":
         # a gentle loop about 360 m long, bends no tighter than 35 m
-        return Track.generate(3, mean_radius=58.0, harmonics=3, roughness=0.16, min_radius=35.0, name="lake")
+        return Track.generate(
+            3, mean_radius=58.0, harmonics=3, roughness=0.16, min_radius=35.0, name="lake"
+        )
     if key == "twisty":
         # lobes with tight bends both ways (about 135 degrees of right turns per lap), down to
         # 15 m radius; seed chosen among a dozen for the most right-hand turning
-        return Track.generate(1, mean_radius=70.0, harmonics=5, roughness=0.7, min_radius=15.0, name="twisty")
+        return Track.generate(
+            1, mean_radius=70.0, harmonics=5, roughness=0.7, min_radius=15.0, name="twisty"
+        )
     if key == "oval":
         return Track.oval()
     if key.startswith("seed:"):

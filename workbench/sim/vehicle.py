@@ -44,7 +44,9 @@ class VehicleState:
     speed: float
 
 
-def step_bicycle(state: VehicleState, steering: float, throttle: float, dt: float, params: VehicleParams) -> VehicleState:
+def step_bicycle(
+    state: VehicleState, steering: float, throttle: float, dt: float, params: VehicleParams
+) -> VehicleState:
     """Advance the kinematic bicycle by ``dt`` seconds.
 
     Args:
@@ -56,7 +58,10 @@ def step_bicycle(state: VehicleState, steering: float, throttle: float, dt: floa
     """
     steering = min(1.0, max(-1.0, steering))
     throttle = min(1.0, max(-1.0, throttle))
-    accel = throttle * (params.max_accel if throttle >= 0 else params.max_brake) - params.drag * state.speed
+    accel = (
+        throttle * (params.max_accel if throttle >= 0 else params.max_brake)
+        - params.drag * state.speed
+    )
     v0 = state.speed
     v1 = max(0.0, v0 + accel * dt)
     distance = 0.5 * (v0 + v1) * dt
