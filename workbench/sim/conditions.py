@@ -2,8 +2,8 @@
 
 Grammar: ``nominal`` or ``term(+term)*`` with ``term = name[:intensity]`` and ``intensity`` a number
 in [0, 1] (fixed over the run) or ``ramp(a,b)`` (linear from ``a`` at the start of the run to
-``b`` at its end). A term without an intensity has intensity 1. Names: ``fog``, ``rain``,
-``snow``, ``night``.
+``b`` at its end). A term without an intensity has intensity 1. Names: those of the registered
+weather effects (:data:`workbench.sim.weather.EFFECTS`: ``fog``, ``rain``, ``snow``, ``night``).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import re
 from dataclasses import dataclass
 
 from workbench.errors import ConfigError
+from workbench.sim.weather import EFFECTS
 
-CONDITIONS = ("fog", "rain", "snow", "night")
 NOMINAL = "nominal"
 _RAMP = re.compile(r"^ramp\(\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*\)$")
 
@@ -93,9 +93,9 @@ def parse_condition(text: str) -> Condition:
         part = raw.strip()
         name, _, intensity = part.partition(":")
         name = name.strip().lower()
-        if name not in CONDITIONS:
+        if name not in EFFECTS:
             raise ConfigError(
-                f"condition '{text}': unknown effect '{name}'. Available: {', '.join(CONDITIONS)} "
+                f"condition '{text}': unknown effect '{name}'. Available: {', '.join(EFFECTS)} "
                 f"(combine with '+', e.g. night+fog:0.5), or {NOMINAL}"
             )
         if any(t.name == name for t in terms):

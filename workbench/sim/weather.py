@@ -1,30 +1,37 @@
 """Conditions rendered into the camera frame, using the world geometry of every pixel.
 
-Each effect takes the RGB view as float32 in [0, 255], the material code of each pixel (lane
-marking, asphalt, other ground) and the camera's per-pixel geometry (distance along the ray,
-bearing, sky and hood masks), so it acts where it would in the world:
+Each condition is one :class:`WeatherEffect` object, registered by name in :data:`EFFECTS`
+(the names that ``fog:0.4`` and ``night+rain`` may use). An effect acts on the RGB view as
+float32 in [0, 255], knowing the material code of each pixel (lane marking, asphalt, other
+ground) and the camera's per-pixel geometry (distance along the ray, bearing, sky and hood
+masks), so it acts where it would in the world:
 
+- ``fog``: attenuation with per-pixel distance, ``exp(-beta * d)``, towards the fog colour
+  (lit by the ambient light, so night fog is dark).
 - ``snow``: snow cover whitens the ground (more off the road than on it, so the markings lose
   contrast against the asphalt), white haze with distance, falling flakes.
 - ``rain``: darker, grey sky, wet asphalt that reflects the sky more with distance, haze,
   falling streaks, and blur (water on the lens).
 - ``night``: ambient light falls to a few percent; headlights light a cone ahead that fades with
   distance; retro-reflective lane markings stay visible farther than the asphalt around them.
-- ``fog``: attenuation with per-pixel distance, ``exp(-beta * d)``, towards the fog colour
-  (lit by the ambient light, so night fog is dark).
 
-Effects compose in a fixed order (ground cover, light, atmosphere, particles, lens), so
-``night+fog`` is a dark fog, ``snow+night`` shows flakes in the headlights.
+Effects compose in a fixed order of stages (ground cover, light, atmosphere, translucent
+particles, opaque particles, lens), and within a stage in registration order, so ``night+fog``
+is a dark fog and ``snow+night`` shows flakes in the headlights. A new condition is one
+subclass that overrides the stages it acts in, plus one :func:`register_effect` call; anything
+else a condition changes (the grip of the road, for the vehicle model) belongs on its class too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import cv2
 import numpy as np
 
-from workbench.sim.camera import GroundLookup
+if TYPE_CHECKING:
+    from workbench.sim.camera import GroundLookup
 
 SNOW = np.array([236, 240, 246], np.float32)
 FOG = np.array([200, 204, 210], np.float32)
@@ -64,6 +71,186 @@ def weather_maps(lookup: GroundLookup) -> WeatherMaps:
     )
 
 
+class WeatherFrame:
+    """One frame being composed: planar ``(3, H, W)`` float32 RGB, what each pixel shows, and
+    the light level that the later stages (haze, particles) are lit by."""
+
+    def __init__(self, view: np.ndarray, maps: WeatherMaps) -> None:
+        # planar (3, H, W) float32: per-pixel weights broadcast over whole contiguous planes,
+        # several times faster than over the last axis of an interleaved image
+        r, g, b, code_u8 = cv2.split(view)
+        self.rgb = np.stack([r, g, b]).astype(np.float32)
+        code = code_u8.astype(np.float32)
+        self.maps = maps
+        self.marking = np.clip((code - 128.0) * (1.0 / 127.0), 0.0, 1.0)
+        self.road = np.clip(code * (1.0 / 128.0), 0.0, 1.0)
+        self.ground = (1.0 - maps.sky) * (1.0 - maps.hood)
+        self.sky = maps.sky
+        self.ambient = 1.0  # light level of the scene (set by a light effect)
+        self.haze_light = 1.0  # brightness of the haze colour
+        self.particle_light = 1.0  # brightness of falling particles
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        _, h, w = self.rgb.shape
+        return h, w
+
+    def blend(self, colour: np.ndarray, weight: np.ndarray | float) -> None:
+        """Move every pixel towards ``colour`` by ``weight`` (per pixel or one number)."""
+        self.rgb += (colour[:, None, None] - self.rgb) * weight
+
+    def to_image(self) -> np.ndarray:
+        """``(H, W, 3)`` RGB uint8."""
+        out = np.clip(self.rgb + 0.5, 0, 255).astype(np.uint8)
+        return cv2.merge([out[0], out[1], out[2]])
+
+
+class WeatherEffect:
+    """One condition: what it does to the frame at an intensity in (0, 1], stage by stage.
+
+    Subclasses set :attr:`name` and override the stages they act in; every stage is a no-op by
+    default. The atmosphere stage is shared: each effect adds its extinction coefficient
+    (``extinction * intensity``, per metre) and its haze colour, weighted by intensity.
+    """
+
+    name: ClassVar[str]
+    extinction: ClassVar[float] = 0.0  # 1/m at intensity 1
+    haze: ClassVar[np.ndarray | None] = None  # colour of the haze it adds, if any
+
+    def cover(self, frame: WeatherFrame, intensity: float) -> None:
+        """Stage 1: what lies on the ground and the colour of the sky."""
+
+    def light(self, frame: WeatherFrame, intensity: float) -> None:
+        """Stage 2: the light the scene is lit by (sets ``frame.ambient`` and the lights of
+        the later stages)."""
+
+    def translucent_particles(
+        self, frame: WeatherFrame, intensity: float, rng: np.random.Generator
+    ) -> None:
+        """Stage 4a: falling particles seen through (streaks)."""
+
+    def opaque_particles(
+        self, frame: WeatherFrame, intensity: float, rng: np.random.Generator
+    ) -> None:
+        """Stage 4b: falling particles drawn over the translucent ones (flakes)."""
+
+    def lens(self, image: np.ndarray, intensity: float) -> np.ndarray:
+        """Stage 5: the lens, on the finished ``(H, W, 3)`` uint8 image."""
+        return image
+
+
+class Fog(WeatherEffect):
+    name = "fog"
+    extinction = 0.14
+    haze = FOG
+
+
+class Snow(WeatherEffect):
+    name = "snow"
+    extinction = 0.035
+    haze = SNOW
+
+    def cover(self, frame: WeatherFrame, intensity: float) -> None:
+        frame.blend(SNOW, intensity * frame.ground * (0.85 - 0.35 * frame.road))
+        frame.blend(SNOW_SKY, 0.6 * intensity * frame.sky)
+
+    def opaque_particles(
+        self, frame: WeatherFrame, intensity: float, rng: np.random.Generator
+    ) -> None:
+        h, w = frame.shape
+        n = int(900 * intensity)
+        xs = rng.integers(0, w, n)
+        ys = rng.integers(0, h, n)
+        big = rng.random(n) < 0.3  # 2x2 flakes
+        right, below = np.minimum(xs[big] + 1, w - 1), np.minimum(ys[big] + 1, h - 1)
+        xs = np.concatenate([xs, right, xs[big], right])
+        ys = np.concatenate([ys, ys[big], below, below])
+        flake = (SNOW * frame.particle_light)[:, None]
+        rgb = frame.rgb
+        rgb[:, ys, xs] += (flake - rgb[:, ys, xs]) * 0.85
+
+
+class Rain(WeatherEffect):
+    name = "rain"
+    extinction = 0.03
+    haze = RAIN_SKY
+
+    def cover(self, frame: WeatherFrame, intensity: float) -> None:
+        frame.rgb *= 1.0 - 0.35 * intensity
+        frame.blend(RAIN_SKY * (1.0 - 0.35 * intensity), 0.8 * intensity * frame.sky)
+        # wet asphalt mirrors the (grey) sky, more at grazing angles far ahead
+        wet = 0.55 * intensity * frame.maps.sheen * frame.road * (1.0 - frame.marking)
+        frame.blend(RAIN_SKY, wet)
+
+    def translucent_particles(
+        self, frame: WeatherFrame, intensity: float, rng: np.random.Generator
+    ) -> None:
+        h, w = frame.shape
+        layer = np.zeros((h, w), np.uint8)
+        n = int(260 * intensity)
+        x0 = rng.uniform(0, w, n)
+        y0 = rng.uniform(-20, h, n)
+        length = rng.uniform(6, 16, n)
+        tilt = rng.normal(0.25, 0.05, n)
+        starts = np.stack([x0, y0], axis=1)
+        ends = np.stack([x0 + tilt * length, y0 + length], axis=1)
+        lines = np.round(np.stack([starts, ends], axis=1)).astype(np.int32)
+        cv2.polylines(layer, list(lines), False, 255, 1, cv2.LINE_AA)
+        streak = np.float32(210.0 * frame.particle_light)
+        frame.rgb += (streak - frame.rgb) * (layer * np.float32(0.45 / 255.0))
+
+    def lens(self, image: np.ndarray, intensity: float) -> np.ndarray:
+        # water on the glass blurs the whole frame
+        return cv2.GaussianBlur(image, (0, 0), 0.5 + 1.3 * intensity)
+
+
+class Night(WeatherEffect):
+    name = "night"
+
+    def light(self, frame: WeatherFrame, intensity: float) -> None:
+        maps = frame.maps
+        frame.ambient = 1.0 - 0.93 * intensity
+        frame.rgb *= frame.ambient + intensity * (maps.headlight + frame.marking * maps.retro)
+        frame.blend(NIGHT_SKY, intensity * frame.sky)
+        frame.haze_light = frame.ambient + 0.12 * intensity
+        frame.particle_light = max(frame.ambient, 0.45 * intensity)
+
+
+EFFECTS: dict[str, WeatherEffect] = {}
+"""The registered effects by name, in composition order."""
+
+
+def register_effect(effect: WeatherEffect) -> WeatherEffect:
+    """Add ``effect`` under its name (after those already registered); returns it."""
+    if effect.name in EFFECTS or effect.name == "nominal":
+        raise ValueError(f"weather effect '{effect.name}' is already registered")
+    EFFECTS[effect.name] = effect
+    return effect
+
+
+# The order is the composition order within each stage: snow cover under the rain's darkening,
+# the haze colours summed fog first (the arithmetic of the recorded logs depends on it).
+for _effect in (Fog(), Snow(), Rain(), Night()):
+    register_effect(_effect)
+
+
+def _atmosphere(frame: WeatherFrame, active: list[tuple[WeatherEffect, float]]) -> None:
+    """Stage 3: one extinction and one haze colour from every effect that adds haze."""
+    hazy = [(effect, i) for effect, i in active if effect.haze is not None]
+    beta = 0.0
+    for effect, i in hazy:
+        beta += effect.extinction * i
+    if beta <= 0:
+        return
+    colour = np.zeros(3, np.float32)
+    weight = 0.0
+    for effect, i in hazy:
+        colour = colour + i * effect.haze
+        weight += i
+    transmission = np.exp(-beta * frame.maps.distance)
+    frame.blend(colour / max(weight, 1e-6) * frame.haze_light, 1.0 - transmission)
+
+
 def apply_weather(
     view: np.ndarray,
     maps: WeatherMaps,
@@ -82,77 +269,20 @@ def apply_weather(
     Returns:
         ``(H, W, 3)`` RGB uint8.
     """
-    snow = intensities.get("snow", 0.0)
-    rain = intensities.get("rain", 0.0)
-    night = intensities.get("night", 0.0)
-    fog = intensities.get("fog", 0.0)
-    if snow <= 0 and rain <= 0 and night <= 0 and fog <= 0:
+    active = [(e, i) for name, e in EFFECTS.items() if (i := intensities.get(name, 0.0)) > 0]
+    if not active:
         return cv2.cvtColor(view, cv2.COLOR_RGBA2RGB)
-    # planar (3, H, W) float32: per-pixel weights broadcast over whole contiguous planes,
-    # several times faster than over the last axis of an interleaved image
-    r, g, b, code_u8 = cv2.split(view)
-    rgb = np.stack([r, g, b]).astype(np.float32)
-    code = code_u8.astype(np.float32)
-    marking = np.clip((code - 128.0) * (1.0 / 127.0), 0.0, 1.0)
-    road = np.clip(code * (1.0 / 128.0), 0.0, 1.0)
-    ground = (1.0 - maps.sky) * (1.0 - maps.hood)
-    sky = maps.sky
-
-    def blend(colour: np.ndarray, weight: np.ndarray | float) -> None:
-        nonlocal rgb
-        rgb += (colour[:, None, None] - rgb) * weight
-
-    # 1. ground cover
-    if snow > 0:
-        blend(SNOW, snow * ground * (0.85 - 0.35 * road))
-        blend(SNOW_SKY, 0.6 * snow * sky)
-    if rain > 0:
-        rgb *= 1.0 - 0.35 * rain
-        blend(RAIN_SKY * (1.0 - 0.35 * rain), 0.8 * rain * sky)
-        # wet asphalt mirrors the (grey) sky, more at grazing angles far ahead
-        blend(RAIN_SKY, 0.55 * rain * maps.sheen * road * (1.0 - marking))
-
-    # 2. light
-    ambient = 1.0 - 0.93 * night
-    if night > 0:
-        rgb *= ambient + night * (maps.headlight + marking * maps.retro)
-        blend(NIGHT_SKY, night * sky)
-
-    # 3. atmosphere: fog, plus the haze of falling snow or rain
-    beta = 0.14 * fog + 0.035 * snow + 0.03 * rain
-    if beta > 0:
-        transmission = np.exp(-beta * maps.distance)
-        haze = (fog * FOG + snow * SNOW + rain * RAIN_SKY) / max(fog + snow + rain, 1e-6)
-        blend(haze * (ambient + 0.12 * night), 1.0 - transmission)
-
-    # 4. particles
-    _, h, w = rgb.shape
-    particle_light = max(ambient, 0.45 * night)
-    if rain > 0:
-        layer = np.zeros((h, w), np.uint8)
-        n = int(260 * rain)
-        x0 = rng.uniform(0, w, n)
-        y0 = rng.uniform(-20, h, n)
-        length = rng.uniform(6, 16, n)
-        tilt = rng.normal(0.25, 0.05, n)
-        starts = np.stack([x0, y0], axis=1)
-        ends = np.stack([x0 + tilt * length, y0 + length], axis=1)
-        lines = np.round(np.stack([starts, ends], axis=1)).astype(np.int32)
-        cv2.polylines(layer, list(lines), False, 255, 1, cv2.LINE_AA)
-        rgb += (np.float32(210.0 * particle_light) - rgb) * (layer * np.float32(0.45 / 255.0))
-    if snow > 0:
-        n = int(900 * snow)
-        xs = rng.integers(0, w, n)
-        ys = rng.integers(0, h, n)
-        big = rng.random(n) < 0.3
-        xs = np.concatenate([xs, np.minimum(xs[big] + 1, w - 1), xs[big], np.minimum(xs[big] + 1, w - 1)])
-        ys = np.concatenate([ys, ys[big], np.minimum(ys[big] + 1, h - 1), np.minimum(ys[big] + 1, h - 1)])
-        flake = (SNOW * particle_light)[:, None]
-        rgb[:, ys, xs] += (flake - rgb[:, ys, xs]) * 0.85
-
-    # 5. lens: water on the glass blurs the whole frame
-    out = np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
-    image = cv2.merge([out[0], out[1], out[2]])
-    if rain > 0:
-        image = cv2.GaussianBlur(image, (0, 0), 0.5 + 1.3 * rain)
+    frame = WeatherFrame(view, maps)
+    for effect, i in active:
+        effect.cover(frame, i)
+    for effect, i in active:
+        effect.light(frame, i)
+    _atmosphere(frame, active)
+    for effect, i in active:
+        effect.translucent_particles(frame, i, rng)
+    for effect, i in active:
+        effect.opaque_particles(frame, i, rng)
+    image = frame.to_image()
+    for effect, i in active:
+        image = effect.lens(image, i)
     return image
