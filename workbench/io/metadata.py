@@ -8,6 +8,7 @@ which.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -16,6 +17,19 @@ from workbench.errors import ConfigError, SchemaError
 from workbench.io import schemas
 
 ROLES = ("nominal", "anomalous")
+NOMINAL_CONDITIONS = ("", "nominal")
+
+
+def default_role(*, condition: str | None = None, name: str = "") -> str:
+    """The role of a run whose role is not given.
+
+    A run driven in a known condition is ``nominal`` in the nominal condition and
+    ``anomalous`` in any other. Where the condition is not known (a log recorded elsewhere, such
+    as a Udacity CSV), the name decides: ``nominal`` when it says nominal or normal.
+    """
+    if condition is not None:
+        return "nominal" if condition.strip().lower() in NOMINAL_CONDITIONS else "anomalous"
+    return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,7 +12,7 @@ from workbench.errors import ConfigError, LogFormatError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.mcap_log import LogWriter
-from workbench.io.metadata import ROLES, SimulationInfo
+from workbench.io.metadata import ROLES, SimulationInfo, default_role
 from workbench.io.udacity import UdacityLog, frame_timestamps, read_udacity_log
 from workbench.progress import progress_bar
 
@@ -56,11 +55,6 @@ class IngestResult:
     seconds: float
 
 
-def default_role(name: str) -> str:
-    """A simulation whose name says ``nominal`` or ``Normal`` is nominal; others anomalous."""
-    return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
-
-
 def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None) -> SimulationInfo:
     name = config.name or log.folder.resolve().name
     first = log.first_row
@@ -69,7 +63,7 @@ def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_sou
     return SimulationInfo(
         name=name,
         benchmark=config.benchmark,
-        role=config.role or default_role(name),
+        role=config.role or default_role(name=name),
         origin="udacity-csv",
         simulator="udacity",
         track=track,
