@@ -1,4 +1,8 @@
-"""`workbench simulate`: record closed-loop runs of the built-in lane-keeping simulator."""
+"""`workbench simulate`: record closed-loop runs of the built-in lane-keeping simulator.
+
+``simulate --out RUN.mcap ...`` records one run; ``simulate campaign FILE --out DIR`` records
+the runs of a campaign (``simulate --campaign FILE --out DIR`` still works, as an alias).
+"""
 
 from __future__ import annotations
 
@@ -7,93 +11,132 @@ from pathlib import Path
 import typer
 
 from cli._common import QUIET_OPTION, console, guarded
+from cli._monitor import (
+    CALIBRATION_BENCHMARK_OPTION,
+    CONFIDENCE_OPTION,
+    QUIET_PERIOD_OPTION,
+    SAFE_SPEED_OPTION,
+)
+
+simulate_app = typer.Typer(no_args_is_help=False)
+
+# the options of one run (module constants: one line each in the command's signature)
+OUT = typer.Option(None, "--out", "-o", help="The .mcap log to write.")
+DRIVER = typer.Option(
+    None, help="'expert' (default) or the path of a trained model (checkpoint or ensemble folder)."
+)
+TRACK = typer.Option(None, help="lake (default), twisty, oval, or seed:<n>.")
+CONDITION = typer.Option(
+    None,
+    help="nominal (default), fog, rain, snow, night, combined with '+', each with :0.4 or "
+    ":ramp(0,1).",
+)
+LAPS = typer.Option(None, help="Run length in laps (default 1).")
+DURATION = typer.Option(None, "--duration", help="Run length in seconds, instead of laps.")
+SEED = typer.Option(None, help="Seed of the driver noise and the weather particles (default 0).")
+FPS = typer.Option(None, help="Frames per second (default 20).")
+DIRECTION = typer.Option(None, help="normal (default) or reverse.")
+SPEED = typer.Option(None, help="Cruising speed in m/s (default 8).")
+RECOVERY_EVERY = typer.Option(
+    None,
+    "--recovery-every",
+    help="Displace the car off centre every so many seconds (recovery training data).",
+)
+NAME = typer.Option(None, help="Simulation name (default: the --out file name without .mcap).")
+BENCHMARK = typer.Option(None, help="Benchmark of the run (default 'workbench').")
+ROLE = typer.Option(
+    None, help="nominal or anomalous (default: nominal for the nominal condition, else anomalous)."
+)
+CAMPAIGN_ALIAS = typer.Option(
+    None, "--campaign", help="Same as `simulate campaign FILE` (with --out DIR).", hidden=True
+)
+MONITOR = typer.Option(
+    None,
+    "--monitor",
+    help="Score every frame online with this scorer (NAME[:k=v,...], as in `workbench score`) "
+    "and raise alarms.",
+)
+CALIBRATION = typer.Option(
+    None,
+    "--calibration",
+    help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds.",
+)
+FAILSAFE = typer.Option(
+    None,
+    "--failsafe",
+    help="With --monitor: act on alarms, 'slow' (to --safe-speed) or 'stop'; resume after "
+    "--quiet-period.",
+)
 
 
-@guarded
-def simulate(
-    out: Path = typer.Option(..., "--out", "-o", help="The .mcap log to write (a folder with --campaign)."),
-    driver: str | None = typer.Option(None, help="'expert' (default) or the path of a trained model (checkpoint or ensemble folder)."),
-    track: str | None = typer.Option(None, help="lake (default), twisty, oval, or seed:<n>."),
-    condition: str | None = typer.Option(None, help="nominal (default), fog, rain, snow, night, combined with '+', each with :0.4 or :ramp(0,1)."),
-    laps: float | None = typer.Option(None, help="Run length in laps (default 1)."),
-    duration: float | None = typer.Option(None, "--duration", help="Run length in seconds, instead of laps."),
-    seed: int | None = typer.Option(None, help="Seed of the driver noise and the weather particles (default 0)."),
-    fps: float | None = typer.Option(None, help="Frames per second (default 20)."),
-    direction: str | None = typer.Option(None, help="normal (default) or reverse."),
-    speed: float | None = typer.Option(None, help="Cruising speed in m/s (default 8)."),
-    recovery_every: float | None = typer.Option(None, "--recovery-every", help="Displace the car off centre every so many seconds (recovery training data)."),
-    name: str | None = typer.Option(None, help="Simulation name (default: the --out file name without .mcap)."),
-    benchmark: str | None = typer.Option(None, help="Benchmark of the run (default 'workbench')."),
-    role: str | None = typer.Option(None, help="nominal or anomalous (default: nominal for the nominal condition, anomalous otherwise)."),
-    campaign: Path | None = typer.Option(None, "--campaign", help="A campaign TOML (see campaigns/README.md): record all its runs into the --out folder, skipping those already recorded."),
-    force: bool = typer.Option(False, "--force", help="With --campaign: record again runs that are already recorded."),
-    executor: str = typer.Option("local", "--executor", help="With --campaign: local (in-process) or ray (one task per run)."),
-    address: str | None = typer.Option(None, "--address", help="With --executor ray: the cluster address (default: a local Ray)."),
-    monitor: str | None = typer.Option(None, "--monitor", help="Score every frame online with this scorer (NAME[:k=v,...], as in `workbench score`) and raise alarms."),
-    calibration: Path | None = typer.Option(None, "--calibration", help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds."),
-    confidence: float = typer.Option(0.999, "--confidence", help="With --monitor: confidence level of the threshold."),
-    calibration_benchmark: str | None = typer.Option(None, "--calibration-benchmark", help="With --monitor: which benchmark's threshold (needed when the folder has several)."),
-    failsafe: str | None = typer.Option(None, "--failsafe", help="With --monitor: act on alarms, 'slow' (to --safe-speed) or 'stop'; resume after --quiet-period."),
-    safe_speed: float = typer.Option(3.0, "--safe-speed", help="With --failsafe slow: speed while an alarm is on, m/s."),
-    quiet_period: float = typer.Option(2.0, "--quiet-period", help="With --failsafe: seconds without alarm before cruising again."),
-    quiet: bool = QUIET_OPTION,
+def _force_option(hidden: bool = False) -> bool:
+    help_ = "Record again runs that are already recorded."
+    return typer.Option(False, "--force", help=help_, hidden=hidden)
+
+
+def _executor_option(hidden: bool = False) -> str:
+    help_ = "local (in-process) or ray (one task per run)."
+    return typer.Option("local", "--executor", help=help_, hidden=hidden)
+
+
+def _address_option(hidden: bool = False) -> str | None:
+    help_ = "With --executor ray: the cluster address (default: a local Ray)."
+    return typer.Option(None, "--address", help=help_, hidden=hidden)
+
+
+def _record_campaign(
+    file: Path, out: Path, *, quiet: bool, force: bool, executor: str, address: str | None
 ) -> None:
-    """Drive the built-in simulator in closed loop and record the run(s) as MCAP logs."""
+    from workbench.pipeline.campaign import load_campaign
+    from workbench.pipeline.simulate import simulate_campaign
+
+    runs = load_campaign(file)
+    done = simulate_campaign(
+        runs, out, quiet=quiet, force=force, executor=executor, address=address
+    )
+    failures = sum(r.episode.failures for r in done.runs if r.episode)
+    console.print(
+        f"campaign {file}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
+        f"{done.count('replaced')} re-recorded (spec changed), {done.count('skipped')} already "
+        f"there; {failures} failures in the recorded runs; {done.seconds:.1f} s"
+    )
+
+
+def _refuse_run_options(given: dict[str, object], why: str) -> None:
     from workbench.errors import UsageError
-    from workbench.pipeline import simulate as pipeline
 
-    per_run = {
-        "driver": driver, "track": track, "condition": condition, "laps": laps, "duration_s": duration,
-        "seed": seed, "fps": fps, "direction": direction, "speed": speed,
-        "recovery_every_s": recovery_every, "name": name, "benchmark": benchmark, "role": role,
-    }
-    given = {k: v for k, v in per_run.items() if v is not None}
-    if campaign is not None and monitor is not None:
-        raise UsageError("--monitor runs one simulation; for a campaign with and without the fail-safe use `workbench study failsafe`")
-    if campaign is not None:
-        if given:
-            raise UsageError(f"--campaign takes the runs from the file; drop {', '.join('--' + k.replace('_s', '').replace('_', '-') for k in given)}")
-        runs = pipeline.load_campaign(campaign)
-        done = pipeline.simulate_campaign(runs, out, quiet=quiet, force=force, executor=executor, address=address)
-        failures = sum(r.episode.failures for r in done.runs if r.episode)
-        console.print(
-            f"campaign {campaign}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
-            f"{done.count('replaced')} re-recorded (spec changed), {done.count('skipped')} already there; "
-            f"{failures} failures in the recorded runs; {done.seconds:.1f} s"
-        )
-        return
-    if executor != "local" or address is not None:
-        raise UsageError("--executor and --address apply to --campaign runs only")
-    if out.suffix != ".mcap":
-        raise UsageError(f"--out {out}: expected a .mcap file (or use --campaign FILE --out DIR)")
-    data = dict(given)
-    data.setdefault("role", "nominal" if (condition or "nominal").strip().lower() == "nominal" else "anomalous")
-    data.setdefault("name", out.stem)
-    runs = pipeline.parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
-    monitors = []
-    if monitor is not None:
-        if calibration is None:
-            raise UsageError("--monitor needs --calibration RESULTS_DIR (thresholds from `workbench evaluate`)")
-        from workbench.pipeline.monitor import build_monitor
+    if given:
+        flags = ", ".join("--" + k.removesuffix("_s").replace("_", "-") for k in given)
+        raise UsageError(f"{why}; drop {flags}")
 
-        monitors.append(
-            build_monitor(
-                monitor, calibration, confidence, benchmark=calibration_benchmark, failsafe=failsafe, safe_speed=safe_speed, quiet_s=quiet_period
-            )
+
+def _alias_out(out: Path | None, given: dict[str, object], *, monitored: bool) -> Path:
+    """The --out DIR of `simulate --campaign FILE` (the old spelling of `simulate campaign`),
+    refusing what a campaign cannot take."""
+    from workbench.errors import UsageError
+
+    if monitored:
+        raise UsageError(
+            "--monitor runs one simulation; for a campaign with and without the fail-safe "
+            "use `workbench study failsafe`"
         )
-    elif failsafe is not None or calibration is not None:
-        raise UsageError("--calibration and --failsafe go with --monitor SCORER")
-    result = pipeline.simulate(runs[0], out, quiet=quiet, monitors=monitors)
+    _refuse_run_options(given, "--campaign takes the runs from the file")
+    if out is None:
+        raise UsageError("--campaign FILE needs --out DIR")
+    return out
+
+
+def _print_run(out: Path, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
     for online in monitors:
         report = online.report
         console.print(
-            f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence {confidence}), "
-            f"{report.alarms} alarms over {report.alarm_frames} frames, {report.interventions} fail-safe interventions; "
-            f"latency p50 {report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
+            f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
+            f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
+            f"{report.interventions} fail-safe interventions; latency p50 "
+            f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
             f"(frame period {report.frame_period_ms:.0f} ms)"
         )
     ep = result.episode
-    assert ep is not None
     truncated = " (stopped at the frame cap)" if ep.truncated else ""
     console.print(
         f"wrote {out}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
@@ -101,6 +144,91 @@ def simulate(
     )
 
 
+@simulate_app.callback(invoke_without_command=True)
+@guarded
+def simulate(
+    ctx: typer.Context,
+    out: Path | None = OUT,
+    driver: str | None = DRIVER,
+    track: str | None = TRACK,
+    condition: str | None = CONDITION,
+    laps: float | None = LAPS,
+    duration: float | None = DURATION,
+    seed: int | None = SEED,
+    fps: float | None = FPS,
+    direction: str | None = DIRECTION,
+    speed: float | None = SPEED,
+    recovery_every: float | None = RECOVERY_EVERY,
+    name: str | None = NAME,
+    benchmark: str | None = BENCHMARK,
+    role: str | None = ROLE,
+    campaign: Path | None = CAMPAIGN_ALIAS,
+    force: bool = _force_option(hidden=True),
+    executor: str = _executor_option(hidden=True),
+    address: str | None = _address_option(hidden=True),
+    monitor: str | None = MONITOR,
+    calibration: Path | None = CALIBRATION,
+    confidence: float = CONFIDENCE_OPTION,
+    calibration_benchmark: str | None = CALIBRATION_BENCHMARK_OPTION,
+    failsafe: str | None = FAILSAFE,
+    safe_speed: float = SAFE_SPEED_OPTION,
+    quiet_period: float = QUIET_PERIOD_OPTION,
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Drive the built-in simulator in closed loop and record the run as an MCAP log
+    (`simulate campaign FILE` records the runs of a campaign)."""
+    from workbench.errors import UsageError
+    from workbench.pipeline.campaign import parse_campaign
+    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.pipeline.simulate import simulate as record
+
+    per_run = {
+        "driver": driver, "track": track, "condition": condition, "laps": laps,
+        "duration_s": duration, "seed": seed, "fps": fps, "direction": direction, "speed": speed,
+        "recovery_every_s": recovery_every, "name": name, "benchmark": benchmark, "role": role,
+    }  # fmt: skip
+    given = {k: v for k, v in per_run.items() if v is not None}
+    if ctx.invoked_subcommand is not None:  # `simulate campaign ...` has options of its own
+        _refuse_run_options(given, f"`simulate {ctx.invoked_subcommand}` reads the runs of a file")
+        return
+    if campaign is not None:  # the alias of `simulate campaign FILE`
+        folder = _alias_out(out, given, monitored=monitor is not None)
+        _record_campaign(
+            campaign, folder, quiet=quiet, force=force, executor=executor, address=address
+        )
+        return
+    if executor != "local" or address is not None:
+        raise UsageError("--executor and --address apply to campaigns only")
+    if out is None or out.suffix != ".mcap":
+        raise UsageError(
+            f"--out {out or '(missing)'}: expected a .mcap file (or use `simulate campaign FILE "
+            "--out DIR`)"
+        )
+    options = MonitorOptions(
+        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed, quiet_period
+    )
+    data = {"name": out.stem, **given}
+    runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
+    monitors = [options.build()] if options.enabled else []
+    result = record(runs[0], out, quiet=quiet, monitors=monitors)
+    _print_run(out, result, monitors, confidence)
+
+
+@simulate_app.command("campaign")
+@guarded
+def campaign(
+    file: Path = typer.Argument(..., help="A campaign TOML (see campaigns/README.md)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder of the runs' logs."),
+    force: bool = _force_option(),
+    executor: str = _executor_option(),
+    address: str | None = _address_option(),
+    quiet: bool = QUIET_OPTION,
+) -> None:
+    """Record every run of a campaign into the --out folder, skipping those already recorded
+    with the same spec (an interrupted campaign resumes where it stopped)."""
+    _record_campaign(file, out, quiet=quiet, force=force, executor=executor, address=address)
+
+
 def register(app: typer.Typer) -> None:
-    """Add the `simulate` command to the app."""
-    app.command("simulate")(simulate)
+    """Add the `simulate` command (and its `campaign` subcommand) to the app."""
+    app.add_typer(simulate_app, name="simulate")

@@ -7,6 +7,12 @@ from pathlib import Path
 import typer
 
 from cli._common import QUIET_OPTION, console, guarded
+from cli._monitor import (
+    CALIBRATION_BENCHMARK_OPTION,
+    CONFIDENCE_OPTION,
+    QUIET_PERIOD_OPTION,
+    SAFE_SPEED_OPTION,
+)
 
 study_app = typer.Typer(help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True)
 
@@ -18,11 +24,11 @@ def failsafe(
     monitor: str = typer.Option(..., "--monitor", help="Scorer of the online monitor (NAME[:k=v,...])."),
     calibration: Path = typer.Option(..., "--calibration", help="`workbench evaluate` results folder with the scorer's thresholds."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder for baseline/ and failsafe/ logs and failsafe.parquet."),
-    confidence: float = typer.Option(0.999, "--confidence", help="Confidence level of the threshold."),
-    calibration_benchmark: str | None = typer.Option(None, "--calibration-benchmark", help="Which benchmark's threshold, when the folder has several."),
+    confidence: float = CONFIDENCE_OPTION,
+    calibration_benchmark: str | None = CALIBRATION_BENCHMARK_OPTION,
     mode: str = typer.Option("slow", "--failsafe", help="slow or stop."),
-    safe_speed: float = typer.Option(3.0, "--safe-speed", help="Speed while an alarm is on (slow), m/s."),
-    quiet_period: float = typer.Option(2.0, "--quiet-period", help="Seconds without alarm before cruising again."),
+    safe_speed: float = SAFE_SPEED_OPTION,
+    quiet_period: float = QUIET_PERIOD_OPTION,
     only: list[str] | None = typer.Option(None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -30,17 +36,17 @@ def failsafe(
     from rich.table import Table
 
     from workbench.errors import UsageError
-    from workbench.pipeline.failsafe import failsafe_study
-    from workbench.pipeline.monitor import build_monitor
-    from workbench.pipeline.simulate import load_campaign
+    from workbench.pipeline.campaign import load_campaign
+    from workbench.pipeline.failsafe_study import failsafe_study
+    from workbench.pipeline.monitor import MonitorOptions
 
+    options = MonitorOptions(
+        monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period
+    )
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
-    def make_monitor():  # a fresh monitor (scorer state, alarm, fail-safe) for every run
-        return build_monitor(monitor, calibration, confidence, benchmark=calibration_benchmark, failsafe=mode, safe_speed=safe_speed, quiet_s=quiet_period)
-
-    study = failsafe_study(runs, make_monitor, out, quiet=quiet)
+    study = failsafe_study(runs, options.build, out, quiet=quiet)  # a fresh monitor per run
     table = Table("role", "runs", "failures without", "failures with", "prevented", "new", "interventions", "engaged s", "latency p50 ms", "p99 ms", "frame ms")
     for row in study.totals().iter_rows(named=True):
         table.add_row(
@@ -50,7 +56,10 @@ def failsafe(
         )  # fmt: skip
     console.print(table)
     label, threshold = study.table["monitor"][0], study.table["threshold"][0]
-    console.print(f"threshold {threshold:.4g} ({label} at {confidence}); table {out / 'failsafe.parquet'}; {study.seconds:.0f} s")
+    console.print(
+        f"threshold {threshold:.4g} ({label} at {confidence}); table {study.table_path}; "
+        f"{study.seconds:.0f} s"
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -97,3 +97,20 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
     assert sorted(p.name for p in (out / "failsafe").iterdir()) == ["a-fog-0.5.mcap"]
     none = CliRunner().invoke(app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"])
     assert none.exit_code == 2 and "no run matches --only snow" in none.output
+
+
+def test_monitor_options_check_what_goes_together_and_build_fresh_monitors(tmp_path, mcd_model):
+    from workbench.errors import UsageError
+    from workbench.pipeline.monitor import MonitorOptions
+
+    assert not MonitorOptions().enabled
+    with pytest.raises(UsageError, match="--monitor needs --calibration"):
+        MonitorOptions("mc_dropout")
+    for lonely in ({"calibration": tmp_path}, {"failsafe": "slow"}):
+        with pytest.raises(UsageError, match="go with --monitor SCORER"):
+            MonitorOptions(**lonely)
+    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.99, "threshold": 0.3, "protocol": "workbench"}])
+    options = MonitorOptions(f"mc_dropout:model={mcd_model},samples=4,label=mon", results, 0.99, failsafe="stop", quiet_s=1.0)
+    first, second = options.build(), options.build()
+    assert first is not second and first.config.threshold == second.config.threshold == 0.3
+    assert first.config.failsafe.mode == "stop" and first.config.failsafe.quiet_s == 1.0

@@ -8,8 +8,8 @@ import pytest
 from tests.monitoring.test_online_monitor import BrightnessScorer, LateExpert
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
-from workbench.pipeline.failsafe import failsafe_study
-from workbench.pipeline.simulate import parse_campaign
+from workbench.pipeline.campaign import parse_campaign
+from workbench.pipeline.failsafe_study import failsafe_study
 
 
 @pytest.mark.slow
@@ -40,3 +40,13 @@ def test_study_counts_prevented_failures_and_nominal_interventions(tmp_path):
     assert (tmp_path / "study" / "failsafe" / "late-fog.mcap").exists()
     totals = study.totals()
     assert totals.filter(pl.col("role") == "nominal")["interventions"].item() == 1
+
+
+def test_study_folder_layout(tmp_path):
+    from workbench.pipeline.failsafe_study import arm_dir, study_log_path, study_table_path
+
+    assert study_log_path(tmp_path, "baseline", "r1") == tmp_path / "baseline" / "r1.mcap"
+    assert study_log_path(tmp_path, "failsafe", "r1") == arm_dir(tmp_path, "failsafe") / "r1.mcap"
+    assert study_table_path(tmp_path) == tmp_path / "failsafe.parquet"
+    with pytest.raises(ValueError, match="arm must be one of baseline, failsafe"):
+        arm_dir(tmp_path, "handover")

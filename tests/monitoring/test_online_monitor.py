@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from workbench.io import LogWriter, SimulationInfo, read_frame_table
+from workbench.io.episode_log import McapRecorder
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import ALARM_TOPIC, FAILSAFE_TOPIC, MonitorConfig, OnlineMonitor
 from workbench.scoring.base import FrameScores
@@ -53,7 +54,8 @@ SPEC = EpisodeSpec(track="lake", duration_s=16, speed=8.0, seed=3)
 
 
 def _run(monitor, log=None):
-    return run_episode(SPEC, LateExpert("lake"), monitors=[monitor] if monitor else [], log=log)
+    recorder = McapRecorder(log, SPEC.jpeg_quality) if log is not None else None
+    return run_episode(SPEC, LateExpert("lake"), monitors=[monitor] if monitor else [], recorder=recorder)
 
 
 @pytest.mark.slow

@@ -126,3 +126,38 @@ def test_a_road_and_its_reverse_share_one_texture() -> None:
     forward, origin = _build_texture(track, 0.1, 5.0)
     backward, origin_back = _build_texture(track.reversed(), 0.1, 5.0)
     assert origin == origin_back and np.array_equal(forward[0], backward[0])
+
+
+def test_a_new_condition_is_one_class_and_its_registration(scene: dict) -> None:
+    from workbench.errors import ConfigError
+    from workbench.sim.weather import EFFECTS, WeatherEffect, WeatherFrame, register_effect
+
+    class Dust(WeatherEffect):
+        """A brown haze: the atmosphere stage only (an extinction and a colour)."""
+
+        name = "dust"
+        extinction = 0.2
+        haze = np.array([150, 110, 60], np.float32)
+
+    class Sepia(WeatherEffect):
+        name = "sepia"
+
+        def cover(self, frame: WeatherFrame, intensity: float) -> None:
+            frame.blend(np.array([112, 66, 20], np.float32), 0.5 * intensity)
+
+    with pytest.raises(ConfigError, match="unknown effect 'dust'"):
+        parse_condition("dust:0.5")
+    register_effect(Dust())
+    register_effect(Sepia())
+    try:
+        with pytest.raises(ValueError, match="already registered"):
+            register_effect(Dust())
+        assert parse_condition("dust:ramp(0,1)+night").spec() == "dust:ramp(0,1)+night:1"
+        dust, sepia = frame("dust:1"), frame("sepia:1")
+        far = scene["ground"] & (scene["distance"] > 30)
+        # far ground turns to the dust colour; the red-blue balance of the whole frame shifts
+        assert np.abs(dust[far] - Dust.haze).mean() < 20
+        assert (sepia[..., 0] - sepia[..., 2]).mean() > (scene["nominal"][..., 0] - scene["nominal"][..., 2]).mean() + 40
+        assert np.array_equal(frame("fog:0.5"), frame("fog:0.5+dust:0"))  # at 0: no effect
+    finally:
+        del EFFECTS["dust"], EFFECTS["sepia"]

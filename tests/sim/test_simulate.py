@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 
 from cli.main import app
 from workbench.io import LogReader, channels, read_frame_table
-from workbench.pipeline.simulate import RunSpec, load_campaign, simulate, simulate_campaign
+from workbench.pipeline.campaign import RunSpec, load_campaign
+from workbench.pipeline.simulate import simulate, simulate_campaign
 from workbench.sim.drivers import ConstantDriver
 from workbench.sim.episode import EpisodeSpec
 from workbench.sim.observation import Observation
@@ -243,3 +244,53 @@ def test_ray_campaign_records_the_same_bytes_as_local(tmp_path: Path) -> None:
     assert [r.status for r in remote.runs] == ["recorded", "recorded"]
     for a, b in zip(local.runs, remote.runs, strict=True):
         assert a.out.read_bytes() == b.out.read_bytes()
+
+
+def test_campaign_command_and_its_alias_record_the_same_bytes(tmp_path: Path) -> None:
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('duration_s = 0.5\ntrack = "oval"\n[[runs]]\nname = "c-{condition}"\ncondition = ["nominal", "rain:0.6"]\n')
+    new = runner.invoke(app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "--quiet"])
+    assert new.exit_code == 0, new.output
+    assert "2 runs into" in new.output and "2 recorded" in new.output
+    alias = runner.invoke(app, ["simulate", "--campaign", str(campaign), "--out", str(tmp_path / "alias"), "-q"])
+    assert alias.exit_code == 0, alias.output
+    for name in ("c-nominal.mcap", "c-rain-0.6.mcap"):
+        assert (tmp_path / "new" / name).read_bytes() == (tmp_path / "alias" / name).read_bytes()
+    again = runner.invoke(app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "-q"])
+    assert again.exit_code == 0 and "2 already there" in again.output
+    # a run without a role takes it from its condition
+    assert [r.role for r in load_campaign(campaign)] == ["nominal", "anomalous"]
+
+
+def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
+    campaign = tmp_path / "c.toml"
+    campaign.write_text("[[runs]]\n")
+    before = runner.invoke(app, ["simulate", "--seed", "3", "campaign", str(campaign), "--out", str(tmp_path)])
+    assert before.exit_code == 2 and "drop --seed" in before.output
+    missing = runner.invoke(app, ["simulate", "--track", "oval"])
+    assert missing.exit_code == 2 and "expected a .mcap file" in missing.output
+    remote = runner.invoke(app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"])
+    assert remote.exit_code == 2 and "apply to campaigns only" in remote.output
+    lonely = runner.invoke(app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--failsafe", "slow"])
+    assert lonely.exit_code == 2 and "go with --monitor" in lonely.output
+    assert not (tmp_path / "x.mcap").exists()
+    help_ = runner.invoke(app, ["simulate", "--help"])
+    assert help_.exit_code == 0 and "campaign" in help_.output
+
+
+@pytest.mark.parametrize(
+    ("given", "role"),
+    [
+        ({"condition": "nominal"}, "nominal"),
+        ({"condition": " Nominal "}, "nominal"),
+        ({"condition": ""}, "nominal"),
+        ({"condition": "fog:0"}, "anomalous"),  # a fog run, even at intensity 0
+        ({"condition": "night", "name": "nominal-night"}, "anomalous"),  # the condition decides
+        ({"name": "xai-track1-Normal"}, "nominal"),  # no condition known: the name decides
+        ({"name": "xai-track1-fog-10"}, "anomalous"),
+    ],
+)
+def test_default_role_one_rule(given: dict[str, str], role: str) -> None:
+    from workbench.io.metadata import default_role
+
+    assert default_role(**given) == role

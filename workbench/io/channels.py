@@ -25,6 +25,7 @@ IMAGE_SCHEMA = "foxglove.CompressedImage"
 SIMULATION_METADATA = "simulation"
 SCORER_METADATA_PREFIX = "scorer:"  # one record per scorer in a derived log: "scorer:<label>"
 SOURCE_METADATA = "source"  # derived logs: the source log's sha256 and path
+EPISODE_METADATA = "episode"  # simulated logs: the run's summary (frames, failures, |cte|)
 
 # Frame-table columns of the scalar and flag channels.
 STEERING_COLUMN = "steering"

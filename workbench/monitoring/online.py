@@ -3,7 +3,8 @@
 Plugged into :func:`workbench.sim.episode.run_episode` as a step monitor. Every frame it scores
 the camera image with the same scorer code as offline scoring (batch of one), feeds the score to
 the trailing one-second window-max alarm, and, with a fail-safe, asks the loop for a lower
-target speed while the alarm is on. Into the run's log it writes:
+target speed while the alarm is on. Into the run's log (through the run's recorder, the MCAP
+one of ``workbench.io.episode_log``) it writes:
 
 - ``/uncertainty/<label>``: the score, with ``threshold``, ``window_max`` and ``alarm`` (so a
   monitored log can be evaluated offline like any derived log);
@@ -93,11 +94,11 @@ class OnlineMonitor:
 
     # -- StepMonitor --------------------------------------------------------------------------
 
-    def start(self, spec: Any, log: Any) -> None:
+    def start(self, spec: Any, recorder: Any) -> None:
         self.scorer.reset()
         self._alarm.reset()
         self._failsafe = FailSafe(self.config.failsafe) if self.config.failsafe else None
-        self._log = log
+        self._log = recorder  # None when the run is not recorded
         self._latencies = []
         self.report = MonitorReport(label=self.label, frame_period_ms=1000.0 / float(spec.fps))
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import polars as pl
 
-from workbench.errors import CalibrationError
+from workbench.errors import CalibrationError, UsageError
 from workbench.evaluation.thresholds import threshold_for
 from workbench.io.tables import load_thresholds
 from workbench.monitoring.failsafe import FailSafeConfig
@@ -61,3 +62,57 @@ def build_monitor(
         calibration={"results": str(calibration), "benchmark": chosen, "protocol": CALIBRATION_PROTOCOL, "scorer": scorer},
     )
     return OnlineMonitor(spec.build(), label, config)
+
+
+@dataclass(frozen=True)
+class MonitorOptions:
+    """The online-monitor options that ``simulate`` and ``study failsafe`` share.
+
+    Attributes:
+        scorer: the monitor's scorer, ``NAME[:k=v,...]``; None: no monitor.
+        calibration: the ``workbench evaluate`` results folder with the scorer's thresholds.
+        confidence: confidence level of the threshold.
+        benchmark: which benchmark's threshold (needed when the folder has several).
+        failsafe: what the fail-safe does on an alarm (``slow``, ``stop``); None: only monitor.
+        safe_speed: speed while the fail-safe is engaged in ``slow`` mode, m/s.
+        quiet_s: seconds without an alarm before the fail-safe releases.
+
+    Raises:
+        UsageError: a scorer without a calibration folder, or calibration or fail-safe options
+            without a scorer.
+    """
+
+    scorer: str | None = None
+    calibration: Path | None = None
+    confidence: float = 0.999
+    benchmark: str | None = None
+    failsafe: str | None = None
+    safe_speed: float = 3.0
+    quiet_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.scorer is None:
+            if self.calibration is not None or self.failsafe is not None:
+                raise UsageError("--calibration and --failsafe go with --monitor SCORER")
+        elif self.calibration is None:
+            raise UsageError(
+                "--monitor needs --calibration RESULTS_DIR (thresholds from `workbench evaluate`)"
+            )
+
+    @property
+    def enabled(self) -> bool:
+        return self.scorer is not None
+
+    def build(self) -> OnlineMonitor:
+        """A fresh monitor (scorer state, alarm, fail-safe) for one run."""
+        if self.scorer is None or self.calibration is None:
+            raise UsageError("no monitor: give --monitor SCORER and --calibration RESULTS_DIR")
+        return build_monitor(
+            self.scorer,
+            self.calibration,
+            self.confidence,
+            benchmark=self.benchmark,
+            failsafe=self.failsafe,
+            safe_speed=self.safe_speed,
+            quiet_s=self.quiet_s,
+        )

@@ -1,25 +1,25 @@
 """``simulate``: record closed-loop runs of the built-in simulator as simulation logs.
 
-One run (:func:`simulate`) or a campaign of many (:func:`simulate_campaign`, from a TOML file
-read by :func:`load_campaign`; the format is documented in ``campaigns/README.md``). Campaigns
-are resumable: a run whose log exists and carries the same spec hash is skipped.
+One run (:func:`simulate`) or a campaign of many (:func:`simulate_campaign`; the runs come from
+:func:`workbench.pipeline.campaign.load_campaign`). Campaigns are resumable: a run whose log
+exists and carries the same spec hash is skipped.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
-import tomllib
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import ConfigError, LogFormatError
+from workbench.errors import LogFormatError
+from workbench.io.episode_log import McapRecorder
 from workbench.io.mcap_log import LogReader, LogWriter
-from workbench.io.metadata import ROLES, SimulationInfo
-from workbench.names import to_name, validate_name
+from workbench.io.metadata import SimulationInfo
+from workbench.pipeline.campaign import EXPERT, RunSpec
 from workbench.progress import progress_bar
 from workbench.sim.drivers import Driver, ExpertDriver
 from workbench.sim.episode import (
@@ -33,48 +33,8 @@ from workbench.sim.episode import (
 )
 from workbench.sim.track import make_track
 
-EXPERT = "expert"
 ORIGIN = "workbench-sim"
 CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
-DEFAULT_NAME = "{driver}-{track}-{condition}-{direction}-s{seed}"
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One simulation to record.
-
-    Attributes:
-        name: the log's simulation name (also its file name in a campaign).
-        benchmark: benchmark the run belongs to.
-        role: ``nominal`` or ``anomalous``.
-        driver: ``expert`` or the path of a trained model, as written by the user.
-        episode: what is simulated.
-        driver_path: the resolved model path (None for the expert).
-        expert_noise: steering noise of the expert driver.
-    """
-
-    name: str
-    benchmark: str
-    role: str
-    driver: str
-    episode: EpisodeSpec
-    driver_path: Path | None = None
-    expert_noise: float = 0.02
-
-    def __post_init__(self) -> None:
-        validate_name(self.name, "run name")
-        if self.role not in ROLES:
-            raise ConfigError(f"run '{self.name}': role must be one of {', '.join(ROLES)}, got '{self.role}'")
-        if not self.benchmark:
-            raise ConfigError(f"run '{self.name}': benchmark must not be empty")
-        if self.expert_noise < 0:
-            raise ConfigError(f"run '{self.name}': expert_noise must be >= 0, got {self.expert_noise}")
-        if self.driver != EXPERT and self.driver_path is None:
-            object.__setattr__(self, "driver_path", Path(self.driver))
-
-    @property
-    def is_expert(self) -> bool:
-        return self.driver == EXPERT
 
 
 @dataclass(frozen=True)
@@ -177,6 +137,53 @@ def expected_frames(spec: EpisodeSpec) -> int:
     return max(1, int(math.ceil(spec.laps * make_track(spec.track).length / spec.speed * spec.fps)))
 
 
+class _Ticks:
+    """Turns the loop's completed fraction into whole frames for a progress bar's ``advance``."""
+
+    def __init__(self, total: int, advance: Callable[[int], None] | None) -> None:
+        self.total = total
+        self.advance = advance
+        self.done = 0
+
+    def __call__(self, fraction: float) -> None:
+        now = min(self.total, int(fraction * self.total))
+        if self.advance is not None and now > self.done:
+            self.advance(now - self.done)
+        self.done = max(self.done, now)
+
+    def complete(self) -> None:
+        """Advance the bar to the end (a run that stopped early, e.g. at its frame cap)."""
+        if self.advance is not None and self.done < self.total:
+            self.advance(self.total - self.done)
+        self.done = self.total
+
+
+@contextmanager
+def _progress(
+    run: RunSpec, on_progress: Callable[[float], None] | None, quiet: bool
+) -> Iterator[Callable[[float], None] | None]:
+    """The loop's progress callback: ``on_progress``, a progress bar of the run, or none."""
+    if on_progress is not None or quiet:
+        yield on_progress
+        return
+    total = expected_frames(run.episode)
+    with progress_bar(total, f"simulate {run.name}") as advance:
+        ticks = _Ticks(total, advance)
+        yield ticks
+        ticks.complete()
+
+
+def _driver_for(run: RunSpec, sim: Any, cache: _DriverCache) -> Driver:
+    """The driver ``run.driver`` names: the expert on the run's (possibly reversed) track, or
+    the trained model at ``run.driver_path``."""
+    if run.is_expert:
+        return ExpertDriver(
+            sim.track, noise=run.expert_noise, vehicle=sim.vehicle, fps=run.episode.fps
+        )
+    assert run.driver_path is not None
+    return cache.model(run.driver_path)
+
+
 def simulate(
     run: RunSpec,
     out: Path,
@@ -194,146 +201,33 @@ def simulate(
         out: the log to write (replaced if it exists).
         driver: a driver to use instead of the one ``run.driver`` names (its name and sha256
             are recorded).
-        monitors: step monitors plugged into the loop (online scoring, fail-safe).
+        monitors: step monitors plugged into the loop (online scoring, fail-safe); they get
+            the run's :class:`~workbench.io.episode_log.McapRecorder` and log through it.
         on_progress: called with the completed fraction after each frame.
         quiet: no progress bar (when ``on_progress`` is None).
     """
-    cache = _cache or _DriverCache()
     sim = build_simulator(run.episode, render=True)
     if driver is None:
-        if run.is_expert:
-            driver = ExpertDriver(sim.track, noise=run.expert_noise, vehicle=sim.vehicle, fps=run.episode.fps)
-        else:
-            assert run.driver_path is not None
-            driver = cache.model(run.driver_path)
+        driver = _driver_for(run, sim, _cache or _DriverCache())
     info = simulation_info(run, driver.name, driver.sha256)
     started = time.perf_counter()
-    if on_progress is None and not quiet:
-        total = expected_frames(run.episode)
-        with progress_bar(total, f"simulate {run.name}") as advance:
-            state = {"done": 0}
-
-            def tick(fraction: float) -> None:
-                now = min(total, int(fraction * total))
-                if now > state["done"]:
-                    advance(now - state["done"])
-                    state["done"] = now
-
-            with LogWriter(out, info, chunk_size=CHUNK_SIZE) as log:
-                episode = run_episode(run.episode, driver, log=log, monitors=monitors, simulator=sim, on_progress=tick)
-            advance(max(0, total - state["done"]))
-    else:
-        with LogWriter(out, info, chunk_size=CHUNK_SIZE) as log:
-            episode = run_episode(run.episode, driver, log=log, monitors=monitors, simulator=sim, on_progress=on_progress)
+    with (
+        _progress(run, on_progress, quiet) as tick,
+        LogWriter(out, info, chunk_size=CHUNK_SIZE) as log,
+    ):
+        recorder = McapRecorder(log, run.episode.jpeg_quality)
+        episode = run_episode(
+            run.episode,
+            driver,
+            recorder=recorder,
+            monitors=monitors,
+            simulator=sim,
+            on_progress=tick,
+        )
     return RunResult(run.name, out, "recorded", episode, time.perf_counter() - started)
 
 
 # -- campaigns --------------------------------------------------------------------------------
-
-_EPISODE_KEYS = {f.name for f in fields(EpisodeSpec)}
-_PRODUCT_KEYS = ("driver", "track", "condition", "seed", "direction")
-_RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
-_ALLOWED = _EPISODE_KEYS | _RUN_KEYS
-
-
-def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
-    if ref == EXPERT:
-        return None
-    path = Path(ref).expanduser()
-    candidates = [path] if path.is_absolute() else [base / path, cwd / path]
-    for candidate in candidates:
-        if candidate.exists() or candidate.with_suffix(".safetensors").exists():
-            return candidate.resolve()
-    looked = ", ".join(str(c) for c in candidates)
-    raise ConfigError(f"{where}: driver '{ref}' is neither 'expert' nor an existing model path (looked at {looked})")
-
-
-def parse_campaign(
-    data: dict[str, Any], base: Path, *, where: str = "campaign", cwd: Path | None = None, name_groups: bool = True
-) -> list[RunSpec]:
-    """Expand a parsed campaign (the TOML as a dict) into runs, in file order.
-
-    Args:
-        data: top-level defaults and a ``runs`` list of groups.
-        base: folder that relative driver paths are resolved against first (the file's).
-        where: name of the source in error messages.
-        cwd: second folder for relative driver paths (default: the current directory).
-        name_groups: say which ``[[runs]]`` table an error is in (off for the one-run CLI).
-
-    Raises:
-        ConfigError: unknown keys, bad values, missing models, duplicate run names.
-    """
-    cwd = cwd or Path.cwd()
-    groups = data.get("runs")
-    defaults = {k: v for k, v in data.items() if k != "runs"}
-    unknown = sorted(set(defaults) - _ALLOWED)
-    if unknown:
-        raise ConfigError(f"{where}: unknown top-level key(s) {', '.join(unknown)}; allowed: runs, {', '.join(sorted(_ALLOWED))}")
-    if not isinstance(groups, list) or not groups:
-        raise ConfigError(f"{where}: expected at least one [[runs]] table")
-    runs: list[RunSpec] = []
-    seen: dict[str, str] = {}
-    for g, group in enumerate(groups):
-        gwhere = f"{where}: [[runs]] #{g + 1}" if name_groups else where
-        if not isinstance(group, dict):
-            raise ConfigError(f"{gwhere}: expected a table")
-        unknown = sorted(set(group) - _ALLOWED)
-        if unknown:
-            raise ConfigError(f"{gwhere}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(_ALLOWED))}")
-        merged = {**defaults, **group}
-        axes = []
-        for key in _PRODUCT_KEYS:
-            value = merged.get(key, {"driver": EXPERT, "track": "lake", "condition": "nominal", "seed": 0, "direction": "normal"}[key])
-            values = value if isinstance(value, list) else [value]
-            if not values:
-                raise ConfigError(f"{gwhere}: '{key}' is an empty list")
-            axes.append(values)
-        template = merged.get("name", DEFAULT_NAME)
-        for driver, track, condition, seed, direction in itertools.product(*axes):
-            if not isinstance(seed, int) or isinstance(seed, bool):
-                raise ConfigError(f"{gwhere}: seed must be an integer, got {seed!r}")
-            episode_kw = {k: merged[k] for k in _EPISODE_KEYS if k in merged and k not in _PRODUCT_KEYS}
-            try:
-                episode = EpisodeSpec(track=str(track), condition=str(condition), seed=seed, direction=str(direction), **episode_kw)
-            except TypeError as error:
-                raise ConfigError(f"{gwhere}: {error}") from None
-            except ConfigError as error:
-                raise ConfigError(f"{gwhere}: {error}") from None
-            driver = str(driver)
-            driver_path = _resolve_driver(driver, base, cwd, gwhere)
-            driver_label = EXPERT if driver_path is None else driver_path.with_suffix("").name
-            benchmark = str(merged.get("benchmark", "workbench"))
-            role = str(merged.get("role", "nominal"))
-            try:
-                name = template.format(
-                    driver=driver_label, track=track, condition=condition, seed=seed,
-                    direction=direction, benchmark=benchmark, role=role,
-                )
-            except (KeyError, IndexError, ValueError) as error:
-                raise ConfigError(f"{gwhere}: bad name template '{template}' ({error}); placeholders: {', '.join(('driver', 'track', 'condition', 'seed', 'direction', 'benchmark', 'role'))}") from None
-            name = to_name(name)
-            if name in seen:
-                raise ConfigError(f"{gwhere}: run name '{name}' is also produced by {seen[name]}; make the name template tell the runs apart")
-            seen[name] = gwhere
-            try:
-                runs.append(
-                    RunSpec(name, benchmark, role, driver, episode, driver_path=driver_path, expert_noise=float(merged.get("expert_noise", 0.02)))
-                )
-            except ConfigError as error:
-                raise ConfigError(f"{gwhere}: {error}") from None
-    return runs
-
-
-def load_campaign(path: Path) -> list[RunSpec]:
-    """Read and expand a campaign TOML file (format: ``campaigns/README.md``)."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such campaign file") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path}: not valid TOML ({error})") from None
-    return parse_campaign(data, path.resolve().parent, where=str(path))
 
 
 @dataclass(frozen=True)
@@ -351,7 +245,14 @@ class CampaignResult:
 _PROCESS_DRIVERS = _DriverCache()  # models loaded once per process (per worker under Ray)
 
 
-def record_run(run: RunSpec, out: Path, replaced: bool, progress: Callable[[int], None] | None = None) -> RunResult:
+def campaign_log_path(out_dir: str | Path, name: str) -> Path:
+    """Where a campaign keeps the log of run ``name``: ``out_dir/<name>.mcap``."""
+    return Path(out_dir) / f"{name}.mcap"
+
+
+def record_run(
+    run: RunSpec, out: Path, replaced: bool, progress: Callable[[int], None] | None = None
+) -> RunResult:
     """Record one campaign run (the unit of work of an executor).
 
     Args:
@@ -360,18 +261,9 @@ def record_run(run: RunSpec, out: Path, replaced: bool, progress: Callable[[int]
         replaced: a log with another spec was there (reported as ``replaced``).
         progress: ``advance(n_frames)`` as frames are recorded (the local executor's bar).
     """
-    total = expected_frames(run.episode)
-    state = {"done": 0}
-
-    def tick(fraction: float) -> None:
-        now = min(total, int(fraction * total))
-        if progress is not None and now > state["done"]:
-            progress(now - state["done"])
-        state["done"] = max(state["done"], now)
-
-    result = simulate(run, out, on_progress=tick, _cache=_PROCESS_DRIVERS)
-    if progress is not None and state["done"] < total:
-        progress(total - state["done"])
+    ticks = _Ticks(expected_frames(run.episode), progress)
+    result = simulate(run, out, on_progress=ticks, _cache=_PROCESS_DRIVERS)
+    ticks.complete()
     if replaced:
         result = RunResult(result.name, result.out, "replaced", result.episode, result.seconds)
     return result
@@ -391,7 +283,7 @@ def simulate_campaign(
     resumes where it stopped.
 
     Args:
-        runs: the campaign's runs (:func:`load_campaign`).
+        runs: the campaign's runs (:func:`workbench.pipeline.campaign.load_campaign`).
         out_dir: folder of the logs.
         quiet: no progress bar.
         force: record every run again.
@@ -409,7 +301,7 @@ def simulate_campaign(
     weights: list[int] = []
     order: list[int] = []
     for i, run in enumerate(runs):
-        out = out_dir / f"{run.name}.mcap"
+        out = campaign_log_path(out_dir, run.name)
         name, sha = _PROCESS_DRIVERS.identity(run)
         was_there = out.exists()
         if not force and was_there and recorded_spec_hash(out) == _digest(run, name, sha):
@@ -418,7 +310,13 @@ def simulate_campaign(
         tasks.append((run, out, was_there))
         weights.append(expected_frames(run.episode))
         order.append(i)
-    with progress_bar(sum(weights), f"campaign: {len(tasks)} of {len(runs)} runs to record ({pool.name})", quiet=quiet or not tasks) as advance:
+    with progress_bar(
+        sum(weights),
+        f"campaign: {len(tasks)} of {len(runs)} runs to record ({pool.name})",
+        quiet=quiet or not tasks,
+    ) as advance:
         for i, result in zip(order, pool.map(record_run, tasks, weights, advance), strict=True):
             results[i] = result
-    return CampaignResult(out_dir, tuple(results[i] for i in range(len(runs))), time.perf_counter() - started)
+    return CampaignResult(
+        out_dir, tuple(results[i] for i in range(len(runs))), time.perf_counter() - started
+    )

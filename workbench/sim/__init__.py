@@ -8,6 +8,7 @@ from workbench.sim.drivers import ConstantDriver, Driver, ExpertDriver
 from workbench.sim.episode import (
     SIMULATOR_NAME,
     SIMULATOR_VERSION,
+    EpisodeRecorder,
     EpisodeResult,
     EpisodeSpec,
     StepMonitor,
@@ -26,6 +27,7 @@ __all__ = [
     "Condition",
     "ConstantDriver",
     "Driver",
+    "EpisodeRecorder",
     "EpisodeResult",
     "EpisodeSpec",
     "ExpertDriver",

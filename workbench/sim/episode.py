@@ -1,9 +1,10 @@
-"""The closed loop: simulator, driver, step monitors, cruise controller and the log.
+"""The closed loop: simulator, driver, step monitors, cruise controller and the recorder.
 
 One call of :func:`run_episode` is one simulation. Each frame: the driver steers from the
-observation, every monitor sees the observation (and may log to the run's MCAP and ask for a
-lower target speed: the fail-safe hook), the cruise controller turns the target speed into a
-throttle, the frame and its signals are logged, and the simulator steps.
+observation, every monitor sees the observation (and may ask for a lower target speed: the
+fail-safe hook), the cruise controller turns the target speed into a throttle, the frame and its
+commands are reported to the run's recorder (:class:`EpisodeRecorder`; the pipeline's writes
+MCAP), and the simulator steps.
 """
 
 from __future__ import annotations
@@ -12,22 +13,19 @@ import hashlib
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol, runtime_checkable
 
-import cv2
 import numpy as np
 
 from workbench.errors import ConfigError, ModelError
+from workbench.evaluation.events import onset_frames
 from workbench.sim.conditions import Condition, parse_condition
 from workbench.sim.drivers import Driver
 from workbench.sim.observation import Command, Observation
 from workbench.sim.simulator import LaneKeepingSimulator, Simulator
 from workbench.sim.track import make_track
 from workbench.sim.vehicle import VehicleParams, cruise_throttle
-
-if TYPE_CHECKING:
-    from workbench.io import LogWriter
 
 SIMULATOR_NAME = "workbench-lanekeeping"
 # Bump when the rendering or the physics change what a spec records, so that resumed
@@ -78,7 +76,9 @@ class EpisodeSpec:
         if self.duration_s is not None and not self.duration_s > 0:
             raise ConfigError(f"episode: duration_s must be > 0, got {self.duration_s}")
         if self.direction not in DIRECTIONS:
-            raise ConfigError(f"episode: direction must be one of {', '.join(DIRECTIONS)}, got '{self.direction}'")
+            raise ConfigError(
+                f"episode: direction must be one of {', '.join(DIRECTIONS)}, got '{self.direction}'"
+            )
         if not self.speed > 0:
             raise ConfigError(f"episode: speed must be > 0 m/s, got {self.speed}")
         if self.recovery_every_s < 0 or self.recovery_offset < 0:
@@ -102,25 +102,13 @@ class EpisodeSpec:
     def digest(self, driver_name: str = "", driver_sha256: str = "") -> str:
         """sha256 of the spec, the driver and the simulator version: two runs with the same
         digest record the same bytes."""
-        payload = {"spec": self.to_dict(), "driver": driver_name, "driver_sha256": driver_sha256, "simulator": SIMULATOR_VERSION}
+        payload = {
+            "spec": self.to_dict(),
+            "driver": driver_name,
+            "driver_sha256": driver_sha256,
+            "simulator": SIMULATOR_VERSION,
+        }
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
-
-
-@runtime_checkable
-class StepMonitor(Protocol):
-    """Plugged into the loop, called every frame (online scoring, alarms, fail-safe).
-
-    ``start`` gets the spec and the run's log (or None when the run is not recorded) before the
-    first frame; ``on_step`` gets each observation and the steering the driver chose for it
-    and may return a :class:`Command` (e.g. a lower target speed) for the coming step; anything
-    it logs should use ``obs.t_ns`` as the timestamp; ``finish`` is called after the last frame.
-    """
-
-    def start(self, spec: EpisodeSpec, log: LogWriter | None) -> None: ...
-
-    def on_step(self, obs: Observation, steering: float) -> Command | None: ...
-
-    def finish(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -131,7 +119,8 @@ class EpisodeResult:
         frames: number of frames recorded.
         duration_s: simulated time, seconds.
         laps: progress at the end, laps.
-        failures: number of off-track onsets.
+        failures: number of off-track onsets (false-to-true edges of the off-track flag, so a
+            run that starts off the road has no failure at its first frame).
         failure_frames: frame index of each onset.
         mean_abs_cte: mean |cte| over the frames, metres.
         max_abs_cte: largest |cte|, metres.
@@ -151,39 +140,46 @@ class EpisodeResult:
         return asdict(self)
 
 
-@dataclass
-class _Recorder:
-    log: LogWriter | None
-    quality: int
-    ramped: bool
-    _last_condition: tuple[str, float] | None = field(default=None)
+@runtime_checkable
+class EpisodeRecorder(Protocol):
+    """Where a run goes as it is driven; the episode reports to it and never writes files.
 
-    def frame(self, obs: Observation, steering: float, throttle: float) -> None:
-        from workbench.io import channels
+    ``frame`` gets every observation with the steering and throttle applied from it (negative
+    throttle brakes); ``condition`` the condition in force, at the first frame, whenever it
+    changes, and at every frame of a ramped condition; ``finish`` the run's summary, after the
+    last frame and after the monitors have finished. The pipeline records into MCAP with
+    :class:`workbench.io.episode_log.McapRecorder`.
+    """
 
-        log = self.log
-        if log is None:
-            return
-        t = obs.t_ns
-        if obs.image is not None:
-            bgr = cv2.cvtColor(obs.image, cv2.COLOR_RGB2BGR)
-            ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
-            if not ok:  # pragma: no cover - OpenCV fails only on invalid input
-                raise ConfigError(f"frame {obs.frame}: JPEG encoding failed")
-            log.camera(t, jpeg.tobytes())
-        log.scalar(channels.STEERING, t, steering)
-        log.scalar(channels.THROTTLE, t, max(0.0, throttle))
-        log.scalar(channels.BRAKE, t, max(0.0, -throttle))
-        log.scalar(channels.SPEED, t, obs.speed)
-        log.scalar(channels.CTE, t, obs.cte)
-        log.flag(channels.OFF_TRACK, t, obs.off_track)
-        condition = (obs.condition, round(obs.intensity, 6))
-        if self.ramped or condition != self._last_condition:
-            log.condition(t, obs.condition, obs.intensity)
-            self._last_condition = condition
+    def frame(self, obs: Observation, steering: float, throttle: float) -> None: ...
+
+    def condition(self, t_ns: int, name: str, intensity: float) -> None: ...
+
+    def finish(self, result: EpisodeResult) -> None: ...
 
 
-def build_simulator(spec: EpisodeSpec, *, render: bool = True, vehicle: VehicleParams | None = None) -> LaneKeepingSimulator:
+@runtime_checkable
+class StepMonitor(Protocol):
+    """Plugged into the loop, called every frame (online scoring, alarms, fail-safe).
+
+    ``start`` gets the spec and the run's recorder (or None when the run is not recorded)
+    before the first frame; a monitor that logs channels of its own needs a recorder that takes
+    them (the MCAP one takes ``score``, ``flag`` and ``metadata``) and should use ``obs.t_ns`` as
+    the timestamp. ``on_step`` gets each observation and the steering the driver chose for it
+    and may return a :class:`Command` (e.g. a lower target speed) for the coming step;
+    ``finish`` is called after the last frame.
+    """
+
+    def start(self, spec: EpisodeSpec, recorder: EpisodeRecorder | None) -> None: ...
+
+    def on_step(self, obs: Observation, steering: float) -> Command | None: ...
+
+    def finish(self) -> None: ...
+
+
+def build_simulator(
+    spec: EpisodeSpec, *, render: bool = True, vehicle: VehicleParams | None = None
+) -> LaneKeepingSimulator:
     """The built-in simulator configured as ``spec`` says."""
     track = make_track(spec.track)
     if spec.direction == "reverse":
@@ -201,24 +197,155 @@ def build_simulator(spec: EpisodeSpec, *, render: bool = True, vehicle: VehicleP
     )
 
 
+@dataclass(frozen=True)
+class _Length:
+    """When a run ends: after ``laps`` of progress (None: after ``frames`` frames) or, for a
+    lap-based run, at the frame cap ``frames``."""
+
+    laps: float | None
+    frames: int
+
+    @classmethod
+    def of(cls, spec: EpisodeSpec, sim: Simulator, max_frames: int | None) -> _Length:
+        fixed = spec.n_frames()
+        if fixed is not None:
+            return cls(None, fixed)
+        lap_length = getattr(getattr(sim, "track", None), "length", None)
+        expected = spec.laps * (lap_length or 400.0) / spec.speed * spec.fps
+        return cls(spec.laps, max_frames or int(math.ceil(3 * expected)) + 10)
+
+    def done(self, obs: Observation) -> bool:
+        return self.laps is not None and obs.progress >= self.laps
+
+    def capped(self, frames: int) -> bool:
+        return frames >= self.frames
+
+    def fraction(self, obs: Observation, frames: int) -> float:
+        done = obs.progress / self.laps if self.laps is not None else frames / self.frames
+        return min(1.0, max(0.0, done))
+
+
+class _Recovery:
+    """Recovery segments: every ``recovery_every_s`` the car is displaced off the centreline
+    (seeded from the spec, so a run is reproducible) for the driver to steer back."""
+
+    def __init__(self, spec: EpisodeSpec) -> None:
+        self.every = (
+            int(round(spec.recovery_every_s * spec.fps)) if spec.recovery_every_s > 0 else 0
+        )
+        self.offset = spec.recovery_offset
+        self.rng = np.random.default_rng([int(spec.seed), 31337])
+
+    def apply(self, sim: Simulator, obs: Observation, frames: int) -> Observation:
+        due = self.every and frames > 0 and frames % self.every == 0
+        if not due or obs.off_track or not hasattr(sim, "displace"):
+            return obs
+        rng = self.rng
+        lateral = float(rng.uniform(0.4, 1.0) * self.offset * rng.choice([-1.0, 1.0]))
+        # the heading error points back towards the centre or along the road, never out
+        heading = float(math.copysign(rng.uniform(0.0, math.radians(8.0)), lateral))
+        return sim.displace(lateral, heading)
+
+
+class _Tally:
+    """What the result says about the frames: off-track flags (failures are their onsets, the
+    one rule of :func:`workbench.evaluation.events.onset_frames`) and |cte|."""
+
+    def __init__(self) -> None:
+        self.frame_ids: list[int] = []
+        self.off_track: list[bool] = []
+        self.abs_cte_sum = 0.0
+        self.abs_cte_max = 0.0
+
+    @property
+    def frames(self) -> int:
+        return len(self.frame_ids)
+
+    def add(self, obs: Observation) -> None:
+        self.frame_ids.append(obs.frame)
+        self.off_track.append(bool(obs.off_track))
+        abs_cte = abs(obs.cte)
+        self.abs_cte_sum += abs_cte
+        self.abs_cte_max = max(self.abs_cte_max, abs_cte)
+
+    def result(self, spec: EpisodeSpec, last: Observation, truncated: bool) -> EpisodeResult:
+        onsets = onset_frames(np.array(self.off_track, dtype=bool))
+        failure_frames = tuple(self.frame_ids[i] for i in onsets)
+        return EpisodeResult(
+            frames=self.frames,
+            duration_s=self.frames / spec.fps,
+            laps=float(last.progress),
+            failures=len(failure_frames),
+            failure_frames=failure_frames,
+            mean_abs_cte=self.abs_cte_sum / max(self.frames, 1),
+            max_abs_cte=self.abs_cte_max,
+            truncated=truncated,
+        )
+
+
+class _Report:
+    """Sends each frame to the recorder (when there is one), and the condition at the first
+    frame, whenever it changes, and at every frame of a ramped condition."""
+
+    def __init__(self, recorder: EpisodeRecorder | None, ramped: bool) -> None:
+        self.recorder = recorder
+        self.ramped = ramped
+        self.last_condition: tuple[str, float] | None = None
+
+    def frame(self, obs: Observation, steering: float, throttle: float) -> None:
+        if self.recorder is None:
+            return
+        self.recorder.frame(obs, steering, throttle)
+        condition = (obs.condition, round(obs.intensity, 6))
+        if self.ramped or condition != self.last_condition:
+            self.recorder.condition(obs.t_ns, obs.condition, obs.intensity)
+            self.last_condition = condition
+
+    def finish(self, result: EpisodeResult) -> None:
+        if self.recorder is not None:
+            self.recorder.finish(result)
+
+
+def _steer(driver: Driver, obs: Observation) -> float:
+    steering = driver.act(obs)
+    if not (isinstance(steering, (int, float, np.floating)) and math.isfinite(steering)):
+        raise ModelError(
+            f"driver '{driver.name}' returned steering {steering!r} at frame {obs.frame}; "
+            "expected a finite number in [-1, 1]"
+        )
+    return min(1.0, max(-1.0, float(steering)))
+
+
+def _target_speed(
+    cruise: float, monitors: Sequence[StepMonitor], obs: Observation, steering: float
+) -> float:
+    """The speed to hold in the coming step: the cruise speed, or the lowest a monitor asks."""
+    target = cruise
+    for monitor in monitors:
+        command = monitor.on_step(obs, steering)
+        if command is not None and command.target_speed is not None:
+            target = min(target, command.target_speed)
+    return target
+
+
 def run_episode(
     spec: EpisodeSpec,
     driver: Driver,
     *,
-    log: LogWriter | None = None,
+    recorder: EpisodeRecorder | None = None,
     monitors: Sequence[StepMonitor] = (),
     simulator: Simulator | None = None,
     render: bool = True,
     max_frames: int | None = None,
     on_progress: Callable[[float], None] | None = None,
 ) -> EpisodeResult:
-    """Drive one run in closed loop and (optionally) record it.
+    """Drive one run in closed loop and (optionally) report it to a recorder.
 
     Args:
         spec: what to simulate.
         driver: steers from each observation.
-        log: an open :class:`~workbench.io.LogWriter`; every frame's camera JPEG, steering,
-            throttle, brake, speed, cte, off-track flag and the condition are written to it.
+        recorder: gets every frame with its commands, the condition and the result (see
+            :class:`EpisodeRecorder`); None: the run is not recorded.
         monitors: step monitors called every frame, in order.
         simulator: a simulator to use instead of the built-in one built from ``spec``.
         render: draw camera frames (drivers that do not look, such as the expert, can run
@@ -232,75 +359,33 @@ def run_episode(
     """
     sim = simulator or build_simulator(spec, render=render)
     vehicle = getattr(sim, "vehicle", None) or VehicleParams()
-    lap_length = getattr(getattr(sim, "track", None), "length", None)
-    fixed = spec.n_frames()
-    if fixed is None:
-        expected = spec.laps * (lap_length or 400.0) / spec.speed * spec.fps
-        cap = max_frames or int(math.ceil(3 * expected)) + 10
-    else:
-        expected = fixed
-        cap = fixed
-    recorder = _Recorder(log, spec.jpeg_quality, spec.parsed_condition.ramped)
-    rng = np.random.default_rng([int(spec.seed), 31337])
-    recovery_frames = int(round(spec.recovery_every_s * spec.fps)) if spec.recovery_every_s > 0 else 0
+    length = _Length.of(spec, sim, max_frames)
+    recovery = _Recovery(spec)
+    report = _Report(recorder, spec.parsed_condition.ramped)
+    tally = _Tally()
+    truncated = False
 
     driver.reset(spec.seed)
     for monitor in monitors:
-        monitor.start(spec, log)
+        monitor.start(spec, recorder)
     obs = sim.reset(spec.seed)
-    frames = 0
-    failures: list[int] = []
-    abs_cte_sum = 0.0
-    abs_cte_max = 0.0
-    was_off = False
-    truncated = False
     try:
-        while True:
-            if fixed is None and obs.progress >= spec.laps:
+        while not length.done(obs):
+            if length.capped(tally.frames):
+                truncated = length.laps is not None
                 break
-            if frames >= cap:
-                truncated = fixed is None
-                break
-            if recovery_frames and frames > 0 and frames % recovery_frames == 0 and not obs.off_track and hasattr(sim, "displace"):
-                lateral = float(rng.uniform(0.4, 1.0) * spec.recovery_offset * rng.choice([-1.0, 1.0]))
-                # the heading error points back towards the centre or along the road, never out
-                heading = float(math.copysign(rng.uniform(0.0, math.radians(8.0)), lateral))
-                obs = sim.displace(lateral, heading)
-            steering = driver.act(obs)
-            if not (isinstance(steering, (int, float, np.floating)) and math.isfinite(steering)):
-                raise ModelError(f"driver '{driver.name}' returned steering {steering!r} at frame {obs.frame}; expected a finite number in [-1, 1]")
-            steering = min(1.0, max(-1.0, float(steering)))
-            target = spec.speed
-            for monitor in monitors:
-                command = monitor.on_step(obs, steering)
-                if command is not None and command.target_speed is not None:
-                    target = min(target, command.target_speed)
+            obs = recovery.apply(sim, obs, tally.frames)
+            steering = _steer(driver, obs)
+            target = _target_speed(spec.speed, monitors, obs, steering)
             throttle = cruise_throttle(obs.speed, target, vehicle)
-            recorder.frame(obs, steering, throttle)
-            frames += 1
-            if obs.off_track and not was_off:
-                failures.append(obs.frame)
-            was_off = obs.off_track
-            abs_cte = abs(obs.cte)
-            abs_cte_sum += abs_cte
-            abs_cte_max = max(abs_cte_max, abs_cte)
+            report.frame(obs, steering, throttle)
+            tally.add(obs)
             if on_progress is not None:
-                done = obs.progress / spec.laps if fixed is None else frames / fixed
-                on_progress(min(1.0, max(0.0, done)))
+                on_progress(length.fraction(obs, tally.frames))
             obs = sim.step(steering, throttle)
     finally:
         for monitor in monitors:
             monitor.finish()
-    result = EpisodeResult(
-        frames=frames,
-        duration_s=frames / spec.fps,
-        laps=float(obs.progress),
-        failures=len(failures),
-        failure_frames=tuple(failures),
-        mean_abs_cte=abs_cte_sum / max(frames, 1),
-        max_abs_cte=abs_cte_max,
-        truncated=truncated,
-    )
-    if log is not None:
-        log.metadata("episode", result.to_dict())
+    result = tally.result(spec, obs, truncated)
+    report.finish(result)
     return result

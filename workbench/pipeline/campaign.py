@@ -1,0 +1,214 @@
+"""What ``simulate`` records: one run (:class:`RunSpec`) and the campaign files that expand
+into many (:func:`load_campaign`; the format is documented in ``campaigns/README.md``)."""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from workbench.errors import ConfigError
+from workbench.io.metadata import ROLES, default_role
+from workbench.names import to_name, validate_name
+from workbench.sim.episode import EpisodeSpec
+
+EXPERT = "expert"
+DEFAULT_NAME = "{driver}-{track}-{condition}-{direction}-s{seed}"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One simulation to record.
+
+    Attributes:
+        name: the log's simulation name (also its file name in a campaign).
+        benchmark: benchmark the run belongs to.
+        role: ``nominal`` or ``anomalous``.
+        driver: ``expert`` or the path of a trained model, as written by the user.
+        episode: what is simulated.
+        driver_path: the resolved model path (None for the expert).
+        expert_noise: steering noise of the expert driver.
+    """
+
+    name: str
+    benchmark: str
+    role: str
+    driver: str
+    episode: EpisodeSpec
+    driver_path: Path | None = None
+    expert_noise: float = 0.02
+
+    def __post_init__(self) -> None:
+        validate_name(self.name, "run name")
+        if self.role not in ROLES:
+            raise ConfigError(
+                f"run '{self.name}': role must be one of {', '.join(ROLES)}, got '{self.role}'"
+            )
+        if not self.benchmark:
+            raise ConfigError(f"run '{self.name}': benchmark must not be empty")
+        if self.expert_noise < 0:
+            raise ConfigError(
+                f"run '{self.name}': expert_noise must be >= 0, got {self.expert_noise}"
+            )
+        if self.driver != EXPERT and self.driver_path is None:
+            object.__setattr__(self, "driver_path", Path(self.driver))
+
+    @property
+    def is_expert(self) -> bool:
+        return self.driver == EXPERT
+
+
+_EPISODE_KEYS = {f.name for f in fields(EpisodeSpec)}
+_PRODUCT_KEYS = ("driver", "track", "condition", "seed", "direction")
+_PRODUCT_DEFAULTS = {
+    "driver": EXPERT,
+    "track": "lake",
+    "condition": "nominal",
+    "seed": 0,
+    "direction": "normal",
+}
+_RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
+_ALLOWED = _EPISODE_KEYS | _RUN_KEYS
+_PLACEHOLDERS = ("driver", "track", "condition", "seed", "direction", "benchmark", "role")
+
+
+def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
+    if ref == EXPERT:
+        return None
+    path = Path(ref).expanduser()
+    candidates = [path] if path.is_absolute() else [base / path, cwd / path]
+    for candidate in candidates:
+        if candidate.exists() or candidate.with_suffix(".safetensors").exists():
+            return candidate.resolve()
+    looked = ", ".join(str(c) for c in candidates)
+    raise ConfigError(
+        f"{where}: driver '{ref}' is neither 'expert' nor an existing model path "
+        f"(looked at {looked})"
+    )
+
+
+def _check_keys(table: dict[str, Any], where: str, what: str, extra: str = "") -> None:
+    unknown = sorted(set(table) - _ALLOWED)
+    if unknown:
+        allowed = extra + ", ".join(sorted(_ALLOWED))
+        raise ConfigError(f"{where}: unknown {what} {', '.join(unknown)}; allowed: {allowed}")
+
+
+def _axes(merged: dict[str, Any], where: str) -> list[list[Any]]:
+    """The values of each product key (a scalar is a list of one)."""
+    axes = []
+    for key in _PRODUCT_KEYS:
+        value = merged.get(key, _PRODUCT_DEFAULTS[key])
+        values = value if isinstance(value, list) else [value]
+        if not values:
+            raise ConfigError(f"{where}: '{key}' is an empty list")
+        axes.append(values)
+    return axes
+
+
+def _run_name(template: str, where: str, **values: Any) -> str:
+    try:
+        return to_name(template.format(**values))
+    except (KeyError, IndexError, ValueError) as error:
+        raise ConfigError(
+            f"{where}: bad name template '{template}' ({error}); "
+            f"placeholders: {', '.join(_PLACEHOLDERS)}"
+        ) from None
+
+
+def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> Iterator[RunSpec]:
+    """The runs of one ``[[runs]]`` table (merged with the top-level defaults), in product order."""
+    template = merged.get("name", DEFAULT_NAME)
+    episode_kw = {k: merged[k] for k in _EPISODE_KEYS if k in merged and k not in _PRODUCT_KEYS}
+    for driver, track, condition, seed, direction in itertools.product(*_axes(merged, where)):
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise ConfigError(f"{where}: seed must be an integer, got {seed!r}")
+        try:
+            episode = EpisodeSpec(
+                track=str(track),
+                condition=str(condition),
+                seed=seed,
+                direction=str(direction),
+                **episode_kw,
+            )
+        except (TypeError, ConfigError) as error:
+            raise ConfigError(f"{where}: {error}") from None
+        driver = str(driver)
+        driver_path = _resolve_driver(driver, base, cwd, where)
+        benchmark = str(merged.get("benchmark", "workbench"))
+        role = str(merged["role"]) if "role" in merged else default_role(condition=str(condition))
+        label = EXPERT if driver_path is None else driver_path.with_suffix("").name
+        name = _run_name(
+            template, where, driver=label, track=track, condition=condition, seed=seed,
+            direction=direction, benchmark=benchmark, role=role,
+        )  # fmt: skip
+        noise = float(merged.get("expert_noise", 0.02))
+        try:
+            run = RunSpec(
+                name, benchmark, role, driver, episode, driver_path=driver_path, expert_noise=noise
+            )
+        except ConfigError as error:
+            raise ConfigError(f"{where}: {error}") from None
+        yield run
+
+
+def parse_campaign(
+    data: dict[str, Any],
+    base: Path,
+    *,
+    where: str = "campaign",
+    cwd: Path | None = None,
+    name_groups: bool = True,
+) -> list[RunSpec]:
+    """Expand a parsed campaign (the TOML as a dict) into runs, in file order.
+
+    A run without a role is ``nominal`` in the nominal condition and ``anomalous`` in any other
+    (:func:`workbench.io.metadata.default_role`).
+
+    Args:
+        data: top-level defaults and a ``runs`` list of groups.
+        base: folder that relative driver paths are resolved against first (the file's).
+        where: name of the source in error messages.
+        cwd: second folder for relative driver paths (default: the current directory).
+        name_groups: say which ``[[runs]]`` table an error is in (off for the one-run CLI).
+
+    Raises:
+        ConfigError: unknown keys, bad values, missing models, duplicate run names.
+    """
+    cwd = cwd or Path.cwd()
+    groups = data.get("runs")
+    defaults = {k: v for k, v in data.items() if k != "runs"}
+    _check_keys(defaults, where, "top-level key(s)", extra="runs, ")
+    if not isinstance(groups, list) or not groups:
+        raise ConfigError(f"{where}: expected at least one [[runs]] table")
+    runs: list[RunSpec] = []
+    seen: dict[str, str] = {}
+    for g, group in enumerate(groups):
+        gwhere = f"{where}: [[runs]] #{g + 1}" if name_groups else where
+        if not isinstance(group, dict):
+            raise ConfigError(f"{gwhere}: expected a table")
+        _check_keys(group, gwhere, "key(s)")
+        for run in _group_runs({**defaults, **group}, base, cwd, gwhere):
+            if run.name in seen:
+                raise ConfigError(
+                    f"{gwhere}: run name '{run.name}' is also produced by {seen[run.name]}; "
+                    "make the name template tell the runs apart"
+                )
+            seen[run.name] = gwhere
+            runs.append(run)
+    return runs
+
+
+def load_campaign(path: Path) -> list[RunSpec]:
+    """Read and expand a campaign TOML file (format: ``campaigns/README.md``)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such campaign file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path}: not valid TOML ({error})") from None
+    return parse_campaign(data, path.resolve().parent, where=str(path))
