@@ -28,7 +28,7 @@ started=$(date +%s)
 step() { echo "[$(( $(date +%s) - started )) s] $*"; }
 
 step "campaign"
-$WB simulate --campaign campaigns/benchmark.toml --out "$CAMPAIGN" --quiet
+$WB simulate campaign campaigns/benchmark.toml --out "$CAMPAIGN" --quiet
 
 step "SelfOracle on the nominal runs"
 if [ ! -f "$STUDY/models/selforacle.safetensors" ]; then

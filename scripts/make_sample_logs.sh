@@ -34,7 +34,7 @@ started=$(date +%s)
 step() { echo "[$(( $(date +%s) - started )) s] $*"; }
 
 step "training data"
-$WB simulate --campaign campaigns/training.toml --out "$WORK/training" --quiet
+$WB simulate campaign campaigns/training.toml --out "$WORK/training" --quiet
 TRAIN=("$WORK"/training/train-*.mcap)
 
 step "DAVE-2 ensemble of 5"
@@ -56,7 +56,7 @@ rm -rf "$MODELS/mutants"
 $PY scripts/select_mutants.py "${candidates[@]}" --keep-into "$MODELS/mutants"
 
 step "demo logs"
-$WB simulate --campaign campaigns/sample_logs.toml --out sample_logs --quiet
+$WB simulate campaign campaigns/sample_logs.toml --out sample_logs --quiet
 
 step "done"
 du -sh sample_logs "$MODELS"
