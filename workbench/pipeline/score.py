@@ -5,6 +5,8 @@ byte for byte, one ``/uncertainty/<label>`` channel per scorer output (ThirdEye 
 ``/attention/<label>`` PNG images), a ``scorer:<label>`` metadata record per channel (config,
 model hashes, source hash) and a ``source`` record. ``--scores-only`` writes ``OUT/LOG.scores.mcap``
 instead: the simulation record, the source reference and the uncertainty channels, no camera.
+The merge itself is :func:`workbench.io.derived.write_derived_log`; this module plans, runs the
+scorers (one task per log and scorer, on the chosen executor), writes and reports progress.
 
 Resume: a scorer whose channels the existing output already holds with the same configuration,
 model hashes and source hash is not run again; channels of other scorers in that output are
@@ -22,13 +24,15 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import LogFormatError, UsageError, WorkbenchError
+from workbench.errors import UsageError, WorkbenchError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
+from workbench.io.derived import ScoreChannel, read_scorer_records, write_derived_log
 from workbench.progress import progress_bar
 from workbench.scoring.registry import REPO_ROOT, ScorerSpec
 
 SIDECAR_SUFFIX = ".scores.mcap"
+STATISTICS = ("mean", "variance", "std")  # per-frame fields written beside each score
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,8 @@ class ScorerRun:
 
     spec: ScorerSpec
     t_ns: np.ndarray  # (n,) camera timestamps
-    outputs: dict[str, dict[str, Any]]  # output -> {"score": (n,), "mean": (n,), ..., "n_samples": int}
+    # output -> {"score": (n,), "mean": (n,), ..., "n_samples": int}
+    outputs: dict[str, dict[str, Any]]
     images: dict[str, list[bytes]]  # output -> n PNG attention maps (ThirdEye with maps=1)
     model_sha256: dict[str, str]
     source_sha256: str
@@ -100,7 +105,9 @@ def model_hashes(spec: ScorerSpec, root: Path) -> dict[str, str]:
     return hashes
 
 
-def scorer_record(spec: ScorerSpec, output: str, model_sha256: dict[str, str], source_sha256: str) -> dict[str, Any]:
+def scorer_record(
+    spec: ScorerSpec, output: str, model_sha256: dict[str, str], source_sha256: str
+) -> dict[str, Any]:
     """The ``scorer:<label>`` metadata record of one output channel."""
     config = spec.config_dict()
     if len(spec.outputs) > 1:
@@ -130,6 +137,7 @@ def run_scorer(
         LogFormatError: a frame is not a decodable image (names the frame).
         ModelError: a model file is missing or of the wrong architecture.
     """
+    from workbench.io.derived import encode_attention_map
     from workbench.io.mcap_log import LogReader
 
     started = time.perf_counter()
@@ -155,7 +163,8 @@ def run_scorer(
                     )
                 parts[output].append(result)
                 if result.maps is not None:
-                    images.setdefault(output, []).extend(encode_map(m) for m in result.maps)
+                    pngs = images.setdefault(output, [])
+                    pngs.extend(encode_attention_map(m) for m in result.maps)
             times.append(batch.t_ns)
             if progress is not None:
                 progress(len(frames))
@@ -174,17 +183,6 @@ def run_scorer(
         source_sha256=source_sha256,
         seconds=time.perf_counter() - started,
     )
-
-
-def encode_map(attention: np.ndarray) -> bytes:
-    """An ``(h, w)`` map in [0, 1] -> PNG bytes (a colour map, so that it can be looked at)."""
-    import cv2
-
-    grey = np.clip(attention * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    ok, png = cv2.imencode(".png", cv2.applyColorMap(grey, cv2.COLORMAP_JET))
-    if not ok:
-        raise LogFormatError("could not encode an attention map as PNG")
-    return png.tobytes()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -208,48 +206,40 @@ def output_path(source: Path, options: ScoreOptions) -> Path:
     return Path(options.out_dir) / name
 
 
-def _existing_records(path: Path) -> dict[str, dict[str, Any]]:
-    """``label -> scorer record`` of an existing output (empty if it is unreadable)."""
-    from workbench.io.mcap_log import LogReader
-    from workbench.io.metadata import decode_record
-
-    try:
-        with LogReader(path) as log:
-            return {
-                name[len(channels.SCORER_METADATA_PREFIX) :]: decode_record(record, "workbench.ScorerMetadata")
-                for name, record in log.metadata().items()
-                if name.startswith(channels.SCORER_METADATA_PREFIX)
-            }
-    except WorkbenchError:
-        return {}
-
-
 def _same_run(found: dict[str, Any] | None, expected: dict[str, Any]) -> bool:
     """Same scorer, configuration, model files and source (the workbench version may differ)."""
     keys = ("label", "scorer", "config", "model_sha256", "source_sha256")
     return found is not None and all(found.get(k) == expected[k] for k in keys)
 
 
-def _plan(source: Path, specs: Sequence[ScorerSpec], hashes: dict[str, dict[str, str]], options: ScoreOptions) -> _Plan:
+def _plan(
+    source: Path,
+    specs: Sequence[ScorerSpec],
+    hashes: dict[str, dict[str, str]],
+    options: ScoreOptions,
+) -> _Plan:
     from workbench.io.mcap_log import LogReader
 
     source = source.resolve()
     output = output_path(source, options).resolve()
     if output == source:
-        raise UsageError(f"{source}: the output would overwrite the input; choose another --out folder")
+        raise UsageError(
+            f"{source}: the output would overwrite the input; choose another --out folder"
+        )
     with LogReader(source) as log:
         n_frames = log.require(channels.CAMERA).message_count
     source_sha = sha256_file(source)
-    existing = _existing_records(output) if output.exists() else {}
+    existing = read_scorer_records(output) if output.exists() else {}
     # an output made from another version of the source is replaced entirely
     existing = {k: v for k, v in existing.items() if v.get("source_sha256") == source_sha}
     compute: list[ScorerSpec] = []
     skipped: list[str] = []
     for spec in specs:
         labels = spec.output_labels()
+        model_sha = hashes[spec.label]
         up_to_date = not options.force and all(
-            _same_run(existing.get(label), scorer_record(spec, output_name, hashes[spec.label], source_sha))
-            for output_name, label in labels.items()
+            _same_run(existing.get(label), scorer_record(spec, name, model_sha, source_sha))
+            for name, label in labels.items()
         )
         if up_to_date:
             skipped.extend(labels.values())
@@ -257,90 +247,72 @@ def _plan(source: Path, specs: Sequence[ScorerSpec], hashes: dict[str, dict[str,
             compute.append(spec)
     requested = {label for spec in specs for label in spec.output_labels().values()}
     kept = [label for label in existing if label not in requested or label in skipped]
-    return _Plan(source, output, source_sha, n_frames, compute, skipped, sorted(kept), output if existing else None)
+    previous = output if existing else None
+    return _Plan(source, output, source_sha, n_frames, compute, skipped, sorted(kept), previous)
 
 
 # ---------------------------------------------------------------------------------------------
 # Writing
 
 
+def score_channels(run: ScorerRun) -> list[ScoreChannel]:
+    """The channels of one scorer run, one per output, with their metadata records."""
+    labels = run.spec.output_labels()
+    result = []
+    for output in run.spec.outputs:
+        values = run.outputs[output]
+        result.append(
+            ScoreChannel(
+                label=labels[output],
+                t_ns=run.t_ns,
+                score=values["score"],
+                record=scorer_record(run.spec, output, run.model_sha256, run.source_sha256),
+                fields={k: values[k] for k in STATISTICS if values.get(k) is not None},
+                n_samples=values.get("n_samples"),
+                images=run.images.get(output, []),
+            )
+        )
+    return result
+
+
 def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> None:
     """Write the derived log (or sidecar) of one input atomically."""
-    from workbench.io import schemas
-    from workbench.io.copy import copy_messages, copy_metadata
-    from workbench.io.mcap_log import LogReader, LogWriter
-
-    new_labels = {label for run in runs for label in run.spec.output_labels().values()}
-    replaced = new_labels | set(plan.kept)
-
-    def owned_topic(topic: str) -> bool:
-        for prefix in (channels.UNCERTAINTY_PREFIX, channels.ATTENTION_PREFIX):
-            if topic.startswith(prefix) and topic[len(prefix) :] in replaced:
-                return True
-        return False
-
-    def owned_record(name: str) -> bool:
-        if name == channels.SOURCE_METADATA:
-            return True
-        return name.startswith(channels.SCORER_METADATA_PREFIX) and name[len(channels.SCORER_METADATA_PREFIX) :] in replaced
-
-    # every new message, in time order, written just before the first source message after it
-    pending: list[tuple[int, int, Callable[[LogWriter], None]]] = []
-    for run in runs:
-        labels = run.spec.output_labels()
-        for output, values in run.outputs.items():
-            label = labels[output]
-            stats = {k: values[k] for k in ("mean", "variance", "std") if values.get(k) is not None}
-            n_samples = values.get("n_samples")
-            for i, t in enumerate(run.t_ns):
-                fields: dict[str, Any] = {k: float(v[i]) for k, v in stats.items()}
-                if n_samples is not None:
-                    fields["n_samples"] = int(n_samples)
-                pending.append((int(t), len(pending), _score_writer(label, int(t), float(values["score"][i]), fields)))
-            for i, png in enumerate(run.images.get(output, [])):
-                pending.append((int(run.t_ns[i]), len(pending), _image_writer(label, int(run.t_ns[i]), png)))
-    pending.sort(key=lambda item: (item[0], item[1]))
-    cursor = 0
-
-    with LogReader(plan.source) as source, LogWriter(plan.output, None) as writer:
-
-        def flush(before: int | None) -> None:
-            nonlocal cursor
-            while cursor < len(pending) and (before is None or pending[cursor][0] < before):
-                pending[cursor][2](writer)
-                cursor += 1
-
-        if scores_only:
-            writer.metadata(channels.SIMULATION_METADATA, source.metadata()[channels.SIMULATION_METADATA])
-            flush(None)
-        else:
-            copy_metadata(source, writer, skip=owned_record)
-            copy_messages(source, writer, skip_topic=owned_topic, before_message=flush)
-            flush(None)
-        if plan.kept and plan.existing is not None:
-            kept_topics = {p + label for label in plan.kept for p in (channels.UNCERTAINTY_PREFIX, channels.ATTENTION_PREFIX)}
-            kept_records = {channels.SCORER_METADATA_PREFIX + label for label in plan.kept}
-            with LogReader(plan.existing) as old:
-                copy_messages(old, writer, skip_topic=lambda topic: topic not in kept_topics)
-                copy_metadata(old, writer, skip=lambda name: name not in kept_records)
-        for run in runs:
-            for output in run.spec.outputs:
-                record = scorer_record(run.spec, output, run.model_sha256, run.source_sha256)
-                schemas.validate("workbench.ScorerMetadata", record, f"{plan.output}: metadata scorer:{record['label']}")
-                writer.metadata(channels.SCORER_METADATA_PREFIX + record["label"], record)
-        writer.metadata(channels.SOURCE_METADATA, {"path": str(plan.source), "sha256": plan.source_sha256})
-
-
-def _score_writer(label: str, t: int, value: float, fields: dict[str, Any]) -> Callable[[Any], None]:
-    return lambda writer: writer.score(label, t, value, **fields)
-
-
-def _image_writer(label: str, t: int, png: bytes) -> Callable[[Any], None]:
-    return lambda writer: writer.image(channels.attention_topic(label), t, png, fmt="png")
+    write_derived_log(
+        plan.source,
+        plan.output,
+        [channel for run in runs for channel in score_channels(run)],
+        source_sha256=plan.source_sha256,
+        scores_only=scores_only,
+        kept=plan.kept,
+        previous=plan.existing,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 # The verb
+
+
+def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> list[Path]:
+    """The inputs as paths, or a :class:`UsageError` when they or the scorers clash."""
+    if not logs:
+        raise UsageError("no input logs given")
+    if not specs:
+        raise UsageError("no --scorer given")
+    labels = [label for spec in specs for label in spec.output_labels().values()]
+    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    if duplicates:
+        raise UsageError(
+            f"two scorers write the same channel label(s) {', '.join(duplicates)}; "
+            "set label=... on one of them"
+        )
+    sources = [Path(p) for p in logs]
+    names = [p.name for p in sources]
+    clashes = sorted({n for n in names if names.count(n) > 1})
+    if clashes:
+        raise UsageError(
+            f"inputs with the same file name would write the same output: {', '.join(clashes)}"
+        )
+    return sources
 
 
 def score_logs(
@@ -363,25 +335,19 @@ def score_logs(
     """
     from workbench.distributed import make_executor
 
-    if not logs:
-        raise UsageError("no input logs given")
-    if not specs:
-        raise UsageError("no --scorer given")
-    labels = [label for spec in specs for label in spec.output_labels().values()]
-    duplicates = sorted({label for label in labels if labels.count(label) > 1})
-    if duplicates:
-        raise UsageError(f"two scorers write the same channel label(s) {', '.join(duplicates)}; set label=... on one of them")
-    sources = [Path(p) for p in logs]
-    names = [p.name for p in sources]
-    clashes = sorted({n for n in names if names.count(n) > 1})
-    if clashes:
-        raise UsageError(f"inputs with the same file name would write the same output: {', '.join(clashes)}")
+    sources = _check_request(logs, specs)
     executor = make_executor(options.executor, options.address)
     started = time.perf_counter()
     hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
     plans = [_plan(source, specs, hashes, options) for source in sources]
+
     def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
-        return [(str(p.source), spec, options.batch_size, str(options.root), p.source_sha256) for p in group for spec in p.compute]
+        root = str(options.root)
+        return [
+            (str(p.source), spec, options.batch_size, root, p.source_sha256)
+            for p in group
+            for spec in p.compute
+        ]
 
     # In-process, each log's output is written as soon as its scorers are done, so an
     # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed
@@ -404,7 +370,7 @@ def score_logs(
                         source=plan.source,
                         output=plan.output,
                         n_frames=plan.n_frames,
-                        computed=[label for run in mine for label in run.spec.output_labels().values()],
+                        computed=[lab for run in mine for lab in run.spec.output_labels().values()],
                         kept=[label for label in plan.kept if label not in plan.skipped],
                         skipped=plan.skipped,
                         seconds=time.perf_counter() - started,
