@@ -6,8 +6,8 @@ spaces to ``_``; ``steering_angle`` is ``steering``):
 - ``original``: ``center,left,right,steering,throttle,brake,speed`` (also headerless);
 - ``icse20``: the 16 columns of the ICSE'20 misbehaviour-prediction package
   (``FrameId, Self Driving Model, ..., Crashed, center, Tot OBEs, Tot Crashes``);
-- ``uq21``: the 21 columns of the ICST'24 package
-  (``frameId, model, ..., cte, steering_angle, ..., crashed, distance, time, ang_diff, center, ...``).
+- ``uq21``: the 21 columns of the ICST'24 package (``frameId, model, ..., cte, steering_angle,
+  ..., crashed, distance, time, ang_diff, center, ...``).
 
 Image paths may be absolute paths of another machine, relative paths or Windows paths: each is
 resolved by its file name inside the log's ``IMG/`` folder (or relative to the CSV). Timestamps
@@ -27,6 +27,7 @@ from datetime import datetime
 from pathlib import Path
 
 from workbench.errors import LogFormatError, UsageError
+from workbench.io import channels
 
 ORIGINAL = ("center", "left", "right", "steering", "throttle", "brake", "speed")
 ICSE20 = (
@@ -49,6 +50,14 @@ _SYNONYMS = {
     "tot_crashes": "tot_crashes",
 }
 _FLOAT_COLUMNS = ("steering", "throttle", "brake", "speed", "cte", "time")
+SCALAR_TOPICS = {
+    "steering": channels.STEERING,
+    "throttle": channels.THROTTLE,
+    "brake": channels.BRAKE,
+    "speed": channels.SPEED,
+    "cte": channels.CTE,
+}
+"""Numeric columns that become scalar channels of the simulation log (where a variant has them)."""
 _NAME_TIMESTAMP = re.compile(r"(\d{4})_(\d{2})_(\d{2})_(\d{2})_(\d{2})_(\d{2})_(\d{3})")
 _IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 
@@ -97,7 +106,9 @@ def find_csv(source: str | Path) -> Path:
         if len(csvs) == 1:
             return csvs[0]
         found = ", ".join(p.name for p in csvs) or "none"
-        raise LogFormatError(f"{source}: expected a driving_log.csv in this folder (CSV files found: {found})")
+        raise LogFormatError(
+            f"{source}: expected a driving_log.csv in this folder (CSV files found: {found})"
+        )
     if not source.exists():
         raise LogFormatError(f"{source}: no such file or folder")
     return source
@@ -111,7 +122,9 @@ def detect_variant(first_row: list[str], where: str) -> tuple[str, bool, tuple[s
         c.strip().lower().endswith(_IMAGE_SUFFIXES) for c in first_row
     )
     if not looks_like_header:
-        if len(first_row) == len(ORIGINAL) and first_row[0].strip().lower().endswith(_IMAGE_SUFFIXES):
+        if len(first_row) == len(ORIGINAL) and first_row[0].strip().lower().endswith(
+            _IMAGE_SUFFIXES
+        ):
             return "original", False, ORIGINAL
         raise LogFormatError(
             f"{where}: line 1: no header and not the 7-column headerless form "
@@ -126,7 +139,8 @@ def detect_variant(first_row: list[str], where: str) -> tuple[str, bool, tuple[s
     missing = sorted(set(VARIANTS[best]) - set(normalised))
     raise LogFormatError(
         f"{where}: line 1: header matches no known driving_log.csv variant; closest is '{best}' "
-        f"(unknown columns: {', '.join(unknown) or 'none'}; missing: {', '.join(missing) or 'none'}). "
+        f"(unknown columns: {', '.join(unknown) or 'none'}; "
+        f"missing: {', '.join(missing) or 'none'}). "
         f"Known variants: {', '.join(f'{k} ({len(v)} columns)' for k, v in VARIANTS.items())}"
     )
 
@@ -139,7 +153,9 @@ def image_index(folder: Path) -> dict[str, Path]:
     return {entry.name: Path(entry.path) for entry in os.scandir(img) if entry.is_file()}
 
 
-def resolve_image(recorded: str, folder: Path, csv_path: Path, index: dict[str, Path] | None = None) -> tuple[Path | None, str]:
+def resolve_image(
+    recorded: str, folder: Path, csv_path: Path, index: dict[str, Path] | None = None
+) -> tuple[Path | None, str]:
     """Find an image recorded as ``recorded`` (any OS's path) by its file name in ``IMG/``,
     else by the recorded path relative to the CSV, else beside the CSV."""
     name = re.split(r"[\\/]", recorded.strip())[-1]
@@ -199,12 +215,16 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
         raise LogFormatError(f"{csv_path}: header only, no rows")
     index = {name: i for i, name in enumerate(columns)}
     images = image_index(folder)
-    log = UdacityLog(csv_path=csv_path, folder=folder, variant=variant, header=header, columns=columns, rows=[])
+    log = UdacityLog(
+        csv_path=csv_path, folder=folder, variant=variant, header=header, columns=columns, rows=[]
+    )
     log.first_row = dict(zip(columns, (c.strip() for c in body[0][1]), strict=False))
     for line, row in body:
         where = f"{csv_path}: line {line}"
         if len(row) != len(columns):
-            raise LogFormatError(f"{where}: expected {len(columns)} fields ({variant} variant), found {len(row)}")
+            raise LogFormatError(
+                f"{where}: expected {len(columns)} fields ({variant} variant), found {len(row)}"
+            )
         values: dict[str, float] = {}
         for name in _FLOAT_COLUMNS:
             if name in index:
@@ -212,7 +232,9 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
                 try:
                     values[name] = float(text)
                 except ValueError:
-                    raise LogFormatError(f"{where}: column '{name}': expected a number, got {text!r}") from None
+                    raise LogFormatError(
+                        f"{where}: column '{name}': expected a number, got {text!r}"
+                    ) from None
                 if values[name] != values[name] or abs(values[name]) == float("inf"):
                     raise LogFormatError(f"{where}: column '{name}': value {text!r} is not finite")
         if abs(values.get("steering", 0.0)) > 1.0 + 1e-9:
@@ -227,9 +249,13 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
                 )
             log.skipped_images.append(name)
             continue
-        log.rows.append(UdacityRow(line=line, image=image, image_name=name, values=values, crashed=crashed))
+        log.rows.append(
+            UdacityRow(line=line, image=image, image_name=name, values=values, crashed=crashed)
+        )
     if not log.rows:
-        raise LogFormatError(f"{csv_path}: none of the {len(body)} rows has an image in {folder / 'IMG'}")
+        raise LogFormatError(
+            f"{csv_path}: none of the {len(body)} rows has an image in {folder / 'IMG'}"
+        )
     return log
 
 
@@ -269,8 +295,43 @@ def frame_timestamps(log: UdacityLog, fps: float | None) -> tuple[list[int], str
             row, previous = log.rows[i], log.rows[i - 1]
             raise LogFormatError(
                 f"{log.csv_path}: line {row.line}: timestamp from the {source} "
-                f"({row.image_name}) does not increase after line {previous.line} ({previous.image_name}); "
+                f"({row.image_name}) does not increase after line {previous.line} "
+                f"({previous.image_name}); "
                 "expected frames in time order"
             )
     first = absolute[0]
     return [t - first for t in absolute], source
+
+
+def read_image(log: UdacityLog, row: UdacityRow) -> bytes:
+    """The image file of ``row`` as recorded, after a cheap check that it is a JPEG or PNG.
+
+    Raises:
+        LogFormatError: the file cannot be read or is not an image (names the CSV line).
+    """
+    assert row.image is not None
+    try:
+        data = row.image.read_bytes()
+    except OSError as error:
+        raise LogFormatError(
+            f"{log.csv_path}: line {row.line}: cannot read image {row.image} ({error.strerror})"
+        ) from None
+    check_image_bytes(data, f"{log.csv_path}: line {row.line}: image {row.image_name}")
+    return data
+
+
+def image_format(data: bytes) -> str:
+    """``png`` or ``jpeg`` from the magic bytes (of an image :func:`check_image_bytes` passed)."""
+    return "png" if data[:4] == b"\x89PNG" else "jpeg"
+
+
+def check_image_bytes(data: bytes, where: str) -> None:
+    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
+    if data[:3] == b"\xff\xd8\xff":
+        if b"\xff\xd9" not in data[-64:]:
+            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
+        return
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return
+    kind = "empty file" if not data else f"starts with {data[:4]!r}"
+    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")

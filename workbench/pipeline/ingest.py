@@ -9,21 +9,20 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.errors import ConfigError, LogFormatError
+from workbench.errors import ConfigError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
-from workbench.io.udacity import UdacityLog, frame_timestamps, read_udacity_log
+from workbench.io.udacity import (
+    SCALAR_TOPICS,
+    UdacityLog,
+    frame_timestamps,
+    image_format,
+    read_image,
+    read_udacity_log,
+)
 from workbench.progress import progress_bar
-
-_SCALAR_TOPICS = {
-    "steering": channels.STEERING,
-    "throttle": channels.THROTTLE,
-    "brake": channels.BRAKE,
-    "speed": channels.SPEED,
-    "cte": channels.CTE,
-}
 
 
 @dataclass(frozen=True)
@@ -61,7 +60,9 @@ def default_role(name: str) -> str:
     return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
 
 
-def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None) -> SimulationInfo:
+def _simulation_info(
+    log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None
+) -> SimulationInfo:
     name = config.name or log.folder.resolve().name
     first = log.first_row
     track = first.get("track_name") or first.get("sim_name") or ""
@@ -86,7 +87,13 @@ def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_sou
     )
 
 
-def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestConfig | None = None, *, quiet: bool = False) -> IngestResult:
+def ingest_udacity(
+    source: str | Path,
+    out: str | Path,
+    config: UdacityIngestConfig | None = None,
+    *,
+    quiet: bool = False,
+) -> IngestResult:
     """Ingest a Udacity ``driving_log.csv`` (folder or file) into ``out`` (an ``.mcap`` log).
 
     JPEG bytes are copied as they are. ``crashed`` becomes ``/track/off_track``, ``cte`` becomes
@@ -101,16 +108,12 @@ def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestCon
         fps = round((len(t_ns) - 1) / (t_ns[-1] / 1e9), 3)
     info = _simulation_info(log, config, timestamp_source, fps)
     out = Path(out)
-    with LogWriter(out, info) as writer, progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet) as advance:
+    bar = progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet)
+    with LogWriter(out, info) as writer, bar as advance:
         for row, t in zip(log.rows, t_ns, strict=True):
-            assert row.image is not None
-            try:
-                jpeg = row.image.read_bytes()
-            except OSError as error:
-                raise LogFormatError(f"{log.csv_path}: line {row.line}: cannot read image {row.image} ({error.strerror})") from None
-            _check_image_bytes(jpeg, f"{log.csv_path}: line {row.line}: image {row.image_name}")
-            writer.image(channels.CAMERA, t, jpeg, fmt="png" if jpeg[:4] == b"\x89PNG" else "jpeg")
-            for key, topic in _SCALAR_TOPICS.items():
+            image = read_image(log, row)
+            writer.image(channels.CAMERA, t, image, fmt=image_format(image))
+            for key, topic in SCALAR_TOPICS.items():
                 if key in row.values:
                     writer.scalar(topic, t, row.values[key])
             if row.crashed is not None:
@@ -126,14 +129,3 @@ def ingest_udacity(source: str | Path, out: str | Path, config: UdacityIngestCon
         seconds=time.perf_counter() - started,
     )
 
-
-def _check_image_bytes(data: bytes, where: str) -> None:
-    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
-    if data[:3] == b"\xff\xd8\xff":
-        if b"\xff\xd9" not in data[-64:]:
-            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
-        return
-    if data[:8] == b"\x89PNG\r\n\x1a\n":
-        return
-    kind = "empty file" if not data else f"starts with {data[:4]!r}"
-    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")
