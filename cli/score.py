@@ -7,12 +7,9 @@ from pathlib import Path
 import typer
 
 from cli._common import QUIET_OPTION, console, guarded
+from workbench.scoring.registry import scorer_help
 
-SCORER_HELP = (
-    "NAME[:key=value,...], repeatable. Names: deep_ensemble, mc_dropout, selforacle, thirdeye; "
-    "options are the fields of the scorer's config (e.g. mc_dropout:samples=64,rate=0.1) plus "
-    "label=... (default de5, mcd_s32, selforacle, thirdeye_avg/_avg_grad). See docs/scoring.md."
-)
+SCORER_HELP = scorer_help()  # every registered scorer (the registry imports no torch)
 
 
 @guarded

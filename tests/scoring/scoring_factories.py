@@ -9,9 +9,10 @@ import torch
 from workbench.models.checkpoints import save_checkpoint
 from workbench.models.dave2 import Dave2, Dave2Config
 from workbench.models.selforacle import SelfOracleConfig, SelfOracleVAE
-from workbench.scoring import ScorerSpec, parse_scorer_spec, scorer_names
+from workbench.scoring import Scorer, ScorerSpec, get_scorer, parse_scorer_spec
 
 N_MEMBERS = 3
+CHECKPOINT_SCORERS = ("deep_ensemble", "mc_dropout", "selforacle", "thirdeye")  # tiny_specs
 
 
 def dave2(seed: int, dropout: float = 0.0) -> Dave2:
@@ -35,13 +36,24 @@ def write_models(folder: Path) -> dict[str, Path]:
 
 
 def tiny_specs(models: dict[str, Path]) -> dict[str, ScorerSpec]:
-    """One small spec per registered scorer (the shared tests check the set is complete)."""
+    """Small specs on the checkpoints of :func:`write_models`, for the built-in scorers (the
+    shared tests build every registered scorer, these and any other, with
+    :func:`random_weight_scorer`)."""
     texts = {
         "deep_ensemble": f"deep_ensemble:model={models['ensemble']}",
         "mc_dropout": f"mc_dropout:model={models['mcd']},samples=4",
         "selforacle": f"selforacle:model={models['selforacle']}",
         "thirdeye": f"thirdeye:model={models['member']},smooth_samples=3",
     }
-    specs = {name: parse_scorer_spec(text) for name, text in texts.items()}
-    assert set(specs) == set(scorer_names()), "every registered scorer needs a tiny spec here"
-    return specs
+    assert tuple(texts) == CHECKPOINT_SCORERS
+    return {name: parse_scorer_spec(text) for name, text in texts.items()}
+
+
+def random_weight_scorer(name: str, seed: int = 0) -> Scorer:
+    """A registered scorer built through the registry alone: its first quick bench case (else
+    its first case) on randomly initialised models, so that a new scorer needs no factory."""
+    entry = get_scorer(name)
+    cases = [case for case in entry.bench_cases if case.quick] or list(entry.bench_cases)
+    assert cases, f"scorer '{name}' declares no BENCH_CASES in {entry.implementation.__name__}"
+    torch.manual_seed(seed)
+    return entry.random_scorer(cases[0].config)

@@ -7,8 +7,10 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
-from workbench.pipeline.bench import QUICK_CASES
+from workbench.scoring import registered_bench_cases
 from workbench.scoring.cost import dave2_flops
+
+QUICK_CASES = registered_bench_cases(quick=True)
 
 
 @pytest.mark.slow

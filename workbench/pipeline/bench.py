@@ -1,14 +1,16 @@
 """`workbench bench scorers`: the cost of every scorer (the paper's RQ4), measured in one run.
 
-For each case (DE 5/10/50 fused and as a loop over members, MC-Dropout S 32/64/128, SelfOracle,
-ThirdEye) and each batch size (1 = online monitoring, 64 = offline): the median (and best)
-milliseconds per frame, preprocessing included; the peak resident memory of a fresh process that
-only builds and runs that scorer; the model size. Beside it, measured in the same process: the
-fp32 matrix-multiply rate, the scorer's FLOPs per frame (convolutions and dense layers only), the
-lower bound they imply (FLOPs / rate) and the ratio measured / bound. The machine is shared and
-its speed drifts, so every timed call is paired with a matrix product timed right after it, and
-the ratio is the median over calls. Models are randomly initialised (the cost does not depend on
-the weights); frames are random 160x320 RGB images (the simulator's camera).
+The cases are those the registered scorers declare (:data:`workbench.scoring.REGISTRY`, each
+entry's ``bench_cases``: DE 5/10/50 fused and as a loop over members, MC-Dropout S 32/64/128,
+SelfOracle, ThirdEye). For each case and each batch size (1 = online monitoring, 64 = offline):
+the median (and best) milliseconds per frame, preprocessing included; the peak resident memory
+of a fresh process that only builds and runs that scorer; the model size. Beside it, measured in
+the same process: the fp32 matrix-multiply rate, the scorer's FLOPs per frame (convolutions and
+dense layers only), the lower bound they imply (FLOPs / rate) and the ratio measured / bound.
+The machine is shared and its speed drifts, so every timed call is paired with a matrix product
+timed right after it, and the ratio is the median over calls. Models are randomly initialised
+(the cost does not depend on the weights); frames are random 160x320 RGB images (the
+simulator's camera).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import resource
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import polars as pl
@@ -27,39 +29,10 @@ from workbench import __version__
 from workbench.errors import ConfigError
 from workbench.io.atomic import atomic_path
 
+if TYPE_CHECKING:
+    from workbench.scoring.base import BenchCase
+
 FRAME_SHAPE = (160, 320, 3)
-
-
-@dataclass(frozen=True)
-class BenchCase:
-    """One scorer configuration to measure."""
-
-    name: str  # row label, e.g. de5, de5_loop, mcd_s32
-    scorer: str  # deep_ensemble, mc_dropout, selforacle, thirdeye
-    size: int = 0  # members (DE), samples (MC-Dropout), smooth samples (ThirdEye)
-    fused: bool = True
-
-
-FULL_CASES = (
-    BenchCase("de5", "deep_ensemble", 5),
-    BenchCase("de5_loop", "deep_ensemble", 5, fused=False),
-    BenchCase("de10", "deep_ensemble", 10),
-    BenchCase("de10_loop", "deep_ensemble", 10, fused=False),
-    BenchCase("de50", "deep_ensemble", 50),
-    BenchCase("de50_loop", "deep_ensemble", 50, fused=False),
-    BenchCase("mcd_s32", "mc_dropout", 32),
-    BenchCase("mcd_s64", "mc_dropout", 64),
-    BenchCase("mcd_s128", "mc_dropout", 128),
-    BenchCase("selforacle", "selforacle"),
-    BenchCase("thirdeye", "thirdeye", 20),
-)
-QUICK_CASES = (
-    BenchCase("de5", "deep_ensemble", 5),
-    BenchCase("de5_loop", "deep_ensemble", 5, fused=False),
-    BenchCase("mcd_s8", "mc_dropout", 8),
-    BenchCase("selforacle", "selforacle"),
-    BenchCase("thirdeye", "thirdeye", 4),
-)
 
 
 @dataclass(frozen=True)
@@ -87,15 +60,26 @@ class BenchScorersConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.min_calls < 1 or self.threads < 1 or not self.batch_sizes or min(self.batch_sizes) < 1:
+        sizes_ok = bool(self.batch_sizes) and min(self.batch_sizes) >= 1
+        if self.min_calls < 1 or self.threads < 1 or not sizes_ok:
             raise ConfigError("bench: min_calls, threads and batch sizes must be >= 1")
 
     @classmethod
     def quick_config(cls, threads: int = 1) -> BenchScorersConfig:
-        return cls(quick=True, batch_sizes=(1, 8), min_calls=2, min_seconds=0.0, threads=threads, isolate=False)
+        return cls(
+            quick=True,
+            batch_sizes=(1, 8),
+            min_calls=2,
+            min_seconds=0.0,
+            threads=threads,
+            isolate=False,
+        )
 
     def selected_cases(self) -> tuple[BenchCase, ...]:
-        return self.cases or (QUICK_CASES if self.quick else FULL_CASES)
+        """``cases``, or every registered scorer's quick or full cases."""
+        from workbench.scoring.registry import registered_bench_cases
+
+        return self.cases or registered_bench_cases(quick=self.quick)
 
 
 def matmul_peak_gflops(n: int = 1024, repeats: int = 10) -> float:
@@ -115,32 +99,13 @@ def matmul_peak_gflops(n: int = 1024, repeats: int = 10) -> float:
 
 
 def build_case(case: BenchCase, seed: int) -> Any:
-    """A scorer of ``case`` with randomly initialised models."""
+    """A scorer of ``case`` with randomly initialised models (seeded with ``seed``)."""
     import torch
 
-    from workbench.models.dave2 import Dave2, Dave2Config
-    from workbench.models.selforacle import SelfOracleVAE
-    from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer
-    from workbench.scoring.mc_dropout import MCDropoutConfig, MCDropoutScorer
-    from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
-    from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer
+    from workbench.scoring.registry import scorer_for_config
 
     torch.manual_seed(seed)
-    if case.scorer == "deep_ensemble":
-        return DeepEnsembleScorer(DeepEnsembleConfig(fused=case.fused), [Dave2() for _ in range(case.size)])
-    if case.scorer == "mc_dropout":
-        return MCDropoutScorer(MCDropoutConfig(samples=case.size), Dave2(Dave2Config(dropout_rate=0.1)))
-    if case.scorer == "selforacle":
-        return SelfOracleScorer(SelfOracleScorerConfig(), SelfOracleVAE())
-    if case.scorer == "thirdeye":
-        return ThirdEyeScorer(ThirdEyeConfig(smooth_samples=case.size), Dave2())
-    raise ConfigError(f"bench: unknown scorer '{case.scorer}'")
-
-
-def model_bytes(scorer: Any) -> int:
-    """fp32 bytes of the networks the scorer loads (its checkpoint sizes, not fused copies)."""
-    modules = list(getattr(scorer, "members", [])) or [scorer.model]
-    return sum(p.numel() * p.element_size() for m in modules for p in m.parameters())
+    return scorer_for_config(case.config).random_scorer(case.config)
 
 
 def _rss_mb() -> float:
@@ -193,7 +158,7 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
         rows.append(
             {
                 "case": case.name,
-                "scorer": case.scorer,
+                "scorer": scorer.name,
                 "size": case.size,
                 "fused": case.fused,
                 "batch": batch,
@@ -205,7 +170,7 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
                 "matmul_peak_before_gflops": peak_before,
                 "bound_ms_per_frame": float(flops / (np.median(gflops) * 1e9) * 1e3),
                 "ratio_to_bound": float(np.median(ms / bounds)),
-                "model_mb": model_bytes(scorer) / 1e6,
+                "model_mb": scorer.model_bytes() / 1e6,
             }
         )
     rss_peak = _rss_mb()
@@ -218,19 +183,26 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
 def _isolated(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
     """``measure_case`` in a fresh interpreter (``python -m workbench.pipeline.bench``)."""
     import json
+    import pickle
     import subprocess
     import sys
 
-    request = json.dumps({"case": asdict(case), "config": {**asdict(config), "cases": []}})
+    request = pickle.dumps((case, config))
     done = subprocess.run(
-        [sys.executable, "-m", "workbench.pipeline.bench"], input=request, capture_output=True, text=True, check=False
+        [sys.executable, "-m", "workbench.pipeline.bench"],
+        input=request,
+        capture_output=True,
+        check=False,
     )
     if done.returncode != 0:
-        raise ConfigError(f"bench case {case.name} failed: {done.stderr.strip()[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+        error = done.stderr.decode(errors="replace").strip()[-2000:]
+        raise ConfigError(f"bench case {case.name} failed: {error}")
+    return json.loads(done.stdout.decode().strip().splitlines()[-1])
 
 
-def bench_scorers(config: BenchScorersConfig, out_dir: str | Path, *, quiet: bool = True) -> pl.DataFrame:
+def bench_scorers(
+    config: BenchScorersConfig, out_dir: str | Path, *, quiet: bool = True
+) -> pl.DataFrame:
     """Run the benchmark and write ``OUT/bench_scorers.parquet``; returns the table."""
     import torch
 
@@ -266,16 +238,13 @@ def online_speedup(table: pl.DataFrame) -> float | None:
 
 
 def _main() -> None:
-    """Child side of :func:`_isolated`: one case from stdin, its rows as JSON on stdout."""
+    """Child side of :func:`_isolated`: a pickled (case, config) on stdin, rows as JSON."""
     import json
+    import pickle
     import sys
 
-    request = json.loads(sys.stdin.read())
-    config_fields = request["config"]
-    config_fields["batch_sizes"] = tuple(config_fields["batch_sizes"])
-    config_fields["cases"] = ()
-    rows = measure_case(BenchCase(**request["case"]), BenchScorersConfig(**config_fields))
-    print(json.dumps(rows))
+    case, config = pickle.loads(sys.stdin.buffer.read())
+    print(json.dumps(measure_case(case, config)))
 
 
 if __name__ == "__main__":

@@ -2,12 +2,20 @@
 ``deep_ensemble``, ``mc_dropout``, ``selforacle`` and ``thirdeye``.
 
 Scorers take decoded frames and return per-frame :class:`FrameScores`; they never open files
-other than their model checkpoints (see :mod:`workbench.pipeline.score` for logs).
+other than their model checkpoints (see :mod:`workbench.pipeline.score` for logs). Importing
+this package does not import torch: each scorer module is imported when first used.
 """
 
 from __future__ import annotations
 
-from workbench.scoring.base import MAIN_OUTPUT, FrameScores, Scorer, sample_statistics
+from workbench.scoring.base import (
+    MAIN_OUTPUT,
+    BenchableScorer,
+    BenchCase,
+    FrameScores,
+    Scorer,
+    sample_statistics,
+)
 from workbench.scoring.registry import (
     REGISTRY,
     ScorerEntry,
@@ -15,12 +23,17 @@ from workbench.scoring.registry import (
     get_scorer,
     make_spec,
     parse_scorer_spec,
+    registered_bench_cases,
+    scorer_for_config,
+    scorer_help,
     scorer_names,
 )
 
 __all__ = [
     "MAIN_OUTPUT",
     "REGISTRY",
+    "BenchCase",
+    "BenchableScorer",
     "FrameScores",
     "Scorer",
     "ScorerEntry",
@@ -28,6 +41,9 @@ __all__ = [
     "get_scorer",
     "make_spec",
     "parse_scorer_spec",
+    "registered_bench_cases",
     "sample_statistics",
+    "scorer_for_config",
+    "scorer_help",
     "scorer_names",
 ]

@@ -44,8 +44,12 @@ class FrameScores:
         return len(self.score)
 
     def fields(self) -> dict[str, np.ndarray]:
-        """The per-frame statistics beside the score that are present: ``mean``, ``variance``, ``std``."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in ("mean", "variance", "std") and getattr(self, f.name) is not None}
+        """The per-frame statistics beside the score that are present (mean, variance, std)."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name in ("mean", "variance", "std") and getattr(self, f.name) is not None
+        }
 
     @staticmethod
     def concat(parts: list[FrameScores]) -> FrameScores:
@@ -76,7 +80,8 @@ def sample_statistics(predictions: np.ndarray, ddof: int = 0) -> FrameScores:
             online code; the upstream offline ensemble evaluation used 1).
 
     Returns:
-        :class:`FrameScores` with ``score = variance``, ``mean``, ``variance``, ``std``, ``n_samples = S``.
+        :class:`FrameScores` with ``score = variance``, ``mean``, ``variance``, ``std`` and
+        ``n_samples = S``.
 
     Example:
         >>> sample_statistics(np.array([[0.0, 1.0]])).variance
@@ -90,7 +95,9 @@ def sample_statistics(predictions: np.ndarray, ddof: int = 0) -> FrameScores:
         raise ConfigError(f"variance with ddof={ddof} needs more than {ddof} samples, got {n}")
     mean = values.mean(axis=1)
     variance = np.sum((values - mean[:, None]) ** 2, axis=1) / (n - ddof)
-    return FrameScores(score=variance, mean=mean, variance=variance, std=np.sqrt(variance), n_samples=n)
+    return FrameScores(
+        score=variance, mean=mean, variance=variance, std=np.sqrt(variance), n_samples=n
+    )
 
 
 @runtime_checkable
@@ -123,11 +130,65 @@ class Scorer(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class BenchCase:
+    """One configuration of a registered scorer that ``workbench bench scorers`` times.
+
+    Each scorer module declares its cases (``BENCH_CASES``) and its registry entry lists them;
+    the benchmark builds each with :meth:`BenchableScorer.with_random_weights` (the cost does not
+    depend on the weights).
+
+    Attributes:
+        name: row label of the table (``de5``, ``de5_loop``, ``mcd_s32``); unique within a set.
+        config: the scorer's config (its class tells the registry which scorer it is).
+        size: what the cost scales with, for the table: members, samples or noisy copies.
+        full: part of the full benchmark.
+        quick: part of the quick benchmark (``--quick``: CI and the tests).
+    """
+
+    name: str
+    config: Any
+    size: int = 0
+    full: bool = True
+    quick: bool = False
+
+    @property
+    def fused(self) -> bool:
+        """False for a scorer's reference loop (a config with ``fused=False``)."""
+        return bool(getattr(self.config, "fused", True))
+
+
+@runtime_checkable
+class BenchableScorer(Scorer, Protocol):
+    """What the benchmark needs of a scorer beside :class:`Scorer`."""
+
+    @classmethod
+    def with_random_weights(cls, config: Any) -> BenchableScorer:
+        """The scorer of ``config`` on randomly initialised models (seed torch beforehand)."""
+        ...
+
+    def flops_per_frame(self) -> int:
+        """Multiply-add FLOPs per frame of the convolutions and dense layers (x2 per MAC)."""
+        ...
+
+    def model_bytes(self) -> int:
+        """fp32 bytes of the networks the scorer loads (checkpoint sizes, not fused copies)."""
+        ...
+
+
 def check_frames(frames: np.ndarray) -> np.ndarray:
     """Raise a clear error unless ``frames`` is a ``(B, H, W, 3)`` uint8 batch."""
-    if not isinstance(frames, np.ndarray) or frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+    if (
+        not isinstance(frames, np.ndarray)
+        or frames.ndim != 4
+        or frames.shape[-1] != 3
+        or frames.dtype != np.uint8
+    ):
         shape = getattr(frames, "shape", None)
-        raise ConfigError(f"a scorer takes a (B, H, W, 3) uint8 RGB batch, got {shape} {getattr(frames, 'dtype', type(frames))}")
+        raise ConfigError(
+            "a scorer takes a (B, H, W, 3) uint8 RGB batch, "
+            f"got {shape} {getattr(frames, 'dtype', type(frames))}"
+        )
     return frames
 
 
@@ -146,7 +207,9 @@ class SingleCheckpointScorer:
     @classmethod
     def checkpoint(cls, config: Any, root: Path) -> Path:
         """The weights file ``config.model`` names (relative paths from ``root``)."""
-        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(".safetensors")
+        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(
+            ".safetensors"
+        )
 
     @classmethod
     def from_files(cls, config: Any, root: Path) -> Any:
@@ -160,6 +223,10 @@ class SingleCheckpointScorer:
     def model_paths(cls, config: Any, root: Path) -> list[Path]:
         """The model files ``config`` selects (without loading them)."""
         return [cls.checkpoint(config, root)]
+
+    def model_bytes(self) -> int:
+        """fp32 bytes of the checkpoint's parameters."""
+        return sum(p.numel() * p.element_size() for p in self.model.parameters())  # type: ignore[attr-defined]
 
 
 def model_file(path: str | Path, root: Path, what: str, how: str) -> Path:

@@ -24,7 +24,12 @@ def dave2_layer_flops() -> dict[str, int]:
     def hook(name: str):
         def record(module: nn.Module, _inputs: tuple, output: torch.Tensor) -> None:
             if isinstance(module, nn.Conv2d):
-                per_output = module.in_channels // module.groups * module.kernel_size[0] * module.kernel_size[1]
+                per_output = (
+                    module.in_channels
+                    // module.groups
+                    * module.kernel_size[0]
+                    * module.kernel_size[1]
+                )
                 flops[name] = 2 * per_output * output[0].numel()
             else:
                 flops[name] = 2 * module.in_features * module.out_features

@@ -24,7 +24,13 @@ import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames, sample_statistics
+from workbench.scoring.base import (
+    MAIN_OUTPUT,
+    BenchCase,
+    FrameScores,
+    check_frames,
+    sample_statistics,
+)
 
 DEFAULT_MODELS = "sample_logs/models/dave2-de5"
 TRAIN_HINT = "workbench train dave2 ... --members 5 (see docs/models.md)"
@@ -35,7 +41,8 @@ class DeepEnsembleConfig:
     """Configuration of the ``deep_ensemble`` scorer.
 
     Attributes:
-        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository root).
+        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository
+            root).
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
@@ -68,7 +75,10 @@ class FusedDave2Ensemble(nn.Module):
         n = len(members)
         activations = {m.config.activation for m in members}
         if len(activations) != 1:
-            raise ModelError(f"deep_ensemble: members use different activations ({', '.join(sorted(activations))}); cannot fuse them")
+            raise ModelError(
+                "deep_ensemble: members use different activations "
+                f"({', '.join(sorted(activations))}); cannot fuse them"
+            )
         self.n_members = n
         self.act = members[0].act
         convs = []
@@ -93,8 +103,14 @@ class FusedDave2Ensemble(nn.Module):
         for name in DENSE_LAYERS:
             layers = [getattr(m, name) for m in members]
             # (N, in, out) so that x (N, B, in) @ W gives (N, B, out)
-            weights.append(nn.Parameter(torch.stack([layer.weight.data.t() for layer in layers]).contiguous()))
-            biases.append(nn.Parameter(torch.stack([layer.bias.data for layer in layers])[:, None, :].contiguous()))
+            weights.append(
+                nn.Parameter(torch.stack([layer.weight.data.t() for layer in layers]).contiguous())
+            )
+            biases.append(
+                nn.Parameter(
+                    torch.stack([layer.bias.data for layer in layers])[:, None, :].contiguous()
+                )
+            )
         self.weights = nn.ParameterList(weights)
         self.biases = nn.ParameterList(biases)
 
@@ -135,14 +151,23 @@ class DeepEnsembleScorer:
             raise ModelError(f"deep_ensemble needs at least 2 members, got {len(members)}")
         for i, member in enumerate(members):
             if not isinstance(member, Dave2):
-                raise ModelError(f"deep_ensemble member {i} is a {type(member).__name__}, expected a DAVE-2")
+                raise ModelError(
+                    f"deep_ensemble member {i} is a {type(member).__name__}, expected a DAVE-2"
+                )
         if len(members) - config.ddof < 1:
-            raise ConfigError(f"deep_ensemble: ddof={config.ddof} needs more than {config.ddof} members")
+            raise ConfigError(
+                f"deep_ensemble: ddof={config.ddof} needs more than {config.ddof} members"
+            )
         self.config = config
         # channels_last (NHWC) convolutions are 1.3-2x faster on CPU than NCHW here, fused or not
-        self.members = [m.eval().requires_grad_(False).to(memory_format=torch.channels_last) for m in members]
+        self.members = [
+            m.eval().requires_grad_(False).to(memory_format=torch.channels_last) for m in members
+        ]
         self.fused = (
-            FusedDave2Ensemble(self.members).eval().requires_grad_(False).to(memory_format=torch.channels_last)
+            FusedDave2Ensemble(self.members)
+            .eval()
+            .requires_grad_(False)
+            .to(memory_format=torch.channels_last)
             if config.fused
             else None
         )
@@ -159,12 +184,22 @@ class DeepEnsembleScorer:
         """The model files ``config`` selects (without loading them)."""
         return member_paths(config, root)
 
+    @classmethod
+    def with_random_weights(cls, config: DeepEnsembleConfig) -> DeepEnsembleScorer:
+        """``config.members`` randomly initialised DAVE-2 members (benchmarks)."""
+        from workbench.models.dave2 import Dave2
+
+        if config.members < 1:
+            raise ConfigError("deep_ensemble: random weights need members >= 1")
+        return cls(config, [Dave2() for _ in range(config.members)])
+
+    def model_bytes(self) -> int:
+        """fp32 bytes of the member checkpoints (not of the fused copy)."""
+        return sum(p.numel() * p.element_size() for m in self.members for p in m.parameters())
+
     @property
     def n_members(self) -> int:
         return len(self.members)
-
-    def default_label(self) -> str:
-        return f"de{self.n_members}"
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -180,7 +215,11 @@ class DeepEnsembleScorer:
             x = preprocess_batch(frames)
             for start in range(0, len(frames), per_chunk):
                 chunk = x[start : start + per_chunk].contiguous(memory_format=torch.channels_last)
-                y = self.fused(chunk) if self.fused is not None else loop_predictions(self.members, chunk)
+                y = (
+                    self.fused(chunk)
+                    if self.fused is not None
+                    else loop_predictions(self.members, chunk)
+                )
                 out[start : start + len(chunk)] = y.double().numpy()
         return out
 
@@ -203,6 +242,29 @@ def member_paths(config: DeepEnsembleConfig, root: Path) -> list[Path]:
     paths = ensemble_members(folder)
     if config.members:
         if config.members > len(paths):
-            raise ConfigError(f"deep_ensemble: members={config.members} but {folder} holds {len(paths)}")
+            raise ConfigError(
+                f"deep_ensemble: members={config.members} but {folder} holds {len(paths)}"
+            )
         paths = paths[: config.members]
     return paths
+
+
+def _bench_case(members: int, fused: bool, quick: bool) -> BenchCase:
+    name = f"de{members}" + ("" if fused else "_loop")
+    config = DeepEnsembleConfig(members=members, fused=fused)
+    return BenchCase(name, config, size=members, quick=quick)
+
+
+# the fused network against the plain loop over members, at 5, 10 and 50 members
+BENCH_CASES = tuple(
+    _bench_case(n, fused, quick=n == 5) for n in (5, 10, 50) for fused in (True, False)
+)
+
+
+def default_label(config: DeepEnsembleConfig, root: Path) -> str:
+    """``de<N>``, N the members the configuration selects."""
+    return f"de{len(member_paths(config, root))}"
+
+
+CONFIG = DeepEnsembleConfig
+SCORER = DeepEnsembleScorer

@@ -25,6 +25,7 @@ from torch import nn
 from workbench.errors import ConfigError, ModelError
 from workbench.scoring.base import (
     MAIN_OUTPUT,
+    BenchCase,
     FrameScores,
     SingleCheckpointScorer,
     check_frames,
@@ -142,6 +143,14 @@ class MCDropoutScorer(SingleCheckpointScorer):
                     getattr(self.model, name).weight.mul_(self.dropout.scale)
         self._next_frame = 0
 
+    @classmethod
+    def with_random_weights(cls, config: MCDropoutConfig) -> MCDropoutScorer:
+        """The scorer on a randomly initialised DAVE-2 trained-with rate 0.1 (benchmarks;
+        ``config.rate`` overrides it as for a checkpoint)."""
+        from workbench.models.dave2 import Dave2, Dave2Config
+
+        return cls(config, Dave2(Dave2Config(dropout_rate=0.1)))
+
     def reset(self) -> None:
         self._next_frame = 0
 
@@ -160,7 +169,8 @@ class MCDropoutScorer(SingleCheckpointScorer):
                 chunk = x[start : start + per_chunk]
                 n = len(chunk)
                 self.dropout.generators = [
-                    frame_generator(self.config.seed, self._next_frame + start + i) for i in range(n)
+                    frame_generator(self.config.seed, self._next_frame + start + i)
+                    for i in range(n)
                 ]
                 # conv1 has no dropout before it: compute it once and share it by the S samples
                 shared = self.model.act(self.model.conv1(chunk))
@@ -180,3 +190,9 @@ class MCDropoutScorer(SingleCheckpointScorer):
         return dave2_layer_flops()["conv1"] + self.config.samples * dave2_flops(skip=("conv1",))
 
 
+BENCH_CASES = (
+    BenchCase("mcd_s8", MCDropoutConfig(samples=8), size=8, full=False, quick=True),
+    *(BenchCase(f"mcd_s{n}", MCDropoutConfig(samples=n), size=n) for n in (32, 64, 128)),
+)
+CONFIG = MCDropoutConfig
+SCORER = MCDropoutScorer

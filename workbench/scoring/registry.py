@@ -1,25 +1,32 @@
 """The explicit scorer registry and the ``NAME[:key=value,...]`` scorer specification.
 
-Adding a scorer is one new module (a frozen config dataclass and a class with ``from_files``)
-and one :class:`ScorerEntry` below.
+Adding a scorer is one new module and one :class:`ScorerEntry` in :data:`REGISTRY` below (see
+docs/extending.md): the ``score --scorer`` help, the benchmark's cases and the shared scorer
+tests take every registered scorer from here. A scorer module has one shape:
+
+- ``CONFIG``: its frozen config dataclass (the options of ``--scorer NAME:key=value``), with a
+  ``default_label()`` method, or a module function ``default_label(config, root)``;
+- ``SCORER``: its class (``outputs``, ``from_files``, ``model_paths``, ``with_random_weights``,
+  ``flops_per_frame``, ``model_bytes``; see :class:`workbench.scoring.base.BenchableScorer`);
+- ``BENCH_CASES``: the :class:`~workbench.scoring.base.BenchCase` s ``bench scorers`` times.
+
+The modules are imported on first use, so that listing the scorers (the CLI help) does not
+import torch.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import typing
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from workbench.errors import ConfigError, UnknownScorerError
 from workbench.names import validate_name
-from workbench.scoring.base import MAIN_OUTPUT, Scorer
-from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer, member_paths
-from workbench.scoring.mc_dropout import MCDropoutConfig, MCDropoutScorer
-from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
-from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer
+from workbench.scoring.base import MAIN_OUTPUT, BenchCase, Scorer
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 LABEL_OPTION = "label"
@@ -27,30 +34,63 @@ LABEL_OPTION = "label"
 
 @dataclass(frozen=True)
 class ScorerEntry:
-    """One registered scorer: its config class, its scorer class and its default label."""
+    """One registered scorer: its name, what it scores, and the module that implements it.
+
+    Attributes:
+        name: registry name (``NAME`` of ``--scorer NAME:...``).
+        summary: what it scores, in a few words (the CLI help).
+        module: import path of the scorer module (``CONFIG``, ``SCORER``, ``BENCH_CASES``);
+            empty = ``workbench.scoring.<name>``.
+    """
 
     name: str
-    config_cls: type
-    scorer_cls: type
     summary: str
-    default_label: Callable[[Any, Path], str]
+    module: str = ""
 
+    @property
+    def implementation(self) -> ModuleType:
+        """The scorer module (imported now if it was not yet)."""
+        return importlib.import_module(self.module or f"workbench.scoring.{self.name}")
 
-def _model_label(config: Any, _root: Path) -> str:
-    return config.default_label()
+    @property
+    def config_cls(self) -> type:
+        """The frozen config dataclass."""
+        return self.implementation.CONFIG
 
+    @property
+    def scorer_cls(self) -> type:
+        """The scorer class."""
+        return self.implementation.SCORER
 
-def _ensemble_label(config: DeepEnsembleConfig, root: Path) -> str:
-    return f"de{len(member_paths(config, root))}"
+    @property
+    def bench_cases(self) -> tuple[BenchCase, ...]:
+        """What ``workbench bench scorers`` times (each a config of :attr:`config_cls`)."""
+        cases = tuple(self.implementation.BENCH_CASES)
+        for case in cases:
+            if type(case.config) is not self.config_cls:
+                raise ConfigError(
+                    f"scorer '{self.name}': bench case {case.name} has a "
+                    f"{type(case.config).__name__}, expected a {self.config_cls.__name__}"
+                )
+        return cases
+
+    def default_label(self, config: Any, root: Path) -> str:
+        """The label of a spec that gives none (``de5``, ``mcd_s32``, ...)."""
+        custom = getattr(self.implementation, "default_label", None)
+        return custom(config, root) if custom is not None else config.default_label()
+
+    def random_scorer(self, config: Any) -> Scorer:
+        """The scorer of ``config`` on randomly initialised models (benchmarks)."""
+        return self.scorer_cls.with_random_weights(config)
 
 
 REGISTRY: dict[str, ScorerEntry] = {
     entry.name: entry
     for entry in (
-        ScorerEntry("deep_ensemble", DeepEnsembleConfig, DeepEnsembleScorer, "variance across N DAVE-2 members", _ensemble_label),
-        ScorerEntry("mc_dropout", MCDropoutConfig, MCDropoutScorer, "variance of S MC-Dropout passes", _model_label),
-        ScorerEntry("selforacle", SelfOracleScorerConfig, SelfOracleScorer, "VAE reconstruction error (baseline)", _model_label),
-        ScorerEntry("thirdeye", ThirdEyeConfig, ThirdEyeScorer, "SmoothGrad attention-map scores (baseline)", _model_label),
+        ScorerEntry("deep_ensemble", "variance across N DAVE-2 members"),
+        ScorerEntry("mc_dropout", "variance of S MC-Dropout passes"),
+        ScorerEntry("selforacle", "VAE reconstruction error, a baseline"),
+        ScorerEntry("thirdeye", "SmoothGrad attention-map scores, a baseline"),
     )
 }
 
@@ -66,6 +106,35 @@ def get_scorer(name: str) -> ScorerEntry:
     if entry is None:
         raise UnknownScorerError(name, scorer_names())
     return entry
+
+
+def scorer_for_config(config: Any) -> ScorerEntry:
+    """The registry entry whose config class ``config`` is."""
+    for entry in REGISTRY.values():
+        if type(config) is entry.config_cls:
+            return entry
+    raise ConfigError(f"no registered scorer takes a {type(config).__name__}")
+
+
+def registered_bench_cases(quick: bool = False) -> tuple[BenchCase, ...]:
+    """Every registered scorer's bench cases of the full (or quick) set, in registry order."""
+    return tuple(
+        case
+        for entry in REGISTRY.values()
+        for case in entry.bench_cases
+        if (case.quick if quick else case.full)
+    )
+
+
+def scorer_help() -> str:
+    """The help text of ``--scorer``, listing every registered scorer."""
+    names = "; ".join(f"{name} ({REGISTRY[name].summary})" for name in scorer_names())
+    return (
+        f"NAME[:key=value,...], repeatable. Names: {names}. Options are the fields of the "
+        "scorer's config (e.g. mc_dropout:samples=64,rate=0.1) plus label=... (default: the "
+        "scorer's own, e.g. de5, mcd_s32, selforacle, thirdeye_avg/_avg_grad). "
+        "See docs/scoring.md."
+    )
 
 
 @dataclass(frozen=True)
@@ -84,7 +153,7 @@ class ScorerSpec:
     outputs: tuple[str, ...] = field(default=(MAIN_OUTPUT,))
 
     def output_labels(self) -> dict[str, str]:
-        """Output name -> channel label (``thirdeye`` -> ``thirdeye_avg``, ``thirdeye_avg_grad``)."""
+        """Output name -> channel label (``thirdeye``: ``thirdeye_avg``, ``thirdeye_avg_grad``)."""
         return {o: self.label if o == MAIN_OUTPUT else f"{self.label}_{o}" for o in self.outputs}
 
     def config_dict(self) -> dict[str, Any]:
@@ -124,7 +193,10 @@ def _convert(text: str, kind: Any, option: str, scorer: str) -> Any:
             return float(text)
         return str(text)
     except ValueError:
-        raise ConfigError(f"scorer '{scorer}': option {option}={text!r} is not a valid {getattr(kind, '__name__', kind)}") from None
+        raise ConfigError(
+            f"scorer '{scorer}': option {option}={text!r} is not a valid "
+            f"{getattr(kind, '__name__', kind)}"
+        ) from None
 
 
 def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
@@ -151,17 +223,24 @@ def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
             continue
         if key not in known:
             raise ConfigError(
-                f"scorer '{entry.name}': unknown option '{key}'. Options: {', '.join(known + [LABEL_OPTION])}"
+                f"scorer '{entry.name}': unknown option '{key}'. "
+                f"Options: {', '.join(known + [LABEL_OPTION])}"
             )
         values[key] = _convert(raw.strip(), hints[key], key, entry.name)
     config = entry.config_cls(**values)
     return make_spec(entry.name, config, label, root)
 
 
-def make_spec(name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT) -> ScorerSpec:
+def make_spec(
+    name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT
+) -> ScorerSpec:
     """A :class:`ScorerSpec` from a config object (the default label unless ``label`` is given)."""
     entry = get_scorer(name)
     if not isinstance(config, entry.config_cls):
-        raise ConfigError(f"scorer '{name}' takes a {entry.config_cls.__name__}, got {type(config).__name__}")
+        raise ConfigError(
+            f"scorer '{name}' takes a {entry.config_cls.__name__}, got {type(config).__name__}"
+        )
     chosen = validate_label(label if label is not None else entry.default_label(config, root))
-    return ScorerSpec(name=name, config=config, label=chosen, outputs=tuple(entry.scorer_cls.outputs))
+    return ScorerSpec(
+        name=name, config=config, label=chosen, outputs=tuple(entry.scorer_cls.outputs)
+    )

@@ -15,10 +15,18 @@ import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import MAIN_OUTPUT, FrameScores, SingleCheckpointScorer, check_frames
+from workbench.scoring.base import (
+    MAIN_OUTPUT,
+    BenchCase,
+    FrameScores,
+    SingleCheckpointScorer,
+    check_frames,
+)
 
 DEFAULT_MODEL = "sample_logs/models/selforacle.safetensors"
-TRAIN_HINT = "workbench train selforacle NOMINAL.mcap --out sample_logs/models/selforacle.safetensors"
+TRAIN_HINT = (
+    "workbench train selforacle NOMINAL.mcap --out sample_logs/models/selforacle.safetensors"
+)
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,13 @@ class SelfOracleScorer(SingleCheckpointScorer):
         self.config = config
         self.model = model.eval().requires_grad_(False)
 
+    @classmethod
+    def with_random_weights(cls, config: SelfOracleScorerConfig) -> SelfOracleScorer:
+        """The scorer on a randomly initialised VAE of the default size (benchmarks)."""
+        from workbench.models.selforacle import SelfOracleVAE
+
+        return cls(config, SelfOracleVAE())
+
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
@@ -75,9 +90,11 @@ class SelfOracleScorer(SingleCheckpointScorer):
         return {MAIN_OUTPUT: FrameScores(score=out)}
 
     def flops_per_frame(self) -> int:
-        return 2 * sum(p.numel() for name, p in self.model.named_parameters() if name.endswith("weight"))
+        return 2 * sum(
+            p.numel() for name, p in self.model.named_parameters() if name.endswith("weight")
+        )
 
-    def model_bytes(self) -> int:
-        return sum(p.numel() * p.element_size() for p in self.model.parameters())
 
-
+BENCH_CASES = (BenchCase("selforacle", SelfOracleScorerConfig(), quick=True),)
+CONFIG = SelfOracleScorerConfig
+SCORER = SelfOracleScorer

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
-from workbench.scoring.base import FrameScores, SingleCheckpointScorer, check_frames
+from workbench.scoring.base import BenchCase, FrameScores, SingleCheckpointScorer, check_frames
 from workbench.scoring.seeding import frame_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-de5/member_00.safetensors"
@@ -89,6 +89,13 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         self._previous: np.ndarray | None = None
         self._next_frame = 0
 
+    @classmethod
+    def with_random_weights(cls, config: ThirdEyeConfig) -> ThirdEyeScorer:
+        """The scorer on a randomly initialised DAVE-2 (benchmarks)."""
+        from workbench.models.dave2 import Dave2
+
+        return cls(config, Dave2())
+
     def reset(self) -> None:
         self._previous = None
         self._next_frame = 0
@@ -105,11 +112,17 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         for start in range(0, len(frames), per_chunk):
             chunk = x[start : start + per_chunk]
             n = len(chunk)
-            spread = (chunk.amax(dim=(1, 2, 3)) - chunk.amin(dim=(1, 2, 3))) * self.config.smooth_noise
+            spread = (
+                chunk.amax(dim=(1, 2, 3)) - chunk.amin(dim=(1, 2, 3))
+            ) * self.config.smooth_noise
             noise = torch.empty((n, samples) + tuple(chunk.shape[1:]))
             for i in range(n):
-                noise[i].normal_(generator=frame_generator(self.config.seed, self._next_frame + start + i))
-            noisy = (chunk[:, None] + noise * spread[:, None, None, None, None]).reshape((n * samples,) + tuple(chunk.shape[1:]))
+                noise[i].normal_(
+                    generator=frame_generator(self.config.seed, self._next_frame + start + i)
+                )
+            noisy = (chunk[:, None] + noise * spread[:, None, None, None, None]).reshape(
+                (n * samples,) + tuple(chunk.shape[1:])
+            )
             noisy.requires_grad_(True)
             with torch.enable_grad():
                 steering = self.model(noisy)
@@ -129,7 +142,11 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         avg_grad = np.empty(len(maps), dtype=np.float64)
         previous = self._previous
         for i, current in enumerate(maps):
-            avg_grad[i] = 0.0 if previous is None else float(np.mean(np.abs(current - previous), dtype=np.float64))
+            avg_grad[i] = (
+                0.0
+                if previous is None
+                else float(np.mean(np.abs(current - previous), dtype=np.float64))
+            )
             previous = current
         self._previous = previous.copy() if previous is not None else None
         return {
@@ -144,3 +161,9 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         return 2 * self.config.smooth_samples * dave2_flops()
 
 
+BENCH_CASES = (
+    BenchCase("thirdeye", ThirdEyeConfig(smooth_samples=20), size=20),
+    BenchCase("thirdeye", ThirdEyeConfig(smooth_samples=4), size=4, full=False, quick=True),
+)
+CONFIG = ThirdEyeConfig
+SCORER = ThirdEyeScorer
