@@ -71,7 +71,12 @@ GREEN = (90, 200, 120, 255)
 # crop of workbench.models.preprocessing, repeated here because viz must not import torch
 # (tests/viz check that the two agree).
 DAVE2_CROP_OF_160 = (60, 25)
-SCORE_COLOURS = [(120, 200, 255, 255), (200, 140, 255, 255), (120, 230, 180, 255), (255, 200, 120, 255)]
+SCORE_COLOURS = [
+    (120, 200, 255, 255),
+    (200, 140, 255, 255),
+    (120, 230, 180, 255),
+    (255, 200, 120, 255),
+]
 
 
 @dataclass
@@ -144,7 +149,9 @@ def _times(t_ns: np.ndarray, frames: np.ndarray) -> list[Any]:
     ]
 
 
-def _send_scalars(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: np.ndarray) -> int:
+def _send_scalars(
+    rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: np.ndarray
+) -> int:
     """Send a scalar series; frames whose value is NaN (null in the table) are left out."""
     import rerun as rr
 
@@ -152,7 +159,12 @@ def _send_scalars(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: 
     keep = np.isfinite(values)
     if not keep.any():
         return 0
-    rec.send_columns(path, indexes=_times(t_ns[keep], frames[keep]), columns=rr.Scalars.columns(scalars=values[keep]), strict=True)
+    rec.send_columns(
+        path,
+        indexes=_times(t_ns[keep], frames[keep]),
+        columns=rr.Scalars.columns(scalars=values[keep]),
+        strict=True,
+    )
     return int(keep.sum())
 
 
@@ -162,15 +174,24 @@ def _send_hline(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, value: flo
     _send_scalars(rec, path, t_ns[ends], ends, np.full(2, value))
 
 
-def _send_states(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: list[str]) -> None:
+def _send_states(
+    rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: list[str]
+) -> None:
     import rerun as rr
 
     if len(frames):
-        rec.send_columns(path, indexes=_times(t_ns[frames], frames), columns=rr.StateChange.columns(state=values), strict=True)
+        rec.send_columns(
+            path,
+            indexes=_times(t_ns[frames], frames),
+            columns=rr.StateChange.columns(state=values),
+            strict=True,
+        )
 
 
 def _column(df: pl.DataFrame, name: str) -> np.ndarray:
-    return df[name].cast(pl.Float64).to_numpy() if name in df.columns else np.full(df.height, np.nan)
+    return (
+        df[name].cast(pl.Float64).to_numpy() if name in df.columns else np.full(df.height, np.nan)
+    )
 
 
 def _image_shape(data: bytes) -> tuple[int, int]:
@@ -215,7 +236,9 @@ def _send_images(
     return count, shape
 
 
-def attention_placement(camera_hw: tuple[int, int], map_hw: tuple[int, int]) -> tuple[tuple[float, float], tuple[float, float]]:
+def attention_placement(
+    camera_hw: tuple[int, int], map_hw: tuple[int, int]
+) -> tuple[tuple[float, float], tuple[float, float]]:
     """Where an attention map lies on the camera frame: ``((tx, ty), (sx, sy))`` in pixels.
 
     ThirdEye maps are computed on the DAVE-2 input, the frame with the sky and the hood cropped
@@ -232,7 +255,9 @@ def attention_placement(camera_hw: tuple[int, int], map_hw: tuple[int, int]) -> 
     return (0.0, float(top)), (width / map_w, (bottom - top) / map_h)
 
 
-def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewConfig) -> LoggedSummary:
+def log_simulation(
+    rec: rr.RecordingStream, view: SimulationView, config: ViewConfig
+) -> LoggedSummary:
     """Log one simulation into ``rec`` (columnar); returns what was logged.
 
     Args:
@@ -240,8 +265,6 @@ def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewCo
         view: frame table, camera frames, attention maps and thresholds.
         config: confidence, detection windows, road half-width default, attention opacity.
     """
-    import rerun as rr
-
     df = view.table.df
     info = view.table.simulation
     n = df.height
@@ -249,13 +272,43 @@ def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewCo
     frames = np.arange(n, dtype=np.int64)
     timeline = build_timeline(df, view.thresholds, config)
     half_width, half_width_source = road_half_width(info.extra, config.default_half_width_m)
-    labels = view.table.score_labels
 
-    _log_static_styles(rec, labels, view, config, half_width, half_width_source)
+    _log_static_styles(rec, view.table.score_labels, view, config, half_width, half_width_source)
     _log_info(rec, view, config, timeline, half_width, half_width_source)
-
     images, camera_hw = _send_images(rec, "camera/image", view.camera, t_ns)
-    attention_counts = {}
+    attention_counts = _log_attention(rec, view, t_ns, camera_hw)
+    if n == 0:
+        return LoggedSummary(
+            info.name, 0, images, attention_counts, 0, {}, half_width, half_width_source
+        )
+    off_track = df["off_track"].fill_null(False).to_numpy().astype(bool)
+    _log_driving(rec, view.table, t_ns, frames, off_track, half_width)
+    _log_scores(rec, view, timeline, t_ns, frames)
+    _log_bands(rec, timeline, config, t_ns, off_track)
+    _log_events(rec, timeline)
+    return LoggedSummary(
+        name=info.name,
+        frames=n,
+        images=images,
+        attention_images=attention_counts,
+        onsets=int(timeline.onsets.size),
+        alarm_starts={label: int(s.size) for label, s in timeline.alarm_starts.items()},
+        half_width_m=half_width,
+        half_width_source=half_width_source,
+    )
+
+
+def _log_attention(
+    rec: rr.RecordingStream,
+    view: SimulationView,
+    t_ns: np.ndarray,
+    camera_hw: tuple[int, int] | None,
+) -> dict[str, int]:
+    """Attention maps, each channel placed on the camera rows it was computed from; returns the
+    number of images per label."""
+    import rerun as rr
+
+    counts = {}
     for label, stream in view.attention.items():
 
         def place(map_hw: tuple[int, int], label: str = label) -> None:
@@ -268,13 +321,23 @@ def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewCo
                 static=True,
             )
 
-        attention_counts[label], _shape = _send_images(rec, f"camera/attention/{label}", stream, t_ns, place)
-    if n == 0:
-        return LoggedSummary(info.name, 0, images, attention_counts, 0, {}, half_width, half_width_source)
+        path = f"camera/attention/{label}"
+        counts[label], _shape = _send_images(rec, path, stream, t_ns, place)
+    return counts
 
-    # Driving: steering (applied and predicted) and CTE with the road edges.
+
+def _log_driving(
+    rec: rr.RecordingStream,
+    table: FrameTable,
+    t_ns: np.ndarray,
+    frames: np.ndarray,
+    off_track: np.ndarray,
+    half_width: float,
+) -> None:
+    """Steering (applied and predicted) and CTE with the road edges and off-track marks."""
+    df = table.df
     _send_scalars(rec, "driving/steering/applied", t_ns, frames, _column(df, "steering"))
-    for label in labels:
+    for label in table.score_labels:
         mean = channels.score_column(label, "mean")
         if mean in df.columns:
             _send_scalars(rec, f"driving/steering/{label}", t_ns, frames, _column(df, mean))
@@ -283,52 +346,68 @@ def log_simulation(rec: rr.RecordingStream, view: SimulationView, config: ViewCo
         _send_scalars(rec, "driving/cte/cte", t_ns, frames, cte)
         _send_hline(rec, "driving/cte/left_edge", t_ns, -half_width)
         _send_hline(rec, "driving/cte/right_edge", t_ns, half_width)
-    off_track = df["off_track"].fill_null(False).to_numpy().astype(bool)
     if off_track.any():
         marks = np.where(off_track, np.nan_to_num(cte, nan=0.0), np.nan)
         _send_scalars(rec, "driving/cte/off_track", t_ns, frames, marks)
 
-    # Scores, thresholds, alarms and failures.
-    for label in labels:
+
+def _log_scores(
+    rec: rr.RecordingStream,
+    view: SimulationView,
+    timeline: Timeline,
+    t_ns: np.ndarray,
+    frames: np.ndarray,
+) -> None:
+    """Per scorer: the score, its threshold, alarms (markers and state lane) and failures."""
+    df = view.table.df
+    for label in view.table.score_labels:
         score = _column(df, channels.score_column(label))
         _send_scalars(rec, f"scores/{label}/score", t_ns, frames, score)
         threshold = view.thresholds.get(label)
         if threshold is not None:
             _send_hline(rec, f"scores/{label}/threshold", t_ns, threshold.value)
             alarm = timeline.alarms[label]
-            _send_scalars(rec, f"scores/{label}/alarms", t_ns, frames, np.where(alarm, score, np.nan))
+            alarms = np.where(alarm, score, np.nan)
+            _send_scalars(rec, f"scores/{label}/alarms", t_ns, frames, alarms)
             alarm_frames, alarm_states = mask_changes(alarm, ALARM_STATE)
             _send_states(rec, f"timeline/alarm/{label}", t_ns, alarm_frames, alarm_states)
         if timeline.onsets.size:
-            marks = np.full(n, np.nan)
+            marks = np.full(df.height, np.nan)
             marks[timeline.onsets] = np.nan_to_num(score[timeline.onsets], nan=0.0)
             _send_scalars(rec, f"scores/{label}/failures", t_ns, frames, marks)
 
-    # Bands on the state timeline.
+
+def _log_bands(
+    rec: rr.RecordingStream,
+    timeline: Timeline,
+    config: ViewConfig,
+    t_ns: np.ndarray,
+    off_track: np.ndarray,
+) -> None:
+    """The off-track and detection-window lanes of the state timeline."""
     off_frames, off_states = mask_changes(off_track, OFF_TRACK_STATE)
     _send_states(rec, "timeline/off_track", t_ns, off_frames, off_states)
     window_frames, window_states = mask_changes(
-        timeline.in_window(n), f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
+        timeline.in_window(len(t_ns)), f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
     )
     _send_states(rec, "timeline/detection_window", t_ns, window_frames, window_states)
 
-    if timeline.events:
-        event_frames = np.array([e.frame for e in timeline.events], dtype=np.int64)
-        rec.send_columns(
-            "events",
-            indexes=_times(np.array([e.t_ns for e in timeline.events], dtype=np.int64), event_frames),
-            columns=rr.TextLog.columns(text=[e.text for e in timeline.events], level=[e.level for e in timeline.events]),
-            strict=True,
-        )
-    return LoggedSummary(
-        name=info.name,
-        frames=n,
-        images=images,
-        attention_images=attention_counts,
-        onsets=int(timeline.onsets.size),
-        alarm_starts={label: int(s.size) for label, s in timeline.alarm_starts.items()},
-        half_width_m=half_width,
-        half_width_source=half_width_source,
+
+def _log_events(rec: rr.RecordingStream, timeline: Timeline) -> None:
+    """Onsets, window openings and alarms as a text log."""
+    import rerun as rr
+
+    if not timeline.events:
+        return
+    event_frames = np.array([e.frame for e in timeline.events], dtype=np.int64)
+    event_t_ns = np.array([e.t_ns for e in timeline.events], dtype=np.int64)
+    rec.send_columns(
+        "events",
+        indexes=_times(event_t_ns, event_frames),
+        columns=rr.TextLog.columns(
+            text=[e.text for e in timeline.events], level=[e.level for e in timeline.events]
+        ),
+        strict=True,
     )
 
 
@@ -347,7 +426,11 @@ def _log_static_styles(
         rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=width), static=True)
 
     def points(path: str, name: str, colour: tuple[int, ...], marker: str, size: float) -> None:
-        rec.log(path, rr.SeriesPoints(names=name, colors=colour, markers=marker, marker_sizes=size), static=True)
+        rec.log(
+            path,
+            rr.SeriesPoints(names=name, colors=colour, markers=marker, marker_sizes=size),
+            static=True,
+        )
 
     for label in view.attention:
         # Attention is drawn over the frame; opacity and draw order are per entity, set once.
@@ -365,11 +448,18 @@ def _log_static_styles(
         line(f"scores/{label}/score", f"{label} score", colour)
         threshold = view.thresholds.get(label)
         if threshold is not None:
-            line(f"scores/{label}/threshold", f"threshold {threshold.value:.4g} (conf {config.confidence:g})", RED, 1.0)
+            line(
+                f"scores/{label}/threshold",
+                f"threshold {threshold.value:.4g} (conf {config.confidence:g})",
+                RED,
+                1.0,
+            )
             points(f"scores/{label}/alarms", "alarm (score >= threshold)", ORANGE, "Circle", 2.5)
             rec.log(
                 f"timeline/alarm/{label}",
-                rr.StateConfiguration(values=[ALARM_STATE], labels=[f"{label} alarm"], colors=[ORANGE]),
+                rr.StateConfiguration(
+                    values=[ALARM_STATE], labels=[f"{label} alarm"], colors=[ORANGE]
+                ),
                 static=True,
             )
         points(f"scores/{label}/failures", "failure onset", RED, "Cross", 6.0)
@@ -378,9 +468,17 @@ def _log_static_styles(
     line("driving/cte/left_edge", edge, GREY, 1.0)
     line("driving/cte/right_edge", edge, GREY, 1.0)
     points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
-    rec.log("timeline/off_track", rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]), static=True)
+    rec.log(
+        "timeline/off_track",
+        rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]),
+        static=True,
+    )
     window = f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
-    rec.log("timeline/detection_window", rr.StateConfiguration(values=[window], colors=[YELLOW]), static=True)
+    rec.log(
+        "timeline/detection_window",
+        rr.StateConfiguration(values=[window], colors=[YELLOW]),
+        static=True,
+    )
 
 
 def _log_info(
@@ -398,7 +496,8 @@ def _log_info(
         f"# {info.name}",
         "",
         f"- benchmark **{info.benchmark}**, role **{info.role}**, origin {info.origin}",
-        f"- simulator {info.simulator or '-'}, track {info.track or '-'}, condition {info.condition or '-'}",
+        f"- simulator {info.simulator or '-'}, track {info.track or '-'}, "
+        f"condition {info.condition or '-'}",
         f"- driving model {info.driving_model or '-'}",
         f"- {view.table.n_frames} frames, {len(timeline.onsets)} failures",
         f"- road half-width {half_width:g} m ({half_width_source})",
@@ -410,7 +509,11 @@ def _log_info(
     labels = view.table.score_labels
     for label in labels:
         threshold = view.thresholds.get(label)
-        described = f"{threshold.value:.6g} ({threshold.source})" if threshold else "none (no calibration given)"
+        described = (
+            f"{threshold.value:.6g} ({threshold.source})"
+            if threshold
+            else "none (no calibration given)"
+        )
         lines.append(f"- **{label}**: {described}")
     if not labels:
         lines.append("- no `/uncertainty/*` channel in this log")
@@ -429,7 +532,9 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
     # Legends in the top-left corner cover the start of the run, the least interesting part.
     legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)
     score_views = [
-        rrb.TimeSeriesView(origin=f"/scores/{label}", name=f"{label}: score and threshold", plot_legend=legend)
+        rrb.TimeSeriesView(
+            origin=f"/scores/{label}", name=f"{label}: score and threshold", plot_legend=legend
+        )
         for label in labels
     ]
     camera_name = "camera" + (" + attention" if attention_labels else "")

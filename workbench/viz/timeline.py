@@ -32,7 +32,13 @@ DEFAULT_ROAD_HALF_WIDTH_M = 3.0
 """Road half-width (m) for the CTE limit lines when a log's metadata gives none (the built-in
 simulator's default track half-width)."""
 
-HALF_WIDTH_KEYS = ("road_half_width_m", "road_half_width", "half_width_m", "half_width", "track_half_width")
+HALF_WIDTH_KEYS = (
+    "road_half_width_m",
+    "road_half_width",
+    "half_width_m",
+    "half_width",
+    "track_half_width",
+)
 """Keys of ``SimulationInfo.extra`` that may carry the road half-width in metres (first wins)."""
 
 
@@ -61,10 +67,13 @@ class ViewConfig:
             raise ConfigError(f"confidence must be in (0, 1), got {self.confidence}")
         if not 0.0 <= self.ttf_min_s < self.ttf_max_s:
             raise ConfigError(
-                f"detection window: expected 0 <= ttf_min_s < ttf_max_s, got {self.ttf_min_s} and {self.ttf_max_s}"
+                "detection window: expected 0 <= ttf_min_s < ttf_max_s, "
+                f"got {self.ttf_min_s} and {self.ttf_max_s}"
             )
         if not self.default_half_width_m > 0:
-            raise ConfigError(f"default_half_width_m must be positive, got {self.default_half_width_m}")
+            raise ConfigError(
+                f"default_half_width_m must be positive, got {self.default_half_width_m}"
+            )
         if not 0.0 <= self.attention_opacity <= 1.0:
             raise ConfigError(f"attention_opacity must be in [0, 1], got {self.attention_opacity}")
         if self.batch_frames < 1:
@@ -168,32 +177,20 @@ def build_timeline(
     off_track = df["off_track"].fill_null(False).to_numpy().astype(bool) if n else np.zeros(0, bool)
     onsets = onset_frames(off_track)
     windows, window_onsets = detection_windows(t_ns, onsets, config.ttf_min_s, config.ttf_max_s)
+    onset_number = {int(f): k for k, f in enumerate(onsets, start=1)}
+    # (frame, order among the events of a frame, event): condition changes, onsets, windows, alarms
     events: list[tuple[int, int, Event]] = []
     for k, f in enumerate(onsets, start=1):
-        events.append((int(f), 0, Event(int(f), int(t_ns[f]), "ERROR", f"failure #{k}: off track at {_seconds(t_ns[f])} (frame {f})")))
-    onset_number = {int(f): k for k, f in enumerate(onsets, start=1)}
+        text = f"failure #{k}: off track at {_seconds(t_ns[f])} (frame {f})"
+        events.append((int(f), 0, Event(int(f), int(t_ns[f]), "ERROR", text)))
     for (start, end), f in zip(windows, window_onsets, strict=True):
-        events.append(
-            (
-                int(start),
-                1,
-                Event(
-                    int(start),
-                    int(t_ns[start]),
-                    "INFO",
-                    f"detection window of failure #{onset_number[int(f)]} opens "
-                    f"({config.ttf_max_s:g} to {config.ttf_min_s:g} s before its onset, frames {start}-{end - 1})",
-                ),
-            )
+        text = (
+            f"detection window of failure #{onset_number[int(f)]} opens "
+            f"({config.ttf_max_s:g} to {config.ttf_min_s:g} s before its onset, "
+            f"frames {start}-{end - 1})"
         )
-    if channels.CONDITION_NAME in df.columns and df[channels.CONDITION_NAME].null_count() < n:
-        names = df[channels.CONDITION_NAME].fill_null("")
-        intensity = df[channels.CONDITION_INTENSITY].cast(pl.Float64).fill_null(np.nan).to_numpy() if channels.CONDITION_INTENSITY in df.columns else np.full(n, np.nan)
-        # A ramp changes the intensity every frame; only a change of condition is an event.
-        changes = np.flatnonzero(((names != names.shift(1)).fill_null(True) & (names != "")).to_numpy())
-        for f in changes:
-            level = "" if np.isnan(intensity[f]) else f" (intensity {intensity[f]:.2f})"
-            events.append((int(f), -1, Event(int(f), int(t_ns[f]), "INFO", f"condition {names[int(f)]}{level} from {_seconds(t_ns[f])}")))
+        events.append((int(start), 1, Event(int(start), int(t_ns[start]), "INFO", text)))
+    events.extend(_condition_events(df, t_ns))
     alarms: dict[str, np.ndarray] = {}
     starts_by_label: dict[str, np.ndarray] = {}
     for label, threshold in thresholds.items():
@@ -204,27 +201,10 @@ def build_timeline(
         # A frame without a score (null -> NaN) never raises an alarm.
         above = np.nan_to_num(scores, nan=-np.inf) >= threshold.value
         alarms[label] = above
-        starts = alarm_starts(above)
-        starts_by_label[label] = starts
-        for f in starts:
-            following = onsets[onsets > f]
-            lead = ""
-            if following.size:
-                dt = (t_ns[following[0]] - t_ns[f]) / 1e9
-                lead = f"; failure #{onset_number[int(following[0])]} follows in {dt:.2f} s"
-            events.append(
-                (
-                    int(f),
-                    2,
-                    Event(
-                        int(f),
-                        int(t_ns[f]),
-                        "WARN",
-                        f"{label} alarm: score {scores[f]:.4g} >= threshold {threshold.value:.4g} "
-                        f"(confidence {config.confidence:g}) at {_seconds(t_ns[f])} (frame {f}){lead}",
-                    ),
-                )
-            )
+        starts_by_label[label] = alarm_starts(above)
+        events.extend(
+            _alarm_events(label, threshold, scores, starts_by_label[label], t_ns, onsets, config)
+        )
     events.sort(key=lambda item: (item[0], item[1]))
     return Timeline(
         onsets=onsets,
@@ -234,6 +214,53 @@ def build_timeline(
         alarm_starts=starts_by_label,
         events=[e for _f, _o, e in events],
     )
+
+
+def _condition_events(df: pl.DataFrame, t_ns: np.ndarray) -> list[tuple[int, int, Event]]:
+    """An event where the condition changes (a ramp changes the intensity every frame; only a
+    change of condition is an event)."""
+    n = df.height
+    if channels.CONDITION_NAME not in df.columns or df[channels.CONDITION_NAME].null_count() >= n:
+        return []
+    names = df[channels.CONDITION_NAME].fill_null("")
+    if channels.CONDITION_INTENSITY in df.columns:
+        intensity_column = df[channels.CONDITION_INTENSITY].cast(pl.Float64).fill_null(np.nan)
+        intensity = intensity_column.to_numpy()
+    else:
+        intensity = np.full(n, np.nan)
+    changes = np.flatnonzero(((names != names.shift(1)).fill_null(True) & (names != "")).to_numpy())
+    events = []
+    for f in changes:
+        level = "" if np.isnan(intensity[f]) else f" (intensity {intensity[f]:.2f})"
+        text = f"condition {names[int(f)]}{level} from {_seconds(t_ns[f])}"
+        events.append((int(f), -1, Event(int(f), int(t_ns[f]), "INFO", text)))
+    return events
+
+
+def _alarm_events(
+    label: str,
+    threshold: Threshold,
+    scores: np.ndarray,
+    starts: np.ndarray,
+    t_ns: np.ndarray,
+    onsets: np.ndarray,
+    config: ViewConfig,
+) -> list[tuple[int, int, Event]]:
+    """An event where each alarm starts, with the time to the failure that follows it."""
+    onset_number = {int(f): k for k, f in enumerate(onsets, start=1)}
+    events = []
+    for f in starts:
+        following = onsets[onsets > f]
+        lead = ""
+        if following.size:
+            dt = (t_ns[following[0]] - t_ns[f]) / 1e9
+            lead = f"; failure #{onset_number[int(following[0])]} follows in {dt:.2f} s"
+        text = (
+            f"{label} alarm: score {scores[f]:.4g} >= threshold {threshold.value:.4g} "
+            f"(confidence {config.confidence:g}) at {_seconds(t_ns[f])} (frame {f}){lead}"
+        )
+        events.append((int(f), 2, Event(int(f), int(t_ns[f]), "WARN", text)))
+    return events
 
 
 def road_half_width(extra: dict[str, object], default: float) -> tuple[float, str]:

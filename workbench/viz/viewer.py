@@ -30,14 +30,18 @@ def rerun_executable() -> str:
     try:
         import rerun_cli
 
-        bundled = Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform.startswith("win") else "rerun")
+        bundled = Path(rerun_cli.__file__).parent / (
+            "rerun.exe" if sys.platform.startswith("win") else "rerun"
+        )
         if bundled.exists():
             return str(bundled)
     except ImportError:
         pass
     found = shutil.which("rerun")
     if found is None:
-        raise ConfigError("the rerun viewer executable was not found (install rerun-sdk, or set RERUN_CLI_PATH)")
+        raise ConfigError(
+            "the rerun viewer executable was not found (install rerun-sdk, or set RERUN_CLI_PATH)"
+        )
     return found
 
 
@@ -48,21 +52,26 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def wait_for_port(port: int, timeout_s: float = 20.0, process: subprocess.Popen | None = None) -> None:
+def wait_for_port(
+    port: int, timeout_s: float = 20.0, process: subprocess.Popen | None = None
+) -> None:
     """Block until something accepts connections on ``127.0.0.1:port``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if process is not None and process.poll() is not None:
             raise ConfigError(
-                f"the rerun viewer exited with code {process.returncode} before listening on port {port} "
-                "(no display for the native viewer? use --serve for the web viewer or --save OUT.rrd)"
+                f"the rerun viewer exited with code {process.returncode} before listening on port "
+                f"{port} (no display for the native viewer? use --serve for the web viewer or "
+                "--save OUT.rrd)"
             )
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
             sock.settimeout(0.2)
             if sock.connect_ex((LOCALHOST, port)) == 0:
                 return
         time.sleep(0.1)
-    raise ConfigError(f"the rerun viewer did not listen on {LOCALHOST}:{port} within {timeout_s:g} s")
+    raise ConfigError(
+        f"the rerun viewer did not listen on {LOCALHOST}:{port} within {timeout_s:g} s"
+    )
 
 
 @dataclass
@@ -90,7 +99,9 @@ class ViewerProcess:
                 self.process.kill()
 
 
-def start_viewer(mode: str, *, grpc_port: int | None = None, web_port: int | None = None) -> ViewerProcess:
+def start_viewer(
+    mode: str, *, grpc_port: int | None = None, web_port: int | None = None
+) -> ViewerProcess:
     """Start the native (``spawn``) or web (``serve``) viewer bound to 127.0.0.1.
 
     Args:
