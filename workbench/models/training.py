@@ -37,14 +37,15 @@ class TrainConfig:
     batch_size: int = 128
     learning_rate: float = 1e-4
     loss: str = "mse"
-    l2: float = 1e-6  # Keras-style kernel regulariser: loss += l2 * sum(w ** 2) over conv/dense weights
+    # Keras-style kernel regulariser: loss += l2 * sum(w ** 2) over conv/dense weights
+    l2: float = 1e-6
     l1: float = 0.0  # loss += l1 * sum(|w|) (the add-weights-regularisation mutant)
     patience: int = 5
     min_delta: float = 1e-4
     validation_fraction: float = 0.2
     split_seed: int = 0  # the split is fixed, so members of an ensemble see the same training data
     seed: int = 0  # initialisation, shuffling, augmentation and dropout
-    label_noise: float = 0.0  # fraction of training labels swapped with other samples' (change_label)
+    label_noise: float = 0.0  # fraction of training labels swapped with others' (change_label)
     data_fraction: float = 1.0  # fraction of the training split kept (reduced training)
     early_stopping: bool = True
     max_steps_per_epoch: int | None = None  # caps an epoch (tests, quick runs)
@@ -64,7 +65,9 @@ class TrainConfig:
         if self.patience < 1:
             raise ConfigError(f"patience must be at least 1, got {self.patience}")
         if not 0.0 < self.validation_fraction < 1.0:
-            raise ConfigError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
+            raise ConfigError(
+                f"validation_fraction must be in (0, 1), got {self.validation_fraction}"
+            )
         if not 0.0 <= self.label_noise <= 1.0:
             raise ConfigError(f"label_noise must be in [0, 1], got {self.label_noise}")
         if not 0.0 < self.data_fraction <= 1.0:
@@ -135,7 +138,8 @@ def swap_labels(steering: np.ndarray, fraction: float, rng: np.random.Generator)
 
 
 def regularisation(model: nn.Module, l1: float, l2: float) -> torch.Tensor:
-    """``l1 * sum|w| + l2 * sum w^2`` over the conv and dense kernels (biases excluded, as Keras)."""
+    """``l1 * sum|w| + l2 * sum w^2`` over the conv and dense kernels (not the biases, as
+    Keras)."""
     total = torch.zeros(())
     if not (l1 or l2):
         return total
@@ -153,8 +157,10 @@ def _loss_fn(name: str) -> nn.Module:
 
 
 @torch.inference_mode()
-def evaluate_loss(model: nn.Module, inputs: torch.Tensor, targets: torch.Tensor, loss: str, batch_size: int = 256) -> float:
-    """Mean loss of ``model`` (in eval mode) over ``(N, 3, 80, 160)`` inputs and ``(N,)`` targets."""
+def evaluate_loss(
+    model: nn.Module, inputs: torch.Tensor, targets: torch.Tensor, loss: str, batch_size: int = 256
+) -> float:
+    """Mean loss of ``model`` (in eval mode) over ``(N, 3, 80, 160)`` inputs, ``(N,)`` targets."""
     was_training = model.training
     model.eval()
     fn = _loss_fn(loss)
@@ -182,73 +188,128 @@ def train_dave2(
     epochs) and ``model_config`` (activation, dropout rate). Returns the model with its best
     validation weights, in eval mode.
     """
-    if images.ndim != 4 or images.shape[1:] != (80, 160, 3) or images.dtype != np.uint8:
-        raise ConfigError(f"expected (N, 80, 160, 3) uint8 crops, got {images.shape} {images.dtype}")
-    steering = np.asarray(steering, dtype=np.float32)
-    if steering.shape != (len(images),):
-        raise ConfigError(f"expected {len(images)} steering labels, got shape {steering.shape}")
-    if not np.all(np.isfinite(steering)):
-        raise ConfigError("steering labels contain NaN or infinite values")
-
+    steering = _checked_training_data(images, steering)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    train_idx, val_idx = split_indices(len(images), config.validation_fraction, config.split_seed)
-    if config.data_fraction < 1.0:
-        keep = max(1, round(len(train_idx) * config.data_fraction))
-        train_idx = np.sort(np.random.default_rng(config.split_seed + 1).choice(train_idx, keep, replace=False))
-    train_labels = steering[train_idx]
-    if config.label_noise > 0:
-        train_labels = swap_labels(train_labels, config.label_noise, np.random.default_rng(config.split_seed + 2))
-
+    train_idx, val_idx, train_labels = _training_split(steering, config)
     val_inputs = small_batch_to_tensor(images[val_idx])
     val_targets = torch.from_numpy(steering[val_idx])
 
     model = Dave2(model_config or Dave2Config())
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    loss_fn = _loss_fn(config.loss)
     steps = math.ceil(len(train_idx) / config.batch_size)
     if config.max_steps_per_epoch is not None:
         steps = min(steps, config.max_steps_per_epoch)
+    epoch_data = _EpochData(images, train_idx, train_labels, steps)
 
     history: list[EpochRecord] = []
-    best_val = math.inf
-    best_epoch = 0
-    best_state = copy.deepcopy(model.state_dict())
-    since_best = 0
+    best = _BestWeights(model)
     stopped_early = False
     for epoch in range(1, config.epochs + 1):
         started = time.perf_counter()
-        model.train()
-        order = rng.permutation(len(train_idx))
-        running = 0.0
-        for step in range(steps):
-            batch = order[step * config.batch_size : (step + 1) * config.batch_size]
-            crops, labels = augment_batch(images[train_idx[batch]], train_labels[batch], rng, config.augment)
-            x = small_batch_to_tensor(crops)
-            y = torch.from_numpy(labels)
-            prediction = model(x).squeeze(1)
-            data_loss = loss_fn(prediction, y)
-            loss = data_loss + regularisation(model, config.l1, config.l2)
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
-            running += float(data_loss.detach())
-            if on_step is not None:
-                on_step(epoch, step + 1, steps, float(data_loss.detach()))
+        train_loss = _train_epoch(model, optimiser, epoch_data, rng, config, epoch, on_step)
         val_loss = evaluate_loss(model, val_inputs, val_targets, config.loss)
-        improved = val_loss < best_val - config.min_delta
-        if improved:
-            best_val, best_epoch, since_best = val_loss, epoch, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            since_best += 1
-        record = EpochRecord(epoch, running / steps, val_loss, time.perf_counter() - started, improved)
+        improved = best.update(model, epoch, val_loss, config.min_delta)
+        record = EpochRecord(epoch, train_loss, val_loss, time.perf_counter() - started, improved)
         history.append(record)
         if on_epoch is not None:
             on_epoch(record)
-        if config.early_stopping and since_best >= config.patience:
+        if config.early_stopping and best.since_best >= config.patience:
             stopped_early = True
             break
-    model.load_state_dict(best_state)
+    model.load_state_dict(best.state)
     model.eval()
-    return TrainResult(model, history, best_epoch, best_val, len(train_idx), len(val_idx), stopped_early)
+    return TrainResult(
+        model, history, best.epoch, best.val_loss, len(train_idx), len(val_idx), stopped_early
+    )
+
+
+def _checked_training_data(images: np.ndarray, steering: np.ndarray) -> np.ndarray:
+    """The steering labels as float32, after checking both arrays."""
+    if images.ndim != 4 or images.shape[1:] != (80, 160, 3) or images.dtype != np.uint8:
+        raise ConfigError(
+            f"expected (N, 80, 160, 3) uint8 crops, got {images.shape} {images.dtype}"
+        )
+    steering = np.asarray(steering, dtype=np.float32)
+    if steering.shape != (len(images),):
+        raise ConfigError(f"expected {len(images)} steering labels, got shape {steering.shape}")
+    if not np.all(np.isfinite(steering)):
+        raise ConfigError("steering labels contain NaN or infinite values")
+    return steering
+
+
+def _training_split(
+    steering: np.ndarray, config: TrainConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(train indexes, validation indexes, training labels)``: the fixed split, reduced and
+    with swapped labels as the mutants ask (each from its own generator off ``split_seed``)."""
+    train_idx, val_idx = split_indices(len(steering), config.validation_fraction, config.split_seed)
+    if config.data_fraction < 1.0:
+        keep = max(1, round(len(train_idx) * config.data_fraction))
+        chosen = np.random.default_rng(config.split_seed + 1).choice(train_idx, keep, replace=False)
+        train_idx = np.sort(chosen)
+    train_labels = steering[train_idx]
+    if config.label_noise > 0:
+        noise_rng = np.random.default_rng(config.split_seed + 2)
+        train_labels = swap_labels(train_labels, config.label_noise, noise_rng)
+    return train_idx, val_idx, train_labels
+
+
+@dataclass(frozen=True)
+class _EpochData:
+    """The training split an epoch draws its batches from."""
+
+    images: np.ndarray  # (N, 80, 160, 3) every crop
+    train_idx: np.ndarray  # indexes of the training split
+    labels: np.ndarray  # the (possibly swapped) labels of train_idx
+    steps: int  # batches per epoch
+
+
+class _BestWeights:
+    """Early stopping's memory: the best validation loss, its epoch and weights."""
+
+    def __init__(self, model: nn.Module) -> None:
+        self.val_loss = math.inf
+        self.epoch = 0
+        self.state = copy.deepcopy(model.state_dict())
+        self.since_best = 0
+
+    def update(self, model: nn.Module, epoch: int, val_loss: float, min_delta: float) -> bool:
+        """Record an epoch; True when it improved on the best by more than ``min_delta``."""
+        if val_loss < self.val_loss - min_delta:
+            self.val_loss, self.epoch, self.since_best = val_loss, epoch, 0
+            self.state = copy.deepcopy(model.state_dict())
+            return True
+        self.since_best += 1
+        return False
+
+
+def _train_epoch(
+    model: nn.Module,
+    optimiser: torch.optim.Optimizer,
+    data: _EpochData,
+    rng: np.random.Generator,
+    config: TrainConfig,
+    epoch: int,
+    on_step: StepCallback | None,
+) -> float:
+    """One pass over shuffled, augmented batches; the mean data loss (without regularisation)."""
+    model.train()
+    loss_fn = _loss_fn(config.loss)
+    order = rng.permutation(len(data.train_idx))
+    running = 0.0
+    for step in range(data.steps):
+        batch = order[step * config.batch_size : (step + 1) * config.batch_size]
+        crops, labels = augment_batch(
+            data.images[data.train_idx[batch]], data.labels[batch], rng, config.augment
+        )
+        prediction = model(small_batch_to_tensor(crops)).squeeze(1)
+        data_loss = loss_fn(prediction, torch.from_numpy(labels))
+        loss = data_loss + regularisation(model, config.l1, config.l2)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        running += float(data_loss.detach())
+        if on_step is not None:
+            on_step(epoch, step + 1, data.steps, float(data_loss.detach()))
+    return running / data.steps
