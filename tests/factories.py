@@ -20,7 +20,7 @@ import numpy as np
 
 from workbench.io import LogWriter, SimulationInfo
 from workbench.io import channels as ch
-from workbench.io.udacity import ICSE20, ORIGINAL, UQ21
+from workbench.io.udacity import ICSE20, ORIGINAL, UQ21, VARIANTS
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_ICST2024 = REPO / ".." / "shared" / "icst2024"
@@ -98,6 +98,7 @@ def write_log(path: Path, sim: Simulation) -> Path:
 
 # -- Udacity-style logs -------------------------------------------------------------------------
 
+# Headers as the simulators spell them (a variant not listed gets its normalised column names).
 UDACITY_HEADERS = {
     "original": list(ORIGINAL),
     "icse20": [
@@ -153,21 +154,41 @@ def write_udacity_log(
             "relative": f"IMG/{name}",
             "windows": f"C:\\Users\\someone\\sim\\IMG\\{name}",
         }[path_style]
-        steer = round(0.1 * np.sin(i), 4)
         crash = int(i in crashed)
-        seconds = seconds_per_row[i] if seconds_per_row is not None else i // 5
-        if variant == "original":
-            rows.append([recorded, recorded.replace("center", "left"), recorded.replace("center", "right"), steer, 0.3, 0.0, 25.1])
-        elif variant == "icse20":
-            rows.append([i, "dave2", "none", 0, "track1", 1, i, 0.0, steer, 0.3, 0.0, 25.1, crash, recorded, 0, crash])
-        elif variant == "uq21":
-            rows.append([i, "dave2", "none", 0, "track1", 1, i, 0.0, 0.001, 0.05 * i, steer, 0.3, 25.1, 0.0, crash, 1.0 * i, seconds, 0.0, recorded, 0, crash])
-        else:
-            raise ValueError(variant)
+        values = {  # every column of every variant (VARIANTS), by its normalised name
+            "center": recorded,
+            "left": recorded.replace("center", "left"),
+            "right": recorded.replace("center", "right"),
+            "steering": round(0.1 * np.sin(i), 4),
+            "throttle": 0.3,
+            "brake": 0.0,
+            "speed": 25.1,
+            "cte": 0.05 * i,
+            "crashed": crash,
+            "time": seconds_per_row[i] if seconds_per_row is not None else i // 5,
+            "frame_id": i,
+            "self_driving_model": "dave2",
+            "model": "dave2",
+            "anomaly_detector": "none",
+            "threshold": 0,
+            "track_name": "track1",
+            "sim_name": "track1",
+            "lap_number": 1,
+            "lap": 1,
+            "check_point": i,
+            "waypoint": i,
+            "loss": 0.0,
+            "uncertainty": 0.001,
+            "distance": 1.0 * i,
+            "ang_diff": 0.0,
+            "tot_obes": 0,
+            "tot_crashes": crash,
+        }
+        rows.append([values[column] for column in VARIANTS[variant]])
     with open(folder / "driving_log.csv", "w", newline="") as handle:
         writer = csv.writer(handle)
         if header:
-            writer.writerow(UDACITY_HEADERS[variant])
+            writer.writerow(UDACITY_HEADERS.get(variant, VARIANTS[variant]))
         writer.writerows(rows)
     return folder
 

@@ -7,7 +7,7 @@ import pytest
 from tests.factories import image_name, make_jpeg, rerun_mcap_check, write_udacity_log
 from workbench.errors import LogFormatError, UsageError
 from workbench.io import LogReader, read_frame_table
-from workbench.io.udacity import normalise_column, timestamp_from_name
+from workbench.io.udacity import SCALAR_TOPICS, VARIANTS, normalise_column, timestamp_from_name
 from workbench.pipeline.ingest import UdacityIngestConfig, ingest_udacity
 
 
@@ -165,3 +165,37 @@ def test_shipped_udacity_example_ingests(tmp_path):
     table = read_frame_table(tmp_path / "example.mcap")
     assert table.measured_fps() == pytest.approx(20.0)
     assert table.df["cte"].null_count() == 0 and table.df["off_track"].sum() > 0
+
+
+def test_image_checks_accept_jpeg_and_png_and_name_what_is_wrong():
+    import cv2
+    import numpy as np
+
+    from workbench.io.udacity import check_image_bytes, image_format
+
+    jpeg = make_jpeg(1)
+    png = cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))[1].tobytes()
+    check_image_bytes(jpeg, "x")
+    check_image_bytes(png, "x")
+    assert (image_format(jpeg), image_format(png)) == ("jpeg", "png")
+    with pytest.raises(LogFormatError, match="line 3: image a.jpg: truncated JPEG"):
+        check_image_bytes(jpeg[:-40], "line 3: image a.jpg")
+    with pytest.raises(LogFormatError, match=r"not a JPEG or PNG image \(empty file\)"):
+        check_image_bytes(b"", "y")
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_every_variant_is_recognised_and_its_columns_become_channels(tmp_path, variant):
+    """Runs for each entry of VARIANTS, so a new CSV variant is tested once it is added there."""
+    columns = VARIANTS[variant]
+    folder = write_udacity_log(tmp_path / "sim", variant, 10, crashed=[4, 5])
+    result = _ingest(folder, tmp_path / "o.mcap")
+    assert (result.variant, result.frames) == (variant, 10)
+    df = read_frame_table(tmp_path / "o.mcap").df
+    assert df["steering"].null_count() == 0 and df["steering"].abs().max() <= 1
+    for column in SCALAR_TOPICS:
+        assert (df[column].null_count() == 0) == (column in columns), column
+    if "crashed" in columns:
+        assert df["off_track"].to_list() == [i in (4, 5) for i in range(10)]
+    else:
+        assert df["off_track"].null_count() == 10
