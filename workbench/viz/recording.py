@@ -1,7 +1,8 @@
 """One simulation as a rerun recording, logged column by column, and the blueprint that lays it out.
 
-This is the only module that imports rerun (at call time: importing it costs about a second, and
-nothing else in the workbench should pay for it). Every series is sent with
+Only this module and :mod:`workbench.viz.styles` (the series' static appearance) import rerun,
+at call time: importing it costs about a second, and nothing else in the workbench should pay
+for it. Every series is sent with
 ``RecordingStream.send_columns`` on two timelines, ``time`` (duration since the start of the run,
 from the log's nanosecond timestamps) and ``frame`` (the camera frame index); nothing is logged
 frame by frame from Python.
@@ -32,7 +33,7 @@ Entity paths (relative to the recording root):
 from __future__ import annotations
 
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +42,13 @@ import polars as pl
 
 from workbench.io import channels
 from workbench.io.frame_table import FrameTable
+from workbench.viz.styles import (
+    ALARM_STATE,
+    OFF_TRACK_STATE,
+    log_info_document,
+    log_series_styles,
+    window_state,
+)
 from workbench.viz.timeline import (
     Threshold,
     Timeline,
@@ -57,26 +65,10 @@ if TYPE_CHECKING:
 APPLICATION_ID = "misbehaviour-workbench"
 TIME = "time"
 FRAME = "frame"
-ALARM_STATE = "alarm"
-OFF_TRACK_STATE = "off track"
-
-# Colours (RGBA) chosen to read on rerun's dark theme.
-RED = (230, 60, 60, 255)
-ORANGE = (255, 160, 40, 255)
-YELLOW = (240, 220, 80, 255)
-GREY = (170, 170, 170, 255)
-BLUE = (90, 160, 255, 255)
-GREEN = (90, 200, 120, 255)
 # Rows (top, bottom) of a 160-row camera frame that the DAVE-2 input leaves out (sky, hood): the
 # crop of workbench.models.preprocessing, repeated here because viz must not import torch
 # (tests/viz check that the two agree).
 DAVE2_CROP_OF_160 = (60, 25)
-SCORE_COLOURS = [
-    (120, 200, 255, 255),
-    (200, 140, 255, 255),
-    (120, 230, 180, 255),
-    (255, 200, 120, 255),
-]
 
 
 @dataclass
@@ -273,8 +265,8 @@ def log_simulation(
     timeline = build_timeline(df, view.thresholds, config)
     half_width, half_width_source = road_half_width(info.extra, config.default_half_width_m)
 
-    _log_static_styles(rec, view.table.score_labels, view, config, half_width, half_width_source)
-    _log_info(rec, view, config, timeline, half_width, half_width_source)
+    log_series_styles(rec, view, config, half_width, half_width_source)
+    log_info_document(rec, view, config, timeline, half_width, half_width_source)
     images, camera_hw = _send_images(rec, "camera/image", view.camera, t_ns)
     attention_counts = _log_attention(rec, view, t_ns, camera_hw)
     if n == 0:
@@ -387,9 +379,7 @@ def _log_bands(
     """The off-track and detection-window lanes of the state timeline."""
     off_frames, off_states = mask_changes(off_track, OFF_TRACK_STATE)
     _send_states(rec, "timeline/off_track", t_ns, off_frames, off_states)
-    window_frames, window_states = mask_changes(
-        timeline.in_window(len(t_ns)), f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
-    )
+    window_frames, window_states = mask_changes(timeline.in_window(len(t_ns)), window_state(config))
     _send_states(rec, "timeline/detection_window", t_ns, window_frames, window_states)
 
 
@@ -409,115 +399,6 @@ def _log_events(rec: rr.RecordingStream, timeline: Timeline) -> None:
         ),
         strict=True,
     )
-
-
-def _log_static_styles(
-    rec: rr.RecordingStream,
-    labels: list[str],
-    view: SimulationView,
-    config: ViewConfig,
-    half_width: float,
-    half_width_source: str,
-) -> None:
-    """Names, colours and markers of every series, logged once as static data."""
-    import rerun as rr
-
-    def line(path: str, name: str, colour: tuple[int, ...], width: float = 1.5) -> None:
-        rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=width), static=True)
-
-    def points(path: str, name: str, colour: tuple[int, ...], marker: str, size: float) -> None:
-        rec.log(
-            path,
-            rr.SeriesPoints(names=name, colors=colour, markers=marker, marker_sizes=size),
-            static=True,
-        )
-
-    for label in view.attention:
-        # Attention is drawn over the frame; opacity and draw order are per entity, set once.
-        rec.log(
-            f"camera/attention/{label}",
-            rr.EncodedImage.from_fields(opacity=config.attention_opacity, draw_order=1.0),
-            static=True,
-        )
-    line("driving/steering/applied", "steering applied", BLUE)
-    columns = view.table.df.columns
-    for i, label in enumerate(labels):
-        colour = SCORE_COLOURS[i % len(SCORE_COLOURS)]
-        if channels.score_column(label, "mean") in columns:
-            line(f"driving/steering/{label}", f"steering predicted ({label} mean)", colour, 1.0)
-        line(f"scores/{label}/score", f"{label} score", colour)
-        threshold = view.thresholds.get(label)
-        if threshold is not None:
-            line(
-                f"scores/{label}/threshold",
-                f"threshold {threshold.value:.4g} (conf {config.confidence:g})",
-                RED,
-                1.0,
-            )
-            points(f"scores/{label}/alarms", "alarm (score >= threshold)", ORANGE, "Circle", 2.5)
-            rec.log(
-                f"timeline/alarm/{label}",
-                rr.StateConfiguration(
-                    values=[ALARM_STATE], labels=[f"{label} alarm"], colors=[ORANGE]
-                ),
-                static=True,
-            )
-        points(f"scores/{label}/failures", "failure onset", RED, "Cross", 6.0)
-    line("driving/cte/cte", "CTE (m)", GREEN)
-    edge = f"road edge ±{half_width:g} m ({half_width_source})"
-    line("driving/cte/left_edge", edge, GREY, 1.0)
-    line("driving/cte/right_edge", edge, GREY, 1.0)
-    points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
-    rec.log(
-        "timeline/off_track",
-        rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]),
-        static=True,
-    )
-    window = f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
-    rec.log(
-        "timeline/detection_window",
-        rr.StateConfiguration(values=[window], colors=[YELLOW]),
-        static=True,
-    )
-
-
-def _log_info(
-    rec: rr.RecordingStream,
-    view: SimulationView,
-    config: ViewConfig,
-    timeline: Timeline,
-    half_width: float,
-    half_width_source: str,
-) -> None:
-    import rerun as rr
-
-    info = view.table.simulation
-    lines = [
-        f"# {info.name}",
-        "",
-        f"- benchmark **{info.benchmark}**, role **{info.role}**, origin {info.origin}",
-        f"- simulator {info.simulator or '-'}, track {info.track or '-'}, "
-        f"condition {info.condition or '-'}",
-        f"- driving model {info.driving_model or '-'}",
-        f"- {view.table.n_frames} frames, {len(timeline.onsets)} failures",
-        f"- road half-width {half_width:g} m ({half_width_source})",
-        f"- detection windows: {config.ttf_max_s:g} to {config.ttf_min_s:g} s before each onset",
-        "",
-        f"## Thresholds (confidence {config.confidence:g})",
-        "",
-    ]
-    labels = view.table.score_labels
-    for label in labels:
-        threshold = view.thresholds.get(label)
-        described = (
-            f"{threshold.value:.6g} ({threshold.source})"
-            if threshold
-            else "none (no calibration given)"
-        )
-        lines.append(f"- **{label}**: {described}")
-    if not labels:
-        lines.append("- no `/uncertainty/*` channel in this log")
-    rec.log("info", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True)
 
 
 def build_blueprint(labels: list[str], attention_labels: list[str] | None = None) -> rrb.Blueprint:
@@ -562,8 +443,3 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
         rrb.BlueprintPanel(expanded=False),
         collapse_panels=False,
     )
-
-
-def camera_stream(batches: Iterator[Any]) -> ImageStream:
-    """An :class:`ImageStream` over :class:`workbench.io.CameraBatch` objects."""
-    return ImageStream((batch.t_ns, batch.jpeg) for batch in batches)
