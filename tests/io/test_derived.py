@@ -29,6 +29,11 @@ def record(label: str, scorer: str = "test") -> dict:
     }
 
 
+def constant(label: str, t_ns: np.ndarray, value: float, scorer: str = "test") -> ScoreChannel:
+    """A channel scoring every frame ``value``."""
+    return ScoreChannel(label, t_ns, np.full(len(t_ns), value), record(label, scorer))
+
+
 def raw_messages(path, skip_prefixes=()):
     with LogReader(path) as log:
         return [
@@ -67,7 +72,7 @@ def test_round_trip_scores_statistics_maps_and_records(source, tmp_path):
         n_samples=4,
         images=maps,
     )
-    plain = ScoreChannel(label="te", t_ns=t, score=np.ones(6), record=record("te"))
+    plain = constant("te", t, 1.0)
     before = sha256_file(source)
     out = tmp_path / "out" / "sim.mcap"
     write_derived_log(source, out, [channel, plain], source_sha256=before)
@@ -93,7 +98,7 @@ def test_scores_only_sidecar_has_no_source_messages(source, tmp_path):
     write_derived_log(
         source,
         out,
-        [ScoreChannel("mc", t, np.zeros(6), record("mc"))],
+        [constant("mc", t, 0.0)],
         source_sha256="x",
         scores_only=True,
     )
@@ -109,8 +114,8 @@ def test_kept_channels_come_from_the_previous_output_and_replaced_ones_do_not(so
         source,
         first,
         [
-            ScoreChannel("a", t, np.full(6, 1.0), record("a")),
-            ScoreChannel("b", t, np.full(6, 2.0), record("b")),
+            constant("a", t, 1.0),
+            constant("b", t, 2.0),
         ],
         source_sha256="x",
     )
@@ -118,7 +123,7 @@ def test_kept_channels_come_from_the_previous_output_and_replaced_ones_do_not(so
     write_derived_log(
         first,
         first,
-        [ScoreChannel("b", t, np.full(6, 3.0), record("b", scorer="other"))],
+        [constant("b", t, 3.0, scorer="other")],
         source_sha256="y",
         kept=["a"],
         previous=first,
