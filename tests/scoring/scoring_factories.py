@@ -27,12 +27,27 @@ def write_models(folder: Path) -> dict[str, Path]:
     card = {"architecture": "dave2", "preprocessing": "dave2-yuv-80x160"}
     ensemble = folder / "de"
     for i in range(N_MEMBERS):
-        save_checkpoint(dave2(100 + i), ensemble / f"member_{i:02d}", {**card, "config": Dave2Config().to_dict(), "seed": 100 + i})
-    mcd = save_checkpoint(dave2(7, 0.2), folder / "mcd", {**card, "config": Dave2Config(dropout_rate=0.2).to_dict()})
+        save_checkpoint(
+            dave2(100 + i),
+            ensemble / f"member_{i:02d}",
+            {**card, "config": Dave2Config().to_dict(), "seed": 100 + i},
+        )
+    mcd = save_checkpoint(
+        dave2(7, 0.2), folder / "mcd", {**card, "config": Dave2Config(dropout_rate=0.2).to_dict()}
+    )
     torch.manual_seed(3)
     vae_config = SelfOracleConfig(hidden=8)
-    vae = save_checkpoint(SelfOracleVAE(vae_config), folder / "selforacle", {"architecture": "selforacle", "config": vae_config.to_dict()})
-    return {"ensemble": ensemble, "member": ensemble / "member_00.safetensors", "mcd": mcd, "selforacle": vae}
+    vae = save_checkpoint(
+        SelfOracleVAE(vae_config),
+        folder / "selforacle",
+        {"architecture": "selforacle", "config": vae_config.to_dict()},
+    )
+    return {
+        "ensemble": ensemble,
+        "member": ensemble / "member_00.safetensors",
+        "mcd": mcd,
+        "selforacle": vae,
+    }
 
 
 def tiny_specs(models: dict[str, Path]) -> dict[str, ScorerSpec]:

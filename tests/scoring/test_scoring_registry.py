@@ -40,9 +40,19 @@ def test_a_registered_scorer_has_bench_cases_and_runs_in_the_bench(registered, t
     config = BenchScorersConfig.quick_config()
     assert [c.name for c in config.selected_cases()][-1] == "brightness"  # registry order
     case = registered.bench_cases[0]
-    table = bench_scorers(BenchScorersConfig(batch_sizes=(1,), min_calls=1, min_seconds=0.0, threads=1, isolate=False, cases=(case,)), tmp_path)
+    table = bench_scorers(
+        BenchScorersConfig(
+            batch_sizes=(1,), min_calls=1, min_seconds=0.0, threads=1, isolate=False, cases=(case,)
+        ),
+        tmp_path,
+    )
     row = table.row(0, named=True)
-    assert (row["case"], row["scorer"], row["flop_per_frame"], row["model_mb"]) == ("brightness", "brightness", 160 * 320 * 3, 0.0)
+    assert (row["case"], row["scorer"], row["flop_per_frame"], row["model_mb"]) == (
+        "brightness",
+        "brightness",
+        160 * 320 * 3,
+        0.0,
+    )
 
 
 def test_a_registered_scorer_is_listed_in_the_score_help(registered):
@@ -71,7 +81,9 @@ def test_the_score_help_lists_every_registered_scorer():
         assert f"{name} (" in scorer_help()
 
 
-def test_a_registered_scorer_runs_through_the_shared_tests_and_workbench_score(registered, tiny_log, tmp_path):
+def test_a_registered_scorer_runs_through_the_shared_tests_and_workbench_score(
+    registered, tiny_log, tmp_path
+):
     assert "brightness" in scorer_names()
     check_module_shape("brightness")
     check_shared_behaviour(lambda: random_weight_scorer("brightness"), frames_of(tiny_log))
@@ -96,5 +108,7 @@ def test_a_bench_case_of_another_config_class_is_refused(registered, monkeypatch
 
     module = registered.implementation
     monkeypatch.setattr(module, "BENCH_CASES", (BenchCase("wrong", MCDropoutConfig()),))
-    with pytest.raises(ConfigError, match="bench case wrong has a MCDropoutConfig, expected a BrightnessConfig"):
+    with pytest.raises(
+        ConfigError, match="bench case wrong has a MCDropoutConfig, expected a BrightnessConfig"
+    ):
         _ = registered.bench_cases

@@ -88,6 +88,10 @@ def test_a_different_seed_gives_different_mc_dropout_scores(models, tiny_log):
     from workbench.scoring import parse_scorer_spec
 
     frames = frames_of(tiny_log)
-    a = run(parse_scorer_spec(f"mc_dropout:model={models['mcd']},samples=4,seed=1").build, frames, 10)[""].score
-    b = run(parse_scorer_spec(f"mc_dropout:model={models['mcd']},samples=4,seed=2").build, frames, 10)[""].score
+    a = run(
+        parse_scorer_spec(f"mc_dropout:model={models['mcd']},samples=4,seed=1").build, frames, 10
+    )[""].score
+    b = run(
+        parse_scorer_spec(f"mc_dropout:model={models['mcd']},samples=4,seed=2").build, frames, 10
+    )[""].score
     assert not np.allclose(a, b)
