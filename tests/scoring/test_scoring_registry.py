@@ -11,6 +11,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from tests.factories import REPO
 from tests.scoring.scoring_factories import random_weight_scorer
 from tests.scoring.test_scoring_shared import check_module_shape, check_shared_behaviour, frames_of
 from workbench.io import read_frame_table
@@ -97,7 +98,9 @@ def test_a_registered_scorer_runs_through_the_shared_tests_and_workbench_score(
 
 def test_listing_the_scorers_does_not_import_torch():
     code = "import sys, cli.score, workbench.scoring; print('torch' in sys.modules)"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    )
     assert done.stdout.strip() == "False"
 
 
