@@ -11,17 +11,10 @@ import numpy as np
 
 from workbench.errors import ConfigError
 from workbench.evaluation.events import onset_frames
-from workbench.io import channels
+from workbench.io import channels, udacity
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
-from workbench.io.udacity import (
-    SCALAR_TOPICS,
-    UdacityLog,
-    frame_timestamps,
-    image_format,
-    read_image,
-    read_udacity_log,
-)
+from workbench.io.udacity import UdacityLog, frame_timestamps, read_udacity_log
 from workbench.progress import progress_bar
 
 
@@ -60,9 +53,7 @@ def default_role(name: str) -> str:
     return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
 
 
-def _simulation_info(
-    log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None
-) -> SimulationInfo:
+def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None) -> SimulationInfo:
     name = config.name or log.folder.resolve().name
     first = log.first_row
     track = first.get("track_name") or first.get("sim_name") or ""
@@ -111,9 +102,9 @@ def ingest_udacity(
     bar = progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet)
     with LogWriter(out, info) as writer, bar as advance:
         for row, t in zip(log.rows, t_ns, strict=True):
-            image = read_image(log, row)
-            writer.image(channels.CAMERA, t, image, fmt=image_format(image))
-            for key, topic in SCALAR_TOPICS.items():
+            image = udacity.read_image(log, row)
+            writer.image(channels.CAMERA, t, image, fmt=udacity.image_format(image))
+            for key, topic in udacity.SCALAR_TOPICS.items():
                 if key in row.values:
                     writer.scalar(topic, t, row.values[key])
             if row.crashed is not None:

@@ -342,12 +342,7 @@ def score_logs(
     plans = [_plan(source, specs, hashes, options) for source in sources]
 
     def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
-        root = str(options.root)
-        return [
-            (str(p.source), spec, options.batch_size, root, p.source_sha256)
-            for p in group
-            for spec in p.compute
-        ]
+        return [(str(p.source), spec, options.batch_size, str(options.root), p.source_sha256) for p in group for spec in p.compute]
 
     # In-process, each log's output is written as soon as its scorers are done, so an
     # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed

@@ -207,9 +207,7 @@ class SingleCheckpointScorer:
     @classmethod
     def checkpoint(cls, config: Any, root: Path) -> Path:
         """The weights file ``config.model`` names (relative paths from ``root``)."""
-        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(
-            ".safetensors"
-        )
+        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(".safetensors")
 
     @classmethod
     def from_files(cls, config: Any, root: Path) -> Any:

@@ -41,8 +41,7 @@ class DeepEnsembleConfig:
     """Configuration of the ``deep_ensemble`` scorer.
 
     Attributes:
-        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository
-            root).
+        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository root).
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.

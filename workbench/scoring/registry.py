@@ -231,9 +231,7 @@ def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
     return make_spec(entry.name, config, label, root)
 
 
-def make_spec(
-    name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT
-) -> ScorerSpec:
+def make_spec(name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT) -> ScorerSpec:
     """A :class:`ScorerSpec` from a config object (the default label unless ``label`` is given)."""
     entry = get_scorer(name)
     if not isinstance(config, entry.config_cls):
