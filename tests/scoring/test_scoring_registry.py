@@ -115,3 +115,13 @@ def test_a_bench_case_of_another_config_class_is_refused(registered, monkeypatch
         ConfigError, match="bench case wrong has a MCDropoutConfig, expected a BrightnessConfig"
     ):
         _ = registered.bench_cases
+
+
+def test_two_bench_cases_of_one_row_name_are_refused(registered, monkeypatch):
+    from workbench.errors import ConfigError
+    from workbench.scoring.base import BenchCase
+
+    module = registered.implementation
+    monkeypatch.setattr(module, "BENCH_CASES", (BenchCase("de5", module.BrightnessConfig()),))
+    with pytest.raises(ConfigError, match="bench cases with the same row name: de5"):
+        registered_bench_cases(quick=False)

@@ -118,12 +118,17 @@ def scorer_for_config(config: Any) -> ScorerEntry:
 
 def registered_bench_cases(quick: bool = False) -> tuple[BenchCase, ...]:
     """Every registered scorer's bench cases of the full (or quick) set, in registry order."""
-    return tuple(
+    cases = tuple(
         case
         for entry in REGISTRY.values()
         for case in entry.bench_cases
         if (case.quick if quick else case.full)
     )
+    names = [case.name for case in cases]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ConfigError(f"bench cases with the same row name: {', '.join(repeated)}")
+    return cases
 
 
 def scorer_help() -> str:
