@@ -18,4 +18,6 @@ def specs(models):
 
 @pytest.fixture
 def tiny_log(tmp_path):
-    return write_log(tmp_path / "in" / "sim.mcap", make_simulation(n_frames=10, image_shape=(40, 80), name="sim"))
+    return write_log(
+        tmp_path / "in" / "sim.mcap", make_simulation(n_frames=10, image_shape=(40, 80), name="sim")
+    )

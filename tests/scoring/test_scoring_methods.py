@@ -70,7 +70,9 @@ def test_fused_ensemble_equals_the_loop_with_another_activation():
     torch.manual_seed(0)
     members = [Dave2(Dave2Config(activation="elu")) for _ in range(3)]
     fused = DeepEnsembleScorer(DeepEnsembleConfig(), members).predictions(frames(3))
-    np.testing.assert_allclose(fused, loop_predictions(members, preprocess_batch(frames(3))).numpy(), atol=1e-6)
+    np.testing.assert_allclose(
+        fused, loop_predictions(members, preprocess_batch(frames(3))).numpy(), atol=1e-6
+    )
 
 
 def test_identical_members_give_zero_variance():
@@ -146,7 +148,11 @@ def test_mc_dropout_equals_inverted_dropout_computed_by_hand():
             return h * (bits >= threshold) / (1 - rate)
 
         with torch.inference_mode():
-            h = drop(torch.relu(reference.conv1(preprocess_batch(batch[frame : frame + 1]))).repeat_interleave(samples, 0))
+            h = drop(
+                torch.relu(
+                    reference.conv1(preprocess_batch(batch[frame : frame + 1]))
+                ).repeat_interleave(samples, 0)
+            )
             for name in CONV_LAYERS[1:] + DENSE_LAYERS[:-1]:
                 if name == "fc1":
                     h = torch.flatten(h, 1)
@@ -205,9 +211,14 @@ def test_selforacle_training_lowers_the_loss_and_scores_novel_frames_higher():
     )
     from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
 
-    nominal = np.zeros((16, 40, 80, 3), dtype=np.uint8) + np.arange(80, dtype=np.uint8)[None, None, :, None]
+    nominal = (
+        np.zeros((16, 40, 80, 3), dtype=np.uint8)
+        + np.arange(80, dtype=np.uint8)[None, None, :, None]
+    )
     model, losses = train_selforacle(
-        preprocess_selforacle(nominal), SelfOracleTraining(epochs=15, batch_size=8, learning_rate=3e-3), SelfOracleConfig(hidden=16)
+        preprocess_selforacle(nominal),
+        SelfOracleTraining(epochs=15, batch_size=8, learning_rate=3e-3),
+        SelfOracleConfig(hidden=16),
     )
     assert losses[-1] < losses[0]
     scorer = SelfOracleScorer(SelfOracleScorerConfig(), model)

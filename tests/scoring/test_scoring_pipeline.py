@@ -19,13 +19,25 @@ from workbench.scoring import parse_scorer_spec
 def messages(path, skip_prefixes=()):
     with LogReader(path) as log:
         return [
-            (c.topic, s.name if s else "", s.encoding if s else "", bytes(s.data) if s else b"", c.message_encoding, dict(c.metadata), m.log_time, m.publish_time, bytes(m.data))
+            (
+                c.topic,
+                s.name if s else "",
+                s.encoding if s else "",
+                bytes(s.data) if s else b"",
+                c.message_encoding,
+                dict(c.metadata),
+                m.log_time,
+                m.publish_time,
+                bytes(m.data),
+            )
             for s, c, m in log.iter_raw()
             if not c.topic.startswith(skip_prefixes)
         ]
 
 
-def test_derived_log_copies_every_message_byte_for_byte_and_adds_the_scores(specs, tiny_log, tmp_path):
+def test_derived_log_copies_every_message_byte_for_byte_and_adds_the_scores(
+    specs, tiny_log, tmp_path
+):
     before = sha256_file(tiny_log)
     chosen = [specs["deep_ensemble"], specs["mc_dropout"], specs["thirdeye"]]
     [result] = score_logs([tiny_log], chosen, ScoreOptions(out_dir=tmp_path / "out", batch_size=4))
@@ -35,13 +47,22 @@ def test_derived_log_copies_every_message_byte_for_byte_and_adds_the_scores(spec
     assert result.computed == ["de3", "mcd_s4", "thirdeye_avg", "thirdeye_avg_grad"]
     check = rerun_mcap_check(derived)
     assert check.returncode == 0, check.stdout + check.stderr
-    assert messages(derived, skip_prefixes=(ch.UNCERTAINTY_PREFIX, ch.ATTENTION_PREFIX)) == messages(tiny_log)
+    assert messages(
+        derived, skip_prefixes=(ch.UNCERTAINTY_PREFIX, ch.ATTENTION_PREFIX)
+    ) == messages(tiny_log)
 
     table = read_frame_table(derived)
     source_table = read_frame_table(tiny_log)
     assert table.df.select(source_table.df.columns).equals(source_table.df)
     assert set(table.score_labels) == {"de3", "mcd_s4", "thirdeye_avg", "thirdeye_avg_grad"}
-    for column in ("score:de3", "score:de3:mean", "score:de3:variance", "score:de3:std", "score:de3:n_samples", "score:mcd_s4:variance"):
+    for column in (
+        "score:de3",
+        "score:de3:mean",
+        "score:de3:variance",
+        "score:de3:std",
+        "score:de3:n_samples",
+        "score:mcd_s4:variance",
+    ):
         assert table.df[column].null_count() == 0, column
     np.testing.assert_array_equal(table.df["score:de3"], table.df["score:de3:variance"])
     assert (table.df["score:mcd_s4:n_samples"] == 4).all()
@@ -50,14 +71,18 @@ def test_derived_log_copies_every_message_byte_for_byte_and_adds_the_scores(spec
     record = table.scorers["de3"]
     assert record["scorer"] == "deep_ensemble" and record["config"]["ddof"] == 0
     assert record["source_sha256"] == before
-    assert len(record["model_sha256"]) == 3 and all(len(v) == 64 for v in record["model_sha256"].values())
+    assert len(record["model_sha256"]) == 3 and all(
+        len(v) == 64 for v in record["model_sha256"].values()
+    )
     assert table.scorers["thirdeye_avg_grad"]["config"]["output"] == "avg_grad"
     with LogReader(derived) as log:
         source = log.metadata()[ch.SOURCE_METADATA]
     assert source["sha256"] == before and source["path"] == str(tiny_log.resolve())
 
 
-def test_resume_skips_what_is_done_keeps_other_scorers_and_force_recomputes(specs, tiny_log, tmp_path):
+def test_resume_skips_what_is_done_keeps_other_scorers_and_force_recomputes(
+    specs, tiny_log, tmp_path
+):
     options = ScoreOptions(out_dir=tmp_path / "out", batch_size=5)
     [first] = score_logs([tiny_log], [specs["deep_ensemble"]], options)
     stamp = first.output.stat().st_mtime_ns
@@ -69,7 +94,10 @@ def test_resume_skips_what_is_done_keeps_other_scorers_and_force_recomputes(spec
     [more] = score_logs([tiny_log], [specs["deep_ensemble"], specs["selforacle"]], options)
     assert more.computed == ["selforacle"] and more.skipped == ["de3"]
     table = read_frame_table(more.output)
-    assert set(table.score_labels) == {"de3", "selforacle"} and set(table.scorers) == {"de3", "selforacle"}
+    assert set(table.score_labels) == {"de3", "selforacle"} and set(table.scorers) == {
+        "de3",
+        "selforacle",
+    }
     assert table.df["score:de3"].equals(de3)
     assert rerun_mcap_check(more.output).returncode == 0
 
@@ -78,12 +106,18 @@ def test_resume_skips_what_is_done_keeps_other_scorers_and_force_recomputes(spec
     [changed] = score_logs([tiny_log], [other], options)
     assert changed.computed == ["de3"] and changed.kept == ["selforacle"]
     np.testing.assert_allclose(read_frame_table(changed.output).df["score:de3"], de3 * 3 / 2)
-    [forced] = score_logs([tiny_log], [other, specs["selforacle"]], ScoreOptions(out_dir=tmp_path / "out", force=True))
+    [forced] = score_logs(
+        [tiny_log], [other, specs["selforacle"]], ScoreOptions(out_dir=tmp_path / "out", force=True)
+    )
     assert forced.computed == ["de3", "selforacle"]
 
 
 def test_scores_only_sidecar_holds_scores_and_a_reference(specs, tiny_log, tmp_path):
-    [result] = score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "out", scores_only=True))
+    [result] = score_logs(
+        [tiny_log],
+        [specs["deep_ensemble"]],
+        ScoreOptions(out_dir=tmp_path / "out", scores_only=True),
+    )
     assert result.output.name == "sim.scores.mcap"
     assert result.output.stat().st_size < tiny_log.stat().st_size
     with LogReader(result.output) as log:
@@ -92,7 +126,9 @@ def test_scores_only_sidecar_holds_scores_and_a_reference(specs, tiny_log, tmp_p
         meta = log.metadata()
         assert log.simulation().name == "sim"
     assert meta[ch.SOURCE_METADATA]["sha256"] == sha256_file(tiny_log)
-    assert decode_record(meta["scorer:de3"], "workbench.ScorerMetadata")["scorer"] == "deep_ensemble"
+    assert (
+        decode_record(meta["scorer:de3"], "workbench.ScorerMetadata")["scorer"] == "deep_ensemble"
+    )
     assert rerun_mcap_check(result.output).returncode == 0
 
 
@@ -108,7 +144,9 @@ def test_thirdeye_attention_maps_as_an_image_channel(models, tiny_log, tmp_path)
 
 def test_a_log_without_camera_is_refused(specs, tmp_path):
     path = tmp_path / "nocam.mcap"
-    with LogWriter(path, SimulationInfo(name="n", benchmark="b", role="nominal", origin="test")) as log:
+    with LogWriter(
+        path, SimulationInfo(name="n", benchmark="b", role="nominal", origin="test")
+    ) as log:
         log.scalar(ch.STEERING, 0, 0.1)
     with pytest.raises(MissingChannelError, match="/camera/front"):
         score_logs([path], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "out"))
@@ -117,18 +155,24 @@ def test_a_log_without_camera_is_refused(specs, tmp_path):
 
 def test_a_corrupt_jpeg_names_its_frame_and_leaves_no_output(specs, tmp_path):
     path = tmp_path / "corrupt.mcap"
-    with LogWriter(path, SimulationInfo(name="c", benchmark="b", role="nominal", origin="test")) as log:
+    with LogWriter(
+        path, SimulationInfo(name="c", benchmark="b", role="nominal", origin="test")
+    ) as log:
         for i in range(6):
             log.camera(i * 50_000_000, b"not a jpeg at all" if i == 4 else make_jpeg(i, 40, 80))
     with pytest.raises(LogFormatError, match="frame 4"):
-        score_logs([path], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "out", batch_size=4))
+        score_logs(
+            [path], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "out", batch_size=4)
+        )
     out = tmp_path / "out"
     assert not out.exists() or not list(out.iterdir())  # no output, not even a temporary file
 
 
 def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, tmp_path):
     bad = tmp_path / "in" / "zz-corrupt.mcap"
-    with LogWriter(bad, SimulationInfo(name="z", benchmark="b", role="nominal", origin="test")) as log:
+    with LogWriter(
+        bad, SimulationInfo(name="z", benchmark="b", role="nominal", origin="test")
+    ) as log:
         for i in range(3):
             log.camera(i * 50_000_000, b"not a jpeg" if i == 2 else make_jpeg(i, 40, 80))
     out = tmp_path / "out"
@@ -149,7 +193,17 @@ def test_output_over_the_input_is_refused(specs, tiny_log):
 def test_cli_scores_and_reports(specs, models, tiny_log, tmp_path):
     runner = CliRunner()
     out = tmp_path / "cli"
-    args = ["score", str(tiny_log), "--scorer", f"deep_ensemble:model={models['ensemble']}", "--scorer", f"mc_dropout:model={models['mcd']},samples=3", "--out", str(out), "--quiet"]
+    args = [
+        "score",
+        str(tiny_log),
+        "--scorer",
+        f"deep_ensemble:model={models['ensemble']}",
+        "--scorer",
+        f"mc_dropout:model={models['mcd']},samples=3",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "de3, mcd_s3" in result.output
@@ -159,13 +213,24 @@ def test_cli_scores_and_reports(specs, models, tiny_log, tmp_path):
 
 
 def test_cli_unknown_scorer_lists_the_known_ones(tiny_log, tmp_path):
-    result = CliRunner().invoke(app, ["score", str(tiny_log), "--scorer", "magic", "--out", str(tmp_path)])
+    result = CliRunner().invoke(
+        app, ["score", str(tiny_log), "--scorer", "magic", "--out", str(tmp_path)]
+    )
     assert result.exit_code == 1
-    assert "unknown scorer 'magic'" in result.output and "deep_ensemble, mc_dropout, selforacle, thirdeye" in result.output
+    assert (
+        "unknown scorer 'magic'" in result.output
+        and "deep_ensemble, mc_dropout, selforacle, thirdeye" in result.output
+    )
 
 
 def test_two_inputs_one_output_each(specs, tmp_path):
-    logs = [write_log(tmp_path / f"in/s{i}.mcap", make_simulation(n_frames=4, image_shape=(40, 80), name=f"s{i}", seed=i)) for i in range(2)]
+    logs = [
+        write_log(
+            tmp_path / f"in/s{i}.mcap",
+            make_simulation(n_frames=4, image_shape=(40, 80), name=f"s{i}", seed=i),
+        )
+        for i in range(2)
+    ]
     results = score_logs(logs, [specs["selforacle"]], ScoreOptions(out_dir=tmp_path / "out"))
     assert [r.output.name for r in results] == ["s0.mcap", "s1.mcap"]
     assert [read_frame_table(r.output).simulation.name for r in results] == ["s0", "s1"]

@@ -14,20 +14,44 @@ from workbench.models.selforacle import SelfOracleVAE
 
 @pytest.mark.slow
 def test_train_selforacle_then_score_with_it(tmp_path):
-    nominal = write_log(tmp_path / "nominal.mcap", make_simulation(n_frames=8, image_shape=(40, 80), role="nominal", name="nom"))
+    nominal = write_log(
+        tmp_path / "nominal.mcap",
+        make_simulation(n_frames=8, image_shape=(40, 80), role="nominal", name="nom"),
+    )
     out = tmp_path / "so.safetensors"
     runner = CliRunner()
-    result = runner.invoke(app, ["train", "selforacle", str(nominal), "--out", str(out), "--epochs", "2", "--quiet"])
+    result = runner.invoke(
+        app, ["train", "selforacle", str(nominal), "--out", str(out), "--epochs", "2", "--quiet"]
+    )
     assert result.exit_code == 0, result.output
     model, card = load_checkpoint(out, expect="selforacle")
-    assert isinstance(model, SelfOracleVAE) and card["training_data"][0]["frames"] == 8 and len(card["losses"]) == 2
-    scored = runner.invoke(app, ["score", str(nominal), "--scorer", f"selforacle:model={out}", "--out", str(tmp_path / "d"), "-q"])
+    assert (
+        isinstance(model, SelfOracleVAE)
+        and card["training_data"][0]["frames"] == 8
+        and len(card["losses"]) == 2
+    )
+    scored = runner.invoke(
+        app,
+        [
+            "score",
+            str(nominal),
+            "--scorer",
+            f"selforacle:model={out}",
+            "--out",
+            str(tmp_path / "d"),
+            "-q",
+        ],
+    )
     assert scored.exit_code == 0, scored.output
     table = read_frame_table(tmp_path / "d" / "nominal.mcap")
-    assert table.df["score:selforacle"].null_count() == 0 and (table.df["score:selforacle"] > 0).all()
+    assert (
+        table.df["score:selforacle"].null_count() == 0 and (table.df["score:selforacle"] > 0).all()
+    )
 
 
 def test_train_selforacle_refuses_anomalous_logs(tmp_path):
     anomalous = write_log(tmp_path / "fog.mcap", make_simulation(n_frames=3, role="anomalous"))
-    result = CliRunner().invoke(app, ["train", "selforacle", str(anomalous), "--out", str(tmp_path / "x")])
+    result = CliRunner().invoke(
+        app, ["train", "selforacle", str(anomalous), "--out", str(tmp_path / "x")]
+    )
     assert result.exit_code == 1 and "nominal logs only" in result.output
