@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tests.factories import make_simulation, write_log
+from tests.scoring.test_scoring_pipeline import messages
 from workbench.errors import SchemaError
 from workbench.io import LogReader, read_frame_table, sha256_file
 from workbench.io import channels as ch
@@ -32,22 +33,6 @@ def record(label: str, scorer: str = "test") -> dict:
 def constant(label: str, t_ns: np.ndarray, value: float, scorer: str = "test") -> ScoreChannel:
     """A channel scoring every frame ``value``."""
     return ScoreChannel(label, t_ns, np.full(len(t_ns), value), record(label, scorer))
-
-
-def raw_messages(path, skip_prefixes=()):
-    with LogReader(path) as log:
-        return [
-            (
-                c.topic,
-                bytes(s.data) if s else b"",
-                dict(c.metadata),
-                m.log_time,
-                m.publish_time,
-                bytes(m.data),
-            )
-            for s, c, m in log.iter_raw()
-            if not c.topic.startswith(skip_prefixes)
-        ]
 
 
 @pytest.fixture
@@ -78,7 +63,7 @@ def test_round_trip_scores_statistics_maps_and_records(source, tmp_path):
     write_derived_log(source, out, [channel, plain], source_sha256=before)
 
     assert sha256_file(source) == before
-    assert raw_messages(out, (ch.UNCERTAINTY_PREFIX, ch.ATTENTION_PREFIX)) == raw_messages(source)
+    assert messages(out, (ch.UNCERTAINTY_PREFIX, ch.ATTENTION_PREFIX)) == messages(source)
     table = read_frame_table(out)
     np.testing.assert_array_equal(table.df["score:mc"], channel.score)
     np.testing.assert_array_equal(table.df["score:mc:variance"], channel.fields["variance"])
