@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import sys
 
-from cli._common import run
-from cli.main import app
+from workbench.cli._common import run
+from workbench.cli.main import app
 
 if __name__ == "__main__":
     sys.exit(run(app, ["bench", "scorers", *sys.argv[1:]]))

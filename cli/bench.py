@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded
 
 bench_app = typer.Typer(help="Benchmarks whose figures the README and the issues quote.", no_args_is_help=True)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded, parse_float_list
+from ._common import QUIET_OPTION, console, guarded, parse_float_list
 
 PROTOCOL_HELP = (
     "workbench (corrected, default), icst2024 (faithful to the paper's package) or both."

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded
 
 ingest_app = typer.Typer(help="Turn logs recorded elsewhere into workbench simulation logs (MCAP).", no_args_is_help=True)
 

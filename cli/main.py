@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from cli import _common
+from . import _common
 
 app = typer.Typer(
     name="workbench",
@@ -30,7 +30,7 @@ def _root(
 
 
 def _register_all() -> None:
-    from cli import (
+    from . import (
         bench,
         demo,
         evaluate,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded
 
 SCORER_HELP = (
     "NAME[:key=value,...], repeatable. Names: deep_ensemble, mc_dropout, selforacle, thirdeye; "

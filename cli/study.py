@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded
 
 study_app = typer.Typer(help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded
 
 train_app = typer.Typer(help="Train driving models (dave2) and baseline models (selforacle).", no_args_is_help=True)
 

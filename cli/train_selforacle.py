@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
-from cli.train import train_app
+from ._common import QUIET_OPTION, console, guarded
+from .train import train_app
 
 
 @guarded
