@@ -58,3 +58,7 @@ class ModelError(WorkbenchError):
 
 class ConfigError(WorkbenchError):
     """A configuration value is out of range or inconsistent."""
+
+
+class PackageDataError(WorkbenchError):
+    """The data that ships with the tool (schemas, sample logs) is not where it should be."""

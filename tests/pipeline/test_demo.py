@@ -7,9 +7,9 @@ from typer.testing import CliRunner
 
 from cli.main import app
 from tests.factories import make_simulation, write_log
-from workbench.pipeline.demo import REPO_ROOT
+from workbench.resources import shipped_models_dir
 
-MODELS = REPO_ROOT / "sample_logs" / "models"
+MODELS = shipped_models_dir()
 
 
 @pytest.mark.slow

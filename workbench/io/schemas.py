@@ -1,19 +1,20 @@
 """The JSON Schemas of ``schemas/``: loading, and validation of messages and metadata.
 
 The files in ``schemas/`` at the repository root are the single source of truth; the writer
-embeds their bytes in every log and the reader validates against them.
+embeds their bytes in every log and the reader validates against them. An installed wheel carries
+them as package data (found by :func:`workbench.resources.schemas_dir`).
 """
 
 from __future__ import annotations
 
 import json
 from functools import cache
-from pathlib import Path
 from typing import Any
 
 from workbench.errors import SchemaError
+from workbench.resources import schemas_dir
 
-SCHEMA_DIR = Path(__file__).resolve().parents[2] / "schemas"
+SCHEMA_DIR = schemas_dir()
 
 
 @cache

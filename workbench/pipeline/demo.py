@@ -21,9 +21,8 @@ import polars as pl
 
 from workbench.errors import UsageError
 from workbench.io.mcap_log import LogReader
+from workbench.resources import sample_logs_dir
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SAMPLE_LOGS = REPO_ROOT / "sample_logs"
 DEMO_SCORERS = ("deep_ensemble", "mc_dropout:samples=32", "selforacle:model={selforacle}", "thirdeye")
 
 
@@ -65,8 +64,9 @@ class DemoResult:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def sample_logs(folder: Path = SAMPLE_LOGS) -> tuple[Path, ...]:
-    """The shipped sample logs (``sample_logs/*.mcap``)."""
+def sample_logs(folder: Path | None = None) -> tuple[Path, ...]:
+    """The shipped sample logs (``sample_logs/*.mcap``; package data when installed)."""
+    folder = folder or sample_logs_dir()
     logs = tuple(sorted(folder.glob("*.mcap")))
     if not logs:
         raise UsageError(f"{folder}: no .mcap sample logs; regenerate them with scripts/make_sample_logs.sh")

@@ -26,7 +26,8 @@ from workbench.errors import LogFormatError, UsageError, WorkbenchError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
 from workbench.progress import progress_bar
-from workbench.scoring.registry import REPO_ROOT, ScorerSpec
+from workbench.resources import portable_model_name
+from workbench.scoring.registry import ScorerSpec
 
 SIDECAR_SUFFIX = ".scores.mcap"
 
@@ -42,7 +43,8 @@ class ScoreOptions:
         batch_size: frames decoded and scored at once.
         executor: ``local`` or ``ray``.
         address: Ray cluster address (None = a local Ray instance).
-        root: where relative model paths are resolved (the repository root).
+        root: resolve relative model paths under this folder only (None: shipped models from
+            the package data, other paths from the current folder; see workbench.resources).
     """
 
     out_dir: Path
@@ -51,7 +53,7 @@ class ScoreOptions:
     batch_size: int = 64
     executor: str = "local"
     address: str | None = None
-    root: Path = REPO_ROOT
+    root: Path | None = None
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
@@ -88,16 +90,9 @@ class LogScoreResult:
         return "written" if self.computed else "up to date"
 
 
-def model_hashes(spec: ScorerSpec, root: Path) -> dict[str, str]:
-    """Model file (relative to ``root`` where possible) -> sha256."""
-    hashes = {}
-    for path in spec.model_paths(root):
-        try:
-            name = str(path.resolve().relative_to(root.resolve()))
-        except ValueError:
-            name = str(path)
-        hashes[name] = sha256_file(path)
-    return hashes
+def model_hashes(spec: ScorerSpec, root: Path | None) -> dict[str, str]:
+    """Model file (``sample:NAME`` for a shipped one, else relative where possible) -> sha256."""
+    return {portable_model_name(path, root): sha256_file(path) for path in spec.model_paths(root)}
 
 
 def scorer_record(spec: ScorerSpec, output: str, model_sha256: dict[str, str], source_sha256: str) -> dict[str, Any]:
@@ -119,7 +114,7 @@ def run_scorer(
     log_path: str,
     spec: ScorerSpec,
     batch_size: int,
-    root: str,
+    root: str | None,
     source_sha256: str,
     progress: Callable[[int], None] | None = None,
 ) -> ScorerRun:
@@ -133,7 +128,7 @@ def run_scorer(
     from workbench.io.mcap_log import LogReader
 
     started = time.perf_counter()
-    root_path = Path(root)
+    root_path = None if root is None else Path(root)
     hashes = model_hashes(spec, root_path)
     scorer = spec.build(root_path)
     scorer.reset()
@@ -381,7 +376,8 @@ def score_logs(
     hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
     plans = [_plan(source, specs, hashes, options) for source in sources]
     def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
-        return [(str(p.source), spec, options.batch_size, str(options.root), p.source_sha256) for p in group for spec in p.compute]
+        root = None if options.root is None else str(options.root)
+        return [(str(p.source), spec, options.batch_size, root, p.source_sha256) for p in group for spec in p.compute]
 
     # In-process, each log's output is written as soon as its scorers are done, so an
     # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed

@@ -21,6 +21,7 @@ from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo
 from workbench.names import to_name, validate_name
 from workbench.progress import progress_bar
+from workbench.resources import shipped_model
 from workbench.sim.drivers import Driver, ExpertDriver
 from workbench.sim.episode import (
     SIMULATOR_NAME,
@@ -240,7 +241,7 @@ def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     if ref == EXPERT:
         return None
     path = Path(ref).expanduser()
-    candidates = [path] if path.is_absolute() else [base / path, cwd / path]
+    candidates = [path] if path.is_absolute() else [*filter(None, [shipped_model(ref)]), base / path, cwd / path]
     for candidate in candidates:
         if candidate.exists() or candidate.with_suffix(".safetensors").exists():
             return candidate.resolve()

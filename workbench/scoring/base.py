@@ -144,12 +144,12 @@ class SingleCheckpointScorer:
     train_hint: ClassVar[str]
 
     @classmethod
-    def checkpoint(cls, config: Any, root: Path) -> Path:
-        """The weights file ``config.model`` names (relative paths from ``root``)."""
+    def checkpoint(cls, config: Any, root: Path | None) -> Path:
+        """The weights file ``config.model`` names (see :func:`model_file` for ``root``)."""
         return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(".safetensors")
 
     @classmethod
-    def from_files(cls, config: Any, root: Path) -> Any:
+    def from_files(cls, config: Any, root: Path | None) -> Any:
         """Load the checkpoint and build the scorer."""
         from workbench.models.checkpoints import load_checkpoint
 
@@ -157,19 +157,19 @@ class SingleCheckpointScorer:
         return cls(config, model)  # type: ignore[call-arg]
 
     @classmethod
-    def model_paths(cls, config: Any, root: Path) -> list[Path]:
+    def model_paths(cls, config: Any, root: Path | None) -> list[Path]:
         """The model files ``config`` selects (without loading them)."""
         return [cls.checkpoint(config, root)]
 
 
-def model_file(path: str | Path, root: Path, what: str, how: str) -> Path:
-    """Resolve a model path (relative paths from the repository root); a missing one is a
+def model_file(path: str | Path, root: Path | None, what: str, how: str) -> Path:
+    """Resolve a model path (``sample:NAME``, shipped, relative to ``root`` or the current folder:
+    :func:`workbench.resources.resolve_model`); a missing one is a
     :class:`~workbench.errors.ModelError` that says which command makes it."""
     from workbench.errors import ModelError
+    from workbench.resources import resolve_model
 
-    resolved = Path(path)
-    if not resolved.is_absolute():
-        resolved = root / resolved
+    resolved = resolve_model(path, root)
     if not resolved.exists() and not resolved.with_suffix(".safetensors").exists():
         raise ModelError(f"{resolved}: no {what} there; make it with `{how}` or pass model=PATH")
     return resolved

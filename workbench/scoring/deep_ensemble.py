@@ -35,7 +35,8 @@ class DeepEnsembleConfig:
     """Configuration of the ``deep_ensemble`` scorer.
 
     Attributes:
-        model: ensemble folder of ``member_*.safetensors`` (relative paths from the repository root).
+        model: ensemble folder of ``member_*.safetensors`` (or ``sample:NAME``; relative paths
+            as :func:`workbench.resources.resolve_model` says).
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
@@ -148,14 +149,14 @@ class DeepEnsembleScorer:
         )
 
     @classmethod
-    def from_files(cls, config: DeepEnsembleConfig, root: Path) -> DeepEnsembleScorer:
+    def from_files(cls, config: DeepEnsembleConfig, root: Path | None) -> DeepEnsembleScorer:
         from workbench.models.checkpoints import load_checkpoint
 
         members = [load_checkpoint(path, expect="dave2")[0] for path in member_paths(config, root)]
         return cls(config, members)
 
     @staticmethod
-    def model_paths(config: Any, root: Path) -> list[Path]:
+    def model_paths(config: Any, root: Path | None) -> list[Path]:
         """The model files ``config`` selects (without loading them)."""
         return member_paths(config, root)
 
@@ -194,7 +195,7 @@ class DeepEnsembleScorer:
         return self.n_members * dave2_flops()
 
 
-def member_paths(config: DeepEnsembleConfig, root: Path) -> list[Path]:
+def member_paths(config: DeepEnsembleConfig, root: Path | None) -> list[Path]:
     """The member checkpoints the configuration selects."""
     from workbench.models.checkpoints import ensemble_members
     from workbench.scoring.base import model_file

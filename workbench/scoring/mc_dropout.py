@@ -41,7 +41,7 @@ class MCDropoutConfig:
     """Configuration of the ``mc_dropout`` scorer.
 
     Attributes:
-        model: DAVE-2 checkpoint with dropout (relative paths from the repository root).
+        model: DAVE-2 checkpoint with dropout (relative paths: ``workbench.resources``).
         samples: S, the number of stochastic forward passes per frame (the paper: 2 ... 128).
         rate: dropout rate at inference; None = the rate the model was trained with.
         seed: seed of the dropout masks (with the frame index).

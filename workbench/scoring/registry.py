@@ -21,7 +21,6 @@ from workbench.scoring.mc_dropout import MCDropoutConfig, MCDropoutScorer
 from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
 from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 LABEL_OPTION = "label"
 
 
@@ -33,14 +32,14 @@ class ScorerEntry:
     config_cls: type
     scorer_cls: type
     summary: str
-    default_label: Callable[[Any, Path], str]
+    default_label: Callable[[Any, Path | None], str]
 
 
-def _model_label(config: Any, _root: Path) -> str:
+def _model_label(config: Any, _root: Path | None) -> str:
     return config.default_label()
 
 
-def _ensemble_label(config: DeepEnsembleConfig, root: Path) -> str:
+def _ensemble_label(config: DeepEnsembleConfig, root: Path | None) -> str:
     return f"de{len(member_paths(config, root))}"
 
 
@@ -90,11 +89,11 @@ class ScorerSpec:
     def config_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self.config)
 
-    def build(self, root: Path = REPO_ROOT) -> Scorer:
+    def build(self, root: Path | None = None) -> Scorer:
         """Load the model files and build the scorer."""
         return get_scorer(self.name).scorer_cls.from_files(self.config, root)
 
-    def model_paths(self, root: Path = REPO_ROOT) -> list[Path]:
+    def model_paths(self, root: Path | None = None) -> list[Path]:
         """The model files this scorer reads (without loading them)."""
         return get_scorer(self.name).scorer_cls.model_paths(self.config, root)
 
@@ -127,7 +126,7 @@ def _convert(text: str, kind: Any, option: str, scorer: str) -> Any:
         raise ConfigError(f"scorer '{scorer}': option {option}={text!r} is not a valid {getattr(kind, '__name__', kind)}") from None
 
 
-def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
+def parse_scorer_spec(text: str, root: Path | None = None) -> ScorerSpec:
     """``"mc_dropout:samples=64,rate=0.1,label=mcd64"`` -> :class:`ScorerSpec`.
 
     The options are the fields of the scorer's config dataclass, plus ``label``. Without a label
@@ -158,7 +157,7 @@ def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
     return make_spec(entry.name, config, label, root)
 
 
-def make_spec(name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT) -> ScorerSpec:
+def make_spec(name: str, config: Any, label: str | None = None, root: Path | None = None) -> ScorerSpec:
     """A :class:`ScorerSpec` from a config object (the default label unless ``label`` is given)."""
     entry = get_scorer(name)
     if not isinstance(config, entry.config_cls):

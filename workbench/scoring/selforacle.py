@@ -26,7 +26,7 @@ class SelfOracleScorerConfig:
     """Configuration of the ``selforacle`` scorer.
 
     Attributes:
-        model: SelfOracle VAE checkpoint (relative paths from the repository root).
+        model: SelfOracle VAE checkpoint (relative paths: ``workbench.resources``).
         max_rows: frames computed at once (bounds memory; does not change results).
     """
 

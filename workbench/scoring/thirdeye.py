@@ -40,7 +40,8 @@ class ThirdEyeConfig:
     """Configuration of the ``thirdeye`` scorer.
 
     Attributes:
-        model: the DAVE-2 checkpoint whose attention is watched (relative to the repository root).
+        model: the DAVE-2 checkpoint whose attention is watched (relative paths:
+            ``workbench.resources``).
         smooth_samples: noisy copies per frame (20 as upstream).
         smooth_noise: noise standard deviation as a fraction of the input's range (0.2 as upstream).
         seed: seed of the noise (with the frame index).
