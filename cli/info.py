@@ -1,4 +1,4 @@
-"""`workbench info LOG.mcap [--json]`."""
+"""`workbench info LOG.mcap [--json]`; without a log: where this installation's data is."""
 
 from __future__ import annotations
 
@@ -7,19 +7,25 @@ from pathlib import Path
 
 import typer
 
-from cli._common import console, guarded
+from ._common import console, guarded
 
 
 @guarded
 def info(
-    logs: list[Path] = typer.Argument(..., help="One or more .mcap logs."),
+    logs: list[Path] | None = typer.Argument(
+        None, help="One or more .mcap logs (none: where this installation's data is)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output (a JSON list)."),
 ) -> None:
-    """Channels, message counts, duration, measured fps, failures and metadata of logs."""
+    """Channels, message counts, duration, measured fps, failures and metadata of logs;
+    without a log, the version and where the schemas, sample logs and shipped models are."""
     from rich.table import Table
 
     from workbench.pipeline.info import log_info
 
+    if not logs:
+        show_installation(as_json)
+        return
     summaries = [log_info(path) for path in logs]
     if as_json:
         typer.echo(json.dumps([s.to_dict() for s in summaries], indent=2, default=str))
@@ -43,6 +49,21 @@ def info(
         console.print(table)
         for label, record in summary.scorers.items():
             console.print(f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}")
+
+
+def show_installation(as_json: bool) -> None:
+    """Version and where the schemas, sample logs and shipped models are found."""
+    from workbench.resources import installation
+
+    found = installation()
+    if as_json:
+        typer.echo(json.dumps(found, indent=2))
+        return
+    console.print(f"[bold]workbench {found['version']}[/] ({found['layout']}: {found['package']})")
+    console.print(f"  schemas      {found['schemas']}  ({', '.join(found['schema_names'])})")
+    logs = ", ".join(found["sample_log_names"])
+    console.print(f"  sample logs  {found['sample_logs'] or '-'}  ({logs})")
+    console.print(f"  models       {', '.join(found['shipped_models']) or '-'}")
 
 
 def register(app: typer.Typer) -> None:

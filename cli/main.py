@@ -36,6 +36,7 @@ def _register_all() -> None:
         evaluate,
         info,
         ingest,
+        samples,
         score,
         simulate,
         study,
@@ -44,7 +45,7 @@ def _register_all() -> None:
         view,
     )
 
-    for module in (ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo):
+    for module in (ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo, samples):
         module.register(app)
 
 
