@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# The tool as a user installs it: build the wheel, install it with its dependencies into a
+# fresh virtual environment (torch from the 2.13 CPU line first, as the Makefile does), and run
+# the README's commands from a folder outside the checkout. Also checks that site-packages holds
+# no top-level `cli` and that nothing is written into the installed package data.
+#
+#   bash .ci/wheel_smoke.sh        # from anywhere; PYTHON=python3.11 by default
+set -euo pipefail
+REPO="$(cd "$(dirname "$0")/.." && pwd)"
+PYTHON="${PYTHON:-python3.11}"
+WORK="$(mktemp -d -t workbench-wheel.XXXXXX)"
+trap 'rm -rf "$WORK"' EXIT
+started=$SECONDS
+step() { printf '[wheel smoke %3ds] %s\n' "$((SECONDS - started))" "$*"; }
+
+step "a new virtual environment; build the wheel"
+"$PYTHON" -m venv "$WORK/venv"
+py="$WORK/venv/bin/python"
+"$py" -m pip wheel --quiet --no-deps "$REPO" -w "$WORK/dist" 2>"$WORK/build.log" \
+    || { cat "$WORK/build.log"; exit 1; }
+wheel=("$WORK"/dist/*.whl)
+size=$(stat -c %s "${wheel[0]}")
+step "$(basename "${wheel[0]}"): $((size / 1000000)) MB"
+if ((size > 25 * 1000 * 1000)); then echo "wheel over 25 MB"; exit 1; fi
+
+step "install it with its dependencies"
+pip=("$py" -m pip install --quiet --no-compile)
+"${pip[@]}" "torch==2.13.0"
+"${pip[@]}" "${wheel[0]}"
+site="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+if [ -e "$site/cli" ]; then echo "site-packages holds a top-level cli: $site/cli"; exit 1; fi
+touch "$WORK/installed"
+
+# from a folder outside the checkout, with only the installed tool on PATH
+mkdir "$WORK/user" && cd "$WORK/user"
+export PATH="$WORK/venv/bin:$PATH"
+wb() { step "workbench $*"; workbench "$@"; }
+
+wb info
+workbench info --json | "$py" -c '
+import json, sys
+found = json.load(sys.stdin)
+assert found["layout"] == "installed", found
+assert found["schemas"].startswith(sys.argv[1]), found["schemas"]
+assert "sample:dave2-de5" in found["shipped_models"], found["shipped_models"]
+' "$site"
+wb simulate --duration 3 --out sim.mcap --quiet
+wb info sim.mcap
+wb samples --out samples
+wb ingest udacity samples/udacity-example --out example.mcap --benchmark udacity-demo --quiet
+wb score sim.mcap --scorer deep_ensemble --out scored --quiet
+workbench info scored/sim.mcap --json | "$py" -c '
+import json, sys
+[summary] = json.load(sys.stdin)
+hashes = summary["scorers"]["de5"]["model_sha256"]
+assert sorted(hashes) == [f"sample:dave2-de5/member_0{i}.safetensors" for i in range(5)], hashes
+'
+
+written="$(find "$site/workbench" -newer "$WORK/installed" -not -name '*.pyc' -not -type d)"
+if [ -n "$written" ]; then echo "written into the installed package: $written"; exit 1; fi
+echo "wheel smoke: passed in $((SECONDS - started)) s"
