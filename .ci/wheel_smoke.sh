@@ -16,7 +16,12 @@ step() { printf '[wheel smoke %3ds] %s\n' "$((SECONDS - started))" "$*"; }
 step "a new virtual environment; build the wheel"
 "$PYTHON" -m venv "$WORK/venv"
 py="$WORK/venv/bin/python"
-"$py" -m pip wheel --quiet --no-deps "$REPO" -w "$WORK/dist" 2>"$WORK/build.log" \
+# from a copy of the files a clone would have (plus uncommitted ones): no stale build/ folder
+# of the checkout can slip old modules into the wheel, and nothing is written into the checkout
+mkdir "$WORK/src"
+git -C "$REPO" ls-files -z --cached --others --exclude-standard \
+    | (cd "$REPO" && xargs -0 tar -cf - --ignore-failed-read) | tar -xf - -C "$WORK/src"
+"$py" -m pip wheel --quiet --no-deps "$WORK/src" -w "$WORK/dist" 2>"$WORK/build.log" \
     || { cat "$WORK/build.log"; exit 1; }
 wheel=("$WORK"/dist/*.whl)
 size=$(stat -c %s "${wheel[0]}")
