@@ -45,7 +45,9 @@ def _register_all() -> None:
         view,
     )
 
-    for module in (ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo, samples):
+    for module in (
+        ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo, samples
+    ):
         module.register(app)
 
 

@@ -377,7 +377,11 @@ def score_logs(
     plans = [_plan(source, specs, hashes, options) for source in sources]
     def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
         root = None if options.root is None else str(options.root)
-        return [(str(p.source), spec, options.batch_size, root, p.source_sha256) for p in group for spec in p.compute]
+        return [
+            (str(p.source), spec, options.batch_size, root, p.source_sha256)
+            for p in group
+            for spec in p.compute
+        ]
 
     # In-process, each log's output is written as soon as its scorers are done, so an
     # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed

@@ -240,8 +240,11 @@ _ALLOWED = _EPISODE_KEYS | _RUN_KEYS
 def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     if ref == EXPERT:
         return None
+    shipped = shipped_model(ref)  # sample:NAME, or a sample_logs/... path of a shipped model
+    if shipped is not None:
+        return shipped.resolve()
     path = Path(ref).expanduser()
-    candidates = [path] if path.is_absolute() else [*filter(None, [shipped_model(ref)]), base / path, cwd / path]
+    candidates = [path] if path.is_absolute() else [base / path, cwd / path]
     for candidate in candidates:
         if candidate.exists() or candidate.with_suffix(".safetensors").exists():
             return candidate.resolve()

@@ -157,7 +157,9 @@ def parse_scorer_spec(text: str, root: Path | None = None) -> ScorerSpec:
     return make_spec(entry.name, config, label, root)
 
 
-def make_spec(name: str, config: Any, label: str | None = None, root: Path | None = None) -> ScorerSpec:
+def make_spec(
+    name: str, config: Any, label: str | None = None, root: Path | None = None
+) -> ScorerSpec:
     """A :class:`ScorerSpec` from a config object (the default label unless ``label`` is given)."""
     entry = get_scorer(name)
     if not isinstance(config, entry.config_cls):
