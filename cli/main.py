@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from cli import _common
+from . import _common
 
 app = typer.Typer(
     name="workbench",
@@ -30,12 +30,13 @@ def _root(
 
 
 def _register_all() -> None:
-    from cli import (
+    from . import (
         bench,
         demo,
         evaluate,
         info,
         ingest,
+        samples,
         score,
         simulate,
         study,
@@ -44,7 +45,9 @@ def _register_all() -> None:
         view,
     )
 
-    for module in (ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo):
+    for module in (
+        ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo, samples
+    ):
         module.register(app)
 
 

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
 from workbench.scoring.registry import scorer_help
+
+from ._common import QUIET_OPTION, console, guarded
 
 SCORER_HELP = scorer_help()  # every registered scorer (the registry imports no torch)
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import typer
 
-from cli._common import QUIET_OPTION, console, guarded
-from cli._monitor import (
+from ._common import QUIET_OPTION, console, guarded
+from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CONFIDENCE_OPTION,
     QUIET_PERIOD_OPTION,

@@ -13,6 +13,7 @@ from typing import Any
 from workbench.errors import ConfigError
 from workbench.io.metadata import ROLES, default_role
 from workbench.names import to_name, validate_name
+from workbench.resources import shipped_model
 from workbench.sim.episode import EpisodeSpec
 
 EXPERT = "expert"
@@ -78,6 +79,9 @@ _PLACEHOLDERS = ("driver", "track", "condition", "seed", "direction", "benchmark
 def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     if ref == EXPERT:
         return None
+    shipped = shipped_model(ref)  # sample:NAME, or a sample_logs/... path of a shipped model
+    if shipped is not None:
+        return shipped.resolve()
     path = Path(ref).expanduser()
     candidates = [path] if path.is_absolute() else [base / path, cwd / path]
     for candidate in candidates:

@@ -28,7 +28,6 @@ from workbench.errors import ConfigError, UnknownScorerError
 from workbench.names import validate_name
 from workbench.scoring.base import MAIN_OUTPUT, BenchCase, Scorer
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 LABEL_OPTION = "label"
 
 
@@ -74,7 +73,7 @@ class ScorerEntry:
                 )
         return cases
 
-    def default_label(self, config: Any, root: Path) -> str:
+    def default_label(self, config: Any, root: Path | None) -> str:
         """The label of a spec that gives none (``de5``, ``mcd_s32``, ...)."""
         custom = getattr(self.implementation, "default_label", None)
         return custom(config, root) if custom is not None else config.default_label()
@@ -164,11 +163,11 @@ class ScorerSpec:
     def config_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self.config)
 
-    def build(self, root: Path = REPO_ROOT) -> Scorer:
+    def build(self, root: Path | None = None) -> Scorer:
         """Load the model files and build the scorer."""
         return get_scorer(self.name).scorer_cls.from_files(self.config, root)
 
-    def model_paths(self, root: Path = REPO_ROOT) -> list[Path]:
+    def model_paths(self, root: Path | None = None) -> list[Path]:
         """The model files this scorer reads (without loading them)."""
         return get_scorer(self.name).scorer_cls.model_paths(self.config, root)
 
@@ -204,7 +203,7 @@ def _convert(text: str, kind: Any, option: str, scorer: str) -> Any:
         ) from None
 
 
-def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
+def parse_scorer_spec(text: str, root: Path | None = None) -> ScorerSpec:
     """``"mc_dropout:samples=64,rate=0.1,label=mcd64"`` -> :class:`ScorerSpec`.
 
     The options are the fields of the scorer's config dataclass, plus ``label``. Without a label
@@ -236,7 +235,9 @@ def parse_scorer_spec(text: str, root: Path = REPO_ROOT) -> ScorerSpec:
     return make_spec(entry.name, config, label, root)
 
 
-def make_spec(name: str, config: Any, label: str | None = None, root: Path = REPO_ROOT) -> ScorerSpec:
+def make_spec(
+    name: str, config: Any, label: str | None = None, root: Path | None = None
+) -> ScorerSpec:
     """A :class:`ScorerSpec` from a config object (the default label unless ``label`` is given)."""
     entry = get_scorer(name)
     if not isinstance(config, entry.config_cls):
