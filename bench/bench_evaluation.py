@@ -4,10 +4,10 @@ Usage: .venv/bin/python bench/bench_evaluation.py [DATA_DIR] [--repeat N]
 
 Prints, from one run: the time to build the frame tables, to evaluate every model with both
 protocols (best of N), per protocol, and the change of recall and F3 between the faithful
-(icst2024) and the corrected (workbench) protocol per model and benchmark (macro: averaged over
-simulations, then over TTF and confidence levels), with the corrected F3 also computed from the
-nominal false alarms only, which separates correction 5 (false alarms on anomalous runs) from the
-rest.
+(icst2024) and the corrected protocol per model and benchmark (macro: averaged over
+simulations, then over TTF and confidence levels; ``workbench.evaluation.headlines``), with the
+corrected F3 also computed from the nominal false alarms only, which separates correction 5
+(false alarms on anomalous runs) from the rest.
 """
 
 from __future__ import annotations
@@ -19,8 +19,10 @@ from pathlib import Path
 
 import polars as pl
 
-from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation import EvaluationConfig, evaluate_frames, protocol_names
+from workbench.evaluation.headlines import protocol_deltas
 from workbench.evaluation.metrics import metric_exprs
+from workbench.evaluation.protocols import CORRECTED, FAITHFUL
 from workbench.io import icst2024
 
 DEFAULT = Path(__file__).resolve().parents[1] / ".." / "shared" / "icst2024"
@@ -42,13 +44,8 @@ def main() -> None:
     read_s = time.perf_counter() - t0
     n_sims = frames[models[0]]["simulation"].n_unique()
     base = EvaluationConfig(fps=35, calibration=icst2024.CALIBRATION)
-    configs = {
-        p: replace(base, protocol=p, fps=35 if p == "icst2024" else None)
-        for p in ("icst2024", "workbench")
-    }
-    evaluate_frames(
-        frames[models[0]], configs["icst2024"], compare=False
-    )  # warm-up: imports, scipy
+    configs = {p: replace(base, protocol=p) for p in protocol_names()}
+    evaluate_frames(frames[models[0]], configs[FAITHFUL], compare=False)  # warm-up: imports, scipy
 
     best: dict[str, float] = {}
     summaries = []
@@ -74,42 +71,6 @@ def main() -> None:
     print(f"evaluate, both protocols, all models: {total:.2f} s")
 
     summary = pl.concat(summaries, how="diagonal_relaxed")
-    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_not_null())
-    nominal_only = (
-        per_sim.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
-        .select(
-            "model",
-            "protocol",
-            "benchmark",
-            "simulation",
-            "confidence",
-            "ttf",
-            *[e for e in metric_exprs() if e.meta.output_name() == "f3"],
-        )
-        .rename({"f3": "f3_nominal_fp"})
-    )
-    per_sim = per_sim.join(
-        nominal_only, on=["model", "protocol", "benchmark", "simulation", "confidence", "ttf"]
-    )
-    mean = per_sim.group_by("model", "benchmark", "protocol").agg(
-        pl.col("recall", "f3", "f3_nominal_fp").mean()
-    )
-    wide = mean.pivot(
-        on="protocol", index=["model", "benchmark"], values=["recall", "f3", "f3_nominal_fp"]
-    )
-    table = wide.select(
-        "model",
-        "benchmark",
-        (pl.col("recall_icst2024") * 100).round(1).alias("Re faithful"),
-        (pl.col("recall_workbench") * 100).round(1).alias("Re corrected"),
-        ((pl.col("recall_workbench") - pl.col("recall_icst2024")) * 100).round(1).alias("dRe"),
-        (pl.col("f3_icst2024") * 100).round(1).alias("F3 faithful"),
-        (pl.col("f3_workbench") * 100).round(1).alias("F3 corrected"),
-        ((pl.col("f3_workbench") - pl.col("f3_icst2024")) * 100).round(1).alias("dF3"),
-        ((pl.col("f3_nominal_fp_workbench") - pl.col("f3_icst2024")) * 100)
-        .round(1)
-        .alias("dF3 w/o anomalous FP"),
-    ).sort("model", "benchmark")
     print("\nrecall and F3 (percent), mean over simulations, TTF (1, 2, 3) and confidence levels:")
     with pl.Config(
         tbl_rows=100,
@@ -119,7 +80,39 @@ def main() -> None:
         tbl_hide_dataframe_shape=True,
         tbl_hide_column_data_types=True,
     ):
-        print(table)
+        print(delta_table(summary))
+
+
+def delta_table(summary: pl.DataFrame) -> pl.DataFrame:
+    """The protocol deltas per model and benchmark (percent), and the corrected F3 with the
+    false alarms of the nominal runs only."""
+    corrected = summary.filter(
+        (pl.col("protocol") == CORRECTED)
+        & (pl.col("level") == "simulation")
+        & pl.col("ttf").is_not_null()
+    )
+    nominal_fp = (
+        corrected.with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
+        .select("model", "benchmark", *[e for e in metric_exprs() if e.meta.output_name() == "f3"])
+        .group_by("model", "benchmark")
+        .agg(pl.col("f3").mean().alias("f3_nominal_fp"))
+    )
+    deltas = protocol_deltas(summary, "model").join(nominal_fp, on=["model", "benchmark"])
+
+    def percent(expr: pl.Expr, name: str) -> pl.Expr:
+        return (expr * 100).round(1).alias(name)
+
+    return deltas.select(
+        "model",
+        "benchmark",
+        percent(pl.col(f"recall_{FAITHFUL}"), "Re faithful"),
+        percent(pl.col(f"recall_{CORRECTED}"), "Re corrected"),
+        percent(pl.col("delta_recall"), "dRe"),
+        percent(pl.col(f"f3_{FAITHFUL}"), "F3 faithful"),
+        percent(pl.col(f"f3_{CORRECTED}"), "F3 corrected"),
+        percent(pl.col("delta_f3"), "dF3"),
+        percent(pl.col("f3_nominal_fp") - pl.col(f"f3_{FAITHFUL}"), "dF3 w/o anomalous FP"),
+    ).sort("model", "benchmark")
 
 
 if __name__ == "__main__":

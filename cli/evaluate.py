@@ -8,19 +8,20 @@ import typer
 
 from cli._common import QUIET_OPTION, console, guarded, parse_float_list
 
+# The names of workbench.evaluation.protocols (not imported here: the CLI starts without polars;
+# a test checks that this text names every registered protocol).
+DEFAULT_PROTOCOL = "corrected"
 PROTOCOL_HELP = (
-    "workbench (corrected, default), icst2024 (faithful to the paper's package) or both."
+    "corrected (default), icst2024 (faithful to the paper's package) or both;"
+    " 'workbench' is still accepted for corrected."
 )
 CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
 TTF_HELP = "Comma-separated times to failure, seconds."
 
 
-def _print_headline(run_tables: dict, title: str) -> None:
+def _print_table(table, title: str) -> None:
     import polars as pl
 
-    from workbench.pipeline.evaluate import EvaluationRun
-
-    table = EvaluationRun(Path("."), run_tables, 0.0, 0, []).headline()
     console.print(title)
     with pl.Config(
         tbl_rows=60,
@@ -40,7 +41,7 @@ def evaluate(
     out: Path = typer.Option(
         ..., "--out", "-o", help="Results folder (Parquet tables + run.json)."
     ),
-    protocol: str = typer.Option("workbench", "--protocol", help=PROTOCOL_HELP),
+    protocol: str = typer.Option(DEFAULT_PROTOCOL, "--protocol", help=PROTOCOL_HELP),
     confidence: str = typer.Option(
         "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
     ),
@@ -96,7 +97,7 @@ def evaluate(
     console.print(
         f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s"
     )
-    _print_headline(run.tables, "best confidence per scorer and benchmark (micro, mean over TTF):")
+    _print_table(run.headline(), "best confidence per scorer and benchmark (micro, mean over TTF):")
     if report:
         from workbench.pipeline.report import write_report
 
@@ -120,7 +121,7 @@ def replicate_icst2024(
     protocol: str = typer.Option(
         "both",
         "--protocol",
-        help=PROTOCOL_HELP.replace("(corrected, default)", "(corrected)") + " Default both.",
+        help=PROTOCOL_HELP.replace(" (default)", "") + " Default both.",
     ),
     fps: int = typer.Option(
         35, "--fps", help="Fixed frame rate of the faithful protocol and of the rebuilt timestamps."
@@ -144,10 +145,9 @@ def replicate_icst2024(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Evaluate the published score traces of the ICST 2024 paper with both protocols."""
-    import polars as pl
-
+    from workbench.evaluation.headlines import protocol_deltas
     from workbench.pipeline.evaluate import protocols_of
-    from workbench.pipeline.replicate import ReplicateOptions, protocol_deltas
+    from workbench.pipeline.replicate import ReplicateOptions
     from workbench.pipeline.replicate import replicate_icst2024 as run_replication
 
     options = ReplicateOptions(
@@ -173,18 +173,12 @@ def replicate_icst2024(
             f"conformance with the published {fps}_fps results: max threshold relative error "
             f"{c['max_threshold_rel_error'].max():.2e}, outcome agreement {c['agreement'].min():.4f} (worst model/confidence)"
         )
-    deltas = protocol_deltas(run.tables["summary"])
+    deltas = protocol_deltas(run.tables["summary"], "model")
     if deltas.height:
-        mean = deltas.group_by("model", "benchmark", maintain_order=True).agg(
-            pl.col("delta_recall", "delta_f3").mean()
+        _print_table(
+            deltas.select("model", "benchmark", "delta_recall", "delta_f3"),
+            "corrected - faithful (macro over simulations, mean over TTF and confidence levels):",
         )
-        console.print(
-            "corrected - faithful (macro over simulations, mean over TTF and confidence levels):"
-        )
-        with pl.Config(
-            tbl_rows=60, fmt_str_lengths=40, tbl_hide_dataframe_shape=True, float_precision=3
-        ):
-            console.print(str(mean))
     if report:
         from workbench.pipeline.report import write_report
 

@@ -12,7 +12,8 @@ the last bit where polars sums a group in a different order (the ``summary`` row
 over TTF), so ``close`` passes; ``--exact`` makes it a failure. ``run.json`` must be
 equal too, apart from what differs by nature between two runs (wall times). ``--text FILE``
 also compares a text file of both folders (e.g. the Markdown report) with the same renaming
-applied to DIR_A's words, and prints a diff when they differ. Exit status 1 on any difference.
+applied to DIR_A's words: ``reordered`` (passes) when only the order of its lines differs,
+else a diff. Exit status 1 on any difference.
 """
 
 from __future__ import annotations
@@ -122,15 +123,24 @@ def compare_run(dir_a: Path, dir_b: Path, renames: dict[str, str]) -> list[str]:
     return [f"DIFFERENT run.json: keys {', '.join(keys)}"]
 
 
-def compare_text(dir_a: Path, dir_b: Path, name: str, renames: dict[str, str]) -> list[str]:
-    text_a, text_b = ((d / name).read_text() for d in (dir_a, dir_b))
+def _renamed_text(text: str, renames: dict[str, str]) -> str:
     for old, new in renames.items():
-        text_a = re.sub(rf"\b{re.escape(old)}\b", new, text_a)
+        text = re.sub(rf"\b{re.escape(old)}\b", new, text)
+    return text
+
+
+def compare_text(dir_a: Path, dir_b: Path, name: str, renames: dict[str, str]) -> list[str]:
+    """A text file of both folders, after renaming; ``reordered`` when only the order of its
+    lines differs (rows sorted by a renamed protocol name move), which passes."""
+    text_a = _renamed_text((dir_a / name).read_text(), renames)
+    text_b = (dir_b / name).read_text()
     if text_a == text_b:
         return [f"same      {name} (after renaming)"]
-    diff = difflib.unified_diff(
-        text_a.splitlines(), text_b.splitlines(), "A", "B", lineterm="", n=0
-    )
+    lines_a, lines_b = text_a.splitlines(), text_b.splitlines()
+    if sorted(lines_a) == sorted(lines_b):
+        moved = sum(x != y for x, y in zip(lines_a, lines_b, strict=True))
+        return [f"reordered {name}: the same {len(lines_b)} lines, {moved} in another place"]
+    diff = difflib.unified_diff(lines_a, lines_b, "A", "B", lineterm="", n=0)
     return [f"DIFFERENT {name}:", *list(diff)[:40]]
 
 
@@ -152,11 +162,11 @@ def main() -> int:
     for line in lines:
         print("  " + line)
     failed = [line for line in lines if line.startswith(("DIFFERENT", "MISSING"))]
-    close = [line for line in lines if line.startswith("close")]
+    close = [line for line in lines if line.startswith(("close", "reordered"))]
     if failed:
         verdict = f"{len(failed)} difference(s)"
     elif close:
-        verdict = f"EQUAL ({len(close)} table(s) within rtol {args.rtol:g}, the rest bit-identical)"
+        verdict = f"EQUAL ({len(close)} close or reordered, the rest identical)"
     else:
         verdict = "IDENTICAL"
     print(f"  => {verdict}")

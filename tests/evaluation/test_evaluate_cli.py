@@ -83,9 +83,9 @@ def test_evaluate_writes_every_table(tmp_path):
     for name in ("frames", "windows", "thresholds", "failures", "summary", "comparisons", "auc"):
         assert (out / f"{name}.parquet").is_file()
     run = json.loads((out / "run.json").read_text())
-    assert run["protocols"] == ["icst2024", "workbench"] and len(run["inputs"]) == 3
+    assert run["protocols"] == ["icst2024", "corrected"] and len(run["inputs"]) == 3
     th = load_thresholds(out)
-    assert set(th["scorer"]) == {"a", "b"} and set(th["protocol"]) == {"icst2024", "workbench"}
+    assert set(th["scorer"]) == {"a", "b"} and set(th["protocol"]) == {"icst2024", "corrected"}
     assert threshold_for(th, "a", "bench", 0.99, protocol="workbench") > threshold_for(
         th, "a", "bench", 0.9, protocol="workbench"
     )

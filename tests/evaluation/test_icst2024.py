@@ -93,7 +93,7 @@ def test_replicate_on_a_miniature_layout(tmp_path):
     run = replicate_icst2024(root, tmp_path / "out", ReplicateOptions(confidences=(0.95, 0.99)))
     assert sorted(run.models) == ["dave2-p10-track1-mcd_5_S32", "dave2-track1-DE_5"]
     th = run.tables["thresholds"]
-    assert set(th["protocol"]) == {"icst2024", "workbench"}
+    assert set(th["protocol"]) == {"icst2024", "corrected"}
     assert (
         th.group_by("model", "protocol").len()["len"].to_list() == [4] * 4
     )  # 2 benchmarks x 2 levels

@@ -24,10 +24,11 @@ def test_alarm_lasts_one_window_after_the_last_exceeding_frame():
     assert states[4].window_max == 5.0 and states[6].window_max == 0.0
 
 
-def test_equal_to_threshold_is_no_alarm():
+def test_equal_to_threshold_is_an_alarm():
+    # the alarm rule of evaluation and viewer (workbench.evaluation.calibration.raises_alarm)
     monitor = WindowMaxAlarm(threshold=2.0)
-    assert not monitor.update(0, 2.0).alarm
-    assert monitor.update(1, 2.0000001).alarm
+    assert not monitor.update(0, 1.9999999).alarm
+    assert monitor.update(1, 2.0).alarm
 
 
 @settings(max_examples=60, deadline=None)

@@ -74,14 +74,14 @@ def test_table_one_uses_each_methods_best_confidence(results):
     x = t1.filter(
         (pl.col("method") == "x")
         & (pl.col("benchmark") == "all")
-        & (pl.col("protocol") == "workbench")
+        & (pl.col("protocol") == "corrected")
     )
     summary = results["summary"].filter(
         (pl.col("level") == "all")
         & (pl.col("averaging") == "micro")
         & pl.col("ttf").is_null()
         & (pl.col("scorer") == "x")
-        & (pl.col("protocol") == "workbench")
+        & (pl.col("protocol") == "corrected")
         & (pl.col("confidence") == x["confidence"][0])
     )
     assert x["F3@avg"][0] == pytest.approx(round(summary["f3"][0] * 100, 1))
@@ -91,7 +91,7 @@ def test_protocol_deltas_need_both_protocols(results):
     d = rt.protocol_deltas(results["summary"])
     assert set(d["method"]) == {"x", "y"} and "ΔF3" in d.columns
     assert (
-        rt.protocol_deltas(results["summary"].filter(pl.col("protocol") == "workbench")).height == 0
+        rt.protocol_deltas(results["summary"].filter(pl.col("protocol") == "corrected")).height == 0
     )
 
 

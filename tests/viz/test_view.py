@@ -17,7 +17,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
-from workbench.evaluation.thresholds import fit_gamma_threshold, window_aggregates
+from workbench.evaluation import fit_gamma_threshold, window_aggregates
 from workbench.io import LogReader, channels, read_frame_table
 from workbench.pipeline.view import ViewRequest, view
 from workbench.viz.recording import build_blueprint, recording_id
@@ -141,8 +141,8 @@ def test_thresholds_from_an_evaluation_results_folder(tmp_path: Path, anomalous:
     out = tmp_path / "r.rrd"
     result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, results=results), quiet=True)
     (rec,) = result.recordings
-    assert rec.thresholds["mcd"].value == 1.5  # workbench protocol by default
-    assert "protocol workbench" in rec.thresholds["mcd"].source
+    assert rec.thresholds["mcd"].value == 1.5  # the corrected protocol by default
+    assert "protocol corrected" in rec.thresholds["mcd"].source
     result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, results=results, protocol="icst2024"), quiet=True)
     assert result.recordings[0].thresholds["mcd"].value == 7.0 and result.recordings[0].alarm_starts == {"mcd": 0}
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from workbench.errors import ConfigError
-from workbench.evaluation.thresholds import AGGREGATIONS
+from workbench.evaluation.protocols import DEFAULT_PROTOCOL, canonical_name, get_protocol
+from workbench.evaluation.windows import AGGREGATIONS
 
-PROTOCOLS = ("workbench", "icst2024")
 DEFAULT_CONFIDENCES = (0.95, 0.99, 0.999, 0.9999, 0.99999)
 DEFAULT_TTFS = (1.0, 2.0, 3.0)
 
@@ -20,13 +20,15 @@ class EvaluationConfig:
     """How to evaluate a set of simulations (``shared/design/PROTOCOL.md``).
 
     Attributes:
-        protocol: ``"workbench"`` (corrected, default) or ``"icst2024"`` (faithful to the
-            replication package of the paper).
+        protocol: ``"corrected"`` (default) or ``"icst2024"`` (faithful to the replication
+            package of the paper): a name of ``workbench.evaluation.protocols`` or an alias
+            (``"workbench"``, the corrected protocol's former name), stored as the name.
         confidences: Gamma quantile levels, each in (0, 1).
         ttfs: times to failure in seconds (the faithful protocol needs ``fps * ttf`` whole).
         aggregation: ``"max"`` or ``"mean"`` of the scores in a window.
-        fps: faithful protocol only: a fixed frame rate (35 reproduces the published
-            ``35_fps`` results); ``None`` = per simulation ``max(frame) // max(time in s)``.
+        fps: faithful protocol only (the corrected one measures it): a fixed frame rate (35
+            reproduces the published ``35_fps`` results); ``None`` = per simulation
+            ``max(frame) // max(time in s)``.
         calibration: benchmark -> names of the nominal simulations that calibrate it; ``None``
             = each benchmark is calibrated on its own nominal simulations.
         window_s: corrected protocol: window length, seconds of simulation time.
@@ -34,7 +36,7 @@ class EvaluationConfig:
             an off-track frame) are not counted as false alarms on anomalous runs.
     """
 
-    protocol: str = "workbench"
+    protocol: str = DEFAULT_PROTOCOL
     confidences: tuple[float, ...] = DEFAULT_CONFIDENCES
     ttfs: tuple[float, ...] = DEFAULT_TTFS
     aggregation: str = "max"
@@ -44,10 +46,7 @@ class EvaluationConfig:
     guard_s: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.protocol not in PROTOCOLS:
-            raise ConfigError(
-                f"protocol must be one of {', '.join(PROTOCOLS)}, got '{self.protocol}'"
-            )
+        object.__setattr__(self, "protocol", canonical_name(self.protocol))
         if self.aggregation not in AGGREGATIONS:
             raise ConfigError(
                 f"aggregation must be one of {', '.join(AGGREGATIONS)}, got '{self.aggregation}'"
@@ -70,19 +69,9 @@ class EvaluationConfig:
                 )
         if len(set(self.ttfs)) != len(self.ttfs):
             raise ConfigError(f"times to failure repeat: {self.ttfs}")
-        if self.fps is not None:
-            if not self.fps > 0:
-                raise ConfigError(f"fps must be > 0, got {self.fps}")
-            if self.protocol == "icst2024" and float(self.fps) != int(self.fps):
-                raise ConfigError(
-                    f"the icst2024 protocol counts frames: fps must be whole, got {self.fps}"
-                )
-        if self.protocol == "icst2024":
-            for s in self.ttfs:
-                if s != int(s):
-                    raise ConfigError(
-                        f"the icst2024 protocol needs whole-second times to failure, got {s}"
-                    )
+        if self.fps is not None and not self.fps > 0:
+            raise ConfigError(f"fps must be > 0, got {self.fps}")
+        get_protocol(self.protocol).check_config(self)
         if self.window_s <= 0:
             raise ConfigError(f"window_s must be > 0, got {self.window_s}")
         if self.guard_s < 0:

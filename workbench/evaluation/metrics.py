@@ -7,8 +7,34 @@ replication package's convention, kept by both protocols), so no table holds NaN
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 import polars as pl
+
+
+@dataclass(frozen=True)
+class Counts:
+    """The count columns a metric is a ratio of (polars expressions)."""
+
+    tp: pl.Expr
+    fn: pl.Expr
+    fp: pl.Expr
+    tn: pl.Expr
+
+
+# Every metric computed from the counts: name -> (numerator, denominator). The summary table
+# gets one column per entry, in this order, at every level (per simulation, micro, macro and the
+# mean over TTF); adding a metric is adding an entry here (docs/extending.md).
+METRICS: dict[str, Callable[[Counts], tuple[pl.Expr, pl.Expr]]] = {
+    "precision": lambda c: (c.tp, c.tp + c.fp),
+    "recall": lambda c: (c.tp, c.tp + c.fn),
+    # F-beta with beta = 3: recall weighted 9 times precision
+    "f3": lambda c: (c.tp, c.tp + 0.1 * c.fp + 0.9 * c.fn),
+    "fpr": lambda c: (c.fp, c.fp + c.tn),
+}
+METRIC_NAMES = tuple(METRICS)
 
 
 def _ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr) -> pl.Expr:
@@ -16,16 +42,14 @@ def _ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr) -> pl.Expr:
 
 
 def metric_exprs(tp: str = "tp", fn: str = "fn", fp: str = "fp", tn: str = "tn") -> list[pl.Expr]:
-    """Polars expressions for ``precision``, ``recall``, ``f3`` and ``fpr`` from count columns.
+    """Polars expressions for every metric of :data:`METRICS` (``precision``, ``recall``,
+    ``f3``, ``fpr``) from count columns.
 
     ``F3 = TP / (TP + 0.1 FP + 0.9 FN)`` (F-beta with beta = 3, recall weighted 9 times precision).
     """
-    TP, FN, FP, TN = pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn)
+    counts = Counts(pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn))
     return [
-        _ratio(TP, TP + FP, TP).alias("precision"),
-        _ratio(TP, TP + FN, TP).alias("recall"),
-        _ratio(TP, TP + 0.1 * FP + 0.9 * FN, TP).alias("f3"),
-        _ratio(FP, FP + TN, TP).alias("fpr"),
+        _ratio(*ratio(counts), counts.tp).alias(name) for name, ratio in METRICS.items()
     ]
 
 

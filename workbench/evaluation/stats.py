@@ -8,6 +8,8 @@ from itertools import combinations
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.protocols import by_protocol
+
 ALPHA = 0.05
 
 COMPARISON_SCHEMA: dict[str, pl.DataType] = {
@@ -115,5 +117,5 @@ def compare_methods(per_simulation: pl.DataFrame, key: str = "scorer") -> pl.Dat
                 }
             )
     return pl.DataFrame(rows, schema=COMPARISON_SCHEMA).sort(
-        "protocol", "benchmark", "confidence", "method_a", "method_b"
+        by_protocol("benchmark", "confidence", "method_a", "method_b")
     )

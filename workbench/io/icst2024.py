@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -244,6 +245,66 @@ def frame_table(
     if not parts:
         return pl.DataFrame()
     return pl.concat(parts)
+
+
+@dataclass
+class ModelFrames:
+    """What of one model's score CSVs can be evaluated under the paper's calibration groups.
+
+    Attributes:
+        model: the model (score CSV stem).
+        frames: its long frame table (:func:`frame_table`); None when nothing is evaluable.
+        calibration: the groups of :data:`CALIBRATION` whose nominal run the model has, for
+            the benchmarks it has failure onsets of.
+        notes: why the model is skipped (``frames`` None), or which benchmarks are left out.
+    """
+
+    model: str
+    frames: pl.DataFrame | None
+    calibration: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def model_frames(
+    files: pl.DataFrame,
+    onsets: dict[str, list[int]],
+    model: str,
+    *,
+    fps: float,
+    off_track_run_frames: int = 1,
+) -> ModelFrames:
+    """The frame table of one model, restricted to the benchmarks it can be calibrated for.
+
+    Each benchmark needs its calibration run (:data:`CALIBRATION`): a benchmark whose nominal
+    run the model lacks is left out (and said so in ``notes``); a model without any, without a
+    readable CSV (a full clone holds CSVs of other shapes) or without an anomalous simulation
+    with known onsets is skipped, with the reason in ``notes``.
+    """
+    mine = files.filter(pl.col("model") == model)
+    present = set(mine["simulation"].to_list())
+    evaluable = {
+        b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets
+    }
+    usable = {
+        b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable
+    }
+    if not usable:
+        return ModelFrames(model, None, notes=[f"{model}: no nominal run ({', '.join(NOMINAL_SIMULATIONS)})"])
+    keep = mine.filter(
+        pl.col("benchmark").is_in(list(usable))
+        | pl.col("simulation").is_in(list(NOMINAL_SIMULATIONS))
+    )
+    try:
+        frames = frame_table(keep, onsets, fps=fps, off_track_run_frames=off_track_run_frames)
+    except LogFormatError as error:
+        return ModelFrames(model, None, notes=[f"{model}: {error}"])
+    if frames.height == 0 or frames.filter(pl.col("role") == "anomalous").height == 0:
+        return ModelFrames(
+            model, None, notes=[f"{model}: no anomalous simulation with known failure onsets"]
+        )
+    lacking = sorted((set(CALIBRATION) & evaluable) - set(usable))
+    notes = [f"{model}: benchmark(s) {', '.join(lacking)} left out (no calibration run)"]
+    return ModelFrames(model, frames, usable, notes if lacking else [])
 
 
 def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> pl.DataFrame:

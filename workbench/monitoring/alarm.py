@@ -1,9 +1,10 @@
-"""The alarm rule: the maximum score over the last ``window_s`` seconds exceeds the threshold.
+"""The alarm rule: the maximum score over the last ``window_s`` seconds reaches the threshold.
 
 This is the online form of the corrected protocol's aggregation (the maximum of the raw scores
 over one second of simulation time): a frame is in alarm when any frame of the trailing window
-``(t - window_s, t]`` scored above the threshold, so an alarm lasts ``window_s`` after the last
-exceeding frame. Thresholds come from the same Gamma calibration as offline evaluation.
+``(t - window_s, t]`` scored at or above the threshold (the comparison of evaluation and viewer,
+:func:`workbench.evaluation.calibration.raises_alarm`), so an alarm lasts ``window_s`` after the
+last alarming frame. Thresholds come from the same Gamma calibration as offline evaluation.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.errors import ConfigError
+from workbench.evaluation.calibration import raises_alarm
 
 
 @dataclass(frozen=True)
@@ -29,7 +31,7 @@ class WindowMaxAlarm:
     """Streaming trailing-window maximum with an alarm threshold (higher score = more uncertain).
 
     Args:
-        threshold: the calibrated threshold; the alarm is ``window_max > threshold``.
+        threshold: the calibrated threshold; the alarm is ``window_max >= threshold``.
         window_s: length of the trailing window in seconds of simulation time.
     """
 
@@ -57,7 +59,7 @@ class WindowMaxAlarm:
         while self._window[0][0] <= t_ns - self.window_ns:
             self._window.popleft()
         window_max = self._window[0][1]
-        alarm = window_max > self.threshold
+        alarm = raises_alarm(window_max, self.threshold)
         raised = alarm and not self._alarm
         self._alarm = alarm
         return AlarmState(window_max=window_max, alarm=alarm, raised=raised)
@@ -74,13 +76,13 @@ def alarm_series(t_ns: np.ndarray, scores: np.ndarray, threshold: float, window_
 
     Returns:
         ``(n,)`` bool: frame ``i`` is in alarm when some frame ``j <= i`` with
-        ``t[j] > t[i] - window`` scored above ``threshold``.
+        ``t[j] > t[i] - window`` scored at or above ``threshold``.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
-    above = np.asarray(scores, dtype=float) > threshold
+    above = raises_alarm(np.asarray(scores, dtype=float), threshold)
     if not above.any():
         return np.zeros(len(t_ns), dtype=bool)
-    # time of the latest exceeding frame at or before each frame
+    # time of the latest alarming frame at or before each frame
     idx = np.where(above, np.arange(len(t_ns)), -1)
     latest = np.maximum.accumulate(idx)
     window_ns = int(round(window_s * 1e9))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -11,20 +11,33 @@ from typing import Any
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import CalibrationError, UsageError
-from workbench.evaluation import EvaluationConfig, EvaluationResult, evaluate_frames
-from workbench.evaluation.protocols import SCORE_PREFIX, score_labels
+from workbench.errors import CalibrationError, ConfigError, UsageError
+from workbench.evaluation import (
+    DEFAULT_PROTOCOL,
+    EvaluationConfig,
+    EvaluationResult,
+    evaluate_frames,
+    resolve_protocols,
+)
+from workbench.evaluation.frames import SCORE_PREFIX, score_labels
+from workbench.evaluation.headlines import headline
+from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
 from workbench.evaluation.stats import compare_methods
 from workbench.progress import progress_bar
 
-PROTOCOL_CHOICES = ("workbench", "icst2024", "both")
-
 
 def protocols_of(choice: str) -> tuple[str, ...]:
-    """``"both"`` -> both protocols (faithful first), otherwise the one named."""
-    if choice not in PROTOCOL_CHOICES:
-        raise UsageError(f"--protocol must be one of {', '.join(PROTOCOL_CHOICES)}, got '{choice}'")
-    return ("icst2024", "workbench") if choice == "both" else (choice,)
+    """A ``--protocol`` choice: ``both`` -> every protocol (faithful first), otherwise the one
+    named (an older name is accepted: ``workbench`` = ``corrected``).
+
+    Raises:
+        UsageError: not a protocol name.
+    """
+    try:
+        return resolve_protocols(choice)
+    except ConfigError:
+        names = ", ".join((*protocol_names(), EVERY_PROTOCOL))
+        raise UsageError(f"--protocol must be one of {names}, got '{choice}'") from None
 
 
 @dataclass(frozen=True)
@@ -39,7 +52,7 @@ class EvaluateOptions:
         scorers: restrict to these scorer labels (default: every /uncertainty/<label> channel).
     """
 
-    protocols: tuple[str, ...] = ("workbench",)
+    protocols: tuple[str, ...] = (DEFAULT_PROTOCOL,)
     benchmark: str | None = None
     nominal: tuple[str, ...] | None = None
     scorers: tuple[str, ...] | None = None
@@ -57,21 +70,9 @@ class EvaluationRun:
     notes: list[str] = field(default_factory=list)
 
     def headline(self) -> pl.DataFrame:
-        """Best-confidence F3 (micro, averaged over ttf) per protocol, scorer and benchmark."""
-        s = self.tables["summary"]
-        keys = [k for k in ("model", "protocol", "scorer", "benchmark") if k in s.columns]
-        return (
-            s.filter(
-                (pl.col("level") != "simulation")
-                & (pl.col("averaging") == "micro")
-                & pl.col("ttf").is_null()
-            )
-            .sort("f3", descending=True)
-            .group_by(keys, maintain_order=True)
-            .first()
-            .select(*keys, "confidence", "precision", "recall", "f3")
-            .sort(keys)
-        )
+        """Best-confidence F3 (micro, averaged over ttf) per protocol, scorer and benchmark
+        (:func:`workbench.evaluation.headlines.headline`)."""
+        return headline(self.tables["summary"])
 
 
 def run_protocols(
@@ -87,7 +88,8 @@ def run_protocols(
     """
     results: list[EvaluationResult] = []
     for protocol in protocols:
-        config = replace(base, protocol=protocol, fps=base.fps if protocol == "icst2024" else None)
+        # a protocol that does not use a setting (fps: the corrected one measures it) ignores it
+        config = replace(base, protocol=protocol)
         results.append(evaluate_frames(frames, config, scorers=list(scorers) if scorers else None))
     tables: dict[str, pl.DataFrame] = {"frames": results[0].frames}
     for name in EvaluationResult.TABLES:
@@ -101,6 +103,50 @@ def select_frame_columns(df: pl.DataFrame) -> pl.DataFrame:
     """Identity, time, off-track and the ``score:<label>`` columns of a frame table."""
     keep = ["simulation", "benchmark", "role", "frame", "t_ns", "off_track"]
     return df.select(*keep, *[SCORE_PREFIX + s for s in score_labels(df.columns)])
+
+
+def _read_log(path: str | Path, options: EvaluateOptions) -> tuple[pl.DataFrame, dict[str, Any]]:
+    """The frame table of one derived log (with the overrides of ``options``) and its entry
+    in ``run.json``'s ``inputs``."""
+    from workbench.io import read_frame_table
+
+    table = read_frame_table(path)
+    info = table.simulation
+    changes: dict[str, Any] = {}
+    if options.benchmark:
+        changes["benchmark"] = options.benchmark
+    if options.nominal is not None:
+        listed = info.name in options.nominal or Path(path).stem in options.nominal
+        changes["role"] = "nominal" if listed else "anomalous"
+    if changes:
+        table.simulation = info.replace(**changes)
+    df = select_frame_columns(table.with_identity())
+    if not score_labels(df.columns):
+        raise CalibrationError(
+            f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
+        )
+    entry = {
+        "path": str(path),
+        "simulation": table.simulation.name,
+        "benchmark": table.simulation.benchmark,
+        "role": table.simulation.role,
+        "scorers": table.score_labels,
+    }
+    return df, entry
+
+
+def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None) -> None:
+    names = [i["simulation"] for i in inputs]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
+    if scorers:
+        missing_logs = [i["path"] for i in inputs if not set(scorers) <= set(i["scorers"])]
+        if missing_logs:
+            raise CalibrationError(
+                f"log(s) without the channel of scorer(s) {', '.join(scorers)}:"
+                f" {', '.join(missing_logs)}"
+            )
 
 
 def evaluate_logs(
@@ -117,7 +163,6 @@ def evaluate_logs(
         UsageError: no log, or the same simulation twice.
         CalibrationError: see :func:`workbench.evaluation.evaluate_frames`.
     """
-    from workbench.io import read_frame_table
     from workbench.io.tables import write_results
 
     config = config or EvaluationConfig()
@@ -126,49 +171,14 @@ def evaluate_logs(
         raise UsageError("evaluate needs at least one log")
     started = time.perf_counter()
     parts, inputs = [], []
-    nominal = set(options.nominal) if options.nominal is not None else None
     with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
         for path in logs:
-            table = read_frame_table(path)
-            info = table.simulation
-            changes: dict[str, Any] = {}
-            if options.benchmark:
-                changes["benchmark"] = options.benchmark
-            if nominal is not None:
-                changes["role"] = (
-                    "nominal"
-                    if (info.name in nominal or Path(path).stem in nominal)
-                    else "anomalous"
-                )
-            if changes:
-                table.simulation = info.replace(**changes)
-            df = select_frame_columns(table.with_identity())
-            if not score_labels(df.columns):
-                raise CalibrationError(
-                    f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
-                )
+            df, entry = _read_log(path, options)
             parts.append(df)
-            inputs.append(
-                {
-                    "path": str(path),
-                    "simulation": table.simulation.name,
-                    "benchmark": table.simulation.benchmark,
-                    "role": table.simulation.role,
-                    "scorers": table.score_labels,
-                }
-            )
+            inputs.append(entry)
             advance(1)
-    names = [i["simulation"] for i in inputs]
-    dupes = sorted({n for n in names if names.count(n) > 1})
-    if dupes:
-        raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
+    _check_inputs(inputs, options.scorers)
     frames = pl.concat(parts, how="diagonal_relaxed")
-    if options.scorers:
-        missing_logs = [i["path"] for i in inputs if not set(options.scorers) <= set(i["scorers"])]
-        if missing_logs:
-            raise CalibrationError(
-                f"log(s) without the channel of scorer(s) {', '.join(options.scorers)}: {', '.join(missing_logs)}"
-            )
     tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
     seconds = time.perf_counter() - started
     run = {
@@ -179,7 +189,7 @@ def evaluate_logs(
         "inputs": inputs,
         "overrides": {
             "benchmark": options.benchmark,
-            "nominal": sorted(nominal) if nominal else None,
+            "nominal": sorted(set(options.nominal)) if options.nominal else None,
         },
         "seconds": round(seconds, 3),
     }
@@ -210,7 +220,3 @@ def compare_across(summary: pl.DataFrame, key: str) -> pl.DataFrame:
     return compare_methods(
         per_sim.select("protocol", key, "benchmark", "confidence", "simulation", "f3"), key=key
     )
-
-
-def merge_mapping(mapping: Mapping[str, Sequence[str]] | None) -> dict[str, tuple[str, ...]] | None:
-    return None if mapping is None else {k: tuple(v) for k, v in mapping.items()}

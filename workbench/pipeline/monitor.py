@@ -4,10 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import polars as pl
-
-from workbench.errors import CalibrationError
-from workbench.evaluation.thresholds import threshold_for
+from workbench.evaluation.calibration import calibrated_threshold as lookup_threshold
+from workbench.evaluation.protocols import DEFAULT_PROTOCOL
 from workbench.io.tables import load_thresholds
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
@@ -15,28 +13,17 @@ from workbench.scoring.registry import parse_scorer_spec
 
 # Online alarms use the trailing one-second window maximum of raw scores: the corrected
 # protocol's aggregation, so its thresholds are the ones that mean the same thing online.
-CALIBRATION_PROTOCOL = "workbench"
+CALIBRATION_PROTOCOL = DEFAULT_PROTOCOL
 
 
 def calibrated_threshold(results_dir: str | Path, label: str, confidence: float, benchmark: str | None = None) -> tuple[float, str]:
-    """(threshold, benchmark) of scorer ``label`` at ``confidence`` from an evaluation folder.
+    """(threshold, benchmark) of scorer ``label`` at ``confidence`` from an evaluation folder,
+    chosen as the viewer chooses (:func:`workbench.evaluation.calibration.calibrated_threshold`).
 
     Without ``benchmark`` the table must hold exactly one benchmark for this scorer.
     """
-    table = load_thresholds(results_dir)
-    if "protocol" in table.columns and (table["protocol"] == CALIBRATION_PROTOCOL).any():
-        table = table.filter(pl.col("protocol") == CALIBRATION_PROTOCOL)
-    if "aggregation" in table.columns and (table["aggregation"] == "max").any():
-        table = table.filter(pl.col("aggregation") == "max")
-    if benchmark is None:
-        benchmarks = sorted(table.filter(pl.col("scorer") == label)["benchmark"].unique().to_list())
-        if len(benchmarks) != 1:
-            raise CalibrationError(
-                f"{results_dir}: scorer '{label}' is calibrated for benchmarks {benchmarks or 'none'}; "
-                "choose one with --calibration-benchmark"
-            )
-        benchmark = benchmarks[0]
-    return threshold_for(table, label, benchmark, confidence), benchmark
+    found = lookup_threshold(load_thresholds(results_dir), label, confidence, benchmark=benchmark, where=str(results_dir))
+    return found.value, found.benchmark
 
 
 def build_monitor(

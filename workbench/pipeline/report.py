@@ -5,8 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import polars as pl
-
 from workbench.errors import ConfigError
 
 BENCH_SCORERS = "bench_scorers"
@@ -49,6 +47,7 @@ def write_report(
     Raises:
         LogFormatError: a required table is missing or unreadable.
     """
+    from workbench.evaluation.protocols import canonical_protocols
     from workbench.io.atomic import atomic_output
     from workbench.io.tables import has_table, read_run, read_table
     from workbench.progress import progress_bar
@@ -69,6 +68,8 @@ def write_report(
                 if name in listed and has_table(results_dir, name)
             }
         )
+        # tables written before a protocol was renamed read as today's names
+        tables = {name: canonical_protocols(table) for name, table in tables.items()}
         bench = (
             read_table(results_dir, BENCH_SCORERS)
             if has_table(results_dir, BENCH_SCORERS)
@@ -90,10 +91,3 @@ def write_report(
             handle.write(to_markdown(report, FIGURE_DIR))
         advance(1)
     return ReportResult(html_path, md_path, figure_paths, report.notes)
-
-
-def summary_frame(results_dir: str | Path) -> pl.DataFrame:
-    """The ``summary`` table of a results folder (for notebooks)."""
-    from workbench.io.tables import read_table
-
-    return read_table(results_dir, "summary")

@@ -5,10 +5,10 @@ a stable recording id per simulation name. ``save`` writes one ``.rrd`` file per
 rerun 0.41 viewer loads files through its catalog, which shows only one recording of a file that
 holds several); ``spawn`` and ``serve`` stream them to a viewer bound to 127.0.0.1.
 
-Thresholds come from an evaluation results folder (``thresholds.parquet``) or, without one, are
-fitted on the fly on the nominal logs given, per benchmark, exactly as calibration does
-(:func:`workbench.evaluation.thresholds.window_aggregates`, one-second ``max`` windows, and
-:func:`~workbench.evaluation.thresholds.fit_gamma_threshold`).
+Thresholds come from an evaluation results folder (``thresholds.parquet``, chosen as the online
+monitor chooses) or, without one, are fitted on the fly on the nominal logs given, per
+benchmark, exactly as calibration does (one-second ``max`` windows and the Gamma fit:
+:func:`workbench.evaluation.calibration.fit_nominal_threshold`).
 """
 
 from __future__ import annotations
@@ -34,9 +34,6 @@ from workbench.viz.timeline import Threshold, ViewConfig
 if TYPE_CHECKING:
     from workbench.viz.viewer import ViewerProcess
 
-DEFAULT_PROTOCOL = "workbench"
-
-
 @dataclass(frozen=True)
 class ViewRequest:
     """Options of ``workbench view``.
@@ -49,7 +46,7 @@ class ViewRequest:
         results: an evaluation results folder with ``thresholds.parquet``; ``None`` fits the
             thresholds on the nominal logs among ``logs``.
         protocol: which protocol's thresholds to take when the table holds several
-            (default ``workbench``).
+            (default: the corrected one).
         config: confidence, detection windows, road half-width default, attention opacity.
         grpc_port, web_port: viewer ports (default: free ones), ``spawn``/``serve`` only.
         scorers: show only these scorer labels (their scores and attention maps); ``None``
@@ -129,23 +126,24 @@ def thresholds_from_results(
     protocol: str | None,
     source: str,
 ) -> dict[str, Threshold]:
-    """The threshold of every scorer of one benchmark out of a ``thresholds`` table.
+    """The threshold of every scorer of one benchmark out of a ``thresholds`` table, chosen as
+    the online monitor chooses (:func:`workbench.evaluation.calibration.calibrated_threshold`).
 
     A scorer the table does not calibrate for this benchmark gets none (the viewer shows its
     score without a line); other ambiguities (several models or aggregations) are errors.
     """
-    from workbench.evaluation.thresholds import threshold_for
+    from workbench.evaluation.calibration import calibrated_threshold
 
-    if protocol is None and "protocol" in table.columns and table["protocol"].n_unique() > 1:
-        protocol = DEFAULT_PROTOCOL
     result = {}
     for label in labels:
         rows = table.filter((pl.col("scorer") == label) & (pl.col("benchmark") == benchmark))
         if rows.height == 0:
             continue
-        value = threshold_for(table, label, benchmark, confidence, protocol=protocol)
-        described = f"{source}" + (f", protocol {protocol}" if protocol else "")
-        result[label] = Threshold(value, described)
+        found = calibrated_threshold(
+            table, label, confidence, benchmark=benchmark, protocol=protocol, where=source
+        )
+        described = source + (f", protocol {found.protocol}" if found.protocol else "")
+        result[label] = Threshold(found.value, described)
     return result
 
 
@@ -160,7 +158,7 @@ def fit_thresholds(
     Raises:
         CalibrationError: the fit is impossible (all-zero or constant nominal scores, ...).
     """
-    from workbench.evaluation.thresholds import fit_gamma_threshold, window_aggregates
+    from workbench.evaluation.calibration import fit_nominal_threshold
 
     result = {}
     for label in labels:
@@ -168,18 +166,23 @@ def fit_thresholds(
         carrying = [t for t in nominal if column in t.df.columns]
         if not carrying:
             continue
-        aggregates = [
-            window_aggregates(t.df[channels.T_NS].to_numpy(), t.df[column].cast(pl.Float64).fill_null(np.nan).to_numpy()).value
+        runs = [
+            (
+                t.df[channels.T_NS].to_numpy(),
+                t.df[column].cast(pl.Float64).fill_null(np.nan).to_numpy(),
+            )
             for t in carrying
         ]
         names = ", ".join(t.simulation.name for t in carrying)
-        fit = fit_gamma_threshold(
-            np.concatenate(aggregates),
+        benchmark = carrying[0].simulation.benchmark
+        fit = fit_nominal_threshold(
+            runs,
             confidence,
-            where=f"scorer '{label}', benchmark '{carrying[0].simulation.benchmark}', nominal logs {names}",
+            where=f"scorer '{label}', benchmark '{benchmark}', nominal logs {names}",
         )
         result[label] = Threshold(
-            fit.threshold, f"Gamma fit on {len(carrying)} nominal log(s), {fit.n} one-second max windows"
+            fit.threshold,
+            f"Gamma fit on {len(carrying)} nominal log(s), {fit.n} one-second max windows",
         )
     return result
 
@@ -191,7 +194,9 @@ def resolve_thresholds(
     confidence = request.config.confidence
     notes: list[str] = []
     if request.results is not None:
-        table = _load_thresholds(request.results)
+        from workbench.io.tables import load_thresholds
+
+        table = load_thresholds(request.results)
         source = f"{request.results / 'thresholds.parquet'}"
         per_table = [
             thresholds_from_results(table, t.score_labels, t.simulation.benchmark, confidence, request.protocol, source)
@@ -221,12 +226,6 @@ def resolve_thresholds(
                 f"(benchmark '{t.simulation.benchmark}')"
             )
     return per_table, notes
-
-
-def _load_thresholds(results: Path) -> pl.DataFrame:
-    from workbench.io.tables import load_thresholds
-
-    return load_thresholds(results)
 
 
 # ---------------------------------------------------------------------------------------------

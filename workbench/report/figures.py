@@ -7,6 +7,8 @@ import io
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.protocols import ordered
+
 OUTCOME_COLOURS = {"detected": "#2e7d32", "missed": "#c62828", "undetectable": "#9e9e9e"}
 
 
@@ -30,7 +32,7 @@ def f3_confidence_figure(curves: pl.DataFrame) -> bytes:
     """F3 (all benchmarks, mean over TTF) against the confidence level, one line per method and
     one panel per protocol (the paper's Fig. 5)."""
     plt = _pyplot()
-    protocols = curves["protocol"].unique().sort().to_list()
+    protocols = ordered(curves["protocol"].unique().to_list())
     fig, axes = plt.subplots(
         1, len(protocols), figsize=(5.5 * len(protocols), 3.6), squeeze=False, sharey=True
     )

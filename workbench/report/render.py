@@ -15,6 +15,13 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.protocols import (
+    CORRECTED,
+    DEFAULT_PROTOCOL,
+    FAITHFUL,
+    by_protocol,
+    ordered,
+)
 from workbench.report import figures
 from workbench.report import tables as rt
 
@@ -127,6 +134,75 @@ def to_html(report: Report) -> str:
     return "\n".join(out)
 
 
+def _timeline_protocol(failures: pl.DataFrame) -> str:
+    """The protocol the timelines show: the default one when the tables hold it."""
+    present = failures["protocol"].unique().to_list()
+    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else failures["protocol"][0]
+
+
+def _pick_timelines(candidates: pl.DataFrame, max_timelines: int) -> list[dict[str, Any]]:
+    """Spread the cap over simulations first: one method per simulation, round-robin over
+    methods."""
+    methods = candidates["method"].unique().sort().to_list()
+    picked: list[dict[str, Any]] = []
+    for i, sim in enumerate(candidates["simulation"].unique().sort().to_list()):
+        if len(picked) >= max_timelines:
+            break
+        options = candidates.filter(pl.col("simulation") == sim)
+        row = options.filter(pl.col("method") == methods[i % len(methods)])
+        picked.append((row if row.height else options).row(0, named=True))
+    return picked
+
+
+def _fps_of(sims: pl.DataFrame, protocol: str) -> dict[tuple[str | None, str], float]:
+    """(method or None, simulation) -> the protocol's fps of the simulation."""
+    fps_of: dict[tuple[str | None, str], float] = {}
+    if sims.height:
+        keyed = rt.with_method(sims) if "model" in sims.columns else sims
+        for r in keyed.filter(pl.col("protocol") == protocol).iter_rows(named=True):
+            fps_of[(r.get("method"), r["simulation"])] = r["fps"]
+            fps_of[(None, r["simulation"])] = r["fps"]
+    return fps_of
+
+
+def _same_confidence(confidence: float) -> pl.Expr:
+    return (pl.col("confidence") - confidence).abs() < 1e-12
+
+
+def _timeline_png(
+    row: dict[str, Any],
+    frames: pl.DataFrame,
+    failures: pl.DataFrame,
+    thresholds: pl.DataFrame,
+    protocol: str,
+    fps: float,
+) -> bytes | None:
+    """The timeline figure of one (simulation, method), or None without its scores."""
+    method, scorer, sim, confidence = (row[k] for k in ("method", "scorer", "simulation", "confidence"))
+    f = frames.filter(pl.col("simulation") == sim)
+    if "method" in f.columns:
+        f = f.filter(pl.col("method") == method)
+    column = f"score:{scorer}"
+    if column not in f.columns or f.height == 0:
+        return None
+    mine = (pl.col("protocol") == protocol) & (pl.col("method") == method) & _same_confidence(confidence)
+    th = thresholds.filter(
+        mine & (pl.col("scorer") == scorer) & (pl.col("benchmark") == row["benchmark"])
+    )
+    fl = failures.filter(mine & (pl.col("simulation") == sim))
+    counts = fl.group_by("outcome").len().sort("outcome")
+    summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
+    return figures.timeline_figure(
+        f["t_ns"].to_numpy() / 1e9,
+        f[column].fill_null(np.nan).to_numpy(),
+        f["off_track"].to_numpy(),
+        float(th["threshold"][0]) if th.height else float("nan"),
+        fl,
+        float(fps),
+        f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
+    )
+
+
 def _timelines(
     report: Report,
     frames: pl.DataFrame,
@@ -139,87 +215,37 @@ def _timelines(
     frames = rt.with_method(frames) if "model" in frames.columns else frames
     failures = rt.with_method(failures)
     thresholds = rt.with_method(thresholds)
-    protocol = (
-        "workbench"
-        if "workbench" in failures["protocol"].unique().to_list()
-        else failures["protocol"][0]
-    )
-    chosen = best.filter(pl.col("protocol") == protocol)
+    protocol = _timeline_protocol(failures)
     candidates = (
         failures.filter(pl.col("protocol") == protocol)
         .select("method", "scorer", "simulation", "benchmark")
         .unique()
-        .join(chosen.select("method", "confidence"), on="method")
+        .join(best.filter(pl.col("protocol") == protocol).select("method", "confidence"), on="method")
         .sort("simulation", "method")
     )
     total = candidates.height
     if total == 0:
         report.p("No anomalous simulation with failures to draw.")
         return
-    # spread the cap over simulations first: one method per simulation, round-robin over methods
-    methods = candidates["method"].unique().sort().to_list()
-    sims_list = candidates["simulation"].unique().sort().to_list()
-    picked = []
-    for i, sim in enumerate(sims_list):
-        if len(picked) >= max_timelines:
-            break
-        options = candidates.filter(pl.col("simulation") == sim)
-        want = methods[i % len(methods)]
-        row = options.filter(pl.col("method") == want)
-        picked.append((row if row.height else options).row(0, named=True))
-    shown = len(picked)
-    if shown < total:
-        message = f"Showing {shown} of {total} timelines (simulation x method): one method per simulation, in turn; raise --max-timelines for more."
+    picked = _pick_timelines(candidates, max_timelines)
+    if len(picked) < total:
+        message = (
+            f"Showing {len(picked)} of {total} timelines (simulation x method): one method per"
+            " simulation, in turn; raise --max-timelines for more."
+        )
         report.p(message)
         report.notes.append(message)
-    fps_of = {}
-    if sims.height:
-        keyed = rt.with_method(sims) if "model" in sims.columns else sims
-        for r in keyed.filter(pl.col("protocol") == protocol).iter_rows(named=True):
-            fps_of[(r.get("method"), r["simulation"])] = r["fps"]
-            fps_of[(None, r["simulation"])] = r["fps"]
+    fps_of = _fps_of(sims, protocol)
     for k, row in enumerate(picked):
-        method, scorer, sim, confidence = (
-            row["method"],
-            row["scorer"],
-            row["simulation"],
-            row["confidence"],
-        )
-        f = frames.filter(pl.col("simulation") == sim)
-        if "method" in f.columns:
-            f = f.filter(pl.col("method") == method)
-        column = f"score:{scorer}"
-        if column not in f.columns or f.height == 0:
+        fps = fps_of.get((row["method"], row["simulation"])) or fps_of.get((None, row["simulation"])) or 1.0
+        png = _timeline_png(row, frames, failures, thresholds, protocol, fps)
+        if png is None:
             continue
-        th = thresholds.filter(
-            (pl.col("protocol") == protocol)
-            & (pl.col("method") == method)
-            & (pl.col("scorer") == scorer)
-            & (pl.col("benchmark") == row["benchmark"])
-            & ((pl.col("confidence") - confidence).abs() < 1e-12)
-        )
-        fl = failures.filter(
-            (pl.col("protocol") == protocol)
-            & (pl.col("method") == method)
-            & (pl.col("simulation") == sim)
-            & ((pl.col("confidence") - confidence).abs() < 1e-12)
-        )
-        fps = fps_of.get((method, sim)) or fps_of.get((None, sim)) or 1.0
-        counts = fl.group_by("outcome").len().sort("outcome")
-        summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
-        png = figures.timeline_figure(
-            f["t_ns"].to_numpy() / 1e9,
-            f[column].fill_null(np.nan).to_numpy(),
-            f["off_track"].to_numpy(),
-            float(th["threshold"][0]) if th.height else float("nan"),
-            fl,
-            float(fps),
-            f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
-        )
         report.figure(
             png,
             f"timeline_{k:03d}",
-            f"{sim}, {method}: score, threshold, onsets (red) and detection windows per TTF (bars, bottom up)",
+            f"{row['simulation']}, {row['method']}: score, threshold, onsets (red) and detection"
+            " windows per TTF (bars, bottom up)",
         )
 
 
@@ -234,7 +260,7 @@ def build_report(
     ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
     summary = tables["summary"]
     report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
-    protocols = sorted(summary["protocol"].unique().to_list())
+    protocols = ordered(summary["protocol"].unique().to_list())
     methods = sorted(rt.with_method(summary)["method"].unique().to_list())
     config = run.get("config", {})
     report.p(
@@ -259,7 +285,8 @@ def build_report(
     if deltas.height:
         report.h2("Corrected against faithful protocol")
         report.p(
-            "Recall and F3 per method and benchmark, mean over simulations (macro), TTF and confidence levels; Δ = workbench - icst2024."
+            "Recall and F3 per method and benchmark, mean over simulations (macro), TTF and"
+            f" confidence levels; Δ = {CORRECTED} - {FAITHFUL}."
         )
         report.table(deltas)
     if "conformance" in tables and tables["conformance"].height:
@@ -298,5 +325,5 @@ def build_report(
     th = rt.with_method(tables["thresholds"]).select(
         "protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows"
     )
-    report.table(th.sort("protocol", "method", "benchmark", "confidence"))
+    report.table(th.sort(by_protocol("method", "benchmark", "confidence")))
     return report

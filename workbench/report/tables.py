@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import polars as pl
 
+from workbench.evaluation import headlines
+from workbench.evaluation.protocols import CORRECTED, FAITHFUL, by_protocol
+
 
 def method_column(df: pl.DataFrame) -> pl.Expr:
     """A method is a model (``replicate``: one per score CSV) or else a scorer label."""
@@ -27,14 +30,8 @@ def _overall(summary: pl.DataFrame, averaging: str) -> pl.DataFrame:
 def best_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     """Per protocol and method: the confidence level with the highest F3 over every benchmark
     (pooled, averaged over TTF); ties go to the lower level."""
-    s = with_method(summary)
-    return (
-        _overall(s, averaging)
-        .sort(["protocol", "method", "f3", "confidence"], descending=[False, False, True, False])
-        .group_by("protocol", "method", maintain_order=True)
-        .first()
-        .select("protocol", "method", "confidence", pl.col("f3").alias("f3_all"))
-    )
+    best = headlines.best_confidence(with_method(summary), ["protocol", "method"], averaging=averaging)
+    return best.select("protocol", "method", "confidence", pl.col("f3").alias("f3_all"))
 
 
 def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
@@ -81,7 +78,7 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
             if name in wide.columns:
                 ordered.append(pl.col(name).round(1).alias(f"{m}@{t}"))
     bench_order = pl.when(pl.col("benchmark") == "all").then(1).otherwise(0)
-    return wide.sort(["protocol", "method", bench_order, "benchmark"]).select(
+    return wide.sort(by_protocol("method", bench_order, "benchmark")).select(
         "protocol", "method", "confidence", "benchmark", *ordered
     )
 
@@ -92,33 +89,31 @@ def f3_by_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.Data
     return (
         _overall(s, averaging)
         .select("protocol", "method", "confidence", "f3", "precision", "recall")
-        .sort("protocol", "method", "confidence")
+        .sort(by_protocol("method", "confidence"))
     )
 
 
 def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
     """Per method and benchmark: recall and F3 under each protocol (macro over simulations, mean
-    over TTF and confidence levels) and the change corrected - faithful."""
-    s = with_method(summary)
-    if set(s["protocol"].unique().to_list()) != {"icst2024", "workbench"}:
-        return pl.DataFrame()
-    macro = s.filter(
-        (pl.col("level") == "benchmark")
-        & (pl.col("averaging") == "macro")
-        & pl.col("ttf").is_null()
-    )
-    mean = macro.group_by("method", "benchmark", "protocol").agg(pl.col("recall", "f3").mean())
-    wide = mean.pivot(on="protocol", index=["method", "benchmark"], values=["recall", "f3"])
-    return wide.select(
+    over TTF and confidence levels) and the change corrected - faithful, in percent
+    (:func:`workbench.evaluation.headlines.protocol_deltas`)."""
+    deltas = headlines.protocol_deltas(with_method(summary), "method")
+    if deltas.height == 0:
+        return deltas
+
+    def percent(column: str, name: str) -> pl.Expr:
+        return (pl.col(column) * 100).round(1).alias(name)
+
+    return deltas.select(
         "method",
         "benchmark",
-        (pl.col("recall_icst2024") * 100).round(1).alias("Re icst2024"),
-        (pl.col("recall_workbench") * 100).round(1).alias("Re workbench"),
-        ((pl.col("recall_workbench") - pl.col("recall_icst2024")) * 100).round(1).alias("ΔRe"),
-        (pl.col("f3_icst2024") * 100).round(1).alias("F3 icst2024"),
-        (pl.col("f3_workbench") * 100).round(1).alias("F3 workbench"),
-        ((pl.col("f3_workbench") - pl.col("f3_icst2024")) * 100).round(1).alias("ΔF3"),
-    ).sort("method", "benchmark")
+        percent(f"recall_{FAITHFUL}", f"Re {FAITHFUL}"),
+        percent(f"recall_{CORRECTED}", f"Re {CORRECTED}"),
+        percent("delta_recall", "ΔRe"),
+        percent(f"f3_{FAITHFUL}", f"F3 {FAITHFUL}"),
+        percent(f"f3_{CORRECTED}", f"F3 {CORRECTED}"),
+        percent("delta_f3", "ΔF3"),
+    )
 
 
 def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
@@ -141,7 +136,7 @@ def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataF
             pl.col("cohens_d").round(2).alias("d"),
             "effect_size",
         )
-        .sort("protocol", "method_a", "method_b")
+        .sort(by_protocol("method_a", "method_b"))
     )
 
 
@@ -165,5 +160,5 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
     return (
         window.join(frame, on=["protocol", "method", "benchmark", "ttf"], how="left")
         .with_columns(pl.col("auc_roc", "auc_pr", "frame_auc_roc", "frame_auc_pr").round(3))
-        .sort("protocol", "method", "benchmark", "ttf")
+        .sort(by_protocol("method", "benchmark", "ttf"))
     )

@@ -8,8 +8,8 @@ Conventions (those of ``PROTOCOL.md``):
 
 - a failure's **onset** is a frame ``f`` with ``off_track[f-1] == 0`` and ``off_track[f] == 1``
   (frame 0 is never an onset: nothing says the car was on track before it);
-- an **alarm** is a frame whose score is at or above its threshold (as in
-  :mod:`workbench.evaluation.thresholds`); an alarm *starts* at a false->true edge of that
+- an **alarm** is a frame whose score is at or above its threshold
+  (:func:`workbench.evaluation.calibration.raises_alarm`); an alarm *starts* at a false->true edge of that
   condition. With the default ``max`` window aggregation a frame is an alarm exactly when the
   one-second window holding it is; with ``mean`` aggregation the windows fire later than frames;
 - the **detection windows** of a failure are the TTF seconds before its onset in which a
@@ -25,6 +25,7 @@ import numpy as np
 import polars as pl
 
 from workbench.errors import ConfigError
+from workbench.evaluation.calibration import raises_alarm
 from workbench.evaluation.events import onset_frames, rising_edges
 from workbench.io import channels
 
@@ -202,7 +203,7 @@ def build_timeline(
             continue
         scores = df[column].to_numpy().astype(np.float64)
         # A frame without a score (null -> NaN) never raises an alarm.
-        above = np.nan_to_num(scores, nan=-np.inf) >= threshold.value
+        above = raises_alarm(np.nan_to_num(scores, nan=-np.inf), threshold.value)
         alarms[label] = above
         starts = alarm_starts(above)
         starts_by_label[label] = starts

@@ -1,0 +1,209 @@
+"""Detection: the window before each failure (the protocol's), its score, and the outcome.
+
+Work is vectorised over frames (``numpy.ufunc.reduceat`` over frame ranges); Python loops run
+over simulations, scorers and times to failure only (and, in the faithful protocol, over the
+failures of a simulation, which that protocol judges one after the other).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import polars as pl
+
+from workbench.evaluation.calibration import raises_alarm
+from workbench.evaluation.frames import SCORE_PREFIX, anomalous_onsets
+
+if TYPE_CHECKING:
+    from workbench.evaluation.config import EvaluationConfig
+    from workbench.evaluation.protocols import Protocol
+
+OUTCOMES = ("detected", "missed", "undetectable")
+_WINDOW_BOUNDS = ("window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns")
+FAILURE_WINDOW_SCHEMA = {
+    "simulation": pl.String,
+    "benchmark": pl.String,
+    "failure": pl.Int64,
+    "onset_frame": pl.Int64,
+    "onset_t_ns": pl.Int64,
+    "ttf": pl.Float64,
+    "lo": pl.Int64,
+    "hi": pl.Int64,
+    "detectable": pl.Boolean,
+    "reason": pl.String,
+    **{c: pl.Int64 for c in _WINDOW_BOUNDS},
+}
+FAILURE_COLUMNS = (
+    "protocol",
+    "scorer",
+    "simulation",
+    "benchmark",
+    "confidence",
+    "ttf",
+    "failure",
+    "onset_frame",
+    "onset_t_ns",
+    *_WINDOW_BOUNDS,
+    "window_score",
+    "score",
+    "threshold",
+    "outcome",
+    "reason",
+)
+
+
+def range_reduce(
+    values: np.ndarray, lo: np.ndarray, hi: np.ndarray, how: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """(aggregate, count of non-NaN) of ``values[lo_k:hi_k]`` for every k, NaN ignored;
+    requires ``lo_k < hi_k``."""
+    if lo.size == 0:
+        return np.empty(0), np.empty(0, dtype=np.int64)
+    padded = np.append(values, np.nan)
+    idx = np.empty(2 * lo.size, dtype=np.int64)
+    idx[0::2], idx[1::2] = lo, hi
+    valid = ~np.isnan(padded)
+    count = np.add.reduceat(valid.astype(np.int64), idx)[0::2]
+    if how == "max":
+        agg = np.fmax.reduceat(padded, idx)[0::2]
+    else:
+        total = np.add.reduceat(np.where(valid, padded, 0.0), idx)[0::2]
+        agg = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    return agg, count
+
+
+def _with_window_bounds(result: pl.DataFrame, df: pl.DataFrame) -> pl.DataFrame:
+    """First/last frame and time of each detectable failure's window (null otherwise)."""
+    frame, t = df["frame"].to_numpy(), df["t_ns"].to_numpy()
+    lo_g, hi_g = result["lo"].to_numpy(), result["hi"].to_numpy()
+    first_row = np.minimum(lo_g, len(frame) - 1)
+    last_row = np.clip(hi_g - 1, 0, len(frame) - 1)
+    return result.with_columns(
+        pl.Series("window_first_frame", frame[first_row]),
+        pl.Series("window_last_frame", frame[last_row]),
+        pl.Series("window_start_ns", t[first_row]),
+        pl.Series("window_end_ns", t[last_row]),
+    ).with_columns(
+        [
+            pl.when(pl.col("detectable")).then(pl.col(c)).otherwise(None).alias(c)
+            for c in _WINDOW_BOUNDS
+        ]
+    )
+
+
+def failure_windows(
+    df: pl.DataFrame, sims: pl.DataFrame, protocol: Protocol, config: EvaluationConfig
+) -> pl.DataFrame:
+    """Detection window and detectability of every (failure, time to failure), scorer-free.
+
+    Columns: simulation, benchmark, failure (index within its simulation), onset_frame,
+    onset_t_ns, ttf, lo/hi (global row range of the window, ``[lo, hi)``), window_first_frame,
+    window_last_frame, window_start_ns, window_end_ns, detectable, reason (why undetectable:
+    ``before_start``, ``overlaps_failure``, ``no_frames``).
+    """
+    onsets = anomalous_onsets(df, sims)
+    off = df["off_track"].to_numpy().astype(np.int64)
+    t = df["t_ns"].to_numpy()
+    # sims is in the order of df (group_by maintain_order over a sorted frame)
+    sim_start = dict(
+        zip(
+            sims["simulation"].to_list(),
+            np.concatenate([[0], np.cumsum(sims["n_frames"].to_numpy())[:-1]]).tolist(),
+            strict=True,
+        )
+    )
+    out = []
+    for ttf in config.ttfs:
+        for (name,), group in onsets.group_by(["simulation"], maintain_order=True):
+            start, n = int(sim_start[name]), int(group["n_frames"][0])
+            lo, hi, reason = protocol.detection_windows(
+                off[start : start + n],
+                t[start : start + n],
+                group["pos"].to_numpy(),
+                group["onset_t_ns"].to_numpy(),
+                float(group["fps"][0]),
+                ttf,
+                config,
+            )
+            detectable = np.array([r is None for r in reason])
+            out.append(
+                group.select(
+                    "simulation", "benchmark", "failure", "onset_frame", "onset_t_ns"
+                ).with_columns(
+                    pl.lit(ttf).alias("ttf"),
+                    pl.Series("lo", np.where(detectable, lo + start, 0), dtype=pl.Int64),
+                    pl.Series("hi", np.where(detectable, hi + start, 0), dtype=pl.Int64),
+                    pl.Series("detectable", detectable, dtype=pl.Boolean),
+                    pl.Series("reason", list(reason), dtype=pl.String),
+                )
+            )
+    if not out:
+        return pl.DataFrame(schema=FAILURE_WINDOW_SCHEMA)
+    result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))
+    return _with_window_bounds(result, df)
+
+
+def _scored_by(
+    df: pl.DataFrame, fw: pl.DataFrame, scorer: str, protocol: Protocol, config: EvaluationConfig
+) -> pl.DataFrame:
+    """The failures of ``fw`` with the ``window_score`` and compared ``score`` of one scorer."""
+    det = fw.filter(pl.col("detectable"))
+    lo, hi = det["lo"].to_numpy(), det["hi"].to_numpy()
+    values = df[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy().astype(np.float64)
+    agg, count = range_reduce(values, lo, hi, config.aggregation)
+    if config.aggregation == "mean":
+        total = np.where(count > 0, agg * count, 0.0)
+    else:
+        total = np.zeros_like(agg)
+    scored = (
+        det.with_columns(
+            pl.lit(scorer).alias("scorer"),
+            pl.Series("window_score", agg, dtype=pl.Float64).fill_nan(None),
+            pl.Series("_sum", total, dtype=pl.Float64),
+            pl.Series("_n", count, dtype=pl.Int64),
+        )
+        .sort("simulation", "ttf", "failure")
+        .with_columns(protocol.compared_score(config).alias("score"))
+    )
+    undet = fw.filter(~pl.col("detectable")).with_columns(
+        pl.lit(scorer).alias("scorer"),
+        pl.lit(None, dtype=pl.Float64).alias("window_score"),
+        pl.lit(None, dtype=pl.Float64).alias("score"),
+    )
+    return pl.concat([scored.drop("_sum", "_n"), undet], how="diagonal_relaxed")
+
+
+def score_failures(
+    df: pl.DataFrame,
+    fw: pl.DataFrame,
+    labels: list[str],
+    thresholds: pl.DataFrame,
+    protocol: Protocol,
+    config: EvaluationConfig,
+) -> pl.DataFrame:
+    """Outcome of every (failure, scorer, confidence, ttf).
+
+    ``window_score`` aggregates the failure's own window; ``score`` is what the protocol
+    compares with the threshold (``Protocol.compared_score``); a failure is detected when its
+    score raises an alarm (:func:`~workbench.evaluation.calibration.raises_alarm`).
+    """
+    scored_all = pl.concat(
+        [_scored_by(df, fw, scorer, protocol, config) for scorer in labels],
+        how="diagonal_relaxed",
+    )
+    th = thresholds.select("scorer", "benchmark", "confidence", "threshold")
+    return (
+        scored_all.join(th, on=["scorer", "benchmark"], how="inner")
+        .with_columns(
+            pl.when(~pl.col("detectable"))
+            .then(pl.lit("undetectable"))
+            .when(raises_alarm(pl.col("score"), pl.col("threshold")))
+            .then(pl.lit("detected"))
+            .otherwise(pl.lit("missed"))
+            .alias("outcome"),
+            pl.lit(config.protocol).alias("protocol"),
+        )
+        .select(FAILURE_COLUMNS)
+        .sort("scorer", "simulation", "confidence", "ttf", "failure")
+    )

@@ -1,0 +1,197 @@
+"""``icst2024``: the replication package of the ICST 2024 paper, quirk for quirk.
+
+Frame counts instead of time, smoothed nominal aggregates, detection windows written into a
+working copy of the off-track series failure after failure, a failure judged on the accumulated
+windows of every earlier one, false alarms on nominal runs only (PROTOCOL.md).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import polars as pl
+
+from workbench.errors import ConfigError
+from workbench.evaluation.frames import NS_PER_S, SCORE_PREFIX
+from workbench.evaluation.protocols.base import Protocol
+
+if TYPE_CHECKING:
+    from workbench.evaluation.config import EvaluationConfig
+
+_CARRIED = ("simulation", "benchmark", "role", "frame", "t_ns", "off_track", "pos")
+_WINDOW_INDEX = (
+    "simulation",
+    "benchmark",
+    "role",
+    "window",
+    "first_frame",
+    "last_frame",
+    "start_ns",
+    "end_ns",
+    "window_off_track",
+)
+
+
+def _nominal_windows_of(
+    sim: pl.DataFrame, fps: int, labels: list[str], aggregation: str
+) -> pl.DataFrame:
+    """The package's aggregates of one nominal simulation, one column per scorer."""
+    n = sim.height
+    nw = n // fps
+    keep = n if n % fps == 0 else nw * fps + 1
+    sim = sim.head(keep)
+    cols = [SCORE_PREFIX + s for s in labels]
+    smoothed = sim.select(
+        *_CARRIED, *[pl.col(c).rolling_mean(fps, min_samples=1).alias(c) for c in cols]
+    )
+    prior = [pl.col(c).shift(1) for c in cols]
+    roll = [
+        (
+            p.rolling_max(fps, min_samples=1)
+            if aggregation == "max"
+            else p.rolling_mean(fps, min_samples=1)
+        ).alias(c)
+        for p, c in zip(prior, cols, strict=True)
+    ]
+    return (
+        smoothed.with_columns(
+            *roll,
+            pl.col("frame").shift(fps).alias("first_frame"),
+            pl.col("t_ns").shift(fps).alias("start_ns"),
+            pl.col("frame").shift(1).alias("last_frame"),
+            pl.col("t_ns").shift(1).alias("end_ns"),
+            pl.col("off_track")
+            .cast(pl.Int64)
+            .shift(1)
+            .rolling_max(fps, min_samples=1)
+            .cast(pl.Boolean)
+            .alias("window_off_track"),
+        )
+        .filter(((pl.col("pos") > 0) & (pl.col("pos") % fps == 0)) | (pl.col("pos") == keep - 1))
+        .with_columns(pl.int_range(pl.len()).alias("window"))
+    )
+
+
+def faithful_nominal_windows(
+    df: pl.DataFrame, sims: pl.DataFrame, labels: list[str], names: list[str], aggregation: str
+) -> pl.DataFrame:
+    """The replication package's nominal aggregates of each simulation in ``names``.
+
+    With ``n`` frames and ``nw = n // fps``: drop the last ``n - nw*fps - 1`` rows when ``n`` is
+    not a multiple of ``fps``; smooth with a rolling mean over ``fps`` frames (``min_periods=1``);
+    at every index ``i > 0`` with ``i % fps == 0``, and at the last index, emit the max (or mean)
+    of ``sma[i-fps:i]``. That gives ``nw`` aggregates per simulation.
+    """
+    fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
+    parts = [
+        _nominal_windows_of(
+            df.filter(pl.col("simulation") == name), int(fps_of[name]), labels, aggregation
+        )
+        for name in names
+    ]
+    if not parts:
+        return pl.DataFrame()
+    return (
+        pl.concat(parts)
+        .unpivot(
+            index=list(_WINDOW_INDEX),
+            on=[SCORE_PREFIX + s for s in labels],
+            variable_name="scorer",
+            value_name="value",
+        )
+        .with_columns(
+            pl.col("scorer").str.slice(len(SCORE_PREFIX)),
+            pl.lit(None, dtype=pl.Int64).alias("n_frames"),
+        )
+        .rename({"window_off_track": "off_track"})
+        .with_columns(pl.col("first_frame").fill_null(0), pl.col("start_ns").fill_null(0))
+    )
+
+
+class Icst2024Protocol(Protocol):
+    """The protocol of the paper's replication package (faithful)."""
+
+    name = "icst2024"
+    description = "faithful to the paper's package"
+
+    def check_config(self, config: EvaluationConfig) -> None:
+        if config.fps is not None and float(config.fps) != int(config.fps):
+            raise ConfigError(
+                f"the {self.name} protocol counts frames: fps must be whole, got {config.fps}"
+            )
+        for s in config.ttfs:
+            if s != int(s):
+                raise ConfigError(
+                    f"the {self.name} protocol needs whole-second times to failure, got {s}"
+                )
+
+    def frame_rate(self, config: EvaluationConfig) -> pl.Expr:
+        """The fixed ``config.fps``, or ``max(frame) // max(time)`` with ``time`` in whole
+        seconds."""
+        if config.fps is not None:
+            return pl.lit(float(int(config.fps)))
+        seconds = pl.col("t_last_ns") // NS_PER_S
+        return (
+            pl.when(seconds > 0)
+            .then((pl.col("max_frame") // seconds).cast(pl.Float64))
+            .otherwise(None)
+        )
+
+    def windows(
+        self,
+        df: pl.DataFrame,
+        sims: pl.DataFrame,
+        labels: list[str],
+        groups: pl.DataFrame,
+        config: EvaluationConfig,
+    ) -> pl.DataFrame:
+        """The smoothed aggregates of the calibration's nominal simulations only; no window
+        of an anomalous run counts as a false alarm."""
+        names = groups["simulation"].unique().sort().to_list()
+        return faithful_nominal_windows(
+            df, sims, labels, names, config.aggregation
+        ).with_columns(pl.lit(False).alias("eligible"))
+
+    def detection_windows(
+        self,
+        off_track: np.ndarray,
+        t_ns: np.ndarray,
+        onset_pos: np.ndarray,
+        onset_t_ns: np.ndarray,
+        fps: float,
+        ttf: float,
+        config: EvaluationConfig,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frames ``[f - fps*s, f - fps*(s-1))`` before onset ``f``; undetectable before the
+        start, or when the working copy holds more than two off-track frames in the window
+        (both ends inclusive); an accepted window is written into the working copy."""
+        k = onset_pos.size
+        lo = np.zeros(k, dtype=np.int64)
+        hi = np.zeros(k, dtype=np.int64)
+        reason = np.full(k, None, dtype=object)
+        a, b = int(int(fps) * ttf), int(int(fps) * (ttf - 1))
+        work = off_track.copy()
+        # sequential by definition: accepted windows are written into `work`
+        for j, f in enumerate(onset_pos):
+            if f - a < 0:
+                reason[j] = "before_start"
+            elif work[f - a : f - b + 1].sum() > 2:
+                reason[j] = "overlaps_failure"
+            else:
+                work[f - a : f - b + 1] = 1
+                lo[j], hi[j] = f - a, f - b
+        return lo, hi, reason
+
+    def compared_score(self, config: EvaluationConfig) -> pl.Expr:
+        """The aggregate over this and every earlier detectable window of the simulation."""
+        keys = ["simulation", "ttf"]
+        if config.aggregation == "max":
+            return pl.col("window_score").cum_max().over(keys)
+        return pl.col("_sum").cum_sum().over(keys) / pl.col("_n").cum_sum().over(keys)
+
+    def false_alarms(self, counts: pl.DataFrame) -> pl.DataFrame:
+        """False alarms on the nominal runs of the benchmark only."""
+        return counts.with_columns(
+            pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
+        )
