@@ -61,12 +61,14 @@ def main() -> None:
                 ]
     total = sum(best.values())
     print(
-        f"data: {len(models)} models, {n_sims} simulations, {len(base.confidences)} confidence levels, {len(base.ttfs)} TTF"
+        f"data: {len(models)} models, {n_sims} simulations,"
+        f" {len(base.confidences)} confidence levels, {len(base.ttfs)} TTF"
     )
     print(f"read + build frame tables: {read_s:.2f} s")
     for protocol, seconds in best.items():
         print(
-            f"evaluate, protocol {protocol}: {seconds:.2f} s (best of {args.repeat}; {seconds / len(models):.2f} s per model)"
+            f"evaluate, protocol {protocol}: {seconds:.2f} s (best of {args.repeat};"
+            f" {seconds / len(models):.2f} s per model)"
         )
     print(f"evaluate, both protocols, all models: {total:.2f} s")
 

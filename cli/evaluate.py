@@ -105,6 +105,33 @@ def evaluate(
         console.print(f"report: {result.html}")
 
 
+def _print_replication(run, options) -> None:
+    """What `replicate icst2024` did: sizes, skipped models, conformance, protocol deltas."""
+    from workbench.evaluation.headlines import protocol_deltas
+
+    n_sims = run.tables["simulations"]["simulation"].n_unique()
+    console.print(
+        f"{run.out_dir}: {len(run.models)} models, {n_sims} simulations,"
+        f" protocols {', '.join(options.protocols)}: "
+        f"evaluation {run.evaluate_seconds:.2f} s, total {run.seconds:.2f} s"
+    )
+    for note in run.skipped:
+        console.print(f"  skipped: {note}")
+    if "conformance" in run.tables and run.tables["conformance"].height:
+        c = run.tables["conformance"]
+        console.print(
+            f"conformance with the published {options.fps}_fps results: max threshold relative"
+            f" error {c['max_threshold_rel_error'].max():.2e}, outcome agreement"
+            f" {c['agreement'].min():.4f} (worst model/confidence)"
+        )
+    deltas = protocol_deltas(run.tables["summary"], "model")
+    if deltas.height:
+        _print_table(
+            deltas.select("model", "benchmark", "delta_recall", "delta_f3"),
+            "corrected - faithful (macro over simulations, mean over TTF and confidence levels):",
+        )
+
+
 replicate_app = typer.Typer(
     help="Re-derive published results from their replication packages.", no_args_is_help=True
 )
@@ -145,7 +172,6 @@ def replicate_icst2024(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Evaluate the published score traces of the ICST 2024 paper with both protocols."""
-    from workbench.evaluation.headlines import protocol_deltas
     from workbench.pipeline.evaluate import protocols_of
     from workbench.pipeline.replicate import ReplicateOptions
     from workbench.pipeline.replicate import replicate_icst2024 as run_replication
@@ -160,25 +186,7 @@ def replicate_icst2024(
         aggregation=aggregation,
     )
     run = run_replication(data_dir, out, options, quiet=quiet)
-    n_sims = run.tables["simulations"]["simulation"].n_unique()
-    console.print(
-        f"{run.out_dir}: {len(run.models)} models, {n_sims} simulations, protocols {', '.join(options.protocols)}: "
-        f"evaluation {run.evaluate_seconds:.2f} s, total {run.seconds:.2f} s"
-    )
-    for note in run.skipped:
-        console.print(f"  skipped: {note}")
-    if "conformance" in run.tables and run.tables["conformance"].height:
-        c = run.tables["conformance"]
-        console.print(
-            f"conformance with the published {fps}_fps results: max threshold relative error "
-            f"{c['max_threshold_rel_error'].max():.2e}, outcome agreement {c['agreement'].min():.4f} (worst model/confidence)"
-        )
-    deltas = protocol_deltas(run.tables["summary"], "model")
-    if deltas.height:
-        _print_table(
-            deltas.select("model", "benchmark", "delta_recall", "delta_f3"),
-            "corrected - faithful (macro over simulations, mean over TTF and confidence levels):",
-        )
+    _print_replication(run, options)
     if report:
         from workbench.pipeline.report import write_report
 

@@ -17,7 +17,7 @@ def view(
     serve: bool = typer.Option(False, "--serve", help="Serve the web viewer on 127.0.0.1 until Ctrl-C."),
     results: Path | None = typer.Option(None, "--results", help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal logs given."),
     confidence: float = typer.Option(0.999, "--confidence", help="Confidence level of the thresholds drawn."),
-    protocol: str | None = typer.Option(None, "--protocol", help="Protocol of the thresholds to take from --results when it holds several (default: workbench)."),
+    protocol: str | None = typer.Option(None, "--protocol", help="Protocol of the thresholds to take from --results when it holds several (default: corrected)."),
     scorers: str | None = typer.Option(None, "--scorers", help="Comma-separated scorer labels to show (default: every /uncertainty channel)."),
     half_width: float | None = typer.Option(None, "--half-width", help="Road half-width (m) for logs whose metadata has none (default 3)."),
     port: int | None = typer.Option(None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."),

@@ -1,4 +1,5 @@
-"""The replication-package reader, `replicate icst2024`, and conformance with the published results."""
+"""The replication-package reader, `replicate icst2024`, and conformance with the published
+results."""
 
 from __future__ import annotations
 
@@ -139,3 +140,22 @@ def test_replicate_skips_models_it_cannot_read_and_says_why(tmp_path):
     )
     assert "DE_top_10" not in run.models and len(run.models) == 2
     assert any(note.startswith("DE_top_10: no nominal run") for note in run.skipped)
+
+
+def test_a_model_without_a_calibration_run_keeps_the_benchmarks_it_can_calibrate(tmp_path):
+    root = write_layout(tmp_path / "pkg")
+    for path in (root / "plots" / "uncertainty").rglob("DAVE2-Track1-Normal/*.csv"):
+        path.unlink()
+    files = icst2024.find_score_files(root)
+    onsets = icst2024.read_failures(root)
+    model = "dave2-track1-DE_5"
+    prepared = icst2024.model_frames(files, onsets, model, fps=35)
+    assert prepared.calibration == {"ood": ("gauss-journal-track1-nominal",)}
+    assert prepared.notes == [f"{model}: benchmark(s) icse20 left out (no calibration run)"]
+    assert set(prepared.frames["simulation"]) == {
+        "gauss-journal-track1-nominal",
+        "ood/xai-track1-rain-10",
+    }
+    only_icse20 = files.filter(pl.col("benchmark") == "icse20")
+    skipped = icst2024.model_frames(only_icse20, onsets, model, fps=35)
+    assert skipped.frames is None and skipped.notes[0].startswith(f"{model}: no nominal run")

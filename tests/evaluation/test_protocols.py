@@ -40,7 +40,8 @@ def test_three_window_nominal_case_corrected():
 @pytest.mark.parametrize("n, expected", [(35, [0.45, 1.45, 2.45]), (30, [0.45, 1.45, 2.35])])
 def test_three_window_nominal_case_faithful(n, expected):
     # rolling mean over 10 frames of 0, 0.1, 0.2, ...: sma[i] = i/20 for i < 10, (i - 4.5)/10 after.
-    # n=35: drop 4 rows, emit max(sma[i-10:i]) at i = 10, 20, 30. n=30: at 10, 20 and the last index 29.
+    # n=35: drop 4 rows, emit max(sma[i-10:i]) at i = 10, 20, 30.
+    # n=30: at 10, 20 and the last index 29.
     nominal = make_frames("nom", scores=np.arange(n) / 10.0, role="nominal")
     anomalous = make_frames("anom", scores=np.zeros(40), onsets=[20])
     result = evaluate_frames(
@@ -271,7 +272,8 @@ def test_two_scorers_are_compared():
 
 
 def test_faithful_fps_is_max_frame_over_whole_seconds():
-    # 100 frames at 10 fps: max(frame) = 99, max(time) = 9 whole seconds -> 11 fps (the package's rule)
+    # 100 frames at 10 fps: max(frame) = 99, max(time) = 9 whole seconds -> 11 fps
+    # (the package's rule)
     frames = pl.concat(
         [
             make_frames("nom", scores=nominal_scores(300), role="nominal"),

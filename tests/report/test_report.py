@@ -125,5 +125,28 @@ def test_write_report_from_a_results_folder(tmp_path, results):
 def test_table_cells_keep_confidence_levels_apart():
     from workbench.report.render import _fmt
 
-    assert [_fmt(c) for c in (0.95, 0.999, 0.9999, 0.99999)] == ["0.95", "0.999", "0.9999", "0.99999"]
-    assert (_fmt(16.2), _fmt(100.0), _fmt(0.0004321), _fmt(None)) == ("16.2", "100", "0.0004321", "")
+    assert [_fmt(c) for c in (0.95, 0.999, 0.9999, 0.99999)] == [
+        "0.95",
+        "0.999",
+        "0.9999",
+        "0.99999",
+    ]
+    assert (_fmt(16.2), _fmt(100.0), _fmt(0.0004321), _fmt(None)) == (
+        "16.2",
+        "100",
+        "0.0004321",
+        "",
+    )
+
+
+def test_report_of_tables_written_before_the_protocol_rename(tmp_path, results):
+    old = {
+        name: df.with_columns(pl.col("protocol").replace({"corrected": "workbench"}))
+        if "protocol" in df.columns
+        else df
+        for name, df in results.items()
+    }
+    write_results(tmp_path, old, {"command": "evaluate", "config": {}})
+    md = write_report(tmp_path, ReportOptions(max_timelines=1)).markdown.read_text()
+    assert "Corrected against faithful protocol" in md and "| Re corrected |" in md
+    assert "| corrected | x |" in md and "workbench" not in md

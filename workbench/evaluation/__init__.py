@@ -18,12 +18,12 @@ from workbench.evaluation.calibration import (
 from workbench.evaluation.config import DEFAULT_CONFIDENCES, DEFAULT_TTFS, EvaluationConfig
 from workbench.evaluation.evaluate import EvaluationResult, evaluate_frames
 from workbench.evaluation.metrics import (
-    METRIC_NAMES,
     METRICS,
     auc_pr,
     auc_roc,
     detection_metrics,
     metric_exprs,
+    metric_names,
 )
 from workbench.evaluation.protocols import (
     DEFAULT_PROTOCOL,
@@ -41,7 +41,6 @@ __all__ = [
     "DEFAULT_PROTOCOL",
     "DEFAULT_TTFS",
     "METRICS",
-    "METRIC_NAMES",
     "CalibratedThreshold",
     "EvaluationConfig",
     "EvaluationResult",
@@ -61,6 +60,7 @@ __all__ = [
     "is_false_alarm",
     "mann_whitney",
     "metric_exprs",
+    "metric_names",
     "protocol_names",
     "raises_alarm",
     "resolve_protocols",

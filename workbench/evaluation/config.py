@@ -1,4 +1,5 @@
-"""The evaluation configuration: protocol, confidence levels, times to failure, calibration groups."""
+"""The evaluation configuration: protocol, confidence levels, times to failure, calibration
+groups."""
 
 from __future__ import annotations
 

@@ -34,7 +34,11 @@ METRICS: dict[str, Callable[[Counts], tuple[pl.Expr, pl.Expr]]] = {
     "f3": lambda c: (c.tp, c.tp + 0.1 * c.fp + 0.9 * c.fn),
     "fpr": lambda c: (c.fp, c.fp + c.tn),
 }
-METRIC_NAMES = tuple(METRICS)
+
+
+def metric_names() -> tuple[str, ...]:
+    """The names of :data:`METRICS`, in order (read when a table is built)."""
+    return tuple(METRICS)
 
 
 def _ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr) -> pl.Expr:
@@ -48,9 +52,7 @@ def metric_exprs(tp: str = "tp", fn: str = "fn", fp: str = "fp", tn: str = "tn")
     ``F3 = TP / (TP + 0.1 FP + 0.9 FN)`` (F-beta with beta = 3, recall weighted 9 times precision).
     """
     counts = Counts(pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn))
-    return [
-        _ratio(*ratio(counts), counts.tp).alias(name) for name, ratio in METRICS.items()
-    ]
+    return [_ratio(*ratio(counts), counts.tp).alias(name) for name, ratio in METRICS.items()]
 
 
 def detection_metrics(tp: int, fn: int, fp: int, tn: int) -> dict[str, float]:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import polars as pl
 
 from workbench.evaluation.calibration import is_false_alarm
-from workbench.evaluation.metrics import METRIC_NAMES, metric_exprs
+from workbench.evaluation.metrics import metric_exprs, metric_names
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -32,7 +32,7 @@ COUNT_COLUMNS = (
     "tn",
 )
 _FILLED = ("onsets", "tp", "fn", "undetectable", *COUNT_COLUMNS[4:8])
-SUMMARY_COLUMNS = (
+_IDENTITY_COLUMNS = (
     "protocol",
     "level",
     "averaging",
@@ -42,9 +42,12 @@ SUMMARY_COLUMNS = (
     "confidence",
     "ttf",
     "n_simulations",
-    *COUNT_COLUMNS,
-    *METRIC_NAMES,
 )
+
+
+def summary_columns() -> tuple[str, ...]:
+    """The columns of the ``summary`` table, in order: identity, counts, every metric."""
+    return (*_IDENTITY_COLUMNS, *COUNT_COLUMNS, *metric_names())
 
 
 def _alarm_counts(prefix: str) -> list[pl.Expr]:
@@ -127,7 +130,7 @@ def _pooled(frame: pl.DataFrame, keys: list[str], protocol: Protocol) -> pl.Data
     )
     out = protocol.false_alarms(sums.join(nominal_once, on=keys))
     micro = out.with_columns(*metric_exprs(), pl.lit("micro").alias("averaging"))
-    macro_metrics = frame.group_by(keys).agg(pl.col(*METRIC_NAMES).mean())
+    macro_metrics = frame.group_by(keys).agg(pl.col(*metric_names()).mean())
     macro = out.join(macro_metrics, on=keys).with_columns(pl.lit("macro").alias("averaging"))
     return pl.concat([micro, macro], how="diagonal_relaxed")
 
@@ -136,7 +139,7 @@ def _averaged_over_ttf(per_ttf: pl.DataFrame) -> pl.DataFrame:
     group_keys = ["level", "averaging", "scorer", "benchmark", "simulation", "confidence"]
     return (
         per_ttf.group_by(group_keys, maintain_order=True)
-        .agg(pl.col(*METRIC_NAMES).mean(), pl.col("n_simulations").first())
+        .agg(pl.col(*metric_names()).mean(), pl.col("n_simulations").first())
         .with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))
     )
 
@@ -175,7 +178,7 @@ def summarise(
     summary = pl.concat([per_ttf, _averaged_over_ttf(per_ttf)], how="diagonal_relaxed")
     return (
         summary.with_columns(pl.lit(config.protocol).alias("protocol"))
-        .select(SUMMARY_COLUMNS)
+        .select(summary_columns())
         .with_columns(pl.col("n_simulations").cast(pl.Int64))
         .sort(
             "scorer",

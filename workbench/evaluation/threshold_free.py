@@ -26,8 +26,17 @@ AUC_SCHEMA = {
 }
 
 
-def _auc_row(level: str, scorer: str, benchmark: str, simulation: str | None, ttf: float,
-             pos: np.ndarray, neg: np.ndarray, n_positive: int, n_negative: int) -> dict[str, Any]:
+def _auc_row(
+    level: str,
+    scorer: str,
+    benchmark: str,
+    simulation: str | None,
+    ttf: float,
+    pos: np.ndarray,
+    neg: np.ndarray,
+    n_positive: int,
+    n_negative: int,
+) -> dict[str, Any]:
     return {
         "level": level,
         "scorer": scorer,
@@ -66,8 +75,17 @@ def window_aucs(
         pos = np.asarray(r["pos"], dtype=np.float64)
         neg = np.asarray(r["neg"] or [], dtype=np.float64)
         rows.append(
-            _auc_row("window", r["scorer"], r["benchmark"], None, r["ttf"], pos, neg,
-                     int(pos.size), int(neg.size))
+            _auc_row(
+                "window",
+                r["scorer"],
+                r["benchmark"],
+                None,
+                r["ttf"],
+                pos,
+                neg,
+                int(pos.size),
+                int(neg.size),
+            )
         )
     return rows
 
@@ -109,8 +127,17 @@ def frame_aucs(
             for scorer in labels:
                 s = score_all[scorer][begin : begin + n]
                 rows.append(
-                    _auc_row("frame", scorer, benchmark, name, ttf, s[label], s[~label],
-                             int(label.sum()), int((~label).sum()))
+                    _auc_row(
+                        "frame",
+                        scorer,
+                        benchmark,
+                        name,
+                        ttf,
+                        s[label],
+                        s[~label],
+                        int(label.sum()),
+                        int((~label).sum()),
+                    )
                 )
         begin += n
     return rows

@@ -84,13 +84,15 @@ def fit_gamma_threshold(
         )
     if (values < 0).any():
         raise CalibrationError(
-            f"cannot fit a threshold{label}: a Gamma fit needs scores >= 0, found minimum {values.min():.6g}"
+            f"cannot fit a threshold{label}: a Gamma fit needs scores >= 0,"
+            f" found minimum {values.min():.6g}"
         )
     nonzero = values[values != 0]
     if np.unique(nonzero).size < 2:
         raise CalibrationError(
-            f"cannot fit a threshold{label}: need at least two distinct non-zero window aggregates, "
-            f"found {np.unique(nonzero).size} among {values.size} windows (all-zero or constant scores?)"
+            f"cannot fit a threshold{label}: need at least two distinct non-zero window"
+            f" aggregates, found {np.unique(nonzero).size} among {values.size} windows"
+            " (all-zero or constant scores?)"
         )
     try:
         with warnings.catch_warnings():

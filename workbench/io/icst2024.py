@@ -54,7 +54,8 @@ def find_score_files(data_dir: str | Path) -> pl.DataFrame:
     root = Path(data_dir) / SCORES_DIR
     if not root.is_dir():
         raise LogFormatError(
-            f"{data_dir}: expected the replication-package folder {SCORES_DIR}/<METHOD>/..., not found"
+            f"{data_dir}: expected the replication-package folder {SCORES_DIR}/<METHOD>/...,"
+            " not found"
         )
     rows = []
     for path in sorted(root.glob("*/**/*.csv")):
@@ -143,7 +144,8 @@ def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, lis
                 onsets[name] = sorted(_parse_id_list(row[1], f"{path}: row {i + 2}"))
     if not onsets:
         raise LogFormatError(
-            f"{data_dir}: no failure onsets found (expected {FAILURES_FILE} or results/**/*.csv with a FailureIDs column)"
+            f"{data_dir}: no failure onsets found (expected {FAILURES_FILE} or results/**/*.csv"
+            " with a FailureIDs column)"
         )
     return onsets
 
@@ -289,7 +291,8 @@ def model_frames(
         b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable
     }
     if not usable:
-        return ModelFrames(model, None, notes=[f"{model}: no nominal run ({', '.join(NOMINAL_SIMULATIONS)})"])
+        nominal = ", ".join(NOMINAL_SIMULATIONS)
+        return ModelFrames(model, None, notes=[f"{model}: no nominal run ({nominal})"])
     keep = mine.filter(
         pl.col("benchmark").is_in(list(usable))
         | pl.col("simulation").is_in(list(NOMINAL_SIMULATIONS))

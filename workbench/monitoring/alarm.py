@@ -65,7 +65,9 @@ class WindowMaxAlarm:
         return AlarmState(window_max=window_max, alarm=alarm, raised=raised)
 
 
-def alarm_series(t_ns: np.ndarray, scores: np.ndarray, threshold: float, window_s: float = 1.0) -> np.ndarray:
+def alarm_series(
+    t_ns: np.ndarray, scores: np.ndarray, threshold: float, window_s: float = 1.0
+) -> np.ndarray:
     """Vectorised form of :class:`WindowMaxAlarm` over a whole run.
 
     Args:

@@ -129,7 +129,7 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
 
     started = time.perf_counter()
     results = out / "results"
-    evaluate_logs(scored, results, EvaluationConfig(protocol="workbench"), quiet=quiet)
+    evaluate_logs(scored, results, EvaluationConfig(), quiet=quiet)  # the corrected protocol
     seconds["evaluate"] = time.perf_counter() - started
 
     started = time.perf_counter()

@@ -16,13 +16,16 @@ from workbench.scoring.registry import parse_scorer_spec
 CALIBRATION_PROTOCOL = DEFAULT_PROTOCOL
 
 
-def calibrated_threshold(results_dir: str | Path, label: str, confidence: float, benchmark: str | None = None) -> tuple[float, str]:
+def calibrated_threshold(
+    results_dir: str | Path, label: str, confidence: float, benchmark: str | None = None
+) -> tuple[float, str]:
     """(threshold, benchmark) of scorer ``label`` at ``confidence`` from an evaluation folder,
     chosen as the viewer chooses (:func:`workbench.evaluation.calibration.calibrated_threshold`).
 
     Without ``benchmark`` the table must hold exactly one benchmark for this scorer.
     """
-    found = lookup_threshold(load_thresholds(results_dir), label, confidence, benchmark=benchmark, where=str(results_dir))
+    table = load_thresholds(results_dir)
+    found = lookup_threshold(table, label, confidence, benchmark=benchmark, where=str(results_dir))
     return found.value, found.benchmark
 
 

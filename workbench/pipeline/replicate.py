@@ -16,9 +16,8 @@ import polars as pl
 
 from workbench import __version__
 from workbench.errors import LogFormatError
-from workbench.evaluation import EvaluationConfig, protocol_names
+from workbench.evaluation import EvaluationConfig, get_protocol, protocol_names
 from workbench.evaluation.conformance import conformance
-from workbench.evaluation.protocols import FAITHFUL
 from workbench.pipeline.evaluate import compare_across, run_protocols
 from workbench.progress import progress_bar
 
@@ -138,11 +137,13 @@ def replicate_icst2024(
     tables["comparisons"] = compare_across(tables["summary"], key="model")
     eval_seconds += time.perf_counter() - t0
     published = icst2024.read_published_results(data_dir, f"{options.fps}_fps")
-    if published.height and FAITHFUL in options.protocols:
-        faithful = tables["failures"].filter(pl.col("protocol") == FAITHFUL)
-        th = tables["thresholds"].filter(pl.col("protocol") == FAITHFUL)
+    faithful = [p for p in options.protocols if get_protocol(p).reproduces_published]
+    if published.height and faithful:
+        mine = pl.col("protocol") == faithful[0]
         tables["conformance"] = conformance(
-            faithful, th, published.filter(pl.col("model").is_in(evaluated))
+            tables["failures"].filter(mine),
+            tables["thresholds"].filter(mine),
+            published.filter(pl.col("model").is_in(evaluated)),
         )
     seconds = time.perf_counter() - started
     run = {

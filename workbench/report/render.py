@@ -106,7 +106,8 @@ h2{border-bottom:1px solid #ddd;padding-bottom:0.2em;margin-top:1.6em}
 def to_html(report: Report) -> str:
     """Self-contained HTML: styles inline, figures as base64 PNG."""
     out = [
-        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
+        "<!doctype html><html><head><meta charset='utf-8'>"
+        f"<title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{html.escape(report.title)}</h1>",
     ]
     for block in report.blocks:
@@ -117,7 +118,9 @@ def to_html(report: Report) -> str:
         elif block.kind == "figure":
             data = base64.b64encode(block.png).decode("ascii")
             out.append(
-                f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>"
+                f"<figure><img alt='{html.escape(block.text)}'"
+                f" src='data:image/png;base64,{data}'>"
+                f"<figcaption>{html.escape(block.text)}</figcaption></figure>"
             )
         elif block.kind == "table" and block.table is not None:
             df = block.table
@@ -178,14 +181,20 @@ def _timeline_png(
     fps: float,
 ) -> bytes | None:
     """The timeline figure of one (simulation, method), or None without its scores."""
-    method, scorer, sim, confidence = (row[k] for k in ("method", "scorer", "simulation", "confidence"))
+    method, scorer, sim, confidence = (
+        row[k] for k in ("method", "scorer", "simulation", "confidence")
+    )
     f = frames.filter(pl.col("simulation") == sim)
     if "method" in f.columns:
         f = f.filter(pl.col("method") == method)
     column = f"score:{scorer}"
     if column not in f.columns or f.height == 0:
         return None
-    mine = (pl.col("protocol") == protocol) & (pl.col("method") == method) & _same_confidence(confidence)
+    mine = (
+        (pl.col("protocol") == protocol)
+        & (pl.col("method") == method)
+        & _same_confidence(confidence)
+    )
     th = thresholds.filter(
         mine & (pl.col("scorer") == scorer) & (pl.col("benchmark") == row["benchmark"])
     )
@@ -220,7 +229,9 @@ def _timelines(
         failures.filter(pl.col("protocol") == protocol)
         .select("method", "scorer", "simulation", "benchmark")
         .unique()
-        .join(best.filter(pl.col("protocol") == protocol).select("method", "confidence"), on="method")
+        .join(
+            best.filter(pl.col("protocol") == protocol).select("method", "confidence"), on="method"
+        )
         .sort("simulation", "method")
     )
     total = candidates.height
@@ -237,7 +248,11 @@ def _timelines(
         report.notes.append(message)
     fps_of = _fps_of(sims, protocol)
     for k, row in enumerate(picked):
-        fps = fps_of.get((row["method"], row["simulation"])) or fps_of.get((None, row["simulation"])) or 1.0
+        fps = (
+            fps_of.get((row["method"], row["simulation"]))
+            or fps_of.get((None, row["simulation"]))
+            or 1.0
+        )
         png = _timeline_png(row, frames, failures, thresholds, protocol, fps)
         if png is None:
             continue
@@ -249,27 +264,23 @@ def _timelines(
         )
 
 
-def build_report(
-    tables: dict[str, pl.DataFrame],
-    run: dict[str, Any],
-    *,
-    max_timelines: int = 24,
-    bench_scorers: pl.DataFrame | None = None,
-) -> Report:
-    """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
-    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
-    summary = tables["summary"]
-    report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
+def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> None:
     protocols = ordered(summary["protocol"].unique().to_list())
     methods = sorted(rt.with_method(summary)["method"].unique().to_list())
     config = run.get("config", {})
+    confidences = ", ".join(f"{c:g}" for c in config.get("confidences", []))
+    ttfs = ", ".join(f"{t:g}" for t in config.get("ttfs", []))
     report.p(
         f"Protocols: {', '.join(protocols)}. Methods: {', '.join(methods)}. Confidence levels: "
-        f"{', '.join(f'{c:g}' for c in config.get('confidences', []))}; times to failure (s): "
-        f"{', '.join(f'{t:g}' for t in config.get('ttfs', []))}; window aggregate: {config.get('aggregation', '?')}. "
+        f"{confidences}; times to failure (s): {ttfs};"
+        f" window aggregate: {config.get('aggregation', '?')}. "
         "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
     )
-    best = rt.best_confidence(summary)
+
+
+def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame) -> None:
+    """Table I, Fig. 5, the protocol deltas, conformance, comparisons and AUCs."""
+    summary = tables["summary"]
     report.h2("Table I: precision, recall and F3 per benchmark and time to failure")
     report.p(
         "Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF)."
@@ -292,7 +303,8 @@ def build_report(
     if "conformance" in tables and tables["conformance"].height:
         report.h2("Conformance with the published results")
         report.p(
-            "Thresholds against the published ones (relative error) and agreement of the per-failure outcomes published as detected or missed."
+            "Thresholds against the published ones (relative error) and agreement of the"
+            " per-failure outcomes published as detected or missed."
         )
         report.table(tables["conformance"])
     report.h2("Comparisons between methods (Mann-Whitney U, Cohen's d over per-simulation F3)")
@@ -304,9 +316,27 @@ def build_report(
     if "auc" in tables and tables["auc"].height:
         report.h2("Threshold-free metrics")
         report.p(
-            "Window level: detection windows of detectable failures against nominal windows. frame_*: mean over simulations of the per-frame variant of the replication package."
+            "Window level: detection windows of detectable failures against nominal windows."
+            " frame_*: mean over simulations of the per-frame variant of the replication"
+            " package."
         )
         report.table(rt.auc_table(tables["auc"]))
+
+
+def build_report(
+    tables: dict[str, pl.DataFrame],
+    run: dict[str, Any],
+    *,
+    max_timelines: int = 24,
+    bench_scorers: pl.DataFrame | None = None,
+) -> Report:
+    """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
+    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
+    summary = tables["summary"]
+    report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
+    _overview(report, summary, run)
+    best = rt.best_confidence(summary)
+    _metric_sections(report, tables, best)
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
         report.p("From bench_scorers.parquet (workbench bench scorers).")

@@ -30,7 +30,9 @@ def _overall(summary: pl.DataFrame, averaging: str) -> pl.DataFrame:
 def best_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     """Per protocol and method: the confidence level with the highest F3 over every benchmark
     (pooled, averaged over TTF); ties go to the lower level."""
-    best = headlines.best_confidence(with_method(summary), ["protocol", "method"], averaging=averaging)
+    best = headlines.best_confidence(
+        with_method(summary), ["protocol", "method"], averaging=averaging
+    )
     return best.select("protocol", "method", "confidence", pl.col("f3").alias("f3_all"))
 
 

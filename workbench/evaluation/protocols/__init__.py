@@ -74,13 +74,6 @@ def resolve_protocols(choice: str) -> tuple[str, ...]:
     return (canonical_name(choice),)
 
 
-def choices_help() -> str:
-    """``--protocol`` help: every protocol with its description, then ``both``."""
-    listed = ", ".join(f"{p.name} ({p.description})" for p in _PROTOCOLS.values())
-    aliases = ", ".join(f"{a} = {n}" for a, n in _ALIASES.items())
-    return f"{listed} or {EVERY_PROTOCOL}" + (f"; older names: {aliases}." if aliases else ".")
-
-
 def ordered(names: list[str] | set[str]) -> list[str]:
     """Protocol names in registration order (faithful first), unknown names after, sorted."""
     present = set(names)
@@ -117,7 +110,6 @@ __all__ = [
     "by_protocol",
     "canonical_name",
     "canonical_protocols",
-    "choices_help",
     "get_protocol",
     "ordered",
     "protocol_names",

@@ -23,12 +23,15 @@ class Protocol(ABC):
     Attributes:
         name: the name result tables carry in their ``protocol`` column.
         aliases: older names accepted on input (command line, configurations, result tables).
-        description: one line for help texts.
+        description: what it is, in a few words.
+        reproduces_published: its results are checked against a replication package's
+            published ones (``replicate``'s ``conformance`` table).
     """
 
     name: ClassVar[str]
     aliases: ClassVar[tuple[str, ...]] = ()
     description: ClassVar[str]
+    reproduces_published: ClassVar[bool] = False
 
     def check_config(self, config: EvaluationConfig) -> None:  # noqa: B027 - optional hook
         """Raise ``ConfigError`` when ``config`` cannot be evaluated with this protocol (every

@@ -114,6 +114,7 @@ class Icst2024Protocol(Protocol):
 
     name = "icst2024"
     description = "faithful to the paper's package"
+    reproduces_published = True
 
     def check_config(self, config: EvaluationConfig) -> None:
         if config.fps is not None and float(config.fps) != int(config.fps):
@@ -149,9 +150,9 @@ class Icst2024Protocol(Protocol):
         """The smoothed aggregates of the calibration's nominal simulations only; no window
         of an anomalous run counts as a false alarm."""
         names = groups["simulation"].unique().sort().to_list()
-        return faithful_nominal_windows(
-            df, sims, labels, names, config.aggregation
-        ).with_columns(pl.lit(False).alias("eligible"))
+        return faithful_nominal_windows(df, sims, labels, names, config.aggregation).with_columns(
+            pl.lit(False).alias("eligible")
+        )
 
     def detection_windows(
         self,
