@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
     from workbench.evaluation.protocols import Protocol
 
-OUTCOMES = ("detected", "missed", "undetectable")
 _WINDOW_BOUNDS = ("window_first_frame", "window_last_frame", "window_start_ns", "window_end_ns")
 FAILURE_WINDOW_SCHEMA = {
     "simulation": pl.String,

@@ -9,7 +9,7 @@ protocols asks it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import polars as pl
 
@@ -37,7 +37,6 @@ class EvaluationResult:
     simulations: pl.DataFrame
     comparisons: pl.DataFrame
     config: EvaluationConfig
-    notes: list[str] = field(default_factory=list)
 
     TABLES = (
         "frames",

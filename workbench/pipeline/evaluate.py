@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +67,6 @@ class EvaluationRun:
     seconds: float
     n_simulations: int
     scorers: list[str]
-    notes: list[str] = field(default_factory=list)
 
     def headline(self) -> pl.DataFrame:
         """Best-confidence F3 (micro, averaged over ttf) per protocol, scorer and benchmark
