@@ -15,6 +15,13 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.protocols import (
+    CORRECTED,
+    DEFAULT_PROTOCOL,
+    FAITHFUL,
+    by_protocol,
+    ordered,
+)
 from workbench.report import figures
 from workbench.report import tables as rt
 
@@ -99,7 +106,8 @@ h2{border-bottom:1px solid #ddd;padding-bottom:0.2em;margin-top:1.6em}
 def to_html(report: Report) -> str:
     """Self-contained HTML: styles inline, figures as base64 PNG."""
     out = [
-        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
+        "<!doctype html><html><head><meta charset='utf-8'>"
+        f"<title>{html.escape(report.title)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{html.escape(report.title)}</h1>",
     ]
     for block in report.blocks:
@@ -110,7 +118,9 @@ def to_html(report: Report) -> str:
         elif block.kind == "figure":
             data = base64.b64encode(block.png).decode("ascii")
             out.append(
-                f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>"
+                f"<figure><img alt='{html.escape(block.text)}'"
+                f" src='data:image/png;base64,{data}'>"
+                f"<figcaption>{html.escape(block.text)}</figcaption></figure>"
             )
         elif block.kind == "table" and block.table is not None:
             df = block.table
@@ -127,6 +137,81 @@ def to_html(report: Report) -> str:
     return "\n".join(out)
 
 
+def _timeline_protocol(failures: pl.DataFrame) -> str:
+    """The protocol the timelines show: the default one when the tables hold it."""
+    present = failures["protocol"].unique().to_list()
+    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else failures["protocol"][0]
+
+
+def _pick_timelines(candidates: pl.DataFrame, max_timelines: int) -> list[dict[str, Any]]:
+    """Spread the cap over simulations first: one method per simulation, round-robin over
+    methods."""
+    methods = candidates["method"].unique().sort().to_list()
+    picked: list[dict[str, Any]] = []
+    for i, sim in enumerate(candidates["simulation"].unique().sort().to_list()):
+        if len(picked) >= max_timelines:
+            break
+        options = candidates.filter(pl.col("simulation") == sim)
+        row = options.filter(pl.col("method") == methods[i % len(methods)])
+        picked.append((row if row.height else options).row(0, named=True))
+    return picked
+
+
+def _fps_of(sims: pl.DataFrame, protocol: str) -> dict[tuple[str | None, str], float]:
+    """(method or None, simulation) -> the protocol's fps of the simulation."""
+    fps_of: dict[tuple[str | None, str], float] = {}
+    if sims.height:
+        keyed = rt.with_method(sims) if "model" in sims.columns else sims
+        for r in keyed.filter(pl.col("protocol") == protocol).iter_rows(named=True):
+            fps_of[(r.get("method"), r["simulation"])] = r["fps"]
+            fps_of[(None, r["simulation"])] = r["fps"]
+    return fps_of
+
+
+def _same_confidence(confidence: float) -> pl.Expr:
+    return (pl.col("confidence") - confidence).abs() < 1e-12
+
+
+def _timeline_png(
+    row: dict[str, Any],
+    frames: pl.DataFrame,
+    failures: pl.DataFrame,
+    thresholds: pl.DataFrame,
+    protocol: str,
+    fps: float,
+) -> bytes | None:
+    """The timeline figure of one (simulation, method), or None without its scores."""
+    method, scorer, sim, confidence = (
+        row[k] for k in ("method", "scorer", "simulation", "confidence")
+    )
+    f = frames.filter(pl.col("simulation") == sim)
+    if "method" in f.columns:
+        f = f.filter(pl.col("method") == method)
+    column = f"score:{scorer}"
+    if column not in f.columns or f.height == 0:
+        return None
+    mine = (
+        (pl.col("protocol") == protocol)
+        & (pl.col("method") == method)
+        & _same_confidence(confidence)
+    )
+    th = thresholds.filter(
+        mine & (pl.col("scorer") == scorer) & (pl.col("benchmark") == row["benchmark"])
+    )
+    fl = failures.filter(mine & (pl.col("simulation") == sim))
+    counts = fl.group_by("outcome").len().sort("outcome")
+    summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
+    return figures.timeline_figure(
+        f["t_ns"].to_numpy() / 1e9,
+        f[column].fill_null(np.nan).to_numpy(),
+        f["off_track"].to_numpy(),
+        float(th["threshold"][0]) if th.height else float("nan"),
+        fl,
+        float(fps),
+        f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
+    )
+
+
 def _timelines(
     report: Report,
     frames: pl.DataFrame,
@@ -139,111 +224,63 @@ def _timelines(
     frames = rt.with_method(frames) if "model" in frames.columns else frames
     failures = rt.with_method(failures)
     thresholds = rt.with_method(thresholds)
-    protocol = (
-        "workbench"
-        if "workbench" in failures["protocol"].unique().to_list()
-        else failures["protocol"][0]
-    )
-    chosen = best.filter(pl.col("protocol") == protocol)
+    protocol = _timeline_protocol(failures)
     candidates = (
         failures.filter(pl.col("protocol") == protocol)
         .select("method", "scorer", "simulation", "benchmark")
         .unique()
-        .join(chosen.select("method", "confidence"), on="method")
+        .join(
+            best.filter(pl.col("protocol") == protocol).select("method", "confidence"), on="method"
+        )
         .sort("simulation", "method")
     )
     total = candidates.height
     if total == 0:
         report.p("No anomalous simulation with failures to draw.")
         return
-    # spread the cap over simulations first: one method per simulation, round-robin over methods
-    methods = candidates["method"].unique().sort().to_list()
-    sims_list = candidates["simulation"].unique().sort().to_list()
-    picked = []
-    for i, sim in enumerate(sims_list):
-        if len(picked) >= max_timelines:
-            break
-        options = candidates.filter(pl.col("simulation") == sim)
-        want = methods[i % len(methods)]
-        row = options.filter(pl.col("method") == want)
-        picked.append((row if row.height else options).row(0, named=True))
-    shown = len(picked)
-    if shown < total:
-        message = f"Showing {shown} of {total} timelines (simulation x method): one method per simulation, in turn; raise --max-timelines for more."
+    picked = _pick_timelines(candidates, max_timelines)
+    if len(picked) < total:
+        message = (
+            f"Showing {len(picked)} of {total} timelines (simulation x method): one method per"
+            " simulation, in turn; raise --max-timelines for more."
+        )
         report.p(message)
         report.notes.append(message)
-    fps_of = {}
-    if sims.height:
-        keyed = rt.with_method(sims) if "model" in sims.columns else sims
-        for r in keyed.filter(pl.col("protocol") == protocol).iter_rows(named=True):
-            fps_of[(r.get("method"), r["simulation"])] = r["fps"]
-            fps_of[(None, r["simulation"])] = r["fps"]
+    fps_of = _fps_of(sims, protocol)
     for k, row in enumerate(picked):
-        method, scorer, sim, confidence = (
-            row["method"],
-            row["scorer"],
-            row["simulation"],
-            row["confidence"],
+        fps = (
+            fps_of.get((row["method"], row["simulation"]))
+            or fps_of.get((None, row["simulation"]))
+            or 1.0
         )
-        f = frames.filter(pl.col("simulation") == sim)
-        if "method" in f.columns:
-            f = f.filter(pl.col("method") == method)
-        column = f"score:{scorer}"
-        if column not in f.columns or f.height == 0:
+        png = _timeline_png(row, frames, failures, thresholds, protocol, fps)
+        if png is None:
             continue
-        th = thresholds.filter(
-            (pl.col("protocol") == protocol)
-            & (pl.col("method") == method)
-            & (pl.col("scorer") == scorer)
-            & (pl.col("benchmark") == row["benchmark"])
-            & ((pl.col("confidence") - confidence).abs() < 1e-12)
-        )
-        fl = failures.filter(
-            (pl.col("protocol") == protocol)
-            & (pl.col("method") == method)
-            & (pl.col("simulation") == sim)
-            & ((pl.col("confidence") - confidence).abs() < 1e-12)
-        )
-        fps = fps_of.get((method, sim)) or fps_of.get((None, sim)) or 1.0
-        counts = fl.group_by("outcome").len().sort("outcome")
-        summary = ", ".join(f"{o}: {n}" for o, n in counts.iter_rows())
-        png = figures.timeline_figure(
-            f["t_ns"].to_numpy() / 1e9,
-            f[column].fill_null(np.nan).to_numpy(),
-            f["off_track"].to_numpy(),
-            float(th["threshold"][0]) if th.height else float("nan"),
-            fl,
-            float(fps),
-            f"{sim} — {method} (confidence {confidence:g}, protocol {protocol}); {summary}",
-        )
         report.figure(
             png,
             f"timeline_{k:03d}",
-            f"{sim}, {method}: score, threshold, onsets (red) and detection windows per TTF (bars, bottom up)",
+            f"{row['simulation']}, {row['method']}: score, threshold, onsets (red) and detection"
+            " windows per TTF (bars, bottom up)",
         )
 
 
-def build_report(
-    tables: dict[str, pl.DataFrame],
-    run: dict[str, Any],
-    *,
-    max_timelines: int = 24,
-    bench_scorers: pl.DataFrame | None = None,
-) -> Report:
-    """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
-    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
-    summary = tables["summary"]
-    report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
-    protocols = sorted(summary["protocol"].unique().to_list())
+def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> None:
+    protocols = ordered(summary["protocol"].unique().to_list())
     methods = sorted(rt.with_method(summary)["method"].unique().to_list())
     config = run.get("config", {})
+    confidences = ", ".join(f"{c:g}" for c in config.get("confidences", []))
+    ttfs = ", ".join(f"{t:g}" for t in config.get("ttfs", []))
     report.p(
         f"Protocols: {', '.join(protocols)}. Methods: {', '.join(methods)}. Confidence levels: "
-        f"{', '.join(f'{c:g}' for c in config.get('confidences', []))}; times to failure (s): "
-        f"{', '.join(f'{t:g}' for t in config.get('ttfs', []))}; window aggregate: {config.get('aggregation', '?')}. "
+        f"{confidences}; times to failure (s): {ttfs};"
+        f" window aggregate: {config.get('aggregation', '?')}. "
         "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
     )
-    best = rt.best_confidence(summary)
+
+
+def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame) -> None:
+    """Table I, Fig. 5, the protocol deltas, conformance, comparisons and AUCs."""
+    summary = tables["summary"]
     report.h2("Table I: precision, recall and F3 per benchmark and time to failure")
     report.p(
         "Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF)."
@@ -259,13 +296,15 @@ def build_report(
     if deltas.height:
         report.h2("Corrected against faithful protocol")
         report.p(
-            "Recall and F3 per method and benchmark, mean over simulations (macro), TTF and confidence levels; Δ = workbench - icst2024."
+            "Recall and F3 per method and benchmark, mean over simulations (macro), TTF and"
+            f" confidence levels; Δ = {CORRECTED} - {FAITHFUL}."
         )
         report.table(deltas)
     if "conformance" in tables and tables["conformance"].height:
         report.h2("Conformance with the published results")
         report.p(
-            "Thresholds against the published ones (relative error) and agreement of the per-failure outcomes published as detected or missed."
+            "Thresholds against the published ones (relative error) and agreement of the"
+            " per-failure outcomes published as detected or missed."
         )
         report.table(tables["conformance"])
     report.h2("Comparisons between methods (Mann-Whitney U, Cohen's d over per-simulation F3)")
@@ -277,9 +316,27 @@ def build_report(
     if "auc" in tables and tables["auc"].height:
         report.h2("Threshold-free metrics")
         report.p(
-            "Window level: detection windows of detectable failures against nominal windows. frame_*: mean over simulations of the per-frame variant of the replication package."
+            "Window level: detection windows of detectable failures against nominal windows."
+            " frame_*: mean over simulations of the per-frame variant of the replication"
+            " package."
         )
         report.table(rt.auc_table(tables["auc"]))
+
+
+def build_report(
+    tables: dict[str, pl.DataFrame],
+    run: dict[str, Any],
+    *,
+    max_timelines: int = 24,
+    bench_scorers: pl.DataFrame | None = None,
+) -> Report:
+    """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
+    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
+    summary = tables["summary"]
+    report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
+    _overview(report, summary, run)
+    best = rt.best_confidence(summary)
+    _metric_sections(report, tables, best)
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
         report.p("From bench_scorers.parquet (workbench bench scorers).")
@@ -298,5 +355,5 @@ def build_report(
     th = rt.with_method(tables["thresholds"]).select(
         "protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows"
     )
-    report.table(th.sort("protocol", "method", "benchmark", "confidence"))
+    report.table(th.sort(by_protocol("method", "benchmark", "confidence")))
     return report
