@@ -46,7 +46,9 @@ def bare_write(path: Path, jpegs: list[bytes]) -> float:
         schema = writer.register_schema("raw", "", b"")
         channel = writer.register_channel("/camera/front", "jpeg", schema)
         for i, data in enumerate(jpegs):
-            writer.add_message(channel, log_time=i * 50_000_000, publish_time=i * 50_000_000, data=data, sequence=i)
+            writer.add_message(
+                channel, log_time=i * 50_000_000, publish_time=i * 50_000_000, data=data, sequence=i
+            )
         writer.finish()
     return time.perf_counter() - start
 
@@ -58,7 +60,9 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        folder = write_udacity_log(root / "sim", "uq21", args.frames, names="fork", crashed=range(100, 140))
+        folder = write_udacity_log(
+            root / "sim", "uq21", args.frames, names="fork", crashed=range(100, 140)
+        )
         jpegs = []
         for path in sorted((folder / "IMG").iterdir()):
             data = camera_like_jpeg(len(jpegs))
@@ -74,7 +78,9 @@ def main() -> None:
         size = sum(len(j) for j in jpegs) / len(jpegs) / 1e3
         print(f"frames: {args.frames} (mean JPEG {size:.1f} KB), repeats: {args.repeats}")
         print(f"bare mcap write : {args.frames / bare:9.0f} frames/s")
-        print(f"workbench ingest: {args.frames / ingest:9.0f} frames/s  (CSV + files + protobuf + 6 scalar channels)")
+        print(
+            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  (CSV + files + protobuf + 6 scalar channels)"
+        )
         print(f"ratio ingest/bare: {bare / ingest:.2f} (target >= 0.50)")
 
 

@@ -1,6 +1,6 @@
 """RQ4 cost benchmark of the scorers; the same as `workbench bench scorers` (see docs/scoring.md).
 
-    .venv/bin/python bench/bench_scorers.py [--quick] [--out bench_out]
+.venv/bin/python bench/bench_scorers.py [--quick] [--out bench_out]
 """
 
 from __future__ import annotations

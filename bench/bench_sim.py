@@ -59,7 +59,9 @@ def main() -> None:
     n = args.frames
     started = time.perf_counter()
     sim = LaneKeepingSimulator(track)
-    print(f"track {args.track}: {track.length:.0f} m lap; texture {sim.renderer.pyramid[0].shape[1]}x{sim.renderer.pyramid[0].shape[0]} texels, built in {time.perf_counter() - started:.2f} s")
+    print(
+        f"track {args.track}: {track.length:.0f} m lap; texture {sim.renderer.pyramid[0].shape[1]}x{sim.renderer.pyramid[0].shape[0]} texels, built in {time.perf_counter() - started:.2f} s"
+    )
     poses = [track.pose_at(i * 0.4) for i in range(n)]
     renderer = sim.renderer
 
@@ -68,7 +70,9 @@ def main() -> None:
             renderer.render(x, y, yaw)
 
     render_rate = _median_rate(render, n)
-    print(f"render (remap only)                 {render_rate:8.0f} frames/s  ({1000 / render_rate:.2f} ms)")
+    print(
+        f"render (remap only)                 {render_rate:8.0f} frames/s  ({1000 / render_rate:.2f} ms)"
+    )
     import numpy as np
 
     for text in CONDITIONS:
@@ -77,7 +81,9 @@ def main() -> None:
 
         def frame(k: int, intensities: dict = intensities, maps=maps) -> None:  # noqa: ANN001
             for i, (x, y, yaw) in enumerate(poses[:k]):
-                apply_weather(renderer.render(x, y, yaw), maps, intensities, np.random.default_rng([0, i]))
+                apply_weather(
+                    renderer.render(x, y, yaw), maps, intensities, np.random.default_rng([0, i])
+                )
 
         rate = _median_rate(frame, n)
         print(f"frame  {text:28s} {rate:8.0f} frames/s  ({1000 / rate:.2f} ms)")
@@ -87,18 +93,27 @@ def main() -> None:
             rates = []
             for r in range(3):
                 spec = EpisodeSpec(track=args.track, condition=text, duration_s=n / 20.0)
-                result = simulate(RunSpec(f"bench{r}", "bench", "nominal", "expert", spec), Path(tmp) / f"b{r}.mcap")
+                result = simulate(
+                    RunSpec(f"bench{r}", "bench", "nominal", "expert", spec),
+                    Path(tmp) / f"b{r}.mcap",
+                )
                 rates.append(result.fps)
             size = (Path(tmp) / "b0.mcap").stat().st_size / n / 1024
-            print(f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)")
+            print(
+                f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)"
+            )
 
     spec = EpisodeSpec(track=args.track, laps=3)
     physics = build_simulator(spec, render=False)
     started = time.perf_counter()
     result = run_episode(spec, ExpertDriver(physics.track), simulator=physics)
     rate = result.frames / (time.perf_counter() - started)
-    print(f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)")
-    print(f"real time at 20 Hz: the closed loop under the heaviest condition runs {statistics.median(rates) / 20:.0f}x faster than real time")
+    print(
+        f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)"
+    )
+    print(
+        f"real time at 20 Hz: the closed loop under the heaviest condition runs {statistics.median(rates) / 20:.0f}x faster than real time"
+    )
 
 
 if __name__ == "__main__":

@@ -60,7 +60,9 @@ def main() -> None:
     x, y = prepare()
 
     def step():
-        loss = torch.nn.functional.mse_loss(model(x).squeeze(1), y) + regularisation(model, 0.0, 1e-6)
+        loss = torch.nn.functional.mse_loss(model(x).squeeze(1), y) + regularisation(
+            model, 0.0, 1e-6
+        )
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
@@ -73,13 +75,17 @@ def main() -> None:
     print(f"augment + preprocess   {prep_ms:8.1f} ms/batch  ({prep_ms / 128:.2f} ms/frame)")
     print(f"forward+backward+Adam  {step_ms:8.1f} ms/batch  ({step_ms / 128:.2f} ms/frame)")
     print(f"data share of a step   {prep_ms / total:8.2f}")
-    print(f"training throughput    {128 / total * 1e3:8.0f} frames/s  (an epoch of 4,000 frames: {4000 / (128 / total * 1e3):.0f} s)")
+    print(
+        f"training throughput    {128 / total * 1e3:8.0f} frames/s  (an epoch of 4,000 frames: {4000 / (128 / total * 1e3):.0f} s)"
+    )
 
     obs = SimpleNamespace(image=road_frame(0.1))
     drivers = {
         "one DAVE-2": Dave2Driver([Dave2().eval()], "one", ""),
         "DE5 (loop)": Dave2Driver([Dave2().eval() for _ in range(5)], "de5", ""),
-        "MC-Dropout S=8": Dave2Driver([Dave2(Dave2Config(dropout_rate=0.1))], "mcd", "", mc_samples=8),
+        "MC-Dropout S=8": Dave2Driver(
+            [Dave2(Dave2Config(dropout_rate=0.1))], "mcd", "", mc_samples=8
+        ),
     }
     print("closed-loop driver, batch 1 (preprocessing included):")
     for name, driver in drivers.items():

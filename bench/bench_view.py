@@ -35,7 +35,9 @@ def make_log(path: Path, n: int, fps: float, seed: int = 0) -> None:
     for onset in (n // 4, n // 2, 3 * n // 4):
         off[onset : onset + int(fps)] = True
     step = round(1e9 / fps)
-    info = SimulationInfo(name="bench", benchmark="bench", role="anomalous", origin="bench", fps=fps)
+    info = SimulationInfo(
+        name="bench", benchmark="bench", role="anomalous", origin="bench", fps=fps
+    )
     with LogWriter(path, info) as log:
         for i in range(n):
             t = i * step
@@ -48,20 +50,48 @@ def make_log(path: Path, n: int, fps: float, seed: int = 0) -> None:
             log.condition(t, "fog", i / n)
             log.scalar(channels.CTE, t, 3.5 if off[i] else float(np.sin(i / 50)))
             log.flag(channels.OFF_TRACK, t, bool(off[i]))
-            score = float(rng.gamma(2.0, 0.05) + (1.0 if np.any(off[i + int(fps) : i + 2 * int(fps)]) else 0.0))
-            log.score("mcd", t, score, mean=float(np.sin(i / 30)), variance=score, std=score**0.5, n_samples=32)
-            log.score("de5", t, score * 0.5, mean=float(np.sin(i / 30)), variance=score * 0.5, std=(score * 0.5) ** 0.5, n_samples=5)
+            score = float(
+                rng.gamma(2.0, 0.05)
+                + (1.0 if np.any(off[i + int(fps) : i + 2 * int(fps)]) else 0.0)
+            )
+            log.score(
+                "mcd",
+                t,
+                score,
+                mean=float(np.sin(i / 30)),
+                variance=score,
+                std=score**0.5,
+                n_samples=32,
+            )
+            log.score(
+                "de5",
+                t,
+                score * 0.5,
+                mean=float(np.sin(i / 30)),
+                variance=score * 0.5,
+                std=(score * 0.5) ** 0.5,
+                n_samples=5,
+            )
             log.score("thirdeye_avg", t, 0.2 + 0.1 * score)
             log.score("thirdeye_avg_grad", t, 0.05 * score)
             heat = cv2.applyColorMap(cv2.resize(frame[:, :, 0], (160, 80)), cv2.COLORMAP_JET)
-            log.image(channels.attention_topic("thirdeye_avg"), t, cv2.imencode(".png", heat)[1].tobytes(), fmt="png")
+            log.image(
+                channels.attention_topic("thirdeye_avg"),
+                t,
+                cv2.imencode(".png", heat)[1].tobytes(),
+                fmt="png",
+            )
 
 
 def _inputs(path: Path) -> tuple[object, list[bytes], list[bytes]]:
     table = read_frame_table(path)
     with LogReader(path) as log:
         jpegs = [data for batch in log.iter_camera(256) for data in batch.jpeg]
-        heat = [data for batch in log.iter_camera(256, topic=channels.attention_topic("thirdeye_avg")) for data in batch.jpeg]
+        heat = [
+            data
+            for batch in log.iter_camera(256, topic=channels.attention_topic("thirdeye_avg"))
+            for data in batch.jpeg
+        ]
     return table, jpegs, heat
 
 
@@ -144,16 +174,24 @@ def main() -> None:
         naive_s = frame_by_frame(log, Path(tmp) / "naive.rrd")
 
         rec = result.recordings[0]
-        print(f"log: {args.frames} frames at {args.fps:g} Hz = {duration:.1f} s of driving, {size:.1f} MB MCAP "
-              f"({rec.images} camera + {sum(rec.attention_images.values())} attention images, 4 scorers, {rec.failures} failures)")
+        print(
+            f"log: {args.frames} frames at {args.fps:g} Hz = {duration:.1f} s of driving, {size:.1f} MB MCAP "
+            f"({rec.images} camera + {sum(rec.attention_images.values())} attention images, 4 scorers, {rec.failures} failures)"
+        )
         print(f"import rerun:                  {import_s:6.2f} s")
         print(f"read frame table (part of view): {table_s:5.2f} s")
-        print(f"view --save (whole command):   {view_s:6.2f} s -> {out.stat().st_size / 1e6:.1f} MB .rrd")
-        print(f"  ratio to the recorded run:   {view_s / duration:6.3f}  ({duration / view_s:.0f}x faster than real time)")
+        print(
+            f"view --save (whole command):   {view_s:6.2f} s -> {out.stat().st_size / 1e6:.1f} MB .rrd"
+        )
+        print(
+            f"  ratio to the recorded run:   {view_s / duration:6.3f}  ({duration / view_s:.0f}x faster than real time)"
+        )
         print(f"  per frame:                   {1e3 * view_s / args.frames:6.2f} ms")
         print(f"logging alone, columnar (every series, attention, events): {columnar_s:.3f} s")
-        print(f"logging alone, frame by frame with rr.log (camera + 4 series only): {naive_s:.3f} s "
-              f"({naive_s / columnar_s:.1f}x the columnar logging of everything)")
+        print(
+            f"logging alone, frame by frame with rr.log (camera + 4 series only): {naive_s:.3f} s "
+            f"({naive_s / columnar_s:.1f}x the columnar logging of everything)"
+        )
 
 
 if __name__ == "__main__":

@@ -57,7 +57,9 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
         if STATE.debug:
             traceback.print_exception(error)
         else:
-            err_console.print(f"error: {type(error).__name__}: {error}", markup=False, soft_wrap=True)
+            err_console.print(
+                f"error: {type(error).__name__}: {error}", markup=False, soft_wrap=True
+            )
         return 1
 
 

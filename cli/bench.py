@@ -8,16 +8,26 @@ import typer
 
 from ._common import QUIET_OPTION, console, guarded
 
-bench_app = typer.Typer(help="Benchmarks whose figures the README and the issues quote.", no_args_is_help=True)
+bench_app = typer.Typer(
+    help="Benchmarks whose figures the README and the issues quote.", no_args_is_help=True
+)
 
 
 @bench_app.command("scorers")
 @guarded
 def scorers(
-    out: Path = typer.Option(Path("bench_out"), "--out", "-o", help="Folder of bench_scorers.parquet."),
-    quick: bool = typer.Option(False, "--quick", help="Small configurations, batch 1 and 8, few repeats, in-process (CI)."),
-    threads: int | None = typer.Option(None, "--threads", help="torch CPU threads (default 2, quick 1)."),
-    min_calls: int | None = typer.Option(None, "--min-calls", help="Timed calls per case and batch size, at least."),
+    out: Path = typer.Option(
+        Path("bench_out"), "--out", "-o", help="Folder of bench_scorers.parquet."
+    ),
+    quick: bool = typer.Option(
+        False, "--quick", help="Small configurations, batch 1 and 8, few repeats, in-process (CI)."
+    ),
+    threads: int | None = typer.Option(
+        None, "--threads", help="torch CPU threads (default 2, quick 1)."
+    ),
+    min_calls: int | None = typer.Option(
+        None, "--min-calls", help="Timed calls per case and batch size, at least."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Median ms/frame at batch 1 and 64, peak memory, model size, and the FLOP lower bound measured in the same run."""
@@ -35,7 +45,16 @@ def scorers(
     result = bench_scorers(config, out, quiet=quiet)
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)
-    for column in ("batch", "ms/frame", "bound ms", "ratio", "GFLOP/frame", "peak GFLOP/s", "peak RSS MB", "model MB"):
+    for column in (
+        "batch",
+        "ms/frame",
+        "bound ms",
+        "ratio",
+        "GFLOP/frame",
+        "peak GFLOP/s",
+        "peak RSS MB",
+        "model MB",
+    ):
         table.add_column(column, justify="right")
     for row in result.iter_rows(named=True):
         table.add_row(

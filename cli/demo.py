@@ -12,11 +12,26 @@ from ._common import QUIET_OPTION, console, guarded
 
 @guarded
 def demo(
-    out: Path = typer.Option(Path("demo_out"), "--out", "-o", help="Folder for models, derived logs, results, report and recording."),
-    logs: list[Path] | None = typer.Argument(None, help="Simulation logs (default: sample_logs/*.mcap)."),
-    confidence: float = typer.Option(0.999, "--confidence", help="Confidence level of the printed summary."),
-    selforacle_epochs: int = typer.Option(8, "--selforacle-epochs", help="Training epochs of the SelfOracle VAE."),
-    scorers: list[str] | None = typer.Option(None, "--scorer", help="Scorers to run instead of the demo's four (NAME[:k=v,...]; {selforacle} stands for the checkpoint the demo trains)."),
+    out: Path = typer.Option(
+        Path("demo_out"),
+        "--out",
+        "-o",
+        help="Folder for models, derived logs, results, report and recording.",
+    ),
+    logs: list[Path] | None = typer.Argument(
+        None, help="Simulation logs (default: sample_logs/*.mcap)."
+    ),
+    confidence: float = typer.Option(
+        0.999, "--confidence", help="Confidence level of the printed summary."
+    ),
+    selforacle_epochs: int = typer.Option(
+        8, "--selforacle-epochs", help="Training epochs of the SelfOracle VAE."
+    ),
+    scorers: list[str] | None = typer.Option(
+        None,
+        "--scorer",
+        help="Scorers to run instead of the demo's four (NAME[:k=v,...]; {selforacle} stands for the checkpoint the demo trains).",
+    ),
     force: bool = typer.Option(False, "--force", help="Recompute every step instead of resuming."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -25,18 +40,43 @@ def demo(
 
     from workbench.pipeline.demo import DemoConfig, run_demo
 
-    config = DemoConfig(out_dir=out, logs=tuple(logs or ()), confidence=confidence, selforacle_epochs=selforacle_epochs, force=force)
+    config = DemoConfig(
+        out_dir=out,
+        logs=tuple(logs or ()),
+        confidence=confidence,
+        selforacle_epochs=selforacle_epochs,
+        force=force,
+    )
     if scorers:
         config = replace(config, scorers=tuple(scorers))
     result = run_demo(config, quiet=quiet)
-    table = Table("scorer", "TTF s", "failures", "TP", "FP", "precision", "recall", "F3", title=f"corrected protocol, all anomalous sample logs pooled, confidence {confidence}")
+    table = Table(
+        "scorer",
+        "TTF s",
+        "failures",
+        "TP",
+        "FP",
+        "precision",
+        "recall",
+        "F3",
+        title=f"corrected protocol, all anomalous sample logs pooled, confidence {confidence}",
+    )
     for row in result.summary.iter_rows(named=True):
         ttf = "avg" if row["ttf"] is None else f"{row['ttf']:g}"
         counts = [str(row[k]) if row[k] is not None else "" for k in ("failures", "tp", "fp")]
-        table.add_row(row["scorer"], ttf, *counts, f"{row['precision']:.2f}", f"{row['recall']:.2f}", f"{row['f3']:.2f}")
+        table.add_row(
+            row["scorer"],
+            ttf,
+            *counts,
+            f"{row['precision']:.2f}",
+            f"{row['recall']:.2f}",
+            f"{row['f3']:.2f}",
+        )
     console.print(table)
     timings = ", ".join(f"{step} {seconds:.0f} s" for step, seconds in result.seconds.items())
-    console.print(f"derived logs: {out / 'scored'}\nresults:      {result.results}\nreport:       {result.report}\nrecording:    {result.recording}  (open with: rerun {result.recording})\ntime:         {timings}")
+    console.print(
+        f"derived logs: {out / 'scored'}\nresults:      {result.results}\nreport:       {result.report}\nrecording:    {result.recording}  (open with: rerun {result.recording})\ntime:         {timings}"
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -48,7 +48,9 @@ def info(
             table.add_row(channel.topic, channel.schema, str(channel.messages))
         console.print(table)
         for label, record in summary.scorers.items():
-            console.print(f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}")
+            console.print(
+                f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}"
+            )
 
 
 def show_installation(as_json: bool) -> None:

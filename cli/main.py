@@ -46,7 +46,18 @@ def _register_all() -> None:
     )
 
     for module in (
-        ingest, info, simulate, study, train, train_selforacle, score, evaluate, view, bench, demo, samples
+        ingest,
+        info,
+        simulate,
+        study,
+        train,
+        train_selforacle,
+        score,
+        evaluate,
+        view,
+        bench,
+        demo,
+        samples,
     ):
         module.register(app)
 

@@ -17,12 +17,22 @@ SCORER_HELP = scorer_help()  # every registered scorer (the registry imports no 
 def score(
     logs: list[Path] = typer.Argument(..., help="Simulation logs (.mcap); never modified."),
     scorer: list[str] = typer.Option(..., "--scorer", "-s", help=SCORER_HELP),
-    out: Path = typer.Option(..., "--out", "-o", help="Folder of the derived logs (OUT/<log name>)."),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Folder of the derived logs (OUT/<log name>)."
+    ),
     force: bool = typer.Option(False, "--force", help="Recompute scorers already in the output."),
-    scores_only: bool = typer.Option(False, "--scores-only", help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) instead of a full derived log."),
+    scores_only: bool = typer.Option(
+        False,
+        "--scores-only",
+        help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) instead of a full derived log.",
+    ),
     batch_size: int = typer.Option(64, "--batch-size", help="Frames decoded and scored at once."),
-    executor: str = typer.Option("local", "--executor", help="local (in-process) or ray (one task per log and scorer)."),
-    address: str | None = typer.Option(None, "--address", help="Ray cluster address (default: start a local Ray)."),
+    executor: str = typer.Option(
+        "local", "--executor", help="local (in-process) or ray (one task per log and scorer)."
+    ),
+    address: str | None = typer.Option(
+        None, "--address", help="Ray cluster address (default: start a local Ray)."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Score every camera frame of each log and write derived logs with /uncertainty/<label> channels."""
@@ -31,7 +41,12 @@ def score(
 
     specs = [parse_scorer_spec(text) for text in scorer]
     options = ScoreOptions(
-        out_dir=out, force=force, scores_only=scores_only, batch_size=batch_size, executor=executor, address=address
+        out_dir=out,
+        force=force,
+        scores_only=scores_only,
+        batch_size=batch_size,
+        executor=executor,
+        address=address,
     )
     for result in score_logs(logs, specs, options, quiet=quiet):
         done = ", ".join(result.computed) or "nothing new"

@@ -14,22 +14,34 @@ from ._monitor import (
     SAFE_SPEED_OPTION,
 )
 
-study_app = typer.Typer(help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True)
+study_app = typer.Typer(
+    help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True
+)
 
 
 @study_app.command("failsafe")
 @guarded
 def failsafe(
     campaign: Path = typer.Option(..., "--campaign", help="Campaign TOML (campaigns/README.md)."),
-    monitor: str = typer.Option(..., "--monitor", help="Scorer of the online monitor (NAME[:k=v,...])."),
-    calibration: Path = typer.Option(..., "--calibration", help="`workbench evaluate` results folder with the scorer's thresholds."),
-    out: Path = typer.Option(..., "--out", "-o", help="Folder for baseline/ and failsafe/ logs and failsafe.parquet."),
+    monitor: str = typer.Option(
+        ..., "--monitor", help="Scorer of the online monitor (NAME[:k=v,...])."
+    ),
+    calibration: Path = typer.Option(
+        ...,
+        "--calibration",
+        help="`workbench evaluate` results folder with the scorer's thresholds.",
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Folder for baseline/ and failsafe/ logs and failsafe.parquet."
+    ),
     confidence: float = CONFIDENCE_OPTION,
     calibration_benchmark: str | None = CALIBRATION_BENCHMARK_OPTION,
     mode: str = typer.Option("slow", "--failsafe", help="slow or stop."),
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
-    only: list[str] | None = typer.Option(None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."),
+    only: list[str] | None = typer.Option(
+        None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
@@ -47,7 +59,19 @@ def failsafe(
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
     study = failsafe_study(runs, options.build, out, quiet=quiet)  # a fresh monitor per run
-    table = Table("role", "runs", "failures without", "failures with", "prevented", "new", "interventions", "engaged s", "latency p50 ms", "p99 ms", "frame ms")
+    table = Table(
+        "role",
+        "runs",
+        "failures without",
+        "failures with",
+        "prevented",
+        "new",
+        "interventions",
+        "engaged s",
+        "latency p50 ms",
+        "p99 ms",
+        "frame ms",
+    )
     for row in study.totals().iter_rows(named=True):
         table.add_row(
             row["role"], str(row["runs"]), str(row["failures_without"]), str(row["failures_with"]), str(row["prevented"]),

@@ -11,25 +11,54 @@ import typer
 
 from ._common import QUIET_OPTION, console, guarded
 
-train_app = typer.Typer(help="Train driving models (dave2) and baseline models (selforacle).", no_args_is_help=True)
+train_app = typer.Typer(
+    help="Train driving models (dave2) and baseline models (selforacle).", no_args_is_help=True
+)
 
 
 @train_app.command("dave2")
 @guarded
 def dave2(
-    logs: list[Path] = typer.Argument(..., help="Nominal simulation logs (.mcap) with camera and expert steering."),
-    out: Path = typer.Option(..., "--out", "-o", help="Checkpoint (.safetensors) to write, or the ensemble folder with --members > 1."),
-    members: int = typer.Option(1, "--members", "-n", help="Train an ensemble of N models differing only in seed."),
-    mutant: str | None = typer.Option(None, "--mutant", help="Inject a fault, OP:PARAM (e.g. change_activation:elu, change_loss:mae)."),
-    dropout: float = typer.Option(0.0, "--dropout", help="Dropout rate after every hidden layer (> 0: the MC-Dropout variant)."),
-    epochs: int = typer.Option(50, "--epochs", help="Maximum epochs (early stopping usually ends sooner)."),
-    patience: int = typer.Option(5, "--patience", help="Epochs without validation improvement before stopping."),
-    min_delta: float = typer.Option(1e-4, "--min-delta", help="Smallest validation-loss decrease that counts as improvement."),
+    logs: list[Path] = typer.Argument(
+        ..., help="Nominal simulation logs (.mcap) with camera and expert steering."
+    ),
+    out: Path = typer.Option(
+        ...,
+        "--out",
+        "-o",
+        help="Checkpoint (.safetensors) to write, or the ensemble folder with --members > 1.",
+    ),
+    members: int = typer.Option(
+        1, "--members", "-n", help="Train an ensemble of N models differing only in seed."
+    ),
+    mutant: str | None = typer.Option(
+        None,
+        "--mutant",
+        help="Inject a fault, OP:PARAM (e.g. change_activation:elu, change_loss:mae).",
+    ),
+    dropout: float = typer.Option(
+        0.0,
+        "--dropout",
+        help="Dropout rate after every hidden layer (> 0: the MC-Dropout variant).",
+    ),
+    epochs: int = typer.Option(
+        50, "--epochs", help="Maximum epochs (early stopping usually ends sooner)."
+    ),
+    patience: int = typer.Option(
+        5, "--patience", help="Epochs without validation improvement before stopping."
+    ),
+    min_delta: float = typer.Option(
+        1e-4, "--min-delta", help="Smallest validation-loss decrease that counts as improvement."
+    ),
     batch_size: int = typer.Option(128, "--batch-size"),
     learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
-    augment: float = typer.Option(0.6, "--augment", help="Fraction of training samples augmented (0 = none)."),
+    augment: float = typer.Option(
+        0.6, "--augment", help="Fraction of training samples augmented (0 = none)."
+    ),
     every: int = typer.Option(1, "--every", help="Use every k-th frame of each log."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first member (member i uses seed + i)."),
+    seed: int = typer.Option(
+        0, "--seed", help="Seed of the first member (member i uses seed + i)."
+    ),
     threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -38,7 +67,9 @@ def dave2(
     from workbench.models.training import TrainConfig
     from workbench.pipeline.train import Dave2TrainOptions, train_dave2_models
 
-    options = Dave2TrainOptions(members=members, seed=seed, dropout=dropout, mutant=mutant, every=every, threads=threads)
+    options = Dave2TrainOptions(
+        members=members, seed=seed, dropout=dropout, mutant=mutant, every=every, threads=threads
+    )
     config = TrainConfig(
         epochs=epochs,
         batch_size=batch_size,

@@ -12,10 +12,16 @@ from .train import train_app
 
 @guarded
 def selforacle(
-    logs: list[Path] = typer.Argument(..., help="Nominal simulation logs (.mcap); every camera frame is a training sample."),
-    out: Path = typer.Option(..., "--out", "-o", help="Checkpoint to write (.safetensors + .json card; 157 MB)."),
+    logs: list[Path] = typer.Argument(
+        ..., help="Nominal simulation logs (.mcap); every camera frame is a training sample."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Checkpoint to write (.safetensors + .json card; 157 MB)."
+    ),
     epochs: int = typer.Option(10, "--epochs", help="Training epochs."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the initial weights, the shuffling and the latent noise."),
+    seed: int = typer.Option(
+        0, "--seed", help="Seed of the initial weights, the shuffling and the latent noise."
+    ),
     batch_size: int = typer.Option(64, "--batch-size"),
     learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
     every: int = typer.Option(1, "--every", help="Use every k-th frame of each log."),
@@ -26,7 +32,15 @@ def selforacle(
     from workbench.pipeline.train_selforacle import train_selforacle_from_logs
 
     result = train_selforacle_from_logs(
-        logs, out, epochs=epochs, seed=seed, batch_size=batch_size, learning_rate=learning_rate, every=every, threads=threads, quiet=quiet
+        logs,
+        out,
+        epochs=epochs,
+        seed=seed,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        every=every,
+        threads=threads,
+        quiet=quiet,
     )
     console.print(
         f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, loss {result.losses[0]:.1f} -> "

@@ -11,17 +11,49 @@ from ._common import QUIET_OPTION, console, guarded
 
 @guarded
 def view(
-    logs: list[Path] = typer.Argument(..., help="Simulation or derived logs (.mcap); one recording each."),
-    save: Path | None = typer.Option(None, "--save", help="Write OUT.rrd (one log) or one <simulation>.rrd per log into a folder (the default: LOG.rrd beside each log)."),
-    spawn: bool = typer.Option(False, "--spawn", help="Open the native rerun viewer (bound to 127.0.0.1)."),
-    serve: bool = typer.Option(False, "--serve", help="Serve the web viewer on 127.0.0.1 until Ctrl-C."),
-    results: Path | None = typer.Option(None, "--results", help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal logs given."),
-    confidence: float = typer.Option(0.999, "--confidence", help="Confidence level of the thresholds drawn."),
-    protocol: str | None = typer.Option(None, "--protocol", help="Protocol of the thresholds to take from --results when it holds several (default: corrected)."),
-    scorers: str | None = typer.Option(None, "--scorers", help="Comma-separated scorer labels to show (default: every /uncertainty channel)."),
-    half_width: float | None = typer.Option(None, "--half-width", help="Road half-width (m) for logs whose metadata has none (default 3)."),
-    port: int | None = typer.Option(None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."),
-    web_port: int | None = typer.Option(None, "--web-port", help="HTTP port of the web viewer (--serve; default: a free one)."),
+    logs: list[Path] = typer.Argument(
+        ..., help="Simulation or derived logs (.mcap); one recording each."
+    ),
+    save: Path | None = typer.Option(
+        None,
+        "--save",
+        help="Write OUT.rrd (one log) or one <simulation>.rrd per log into a folder (the default: LOG.rrd beside each log).",
+    ),
+    spawn: bool = typer.Option(
+        False, "--spawn", help="Open the native rerun viewer (bound to 127.0.0.1)."
+    ),
+    serve: bool = typer.Option(
+        False, "--serve", help="Serve the web viewer on 127.0.0.1 until Ctrl-C."
+    ),
+    results: Path | None = typer.Option(
+        None,
+        "--results",
+        help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal logs given.",
+    ),
+    confidence: float = typer.Option(
+        0.999, "--confidence", help="Confidence level of the thresholds drawn."
+    ),
+    protocol: str | None = typer.Option(
+        None,
+        "--protocol",
+        help="Protocol of the thresholds to take from --results when it holds several (default: corrected).",
+    ),
+    scorers: str | None = typer.Option(
+        None,
+        "--scorers",
+        help="Comma-separated scorer labels to show (default: every /uncertainty channel).",
+    ),
+    half_width: float | None = typer.Option(
+        None,
+        "--half-width",
+        help="Road half-width (m) for logs whose metadata has none (default 3).",
+    ),
+    port: int | None = typer.Option(
+        None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."
+    ),
+    web_port: int | None = typer.Option(
+        None, "--web-port", help="HTTP port of the web viewer (--serve; default: a free one)."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Replay logs in rerun: camera (with attention maps), scores with thresholds, steering, CTE,
@@ -47,22 +79,34 @@ def view(
         config=config,
         grpc_port=port,
         web_port=web_port,
-        scorers=None if scorers is None else tuple(x.strip() for x in scorers.split(",") if x.strip()),
+        scorers=None
+        if scorers is None
+        else tuple(x.strip() for x in scorers.split(",") if x.strip()),
     )
     result = run_view(request, quiet=quiet)
     for note in result.notes:
         console.print(f"[yellow]note:[/] {note}")
     for rec in result.recordings:
-        thresholds = ", ".join(f"{label} {t.value:.4g}" for label, t in rec.thresholds.items()) or "none"
+        thresholds = (
+            ", ".join(f"{label} {t.value:.4g}" for label, t in rec.thresholds.items()) or "none"
+        )
         alarms = ", ".join(f"{label} {n}" for label, n in rec.alarm_starts.items()) or "-"
-        attention = f", attention {sum(rec.attention_images.values())} images" if rec.attention_images else ""
+        attention = (
+            f", attention {sum(rec.attention_images.values())} images"
+            if rec.attention_images
+            else ""
+        )
         console.print(
             f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
             f"{rec.failures} failures, thresholds @ {confidence:g}: {thresholds}; alarms started: {alarms}; "
             f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"
         )
     written = ", ".join(map(str, result.outputs))
-    where = {"save": f"wrote {written}", "spawn": f"sent to the native viewer at {result.url}", "serve": f"web viewer at {result.url}"}[mode]
+    where = {
+        "save": f"wrote {written}",
+        "spawn": f"sent to the native viewer at {result.url}",
+        "serve": f"web viewer at {result.url}",
+    }[mode]
     console.print(f"{where}: {len(result.recordings)} recording(s) in {result.seconds:.2f} s")
     if mode == "serve" and result.viewer is not None:
         console.print("serving until Ctrl-C")

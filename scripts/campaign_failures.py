@@ -32,7 +32,9 @@ def main() -> None:
         row[0] += 1
         row[1] += frames
         row[2] += failures
-    print(f"{'role':10s} {'driving model':32s} {'condition':18s} {'runs':>4s} {'frames':>7s} {'failures':>8s}")
+    print(
+        f"{'role':10s} {'driving model':32s} {'condition':18s} {'runs':>4s} {'frames':>7s} {'failures':>8s}"
+    )
     total = [0, 0, 0]
     for (role, model, condition), (runs, frames, failures) in sorted(rows.items()):
         print(f"{role:10s} {model:32s} {condition:18s} {runs:4d} {frames:7d} {failures:8d}")

@@ -32,7 +32,12 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("log", nargs="?", default="sample_logs/mutant.mcap")
     parser.add_argument("--frames", type=int, default=120)
-    parser.add_argument("--start", type=int, default=250, help="first frame (the default window holds the mutant's failure)")
+    parser.add_argument(
+        "--start",
+        type=int,
+        default=250,
+        help="first frame (the default window holds the mutant's failure)",
+    )
     parser.add_argument("--out", default="sample_logs/udacity-example")
     args = parser.parse_args()
     out = Path(args.out)
@@ -40,7 +45,9 @@ def main() -> None:
     (out / "IMG").mkdir(parents=True)
     table = read_frame_table(args.log).df.slice(args.start, args.frames)
     with LogReader(args.log) as reader:
-        jpegs = [j for batch in reader.iter_camera(64) for j in batch.jpeg][args.start : args.start + args.frames]
+        jpegs = [j for batch in reader.iter_camera(64) for j in batch.jpeg][
+            args.start : args.start + args.frames
+        ]
     start = datetime(2021, 2, 3, 12, 0, 0)
     rows, obes, distance = [], 0, 0.0
     previous = False

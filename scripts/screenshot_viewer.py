@@ -60,12 +60,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("logs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "images" / "viewer.png")
-    parser.add_argument("--at", type=float, default=None, help="time (s) to show; default: first alarm")
+    parser.add_argument(
+        "--at", type=float, default=None, help="time (s) to show; default: first alarm"
+    )
     parser.add_argument("--confidence", type=float, default=0.999)
     parser.add_argument("--results", type=Path, default=None)
-    parser.add_argument("--scorers", default=None, help="comma-separated scorer labels to show (default: all)")
+    parser.add_argument(
+        "--scorers", default=None, help="comma-separated scorer labels to show (default: all)"
+    )
     parser.add_argument("--size", default="1600x900", help="window size in points")
-    parser.add_argument("--settle", type=float, default=20.0, help="seconds to let the software renderer draw")
+    parser.add_argument(
+        "--settle", type=float, default=20.0, help="seconds to let the software renderer draw"
+    )
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
 
@@ -87,9 +93,9 @@ def main() -> int:
     from workbench.io import read_frame_table
     from workbench.viz.recording import recording_id
 
-    anomalous = [(p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"] or list(
-        zip(args.logs, result.recordings, strict=True)
-    )
+    anomalous = [
+        (p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"
+    ] or list(zip(args.logs, result.recordings, strict=True))
     path, rec = anomalous[0]
     shown = recording_id(rec.name)
     at = args.at
@@ -112,7 +118,16 @@ def main() -> int:
     xvfb = _start_xvfb(width, height, env)
     port = free_port()
     viewer = subprocess.Popen(
-        [rerun_executable(), "--bind", "127.0.0.1", "--port", str(port), "--window-size", args.size, "--hide-welcome-screen"],
+        [
+            rerun_executable(),
+            "--bind",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--window-size",
+            args.size,
+            "--hide-welcome-screen",
+        ],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=open(work / "viewer.log", "w"),  # noqa: SIM115 - closed with the process
@@ -120,7 +135,9 @@ def main() -> int:
     try:
         wait_for_port(port, timeout_s=60, process=viewer)
         if shutil.which("xdotool"):
-            subprocess.run(["xdotool", "mousemove", str(width - 2), str(height - 2)], env=env, check=False)
+            subprocess.run(
+                ["xdotool", "mousemove", str(width - 2), str(height - 2)], env=env, check=False
+            )
         from rerun.experimental import ViewerClient
 
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
@@ -159,11 +176,17 @@ def main() -> int:
 
         image = cv2.imread(str(shot))
         if image.shape[1] > width:
-            image = cv2.resize(image, (width, round(image.shape[0] * width / image.shape[1])), interpolation=cv2.INTER_AREA)
+            image = cv2.resize(
+                image,
+                (width, round(image.shape[0] * width / image.shape[1])),
+                interpolation=cv2.INTER_AREA,
+            )
         # A 256-colour palette keeps the UI crisp at a third of the bytes.
         from PIL import Image
 
-        palette = Image.fromarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB)).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+        palette = Image.fromarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB)).quantize(
+            colors=256, method=Image.Quantize.MEDIANCUT
+        )
         palette.save(args.out, optimize=True)
         print(f"wrote {args.out} ({image.shape[1]}x{image.shape[0]})")
         return 0

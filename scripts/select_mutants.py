@@ -28,14 +28,20 @@ def main() -> None:
     parser.add_argument("--min-laps", type=float, default=0.05)
     parser.add_argument("--max-failures", type=int, default=5)
     parser.add_argument("--laps", type=float, default=1.0)
-    parser.add_argument("--max-keep", type=int, default=3, help="keep at most this many (sample_logs size budget)")
+    parser.add_argument(
+        "--max-keep", type=int, default=3, help="keep at most this many (sample_logs size budget)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     kept = 0
-    print(f"{'mutant':40s} {'laps':>5s} {'fail':>4s} {'before 1st':>10s} {'mean|cte|':>9s}  verdict")
+    print(
+        f"{'mutant':40s} {'laps':>5s} {'fail':>4s} {'before 1st':>10s} {'mean|cte|':>9s}  verdict"
+    )
     for path in args.candidates:
         check = drive_check(path, laps=args.laps)
-        drives = check.laps_before_first_failure >= args.min_laps and check.failures <= args.max_failures
+        drives = (
+            check.laps_before_first_failure >= args.min_laps and check.failures <= args.max_failures
+        )
         keep = drives and kept < args.max_keep
         if keep:
             verdict = "kept"
@@ -45,12 +51,16 @@ def main() -> None:
             verdict = "dropped: fails too often"
         else:
             verdict = "dropped: enough kept"
-        print(f"{path.stem:40s} {check.laps:5.2f} {check.failures:4d} {check.laps_before_first_failure:10.2f} {check.mean_abs_cte:9.2f}  {verdict}")
+        print(
+            f"{path.stem:40s} {check.laps:5.2f} {check.failures:4d} {check.laps_before_first_failure:10.2f} {check.mean_abs_cte:9.2f}  {verdict}"
+        )
         if keep:
             kept += 1
             args.keep_into.mkdir(parents=True, exist_ok=True)
             for suffix in (".safetensors", ".json"):
-                shutil.copy2(path.with_suffix(suffix), args.keep_into / path.with_suffix(suffix).name)
+                shutil.copy2(
+                    path.with_suffix(suffix), args.keep_into / path.with_suffix(suffix).name
+                )
     if not kept:
         sys.exit("no mutant still drives part of a lap")
 

@@ -79,12 +79,24 @@ def make_simulation(**kwargs) -> Simulation:
 def write_log(path: Path, sim: Simulation) -> Path:
     """Write ``sim`` as a real MCAP log at ``path`` with every contract channel."""
     info = SimulationInfo(
-        name=sim.name, benchmark=sim.benchmark, role=sim.role, origin="test-factory", fps=sim.fps, seed=sim.seed
+        name=sim.name,
+        benchmark=sim.benchmark,
+        role=sim.role,
+        origin="test-factory",
+        fps=sim.fps,
+        seed=sim.seed,
     )
-    frames = [make_jpeg(sim.seed * 100_003 + i, *sim.image_shape) for i in range(min(sim.n_frames, sim.distinct_frames))]
+    frames = [
+        make_jpeg(sim.seed * 100_003 + i, *sim.image_shape)
+        for i in range(min(sim.n_frames, sim.distinct_frames))
+    ]
     with LogWriter(path, info) as log:
-        log.condition(0, "nominal" if sim.role == "nominal" else "fog", 0.0 if sim.role == "nominal" else 0.5)
-        for i, (t, steer, cte, off) in enumerate(zip(sim.t_ns, sim.steering, sim.cte, sim.off_track, strict=True)):
+        log.condition(
+            0, "nominal" if sim.role == "nominal" else "fog", 0.0 if sim.role == "nominal" else 0.5
+        )
+        for i, (t, steer, cte, off) in enumerate(
+            zip(sim.t_ns, sim.steering, sim.cte, sim.off_track, strict=True)
+        ):
             log.camera(int(t), frames[i % len(frames)])
             log.scalar(ch.STEERING, int(t), float(steer))
             log.scalar(ch.THROTTLE, int(t), 0.3)
@@ -197,4 +209,6 @@ def rerun_mcap_check(path: Path) -> subprocess.CompletedProcess:
     """Run ``rerun mcap check`` (the CLI in the rerun-sdk wheel) on ``path``."""
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     assert rerun, "the rerun CLI (rerun-sdk) is not installed"
-    return subprocess.run([rerun, "mcap", "check", str(path)], capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [rerun, "mcap", "check", str(path)], capture_output=True, text=True, timeout=120
+    )

@@ -11,7 +11,9 @@ from collections.abc import Callable, Iterator
 
 
 @contextlib.contextmanager
-def progress_bar(total: int | None, description: str, *, quiet: bool = False) -> Iterator[Callable[[int], None]]:
+def progress_bar(
+    total: int | None, description: str, *, quiet: bool = False
+) -> Iterator[Callable[[int], None]]:
     """Yield ``advance(n)``; shows a rich bar on stderr unless ``quiet``."""
     if quiet:
         yield lambda n=1: None

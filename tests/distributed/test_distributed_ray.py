@@ -27,7 +27,10 @@ def test_ray_executor_matches_the_local_executor(tmp_path):
     ray = pytest.importorskip("ray")
     specs = tiny_specs(write_models(tmp_path / "models"))
     logs = [
-        write_log(tmp_path / "in" / f"s{i}.mcap", make_simulation(n_frames=6, image_shape=(40, 80), name=f"s{i}", seed=i))
+        write_log(
+            tmp_path / "in" / f"s{i}.mcap",
+            make_simulation(n_frames=6, image_shape=(40, 80), name=f"s{i}", seed=i),
+        )
         for i in range(2)
     ]
     chosen = [specs["deep_ensemble"], specs["mc_dropout"], specs["thirdeye"]]

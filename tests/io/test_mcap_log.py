@@ -15,7 +15,9 @@ from workbench.io.schemas import SCHEMA_DIR, schema_bytes
 
 
 def _info(**kw):
-    return SimulationInfo(**{"name": "s", "benchmark": "b", "role": "nominal", "origin": "test", **kw})
+    return SimulationInfo(
+        **{"name": "s", "benchmark": "b", "role": "nominal", "origin": "test", **kw}
+    )
 
 
 def test_every_channel_round_trips(tmp_path):
@@ -55,13 +57,20 @@ def test_every_channel_round_trips(tmp_path):
 
 
 def test_files_are_indexed_compressed_and_pass_rerun_check(tmp_path):
-    path = write_log(tmp_path / "log.mcap", make_simulation(n_frames=40, onsets=[25], scores={"x": np.ones(40)}))
+    path = write_log(
+        tmp_path / "log.mcap", make_simulation(n_frames=40, onsets=[25], scores={"x": np.ones(40)})
+    )
     with LogReader(path) as reader:
         summary = reader._summary
         assert summary.chunk_indexes and all(c.compression == "zstd" for c in summary.chunk_indexes)
         assert all(c.message_index_offsets for c in summary.chunk_indexes)
         # one topic and a time range without scanning: only messages in range come back
-        times = [m.log_time for _s, _c, m in reader.iter_raw([ch.STEERING], start_ns=500_000_000, end_ns=1_000_000_000)]
+        times = [
+            m.log_time
+            for _s, _c, m in reader.iter_raw(
+                [ch.STEERING], start_ns=500_000_000, end_ns=1_000_000_000
+            )
+        ]
         assert times == [int(round(i * 1e9 / 20)) for i in range(10, 20)]
     result = rerun_mcap_check(path)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -70,7 +79,9 @@ def test_files_are_indexed_compressed_and_pass_rerun_check(tmp_path):
 def test_writer_embeds_the_schema_files(tmp_path):
     path = write_log(tmp_path / "log.mcap", make_simulation(n_frames=3))
     with LogReader(path) as reader:
-        embedded = {s.name: s.data for s in reader._summary.schemas.values() if s.encoding == "jsonschema"}
+        embedded = {
+            s.name: s.data for s in reader._summary.schemas.values() if s.encoding == "jsonschema"
+        }
     for name in ("workbench.Scalar", "workbench.Flag", "workbench.Condition"):
         assert embedded[name] == schema_bytes(name) == (SCHEMA_DIR / f"{name}.json").read_bytes()
 
@@ -126,7 +137,9 @@ def test_log_without_camera_or_metadata(tmp_path):
     no_camera = tmp_path / "nocam.mcap"
     with LogWriter(no_camera, _info()) as log:
         log.scalar(ch.CTE, 0, 0.0)
-    with pytest.raises(MissingChannelError, match=r"nocam.mcap: no messages on topic '/camera/front'.*/track/cte"):
+    with pytest.raises(
+        MissingChannelError, match=r"nocam.mcap: no messages on topic '/camera/front'.*/track/cte"
+    ):
         read_frame_table(no_camera)
     no_meta = tmp_path / "nometa.mcap"
     with LogWriter(no_meta, None) as log:
@@ -138,7 +151,16 @@ def test_log_without_camera_or_metadata(tmp_path):
 def test_metadata_record_is_validated(tmp_path):
     path = tmp_path / "bad_meta.mcap"
     with LogWriter(path, None) as log:
-        log.metadata("simulation", {"name": "s", "benchmark": "b", "role": "sideways", "origin": "x", "workbench_version": "0"})
+        log.metadata(
+            "simulation",
+            {
+                "name": "s",
+                "benchmark": "b",
+                "role": "sideways",
+                "origin": "x",
+                "workbench_version": "0",
+            },
+        )
         log.camera(0, make_jpeg(0))
     with pytest.raises(SchemaError, match="role"):
         read_frame_table(path)
@@ -173,7 +195,10 @@ def test_metadata_values_are_strings_readable_in_foxglove(tmp_path):
 def test_parquet_cache_of_frame_tables(tmp_path):
     from workbench.io import read_frame_table_cached
 
-    path = write_log(tmp_path / "log.mcap", make_simulation(n_frames=12, onsets=[6], scores={"x": np.arange(12.0)}))
+    path = write_log(
+        tmp_path / "log.mcap",
+        make_simulation(n_frames=12, onsets=[6], scores={"x": np.arange(12.0)}),
+    )
     first = read_frame_table_cached(path, tmp_path / "cache")
     assert len(list((tmp_path / "cache").glob("*.parquet"))) == 1
     again = read_frame_table_cached(path, tmp_path / "cache")  # from the cache

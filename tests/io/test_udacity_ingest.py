@@ -20,23 +20,34 @@ def test_original_variant_with_each_path_style(tmp_path, path_style):
     folder = write_udacity_log(tmp_path / "track1-nominal", "original", 10, path_style=path_style)
     out = tmp_path / "out.mcap"
     result = _ingest(folder, out)
-    assert (result.frames, result.variant, result.timestamp_source) == (10, "original", "image file names")
+    assert (result.frames, result.variant, result.timestamp_source) == (
+        10,
+        "original",
+        "image file names",
+    )
     table = read_frame_table(out)
     assert table.simulation.name == "track1-nominal" and table.simulation.role == "nominal"
-    assert table.simulation.origin == "udacity-csv" and table.simulation.extra["csv_variant"] == "original"
+    assert (
+        table.simulation.origin == "udacity-csv"
+        and table.simulation.extra["csv_variant"] == "original"
+    )
     # names carry ms timestamps 50 ms apart
     assert table.df["t_ns"].to_list() == [i * 50_000_000 for i in range(10)]
     assert table.df["speed"].to_list() == [25.1] * 10
     assert table.df["off_track"].null_count() == 10  # the original variant has no crashed column
     with LogReader(out) as reader:
         jpegs = [j for batch in reader.iter_camera() for j in batch.jpeg]
-    assert jpegs == [(folder / "IMG" / image_name(i, "timestamped")).read_bytes() for i in range(10)]
+    assert jpegs == [
+        (folder / "IMG" / image_name(i, "timestamped")).read_bytes() for i in range(10)
+    ]
     assert rerun_mcap_check(out).returncode == 0
 
 
 def test_headerless_original(tmp_path):
     folder = write_udacity_log(tmp_path / "run", "original", 6, header=False)
-    result = _ingest(folder / "driving_log.csv", tmp_path / "o.mcap", benchmark="icse20", role="anomalous")
+    result = _ingest(
+        folder / "driving_log.csv", tmp_path / "o.mcap", benchmark="icse20", role="anomalous"
+    )
     assert result.frames == 6
     table = read_frame_table(tmp_path / "o.mcap")
     assert (table.simulation.benchmark, table.simulation.role) == ("icse20", "anomalous")
@@ -44,7 +55,9 @@ def test_headerless_original(tmp_path):
 
 
 def test_icse20_variant_maps_crashed_to_off_track(tmp_path):
-    folder = write_udacity_log(tmp_path / "DAVE2-Track1-Fog", "icse20", 12, names="fork", crashed=[5, 6, 7, 10])
+    folder = write_udacity_log(
+        tmp_path / "DAVE2-Track1-Fog", "icse20", 12, names="fork", crashed=[5, 6, 7, 10]
+    )
     result = _ingest(folder, tmp_path / "o.mcap")
     assert result.variant == "icse20" and result.failures == 2
     table = read_frame_table(tmp_path / "o.mcap")
@@ -55,11 +68,22 @@ def test_icse20_variant_maps_crashed_to_off_track(tmp_path):
 
 def test_uq21_variant_time_column_spreads_frames_of_a_second(tmp_path):
     # plain image names: timestamps come from the whole-second time column
-    folder = write_udacity_log(tmp_path / "sim", "uq21", 8, names="plain", seconds_per_row=[3, 3, 3, 3, 4, 4, 5, 5])
+    folder = write_udacity_log(
+        tmp_path / "sim", "uq21", 8, names="plain", seconds_per_row=[3, 3, 3, 3, 4, 4, 5, 5]
+    )
     result = _ingest(folder, tmp_path / "o.mcap")
     assert result.timestamp_source == "time column"
     t = read_frame_table(tmp_path / "o.mcap").df["t_ns"].to_list()
-    assert t == [0, 250_000_000, 500_000_000, 750_000_000, 1_000_000_000, 1_500_000_000, 2_000_000_000, 2_500_000_000]
+    assert t == [
+        0,
+        250_000_000,
+        500_000_000,
+        750_000_000,
+        1_000_000_000,
+        1_500_000_000,
+        2_000_000_000,
+        2_500_000_000,
+    ]
     df = read_frame_table(tmp_path / "o.mcap").df
     assert df["cte"].to_list() == pytest.approx([0.05 * i for i in range(8)])
 
@@ -70,16 +94,20 @@ def test_fps_is_required_without_timestamps_and_used_when_given(tmp_path):
         _ingest(folder, tmp_path / "o.mcap")
     assert not (tmp_path / "o.mcap").exists()
     _ingest(folder, tmp_path / "o.mcap", fps=10)
-    assert read_frame_table(tmp_path / "o.mcap").df["t_ns"].to_list() == [i * 100_000_000 for i in range(5)]
+    assert read_frame_table(tmp_path / "o.mcap").df["t_ns"].to_list() == [
+        i * 100_000_000 for i in range(5)
+    ]
 
 
 def test_column_names_are_normalised():
     assert normalise_column(" Steering Angle ") == "steering"
     assert normalise_column("FrameId") == "frame_id"
     assert normalise_column("tot_OBEs") == "tot_obes"
-    assert timestamp_from_name("center_2016_12_01_13_30_48_287.jpg") - timestamp_from_name(
-        "center_2016_12_01_13_30_47_287.jpg"
-    ) == 1_000_000_000
+    assert (
+        timestamp_from_name("center_2016_12_01_13_30_48_287.jpg")
+        - timestamp_from_name("center_2016_12_01_13_30_47_287.jpg")
+        == 1_000_000_000
+    )
 
 
 # -- bad input ---------------------------------------------------------------------------------
@@ -89,7 +117,9 @@ def test_missing_image_is_an_error_unless_skipped(tmp_path):
     folder = write_udacity_log(tmp_path / "sim", "original", 6)
     (folder / "IMG" / image_name(3, "timestamped")).unlink()
     out = tmp_path / "o.mcap"
-    with pytest.raises(LogFormatError, match=r"line 5: image 'center_.*' not found .*--skip-missing-images"):
+    with pytest.raises(
+        LogFormatError, match=r"line 5: image 'center_.*' not found .*--skip-missing-images"
+    ):
         _ingest(folder, out)
     assert not out.exists()
     result = _ingest(folder, out, skip_missing_images=True)
@@ -113,7 +143,9 @@ def test_malformed_row_names_its_line(tmp_path):
     lines = csv.read_text().splitlines()
     lines[2] = lines[2].replace("0.3", "fast")
     csv.write_text("\n".join(lines) + "\n")
-    with pytest.raises(LogFormatError, match="line 3: column 'throttle': expected a number, got 'fast'"):
+    with pytest.raises(
+        LogFormatError, match="line 3: column 'throttle': expected a number, got 'fast'"
+    ):
         _ingest(folder, tmp_path / "o.mcap")
     lines[2] = "a,b"
     csv.write_text("\n".join(lines) + "\n")
@@ -127,7 +159,9 @@ def test_empty_csv_and_unknown_columns(tmp_path):
     (folder / "driving_log.csv").write_text("")
     with pytest.raises(LogFormatError, match="empty CSV"):
         _ingest(folder, tmp_path / "o.mcap")
-    (folder / "driving_log.csv").write_text("center,left,right,steering,throttle,brake,speed,gear\n")
+    (folder / "driving_log.csv").write_text(
+        "center,left,right,steering,throttle,brake,speed,gear\n"
+    )
     with pytest.raises(LogFormatError, match="unknown columns: gear"):
         _ingest(folder, tmp_path / "o.mcap")
     empty_folder = tmp_path / "no-csv-here"
@@ -161,7 +195,12 @@ def test_shipped_udacity_example_ingests(tmp_path):
     if not folder.is_dir():
         pytest.skip("sample_logs/udacity-example not generated")
     result = _ingest(folder, tmp_path / "example.mcap")
-    assert (result.variant, result.timestamp_source, result.frames, result.failures) == ("uq21", "image file names", 120, 1)
+    assert (result.variant, result.timestamp_source, result.frames, result.failures) == (
+        "uq21",
+        "image file names",
+        120,
+        1,
+    )
     table = read_frame_table(tmp_path / "example.mcap")
     assert table.measured_fps() == pytest.approx(20.0)
     assert table.df["cte"].null_count() == 0 and table.df["off_track"].sum() > 0

@@ -25,7 +25,9 @@ def write_road_log(path: Path, n_frames: int = 48, seed: int = 0, fps: float = 2
     """A nominal log of ``n_frames`` frames with steering drawn uniformly in [-0.6, 0.6]."""
     rng = np.random.default_rng(seed)
     steering = rng.uniform(-0.6, 0.6, n_frames)
-    info = SimulationInfo(name=path.stem, benchmark="test", role="nominal", origin="test-road", fps=fps, seed=seed)
+    info = SimulationInfo(
+        name=path.stem, benchmark="test", role="nominal", origin="test-road", fps=fps, seed=seed
+    )
     with LogWriter(path, info) as log:
         log.condition(0, "nominal", 0.0)
         for i, value in enumerate(steering):

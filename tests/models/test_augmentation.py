@@ -78,7 +78,9 @@ def test_augmentation_touches_about_sixty_percent():
     out, _ = augment_batch(images, np.zeros(400, np.float32), rng, AugmentConfig(flip=False))
     touched = np.array([not np.array_equal(o, i) for o, i in zip(out, images, strict=True)])
     assert 0.5 < touched.mean() < 0.7
-    none, _ = augment_batch(images[:20], np.zeros(20, np.float32), rng, AugmentConfig(probability=0.0))
+    none, _ = augment_batch(
+        images[:20], np.zeros(20, np.float32), rng, AugmentConfig(probability=0.0)
+    )
     assert np.array_equal(none, images[:20])
 
 

@@ -26,7 +26,12 @@ from workbench.models.preprocessing import preprocess_batch
 def _save(path, seed=0, **config):
     torch.manual_seed(seed)
     model = Dave2(Dave2Config(**config))
-    card = {"architecture": "dave2", "config": model.config.to_dict(), "val_loss": 0.01, "seed": seed}
+    card = {
+        "architecture": "dave2",
+        "config": model.config.to_dict(),
+        "val_loss": 0.01,
+        "seed": seed,
+    }
     return model, save_checkpoint(model, path, card)
 
 
@@ -35,7 +40,9 @@ def test_round_trip_keeps_weights_config_and_card(tmp_path):
     assert path.name == "m.safetensors" and (tmp_path / "m.json").exists()
     loaded, card = load_checkpoint(path, expect="dave2")
     assert card["val_loss"] == 0.01 and loaded.config == model.config and not loaded.training
-    for (name, a), (_, b) in zip(model.state_dict().items(), loaded.state_dict().items(), strict=True):
+    for (name, a), (_, b) in zip(
+        model.state_dict().items(), loaded.state_dict().items(), strict=True
+    ):
         assert torch.equal(a, b), name
     x = preprocess_batch(np.stack([road_frame(0.2)]))
     model.eval()

@@ -28,6 +28,8 @@ def test_train_dave2_writes_a_mutant_checkpoint(tmp_path):
 
 def test_train_dave2_reports_a_bad_mutant_without_traceback(tmp_path):
     log = write_road_log(tmp_path / "road.mcap", n_frames=4)
-    result = runner.invoke(app, ["train", "dave2", str(log), "--out", str(tmp_path / "m"), "--mutant", "oops:1"])
+    result = runner.invoke(
+        app, ["train", "dave2", str(log), "--out", str(tmp_path / "m"), "--mutant", "oops:1"]
+    )
     assert result.exit_code == 1
     assert "unknown mutation operator" in result.output and "Traceback" not in result.output

@@ -80,7 +80,9 @@ def test_preprocessing_crops_sky_and_hood_and_keeps_left_right():
     # Y of pure red = 0.299 * 255 = 76
     assert yuv_red[0] == 76
     out = to_network_input(small)
-    np.testing.assert_allclose(out[:, :80], np.broadcast_to(yuv_red.astype(np.float32) / 127.5 - 1, (80, 80, 3)), atol=1e-6)
+    np.testing.assert_allclose(
+        out[:, :80], np.broadcast_to(yuv_red.astype(np.float32) / 127.5 - 1, (80, 80, 3)), atol=1e-6
+    )
     assert out.min() >= -1.0 and out.max() <= 1.0
 
 

@@ -7,11 +7,19 @@ from pathlib import Path
 
 import pytest
 
-MEMBER = Path(__file__).resolve().parents[2] / "sample_logs" / "models" / "dave2-de5" / "member_00.safetensors"
+MEMBER = (
+    Path(__file__).resolve().parents[2]
+    / "sample_logs"
+    / "models"
+    / "dave2-de5"
+    / "member_00.safetensors"
+)
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not MEMBER.exists(), reason="sample_logs/models not generated (scripts/make_sample_logs.sh)")
+@pytest.mark.skipif(
+    not MEMBER.exists(), reason="sample_logs/models not generated (scripts/make_sample_logs.sh)"
+)
 def test_nominal_dave2_drives_three_laps_without_failure():
     from workbench.pipeline.train import drive_check
 

@@ -15,7 +15,12 @@ from workbench.models.preprocessing import crop_resize, small_batch_to_tensor
 from workbench.models.training import TrainConfig, train_dave2
 
 BASE_TRAIN = TrainConfig(
-    epochs=3, batch_size=8, learning_rate=1e-3, min_delta=0.0, max_steps_per_epoch=4, augment=AugmentConfig(probability=0.0)
+    epochs=3,
+    batch_size=8,
+    learning_rate=1e-3,
+    min_delta=0.0,
+    max_steps_per_epoch=4,
+    augment=AugmentConfig(probability=0.0),
 )
 BASE_MODEL = Dave2Config()
 

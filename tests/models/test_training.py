@@ -51,19 +51,34 @@ def test_swap_labels_permutes_only_the_chosen_fraction():
 def test_a_few_steps_lower_the_loss():
     images, steering = _data()
     torch.manual_seed(0)
-    before = evaluate_loss(Dave2(), small_batch_to_tensor(images), torch.from_numpy(steering), "mse")
-    config = TrainConfig(epochs=6, batch_size=16, learning_rate=1e-3, augment=NO_AUGMENT, early_stopping=False, seed=0)
+    before = evaluate_loss(
+        Dave2(), small_batch_to_tensor(images), torch.from_numpy(steering), "mse"
+    )
+    config = TrainConfig(
+        epochs=6,
+        batch_size=16,
+        learning_rate=1e-3,
+        augment=NO_AUGMENT,
+        early_stopping=False,
+        seed=0,
+    )
     result = train_dave2(images, steering, config)
-    after = evaluate_loss(result.model, small_batch_to_tensor(images), torch.from_numpy(steering), "mse")
+    after = evaluate_loss(
+        result.model, small_batch_to_tensor(images), torch.from_numpy(steering), "mse"
+    )
     assert after < 0.5 * before
-    assert len(result.history) == 6 and result.best_val_loss == min(r.val_loss for r in result.history)
+    assert len(result.history) == 6 and result.best_val_loss == min(
+        r.val_loss for r in result.history
+    )
     assert result.n_train == 32 and result.n_val == 8
 
 
 def test_early_stopping_stops_after_patience_epochs_without_improvement():
     images, steering = _data(20)
     # lr 0: the validation loss never moves, so only epoch 1 "improves"
-    config = TrainConfig(epochs=20, batch_size=8, patience=2, augment=NO_AUGMENT, max_steps_per_epoch=1)
+    config = TrainConfig(
+        epochs=20, batch_size=8, patience=2, augment=NO_AUGMENT, max_steps_per_epoch=1
+    )
     config = TrainConfig(**{**config.__dict__, "learning_rate": 1e-12})
     result = train_dave2(images, steering, config)
     assert result.stopped_early and len(result.history) == 3 and result.best_epoch == 1
@@ -102,7 +117,9 @@ def test_training_data_from_a_log(tmp_path):
 def test_a_log_without_steering_is_an_error(tmp_path):
     from tests.factories import make_simulation, write_log
 
-    path = write_log(tmp_path / "s.mcap", make_simulation(n_frames=5, onsets=[0], off_track_frames=5))
+    path = write_log(
+        tmp_path / "s.mcap", make_simulation(n_frames=5, onsets=[0], off_track_frames=5)
+    )
     with pytest.raises(LogFormatError, match="no usable training frame"):
         load_training_data([path])
 
@@ -121,4 +138,7 @@ def test_pipeline_writes_an_ensemble_with_cards(tmp_path):
     assert cards[0]["val_loss"] == pytest.approx(result.val_losses[0])
     assert cards[0]["preprocessing"]["resize"] == [80, 160]
     summary = json.loads((tmp_path / "de2" / "ensemble.json").read_text())
-    assert summary["seeds"] == [5, 6] and summary["members"] == ["member_00.safetensors", "member_01.safetensors"]
+    assert summary["seeds"] == [5, 6] and summary["members"] == [
+        "member_00.safetensors",
+        "member_01.safetensors",
+    ]

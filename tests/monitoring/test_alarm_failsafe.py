@@ -32,7 +32,11 @@ def test_equal_to_threshold_is_an_alarm():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(0, 10), min_size=1, max_size=60), st.floats(0, 10), st.sampled_from([0.25, 0.5, 1.0, 2.0]))
+@given(
+    st.lists(st.floats(0, 10), min_size=1, max_size=60),
+    st.floats(0, 10),
+    st.sampled_from([0.25, 0.5, 1.0, 2.0]),
+)
 def test_streaming_equals_vectorised(scores, threshold, window_s):
     t = (np.arange(len(scores)) * 1e9 / FPS).astype(np.int64)
     monitor = WindowMaxAlarm(threshold, window_s)
@@ -45,7 +49,18 @@ def test_failsafe_engages_on_alarm_and_releases_after_quiet_period():
     alarms = [False, True, True, False, False, False, False, False, True, False]
     actions = [failsafe.update(int(t), a) for t, a in zip(T[: len(alarms)], alarms, strict=True)]
     # engaged from frame 1; the last alarm at frame 2 (0.5 s) -> released at frame 6 (1.5 s)
-    assert [a.engaged for a in actions] == [False, True, True, True, True, True, False, False, True, True]
+    assert [a.engaged for a in actions] == [
+        False,
+        True,
+        True,
+        True,
+        True,
+        True,
+        False,
+        False,
+        True,
+        True,
+    ]
     assert [a.target_speed for a in actions][:3] == [None, 3.0, 3.0]
     assert failsafe.interventions == 2
 

@@ -26,21 +26,45 @@ def mcd_model(tmp_path):
 
     torch.manual_seed(0)
     model = Dave2(Dave2Config(dropout_rate=0.2))
-    return save_checkpoint(model, tmp_path / "mcd", {"architecture": "dave2", "config": model.config.to_dict()})
+    return save_checkpoint(
+        model, tmp_path / "mcd", {"architecture": "dave2", "config": model.config.to_dict()}
+    )
 
 
 def test_monitor_gets_the_threshold_of_its_label_protocol_and_confidence(tmp_path, mcd_model):
     results = _thresholds(
         tmp_path,
         [
-            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.5, "protocol": "workbench"},
-            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 9.0, "protocol": "icst2024"},
-            {"scorer": "mon", "benchmark": "ood", "confidence": 0.99, "threshold": 0.2, "protocol": "workbench"},
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.999,
+                "threshold": 0.5,
+                "protocol": "workbench",
+            },
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.999,
+                "threshold": 9.0,
+                "protocol": "icst2024",
+            },
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.99,
+                "threshold": 0.2,
+                "protocol": "workbench",
+            },
         ],
     )
-    monitor = build_monitor(f"mc_dropout:model={mcd_model},samples=4,label=mon", results, 0.999, failsafe="slow")
+    monitor = build_monitor(
+        f"mc_dropout:model={mcd_model},samples=4,label=mon", results, 0.999, failsafe="slow"
+    )
     assert monitor.config.threshold == 0.5 and monitor.label == "mon"
-    assert monitor.config.failsafe.mode == "slow" and monitor.config.calibration["benchmark"] == "ood"
+    assert (
+        monitor.config.failsafe.mode == "slow" and monitor.config.calibration["benchmark"] == "ood"
+    )
     frame = np.zeros((1, 160, 320, 3), np.uint8)
     assert monitor.scorer.score(frame)[monitor.scorer.outputs[0]].score.shape == (1,)
 
@@ -49,15 +73,32 @@ def test_ambiguous_or_missing_calibration_is_a_clear_error(tmp_path, mcd_model):
     results = _thresholds(
         tmp_path,
         [
-            {"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.5, "protocol": "workbench"},
-            {"scorer": "mon", "benchmark": "icse20", "confidence": 0.999, "threshold": 0.6, "protocol": "workbench"},
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.999,
+                "threshold": 0.5,
+                "protocol": "workbench",
+            },
+            {
+                "scorer": "mon",
+                "benchmark": "icse20",
+                "confidence": 0.999,
+                "threshold": 0.6,
+                "protocol": "workbench",
+            },
         ],
     )
     spec = f"mc_dropout:model={mcd_model},samples=4,label=mon"
-    with pytest.raises(CalibrationError, match="benchmarks \\['icse20', 'ood'\\]; choose one with --calibration-benchmark"):
+    with pytest.raises(
+        CalibrationError,
+        match="benchmarks \\['icse20', 'ood'\\]; choose one with --calibration-benchmark",
+    ):
         build_monitor(spec, results, 0.999)
     assert build_monitor(spec, results, 0.999, benchmark="icse20").config.threshold == 0.6
-    with pytest.raises(CalibrationError, match="no threshold for scorer 'mon', benchmark 'ood', confidence 0.95"):
+    with pytest.raises(
+        CalibrationError, match="no threshold for scorer 'mon', benchmark 'ood', confidence 0.95"
+    ):
         build_monitor(spec, results, 0.95, benchmark="ood")
 
 
@@ -67,13 +108,32 @@ def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mc
     from cli.main import app
     from workbench.io import read_frame_table
 
-    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.0, "protocol": "workbench"}])
+    results = _thresholds(
+        tmp_path,
+        [
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.999,
+                "threshold": 0.0,
+                "protocol": "workbench",
+            }
+        ],
+    )
     out = tmp_path / "run.mcap"
     args = ["simulate", "--duration", "1.5", "--condition", "fog:0.5", "--out", str(out), "--quiet"]
-    monitor = ["--monitor", f"mc_dropout:model={mcd_model},samples=4,label=mon", "--calibration", str(results)]
+    monitor = [
+        "--monitor",
+        f"mc_dropout:model={mcd_model},samples=4,label=mon",
+        "--calibration",
+        str(results),
+    ]
     result = CliRunner().invoke(app, args + monitor + ["--failsafe", "stop"])
     assert result.exit_code == 0, result.output
-    assert "monitor mon: threshold 0 (confidence 0.999)" in result.output and "latency p50" in result.output
+    assert (
+        "monitor mon: threshold 0 (confidence 0.999)" in result.output
+        and "latency p50" in result.output
+    )
     df = read_frame_table(out).df
     assert df.height == 30 and (df["score:mon:threshold"] == 0.0).all()
     assert df["score:mon:alarm"].to_list() == (df["score:mon"] > 0).to_list()
@@ -86,16 +146,40 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
 
     from cli.main import app
 
-    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.999, "threshold": 0.0, "protocol": "workbench"}])
+    results = _thresholds(
+        tmp_path,
+        [
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.999,
+                "threshold": 0.0,
+                "protocol": "workbench",
+            }
+        ],
+    )
     campaign = tmp_path / "c.toml"
-    campaign.write_text('duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n')
+    campaign.write_text(
+        'duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n'
+    )
     out = tmp_path / "study"
-    args = ["study", "failsafe", "--campaign", str(campaign), "--monitor", f"mc_dropout:model={mcd_model},samples=4,label=mon"]
-    result = CliRunner().invoke(app, args + ["--calibration", str(results), "--out", str(out), "--only", "fog", "--quiet"])
+    args = [
+        "study",
+        "failsafe",
+        "--campaign",
+        str(campaign),
+        "--monitor",
+        f"mc_dropout:model={mcd_model},samples=4,label=mon",
+    ]
+    result = CliRunner().invoke(
+        app, args + ["--calibration", str(results), "--out", str(out), "--only", "fog", "--quiet"]
+    )
     assert result.exit_code == 0, result.output
     assert "threshold 0 (mon at 0.999)" in result.output
     assert sorted(p.name for p in (out / "failsafe").iterdir()) == ["a-fog-0.5.mcap"]
-    none = CliRunner().invoke(app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"])
+    none = CliRunner().invoke(
+        app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"]
+    )
     assert none.exit_code == 2 and "no run matches --only snow" in none.output
 
 
@@ -109,8 +193,25 @@ def test_monitor_options_check_what_goes_together_and_build_fresh_monitors(tmp_p
     for lonely in ({"calibration": tmp_path}, {"failsafe": "slow"}):
         with pytest.raises(UsageError, match="go with --monitor SCORER"):
             MonitorOptions(**lonely)
-    results = _thresholds(tmp_path, [{"scorer": "mon", "benchmark": "ood", "confidence": 0.99, "threshold": 0.3, "protocol": "workbench"}])
-    options = MonitorOptions(f"mc_dropout:model={mcd_model},samples=4,label=mon", results, 0.99, failsafe="stop", quiet_s=1.0)
+    results = _thresholds(
+        tmp_path,
+        [
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": 0.99,
+                "threshold": 0.3,
+                "protocol": "workbench",
+            }
+        ],
+    )
+    options = MonitorOptions(
+        f"mc_dropout:model={mcd_model},samples=4,label=mon",
+        results,
+        0.99,
+        failsafe="stop",
+        quiet_s=1.0,
+    )
     first, second = options.build(), options.build()
     assert first is not second and first.config.threshold == second.config.threshold == 0.3
     assert first.config.failsafe.mode == "stop" and first.config.failsafe.quiet_s == 1.0

@@ -19,16 +19,28 @@ def test_study_counts_prevented_failures_and_nominal_interventions(tmp_path):
             "duration_s": 16,
             "runs": [
                 {"name": "late-nominal", "role": "nominal", "track": "lake", "seed": 3},
-                {"name": "late-fog", "role": "anomalous", "track": "lake", "condition": "fog:0.3", "seed": 3},
+                {
+                    "name": "late-fog",
+                    "role": "anomalous",
+                    "track": "lake",
+                    "condition": "fog:0.3",
+                    "seed": 3,
+                },
             ],
         },
         tmp_path,
     )
 
     def monitor():
-        return OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("slow", safe_speed=3.0)))
+        return OnlineMonitor(
+            BrightnessScorer(),
+            "sky",
+            MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("slow", safe_speed=3.0)),
+        )
 
-    study = failsafe_study(runs, monitor, tmp_path / "study", driver_for=lambda run: LateExpert("lake"), quiet=True)
+    study = failsafe_study(
+        runs, monitor, tmp_path / "study", driver_for=lambda run: LateExpert("lake"), quiet=True
+    )
     table = study.table
     assert table["simulation"].to_list() == ["late-nominal", "late-fog"]
     assert (table["failures_without"] >= 1).all() and (table["failures_with"] == 0).all()

@@ -55,7 +55,9 @@ SPEC = EpisodeSpec(track="lake", duration_s=16, speed=8.0, seed=3)
 
 def _run(monitor, log=None):
     recorder = McapRecorder(log, SPEC.jpeg_quality) if log is not None else None
-    return run_episode(SPEC, LateExpert("lake"), monitors=[monitor] if monitor else [], recorder=recorder)
+    return run_episode(
+        SPEC, LateExpert("lake"), monitors=[monitor] if monitor else [], recorder=recorder
+    )
 
 
 @pytest.mark.slow
@@ -63,19 +65,29 @@ def test_failsafe_prevents_the_failures_of_the_same_run_without_it(tmp_path):
     baseline = _run(None)
     assert baseline.failures >= 1  # the late driver leaves the road at cruising speed
     # the sky is bright in nominal weather: a threshold below it keeps the alarm on
-    monitor = OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("slow", safe_speed=3.0)))
+    monitor = OnlineMonitor(
+        BrightnessScorer(),
+        "sky",
+        MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("slow", safe_speed=3.0)),
+    )
     protected = _run(monitor)
     assert protected.failures == 0
     assert monitor.report.interventions == 1 and monitor.report.alarms == 1
     # a monitor whose threshold is never crossed changes nothing
-    quiet = OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(threshold=1.0, failsafe=FailSafeConfig("slow")))
+    quiet = OnlineMonitor(
+        BrightnessScorer(), "sky", MonitorConfig(threshold=1.0, failsafe=FailSafeConfig("slow"))
+    )
     assert _run(quiet).failures == baseline.failures and quiet.report.interventions == 0
 
 
 @pytest.mark.slow
 def test_monitored_log_carries_score_threshold_and_alarm_channels(tmp_path):
     path = tmp_path / "monitored.mcap"
-    monitor = OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(threshold=0.1, confidence=0.999, failsafe=FailSafeConfig("stop")))
+    monitor = OnlineMonitor(
+        BrightnessScorer(),
+        "sky",
+        MonitorConfig(threshold=0.1, confidence=0.999, failsafe=FailSafeConfig("stop")),
+    )
     info = SimulationInfo(name="m", benchmark="b", role="anomalous", origin="workbench-sim")
     with LogWriter(path, info) as log:
         _run(monitor, log)
@@ -90,7 +102,10 @@ def test_monitored_log_carries_score_threshold_and_alarm_channels(tmp_path):
     with LogReader(path) as reader:
         topics = reader.topics()
         record = reader.metadata()["monitor"]
-    assert topics[ALARM_TOPIC].message_count == df.height and topics[FAILSAFE_TOPIC].message_count == df.height
+    assert (
+        topics[ALARM_TOPIC].message_count == df.height
+        and topics[FAILSAFE_TOPIC].message_count == df.height
+    )
     assert '"mode": "stop"' in record["failsafe"] and float(record["latency_ms_p50"]) > 0
     # stopped: the car brakes to a halt and stays there
     assert df["speed"][-1] == pytest.approx(0.0, abs=1e-6)

@@ -18,8 +18,33 @@ MODELS = shipped_models_dir()
 @pytest.mark.skipif(not (MODELS / "dave2-de5").is_dir(), reason="sample_logs/models not generated")
 def test_demo_scores_evaluates_reports_and_records(tmp_path, monkeypatch):
     logs = [
-        write_log(tmp_path / "nominal.mcap", make_simulation(n_frames=80, fps=20, name="nominal", benchmark="sample", role="nominal", image_shape=(160, 320), distinct_frames=80, seed=1)),
-        write_log(tmp_path / "fog.mcap", make_simulation(n_frames=100, fps=20, onsets=[70], name="fog", benchmark="sample", role="anomalous", image_shape=(160, 320), distinct_frames=100, seed=2)),
+        write_log(
+            tmp_path / "nominal.mcap",
+            make_simulation(
+                n_frames=80,
+                fps=20,
+                name="nominal",
+                benchmark="sample",
+                role="nominal",
+                image_shape=(160, 320),
+                distinct_frames=80,
+                seed=1,
+            ),
+        ),
+        write_log(
+            tmp_path / "fog.mcap",
+            make_simulation(
+                n_frames=100,
+                fps=20,
+                onsets=[70],
+                name="fog",
+                benchmark="sample",
+                role="anomalous",
+                image_shape=(160, 320),
+                distinct_frames=100,
+                seed=2,
+            ),
+        ),
     ]
     # as `workbench demo --out demo` from a folder of the user's: a relative --out
     (tmp_path / "work").mkdir()
@@ -27,7 +52,12 @@ def test_demo_scores_evaluates_reports_and_records(tmp_path, monkeypatch):
     shipped = sorted(MODELS.parent.rglob("*"))
     out = Path("demo")
     # the demo's scorers, made cheap: fewer MC-Dropout and SmoothGrad samples
-    cheap = ["deep_ensemble", "mc_dropout:samples=4", "selforacle:model={selforacle}", "thirdeye:smooth_samples=2"]
+    cheap = [
+        "deep_ensemble",
+        "mc_dropout:samples=4",
+        "selforacle:model={selforacle}",
+        "thirdeye:smooth_samples=2",
+    ]
     args = ["demo", *map(str, logs), "--out", str(out), "--selforacle-epochs", "1", "--quiet"]
     args += [item for spec in cheap for item in ("--scorer", spec)]
     result = CliRunner().invoke(app, args)

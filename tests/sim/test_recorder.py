@@ -58,7 +58,9 @@ def test_memory_recorder_gets_every_frame_the_condition_once_and_the_result() ->
 
 def test_ramped_condition_is_reported_every_frame_with_its_intensity() -> None:
     recorder = MemoryRecorder()
-    run_episode(replace(SPEC, condition="fog:ramp(0,1)"), _expert(), recorder=recorder, render=False)
+    run_episode(
+        replace(SPEC, condition="fog:ramp(0,1)"), _expert(), recorder=recorder, render=False
+    )
     intensities = [i for _, _, i in recorder.conditions]
     assert len(intensities) == 20 and intensities[0] == 0.0 and intensities[-1] == 1.0
     assert [t for t, _, _ in recorder.conditions] == [round(k * 1e9 / 20) for k in range(20)]
@@ -76,7 +78,9 @@ def test_the_mcap_recorder_writes_what_the_memory_recorder_is_told(tmp_path: Pat
     assert table["brake"].to_list() == [max(0.0, -t) for _, _, t, _ in memory.frames]
     with LogReader(tmp_path / "r.mcap") as reader:
         assert reader.topics()[channels.CAMERA].message_count == result.frames == 20
-        assert [m for _, m in reader.iter_json(channels.CONDITION)] == [{"name": "fog", "intensity": 0.4}]
+        assert [m for _, m in reader.iter_json(channels.CONDITION)] == [
+            {"name": "fog", "intensity": 0.4}
+        ]
         assert reader.metadata()[channels.EPISODE_METADATA]["frames"] == "20"
 
 

@@ -70,7 +70,10 @@ def test_fog_lowers_contrast_with_distance(scene: dict) -> None:
     ratios = {}
     for intensity in (0.3, 0.8):
         fog = _luma(frame(f"fog:{intensity}"))
-        ratios[intensity] = (contrast(fog, near) / contrast(nominal, near), contrast(fog, far) / contrast(nominal, far))
+        ratios[intensity] = (
+            contrast(fog, near) / contrast(nominal, near),
+            contrast(fog, far) / contrast(nominal, far),
+        )
         near_ratio, far_ratio = ratios[intensity]
         assert far_ratio < near_ratio < 1.0  # far away loses more contrast than near
     assert ratios[0.8][1] < ratios[0.3][1]  # denser fog, less contrast
@@ -85,7 +88,9 @@ def test_night_is_dark_with_lit_markings(scene: dict) -> None:
     night_ratio = night[scene["marking"] & mid].mean() / night[scene["asphalt"] & mid].mean()
     assert night_ratio > day_ratio  # retro-reflective markings stand out more than by day
     # the headlights light the road ahead more than the grass off to the side
-    assert night[scene["asphalt"] & (scene["distance"] < 8)].mean() > 3 * night[scene["grass"]].mean()
+    assert (
+        night[scene["asphalt"] & (scene["distance"] < 8)].mean() > 3 * night[scene["grass"]].mean()
+    )
 
 
 def test_rain_darkens_and_blurs(scene: dict) -> None:
@@ -94,7 +99,9 @@ def test_rain_darkens_and_blurs(scene: dict) -> None:
     assert _luma(rain).mean() < _luma(nominal).mean()
 
     def sharpness(image: np.ndarray) -> float:
-        return float(cv2.Laplacian(_luma(image).astype(np.float32), cv2.CV_32F)[scene["ground"]].var())
+        return float(
+            cv2.Laplacian(_luma(image).astype(np.float32), cv2.CV_32F)[scene["ground"]].var()
+        )
 
     assert sharpness(rain) < 0.5 * sharpness(nominal)
 
@@ -157,7 +164,9 @@ def test_a_new_condition_is_one_class_and_its_registration(scene: dict) -> None:
         far = scene["ground"] & (scene["distance"] > 30)
         # far ground turns to the dust colour; the red-blue balance of the whole frame shifts
         assert np.abs(dust[far] - Dust.haze).mean() < 20
-        assert (sepia[..., 0] - sepia[..., 2]).mean() > (scene["nominal"][..., 0] - scene["nominal"][..., 2]).mean() + 40
+        assert (sepia[..., 0] - sepia[..., 2]).mean() > (
+            scene["nominal"][..., 0] - scene["nominal"][..., 2]
+        ).mean() + 40
         assert np.array_equal(frame("fog:0.5"), frame("fog:0.5+dust:0"))  # at 0: no effect
     finally:
         del EFFECTS["dust"], EFFECTS["sepia"]

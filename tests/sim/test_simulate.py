@@ -34,10 +34,22 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
         topics = reader.topics()
         frames = next(reader.iter_camera(batch_size=4)).decode()
         episode_record = reader.metadata()["episode"]
-    assert (info.origin, info.simulator, info.track, info.condition) == ("workbench-sim", "workbench-lanekeeping", "oval", "fog:ramp(0,1)")
+    assert (info.origin, info.simulator, info.track, info.condition) == (
+        "workbench-sim",
+        "workbench-lanekeeping",
+        "oval",
+        "fog:ramp(0,1)",
+    )
     assert (info.driving_model, info.seed, info.fps) == ("expert", 0, 20.0)
     assert info.extra["spec"]["duration_s"] == 1.5 and len(info.extra["spec_hash"]) == 64
-    for topic in (channels.CAMERA, channels.STEERING, channels.THROTTLE, channels.SPEED, channels.CTE, channels.OFF_TRACK):
+    for topic in (
+        channels.CAMERA,
+        channels.STEERING,
+        channels.THROTTLE,
+        channels.SPEED,
+        channels.CTE,
+        channels.OFF_TRACK,
+    ):
         assert topics[topic].message_count == 30
     assert topics[channels.CONDITION].message_count == 30  # ramped: every frame
     assert frames.shape == (4, 160, 320, 3)
@@ -46,7 +58,11 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
     assert table.height == 30
     assert table["t_ns"].to_list()[:3] == [0, 50_000_000, 100_000_000]
     intensity = table["condition_intensity"].to_numpy()
-    assert intensity[0] == 0.0 and intensity[-1] == pytest.approx(1.0) and np.all(np.diff(intensity) > 0)
+    assert (
+        intensity[0] == 0.0
+        and intensity[-1] == pytest.approx(1.0)
+        and np.all(np.diff(intensity) > 0)
+    )
 
 
 def test_fixed_condition_is_logged_once(tmp_path: Path) -> None:
@@ -100,7 +116,23 @@ def test_monitor_logs_into_the_run(tmp_path: Path) -> None:
 
 def test_cli_single_run(tmp_path: Path) -> None:
     out = tmp_path / "cli.mcap"
-    result = runner.invoke(app, ["simulate", "--track", "oval", "--duration", "1", "--condition", "night", "--seed", "3", "--out", str(out), "--quiet"])
+    result = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--track",
+            "oval",
+            "--duration",
+            "1",
+            "--condition",
+            "night",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "20 frames" in result.output
     info = read_frame_table(out).simulation
@@ -108,9 +140,13 @@ def test_cli_single_run(tmp_path: Path) -> None:
 
 
 def test_cli_rejects_bad_input(tmp_path: Path) -> None:
-    bad = runner.invoke(app, ["simulate", "--track", "monza", "--out", str(tmp_path / "x.mcap"), "-q"])
+    bad = runner.invoke(
+        app, ["simulate", "--track", "monza", "--out", str(tmp_path / "x.mcap"), "-q"]
+    )
     assert bad.exit_code == 1 and "unknown track 'monza'" in bad.output
-    mixed = runner.invoke(app, ["simulate", "--campaign", "c.toml", "--track", "lake", "--out", str(tmp_path)])
+    mixed = runner.invoke(
+        app, ["simulate", "--campaign", "c.toml", "--track", "lake", "--out", str(tmp_path)]
+    )
     assert mixed.exit_code == 2 and "--track" in mixed.output
 
 
@@ -158,7 +194,9 @@ def fake_models(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
         return FakeModelDriver(path)
 
     monkeypatch.setattr(driving, "load_driver", load_driver)
-    monkeypatch.setattr(driving, "driver_sha256", lambda path: hashlib.sha256(Path(path).read_bytes()).hexdigest())
+    monkeypatch.setattr(
+        driving, "driver_sha256", lambda path: hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    )
     return loaded
 
 
@@ -182,8 +220,12 @@ def test_campaign_records_then_resumes(tmp_path: Path, fake_models: list[Path]) 
 
     # interrupted campaign: one log missing; another recorded with an older spec
     (out / "nominal-s1.mcap").unlink()
-    campaign.write_text(CAMPAIGN.replace('condition = ["fog:0.5", "night"]', 'condition = ["fog:0.6", "night"]'))
-    result = runner.invoke(app, ["simulate", "--campaign", str(campaign), "--out", str(out), "--quiet"])
+    campaign.write_text(
+        CAMPAIGN.replace('condition = ["fog:0.5", "night"]', 'condition = ["fog:0.6", "night"]')
+    )
+    result = runner.invoke(
+        app, ["simulate", "--campaign", str(campaign), "--out", str(out), "--quiet"]
+    )
     assert result.exit_code == 0, result.output
     assert "2 recorded" in result.output and "2 already there" in result.output
     assert (out / "nominal-s0.mcap").stat().st_mtime_ns == stamp  # skipped, untouched
@@ -248,15 +290,23 @@ def test_ray_campaign_records_the_same_bytes_as_local(tmp_path: Path) -> None:
 
 def test_campaign_command_and_its_alias_record_the_same_bytes(tmp_path: Path) -> None:
     campaign = tmp_path / "c.toml"
-    campaign.write_text('duration_s = 0.5\ntrack = "oval"\n[[runs]]\nname = "c-{condition}"\ncondition = ["nominal", "rain:0.6"]\n')
-    new = runner.invoke(app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "--quiet"])
+    campaign.write_text(
+        'duration_s = 0.5\ntrack = "oval"\n[[runs]]\nname = "c-{condition}"\ncondition = ["nominal", "rain:0.6"]\n'
+    )
+    new = runner.invoke(
+        app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "--quiet"]
+    )
     assert new.exit_code == 0, new.output
     assert "2 runs into" in new.output and "2 recorded" in new.output
-    alias = runner.invoke(app, ["simulate", "--campaign", str(campaign), "--out", str(tmp_path / "alias"), "-q"])
+    alias = runner.invoke(
+        app, ["simulate", "--campaign", str(campaign), "--out", str(tmp_path / "alias"), "-q"]
+    )
     assert alias.exit_code == 0, alias.output
     for name in ("c-nominal.mcap", "c-rain-0.6.mcap"):
         assert (tmp_path / "new" / name).read_bytes() == (tmp_path / "alias" / name).read_bytes()
-    again = runner.invoke(app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "-q"])
+    again = runner.invoke(
+        app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "-q"]
+    )
     assert again.exit_code == 0 and "2 already there" in again.output
     # a run without a role takes it from its condition
     assert [r.role for r in load_campaign(campaign)] == ["nominal", "anomalous"]
@@ -265,13 +315,19 @@ def test_campaign_command_and_its_alias_record_the_same_bytes(tmp_path: Path) ->
 def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
     campaign = tmp_path / "c.toml"
     campaign.write_text("[[runs]]\n")
-    before = runner.invoke(app, ["simulate", "--seed", "3", "campaign", str(campaign), "--out", str(tmp_path)])
+    before = runner.invoke(
+        app, ["simulate", "--seed", "3", "campaign", str(campaign), "--out", str(tmp_path)]
+    )
     assert before.exit_code == 2 and "drop --seed" in before.output
     missing = runner.invoke(app, ["simulate", "--track", "oval"])
     assert missing.exit_code == 2 and "expected a .mcap file" in missing.output
-    remote = runner.invoke(app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"])
+    remote = runner.invoke(
+        app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"]
+    )
     assert remote.exit_code == 2 and "apply to campaigns only" in remote.output
-    lonely = runner.invoke(app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--failsafe", "slow"])
+    lonely = runner.invoke(
+        app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--failsafe", "slow"]
+    )
     assert lonely.exit_code == 2 and "go with --monitor" in lonely.output
     assert not (tmp_path / "x.mcap").exists()
     help_ = runner.invoke(app, ["simulate", "--help"])

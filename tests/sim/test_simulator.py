@@ -35,7 +35,9 @@ def test_off_track_onset_hold_and_respawn() -> None:
     assert back.respawned and abs(back.cte) < 1e-6
     assert abs(back.heading_error) < 1e-6
     # put back a little further along than where it left the road
-    assert back.progress * track.length == pytest.approx(history[onset].progress * track.length + 6.0, abs=1e-6)
+    assert back.progress * track.length == pytest.approx(
+        history[onset].progress * track.length + 6.0, abs=1e-6
+    )
     # and then fails again: several failures per run
     assert flags[onset + 21 :].any()
 

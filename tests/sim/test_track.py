@@ -95,7 +95,9 @@ def _brute_force_distance(track: Track, x: float, y: float) -> float:
     st.floats(min_value=0.0, max_value=1.0),
     st.floats(min_value=-8.0, max_value=8.0),
 )
-def test_projection_is_the_exact_distance_to_the_centreline(name: str, fraction: float, offset: float) -> None:
+def test_projection_is_the_exact_distance_to_the_centreline(
+    name: str, fraction: float, offset: float
+) -> None:
     track = make_track(name)
     x, y, heading = track.pose_at(fraction * track.length)
     # a point `offset` metres to the right of the road at that spot

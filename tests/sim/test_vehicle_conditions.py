@@ -16,7 +16,9 @@ def test_full_right_steer_drives_a_clockwise_circle_of_the_minimum_radius() -> N
     quarter = math.pi / 2 * radius / 5.0  # seconds for a quarter circle
     steps = 100
     for _ in range(steps):
-        state = step_bicycle(state, 1.0, cruise_throttle(state.speed, 5.0, params), quarter / steps, params)
+        state = step_bicycle(
+            state, 1.0, cruise_throttle(state.speed, 5.0, params), quarter / steps, params
+        )
     # turning right from heading +x: a quarter circle ends at (R, -R) heading -y
     assert state.x == pytest.approx(radius, rel=1e-3)
     assert state.y == pytest.approx(-radius, rel=1e-3)
@@ -37,7 +39,12 @@ def test_parse_condition_fixed_ramp_and_combination() -> None:
     assert parse_condition("nominal").name == "nominal"
     assert parse_condition("").intensity(0.5) == 0.0
     fog = parse_condition("fog:0.4")
-    assert (fog.name, fog.intensity(0.0), fog.intensity(1.0), fog.ramped) == ("fog", 0.4, 0.4, False)
+    assert (fog.name, fog.intensity(0.0), fog.intensity(1.0), fog.ramped) == (
+        "fog",
+        0.4,
+        0.4,
+        False,
+    )
     ramp = parse_condition("fog:ramp(0,1)")
     assert ramp.ramped and ramp.intensity(0.25) == pytest.approx(0.25)
     combo = parse_condition("Night + fog:ramp(0.2, 0.6)")
@@ -49,7 +56,12 @@ def test_parse_condition_fixed_ramp_and_combination() -> None:
 
 @pytest.mark.parametrize(
     ("text", "message"),
-    [("hail", "unknown effect 'hail'"), ("fog:1.5", r"\[0, 1\]"), ("fog+fog", "twice"), ("fog:x", "not a number")],
+    [
+        ("hail", "unknown effect 'hail'"),
+        ("fog:1.5", r"\[0, 1\]"),
+        ("fog+fog", "twice"),
+        ("fog:x", "not a number"),
+    ],
 )
 def test_bad_conditions_say_what_is_wrong(text: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):

@@ -64,7 +64,15 @@ def write_derived_log(
             log.flag(channels.OFF_TRACK, t, bool(flags[i]))
             for label, values in scores.items():
                 if label in stochastic:
-                    log.score(label, t, values[i], mean=0.02 * (i % 10), variance=values[i], std=float(np.sqrt(values[i])), n_samples=8)
+                    log.score(
+                        label,
+                        t,
+                        values[i],
+                        mean=0.02 * (i % 10),
+                        variance=values[i],
+                        std=float(np.sqrt(values[i])),
+                        n_samples=8,
+                    )
                 else:
                     log.score(label, t, values[i])
             if attention is not None:

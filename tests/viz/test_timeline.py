@@ -73,13 +73,19 @@ def test_timeline_events_name_onsets_windows_and_alarms_in_order() -> None:
     assert timeline.windows.tolist() == [[10, 30]]
     assert timeline.alarm_starts["a"].tolist() == [20]
     assert timeline.alarms["a"].sum() == 3
-    assert [(e.frame, e.level) for e in timeline.events] == [(10, "INFO"), (20, "WARN"), (40, "ERROR")]
+    assert [(e.frame, e.level) for e in timeline.events] == [
+        (10, "INFO"),
+        (20, "WARN"),
+        (40, "ERROR"),
+    ]
     assert "failure #1 follows in 2.00 s" in timeline.events[1].text
     assert timeline.in_window(50).sum() == 20
 
 
 def test_a_score_equal_to_the_threshold_is_an_alarm_and_nan_never_is() -> None:
-    timeline = build_timeline(_table([0, 0, 0], [0.5, np.nan, 0.4]), {"a": Threshold(0.5, "t")}, ViewConfig())
+    timeline = build_timeline(
+        _table([0, 0, 0], [0.5, np.nan, 0.4]), {"a": Threshold(0.5, "t")}, ViewConfig()
+    )
     assert timeline.alarms["a"].tolist() == [True, False, False]
 
 
@@ -89,7 +95,10 @@ def test_scorers_without_threshold_get_no_alarms() -> None:
 
 
 def test_half_width_from_metadata_or_default() -> None:
-    assert road_half_width({"road_half_width_m": 4.5}, 3.0) == (4.5, "metadata extra.road_half_width_m")
+    assert road_half_width({"road_half_width_m": 4.5}, 3.0) == (
+        4.5,
+        "metadata extra.road_half_width_m",
+    )
     assert road_half_width({"half_width": 2}, 3.0) == (2.0, "metadata extra.half_width")
     assert road_half_width({"half_width": True}, 3.0) == (3.0, "default")
     assert road_half_width({}, DEFAULT_ROAD_HALF_WIDTH_M) == (DEFAULT_ROAD_HALF_WIDTH_M, "default")
@@ -97,7 +106,14 @@ def test_half_width_from_metadata_or_default() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"confidence": 1.0}, {"confidence": 0.0}, {"ttf_min_s": 3.0, "ttf_max_s": 1.0}, {"default_half_width_m": 0}, {"attention_opacity": 2}, {"batch_frames": 0}],
+    [
+        {"confidence": 1.0},
+        {"confidence": 0.0},
+        {"ttf_min_s": 3.0, "ttf_max_s": 1.0},
+        {"default_half_width_m": 0},
+        {"attention_opacity": 2},
+        {"batch_frames": 0},
+    ],
 )
 def test_view_config_rejects_bad_values(kwargs: dict) -> None:
     with pytest.raises(ConfigError):
@@ -109,7 +125,9 @@ def test_view_config_rejects_bad_values(kwargs: dict) -> None:
     off=st.lists(st.booleans(), min_size=1, max_size=120),
     ttf=st.tuples(st.floats(0.0, 2.0), st.floats(0.1, 3.0)).map(lambda p: (p[0], p[0] + p[1])),
 )
-def test_windows_lie_before_their_onset_within_the_ttf_range(off: list[bool], ttf: tuple[float, float]) -> None:
+def test_windows_lie_before_their_onset_within_the_ttf_range(
+    off: list[bool], ttf: tuple[float, float]
+) -> None:
     t = np.arange(len(off)) * STEP
     onsets = onset_frames(np.array(off, bool))
     windows, owners = detection_windows(t, onsets, *ttf)
@@ -122,7 +140,8 @@ def test_windows_lie_before_their_onset_within_the_ttf_range(off: list[bool], tt
 
 def test_condition_changes_are_events() -> None:
     df = _table([0, 0, 0, 0], [0.0] * 4).with_columns(
-        pl.Series("condition", ["fog", "fog", "rain", None]), pl.Series("condition_intensity", [0.4, 0.5, 1.0, None])
+        pl.Series("condition", ["fog", "fog", "rain", None]),
+        pl.Series("condition_intensity", [0.4, 0.5, 1.0, None]),
     )
     events = build_timeline(df, {}, ViewConfig()).events
     assert [(e.frame, e.text) for e in events] == [

@@ -29,7 +29,9 @@ CHUNK = re.compile(r"^Chunk\(\S+\) with (\d+) rows \([^)]*\) - (\S+) - data colu
 
 
 def rrd(*args: str | Path) -> str:
-    done = subprocess.run([RERUN, "rrd", *map(str, args)], capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [RERUN, "rrd", *map(str, args)], capture_output=True, text=True, timeout=60
+    )
     assert done.returncode == 0, done.stderr
     return done.stdout + done.stderr
 
@@ -58,37 +60,66 @@ def anomalous(tmp_path: Path, write_log) -> Path:
 def nominal(tmp_path: Path, write_log) -> Path:
     rng = np.random.default_rng(1)
     return write_log(
-        tmp_path / "nom.mcap", name="nom", role="nominal", n_frames=100, off_track=[], scores={"mcd": rng.gamma(2.0, 0.1, 100)}
+        tmp_path / "nom.mcap",
+        name="nom",
+        role="nominal",
+        n_frames=100,
+        off_track=[],
+        scores={"mcd": rng.gamma(2.0, 0.1, 100)},
     )
 
 
-def test_rrd_holds_every_series_with_the_expected_row_counts(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+def test_rrd_holds_every_series_with_the_expected_row_counts(
+    tmp_path: Path, anomalous: Path, nominal: Path
+) -> None:
     out = tmp_path / "anom.rrd"
-    result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, config=ViewConfig(confidence=0.99)), quiet=True)
+    result = view(
+        ViewRequest(logs=(anomalous,), mode="save", out=out, config=ViewConfig(confidence=0.99)),
+        quiet=True,
+    )
     assert "no thresholds for benchmark 'bench'" in result.notes[0]  # no nominal log, no results
     assert "verified without error" in rrd("verify", out)
     rows = rows_per_entity(out)
     assert rows[("/camera/image", "EncodedImage:blob")] == 60
     assert rows[("/camera/attention/te", "EncodedImage:blob")] == 60
-    for entity in ("/scores/mcd/score", "/driving/steering/applied", "/driving/steering/mcd", "/driving/cte/cte"):
+    for entity in (
+        "/scores/mcd/score",
+        "/driving/steering/applied",
+        "/driving/steering/mcd",
+        "/driving/cte/cte",
+    ):
         assert scalar_rows(rows, entity) == 60, entity
-    assert scalar_rows(rows, "/driving/cte/left_edge") == 2 and scalar_rows(rows, "/driving/cte/right_edge") == 2
+    assert (
+        scalar_rows(rows, "/driving/cte/left_edge") == 2
+        and scalar_rows(rows, "/driving/cte/right_edge") == 2
+    )
     assert scalar_rows(rows, "/driving/cte/off_track") == 10  # frames 40..49
     assert scalar_rows(rows, "/scores/mcd/failures") == 1
     assert scalar_rows(rows, "/scores/mcd/threshold") == 0  # nothing to calibrate on
     assert rows[("/timeline/off_track", "StateChange:state")] == 2  # on at 40, reset at 50
-    assert rows[("/timeline/detection_window", "StateChange:state")] == 2  # frames 0..19 (0-2 s before 40)
+    assert (
+        rows[("/timeline/detection_window", "StateChange:state")] == 2
+    )  # frames 0..19 (0-2 s before 40)
     assert rows[("/events", "TextLog:level")] == 2  # window opens, failure
     stats = rrd("stats", out)
     assert "num_entity_paths" in stats
 
 
-def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+def test_thresholds_fitted_on_the_nominal_logs_given(
+    tmp_path: Path, anomalous: Path, nominal: Path
+) -> None:
     out = tmp_path / "both"
-    result = view(ViewRequest(logs=(nominal, anomalous), mode="save", out=out, config=ViewConfig(confidence=0.99)), quiet=True)
+    result = view(
+        ViewRequest(
+            logs=(nominal, anomalous), mode="save", out=out, config=ViewConfig(confidence=0.99)
+        ),
+        quiet=True,
+    )
     assert result.outputs == [out / "nom.rrd", out / "anom.rrd"]
     table = read_frame_table(nominal)
-    expected = fit_gamma_threshold(window_aggregates(table.df["t_ns"].to_numpy(), table.df["score:mcd"].to_numpy()).value, 0.99)
+    expected = fit_gamma_threshold(
+        window_aggregates(table.df["t_ns"].to_numpy(), table.df["score:mcd"].to_numpy()).value, 0.99
+    )
     by_name = {r.name: r for r in result.recordings}
     assert by_name["anom"].thresholds["mcd"].value == pytest.approx(expected.threshold, rel=1e-12)
     assert by_name["anom"].alarm_starts == {"mcd": 1}
@@ -100,7 +131,9 @@ def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: 
 
     for name in ("nom", "anom"):
         assert "verified without error" in rrd("verify", out / f"{name}.rrd")
-        assert [s.recording_id for s in RrdReader(out / f"{name}.rrd").recordings()] == [recording_id(name)]
+        assert [s.recording_id for s in RrdReader(out / f"{name}.rrd").recordings()] == [
+            recording_id(name)
+        ]
     reader = RrdReader(out / "anom.rrd")
     (store,) = reader.recordings()
     counts: Counter[str] = Counter()
@@ -110,7 +143,11 @@ def test_thresholds_fitted_on_the_nominal_logs_given(tmp_path: Path, anomalous: 
         if "Scalars:scalars" in batch.schema.names or "EncodedImage:blob" in batch.schema.names:
             counts[chunk.entity_path] += chunk.num_rows
         if chunk.entity_path == "/camera/image":
-            blobs += [bytes(np.asarray(cell, dtype=np.uint8)) for cell in batch.column("EncodedImage:blob").to_pylist() for cell in cell]
+            blobs += [
+                bytes(np.asarray(cell, dtype=np.uint8))
+                for cell in batch.column("EncodedImage:blob").to_pylist()
+                for cell in cell
+            ]
             frames = batch.column("frame").to_pylist()
             assert frames == sorted(frames)
     alarms = int((read_frame_table(anomalous).df["score:mcd"] >= expected.threshold).sum())
@@ -143,18 +180,28 @@ def test_thresholds_from_an_evaluation_results_folder(tmp_path: Path, anomalous:
     (rec,) = result.recordings
     assert rec.thresholds["mcd"].value == 1.5  # the corrected protocol by default
     assert "protocol corrected" in rec.thresholds["mcd"].source
-    result = view(ViewRequest(logs=(anomalous,), mode="save", out=out, results=results, protocol="icst2024"), quiet=True)
-    assert result.recordings[0].thresholds["mcd"].value == 7.0 and result.recordings[0].alarm_starts == {"mcd": 0}
+    result = view(
+        ViewRequest(logs=(anomalous,), mode="save", out=out, results=results, protocol="icst2024"),
+        quiet=True,
+    )
+    assert result.recordings[0].thresholds["mcd"].value == 7.0 and result.recordings[
+        0
+    ].alarm_starts == {"mcd": 0}
 
 
-def test_cli_saves_beside_the_log_and_reports(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+def test_cli_saves_beside_the_log_and_reports(
+    tmp_path: Path, anomalous: Path, nominal: Path
+) -> None:
     runner = CliRunner()
     done = runner.invoke(app, ["view", str(anomalous), "--quiet", "--half-width", "2.5"])
     assert done.exit_code == 0, done.output
     assert anomalous.with_suffix(".rrd").is_file()
     assert "road half-width 2.5 m (default)" in done.output
     out = tmp_path / "all"
-    done = runner.invoke(app, ["view", str(nominal), str(anomalous), "--save", str(out), "--confidence", "0.95", "-q"])
+    done = runner.invoke(
+        app,
+        ["view", str(nominal), str(anomalous), "--save", str(out), "--confidence", "0.95", "-q"],
+    )
     assert done.exit_code == 0, done.output
     assert "2 recording(s)" in done.output and "thresholds @ 0.95: mcd" in done.output
     assert sorted(p.name for p in out.iterdir()) == ["anom.rrd", "nom.rrd"]
@@ -163,7 +210,10 @@ def test_cli_saves_beside_the_log_and_reports(tmp_path: Path, anomalous: Path, n
 def test_half_width_from_the_log_metadata(tmp_path: Path, write_log) -> None:
     log = write_log(tmp_path / "w.mcap", extra={"road_half_width_m": 4.0})
     result = view(ViewRequest(logs=(log,), mode="save", out=tmp_path / "w.rrd"), quiet=True)
-    assert (result.recordings[0].half_width_m, result.recordings[0].half_width_source) == (4.0, "metadata extra.road_half_width_m")
+    assert (result.recordings[0].half_width_m, result.recordings[0].half_width_source) == (
+        4.0,
+        "metadata extra.road_half_width_m",
+    )
 
 
 @pytest.mark.parametrize(
@@ -180,11 +230,17 @@ def test_cli_usage_errors(tmp_path: Path, anomalous: Path, args: list[str], mess
     assert done.exit_code in (1, 2) and message in done.output, done.output
 
 
-def test_several_logs_need_a_folder_and_distinct_names(tmp_path: Path, anomalous: Path, write_log) -> None:
+def test_several_logs_need_a_folder_and_distinct_names(
+    tmp_path: Path, anomalous: Path, write_log
+) -> None:
     twin = write_log(tmp_path / "twin.mcap", name="anom")
-    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t.rrd")])
+    done = CliRunner().invoke(
+        app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t.rrd")]
+    )
     assert done.exit_code == 2 and "--save takes a folder" in done.output
-    done = CliRunner().invoke(app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t")])
+    done = CliRunner().invoke(
+        app, ["view", str(anomalous), str(twin), "--save", str(tmp_path / "t")]
+    )
     assert done.exit_code == 2 and "same simulation name" in done.output
     assert not (tmp_path / "t").exists()
 
@@ -193,7 +249,9 @@ def test_a_log_without_camera_is_a_clear_error(tmp_path: Path) -> None:
     from workbench.io import LogWriter, SimulationInfo
 
     path = tmp_path / "nocam.mcap"
-    with LogWriter(path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")) as log:
+    with LogWriter(
+        path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")
+    ) as log:
         log.scalar(channels.STEERING, 0, 0.0)
     done = CliRunner().invoke(app, ["view", str(path), "--save", str(tmp_path / "x.rrd")])
     assert done.exit_code == 1 and "/camera/front" in done.output
@@ -229,7 +287,12 @@ def test_blueprint_has_one_score_view_per_scorer() -> None:
 
 def test_the_cli_does_not_import_rerun() -> None:
     code = "import sys, cli.main; sys.exit(1 if any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules) else 0)"
-    assert subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2]).returncode == 0
+    assert (
+        subprocess.run(
+            [sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2]
+        ).returncode
+        == 0
+    )
 
 
 def test_attention_maps_are_placed_on_the_rows_the_network_sees() -> None:
@@ -274,7 +337,9 @@ def _listening_addresses(port: int) -> set[str]:
 
 
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")
-def test_serve_binds_the_web_viewer_and_grpc_to_localhost_only(tmp_path: Path, anomalous: Path) -> None:
+def test_serve_binds_the_web_viewer_and_grpc_to_localhost_only(
+    tmp_path: Path, anomalous: Path
+) -> None:
     from urllib.parse import urlparse
     from urllib.request import urlopen
 
@@ -296,25 +361,50 @@ def test_serve_binds_the_web_viewer_and_grpc_to_localhost_only(tmp_path: Path, a
 
 
 @pytest.mark.slow
-def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(tmp_path: Path, anomalous: Path, nominal: Path) -> None:
+def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(
+    tmp_path: Path, anomalous: Path, nominal: Path
+) -> None:
     results = tmp_path / "results"
-    done = CliRunner().invoke(app, ["evaluate", str(nominal), str(anomalous), "--out", str(results), "--confidence", "0.99", "-q"])
+    done = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            str(nominal),
+            str(anomalous),
+            "--out",
+            str(results),
+            "--confidence",
+            "0.99",
+            "-q",
+        ],
+    )
     assert done.exit_code == 0, done.output
     config = ViewConfig(confidence=0.99)
-    from_results = view(ViewRequest(logs=(anomalous,), out=tmp_path / "a.rrd", results=results, config=config), quiet=True)
-    fitted = view(ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b", config=config), quiet=True)
+    from_results = view(
+        ViewRequest(logs=(anomalous,), out=tmp_path / "a.rrd", results=results, config=config),
+        quiet=True,
+    )
+    fitted = view(
+        ViewRequest(logs=(nominal, anomalous), out=tmp_path / "b", config=config), quiet=True
+    )
     expected = {r.name: r for r in fitted.recordings}["anom"].thresholds["mcd"].value
     assert from_results.recordings[0].thresholds["mcd"].value == pytest.approx(expected, rel=1e-9)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(
-    shutil.which("Xvfb") is None or not Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json").exists(),
+    shutil.which("Xvfb") is None
+    or not Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json").exists(),
     reason="needs Xvfb and Mesa's software Vulkan driver (apt-get install xvfb mesa-vulkan-drivers)",
 )
-def test_spawn_streams_every_recording_to_a_native_viewer(tmp_path: Path, anomalous: Path, nominal: Path, monkeypatch) -> None:
+def test_spawn_streams_every_recording_to_a_native_viewer(
+    tmp_path: Path, anomalous: Path, nominal: Path, monkeypatch
+) -> None:
     display = f":{50 + os.getpid() % 40}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"], stderr=subprocess.DEVNULL)
+    xvfb = subprocess.Popen(
+        ["Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+        stderr=subprocess.DEVNULL,
+    )
     monkeypatch.setenv("DISPLAY", display)
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
     monkeypatch.setenv("VK_ICD_FILENAMES", "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
@@ -334,7 +424,10 @@ def test_spawn_streams_every_recording_to_a_native_viewer(tmp_path: Path, anomal
             if len(state.recordings) == 2 and any(v.origin == "/scores/mcd" for v in state.views):
                 break
             time.sleep(0.5)
-        assert {r.store_id.rsplit(":", 1)[1] for r in state.recordings} == {recording_id("nom"), recording_id("anom")}
+        assert {r.store_id.rsplit(":", 1)[1] for r in state.recordings} == {
+            recording_id("nom"),
+            recording_id("anom"),
+        }
         assert any(v.origin == "/scores/mcd" for v in state.views)
     finally:
         if viewer is not None:
@@ -347,7 +440,9 @@ def test_a_scores_only_sidecar_is_refused_with_what_to_do(tmp_path: Path) -> Non
     from workbench.io import LogWriter, SimulationInfo
 
     path = tmp_path / "x.scores.mcap"
-    with LogWriter(path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")) as log:
+    with LogWriter(
+        path, SimulationInfo(name="x", benchmark="b", role="nominal", origin="test")
+    ) as log:
         log.metadata(channels.SOURCE_METADATA, {"path": "runs/x.mcap", "sha256": "0" * 64})
         log.score("mcd", 0, 0.1)
     done = CliRunner().invoke(app, ["view", str(path), "--save", str(tmp_path / "x.rrd")])
@@ -355,12 +450,19 @@ def test_a_scores_only_sidecar_is_refused_with_what_to_do(tmp_path: Path) -> Non
 
 
 def test_scorers_option_keeps_only_the_chosen_channels(tmp_path: Path, write_log) -> None:
-    log = write_log(tmp_path / "two.mcap", scores={"mcd": np.linspace(0, 1, 60), "de5": np.linspace(1, 0, 60)}, attention="te")
+    log = write_log(
+        tmp_path / "two.mcap",
+        scores={"mcd": np.linspace(0, 1, 60), "de5": np.linspace(1, 0, 60)},
+        attention="te",
+    )
     out = tmp_path / "one.rrd"
     done = CliRunner().invoke(app, ["view", str(log), "--save", str(out), "--scorers", "de5", "-q"])
     assert done.exit_code == 0, done.output
     entities = {entity for entity, _column in rows_per_entity(out)}
     assert "/scores/de5/score" in entities
-    assert not any(e.startswith(("/scores/mcd", "/driving/steering/mcd", "/camera/attention")) for e in entities)
+    assert not any(
+        e.startswith(("/scores/mcd", "/driving/steering/mcd", "/camera/attention"))
+        for e in entities
+    )
     done = CliRunner().invoke(app, ["view", str(log), "--save", str(out), "--scorers", "nope"])
     assert done.exit_code == 2 and "scorers present: de5, mcd" in done.output

@@ -80,7 +80,9 @@ class RayExecutor:
             try:
                 ray.init(address=self.address, logging_level="ERROR", log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as error:
-                raise UsageError(f"cannot connect to the Ray cluster at {self.address!r}: {error}") from None
+                raise UsageError(
+                    f"cannot connect to the Ray cluster at {self.address!r}: {error}"
+                ) from None
         return ray
 
     def map(

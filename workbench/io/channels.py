@@ -69,7 +69,11 @@ def attention_topic(label: str) -> str:
 def score_column(label: str, field: str | None = None) -> str:
     """Frame-table column of a scorer's score (``score:de5``) or of another field of its
     messages (``score:de5:mean``)."""
-    return f"{SCORE_COLUMN_PREFIX}{label}" if field is None else f"{SCORE_COLUMN_PREFIX}{label}:{field}"
+    return (
+        f"{SCORE_COLUMN_PREFIX}{label}"
+        if field is None
+        else f"{SCORE_COLUMN_PREFIX}{label}:{field}"
+    )
 
 
 def score_labels(columns: list[str] | tuple[str, ...]) -> list[str]:

@@ -53,7 +53,12 @@ def copy_messages(
             ids[channel.id] = channel_id
         if before_message is not None:
             before_message(int(message.log_time))
-        writer.raw(channel_id, int(message.log_time), bytes(message.data), publish_time=int(message.publish_time))
+        writer.raw(
+            channel_id,
+            int(message.log_time),
+            bytes(message.data),
+            publish_time=int(message.publish_time),
+        )
         copied += 1
     return copied
 

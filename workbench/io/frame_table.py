@@ -77,7 +77,9 @@ def measured_fps(t_ns: np.ndarray) -> float:
     return (len(t_ns) - 1) / ((int(t_ns[-1]) - int(t_ns[0])) / 1e9)
 
 
-def align_to_frames(frame_t_ns: np.ndarray, sample_t_ns: np.ndarray, values: list[Any] | np.ndarray, dtype: Any) -> pl.Series:
+def align_to_frames(
+    frame_t_ns: np.ndarray, sample_t_ns: np.ndarray, values: list[Any] | np.ndarray, dtype: Any
+) -> pl.Series:
     """Values of one channel aligned to the frames by the rule of this module.
 
     Args:
@@ -111,7 +113,10 @@ def read_frame_table(path: str | Path) -> FrameTable:
         wanted = [
             t
             for t in topics
-            if t in channels.SCALAR_COLUMNS or t in channels.FLAG_COLUMNS or t == channels.CONDITION or t.startswith(channels.UNCERTAINTY_PREFIX)
+            if t in channels.SCALAR_COLUMNS
+            or t in channels.FLAG_COLUMNS
+            or t == channels.CONDITION
+            or t.startswith(channels.UNCERTAINTY_PREFIX)
         ]
         frame_t, messages = log.read_frames_and_json(wanted)
         n = len(frame_t)
@@ -123,34 +128,54 @@ def read_frame_table(path: str | Path) -> FrameTable:
             dtype = BASE_SCHEMA[column]
             if topic in messages:
                 times, payloads = messages[topic]
-                columns[column] = align_to_frames(frame_t, times, [p["value"] for p in payloads], dtype)
+                columns[column] = align_to_frames(
+                    frame_t, times, [p["value"] for p in payloads], dtype
+                )
             else:
                 columns[column] = pl.Series(values=[None] * n, dtype=dtype)
         if channels.CONDITION in messages:
             times, payloads = messages[channels.CONDITION]
-            columns[channels.CONDITION_NAME] = align_to_frames(frame_t, times, [p["name"] for p in payloads], pl.String)
+            columns[channels.CONDITION_NAME] = align_to_frames(
+                frame_t, times, [p["name"] for p in payloads], pl.String
+            )
             columns[channels.CONDITION_INTENSITY] = align_to_frames(
                 frame_t, times, [float(p["intensity"]) for p in payloads], pl.Float64
             )
             # A condition holds until the next one is logged.
-            columns[channels.CONDITION_NAME] = columns[channels.CONDITION_NAME].fill_null(strategy="forward")
-            columns[channels.CONDITION_INTENSITY] = columns[channels.CONDITION_INTENSITY].fill_null(strategy="forward")
+            columns[channels.CONDITION_NAME] = columns[channels.CONDITION_NAME].fill_null(
+                strategy="forward"
+            )
+            columns[channels.CONDITION_INTENSITY] = columns[channels.CONDITION_INTENSITY].fill_null(
+                strategy="forward"
+            )
         else:
             columns[channels.CONDITION_NAME] = pl.Series(values=[None] * n, dtype=pl.String)
             columns[channels.CONDITION_INTENSITY] = pl.Series(values=[None] * n, dtype=pl.Float64)
         for topic in sorted(t for t in messages if t.startswith(channels.UNCERTAINTY_PREFIX)):
             label = topic[len(channels.UNCERTAINTY_PREFIX) :]
             times, payloads = messages[topic]
-            fields = sorted({k for p in payloads for k, v in p.items() if isinstance(v, (int, float))})
+            fields = sorted(
+                {k for p in payloads for k, v in p.items() if isinstance(v, (int, float))}
+            )
             for name in ["value"] + [f for f in fields if f != "value"]:
-                column = channels.score_column(label) if name == "value" else channels.score_column(label, name)
-                dtype = pl.Boolean if all(isinstance(p.get(name), bool) for p in payloads if name in p) else pl.Float64
+                column = (
+                    channels.score_column(label)
+                    if name == "value"
+                    else channels.score_column(label, name)
+                )
+                dtype = (
+                    pl.Boolean
+                    if all(isinstance(p.get(name), bool) for p in payloads if name in p)
+                    else pl.Float64
+                )
                 vals = [p.get(name) for p in payloads]
                 if dtype == pl.Float64:
                     vals = [None if v is None else float(v) for v in vals]
                 columns[column] = align_to_frames(frame_t, times, vals, dtype)
         scorers = {
-            name[len(channels.SCORER_METADATA_PREFIX) :]: decode_record(record, "workbench.ScorerMetadata", f"{path}: metadata '{name}'")
+            name[len(channels.SCORER_METADATA_PREFIX) :]: decode_record(
+                record, "workbench.ScorerMetadata", f"{path}: metadata '{name}'"
+            )
             for name, record in log.metadata().items()
             if name.startswith(channels.SCORER_METADATA_PREFIX)
         }
@@ -183,5 +208,7 @@ def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = Non
     with atomic_path(table_file) as tmp:
         table.df.write_parquet(tmp)
     with atomic_path(meta_file) as tmp:
-        tmp.write_text(json.dumps({"simulation": asdict(table.simulation), "scorers": table.scorers}))
+        tmp.write_text(
+            json.dumps({"simulation": asdict(table.simulation), "scorers": table.scorers})
+        )
     return table

@@ -287,9 +287,7 @@ def model_frames(
     evaluable = {
         b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets
     }
-    usable = {
-        b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable
-    }
+    usable = {b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable}
     if not usable:
         nominal = ", ".join(NOMINAL_SIMULATIONS)
         return ModelFrames(model, None, notes=[f"{model}: no nominal run ({nominal})"])

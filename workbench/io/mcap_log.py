@@ -109,7 +109,9 @@ class LogWriter:
     ) -> int:
         """Register (once) and return the channel id of ``topic`` with any schema."""
         if topic not in self._channel_ids:
-            schema_id = self._schema_id(schema_name, schema_encoding, schema_data) if schema_name else 0
+            schema_id = (
+                self._schema_id(schema_name, schema_encoding, schema_data) if schema_name else 0
+            )
             self._channel_ids[topic] = self._writer.register_channel(
                 topic, message_encoding, schema_id, metadata or {}
             )
@@ -118,7 +120,9 @@ class LogWriter:
     def _json_channel(self, topic: str, schema_name: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        return self.channel(topic, schema_name, "jsonschema", schemas.schema_bytes(schema_name), "json")
+        return self.channel(
+            topic, schema_name, "jsonschema", schemas.schema_bytes(schema_name), "json"
+        )
 
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
@@ -148,7 +152,9 @@ class LogWriter:
         schemas.validate(schema_name, payload, f"{self.path}: {topic} at t={t_ns} ns")
         self.raw(self._json_channel(topic, schema_name), t_ns, json.dumps(payload).encode())
 
-    def image(self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg") -> None:
+    def image(
+        self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg"
+    ) -> None:
         """A ``foxglove.CompressedImage`` holding ``jpeg`` as it is (never re-encoded)."""
         channel_id = self._image_channel(topic)
         assert self._image_cls is not None
@@ -166,7 +172,11 @@ class LogWriter:
         if not math.isfinite(value):
             raise SchemaError(f"{self.path}: {topic} at t={t_ns} ns: value {value} is not finite")
         # Built by hand: the payload is valid by construction, and scalars are most messages.
-        self.raw(self._json_channel(topic, channels.SCALAR_SCHEMA), t_ns, b'{"value": %s}' % repr(value).encode())
+        self.raw(
+            self._json_channel(topic, channels.SCALAR_SCHEMA),
+            t_ns,
+            b'{"value": %s}' % repr(value).encode(),
+        )
 
     def flag(self, topic: str, t_ns: int, value: bool) -> None:
         """One ``workbench.Flag`` sample (off-track)."""
@@ -175,9 +185,16 @@ class LogWriter:
 
     def condition(self, t_ns: int, name: str, intensity: float) -> None:
         """The driving condition in force from ``t_ns`` on."""
-        self.json(channels.CONDITION, channels.CONDITION_SCHEMA, t_ns, {"name": name, "intensity": float(intensity)})
+        self.json(
+            channels.CONDITION,
+            channels.CONDITION_SCHEMA,
+            t_ns,
+            {"name": name, "intensity": float(intensity)},
+        )
 
-    def score(self, label: str, t_ns: int, value: float, **fields: float | int | bool | str) -> None:
+    def score(
+        self, label: str, t_ns: int, value: float, **fields: float | int | bool | str
+    ) -> None:
         """One frame's score of scorer ``label`` on ``/uncertainty/<label>``."""
         payload: dict[str, Any] = {"value": float(value)}
         for key, item in fields.items():
@@ -245,7 +262,12 @@ class CameraBatch:
 
     def decode(self, where: str = "") -> np.ndarray:
         """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
-        return np.stack([decode_jpeg(data, f"{where} frame {int(i)}") for i, data in zip(self.frame, self.jpeg, strict=True)])
+        return np.stack(
+            [
+                decode_jpeg(data, f"{where} frame {int(i)}")
+                for i, data in zip(self.frame, self.jpeg, strict=True)
+            ]
+        )
 
 
 def decode_jpeg(data: bytes, where: str) -> np.ndarray:
@@ -255,7 +277,9 @@ def decode_jpeg(data: bytes, where: str) -> np.ndarray:
     buffer = np.frombuffer(data, dtype=np.uint8)
     image = cv2.imdecode(buffer, cv2.IMREAD_COLOR) if buffer.size else None
     if image is None:
-        raise LogFormatError(f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG")
+        raise LogFormatError(
+            f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
+        )
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
@@ -371,7 +395,9 @@ class LogReader:
                 topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             )
         except (McapError, EOFError, ValueError) as error:
-            raise LogFormatError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})") from None
+            raise LogFormatError(
+                f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})"
+            ) from None
 
     def iter_json(
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
@@ -390,7 +416,9 @@ class LogReader:
         schemas.validate(schema.name, payload, where)
         return payload
 
-    def read_frames_and_json(self, topics: list[str]) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, list[dict[str, Any]]]]]:
+    def read_frames_and_json(
+        self, topics: list[str]
+    ) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, list[dict[str, Any]]]]]:
         """Camera timestamps and every message of the JSON ``topics``, in one pass over the file
         (each chunk is decompressed once, not once per topic).
 
@@ -419,17 +447,24 @@ class LogReader:
                 continue
             schema = self._summary.schemas.get(channel.schema_id)
             where = f"{self.path}: {topic}"
-            if schema is None or schema.encoding != "jsonschema" or channel.message_encoding != "json":
+            if (
+                schema is None
+                or schema.encoding != "jsonschema"
+                or channel.message_encoding != "json"
+            ):
                 raise SchemaError(f"{where}: expected a JSON channel with a jsonschema schema")
             if schema.name not in _JSON_SCHEMAS:
-                raise SchemaError(f"{where}: unknown schema '{schema.name}' (expected one of {', '.join(_JSON_SCHEMAS)})")
+                raise SchemaError(
+                    f"{where}: unknown schema '{schema.name}' (expected one of {', '.join(_JSON_SCHEMAS)})"
+                )
             schemas.check_embedded(schema.name, schema.data, where)
 
     def camera_times(self) -> np.ndarray:
         """Timestamps (ns) of every camera frame, in order; checks they strictly increase."""
         self.require(channels.CAMERA)
         times = np.fromiter(
-            (message.log_time for _s, _c, message in self.iter_raw([channels.CAMERA])), dtype=np.int64
+            (message.log_time for _s, _c, message in self.iter_raw([channels.CAMERA])),
+            dtype=np.int64,
         )
         return self._increasing(times)
 
@@ -467,12 +502,16 @@ class LogReader:
         message_cls = CompressedImage
         for schema, _channel, message in self.iter_raw([topic], start_ns, end_ns):
             if schema is None or schema.name != channels.IMAGE_SCHEMA:
-                raise SchemaError(f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, found {getattr(schema, 'name', None)}")
+                raise SchemaError(
+                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, found {getattr(schema, 'name', None)}"
+                )
             image = message_cls()
             try:
                 image.ParseFromString(message.data)
             except Exception:  # noqa: BLE001 - protobuf raises its own DecodeError
-                raise LogFormatError(f"{self.path}: {topic} frame {index}: not a valid CompressedImage") from None
+                raise LogFormatError(
+                    f"{self.path}: {topic} frame {index}: not a valid CompressedImage"
+                ) from None
             frames.append(index)
             times.append(message.log_time)
             jpegs.append(image.data)

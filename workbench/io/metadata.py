@@ -66,7 +66,9 @@ class SimulationInfo:
         for key, value in asdict(self).items():
             record[key] = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
         schemas.validate(
-            "workbench.SimulationMetadata", decode_record(record, "workbench.SimulationMetadata"), "simulation metadata"
+            "workbench.SimulationMetadata",
+            decode_record(record, "workbench.SimulationMetadata"),
+            "simulation metadata",
         )
         return record
 
@@ -100,7 +102,9 @@ def encode_record(obj: dict[str, Any]) -> dict[str, str]:
     return {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in obj.items()}
 
 
-def decode_record(record: dict[str, str], schema_name: str, where: str = "metadata") -> dict[str, Any]:
+def decode_record(
+    record: dict[str, str], schema_name: str, where: str = "metadata"
+) -> dict[str, Any]:
     """MCAP metadata -> typed dict, using the schema to know which fields are JSON text."""
     props = schemas.schema(schema_name).get("properties", {})
     parsed: dict[str, Any] = {}
@@ -112,5 +116,7 @@ def decode_record(record: dict[str, str], schema_name: str, where: str = "metada
         try:
             parsed[key] = json.loads(text)
         except ValueError:
-            raise SchemaError(f"{where}: field '{key}' should be JSON text, got {text[:60]!r}") from None
+            raise SchemaError(
+                f"{where}: field '{key}' should be JSON text, got {text[:60]!r}"
+            ) from None
     return parsed

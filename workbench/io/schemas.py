@@ -25,7 +25,9 @@ def schema_bytes(name: str) -> bytes:
         return path.read_bytes()
     except FileNotFoundError:
         known = sorted(p.stem for p in SCHEMA_DIR.glob("*.json"))
-        raise SchemaError(f"no JSON Schema '{name}' in {SCHEMA_DIR} (known: {', '.join(known)})") from None
+        raise SchemaError(
+            f"no JSON Schema '{name}' in {SCHEMA_DIR} (known: {', '.join(known)})"
+        ) from None
 
 
 @cache
@@ -52,11 +54,17 @@ def _fast_ok(name: str, obj: Any) -> bool:
     if name == "workbench.Flag":
         return len(obj) == 1 and isinstance(value, bool)
     if name == "workbench.Score":
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0 and all(
-            isinstance(v, (int, float, bool, str)) for v in obj.values()
-        ) and (
-            "n_samples" not in obj or (isinstance(obj["n_samples"], int) and obj["n_samples"] >= 1)
-        ) and all(obj.get(k, 0) >= 0 for k in ("variance", "std"))
+        return (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and value >= 0
+            and all(isinstance(v, (int, float, bool, str)) for v in obj.values())
+            and (
+                "n_samples" not in obj
+                or (isinstance(obj["n_samples"], int) and obj["n_samples"] >= 1)
+            )
+            and all(obj.get(k, 0) >= 0 for k in ("variance", "std"))
+        )
     return False
 
 

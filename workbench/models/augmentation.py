@@ -48,7 +48,9 @@ class AugmentConfig:
         return asdict(self)
 
 
-def random_flip(image: np.ndarray, steering: float, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+def random_flip(
+    image: np.ndarray, steering: float, rng: np.random.Generator
+) -> tuple[np.ndarray, float]:
     """Mirror left-right with probability 1/2; the steering changes sign."""
     if rng.random() < 0.5:
         return np.ascontiguousarray(image[:, ::-1]), -steering
@@ -56,7 +58,12 @@ def random_flip(image: np.ndarray, steering: float, rng: np.random.Generator) ->
 
 
 def random_translate(
-    image: np.ndarray, steering: float, rng: np.random.Generator, range_x: float, range_y: float, per_px: float
+    image: np.ndarray,
+    steering: float,
+    rng: np.random.Generator,
+    range_x: float,
+    range_y: float,
+    per_px: float,
 ) -> tuple[np.ndarray, float]:
     """Shift the image; a shift to the right (positive x) adds ``per_px`` steering per px."""
     tx = range_x * (rng.random() - 0.5)
@@ -90,7 +97,9 @@ def random_brightness(image: np.ndarray, rng: np.random.Generator, strength: flo
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
-def augment(image: np.ndarray, steering: float, rng: np.random.Generator, config: AugmentConfig) -> tuple[np.ndarray, float]:
+def augment(
+    image: np.ndarray, steering: float, rng: np.random.Generator, config: AugmentConfig
+) -> tuple[np.ndarray, float]:
     """All steps on one ``(80, 160, 3)`` RGB uint8 image; returns the new image and steering."""
     if config.flip:
         image, steering = random_flip(image, steering, rng)

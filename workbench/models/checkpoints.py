@@ -62,10 +62,14 @@ def build_model(card: dict[str, Any], where: str) -> nn.Module:
         from workbench.models import selforacle
 
         return selforacle.SelfOracleVAE(selforacle.SelfOracleConfig(**config))
-    raise ModelError(f"{where}: unknown architecture '{architecture}' in the model card (expected dave2 or selforacle)")
+    raise ModelError(
+        f"{where}: unknown architecture '{architecture}' in the model card (expected dave2 or selforacle)"
+    )
 
 
-def load_checkpoint(path: str | Path, expect: str | None = None) -> tuple[nn.Module, dict[str, Any]]:
+def load_checkpoint(
+    path: str | Path, expect: str | None = None
+) -> tuple[nn.Module, dict[str, Any]]:
     """Load ``(model, card)``; ``expect`` checks the architecture (``dave2``, ``selforacle``).
 
     A state dict that does not fit the card's architecture is a :class:`ModelError` naming the
@@ -80,7 +84,9 @@ def load_checkpoint(path: str | Path, expect: str | None = None) -> tuple[nn.Mod
         raise ModelError(f"{path}: no such checkpoint")
     card = read_card(path)
     if expect is not None and card.get("architecture") != expect:
-        raise ModelError(f"{path}: expected a {expect} checkpoint, the card says '{card.get('architecture')}'")
+        raise ModelError(
+            f"{path}: expected a {expect} checkpoint, the card says '{card.get('architecture')}'"
+        )
     model = build_model(card, str(path))
     try:
         state = load_file(str(path))
@@ -90,7 +96,9 @@ def load_checkpoint(path: str | Path, expect: str | None = None) -> tuple[nn.Mod
         model.load_state_dict(state, strict=True)
     except RuntimeError as error:
         first = str(error).splitlines()[0:3]
-        raise ModelError(f"{path}: weights do not fit the {card.get('architecture')} architecture: {' '.join(first)}") from None
+        raise ModelError(
+            f"{path}: weights do not fit the {card.get('architecture')} architecture: {' '.join(first)}"
+        ) from None
     model.eval()
     return model, card
 

@@ -16,7 +16,13 @@ from torch import nn
 
 from workbench.errors import ConfigError
 
-ACTIVATIONS = {"relu": nn.ReLU, "elu": nn.ELU, "tanh": nn.Tanh, "sigmoid": nn.Sigmoid, "linear": nn.Identity}
+ACTIVATIONS = {
+    "relu": nn.ReLU,
+    "elu": nn.ELU,
+    "tanh": nn.Tanh,
+    "sigmoid": nn.Sigmoid,
+    "linear": nn.Identity,
+}
 CONV_LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5")
 DENSE_LAYERS = ("fc1", "fc2", "fc3", "fc4")
 
@@ -32,7 +38,9 @@ class Dave2Config:
         if not 0.0 <= self.dropout_rate < 1.0:
             raise ConfigError(f"dropout_rate must be in [0, 1), got {self.dropout_rate}")
         if self.activation not in ACTIVATIONS:
-            raise ConfigError(f"unknown activation '{self.activation}'. Available: {', '.join(ACTIVATIONS)}")
+            raise ConfigError(
+                f"unknown activation '{self.activation}'. Available: {', '.join(ACTIVATIONS)}"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

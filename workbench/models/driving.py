@@ -47,7 +47,9 @@ class Dave2Driver:
         if mc_samples < 0:
             raise ModelError(f"driver {name}: mc_samples must be >= 0, got {mc_samples}")
         if mc_samples and not all(m.has_dropout for m in models):
-            raise ModelError(f"driver {name}: mc_samples={mc_samples} needs a model with dropout (card dropout_rate > 0)")
+            raise ModelError(
+                f"driver {name}: mc_samples={mc_samples} needs a model with dropout (card dropout_rate > 0)"
+            )
         self.models = models
         self.name = name
         self.sha256 = sha256
@@ -85,7 +87,9 @@ class Dave2Driver:
         return float(self.predict(image[None])[0])
 
     def __repr__(self) -> str:
-        return f"Dave2Driver({self.name!r}, networks={len(self.models)}, mc_samples={self.mc_samples})"
+        return (
+            f"Dave2Driver({self.name!r}, networks={len(self.models)}, mc_samples={self.mc_samples})"
+        )
 
 
 def driver_sha256(path: Path) -> str:
@@ -102,7 +106,9 @@ def load_driver(path: str | Path, *, mc_samples: int = 0) -> Dave2Driver:
     """A driver from a DAVE-2 checkpoint or ensemble folder (see the module docstring)."""
     path = Path(path)
     if not path.exists() and not path.with_suffix(".safetensors").exists():
-        raise ModelError(f"{path}: no such model (expected a .safetensors checkpoint or an ensemble folder)")
+        raise ModelError(
+            f"{path}: no such model (expected a .safetensors checkpoint or an ensemble folder)"
+        )
     models: list[Dave2] = []
     for member in ensemble_members(path):
         model, _card = load_checkpoint(member, expect="dave2")

@@ -34,13 +34,19 @@ def _fraction(param: str, operator: str, low_open: bool = True) -> float:
     except ValueError:
         raise ConfigError(f"mutant {operator}: expected a number, got '{param}'") from None
     if not (0.0 < value < 1.0 if low_open else 0.0 <= value < 1.0):
-        raise ConfigError(f"mutant {operator}: expected a value strictly between 0 and 1, got {value}")
+        raise ConfigError(
+            f"mutant {operator}: expected a value strictly between 0 and 1, got {value}"
+        )
     return value
 
 
-def _activation(model: Dave2Config, train: TrainConfig, param: str) -> tuple[Dave2Config, TrainConfig]:
+def _activation(
+    model: Dave2Config, train: TrainConfig, param: str
+) -> tuple[Dave2Config, TrainConfig]:
     if param not in ACTIVATIONS:
-        raise ConfigError(f"mutant change_activation: unknown activation '{param}'. Available: {', '.join(ACTIVATIONS)}")
+        raise ConfigError(
+            f"mutant change_activation: unknown activation '{param}'. Available: {', '.join(ACTIVATIONS)}"
+        )
     if param == model.activation:
         raise ConfigError(f"mutant change_activation: the model already uses '{param}'")
     return replace(model, activation=param), train
@@ -59,20 +65,28 @@ def _label(model: Dave2Config, train: TrainConfig, param: str) -> tuple[Dave2Con
 
 def _loss(model: Dave2Config, train: TrainConfig, param: str) -> tuple[Dave2Config, TrainConfig]:
     if param not in LOSSES:
-        raise ConfigError(f"mutant change_loss: unknown loss '{param}'. Available: {', '.join(LOSSES)}")
+        raise ConfigError(
+            f"mutant change_loss: unknown loss '{param}'. Available: {', '.join(LOSSES)}"
+        )
     if param == train.loss:
         raise ConfigError(f"mutant change_loss: training already uses '{param}'")
     return model, replace(train, loss=param)
 
 
-def _regularisation(model: Dave2Config, train: TrainConfig, param: str) -> tuple[Dave2Config, TrainConfig]:
+def _regularisation(
+    model: Dave2Config, train: TrainConfig, param: str
+) -> tuple[Dave2Config, TrainConfig]:
     kind, _, strength_text = param.partition("=")
     if kind not in ("l1", "l2", "l1_l2"):
-        raise ConfigError(f"mutant add_regularisation: expected l1, l2 or l1_l2 (optionally =STRENGTH), got '{param}'")
+        raise ConfigError(
+            f"mutant add_regularisation: expected l1, l2 or l1_l2 (optionally =STRENGTH), got '{param}'"
+        )
     try:
         strength = float(strength_text) if strength_text else DEFAULT_REGULARISATION
     except ValueError:
-        raise ConfigError(f"mutant add_regularisation: strength '{strength_text}' is not a number") from None
+        raise ConfigError(
+            f"mutant add_regularisation: strength '{strength_text}' is not a number"
+        ) from None
     if strength <= 0:
         raise ConfigError(f"mutant add_regularisation: strength must be positive, got {strength}")
     l1 = strength if kind in ("l1", "l1_l2") else train.l1
@@ -88,7 +102,9 @@ def _epochs(model: Dave2Config, train: TrainConfig, param: str) -> tuple[Dave2Co
     try:
         epochs = int(param)
     except ValueError:
-        raise ConfigError(f"mutant change_epochs: expected a whole number of epochs, got '{param}'") from None
+        raise ConfigError(
+            f"mutant change_epochs: expected a whole number of epochs, got '{param}'"
+        ) from None
     if epochs < 1:
         raise ConfigError(f"mutant change_epochs: expected at least 1 epoch, got {epochs}")
     if epochs == train.epochs and not train.early_stopping:

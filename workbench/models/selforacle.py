@@ -36,7 +36,9 @@ class SelfOracleConfig:
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.latent < 1:
-            raise ConfigError(f"hidden and latent sizes must be >= 1, got {self.hidden}, {self.latent}")
+            raise ConfigError(
+                f"hidden and latent sizes must be >= 1, got {self.hidden}, {self.latent}"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -76,7 +78,9 @@ class SelfOracleVAE(nn.Module):
 def selforacle_pixels(frames: np.ndarray) -> np.ndarray:
     """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` uint8: the whole frame resized to 80x160, flattened."""
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
-        raise ValueError(f"expected a (B, H, W, 3) uint8 RGB batch, got {frames.shape} {frames.dtype}")
+        raise ValueError(
+            f"expected a (B, H, W, 3) uint8 RGB batch, got {frames.shape} {frames.dtype}"
+        )
     out = np.empty((len(frames), INPUT_HEIGHT, INPUT_WIDTH, 3), dtype=np.uint8)
     for i, frame in enumerate(frames):
         out[i] = cv2.resize(frame, (INPUT_WIDTH, INPUT_HEIGHT), interpolation=cv2.INTER_AREA)
@@ -100,12 +104,16 @@ class SelfOracleTraining:
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1:
-            raise ConfigError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
+            raise ConfigError(
+                f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}"
+            )
         if not self.learning_rate > 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
 
 
-def vae_loss(model: SelfOracleVAE, x: torch.Tensor, kl_weight: float, generator: torch.Generator) -> torch.Tensor:
+def vae_loss(
+    model: SelfOracleVAE, x: torch.Tensor, kl_weight: float, generator: torch.Generator
+) -> torch.Tensor:
     """Mean over the batch of the summed squared reconstruction error plus ``kl_weight`` x KL."""
     z_mean, z_log_var = model.encode(x)
     eps = torch.randn(z_mean.shape, generator=generator)
@@ -135,7 +143,9 @@ def train_selforacle(
         The trained model (eval mode) and the mean loss of every epoch.
     """
     if inputs.ndim != 2 or inputs.shape[1] != INPUT_SIZE or len(inputs) == 0:
-        raise ConfigError(f"expected (N, {INPUT_SIZE}) training inputs with N >= 1, got {tuple(inputs.shape)}")
+        raise ConfigError(
+            f"expected (N, {INPUT_SIZE}) training inputs with N >= 1, got {tuple(inputs.shape)}"
+        )
     torch.manual_seed(training.seed)  # initial weights
     model = SelfOracleVAE(config)
     generator = torch.Generator().manual_seed(training.seed)
@@ -157,7 +167,9 @@ def train_selforacle(
             total += float(loss.detach()) * len(batch)
         mean = total / n
         if not math.isfinite(mean):
-            raise ConfigError(f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); lower the learning rate")
+            raise ConfigError(
+                f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); lower the learning rate"
+            )
         losses.append(mean)
         if on_epoch is not None:
             on_epoch(epoch + 1, mean)

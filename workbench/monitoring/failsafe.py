@@ -27,7 +27,9 @@ class FailSafeConfig:
         if self.mode not in MODES:
             raise ConfigError(f"--failsafe must be one of {', '.join(MODES)}, got '{self.mode}'")
         if self.safe_speed < 0 or self.quiet_s < 0:
-            raise ConfigError(f"fail-safe safe_speed and quiet_s must be >= 0, got {self.safe_speed}, {self.quiet_s}")
+            raise ConfigError(
+                f"fail-safe safe_speed and quiet_s must be >= 0, got {self.safe_speed}, {self.quiet_s}"
+            )
 
     @property
     def target_speed(self) -> float:

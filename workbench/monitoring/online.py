@@ -106,7 +106,9 @@ class OnlineMonitor:
         from workbench.sim.observation import Command
 
         if obs.image is None:
-            raise ConfigError("the online monitor needs camera frames: run the simulator with rendering on")
+            raise ConfigError(
+                "the online monitor needs camera frames: run the simulator with rendering on"
+            )
         started = time.perf_counter()
         result = self.scorer.score(obs.image[None])[self._output]
         score = float(result.score[0])
@@ -123,7 +125,13 @@ class OnlineMonitor:
             if result.mean is not None:
                 extra["mean"] = float(result.mean[0])
             self._log.score(
-                self.label, obs.t_ns, score, threshold=self.config.threshold, window_max=state.window_max, alarm=state.alarm, **extra
+                self.label,
+                obs.t_ns,
+                score,
+                threshold=self.config.threshold,
+                window_max=state.window_max,
+                alarm=state.alarm,
+                **extra,
             )
             self._log.flag(ALARM_TOPIC, obs.t_ns, state.alarm)
             if action is not None:

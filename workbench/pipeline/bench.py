@@ -229,6 +229,7 @@ def bench_scorers(
 
 def online_speedup(table: pl.DataFrame) -> float | None:
     """How many times faster the fused DE5 is than the loop over its members at batch 1."""
+
     def at(case: str) -> float | None:
         values = table.filter((pl.col("case") == case) & (pl.col("batch") == 1))["ms_per_frame"]
         return float(values[0]) if len(values) else None

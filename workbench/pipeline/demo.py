@@ -23,7 +23,12 @@ from workbench.errors import UsageError
 from workbench.io.mcap_log import LogReader
 from workbench.resources import sample_logs_dir
 
-DEMO_SCORERS = ("deep_ensemble", "mc_dropout:samples=32", "selforacle:model={selforacle}", "thirdeye")
+DEMO_SCORERS = (
+    "deep_ensemble",
+    "mc_dropout:samples=32",
+    "selforacle:model={selforacle}",
+    "thirdeye",
+)
 
 
 @dataclass(frozen=True)
@@ -69,7 +74,9 @@ def sample_logs(folder: Path | None = None) -> tuple[Path, ...]:
     folder = folder or sample_logs_dir()
     logs = tuple(sorted(folder.glob("*.mcap")))
     if not logs:
-        raise UsageError(f"{folder}: no .mcap sample logs; regenerate them with scripts/make_sample_logs.sh")
+        raise UsageError(
+            f"{folder}: no .mcap sample logs; regenerate them with scripts/make_sample_logs.sh"
+        )
     return logs
 
 
@@ -85,13 +92,19 @@ def headline(summary: pl.DataFrame, confidence: float) -> pl.DataFrame:
     """Per scorer, pooled over every anomalous simulation (micro), at ``confidence``: precision,
     recall and F3 at each TTF and averaged over TTF."""
     rows = summary.filter(
-        (pl.col("level") == "all") & (pl.col("averaging") == "micro") & ((pl.col("confidence") - confidence).abs() < 1e-12)
+        (pl.col("level") == "all")
+        & (pl.col("averaging") == "micro")
+        & ((pl.col("confidence") - confidence).abs() < 1e-12)
     )
     if rows.is_empty():  # a single benchmark: its own pooled row is the same thing
         rows = summary.filter(
-            (pl.col("level") == "benchmark") & (pl.col("averaging") == "micro") & ((pl.col("confidence") - confidence).abs() < 1e-12)
+            (pl.col("level") == "benchmark")
+            & (pl.col("averaging") == "micro")
+            & ((pl.col("confidence") - confidence).abs() < 1e-12)
         )
-    return rows.select("scorer", "ttf", "failures", "tp", "fp", "precision", "recall", "f3").sort("scorer", "ttf", nulls_last=True)
+    return rows.select("scorer", "ttf", "failures", "tp", "fp", "precision", "recall", "f3").sort(
+        "scorer", "ttf", nulls_last=True
+    )
 
 
 def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoResult:
@@ -119,12 +132,19 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
     started = time.perf_counter()
     selforacle = out / "models" / "selforacle.safetensors"
     if config.force or not selforacle.exists():
-        train_selforacle_from_logs(nominal, selforacle, epochs=config.selforacle_epochs, seed=0, threads=2, quiet=quiet)
+        train_selforacle_from_logs(
+            nominal, selforacle, epochs=config.selforacle_epochs, seed=0, threads=2, quiet=quiet
+        )
     seconds["train selforacle"] = time.perf_counter() - started
 
     started = time.perf_counter()
     specs = [parse_scorer_spec(s.format(selforacle=selforacle)) for s in config.scorers]
-    scored = [r.output for r in score_logs(logs, specs, ScoreOptions(out_dir=out / "scored", force=config.force), quiet=quiet)]
+    scored = [
+        r.output
+        for r in score_logs(
+            logs, specs, ScoreOptions(out_dir=out / "scored", force=config.force), quiet=quiet
+        )
+    ]
     seconds["score"] = time.perf_counter() - started
 
     started = time.perf_counter()
@@ -140,10 +160,24 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
     shown = next(s for s, source in zip(scored, logs, strict=True) if roles[source] == "anomalous")
     recording = out / f"{shown.stem}.rrd"
     view(
-        ViewRequest(logs=(shown,), mode="save", out=recording, results=results, config=ViewConfig(confidence=config.confidence)),
+        ViewRequest(
+            logs=(shown,),
+            mode="save",
+            out=recording,
+            results=results,
+            config=ViewConfig(confidence=config.confidence),
+        ),
         quiet=quiet,
     )
     seconds["view"] = time.perf_counter() - started
 
     summary = headline(read_table(results, "summary"), config.confidence)
-    return DemoResult(out_dir=out, scored=scored, results=results, report=report, recording=recording, summary=summary, seconds=seconds)
+    return DemoResult(
+        out_dir=out,
+        scored=scored,
+        results=results,
+        report=report,
+        recording=recording,
+        summary=summary,
+        seconds=seconds,
+    )

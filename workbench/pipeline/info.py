@@ -51,7 +51,10 @@ def log_info(path: str | Path) -> LogSummary:
     return LogSummary(
         path=str(path),
         size_bytes=path.stat().st_size,
-        channels=[ChannelSummary(i.topic, i.schema_name, i.message_count) for i in sorted(topics.values(), key=lambda i: i.topic)],
+        channels=[
+            ChannelSummary(i.topic, i.schema_name, i.message_count)
+            for i in sorted(topics.values(), key=lambda i: i.topic)
+        ],
         frames=table.n_frames,
         duration_s=float((t[-1] - t[0]) / 1e9) if len(t) > 1 else 0.0,
         measured_fps=round(table.measured_fps(), 3),
@@ -60,6 +63,9 @@ def log_info(path: str | Path) -> LogSummary:
         simulation=asdict(table.simulation),
         scorers=table.scorers,
         other_metadata={
-            k: v for k, v in metadata.items() if k != channels.SIMULATION_METADATA and not k.startswith(channels.SCORER_METADATA_PREFIX)
+            k: v
+            for k, v in metadata.items()
+            if k != channels.SIMULATION_METADATA
+            and not k.startswith(channels.SCORER_METADATA_PREFIX)
         },
     )

@@ -47,7 +47,9 @@ class IngestResult:
     seconds: float
 
 
-def _simulation_info(log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None) -> SimulationInfo:
+def _simulation_info(
+    log: UdacityLog, config: UdacityIngestConfig, timestamp_source: str, fps: float | None
+) -> SimulationInfo:
     name = config.name or log.folder.resolve().name
     first = log.first_row
     track = first.get("track_name") or first.get("sim_name") or ""
@@ -113,4 +115,3 @@ def ingest_udacity(
         failures=len(onset_frames(np.array([row.crashed for row in log.rows]))),
         seconds=time.perf_counter() - started,
     )
-

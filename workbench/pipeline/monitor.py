@@ -49,8 +49,15 @@ def build_monitor(
     config = MonitorConfig(
         threshold=threshold,
         confidence=confidence,
-        failsafe=FailSafeConfig(failsafe, safe_speed=safe_speed, quiet_s=quiet_s) if failsafe else None,
-        calibration={"results": str(calibration), "benchmark": chosen, "protocol": CALIBRATION_PROTOCOL, "scorer": scorer},
+        failsafe=FailSafeConfig(failsafe, safe_speed=safe_speed, quiet_s=quiet_s)
+        if failsafe
+        else None,
+        calibration={
+            "results": str(calibration),
+            "benchmark": chosen,
+            "protocol": CALIBRATION_PROTOCOL,
+            "scorer": scorer,
+        },
     )
     return OnlineMonitor(spec.build(), label, config)
 

@@ -37,7 +37,9 @@ class TrainingData:
 
     images: np.ndarray
     steering: np.ndarray
-    sources: list[dict[str, Any]] = field(default_factory=list)  # per log: path name, sha256, frames used
+    sources: list[dict[str, Any]] = field(
+        default_factory=list
+    )  # per log: path name, sha256, frames used
 
     def __post_init__(self) -> None:
         if len(self.images) != len(self.steering):
@@ -77,7 +79,9 @@ class Dave2TrainResult:
     seconds: float
 
 
-def load_training_data(logs: Sequence[str | Path], *, every: int = 1, skip_off_track: bool = True) -> TrainingData:
+def load_training_data(
+    logs: Sequence[str | Path], *, every: int = 1, skip_off_track: bool = True
+) -> TrainingData:
     """Crops and steering of every ``every``-th camera frame of each log.
 
     Frames without a steering sample, and (``skip_off_track``) frames flagged off-track, are left
@@ -116,7 +120,9 @@ def load_training_data(logs: Sequence[str | Path], *, every: int = 1, skip_off_t
                 frames = subset.decode(str(log_path))
                 images.extend(crop_resize(frame) for frame in frames)
                 labels.append(steering[subset.frame].astype(np.float32))
-        sources.append({"log": log_path.name, "sha256": sha256_file(log_path), "frames": int(mask.sum())})
+        sources.append(
+            {"log": log_path.name, "sha256": sha256_file(log_path), "frames": int(mask.sum())}
+        )
     return TrainingData(np.stack(images), np.concatenate(labels), sources)
 
 
@@ -160,10 +166,14 @@ def _progress(quiet: bool, total_epochs: int, members: int) -> Iterator[Any]:
         def on_epoch(record: EpochRecord) -> None:
             state["val"] = record.val_loss
             mark = "*" if record.improved else ""
-            status = f"epoch {record.epoch} loss {record.train_loss:.4f} val {record.val_loss:.4f}{mark}"
+            status = (
+                f"epoch {record.epoch} loss {record.train_loss:.4f} val {record.val_loss:.4f}{mark}"
+            )
             progress.update(state["task"], status=status)
             if not console.is_terminal:  # a log file gets one line per epoch instead of a live bar
-                console.print(f"{progress.tasks[state['task']].description}: {status} ({record.seconds:.1f} s)")
+                console.print(
+                    f"{progress.tasks[state['task']].description}: {status} ({record.seconds:.1f} s)"
+                )
 
         yield (on_step, on_epoch, start_member)
 
@@ -234,16 +244,24 @@ def train_dave2_models(
     out = Path(out)
     ensemble = options.members > 1
     if ensemble and out.suffix == ".safetensors":
-        raise ConfigError(f"--out {out}: an ensemble of {options.members} is a folder, not a .safetensors file")
+        raise ConfigError(
+            f"--out {out}: an ensemble of {options.members} is a folder, not a .safetensors file"
+        )
     checkpoints: list[Path] = []
     val_losses: list[float] = []
     epochs: list[int] = []
-    with _progress(quiet, train_config.epochs, options.members) as (on_step, on_epoch, start_member):
+    with _progress(quiet, train_config.epochs, options.members) as (
+        on_step,
+        on_epoch,
+        start_member,
+    ):
         for index in range(options.members):
             seed = options.seed + index
             config = replace(train_config, seed=seed)
             start_member(index)
-            result = train_dave2(data.images, data.steering, config, model_config, on_step=on_step, on_epoch=on_epoch)
+            result = train_dave2(
+                data.images, data.steering, config, model_config, on_step=on_step, on_epoch=on_epoch
+            )
             card = model_card(
                 model_config=model_config,
                 train_config=config,
@@ -253,7 +271,11 @@ def train_dave2_models(
                 member=index if ensemble else None,
                 seed=seed,
             )
-            target = out / f"member_{index:02d}.safetensors" if ensemble else out.with_suffix(".safetensors")
+            target = (
+                out / f"member_{index:02d}.safetensors"
+                if ensemble
+                else out.with_suffix(".safetensors")
+            )
             checkpoints.append(save_checkpoint(result.model, target, card))
             val_losses.append(result.best_val_loss)
             epochs.append(len(result.history))
@@ -268,7 +290,9 @@ def train_dave2_models(
         }
         with atomic_path(out / "ensemble.json") as tmp:
             tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    return Dave2TrainResult(out, checkpoints, val_losses, epochs, int(len(data.images)), time.perf_counter() - started)
+    return Dave2TrainResult(
+        out, checkpoints, val_losses, epochs, int(len(data.images)), time.perf_counter() - started
+    )
 
 
 @dataclass(frozen=True)
@@ -287,7 +311,12 @@ class DriveCheck:
 
 
 def drive_check(
-    model: str | Path, *, laps: float = 1.0, track: str = "lake", condition: str = "nominal", seed: int = 0
+    model: str | Path,
+    *,
+    laps: float = 1.0,
+    track: str = "lake",
+    condition: str = "nominal",
+    seed: int = 0,
 ) -> DriveCheck:
     """Drive ``model`` for ``laps`` laps in the built-in simulator (cruising speed) and report
     its failures: the "does it still drive" check of mutants and of the nominal model."""

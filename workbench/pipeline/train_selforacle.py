@@ -57,7 +57,9 @@ def train_selforacle_from_logs(
         raise ConfigError("no training logs given")
     if every < 1:
         raise ConfigError(f"--every must be >= 1, got {every}")
-    training = SelfOracleTraining(epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed)
+    training = SelfOracleTraining(
+        epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed
+    )
     started = time.perf_counter()
     torch.set_num_threads(threads)
     pixels: list[np.ndarray] = []
@@ -66,7 +68,9 @@ def train_selforacle_from_logs(
         with LogReader(path) as log:
             info = log.simulation()
             if info.role != "nominal":
-                raise ConfigError(f"{path}: role '{info.role}'; SelfOracle trains on nominal logs only")
+                raise ConfigError(
+                    f"{path}: role '{info.role}'; SelfOracle trains on nominal logs only"
+                )
             count = 0
             for batch in log.iter_camera(batch_size=256):
                 keep = batch.frame % every == 0
@@ -78,7 +82,9 @@ def train_selforacle_from_logs(
     inputs = torch.from_numpy(np.concatenate(pixels))
     config = SelfOracleConfig()
     with progress_bar(epochs, f"train selforacle ({len(inputs)} frames)", quiet=quiet) as advance:
-        model, losses = train_selforacle(inputs, training, config, on_epoch=lambda _e, _l: advance(1))
+        model, losses = train_selforacle(
+            inputs, training, config, on_epoch=lambda _e, _l: advance(1)
+        )
     card = {
         "architecture": "selforacle",
         "config": config.to_dict(),
@@ -89,4 +95,6 @@ def train_selforacle_from_logs(
         "workbench_version": __version__,
     }
     path = save_checkpoint(model, out, card)
-    return SelfOracleTrainResult(out=path, n_frames=len(inputs), losses=losses, seconds=time.perf_counter() - started)
+    return SelfOracleTrainResult(
+        out=path, n_frames=len(inputs), losses=losses, seconds=time.perf_counter() - started
+    )

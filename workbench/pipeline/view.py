@@ -34,6 +34,7 @@ from workbench.viz.timeline import Threshold, ViewConfig
 if TYPE_CHECKING:
     from workbench.viz.viewer import ViewerProcess
 
+
 @dataclass(frozen=True)
 class ViewRequest:
     """Options of ``workbench view``.
@@ -80,7 +81,9 @@ class ViewRequest:
         elif self.out is not None:
             raise UsageError("view: --save, --spawn and --serve exclude each other")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
-            raise UsageError(f"view: --results {self.results}: no thresholds.parquet in it (run `workbench evaluate` first)")
+            raise UsageError(
+                f"view: --results {self.results}: no thresholds.parquet in it (run `workbench evaluate` first)"
+            )
 
 
 @dataclass(frozen=True)
@@ -199,7 +202,9 @@ def resolve_thresholds(
         table = load_thresholds(request.results)
         source = f"{request.results / 'thresholds.parquet'}"
         per_table = [
-            thresholds_from_results(table, t.score_labels, t.simulation.benchmark, confidence, request.protocol, source)
+            thresholds_from_results(
+                table, t.score_labels, t.simulation.benchmark, confidence, request.protocol, source
+            )
             for t in tables
         ]
     else:
@@ -247,7 +252,11 @@ def _check_viewable(path: Path) -> None:
 
 def _attention_labels(path: Path, selected: tuple[str, ...] | None = None) -> list[str]:
     with LogReader(path) as log:
-        labels = [t[len(channels.ATTENTION_PREFIX) :] for t in log.topics() if t.startswith(channels.ATTENTION_PREFIX)]
+        labels = [
+            t[len(channels.ATTENTION_PREFIX) :]
+            for t in log.topics()
+            if t.startswith(channels.ATTENTION_PREFIX)
+        ]
     return [label for label in labels if selected is None or label in selected]
 
 
@@ -265,9 +274,20 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
             c
             for c in table.df.columns
             for label in table.score_labels
-            if label not in selected and (c == channels.score_column(label) or c.startswith(channels.score_column(label) + ":"))
+            if label not in selected
+            and (
+                c == channels.score_column(label)
+                or c.startswith(channels.score_column(label) + ":")
+            )
         ]
-        result.append(FrameTable(df=table.df.drop(drop), simulation=table.simulation, scorers=table.scorers, path=table.path))
+        result.append(
+            FrameTable(
+                df=table.df.drop(drop),
+                simulation=table.simulation,
+                scorers=table.scorers,
+                path=table.path,
+            )
+        )
     return result
 
 
@@ -289,7 +309,9 @@ def _log_one(
     from workbench.viz.recording import ImageStream, SimulationView, log_simulation
 
     with LogReader(path) as log:
-        attention_topics = [channels.ATTENTION_PREFIX + label for label in _attention_labels(path, selected)]
+        attention_topics = [
+            channels.ATTENTION_PREFIX + label for label in _attention_labels(path, selected)
+        ]
         view = SimulationView(
             table=table,
             camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
@@ -342,15 +364,24 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise UsageError(f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation")
+        raise UsageError(
+            f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation"
+        )
     per_table, notes = resolve_thresholds(tables, request)
     labels = sorted({label for t in tables for label in t.score_labels})
     attention = sorted({label for p in paths for label in _attention_labels(p, request.scorers)})
     blueprint = build_blueprint(labels, attention)
     total_frames = sum(t.n_frames for t in tables)
 
-    outputs = [_output_path(request, path, table.simulation.name) for path, table in zip(paths, tables, strict=True)]
-    viewer = start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port) if request.mode != "save" else None
+    outputs = [
+        _output_path(request, path, table.simulation.name)
+        for path, table in zip(paths, tables, strict=True)
+    ]
+    viewer = (
+        start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port)
+        if request.mode != "save"
+        else None
+    )
     summaries: list[RecordingSummary] = []
     with progress_bar(total_frames, "view", quiet=quiet) as advance:
         for i, (path, table, thresholds) in enumerate(zip(paths, tables, per_table, strict=True)):
@@ -359,12 +390,18 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
                 # Each file appears complete or not at all.
                 with atomic_path(outputs[i]) as tmp:
                     rec.save(tmp, default_blueprint=blueprint)
-                    summaries.append(_log_one(rec, path, table, thresholds, request.config, advance, request.scorers))
+                    summaries.append(
+                        _log_one(
+                            rec, path, table, thresholds, request.config, advance, request.scorers
+                        )
+                    )
                     rec.flush()
                     rec.disconnect()
             else:
                 rec.connect_grpc(viewer.grpc_url, default_blueprint=blueprint)
-                summaries.append(_log_one(rec, path, table, thresholds, request.config, advance, request.scorers))
+                summaries.append(
+                    _log_one(rec, path, table, thresholds, request.config, advance, request.scorers)
+                )
                 rec.flush()
                 rec.disconnect()
     return ViewResult(

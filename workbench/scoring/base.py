@@ -207,7 +207,9 @@ class SingleCheckpointScorer:
     @classmethod
     def checkpoint(cls, config: Any, root: Path | None) -> Path:
         """The weights file ``config.model`` names (see :func:`model_file` for ``root``)."""
-        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(".safetensors")
+        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(
+            ".safetensors"
+        )
 
     @classmethod
     def from_files(cls, config: Any, root: Path | None) -> Any:
