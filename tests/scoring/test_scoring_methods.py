@@ -190,11 +190,11 @@ def test_thirdeye_maps_are_normalised_and_avg_grad_starts_at_zero():
 
 def test_thirdeye_without_noise_is_the_plain_gradient():
     model = dave2(0)
-    scorer = ThirdEyeScorer(ThirdEyeConfig(smooth_samples=1, smooth_noise=0.0), model)
-    maps = scorer.attention_maps(frames(1))
+    config = ThirdEyeConfig(input="model", smooth_samples=1, smooth_noise=0.0)
+    maps = ThirdEyeScorer(config, model).attention_maps(frames(1))
     x = preprocess_batch(frames(1)).requires_grad_(True)
     (grad,) = torch.autograd.grad(model(x).sum(), x)
-    saliency = grad.abs().amax(dim=1)[0]
+    saliency = (grad / 127.5).abs().amax(dim=1)[0]  # in pixel units, as upstream's gradients
     expected = (saliency - saliency.min()) / (saliency.max() - saliency.min() + 1e-7)
     np.testing.assert_allclose(maps[0], expected.numpy(), atol=1e-6)
 

@@ -64,6 +64,20 @@ def to_network_input(small: np.ndarray) -> np.ndarray:
     return yuv.astype(np.float32) * (1.0 / 127.5) - 1.0
 
 
+def resize_whole_frame(frame: np.ndarray) -> np.ndarray:
+    """``(H, W, 3)`` RGB uint8 -> ``(80, 160, 3)`` RGB uint8: the whole frame (no crop) resized.
+
+    What upstream's ``utils.resize`` does to the frames that SelfOracle and ThirdEye's saliency
+    see. Its ``cv2.resize(image, size, cv2.INTER_AREA)`` passes the flag as ``dst``, not as
+    ``interpolation``, so it resizes bilinearly; so does this (for the simulator's 160x320 frames,
+    an exact 2x reduction, bilinear and area give the same bytes).
+    """
+    _check_frame(frame)
+    if frame.shape[:2] == (INPUT_HEIGHT, INPUT_WIDTH):
+        return np.ascontiguousarray(frame)
+    return cv2.resize(frame, (INPUT_WIDTH, INPUT_HEIGHT), interpolation=cv2.INTER_LINEAR)
+
+
 def preprocess_frame(frame: np.ndarray) -> np.ndarray:
     """One ``(H, W, 3)`` RGB uint8 frame -> ``(80, 160, 3)`` float32 YUV in [-1, 1]."""
     return to_network_input(crop_resize(frame))

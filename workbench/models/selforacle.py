@@ -3,8 +3,11 @@
 Input: the whole camera frame (no crop) resized to 80x160 RGB, scaled to [0, 1] and flattened to
 38,400 values. Encoder: dense 512 ReLU -> (z_mean, z_log_var), latent size 2. Decoder: dense 512
 ReLU -> dense 38,400 sigmoid. 39.4 M parameters (157 MB in fp32). Trained on nominal frames with
-the reconstruction error plus the KL divergence; the misbehaviour score of a frame is its
-reconstruction MSE (higher = less like the nominal training frames).
+upstream's loss (:func:`vae_loss`): the reconstruction error of a sampled latent plus
+``kl_weight`` x the KL divergence, where ``kl_weight`` is 0 by default, as the
+``track1-MSE-latent2`` VAE the replication package evaluates (``LOSS_SAO_MODEL = "MSE"``: its
+``train_step`` adds no KL term). The misbehaviour score of a frame is its reconstruction MSE
+(higher = less like the nominal training frames).
 
 Difference from upstream: the upstream scorer decodes a latent *sampled* from the encoder, so
 its scores are random; here the decoder gets ``z_mean``, so a frame always gets the same score.
@@ -16,12 +19,12 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
-import cv2
 import numpy as np
 import torch
 from torch import nn
 
 from workbench.errors import ConfigError
+from workbench.models.preprocessing import resize_whole_frame
 
 INPUT_HEIGHT, INPUT_WIDTH, INPUT_CHANNELS = 80, 160, 3
 INPUT_SIZE = INPUT_HEIGHT * INPUT_WIDTH * INPUT_CHANNELS
@@ -83,7 +86,7 @@ def selforacle_pixels(frames: np.ndarray) -> np.ndarray:
         )
     out = np.empty((len(frames), INPUT_HEIGHT, INPUT_WIDTH, 3), dtype=np.uint8)
     for i, frame in enumerate(frames):
-        out[i] = cv2.resize(frame, (INPUT_WIDTH, INPUT_HEIGHT), interpolation=cv2.INTER_AREA)
+        out[i] = resize_whole_frame(frame)  # as upstream's utils.resize (bilinear)
     return out.reshape(len(frames), -1)
 
 
@@ -99,7 +102,7 @@ class SelfOracleTraining:
     epochs: int = 10
     batch_size: int = 64
     learning_rate: float = 1e-4
-    kl_weight: float = 1.0
+    kl_weight: float = 0.0  # upstream's track1-MSE-latent2: no KL term; 1.0 = its "VAE" loss
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -109,19 +112,30 @@ class SelfOracleTraining:
             )
         if not self.learning_rate > 0:
             raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not self.kl_weight >= 0:
+            raise ConfigError(f"kl_weight must be >= 0, got {self.kl_weight}")
 
 
 def vae_loss(
     model: SelfOracleVAE, x: torch.Tensor, kl_weight: float, generator: torch.Generator
 ) -> torch.Tensor:
-    """Mean over the batch of the summed squared reconstruction error plus ``kl_weight`` x KL."""
+    """Upstream's training loss (``selforacle/vae.py``, ``VAE.train_step``).
+
+    The decoder gets a latent sampled with the reparameterisation trick (upstream samples in
+    both its "MSE" and "VAE" modes); the reconstruction term is the batch mean of the per-frame
+    MSE times 80 x 160 (as upstream, which scales by the pixels, not the 38,400 values); the KL
+    term is upstream's ``-0.5 x mean(1 + log_var - mean^2 - exp(log_var))`` over batch and latent
+    dimensions, weighted by ``kl_weight`` (upstream: 0 for ``track1-MSE-latent2``, 1 for "VAE").
+    """
     z_mean, z_log_var = model.encode(x)
     eps = torch.randn(z_mean.shape, generator=generator)
     z = z_mean + torch.exp(0.5 * z_log_var) * eps
     reconstruction = model.decode(z)
-    rec = torch.sum((reconstruction - x) ** 2, dim=1)
-    kl = -0.5 * torch.sum(1 + z_log_var - z_mean**2 - torch.exp(z_log_var), dim=1)
-    return torch.mean(rec + kl_weight * kl)
+    loss = torch.mean((reconstruction - x) ** 2) * (INPUT_HEIGHT * INPUT_WIDTH)
+    if kl_weight:
+        kl = -0.5 * torch.mean(1 + z_log_var - z_mean**2 - torch.exp(z_log_var))
+        loss = loss + kl_weight * kl
+    return loss
 
 
 def train_selforacle(
@@ -135,7 +149,7 @@ def train_selforacle(
     Args:
         inputs: ``(N, 38400)`` float32 in [0, 1] (see :func:`preprocess_selforacle`), or uint8
             pixels (:func:`selforacle_pixels`), scaled batch by batch (a quarter of the memory).
-        training: epochs, batch size, learning rate, seed.
+        training: epochs, batch size, learning rate, KL weight, seed.
         config: architecture.
         on_epoch: called with (epoch, mean loss) after every epoch (progress bars).
 

@@ -34,11 +34,13 @@ def train_selforacle_from_logs(
     seed: int = 0,
     batch_size: int = 64,
     learning_rate: float = 1e-4,
+    kl_weight: float = 0.0,
     every: int = 1,
     threads: int = 1,
     quiet: bool = True,
 ) -> SelfOracleTrainResult:
-    """Train the VAE on every ``every``-th camera frame of ``logs`` and write the checkpoint.
+    """Train the VAE on every ``every``-th camera frame of ``logs`` and write the checkpoint
+    (``kl_weight``: see :class:`~workbench.models.selforacle.SelfOracleTraining`).
 
     Logs whose ``simulation`` record says ``anomalous`` are refused: SelfOracle learns what
     nominal driving looks like.
@@ -58,7 +60,11 @@ def train_selforacle_from_logs(
     if every < 1:
         raise ConfigError(f"--every must be >= 1, got {every}")
     training = SelfOracleTraining(
-        epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed
+        epochs=epochs,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        kl_weight=kl_weight,
+        seed=seed,
     )
     started = time.perf_counter()
     torch.set_num_threads(threads)

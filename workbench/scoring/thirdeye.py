@@ -1,10 +1,25 @@
 """ThirdEye (Stocco et al., TOSEM 2022) baseline: scores from the driving model's attention maps.
 
-The attention map of a frame is the SmoothGrad saliency of DAVE-2's steering output (as the
-``tf-keras-vis`` ``Saliency(..., smooth_samples=20, smooth_noise=0.2)`` call of the replication
-package): the gradient of the steering with respect to the input, averaged over 20 copies of the
-input with Gaussian noise of standard deviation 0.2 x (max - min) of that input; then its absolute
-value, the maximum over colour channels, and a min-max normalisation to [0, 1].
+The attention map of a frame is the SmoothGrad saliency of DAVE-2's steering output, computed as
+the replication package's ``Saliency(model)(score, x, smooth_samples=20, smooth_noise=0.2)`` call
+of tf-keras-vis 0.8.0 computes it (``scripts/heatmap.py``; tf-keras-vis ``saliency.py``):
+
+1. 20 noisy copies of the input, Gaussian noise of standard deviation 0.2 x (max - min) of that
+   input (over height, width and channels);
+2. the gradient of the steering with respect to each noisy copy, in pixel units (upstream's
+   model scales its 0-255 input with ``x / 127.5 - 1`` inside, so its gradients are those of
+   the scaled input divided by 127.5);
+3. the absolute value of **each** gradient (tf-keras-vis' default ``gradient_modifier``), then
+   the mean over the 20 copies;
+4. the maximum over colour channels and a min-max normalisation to [0, 1] with tf-keras-vis'
+   epsilon 1e-7 (``normalize``).
+
+What is fed to the network (``input``):
+
+- ``upstream`` (default): what the replication package feeds the saliency: the whole camera
+  frame (no crop) resized to 80x160, RGB (not YUV), scaled as the network's input;
+- ``model``: the network's own input (cropped, resized, YUV; :mod:`workbench.models.preprocessing`),
+  i.e. the attention of the model on what it drives with.
 
 Two outputs, higher = more anomalous:
 
@@ -13,11 +28,15 @@ Two outputs, higher = more anomalous:
   (0 for the first frame of a log; the scorer carries the previous map between batches, so
   :meth:`ThirdEyeScorer.reset` must be called at the start of every log).
 
-The noise comes from a generator seeded per frame from ``(seed, frame index)``.
+The noise of frame *i* is drawn from a generator seeded from ``(seed, i)``
+(:func:`smoothgrad_noise`), so a frame's map does not depend on the batch size. All noisy copies
+of a chunk of frames go through the network as one ``(frames x samples)`` batch, one forward and
+one backward pass, channels-last (measured fastest here, see ``docs/scoring.md``).
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -32,7 +51,9 @@ from workbench.scoring.seeding import frame_generator
 DEFAULT_MODEL = "sample_logs/models/dave2-de5/member_00.safetensors"
 TRAIN_HINT = "workbench train dave2 ... --members 5 (see docs/models.md)"
 AVG, AVG_GRAD = "avg", "avg_grad"
-_EPSILON = 1e-7  # as tf-keras-vis' normalize (K.epsilon())
+INPUTS = ("upstream", "model")
+EPSILON = 1e-7  # as tf-keras-vis' normalize (K.epsilon())
+PIXEL_SCALE = 127.5  # network input = pixel / 127.5 - 1: d/d(pixel) = d/d(input) / 127.5
 
 
 @dataclass(frozen=True)
@@ -42,31 +63,102 @@ class ThirdEyeConfig:
     Attributes:
         model: the DAVE-2 checkpoint whose attention is watched (relative paths:
             ``workbench.resources``).
+        input: ``upstream`` (the whole frame resized, RGB, as the replication package) or
+            ``model`` (the network's cropped YUV input).
         smooth_samples: noisy copies per frame (20 as upstream).
         smooth_noise: noise standard deviation as a fraction of the input's range (0.2 as upstream).
         seed: seed of the noise (with the frame index).
         maps: also return the attention maps (for the ``/attention/<label>`` image channel).
-        max_rows: frames x samples computed at once (bounds memory and keeps the
-            activations in cache: small chunks measured fastest; does not change results).
+        max_rows: at most this many noisy copies (frames x samples) per forward/backward pass,
+            in whole frames (at least one); 0 = the whole batch in one pass. Bounds memory and
+            keeps activations in cache: one frame's 20 copies per pass measured fastest here.
+            Does not change results beyond float rounding.
     """
 
     model: str = DEFAULT_MODEL
+    input: str = "upstream"
     smooth_samples: int = 20
     smooth_noise: float = 0.2
     seed: int = 0
     maps: bool = False
-    max_rows: int = 40
+    max_rows: int = 20
 
     def __post_init__(self) -> None:
+        if self.input not in INPUTS:
+            raise ConfigError(
+                f"thirdeye: input must be one of {', '.join(INPUTS)}, got '{self.input}'"
+            )
         if self.smooth_samples < 1:
             raise ConfigError(f"thirdeye: smooth_samples must be >= 1, got {self.smooth_samples}")
         if self.smooth_noise < 0:
             raise ConfigError(f"thirdeye: smooth_noise must be >= 0, got {self.smooth_noise}")
-        if self.max_rows < 1:
-            raise ConfigError(f"thirdeye: max_rows must be >= 1, got {self.max_rows}")
+        if self.max_rows < 0:
+            raise ConfigError(f"thirdeye: max_rows must be >= 0, got {self.max_rows}")
 
     def default_label(self) -> str:
         return "thirdeye"
+
+
+def saliency_inputs(frames: np.ndarray, kind: str) -> torch.Tensor:
+    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 80, 160, 3)`` float32 in [-1, 1], channels last.
+
+    ``kind`` is ``upstream`` (the whole frame resized, RGB, scaled as the network's input) or
+    ``model`` (DAVE-2's own input: cropped, resized, YUV).
+    """
+    from workbench.models.preprocessing import preprocess_frame, resize_whole_frame
+
+    if kind == "model":
+        return torch.from_numpy(np.stack([preprocess_frame(f) for f in frames]))
+    small = np.stack([resize_whole_frame(f) for f in frames])
+    return torch.from_numpy(small.astype(np.float32) * (1.0 / PIXEL_SCALE) - 1.0)
+
+
+def smoothgrad_noise(out: torch.Tensor, seed: int, frame: int) -> torch.Tensor:
+    """Fill ``out`` (a contiguous ``(samples, H, W, C)`` float32 tensor, channels last) with the
+    standard normal noise of frame ``frame``, from a generator seeded from ``(seed, frame)``
+    alone; returns ``out``."""
+    return out.normal_(generator=frame_generator(seed, frame))
+
+
+def input_gradients(model: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
+    """``(N, H, W, C)`` inputs -> ``(N, H, W, C)`` gradients of ``model``'s summed output: one
+    forward and one backward pass over all N rows, fed channels-last (NCHW view of NHWC memory)."""
+    leaf = inputs.permute(0, 3, 1, 2).detach().requires_grad_(True)
+    with torch.enable_grad():
+        (grads,) = torch.autograd.grad(model(leaf).sum(), leaf)
+    return grads.permute(0, 2, 3, 1)
+
+
+def smoothgrad_maps(
+    model: nn.Module,
+    inputs: torch.Tensor,
+    noise: torch.Tensor,
+    smooth_noise: float,
+    pixel_scale: float = PIXEL_SCALE,
+) -> np.ndarray:
+    """SmoothGrad maps as tf-keras-vis 0.8 computes them (see the module docstring).
+
+    Args:
+        model: takes ``(N, C, H, W)``, returns ``(N, 1)``; gradients of its sum are taken.
+        inputs: ``(B, H, W, C)`` clean network inputs.
+        noise: ``(B, S, H, W, C)`` standard normal noise (overwritten: it becomes the noisy batch).
+        smooth_noise: noise standard deviation as a fraction of each input's (max - min).
+        pixel_scale: the network input is pixel / ``pixel_scale`` (+ offset): gradients are
+            divided by it, so that they are in pixel units as upstream's.
+
+    Returns:
+        ``(B, H, W)`` float32 maps in [0, 1].
+    """
+    b, s = noise.shape[:2]
+    flat = inputs.reshape(b, -1)
+    spread = (flat.amax(dim=1) - flat.amin(dim=1)) * smooth_noise
+    noisy = noise.mul_(spread.view(b, 1, 1, 1, 1)).add_(inputs[:, None])
+    grads = input_gradients(model, noisy.view(b * s, *noise.shape[2:]))
+    grads = grads.div_(pixel_scale).abs_().reshape(b, s, *noise.shape[2:])
+    saliency = grads.mean(dim=1).amax(dim=-1)  # abs of each copy, mean, max over colour channels
+    low = saliency.amin(dim=(1, 2), keepdim=True)
+    high = saliency.amax(dim=(1, 2), keepdim=True)
+    return ((saliency - low) / (high - low + EPSILON)).numpy()
 
 
 class ThirdEyeScorer(SingleCheckpointScorer):
@@ -85,8 +177,11 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         if not isinstance(model, Dave2):
             raise ModelError(f"thirdeye needs a DAVE-2 model, got {type(model).__name__}")
         self.config = config
-        # eval(): dropout off, the attention of the deterministic network
-        self.model = model.eval().requires_grad_(False)
+        # eval(): dropout off, the attention of the deterministic network; a channels-last copy
+        # (the caller's model keeps its layout)
+        self.model = (
+            copy.deepcopy(model).eval().requires_grad_(False).to(memory_format=torch.channels_last)
+        )
         self._previous: np.ndarray | None = None
         self._next_frame = 0
 
@@ -103,36 +198,20 @@ class ThirdEyeScorer(SingleCheckpointScorer):
 
     def attention_maps(self, frames: np.ndarray) -> np.ndarray:
         """``(B, H, W, 3)`` uint8 -> ``(B, 80, 160)`` float32 SmoothGrad maps in [0, 1]."""
-        from workbench.models.preprocessing import preprocess_batch
-
         frames = check_frames(frames)
-        samples = self.config.smooth_samples
-        per_chunk = max(1, self.config.max_rows // samples)
-        x = preprocess_batch(frames)
-        maps = np.empty((len(frames), x.shape[2], x.shape[3]), dtype=np.float32)
-        for start in range(0, len(frames), per_chunk):
-            chunk = x[start : start + per_chunk]
-            n = len(chunk)
-            spread = (
-                chunk.amax(dim=(1, 2, 3)) - chunk.amin(dim=(1, 2, 3))
-            ) * self.config.smooth_noise
-            noise = torch.empty((n, samples) + tuple(chunk.shape[1:]))
-            for i in range(n):
-                noise[i].normal_(
-                    generator=frame_generator(self.config.seed, self._next_frame + start + i)
-                )
-            noisy = (chunk[:, None] + noise * spread[:, None, None, None, None]).reshape(
-                (n * samples,) + tuple(chunk.shape[1:])
+        config = self.config
+        x = saliency_inputs(frames, config.input)
+        maps = np.empty(x.shape[:3], dtype=np.float32)
+        per_pass = max(1, config.max_rows // config.smooth_samples) if config.max_rows else len(x)
+        first = self._next_frame
+        for start in range(0, len(x), per_pass):
+            chunk = x[start : start + per_pass]
+            noise = torch.empty((len(chunk), config.smooth_samples, *x.shape[1:]))
+            for row, frame in enumerate(range(first + start, first + start + len(chunk))):
+                smoothgrad_noise(noise[row], config.seed, frame)
+            maps[start : start + len(chunk)] = smoothgrad_maps(
+                self.model, chunk, noise, config.smooth_noise
             )
-            noisy.requires_grad_(True)
-            with torch.enable_grad():
-                steering = self.model(noisy)
-                (grads,) = torch.autograd.grad(steering.sum(), noisy)
-            mean_grad = grads.reshape((n, samples) + tuple(chunk.shape[1:])).mean(dim=1)
-            saliency = mean_grad.abs().amax(dim=1)  # (n, 80, 160): max over colour channels
-            low = saliency.amin(dim=(1, 2), keepdim=True)
-            high = saliency.amax(dim=(1, 2), keepdim=True)
-            maps[start : start + n] = ((saliency - low) / (high - low + _EPSILON)).numpy()
         self._next_frame += len(frames)
         return maps
 
