@@ -208,3 +208,22 @@ def test_train_selforacle_kl_weight_option_reaches_the_model_card(tmp_path):
         assert result.exit_code == 0, result.output
         cards[weight] = load_checkpoint(out, expect="selforacle")[1]["training"]
     assert cards[None]["kl_weight"] == 0.0 and cards["0.5"]["kl_weight"] == 0.5
+
+
+@pytest.mark.parametrize(("kernel", "height", "width"), [(5, 80, 160), (3, 10, 12), (4, 8, 6)])
+def test_stride_two_conv_input_gradient_equals_autograd(kernel, height, width):
+    from workbench.scoring.thirdeye import StrideTwoConv
+
+    torch.manual_seed(kernel)
+    conv = nn.Conv2d(3, 7, kernel, stride=2).requires_grad_(False)
+    x = torch.randn(2, 3, height, width)
+    upstream = torch.randn_like(conv(x))
+    grads = []
+    for layer in (conv, StrideTwoConv(conv)):
+        leaf = x.clone().requires_grad_(True)
+        with torch.enable_grad():
+            out = layer(leaf)
+            (grad,) = torch.autograd.grad((out * upstream).sum(), leaf)
+        np.testing.assert_allclose(out.detach().numpy(), conv(x).numpy(), atol=1e-6)
+        grads.append(grad.numpy())
+    np.testing.assert_allclose(grads[1], grads[0], atol=1e-5)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
@@ -120,6 +121,64 @@ def smoothgrad_noise(out: torch.Tensor, seed: int, frame: int) -> torch.Tensor:
     return out.normal_(generator=frame_generator(seed, frame))
 
 
+class _StrideTwoConvFunction(torch.autograd.Function):
+    """A stride-2 convolution whose input gradient is that of a stride-1 convolution on the
+    space-to-depth grid (see :class:`StrideTwoConv`); weights get no gradient."""
+
+    @staticmethod
+    def forward(ctx, x, conv: StrideTwoConv):  # type: ignore[override]
+        ctx.conv = conv
+        ctx.input_shape = x.shape
+        return F.conv2d(x, conv.weight, conv.bias, stride=2)
+
+    @staticmethod
+    def backward(ctx, grad):  # type: ignore[override]
+        n, channels, height, width = ctx.input_shape
+        kernel = ctx.conv.grid_kernel
+        grid = torch.empty(  # only its shape and layout matter: no weight gradient is asked for
+            (n, kernel.shape[1], height // 2, width // 2), memory_format=torch.channels_last
+        )
+        (phases, _, _) = torch.ops.aten.convolution_backward(
+            grad, grid, kernel, None, (1, 1), (0, 0), (1, 1), False, (0, 0), 1, (True, False, False)
+        )
+        # (n, 4C, H/2, W/2), channel (dy, dx, c) -> (n, H, W, C) -> an NCHW view, channels last
+        pixels = phases.permute(0, 2, 3, 1).reshape(n, height // 2, width // 2, 2, 2, channels)
+        pixels = pixels.permute(0, 1, 3, 2, 4, 5).reshape(n, height, width, channels)
+        return pixels.permute(0, 3, 1, 2), None
+
+
+class StrideTwoConv(nn.Module):
+    """``conv`` (stride 2, no padding: DAVE-2's conv1), with a faster input gradient.
+
+    On the space-to-depth grid (pixel (2q + dy, 2p + dx, c) -> cell (q, p), channel (dy, dx, c))
+    the stride-2 k x k convolution is a stride-1 ceil(k/2)-square convolution from 4C channels,
+    with the taps (2a + dy, 2b + dx) of the kernel (zero beyond k). The forward pass stays the
+    plain convolution; the input gradient is taken through the grid's convolution and
+    interleaved back: oneDNN computes the input gradient of a strided convolution onto 3
+    channels at a fraction of its speed elsewhere (measured in docs/scoring.md).
+    """
+
+    def __init__(self, conv: nn.Conv2d) -> None:
+        super().__init__()
+        if conv.stride != (2, 2) or conv.padding != (0, 0) or conv.groups != 1:
+            raise ModelError("StrideTwoConv takes a stride-2 convolution without padding")
+        if conv.dilation != (1, 1):
+            raise ModelError("StrideTwoConv takes a convolution without dilation")
+        self.weight, self.bias = conv.weight, conv.bias
+        out_channels, channels, kh, kw = conv.weight.shape
+        mh, mw = (kh + 1) // 2, (kw + 1) // 2
+        padded = F.pad(conv.weight.detach(), (0, 2 * mw - kw, 0, 2 * mh - kh))
+        # grid_kernel[o, (dy, dx, c), a, b] = weight[o, c, 2a + dy, 2b + dx]
+        grid = padded.reshape(out_channels, channels, mh, 2, mw, 2).permute(0, 3, 5, 1, 2, 4)
+        grid = grid.reshape(out_channels, 4 * channels, mh, mw)
+        self.grid_kernel = grid.contiguous(memory_format=torch.channels_last)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[2] % 2 or x.shape[3] % 2:
+            return F.conv2d(x, self.weight, self.bias, stride=2)  # autograd's own gradient
+        return _StrideTwoConvFunction.apply(x, self)
+
+
 def input_gradients(model: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
     """``(N, H, W, C)`` inputs -> ``(N, H, W, C)`` gradients of ``model``'s summed output: one
     forward and one backward pass over all N rows, fed channels-last (NCHW view of NHWC memory)."""
@@ -182,6 +241,7 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         self.model = (
             copy.deepcopy(model).eval().requires_grad_(False).to(memory_format=torch.channels_last)
         )
+        self.model.conv1 = StrideTwoConv(self.model.conv1)
         self._previous: np.ndarray | None = None
         self._next_frame = 0
 
