@@ -112,7 +112,7 @@ def main() -> None:
     )
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    fig.savefig(args.out, dpi=90)
     print(f"wrote {args.out}")
     for folder, scorer, title in args.variants:
         _print_levels(folder, scorer, title, simulations, args.ttf)
@@ -154,7 +154,7 @@ def _plot_maps(out: Path, cases: list[str]) -> None:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    fig.savefig(out, dpi=90)
+    fig.savefig(out, dpi=70)
     print(f"wrote {out}")
 
 
