@@ -72,8 +72,8 @@ class ThirdEyeConfig:
         maps: also return the attention maps (for the ``/attention/<label>`` image channel).
         max_rows: at most this many noisy copies (frames x samples) per forward/backward pass,
             in whole frames (at least one); 0 = the whole batch in one pass. Bounds memory and
-            keeps activations in cache: one frame's 20 copies per pass measured fastest here.
-            Does not change results beyond float rounding.
+            keeps activations in cache: 4 frames' 20 copies per pass measured fastest here
+            (docs/scoring.md). Does not change results beyond float rounding.
     """
 
     model: str = DEFAULT_MODEL
@@ -82,7 +82,7 @@ class ThirdEyeConfig:
     smooth_noise: float = 0.2
     seed: int = 0
     maps: bool = False
-    max_rows: int = 20
+    max_rows: int = 80
 
     def __post_init__(self) -> None:
         if self.input not in INPUTS:
