@@ -105,6 +105,27 @@ def evaluate(
         console.print(f"report: {result.html}")
 
 
+def _print_conformance(table, fps: int) -> None:
+    """Per model (every confidence level): exact rows, worst recall difference, thresholds."""
+    import polars as pl
+
+    per_model = table.filter(pl.col("confidence").is_null()).select(
+        "model",
+        pl.format("{}/{}", "n_exact", "n_rows").alias("exact rows"),
+        (pl.col("exact_share") * 100).round(1).alias("exact %"),
+        (pl.col("max_recall_difference") * 100).round(1).alias("worst ΔRe (points)"),
+        (pl.col("all_agreement") * 100).round(2).alias("failures agreeing %"),
+        pl.col("max_threshold_rel_error")
+        .map_elements(lambda v: f"{v:.1e}", return_dtype=pl.String)
+        .alias("threshold rel. error"),
+    )
+    _print_table(
+        per_model,
+        f"conformance with the published {fps}_fps results (rows whose detected, missed and"
+        " undetectable counts all agree):",
+    )
+
+
 def _print_replication(run, options) -> None:
     """What `replicate icst2024` did: sizes, skipped models, conformance, protocol deltas."""
     from workbench.evaluation.headlines import protocol_deltas
@@ -118,12 +139,7 @@ def _print_replication(run, options) -> None:
     for note in run.skipped:
         console.print(f"  skipped: {note}")
     if "conformance" in run.tables and run.tables["conformance"].height:
-        c = run.tables["conformance"]
-        console.print(
-            f"conformance with the published {options.fps}_fps results: max threshold relative"
-            f" error {c['max_threshold_rel_error'].max():.2e}, outcome agreement"
-            f" {c['agreement'].min():.4f} (worst model/confidence)"
-        )
+        _print_conformance(run.tables["conformance"], options.fps)
     deltas = protocol_deltas(run.tables["summary"], "model")
     if deltas.height:
         _print_table(
@@ -153,10 +169,23 @@ def replicate_icst2024(
     fps: int = typer.Option(
         35, "--fps", help="Fixed frame rate of the faithful protocol and of the rebuilt timestamps."
     ),
-    off_track_run_s: float = typer.Option(
-        0.0,
-        "--off-track-run-s",
-        help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest consistent with the onsets).",
+    off_track: str = typer.Option(
+        "published",
+        "--off-track",
+        help=(
+            "How the unpublished off-track runs are rebuilt: published (reproduce the published"
+            " undetectable sets where held, else fit to the other simulations of the benchmark),"
+            " fitted (that leave-one-out fit everywhere) or a run length in seconds (0 = one"
+            " frame)."
+        ),
+    ),
+    published: Path | None = typer.Option(
+        None,
+        "--published",
+        help=(
+            "Folder of the published results (t<conf>/<model>.csv, or a package folder with"
+            " results/<fps>_fps); default DATA_DIR/results/<fps>_fps."
+        ),
     ),
     model: list[str] = typer.Option(
         [], "--model", help="Only these models (score CSV stems; repeatable)."
@@ -179,7 +208,8 @@ def replicate_icst2024(
     options = ReplicateOptions(
         protocols=protocols_of(protocol),
         fps=fps,
-        off_track_run_s=off_track_run_s,
+        off_track=off_track,
+        published=published,
         models=tuple(model) if model else None,
         confidences=tuple(parse_float_list(confidence, "--confidence")),
         ttfs=tuple(parse_float_list(ttf, "--ttf")),

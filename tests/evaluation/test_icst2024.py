@@ -10,23 +10,12 @@ import polars as pl
 import pytest
 
 from workbench.errors import LogFormatError
-from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation import EvaluationConfig, evaluate_frames, offtrack
 from workbench.evaluation.conformance import conformance
 from workbench.io import icst2024
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "icst2024"
 PUBLISHED_MODELS = ("dave2-track1-DE_5", "dave2-p10-track1-mcd_5_S32")
-
-
-def test_off_track_runs_are_cut_before_the_next_onset():
-    off = icst2024.off_track_from_onsets(12, [2, 5, 10], run_frames=4)
-    assert np.flatnonzero(off).tolist() == [2, 3, 5, 6, 7, 8, 10, 11]
-    assert np.flatnonzero(icst2024.off_track_from_onsets(6, [1, 3], run_frames=1)).tolist() == [
-        1,
-        3,
-    ]
-    with pytest.raises(LogFormatError, match="outside"):
-        icst2024.off_track_from_onsets(5, [7], run_frames=1)
 
 
 def write_layout(root: Path, *, failures_csv: bool = True, n: int = 140) -> Path:
@@ -107,23 +96,34 @@ def test_replicate_on_a_miniature_layout(tmp_path):
     not (SHARED / "results" / "35_fps").is_dir(), reason="shared/icst2024 not present"
 )
 def test_conformance_with_the_published_35_fps_results():
+    from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track
+
     files = icst2024.find_score_files(SHARED)
     onsets = icst2024.read_failures(SHARED)
-    published = icst2024.read_published_results(SHARED, "35_fps")
+    published = icst2024.read_published_results(icst2024.published_folder(SHARED))
+    runs = rebuilt_off_track(onsets, published, ReplicateOptions())
+    assert all(v["unmatched"] == 0 for v in runs.simulations.values())
+
+    def off_track(name, n):
+        return offtrack.off_track_series(n, onsets[name], runs.runs[name])
+
     config = EvaluationConfig(protocol="icst2024", fps=35, calibration=icst2024.CALIBRATION)
     failures, thresholds = [], []
     for model in PUBLISHED_MODELS:
-        frames = icst2024.frame_table(files.filter(pl.col("model") == model), onsets, fps=35)
+        mine = files.filter(pl.col("model") == model)
+        frames = icst2024.frame_table(mine, onsets, fps=35, off_track=off_track)
         result = evaluate_frames(frames, config, compare=False)
         failures.append(result.failures.with_columns(pl.lit(model).alias("model")))
         thresholds.append(result.thresholds.with_columns(pl.lit(model).alias("model")))
     table = conformance(pl.concat(failures), pl.concat(thresholds), published)
-    assert table.height == len(PUBLISHED_MODELS) * 5  # every confidence level of both models
-    assert (table["n_thresholds"] == 3).all()  # icse20, mutants, ood
+    per_level = table.filter(pl.col("confidence").is_not_null())
+    assert per_level.height == len(PUBLISHED_MODELS) * 5  # every confidence level of both models
+    assert (per_level["n_thresholds"] == 3).all()  # icse20, mutants, ood
     assert table["max_threshold_rel_error"].max() <= 1e-9
-    assert table["n_decided"].sum() > 1000
-    assert table["n_agree"].sum() / table["n_decided"].sum() >= 0.995
-    assert table["agreement"].min() >= 0.995
+    per_model = table.filter(pl.col("confidence").is_null())
+    assert per_model["n_rows"].to_list() == [5 * 159] * 2
+    assert per_model["exact_share"].min() >= 0.95
+    assert per_model["max_recall_difference"].max() <= 0.1
 
 
 def test_replicate_skips_models_it_cannot_read_and_says_why(tmp_path):

@@ -10,15 +10,16 @@ Layout (upstream repository ``misbehaviour-prediction-with-uncertainty-quantific
   frames) per simulation (Windows separators: ``icse20\\DAVE2-Track1-DayNight``).
 - ``failures.csv`` (shared subset only): ``simulation,failure_onsets``.
 
-The per-frame off-track series were not published; :func:`frame_table` rebuilds one from the
-onsets (runs of a chosen length, one frame by default, cut short before the next onset so that
-every onset stays one).
+The per-frame off-track series were not published: :func:`frame_table` takes it from a
+function of the simulation (``workbench.evaluation.offtrack`` rebuilds it from the onsets and
+the published undetectable sets); by default every onset is one off-track frame.
 """
 
 from __future__ import annotations
 
 import ast
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,32 +164,24 @@ def read_scores(path: str | Path) -> np.ndarray:
     return table[SCORE_CSV_COLUMN].to_numpy()
 
 
-def off_track_from_onsets(n_frames: int, onsets: list[int], run_frames: int) -> np.ndarray:
-    """Rebuild an off-track series: ``run_frames`` frames from each onset, cut one frame before
-    the next onset (so that each onset stays a false-to-true edge) and at the end of the run.
+# simulation name, number of frames -> its off-track series, (n,) bool
+OffTrackOf = Callable[[str, int], np.ndarray]
 
-    Returns:
-        ``(n_frames,)`` bool.
 
-    Raises:
-        LogFormatError: an onset outside ``[1, n_frames)``.
-    """
-    off = np.zeros(n_frames, dtype=bool)
-    ordered = sorted(set(onsets))
-    for onset in ordered:
-        if not 1 <= onset < n_frames:
-            raise LogFormatError(
-                f"failure onset {onset} outside the simulation's frames [1, {n_frames})"
-            )
-    starts = np.asarray(ordered, dtype=np.int64)
-    if starts.size == 0:
+def onsets_only(onsets: dict[str, list[int]]) -> OffTrackOf:
+    """The off-track series of :func:`frame_table` by default: each onset one off-track frame."""
+
+    def off_track(name: str, n_frames: int) -> np.ndarray:
+        off = np.zeros(n_frames, dtype=bool)
+        for onset in onsets.get(name, []):
+            if not 1 <= onset < n_frames:
+                raise LogFormatError(
+                    f"failure onset {onset} outside the simulation's frames [1, {n_frames})"
+                )
+            off[onset] = True
         return off
-    limits = np.append(starts[1:] - 1, n_frames)
-    ends = np.minimum(starts + run_frames, limits)
-    delta = np.zeros(n_frames + 1, dtype=np.int64)
-    np.add.at(delta, starts, 1)
-    np.add.at(delta, ends, -1)
-    return np.cumsum(delta[:-1]) > 0
+
+    return off_track
 
 
 def frame_table(
@@ -198,7 +191,7 @@ def frame_table(
     fps: float,
     nominal: tuple[str, ...] = NOMINAL_SIMULATIONS,
     label: str | None = None,
-    off_track_run_frames: int = 1,
+    off_track: OffTrackOf | None = None,
 ) -> pl.DataFrame:
     """The long frame table of one model's score CSVs (the rows of ``find_score_files`` for it).
 
@@ -208,14 +201,15 @@ def frame_table(
         fps: the frame rate of the rebuilt timestamps (``t_ns = frame * 1e9 / fps``).
         nominal: names of the nominal simulations.
         label: scorer label of the score column (default: the method folder, ``DE``/``MC``).
-        off_track_run_frames: length of each rebuilt off-track run (cut before the next onset).
-            The default, one frame, is the shortest run consistent with the onsets: the
-            published decisions agree best with it (docs/evaluation.md).
+        off_track: the off-track series of an anomalous simulation (its name and number of
+            frames -> ``(n,)`` bool); default :func:`onsets_only`. It raises
+            ``LogFormatError`` for an onset outside the simulation.
 
     Returns:
         Columns ``simulation``, ``benchmark``, ``role``, ``frame``, ``t_ns``, ``off_track``,
         ``score:<label>``.
     """
+    off_track = off_track or onsets_only(onsets)
     parts = []
     for row in files.iter_rows(named=True):
         name = row["simulation"]
@@ -225,9 +219,7 @@ def frame_table(
         n = scores.size
         role = "nominal" if name in nominal else "anomalous"
         try:
-            off = off_track_from_onsets(
-                n, onsets.get(name, []) if role == "anomalous" else [], off_track_run_frames
-            )
+            off = off_track(name, n) if role == "anomalous" else np.zeros(n, dtype=bool)
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
         frame = np.arange(n, dtype=np.int64)
@@ -273,7 +265,7 @@ def model_frames(
     model: str,
     *,
     fps: float,
-    off_track_run_frames: int = 1,
+    off_track: OffTrackOf | None = None,
 ) -> ModelFrames:
     """The frame table of one model, restricted to the benchmarks it can be calibrated for.
 
@@ -296,7 +288,7 @@ def model_frames(
         | pl.col("simulation").is_in(list(NOMINAL_SIMULATIONS))
     )
     try:
-        frames = frame_table(keep, onsets, fps=fps, off_track_run_frames=off_track_run_frames)
+        frames = frame_table(keep, onsets, fps=fps, off_track=off_track)
     except LogFormatError as error:
         return ModelFrames(model, None, notes=[f"{model}: {error}"])
     if frames.height == 0 or frames.filter(pl.col("role") == "anomalous").height == 0:
@@ -308,8 +300,35 @@ def model_frames(
     return ModelFrames(model, frames, usable, notes if lacking else [])
 
 
-def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> pl.DataFrame:
-    """The published evaluation rows under ``results/<fps_folder>/t<conf>/<model>.csv``.
+_PUBLISHED_COLUMNS = (
+    "simulation_name",
+    "ttm",
+    "threshold",
+    "failures",
+    "detected",
+    "undetected",
+    "undetectable",
+    "FailureIDs",
+    "detected_failure_ids",
+    "undetected_failure_ids",
+    "undetectable_failure_ids",
+)
+
+
+def published_folder(path: str | Path, fps: int = 35) -> Path:
+    """The folder of published results of a replication-package folder (its
+    ``results/<fps>_fps``), or ``path`` itself when it holds no such folder (a folder of
+    ``t<conf>/<model>.csv`` files, e.g. the ``results/35_fps`` of a full clone)."""
+    nested = Path(path) / RESULTS_DIR / f"{fps}_fps"
+    return nested if nested.is_dir() else Path(path)
+
+
+def read_published_results(folder: str | Path) -> pl.DataFrame:
+    """The published evaluation rows under ``<folder>/t<conf>/<model>.csv`` (the folder
+    ``results/35_fps`` of the package; :func:`published_folder` finds it).
+
+    The model is the file's stem (the tables of the baselines, ``SelfOracle.csv`` and
+    ``ThirdEye.csv``, have no ``model`` column).
 
     Returns:
         Columns ``model``, ``simulation``, ``confidence`` (``t999`` -> 0.999), ``ttf``,
@@ -317,7 +336,7 @@ def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> 
         ``failure_ids``, ``detected_ids``, ``undetected_ids``, ``undetectable_ids``; empty when
         the folder is absent.
     """
-    root = Path(data_dir) / RESULTS_DIR / fps_folder
+    root = Path(folder)
     rows = []
     for path in sorted(root.glob("t*/*.csv")):
         match = re.fullmatch(r"t(\d+)", path.parent.name)
@@ -325,11 +344,17 @@ def read_published_results(data_dir: str | Path, fps_folder: str = "35_fps") -> 
             continue
         confidence = float("0." + match.group(1))
         table = pl.read_csv(path, infer_schema=False)
+        missing = [c for c in _PUBLISHED_COLUMNS if c not in table.columns]
+        if missing:
+            raise LogFormatError(
+                f"{path}: expected the published columns {', '.join(_PUBLISHED_COLUMNS)};"
+                f" missing {', '.join(missing)}"
+            )
         for i, r in enumerate(table.iter_rows(named=True)):
             where = f"{path}: row {i + 2}"
             rows.append(
                 {
-                    "model": r["model"],
+                    "model": path.stem,
                     "simulation": _simulation_name(r["simulation_name"]),
                     "confidence": confidence,
                     "ttf": float(r["ttm"]),

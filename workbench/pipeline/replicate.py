@@ -12,13 +12,15 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import LogFormatError
-from workbench.evaluation import EvaluationConfig, get_protocol, protocol_names
+from workbench.errors import LogFormatError, UsageError
+from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
-from workbench.pipeline.evaluate import compare_across, run_protocols
+from workbench.evaluation.stats import compare_methods
+from workbench.pipeline.evaluate import run_protocols
 from workbench.progress import progress_bar
 
 
@@ -30,20 +32,44 @@ class ReplicateOptions:
         protocols: protocols to run (default every one, faithful first).
         fps: the fixed frame rate of the published results (35); also the rate of the rebuilt
             timestamps.
-        off_track_run_s: length of each rebuilt off-track run in seconds; 0 = one frame, the
-            shortest run consistent with the onsets (the published off-track series are not
-            available; see docs/evaluation.md for why one frame is the default).
+        off_track: how the unpublished off-track runs are rebuilt
+            (``workbench.evaluation.offtrack``): ``published`` (default: reproduce the
+            published undetectable sets of each simulation that has them, else a length fitted
+            to the other simulations of its benchmark), ``fitted`` (that leave-one-out length
+            for every simulation) or a length in seconds for every run (0 = one frame).
+        published: folder of the published results (``t<conf>/<model>.csv``, or a package
+            folder holding ``results/<fps>_fps``); default ``DATA_DIR/results/<fps>_fps``.
         models: restrict to these models (CSV stems); default every model found.
         confidences, ttfs, aggregation: as for `evaluate`.
     """
 
     protocols: tuple[str, ...] = protocol_names()
     fps: int = 35
-    off_track_run_s: float = 0.0
+    off_track: str = "published"
+    published: Path | None = None
     models: tuple[str, ...] | None = None
     confidences: tuple[float, ...] = EvaluationConfig().confidences
     ttfs: tuple[float, ...] = EvaluationConfig().ttfs
     aggregation: str = "max"
+
+    def off_track_mode(self) -> tuple[str, int]:
+        """(mode of ``workbench.evaluation.offtrack.rebuild_runs``, frames of a fixed run).
+
+        Raises:
+            UsageError: neither a mode nor a number of seconds >= 0.
+        """
+        if self.off_track in ("published", "fitted"):
+            return self.off_track, 1
+        try:
+            seconds = float(self.off_track)
+        except ValueError:
+            seconds = -1.0
+        if not seconds >= 0:
+            raise UsageError(
+                "--off-track must be published, fitted or a run length in seconds >= 0,"
+                f" got '{self.off_track}'"
+            )
+        return "fixed", max(1, int(round(seconds * self.fps)))
 
 
 @dataclass
@@ -54,27 +80,58 @@ class ReplicationRun:
     evaluate_seconds: float
     models: list[str]
     skipped: list[str] = field(default_factory=list)
+    off_track: offtrack.RebuiltRuns | None = None
+
+
+def _models_to_evaluate(
+    files: pl.DataFrame, options: ReplicateOptions, data_dir: Path
+) -> list[str]:
+    models = sorted(files["model"].unique().to_list())
+    if not options.models:
+        return models
+    unknown = [m for m in options.models if m not in models]
+    if unknown:
+        raise LogFormatError(
+            f"{data_dir}: no score CSV of model(s) {', '.join(unknown)}"
+            f" (models: {', '.join(models)})"
+        )
+    return list(options.models)
+
+
+def rebuilt_off_track(
+    onsets: dict[str, list[int]], published: pl.DataFrame, options: ReplicateOptions
+) -> offtrack.RebuiltRuns:
+    """The off-track runs of every simulation with onsets (``options.off_track``), from the
+    published undetectable sets of every published table (any model, any confidence)."""
+    mode, frames = options.off_track_mode()
+    return offtrack.rebuild_runs(
+        onsets,
+        {name: name.split("/")[0] for name in onsets},
+        offtrack.published_undetectable(published),
+        fps=options.fps,
+        mode=mode,
+        fixed_frames=frames,
+    )
 
 
 def _evaluate_models(
-    data_dir: str | Path, options: ReplicateOptions, base: EvaluationConfig, quiet: bool
+    data_dir: Path,
+    options: ReplicateOptions,
+    base: EvaluationConfig,
+    onsets: dict[str, list[int]],
+    runs: offtrack.RebuiltRuns,
+    quiet: bool,
 ) -> tuple[dict[str, pl.DataFrame], list[str], list[str], float]:
     """Every evaluable model under each protocol: (tables with a ``model`` column, models
     evaluated, notes on models or benchmarks skipped, seconds spent evaluating)."""
     from workbench.io import icst2024
 
     files = icst2024.find_score_files(data_dir)
-    onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
-    models = sorted(files["model"].unique().to_list())
-    if options.models:
-        unknown = [m for m in options.models if m not in models]
-        if unknown:
-            raise LogFormatError(
-                f"{data_dir}: no score CSV of model(s) {', '.join(unknown)}"
-                f" (models: {', '.join(models)})"
-            )
-        models = list(options.models)
-    run_frames = off_track_run_frames(options)
+    models = _models_to_evaluate(files, options, data_dir)
+
+    def off_track(name: str, n_frames: int) -> np.ndarray:
+        return offtrack.off_track_series(n_frames, onsets[name], runs.runs[name])
+
     collected: dict[str, list[pl.DataFrame]] = {}
     skipped: list[str] = []
     evaluated: list[str] = []
@@ -82,7 +139,7 @@ def _evaluate_models(
     with progress_bar(len(models), "replicate icst2024", quiet=quiet) as advance:
         for model in models:
             prepared = icst2024.model_frames(
-                files, onsets, model, fps=options.fps, off_track_run_frames=run_frames
+                files, onsets, model, fps=options.fps, off_track=off_track
             )
             skipped.extend(prepared.notes)
             if prepared.frames is not None:
@@ -100,11 +157,6 @@ def _evaluate_models(
         raise LogFormatError(f"{data_dir}: no model could be evaluated ({'; '.join(skipped)})")
     tables = {name: pl.concat(parts, how="diagonal_relaxed") for name, parts in collected.items()}
     return tables, evaluated, skipped, seconds
-
-
-def off_track_run_frames(options: ReplicateOptions) -> int:
-    """Frames of each rebuilt off-track run (at least one)."""
-    return max(1, int(round(options.off_track_run_s * options.fps)))
 
 
 def replicate_icst2024(
@@ -125,6 +177,7 @@ def replicate_icst2024(
 
     options = options or ReplicateOptions()
     started = time.perf_counter()
+    data_dir = Path(data_dir)
     base = EvaluationConfig(
         confidences=options.confidences,
         ttfs=options.ttfs,
@@ -132,27 +185,32 @@ def replicate_icst2024(
         fps=options.fps,
         calibration=icst2024.CALIBRATION,
     )
-    tables, evaluated, skipped, eval_seconds = _evaluate_models(data_dir, options, base, quiet)
+    folder = icst2024.published_folder(options.published or data_dir, options.fps)
+    published = icst2024.read_published_results(folder)
+    onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
+    runs = rebuilt_off_track(onsets, published, options)
+    tables, evaluated, skipped, eval_seconds = _evaluate_models(
+        data_dir, options, base, onsets, runs, quiet
+    )
     t0 = time.perf_counter()
-    tables["comparisons"] = compare_across(tables["summary"], key="model")
+    tables["comparisons"] = compare_methods(tables["summary"], key="model")
     eval_seconds += time.perf_counter() - t0
-    published = icst2024.read_published_results(data_dir, f"{options.fps}_fps")
     faithful = [p for p in options.protocols if get_protocol(p).reproduces_published]
-    if published.height and faithful:
-        mine = pl.col("protocol") == faithful[0]
+    mine = published.filter(pl.col("model").is_in(evaluated))
+    if mine.height and faithful:
+        ours = pl.col("protocol") == faithful[0]
         tables["conformance"] = conformance(
-            tables["failures"].filter(mine),
-            tables["thresholds"].filter(mine),
-            published.filter(pl.col("model").is_in(evaluated)),
+            tables["failures"].filter(ours), tables["thresholds"].filter(ours), mine
         )
     seconds = time.perf_counter() - started
     run = {
         "command": "replicate icst2024",
         "workbench_version": __version__,
-        "data_dir": str(Path(data_dir).resolve()),
+        "data_dir": str(data_dir.resolve()),
+        "published": str(folder.resolve()) if published.height else None,
         "protocols": list(options.protocols),
         "config": {**base.to_dict(), "protocol": list(options.protocols)},
-        "off_track_run_frames": off_track_run_frames(options),
+        "off_track": runs.to_dict(options.off_track_mode()[0], options.fps),
         "models": evaluated,
         "skipped": skipped,
         "n_simulations": int(tables["simulations"]["simulation"].n_unique()),
@@ -160,4 +218,4 @@ def replicate_icst2024(
         "evaluate_seconds": round(eval_seconds, 3),
     }
     write_results(out_dir, tables, run)
-    return ReplicationRun(Path(out_dir), tables, seconds, eval_seconds, evaluated, skipped)
+    return ReplicationRun(Path(out_dir), tables, seconds, eval_seconds, evaluated, skipped, runs)

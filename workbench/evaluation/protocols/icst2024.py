@@ -14,10 +14,15 @@ import polars as pl
 
 from workbench.errors import ConfigError
 from workbench.evaluation.frames import NS_PER_S, SCORE_PREFIX
+from workbench.evaluation.metrics import package_ratio
 from workbench.evaluation.protocols.base import Protocol
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
+
+# The package's per-frame AUC (auc_results.ipynb) hard-codes 15 frames per second, whatever the
+# frame rate of the simulation.
+PACKAGE_FRAME_AUC_FPS = 15
 
 _CARRIED = ("simulation", "benchmark", "role", "frame", "t_ns", "off_track", "pos")
 _WINDOW_INDEX = (
@@ -109,6 +114,36 @@ def faithful_nominal_windows(
     )
 
 
+def faithful_detection_windows(
+    off_track: np.ndarray, onset_pos: np.ndarray, fps: float, ttf: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The package's detection windows: frames ``[f - fps*s, f - fps*(s-1))`` before onset
+    ``f``; undetectable before the start, or when the working copy of the off-track series
+    holds more than two off-track frames in the window (both ends inclusive); an accepted
+    window is written into the working copy. Which failures are undetectable therefore depends
+    on the off-track series and the onsets only, never on a score.
+
+    Returns:
+        ``(lo, hi, reason)`` as :meth:`Protocol.detection_windows`.
+    """
+    k = onset_pos.size
+    lo = np.zeros(k, dtype=np.int64)
+    hi = np.zeros(k, dtype=np.int64)
+    reason = np.full(k, None, dtype=object)
+    a, b = int(int(fps) * ttf), int(int(fps) * (ttf - 1))
+    work = np.asarray(off_track, dtype=np.int64).copy()
+    # sequential by definition: accepted windows are written into `work`
+    for j, f in enumerate(onset_pos):
+        if f - a < 0:
+            reason[j] = "before_start"
+        elif work[f - a : f - b + 1].sum() > 2:
+            reason[j] = "overlaps_failure"
+        else:
+            work[f - a : f - b + 1] = 1
+            lo[j], hi[j] = f - a, f - b
+    return lo, hi, reason
+
+
 class Icst2024Protocol(Protocol):
     """The protocol of the paper's replication package (faithful)."""
 
@@ -164,25 +199,8 @@ class Icst2024Protocol(Protocol):
         ttf: float,
         config: EvaluationConfig,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Frames ``[f - fps*s, f - fps*(s-1))`` before onset ``f``; undetectable before the
-        start, or when the working copy holds more than two off-track frames in the window
-        (both ends inclusive); an accepted window is written into the working copy."""
-        k = onset_pos.size
-        lo = np.zeros(k, dtype=np.int64)
-        hi = np.zeros(k, dtype=np.int64)
-        reason = np.full(k, None, dtype=object)
-        a, b = int(int(fps) * ttf), int(int(fps) * (ttf - 1))
-        work = off_track.copy()
-        # sequential by definition: accepted windows are written into `work`
-        for j, f in enumerate(onset_pos):
-            if f - a < 0:
-                reason[j] = "before_start"
-            elif work[f - a : f - b + 1].sum() > 2:
-                reason[j] = "overlaps_failure"
-            else:
-                work[f - a : f - b + 1] = 1
-                lo[j], hi[j] = f - a, f - b
-        return lo, hi, reason
+        """:func:`faithful_detection_windows`."""
+        return faithful_detection_windows(off_track, onset_pos, fps, ttf)
 
     def compared_score(self, config: EvaluationConfig) -> pl.Expr:
         """The aggregate over this and every earlier detectable window of the simulation."""
@@ -196,3 +214,11 @@ class Icst2024Protocol(Protocol):
         return counts.with_columns(
             pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn")
         )
+
+    def metric_value(self, num: pl.Expr, den: pl.Expr, tp: pl.Expr, defined: pl.Expr) -> pl.Expr:
+        """Every ratio 0 when TP is 0, the package's convention (its published tables)."""
+        return package_ratio(num, den, tp, defined)
+
+    def frame_label_span(self, fps: float, ttf: float) -> int:
+        """``15 * ttf`` frames, the package's hard-coded rate, whatever ``fps`` is."""
+        return int(PACKAGE_FRAME_AUC_FPS * ttf)

@@ -1,0 +1,280 @@
+"""Off-track series rebuilt from failure onsets, for score traces published without them.
+
+The ICST 2024 replication package publishes the onset of every failure and, per (simulation,
+TTF), which failures its evaluation found undetectable, but not the off-track series. Which
+failures are undetectable depends on the off-track series and the onsets alone (the faithful
+rule, :func:`~workbench.evaluation.protocols.icst2024.faithful_detection_windows`), never on a
+scoring model; so the published undetectable sets are observations of the unknown series, and
+the same series serves every model of a simulation and both protocols.
+
+Each failure's off-track run starts at its onset and lasts a number of frames, cut one frame
+before the next onset so that every onset stays a false-to-true edge. :func:`rebuild_runs`
+chooses those lengths:
+
+- ``published``: for a simulation with published undetectable sets, start from the run length
+  fitted to its benchmark and change single runs where that is needed to reproduce the sets
+  (:func:`runs_matching`); any other simulation gets the length fitted to the published sets of
+  the *other* simulations of its benchmark (leave one out);
+- ``fitted``: every simulation gets the leave-one-out length, its own sets unused (how well the
+  rule predicts simulations it has not seen);
+- ``fixed``: one length for every run.
+
+A fitted length is the shortest with the fewest disagreements (failure x TTF) between the rule
+and the published sets; the candidates run from one frame to twice the longest TTF.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from workbench.errors import ConfigError, LogFormatError
+from workbench.evaluation.protocols.icst2024 import faithful_detection_windows
+
+MODES = ("published", "fitted", "fixed")
+# (simulation, ttf) -> onsets published as undetectable
+UndetectableSets = Mapping[tuple[str, float], frozenset[int]]
+
+
+def off_track_series(n_frames: int, onsets: Sequence[int], runs: int | Sequence[int]) -> np.ndarray:
+    """An off-track series: ``runs`` frames from each onset (one length, or one per onset in
+    sorted order), cut one frame before the next onset and at the end of the simulation.
+
+    Returns:
+        ``(n_frames,)`` bool.
+
+    Raises:
+        LogFormatError: an onset outside ``[1, n_frames)``.
+    """
+    off = np.zeros(n_frames, dtype=bool)
+    starts = np.asarray(sorted(set(onsets)), dtype=np.int64)
+    for onset in starts:
+        if not 1 <= onset < n_frames:
+            raise LogFormatError(
+                f"failure onset {onset} outside the simulation's frames [1, {n_frames})"
+            )
+    if starts.size == 0:
+        return off
+    lengths = np.broadcast_to(np.asarray(runs, dtype=np.int64), starts.shape)
+    limits = np.append(starts[1:] - 1, n_frames)
+    ends = np.minimum(starts + np.maximum(lengths, 1), limits)
+    delta = np.zeros(n_frames + 1, dtype=np.int64)
+    np.add.at(delta, starts, 1)
+    np.add.at(delta, ends, -1)
+    return np.cumsum(delta[:-1]) > 0
+
+
+def faithful_undetectable(
+    onsets: np.ndarray, runs: int | Sequence[int], fps: int, ttfs: Sequence[float]
+) -> np.ndarray:
+    """``(len(ttfs), k)`` bool: which failures the faithful rule finds undetectable at each
+    TTF when the off-track runs have the given lengths (``onsets`` sorted and distinct)."""
+    if onsets.size == 0:
+        return np.zeros((len(ttfs), 0), dtype=bool)
+    off = off_track_series(int(onsets[-1]) + 1, onsets, runs)
+    rows = []
+    for ttf in ttfs:
+        _, _, reason = faithful_detection_windows(off, onsets, fps, ttf)
+        rows.append([r is not None for r in reason])
+    return np.array(rows, dtype=bool)
+
+
+def published_undetectable(published: pl.DataFrame) -> dict[tuple[str, float], frozenset[int]]:
+    """Per (simulation, ttf) of published results: the onsets most of its tables (models x
+    confidence levels) publish as undetectable; a tie counts as detectable.
+
+    Args:
+        published: ``workbench.io.icst2024.read_published_results``.
+    """
+    if published.height == 0:
+        return {}
+    keys = ["simulation", "ttf"]
+    tables = published.group_by(keys).agg(pl.len().alias("tables"))
+    majority = (
+        published.select(*keys, pl.col("undetectable_ids").alias("onset"))
+        .explode("onset")
+        .drop_nulls("onset")
+        .group_by(*keys, "onset")
+        .agg(pl.len().alias("votes"))
+        .join(tables, on=keys)
+        .filter(2 * pl.col("votes") > pl.col("tables"))
+    )
+    sets: dict[tuple[str, float], set[int]] = {k: set() for k in tables.select(keys).iter_rows()}
+    for name, ttf, onset in majority.select(*keys, "onset").iter_rows():
+        sets[(name, ttf)].add(int(onset))
+    return {k: frozenset(v) for k, v in sets.items()}
+
+
+@dataclass(frozen=True)
+class PublishedSets:
+    """The published undetectable sets of one simulation.
+
+    Attributes:
+        onsets: ``(k,)`` its failure onsets, sorted and distinct.
+        ttfs: the times to failure published.
+        undetectable: ``(len(ttfs), k)`` bool, published as undetectable.
+    """
+
+    onsets: np.ndarray
+    ttfs: tuple[float, ...]
+    undetectable: np.ndarray
+
+    @classmethod
+    def of(cls, name: str, onsets: np.ndarray, sets: UndetectableSets) -> PublishedSets:
+        ttfs = tuple(sorted(t for (n, t) in sets if n == name))
+        marks = np.array([np.isin(onsets, list(sets[(name, t)])) for t in ttfs], dtype=bool)
+        return cls(onsets, ttfs, marks.reshape(len(ttfs), onsets.size))
+
+    def disagreements(
+        self, runs: int | Sequence[int], fps: int, upto: int | None = None
+    ) -> np.ndarray:
+        """``(k,)`` int (the first ``upto`` failures): per failure, at how many TTFs the
+        faithful rule with these runs and the published sets disagree on its undetectability."""
+        k = self.onsets.size if upto is None else upto
+        runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), self.onsets.shape)[:k]
+        mine = faithful_undetectable(self.onsets[:k], runs, fps, self.ttfs)
+        return (mine != self.undetectable[:, :k]).sum(axis=0)
+
+
+def clipped_runs(onsets: np.ndarray, length: int) -> np.ndarray:
+    """``length`` for every run, each cut to the frames before the next onset."""
+    gaps = np.append(np.diff(onsets) - 1, np.iinfo(np.int64).max)
+    return np.minimum(np.full(onsets.size, length, dtype=np.int64), np.maximum(gaps, 1))
+
+
+def runs_matching(published: PublishedSets, length: int, fps: int) -> np.ndarray:
+    """Run lengths that reproduce the published undetectable sets of one simulation, as close
+    to ``length`` as they allow.
+
+    Failures are taken in order; when failure ``j`` disagrees with its published sets, the run
+    of failure ``j - 1`` (the only run that reaches the frames between the two onsets) gets the
+    length with the fewest disagreements for ``j``, the nearest to ``length`` among those.
+    Earlier failures never depend on that run, so each change keeps what came before.
+    """
+    onsets = published.onsets
+    runs = clipped_runs(onsets, length)
+    reach = int(fps * max(published.ttfs, default=1.0)) + 1
+    for j in range(1, onsets.size):
+        if published.disagreements(runs, fps, upto=j + 1)[j] == 0:
+            continue
+        gap = int(max(onsets[j] - onsets[j - 1] - 1, 1))
+        # a run shorter than gap + 1 - reach reaches no window of failure j: those are all alike
+        near = np.arange(max(1, gap + 1 - reach), gap + 1)
+        candidates = np.unique(np.concatenate([[1, min(length, gap)], near]))
+
+        def cost(candidate: int, j: int = j) -> tuple[int, int, int]:
+            trial = runs.copy()
+            trial[j - 1] = candidate
+            missed = int(published.disagreements(trial, fps, upto=j + 1)[j])
+            return missed, abs(candidate - length), candidate
+
+        runs[j - 1] = min(candidates.tolist(), key=cost)
+    return runs
+
+
+@dataclass
+class RebuiltRuns:
+    """Run lengths per simulation and how each was chosen.
+
+    Attributes:
+        runs: simulation -> run length (frames) of each onset, in sorted onset order.
+        fitted: benchmark -> the length fitted to every published simulation of it.
+        simulations: simulation -> how its runs were chosen (written into ``run.json``).
+    """
+
+    runs: dict[str, np.ndarray]
+    fitted: dict[str, int] = field(default_factory=dict)
+    simulations: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def to_dict(self, mode: str, fps: int) -> dict[str, Any]:
+        """JSON-able form (``run.json``'s ``off_track``)."""
+        return {
+            "mode": mode,
+            "fps": fps,
+            "fitted_run_frames": self.fitted,
+            "simulations": self.simulations,
+        }
+
+
+def _candidate_lengths(fps: int, sets: UndetectableSets) -> np.ndarray:
+    """One frame up to twice the longest TTF published."""
+    longest = max((t for _, t in sets), default=1.0)
+    return np.arange(1, int(2 * fps * longest) + 1)
+
+
+def _fit(total: np.ndarray, lengths: np.ndarray) -> int:
+    """The shortest length with the fewest disagreements."""
+    return int(lengths[int(np.argmin(total))])
+
+
+def rebuild_runs(
+    onsets: Mapping[str, Sequence[int]],
+    benchmarks: Mapping[str, str],
+    sets: UndetectableSets,
+    *,
+    fps: int,
+    mode: str = "published",
+    fixed_frames: int = 1,
+) -> RebuiltRuns:
+    """Run lengths of every simulation of ``onsets`` (see the module docstring).
+
+    Args:
+        onsets: simulation -> failure onsets (frames).
+        benchmarks: simulation -> benchmark.
+        sets: :func:`published_undetectable` (may be empty).
+        fps: the frame rate of the published results.
+        mode: ``published``, ``fitted`` or ``fixed``.
+        fixed_frames: the length of every run in mode ``fixed``.
+
+    Raises:
+        ConfigError: an unknown mode.
+    """
+    if mode not in MODES:
+        raise ConfigError(f"off-track mode must be one of {', '.join(MODES)}, got '{mode}'")
+    ordered = {n: np.asarray(sorted(set(v)), dtype=np.int64) for n, v in onsets.items()}
+    if mode == "fixed":
+        return RebuiltRuns(
+            {n: clipped_runs(o, fixed_frames) for n, o in ordered.items()},
+            simulations={n: {"source": "fixed", "run_frames": fixed_frames} for n in ordered},
+        )
+    names = {n for n, _ in sets}
+    held = {n: PublishedSets.of(n, o, sets) for n, o in ordered.items() if n in names}
+    lengths = _candidate_lengths(fps, sets)
+    cost = {
+        n: np.array([p.disagreements(int(length), fps).sum() for length in lengths])
+        for n, p in held.items()
+    }
+    result = RebuiltRuns({})
+    for benchmark in sorted({benchmarks[n] for n in ordered}):
+        mine = [n for n in held if benchmarks[n] == benchmark]
+        pool = mine or list(held)  # a benchmark without published sets learns from the others
+        total = sum((cost[n] for n in pool), np.zeros(lengths.size, dtype=np.int64))
+        if mine:
+            result.fitted[benchmark] = _fit(total, lengths)
+        for name in sorted(n for n in ordered if benchmarks[n] == benchmark):
+            if mode == "published" and name in held:
+                length = result.fitted[benchmark]
+                runs = runs_matching(held[name], length, fps)
+                result.runs[name] = runs
+                result.simulations[name] = {
+                    "source": "published",
+                    "benchmark_run_frames": length,
+                    "runs_changed": int((runs != clipped_runs(ordered[name], length)).sum()),
+                    "unmatched": int(held[name].disagreements(runs, fps).sum()),
+                }
+                continue
+            others = [n for n in pool if n != name]
+            left_out = total - cost[name] if name in pool else total
+            length = _fit(left_out, lengths) if others else 1
+            result.runs[name] = clipped_runs(ordered[name], length)
+            result.simulations[name] = {
+                "source": "fitted",
+                "run_frames": length,
+                "fitted_on": len(others),
+                "fitted_on_benchmark": benchmark if mine else "all",
+            }
+    return result
