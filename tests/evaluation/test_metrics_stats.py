@@ -5,10 +5,10 @@ import math
 import numpy as np
 import polars as pl
 import pytest
-from scipy.stats import mannwhitneyu
+from scipy.stats import mannwhitneyu, wilcoxon
 
 from workbench.evaluation import auc_pr, auc_roc, cohens_d, compare_methods, mann_whitney
-from workbench.evaluation.stats import effect_size_label
+from workbench.evaluation.stats import effect_size_label, wilcoxon_signed_rank
 
 
 def test_auc_roc_by_hand():
@@ -46,20 +46,90 @@ def test_mann_whitney_matches_scipy_and_handles_constants():
     assert mann_whitney(np.ones(3), np.ones(3))[1] == 1.0
 
 
-def test_compare_methods_rows():
-    per_sim = pl.DataFrame(
+def _summary(per_sim: dict[str, list], best_f3: dict[tuple[str, float], float]) -> pl.DataFrame:
+    """A summary table of per-simulation rows and the `all` rows that pick the best levels."""
+    rows = pl.DataFrame(per_sim).with_columns(
+        pl.lit("corrected").alias("protocol"),
+        pl.lit("simulation").alias("level"),
+        pl.lit("none").alias("averaging"),
+        pl.lit("x").alias("benchmark"),
+    )
+    overall = pl.DataFrame(
         {
-            "protocol": ["workbench"] * 6,
-            "scorer": ["a", "a", "a", "b", "b", "b"],
-            "benchmark": ["x"] * 6,
+            "scorer": [k[0] for k in best_f3],
+            "confidence": [k[1] for k in best_f3],
+            "f3": list(best_f3.values()),
+        }
+    ).with_columns(
+        pl.lit("corrected").alias("protocol"),
+        pl.lit("all").alias("level"),
+        pl.lit("micro").alias("averaging"),
+        pl.lit("all").alias("benchmark"),
+        pl.lit(None, dtype=pl.Float64).alias("ttf"),
+        pl.lit(None, dtype=pl.Float64).alias("precision"),
+        pl.lit(None, dtype=pl.Float64).alias("recall"),
+    )
+    return pl.concat([rows, overall], how="diagonal_relaxed")
+
+
+def test_mann_whitney_rows_over_per_simulation_f3():
+    summary = _summary(
+        {
+            "scorer": ["a"] * 3 + ["b"] * 3,
             "confidence": [0.95] * 6,
             "simulation": ["s1", "s2", "s3"] * 2,
+            "ttf": [None] * 6,
+            "failures": [None] * 6,
             "f3": [0.9, 0.8, 0.85, 0.1, 0.2, 0.15],
-        }
+        },
+        {("a", 0.95): 0.85, ("b", 0.95): 0.15},
     )
-    out = compare_methods(per_sim)
+    out = compare_methods(summary).filter(pl.col("test") == "mann_whitney")
     assert out["benchmark"].to_list() == ["all", "x"]
     row = out.row(0, named=True)
     assert row["mean_f3_a"] == pytest.approx(0.85) and row["mean_f3_b"] == pytest.approx(0.15)
     assert row["effect_size"] == "large"
-    assert compare_methods(per_sim.filter(pl.col("scorer") == "a")).height == 0
+    assert compare_methods(summary.filter(pl.col("scorer") == "a")).height == 0
+    # a simulation without F3 (no detectable failure: null) is left out, not counted as 0
+    undefined = summary.with_columns(
+        pl.when(pl.col("simulation") == "s3").then(None).otherwise(pl.col("f3")).alias("f3")
+    )
+    row = compare_methods(undefined).filter(pl.col("test") == "mann_whitney").row(0, named=True)
+    assert (row["n_a"], row["mean_f3_a"]) == (2, pytest.approx(0.85))
+
+
+def test_wilcoxon_pairs_simulation_and_ttf_rows_at_each_methods_best_level():
+    # a does best at 0.95, b at 0.99 (their `all` rows); s3 has no detectable failure at TTF 2
+    f3 = {
+        ("a", 0.95): [0.9, 0.7, 0.8, 0.6, 0.5, 0.0],
+        ("a", 0.99): [0.1] * 6,
+        ("b", 0.95): [0.9] * 6,
+        ("b", 0.99): [0.2, 0.3, 0.1, 0.35, 0.45, 0.0],
+    }
+    per_sim: dict[str, list] = {k: [] for k in ("scorer", "confidence", "simulation", "ttf")}
+    per_sim.update(failures=[], f3=[])
+    for (scorer, confidence), values in f3.items():
+        for i, value in enumerate(values):
+            per_sim["scorer"].append(scorer)
+            per_sim["confidence"].append(confidence)
+            per_sim["simulation"].append(f"s{i // 2 + 1}")
+            per_sim["ttf"].append(float(i % 2 + 1))
+            per_sim["failures"].append(0 if i == 5 else 2)
+            per_sim["f3"].append(value)
+    best = {("a", 0.95): 0.6, ("a", 0.99): 0.1, ("b", 0.95): 0.1, ("b", 0.99): 0.3}
+    out = compare_methods(_summary(per_sim, best)).filter(
+        (pl.col("test") == "wilcoxon") & (pl.col("benchmark") == "all")
+    )
+    row = out.row(0, named=True)
+    assert (row["confidence_a"], row["confidence_b"]) == (0.95, 0.99)
+    a, b = np.array(f3[("a", 0.95)][:5]), np.array(f3[("b", 0.99)][:5])
+    ref = wilcoxon(a, b)
+    assert row["n_a"] == row["n_b"] == 5
+    assert row["statistic"] == pytest.approx(ref.statistic)
+    assert row["p_value"] == pytest.approx(ref.pvalue)
+    assert row["cohens_d"] == pytest.approx(cohens_d(a, b))
+
+
+def test_wilcoxon_of_identical_pairs_is_not_significant():
+    assert wilcoxon_signed_rank(np.ones(4), np.ones(4)) == (0.0, 1.0)
+    assert math.isnan(wilcoxon_signed_rank(np.ones(0), np.ones(0))[1])

@@ -10,6 +10,7 @@ from scipy.stats import gamma
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores
 from workbench.errors import CalibrationError, SchemaError
 from workbench.evaluation import EvaluationConfig, detection_metrics, evaluate_frames
+from workbench.evaluation.metrics import package_ratio
 
 FAITHFUL = dict(protocol="icst2024", fps=10)
 
@@ -144,7 +145,21 @@ def test_f3_on_counts_done_on_paper():
     assert m["recall"] == pytest.approx(0.75)
     assert m["f3"] == pytest.approx(3 / 4.1)
     assert m["fpr"] == pytest.approx(2 / 12)
+    # the corrected protocol: FPR whatever TP is; nothing detectable, no recall and no F3
     assert detection_metrics(tp=0, fn=4, fp=2, tn=10) == {
+        "precision": 0.0,
+        "recall": 0.0,
+        "f3": 0.0,
+        "fpr": pytest.approx(2 / 12),
+    }
+    assert detection_metrics(tp=0, fn=0, fp=0, tn=10) == {
+        "precision": None,
+        "recall": None,
+        "f3": None,
+        "fpr": 0.0,
+    }
+    # the package's convention (faithful protocol): every ratio 0 when TP is 0
+    assert detection_metrics(tp=0, fn=4, fp=2, tn=10, convention=package_ratio) == {
         "precision": 0.0,
         "recall": 0.0,
         "f3": 0.0,
@@ -265,7 +280,11 @@ def test_two_scorers_are_compared():
     result = evaluate_frames(pl.concat(parts), EvaluationConfig(ttfs=(1, 2)))
     c = result.comparisons
     assert set(c["benchmark"].to_list()) == {"bench", "all"}
-    assert c.filter(pl.col("benchmark") == "all").height == len(result.config.confidences)
+    mann_whitney = c.filter((pl.col("benchmark") == "all") & (pl.col("test") == "mann_whitney"))
+    assert mann_whitney.height == len(result.config.confidences)
+    wilcoxon = c.filter(pl.col("test") == "wilcoxon")
+    assert wilcoxon["benchmark"].sort().to_list() == ["all", "bench"]
+    assert (wilcoxon["n_a"] == 4 * 2).all()  # 4 simulations x 2 TTF, paired
     assert (c["method_a"] == "a").all() and (c["method_b"] == "b").all()
     assert result.auc.filter(pl.col("level") == "window").height == 2 * 2
     assert result.auc.filter(pl.col("level") == "frame").height == 4 * 2 * 2

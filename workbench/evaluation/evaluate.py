@@ -89,13 +89,8 @@ def evaluate_frames(
     fw = failure_windows(df, sims, protocol, config)
     failures = score_failures(df, fw, labels, thresholds, protocol, config)
     summary = summarise(failures, windows, thresholds, groups, sims, labels, protocol, config)
-    auc = threshold_free(df, failures, windows, groups, sims, labels, config)
-    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null()).select(
-        "protocol", "scorer", "benchmark", "confidence", "simulation", "f3"
-    )
-    comparisons = (
-        compare_methods(per_sim, key="scorer") if compare else compare_methods(per_sim.head(0))
-    )
+    auc = threshold_free(df, failures, windows, groups, sims, labels, protocol, config)
+    comparisons = compare_methods(summary if compare else summary.head(0), key="scorer")
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,

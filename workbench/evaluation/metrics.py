@@ -1,8 +1,11 @@
 """Detection metrics from counts (precision, recall, F3, FPR) and threshold-free AUCs.
 
 Counts follow the paper: TP = detected failures, FN = missed (detectable) failures, FP / TN =
-windows without a failure that do / do not raise an alarm. Every ratio is 0 when TP is 0 (the
-replication package's convention, kept by both protocols), so no table holds NaN.
+windows without a failure that do / do not raise an alarm. A metric is *defined* when its
+denominator is positive; recall and F3 need a detectable failure (TP + FN > 0). How an
+undefined ratio is written is the protocol's choice (``Protocol.metric_value``):
+:func:`defined_ratio` (null; the corrected protocol) or :func:`package_ratio` (every ratio 0
+when TP is 0, the replication package's convention, kept by the faithful protocol).
 """
 
 from __future__ import annotations
@@ -24,16 +27,31 @@ class Counts:
     tn: pl.Expr
 
 
-# Every metric computed from the counts: name -> (numerator, denominator). The summary table
+# Every metric computed from the counts: name -> (numerator, denominator), or (numerator,
+# denominator, defined) when "defined" is more than a positive denominator. The summary table
 # gets one column per entry, in this order, at every level (per simulation, micro, macro and the
 # mean over TTF); adding a metric is adding an entry here (docs/extending.md).
-METRICS: dict[str, Callable[[Counts], tuple[pl.Expr, pl.Expr]]] = {
+METRICS: dict[str, Callable[[Counts], tuple[pl.Expr, ...]]] = {
     "precision": lambda c: (c.tp, c.tp + c.fp),
     "recall": lambda c: (c.tp, c.tp + c.fn),
-    # F-beta with beta = 3: recall weighted 9 times precision
-    "f3": lambda c: (c.tp, c.tp + 0.1 * c.fp + 0.9 * c.fn),
+    # F-beta with beta = 3: recall weighted 9 times precision; no failure, no F3
+    "f3": lambda c: (c.tp, c.tp + 0.1 * c.fp + 0.9 * c.fn, (c.tp + c.fn) > 0),
     "fpr": lambda c: (c.fp, c.fp + c.tn),
 }
+
+# num, den, tp, defined -> the metric's value
+Convention = Callable[[pl.Expr, pl.Expr, pl.Expr, pl.Expr], pl.Expr]
+DEFINED_PREFIX = "defined:"
+
+
+def defined_ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr, defined: pl.Expr) -> pl.Expr:
+    """``num / den`` where the metric is defined, null elsewhere."""
+    return pl.when(defined).then(num.cast(pl.Float64) / den.cast(pl.Float64))
+
+
+def package_ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr, defined: pl.Expr) -> pl.Expr:
+    """``num / den`` when TP > 0, else 0 (the replication package's convention)."""
+    return pl.when(tp > 0).then(num.cast(pl.Float64) / den.cast(pl.Float64)).otherwise(0.0)
 
 
 def metric_names() -> tuple[str, ...]:
@@ -41,24 +59,51 @@ def metric_names() -> tuple[str, ...]:
     return tuple(METRICS)
 
 
-def _ratio(num: pl.Expr, den: pl.Expr, tp: pl.Expr) -> pl.Expr:
-    return pl.when(tp > 0).then(num.cast(pl.Float64) / den.cast(pl.Float64)).otherwise(0.0)
+def _parts(name: str, counts: Counts) -> tuple[pl.Expr, pl.Expr, pl.Expr]:
+    num, den, *defined = METRICS[name](counts)
+    return num, den, defined[0] if defined else den > 0
 
 
-def metric_exprs(tp: str = "tp", fn: str = "fn", fp: str = "fp", tn: str = "tn") -> list[pl.Expr]:
+def _counts(tp: str, fn: str, fp: str, tn: str) -> Counts:
+    return Counts(pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn))
+
+
+def metric_exprs(
+    tp: str = "tp",
+    fn: str = "fn",
+    fp: str = "fp",
+    tn: str = "tn",
+    *,
+    convention: Convention = defined_ratio,
+) -> list[pl.Expr]:
     """Polars expressions for every metric of :data:`METRICS` (``precision``, ``recall``,
-    ``f3``, ``fpr``) from count columns.
+    ``f3``, ``fpr``) from count columns, undefined ratios written by ``convention``.
 
     ``F3 = TP / (TP + 0.1 FP + 0.9 FN)`` (F-beta with beta = 3, recall weighted 9 times precision).
     """
-    counts = Counts(pl.col(tp), pl.col(fn), pl.col(fp), pl.col(tn))
-    return [_ratio(*ratio(counts), counts.tp).alias(name) for name, ratio in METRICS.items()]
+    counts = _counts(tp, fn, fp, tn)
+    exprs = []
+    for name in METRICS:
+        num, den, defined = _parts(name, counts)
+        exprs.append(convention(num, den, counts.tp, defined).alias(name))
+    return exprs
 
 
-def detection_metrics(tp: int, fn: int, fp: int, tn: int) -> dict[str, float]:
-    """The same metrics for one set of counts (plain Python, for tests and notebooks)."""
-    row = pl.DataFrame({"tp": [tp], "fn": [fn], "fp": [fp], "tn": [tn]}).select(metric_exprs())
-    return {k: float(v[0]) for k, v in row.to_dict().items()}
+def defined_exprs(tp: str = "tp", fn: str = "fn", fp: str = "fp", tn: str = "tn") -> list[pl.Expr]:
+    """Whether each metric of :data:`METRICS` is defined, as columns ``defined:<name>``."""
+    counts = _counts(tp, fn, fp, tn)
+    return [_parts(name, counts)[2].alias(DEFINED_PREFIX + name) for name in METRICS]
+
+
+def detection_metrics(
+    tp: int, fn: int, fp: int, tn: int, *, convention: Convention = defined_ratio
+) -> dict[str, float | None]:
+    """The same metrics for one set of counts (plain Python, for tests and notebooks); None
+    where a metric is undefined under ``convention``."""
+    row = pl.DataFrame({"tp": [tp], "fn": [fn], "fp": [fp], "tn": [tn]}).select(
+        metric_exprs(convention=convention)
+    )
+    return {k: (None if v[0] is None else float(v[0])) for k, v in row.to_dict().items()}
 
 
 def auc_roc(positives: np.ndarray, negatives: np.ndarray) -> float:

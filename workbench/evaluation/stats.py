@@ -1,4 +1,18 @@
-"""Statistical comparison of scorers over per-simulation F3: Mann-Whitney U and Cohen's d."""
+"""Statistical comparison of methods over per-simulation F3.
+
+Two tests, each with Cohen's d (pooled SD) beside it, one row per (protocol, benchmark, pair of
+methods, ...) with a ``test`` column:
+
+- ``mann_whitney``: two-sided Mann-Whitney U over per-simulation F3 averaged over the TTFs, at
+  each confidence level, both methods at the same level (the paper's text);
+- ``wilcoxon``: two-sided paired Wilcoxon signed-rank test over (simulation, TTF) rows, each
+  method at its own best confidence level (highest F3 over every benchmark, micro, mean over
+  TTF): what the package's ``statistical_significance.ipynb`` ran (``scipy.stats.wilcoxon``
+  with its defaults on the F3 column of each method's best table).
+
+Simulations where F3 is undefined (no detectable failure, PROTOCOL.md "Aggregation") are left
+out of both.
+"""
 
 from __future__ import annotations
 
@@ -12,17 +26,23 @@ from workbench.evaluation.protocols import by_protocol
 
 ALPHA = 0.05
 
+MANN_WHITNEY = "mann_whitney"
+WILCOXON = "wilcoxon"
+
 COMPARISON_SCHEMA: dict[str, pl.DataType] = {
     "protocol": pl.String(),
     "benchmark": pl.String(),
+    "test": pl.String(),
     "confidence": pl.Float64(),
+    "confidence_a": pl.Float64(),
+    "confidence_b": pl.Float64(),
     "method_a": pl.String(),
     "method_b": pl.String(),
     "n_a": pl.Int64(),
     "n_b": pl.Int64(),
     "mean_f3_a": pl.Float64(),
     "mean_f3_b": pl.Float64(),
-    "u_statistic": pl.Float64(),
+    "statistic": pl.Float64(),
     "p_value": pl.Float64(),
     "significant": pl.Boolean(),
     "cohens_d": pl.Float64(),
@@ -69,53 +89,131 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(result.statistic), float(result.pvalue)
 
 
-def compare_methods(per_simulation: pl.DataFrame, key: str = "scorer") -> pl.DataFrame:
-    """Pairwise comparison of methods over per-simulation F3.
+def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Two-sided Wilcoxon signed-rank test of the pairs ``(a_i, b_i)``, scipy's defaults (zero
+    differences dropped); (statistic, p-value). p = 1 when every difference is zero, NaN
+    without pairs."""
+    from scipy.stats import wilcoxon
 
-    Args:
-        per_simulation: one row per (``key``, protocol, benchmark, confidence, simulation) with
-            an ``f3`` column (F3 averaged over the times to failure).
-        key: the column that names a method (``scorer``, or ``model`` for replicated results).
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.size == 0:
+        return float("nan"), float("nan")
+    if np.all(a == b):
+        return 0.0, 1.0
+    result = wilcoxon(a, b)
+    return float(result.statistic), float(result.pvalue)
 
-    Returns:
-        One row per (protocol, benchmark, confidence, pair of methods); ``benchmark == "all"``
-        pools every simulation. Columns: :data:`COMPARISON_SCHEMA`.
-    """
+
+def _row(
+    keys: dict[str, object], a: np.ndarray, b: np.ndarray, statistic: float, p: float
+) -> dict[str, object]:
+    d = cohens_d(a, b)
+    return {
+        **keys,
+        "n_a": int(a.size),
+        "n_b": int(b.size),
+        "mean_f3_a": float(a.mean()),
+        "mean_f3_b": float(b.mean()),
+        "statistic": statistic,
+        "p_value": p,
+        "significant": bool(p < ALPHA) if not math.isnan(p) else False,
+        "cohens_d": d,
+        "effect_size": effect_size_label(d),
+    }
+
+
+def _with_all(rows: pl.DataFrame) -> pl.DataFrame:
+    """``rows`` and a copy of them with ``benchmark == "all"`` (every simulation pooled)."""
+    return pl.concat([rows, rows.with_columns(pl.lit("all").alias("benchmark"))])
+
+
+def _per_simulation(summary: pl.DataFrame, key: str) -> pl.DataFrame:
+    keep = ["protocol", key, "benchmark", "confidence", "simulation", "ttf", "failures", "f3"]
+    rows = summary.filter(pl.col("level") == "simulation")
+    return rows.select([c for c in keep if c in rows.columns])
+
+
+def _mann_whitney_rows(per_sim: pl.DataFrame, key: str) -> list[dict[str, object]]:
+    """At each confidence level: per-simulation F3 averaged over TTF (null when undefined)."""
+    data = _with_all(per_sim.filter(pl.col("ttf").is_null() & pl.col("f3").is_not_null()))
     rows: list[dict[str, object]] = []
-    pooled = per_simulation.with_columns(pl.lit("all").alias("benchmark"))
-    data = pl.concat([per_simulation.select(pooled.columns), pooled], how="vertical")
-    methods = sorted(data[key].unique().to_list())
-    if len(methods) < 2:
-        return pl.DataFrame(schema=COMPARISON_SCHEMA)
     for (protocol, benchmark, confidence), group in data.group_by(
         ["protocol", "benchmark", "confidence"], maintain_order=True
     ):
+        methods = sorted(group[key].unique().to_list())
         values = {
             m: group.filter(pl.col(key) == m).sort("simulation")["f3"].to_numpy() for m in methods
         }
         for a, b in combinations(methods, 2):
-            if values[a].size == 0 or values[b].size == 0:
-                continue
             u, p = mann_whitney(values[a], values[b])
-            d = cohens_d(values[a], values[b])
-            rows.append(
-                {
-                    "protocol": protocol,
-                    "benchmark": benchmark,
-                    "confidence": confidence,
-                    "method_a": a,
-                    "method_b": b,
-                    "n_a": int(values[a].size),
-                    "n_b": int(values[b].size),
-                    "mean_f3_a": float(values[a].mean()),
-                    "mean_f3_b": float(values[b].mean()),
-                    "u_statistic": u,
-                    "p_value": p,
-                    "significant": bool(p < ALPHA) if not math.isnan(p) else False,
-                    "cohens_d": d,
-                    "effect_size": effect_size_label(d),
-                }
+            keys = {
+                "protocol": protocol,
+                "benchmark": benchmark,
+                "test": MANN_WHITNEY,
+                "confidence": confidence,
+                "confidence_a": confidence,
+                "confidence_b": confidence,
+                "method_a": a,
+                "method_b": b,
+            }
+            rows.append(_row(keys, values[a], values[b], u, p))
+    return rows
+
+
+def _wilcoxon_rows(per_sim: pl.DataFrame, best: pl.DataFrame, key: str) -> list[dict[str, object]]:
+    """Each method at its best confidence: F3 per (simulation, TTF) where a failure is
+    detectable, paired on (simulation, TTF)."""
+    rows_at_best = per_sim.filter(pl.col("ttf").is_not_null() & (pl.col("failures") > 0)).join(
+        best.select("protocol", key, "confidence"), on=["protocol", key, "confidence"]
+    )
+    data = _with_all(rows_at_best)
+    rows: list[dict[str, object]] = []
+    for (protocol, benchmark), group in data.group_by(
+        ["protocol", "benchmark"], maintain_order=True
+    ):
+        for a, b in combinations(sorted(group[key].unique().to_list()), 2):
+            pairs = (
+                group.filter(pl.col(key) == a)
+                .join(group.filter(pl.col(key) == b), on=["simulation", "ttf"], suffix="_b")
+                .sort("simulation", "ttf")
             )
+            if pairs.height == 0:
+                continue
+            fa, fb = pairs["f3"].to_numpy(), pairs["f3_b"].to_numpy()
+            w, p = wilcoxon_signed_rank(fa, fb)
+            keys = {
+                "protocol": protocol,
+                "benchmark": benchmark,
+                "test": WILCOXON,
+                "confidence": None,
+                "confidence_a": pairs["confidence"][0],
+                "confidence_b": pairs["confidence_b"][0],
+                "method_a": a,
+                "method_b": b,
+            }
+            rows.append(_row(keys, fa, fb, w, p))
+    return rows
+
+
+def compare_methods(summary: pl.DataFrame, key: str = "scorer") -> pl.DataFrame:
+    """Pairwise comparison of methods over per-simulation F3 (the module docstring).
+
+    Args:
+        summary: a ``summary`` table (its per-simulation rows, and its ``all`` rows for the
+            best confidence levels), with a ``key`` column.
+        key: the column that names a method (``scorer``, or ``model`` for replicated results).
+
+    Returns:
+        One row per (protocol, benchmark, test, confidence, pair of methods); ``benchmark ==
+        "all"`` pools every simulation. Columns: :data:`COMPARISON_SCHEMA`.
+    """
+    from workbench.evaluation.headlines import best_confidence
+
+    per_sim = _per_simulation(summary, key)
+    if per_sim.height == 0 or per_sim[key].n_unique() < 2:
+        return pl.DataFrame(schema=COMPARISON_SCHEMA)
+    best = best_confidence(summary, ["protocol", key])
+    rows = _mann_whitney_rows(per_sim, key) + _wilcoxon_rows(per_sim, best, key)
     return pl.DataFrame(rows, schema=COMPARISON_SCHEMA).sort(
-        by_protocol("benchmark", "confidence", "method_a", "method_b")
+        by_protocol("benchmark", "test", "confidence", "method_a", "method_b"), nulls_last=True
     )

@@ -13,7 +13,12 @@ from typing import TYPE_CHECKING
 import polars as pl
 
 from workbench.evaluation.calibration import is_false_alarm
-from workbench.evaluation.metrics import metric_exprs, metric_names
+from workbench.evaluation.metrics import (
+    DEFINED_PREFIX,
+    defined_exprs,
+    metric_exprs,
+    metric_names,
+)
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -61,16 +66,17 @@ def _alarm_counts(prefix: str) -> list[pl.Expr]:
 def false_alarms(
     windows: pl.DataFrame, thresholds: pl.DataFrame, groups: pl.DataFrame
 ) -> tuple[pl.DataFrame, pl.DataFrame]:
-    """False alarms and true negatives: per (scorer, benchmark, confidence) on the nominal
-    windows of its calibration, and per (scorer, simulation, confidence) on the ``eligible``
-    windows of anomalous runs."""
+    """False alarms and true negatives: per (scorer, benchmark, nominal simulation,
+    confidence) on the nominal windows of the benchmark's calibration (with the threshold they
+    were judged against), and per (scorer, simulation, confidence) on the ``eligible`` windows
+    of anomalous runs."""
     th = thresholds.select("scorer", "benchmark", "confidence", "threshold")
     nominal = (
         windows.filter(pl.col("role") == "nominal")
         .select("scorer", "simulation", "value")
         .join(groups, on="simulation")
         .join(th, on=["scorer", "benchmark"])
-        .group_by("scorer", "benchmark", "confidence")
+        .group_by("scorer", "benchmark", "simulation", "confidence", "threshold")
         .agg(_alarm_counts("nominal"))
     )
     anomalous = (
@@ -83,11 +89,19 @@ def false_alarms(
     return nominal, anomalous
 
 
+def nominal_counts(nominal: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
+    """Nominal FP and TN per ``keys`` (``scorer``, ``confidence`` and maybe ``benchmark``),
+    each nominal simulation counted once: benchmarks that share it and its threshold (the same
+    calibration) pool one set of windows. Judged against different thresholds, its windows are
+    different decisions and count once per threshold."""
+    once = nominal.unique(subset=[*keys, "simulation", "threshold"], keep="first")
+    return once.group_by(keys).agg(pl.col("fp_nominal", "tn_nominal").sum())
+
+
 def _per_simulation(
     failures: pl.DataFrame,
-    windows: pl.DataFrame,
-    thresholds: pl.DataFrame,
-    groups: pl.DataFrame,
+    anomalous_fp: pl.DataFrame,
+    nominal_fp: pl.DataFrame,
     sims: pl.DataFrame,
     labels: list[str],
     config: EvaluationConfig,
@@ -105,41 +119,63 @@ def _per_simulation(
         (pl.col("outcome") == "missed").sum().cast(pl.Int64).alias("fn"),
         (pl.col("outcome") == "undetectable").sum().cast(pl.Int64).alias("undetectable"),
     )
-    nominal, anom = false_alarms(windows, thresholds, groups)
+    nominal = nominal_counts(nominal_fp, ["scorer", "benchmark", "confidence"])
     return (
         grid.join(counts, on=["scorer", "simulation", "confidence", "ttf"], how="left")
         .join(nominal, on=["scorer", "benchmark", "confidence"], how="left")
-        .join(anom, on=["scorer", "simulation", "confidence"], how="left")
+        .join(anomalous_fp, on=["scorer", "simulation", "confidence"], how="left")
         .with_columns(pl.col(*_FILLED).fill_null(0))
         .with_columns((pl.col("tp") + pl.col("fn")).alias("failures"))
     )
 
 
-def _pooled(frame: pl.DataFrame, keys: list[str], protocol: Protocol) -> pl.DataFrame:
-    """Micro (pooled counts) and macro (mean of per-simulation metrics) rows per ``keys``."""
-    # the nominal counts of a benchmark are shared by its simulations: count them once
-    nominal_once = (
-        frame.group_by(list(dict.fromkeys([*keys, "benchmark"])))
-        .agg(pl.col("fp_nominal").first(), pl.col("tn_nominal").first())
-        .group_by(keys)
-        .agg(pl.col("fp_nominal").sum(), pl.col("tn_nominal").sum())
+def _with_metrics(counts: pl.DataFrame, protocol: Protocol) -> pl.DataFrame:
+    """The metrics of each row's counts (the protocol's convention) and whether each is
+    defined (``defined:<metric>``)."""
+    return counts.with_columns(*metric_exprs(convention=protocol.metric_value), *defined_exprs())
+
+
+def _macro(per_sim: pl.DataFrame, keys: list[str], detectable: pl.Expr) -> pl.DataFrame:
+    """Per ``keys``: the mean of each per-simulation metric over the simulations where it is
+    defined, and ``n_simulations``: those with a detectable failure (recall and F3 defined)."""
+    return per_sim.group_by(keys).agg(
+        *[pl.col(m).filter(pl.col(DEFINED_PREFIX + m)).mean() for m in metric_names()],
+        detectable.sum().cast(pl.Int64).alias("n_simulations"),
     )
-    sums = frame.group_by(keys).agg(
+
+
+def _pooled(
+    per_sim: pl.DataFrame, nominal: pl.DataFrame, keys: list[str], protocol: Protocol
+) -> pl.DataFrame:
+    """Micro (pooled counts) and macro (mean of per-simulation metrics) rows per ``keys``;
+    ``nominal`` holds the nominal FP/TN per ``keys`` but ``ttf``."""
+    sums = per_sim.group_by(keys).agg(
         pl.col("failures", "tp", "fn", "undetectable", "fp_anomalous", "tn_anomalous").sum(),
-        pl.len().alias("n_simulations"),
+        pl.len().cast(pl.Int64).alias("n_simulations"),
     )
-    out = protocol.false_alarms(sums.join(nominal_once, on=keys))
-    micro = out.with_columns(*metric_exprs(), pl.lit("micro").alias("averaging"))
-    macro_metrics = frame.group_by(keys).agg(pl.col(*metric_names()).mean())
-    macro = out.join(macro_metrics, on=keys).with_columns(pl.lit("macro").alias("averaging"))
-    return pl.concat([micro, macro], how="diagonal_relaxed")
+    on = [k for k in keys if k != "ttf"]
+    counts = protocol.false_alarms(sums.join(nominal, on=on, how="left").fill_null(0))
+    micro = _with_metrics(counts, protocol).with_columns(pl.lit("micro").alias("averaging"))
+    macro = counts.drop("n_simulations").join(
+        _macro(per_sim, keys, pl.col("failures") > 0), on=keys
+    )
+    return pl.concat(
+        [micro, macro.with_columns(pl.lit("macro").alias("averaging"))], how="diagonal_relaxed"
+    )
 
 
-def _averaged_over_ttf(per_ttf: pl.DataFrame) -> pl.DataFrame:
-    group_keys = ["level", "averaging", "scorer", "benchmark", "simulation", "confidence"]
+def _mean_over_ttf(rows: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
+    """Each metric's mean over the TTFs where it is defined (``ttf`` null); defined when it is
+    at some TTF."""
+    names = metric_names()
     return (
-        per_ttf.group_by(group_keys, maintain_order=True)
-        .agg(pl.col(*metric_names()).mean(), pl.col("n_simulations").first())
+        rows.group_by(keys, maintain_order=True)
+        .agg(
+            *[pl.col(m).filter(pl.col(DEFINED_PREFIX + m)).mean() for m in names],
+            *[pl.col(DEFINED_PREFIX + m).any() for m in names],
+            (pl.col("failures") > 0).any().alias("_detectable"),
+            pl.col("n_simulations").first(),
+        )
         .with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))
     )
 
@@ -155,27 +191,46 @@ def summarise(
     config: EvaluationConfig,
 ) -> pl.DataFrame:
     """Per simulation, per benchmark (micro: pooled counts; macro: mean of per-simulation
-    metrics) and over all benchmarks, for each ttf and averaged over them (``ttf`` null)."""
-    per_sim = _per_simulation(failures, windows, thresholds, groups, sims, labels, config)
-    per_sim = protocol.false_alarms(per_sim).with_columns(
-        *metric_exprs(), pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging")
+    metrics where defined) and over all benchmarks, for each ttf and averaged over them (``ttf``
+    null). PROTOCOL.md, "Aggregation"."""
+    nominal_fp, anomalous_fp = false_alarms(windows, thresholds, groups)
+    counts = _per_simulation(failures, anomalous_fp, nominal_fp, sims, labels, config)
+    per_sim = _with_metrics(protocol.false_alarms(counts), protocol).with_columns(
+        pl.lit(1, dtype=pl.Int64).alias("n_simulations")
     )
-    keys = ["scorer", "confidence", "ttf"]
-    bench = _pooled(per_sim, [*keys, "benchmark"], protocol).with_columns(
-        pl.lit("benchmark").alias("level")
-    )
-    everything = _pooled(per_sim, keys, protocol).with_columns(
-        pl.lit("all").alias("benchmark"), pl.lit("all").alias("level")
-    )
-    per_ttf = pl.concat(
+    used = nominal_fp.join(per_sim.select("benchmark").unique(), on="benchmark")
+    per_ttf, averaged = [], []
+    sim_keys = ["scorer", "benchmark", "simulation", "confidence"]
+    per_sim_avg = _mean_over_ttf(per_sim, sim_keys)
+    for level, extra in (("benchmark", ["benchmark"]), ("all", [])):
+        keys = ["scorer", "confidence", *extra]
+        pooled = _pooled(per_sim, nominal_counts(used, keys), [*keys, "ttf"], protocol)
+        micro = pooled.filter(pl.col("averaging") == "micro")
+        macro = _macro(per_sim_avg, keys, pl.col("_detectable"))
+        named = [pl.lit(level).alias("level")]
+        if not extra:
+            named.append(pl.lit("all").alias("benchmark"))
+        per_ttf.append(pooled.with_columns(named))
+        averaged.append(
+            _mean_over_ttf(micro, keys).with_columns(*named, pl.lit("micro").alias("averaging"))
+        )
+        averaged.append(
+            macro.with_columns(
+                *named,
+                pl.lit("macro").alias("averaging"),
+                pl.lit(None, dtype=pl.Float64).alias("ttf"),
+            )
+        )
+    simulation = [pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging")]
+    summary = pl.concat(
         [
-            per_sim.with_columns(pl.lit(1, dtype=pl.UInt32).alias("n_simulations")).drop("onsets"),
-            bench,
-            everything,
+            per_sim.drop("onsets").with_columns(simulation),
+            per_sim_avg.with_columns(*simulation, pl.lit(1, dtype=pl.Int64).alias("n_simulations")),
+            *per_ttf,
+            *averaged,
         ],
         how="diagonal_relaxed",
     )
-    summary = pl.concat([per_ttf, _averaged_over_ttf(per_ttf)], how="diagonal_relaxed")
     return (
         summary.with_columns(pl.lit(config.protocol).alias("protocol"))
         .select(summary_columns())

@@ -12,6 +12,7 @@ from workbench.evaluation.metrics import auc_pr, auc_roc
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
+    from workbench.evaluation.protocols import Protocol
 
 AUC_SCHEMA = {
     "level": pl.String,
@@ -104,10 +105,16 @@ def frame_positives(off: np.ndarray, span: int) -> np.ndarray:
 
 
 def frame_aucs(
-    df: pl.DataFrame, sims: pl.DataFrame, labels: list[str], config: EvaluationConfig
+    df: pl.DataFrame,
+    sims: pl.DataFrame,
+    labels: list[str],
+    protocol: Protocol,
+    config: EvaluationConfig,
 ) -> list[dict[str, Any]]:
     """Per anomalous simulation, scorer and ttf: the raw per-frame scores of the frames
-    :func:`frame_positives` labels positive against the others."""
+    :func:`frame_positives` labels positive against the others; the protocol says how many
+    frames before an onset are positive (``Protocol.frame_label_span``: the package counts 15
+    per second whatever the frame rate, the corrected protocol the simulation's own fps)."""
     fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
     anomalous = df.filter(pl.col("role") == "anomalous")
     off_all = anomalous["off_track"].to_numpy()
@@ -123,7 +130,7 @@ def frame_aucs(
     for name, benchmark, n in bounds.iter_rows():
         off = off_all[begin : begin + n]
         for ttf in config.ttfs:
-            label = frame_positives(off, int(round(fps_of[name] * ttf)))
+            label = frame_positives(off, protocol.frame_label_span(fps_of[name], ttf))
             for scorer in labels:
                 s = score_all[scorer][begin : begin + n]
                 rows.append(
@@ -150,11 +157,13 @@ def threshold_free(
     groups: pl.DataFrame,
     sims: pl.DataFrame,
     labels: list[str],
+    protocol: Protocol,
     config: EvaluationConfig,
 ) -> pl.DataFrame:
     """AUC-ROC and AUC-PR: the ``window`` level (:func:`window_aucs`) and the ``frame`` level
     (:func:`frame_aucs`, the replication package's variant)."""
-    rows = window_aucs(failures, windows, groups, config) + frame_aucs(df, sims, labels, config)
+    rows = window_aucs(failures, windows, groups, config)
+    rows += frame_aucs(df, sims, labels, protocol, config)
     return pl.DataFrame(rows, schema=AUC_SCHEMA).with_columns(
         pl.lit(config.protocol).alias("protocol")
     )

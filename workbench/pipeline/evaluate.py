@@ -22,7 +22,6 @@ from workbench.evaluation import (
 from workbench.evaluation.frames import SCORE_PREFIX, score_labels
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
-from workbench.evaluation.stats import compare_methods
 from workbench.progress import progress_bar
 
 
@@ -211,11 +210,3 @@ def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None
             )
         mapping[benchmark.strip()] = names
     return mapping
-
-
-def compare_across(summary: pl.DataFrame, key: str) -> pl.DataFrame:
-    """Comparisons over per-simulation F3 (averaged over ttf) between the values of ``key``."""
-    per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_null())
-    return compare_methods(
-        per_sim.select("protocol", key, "benchmark", "confidence", "simulation", "f3"), key=key
-    )

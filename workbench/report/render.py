@@ -303,11 +303,21 @@ def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.D
     if "conformance" in tables and tables["conformance"].height:
         report.h2("Conformance with the published results")
         report.p(
-            "Thresholds against the published ones (relative error) and agreement of the"
-            " per-failure outcomes published as detected or missed."
+            "Per model (every confidence level: confidence empty) and confidence level:"
+            " thresholds against the published ones (relative error); published (simulation,"
+            " TTF) rows whose detected, missed and undetectable counts all agree (exact), the"
+            " largest difference of a row's recall; agreement of the per-failure outcomes"
+            " (published as detected or missed; all: undetectable included)."
         )
         report.table(tables["conformance"])
-    report.h2("Comparisons between methods (Mann-Whitney U, Cohen's d over per-simulation F3)")
+    report.h2("Comparisons between methods (per-simulation F3, Cohen's d)")
+    report.p(
+        "mann_whitney: Mann-Whitney U over per-simulation F3 (mean over TTF), both methods at"
+        " the same confidence level; wilcoxon: paired Wilcoxon signed-rank test over"
+        " (simulation, TTF) rows, each method at its best confidence level (what the"
+        " replication package's notebook ran). Simulations without a detectable failure are"
+        " left out."
+    )
     comparisons = rt.comparisons_table(tables.get("comparisons", pl.DataFrame()), best)
     if comparisons.height:
         report.table(comparisons)

@@ -119,27 +119,30 @@ def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
 
 
 def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
-    """Pairwise comparisons over all benchmarks, at the confidence level most methods do best at."""
+    """Pairwise comparisons over all benchmarks: Mann-Whitney U at the confidence level most
+    methods do best at, and the paired Wilcoxon test with each method at its best level."""
     if comparisons.height == 0:
         return comparisons
-    mode = best.group_by("protocol").agg(pl.col("confidence").mode().min().alias("confidence"))
-    return (
-        comparisons.filter(pl.col("benchmark") == "all")
-        .join(mode, on=["protocol", "confidence"])
-        .select(
-            "protocol",
-            "confidence",
-            "method_a",
-            "method_b",
-            (pl.col("mean_f3_a") * 100).round(1).alias("F3 a"),
-            (pl.col("mean_f3_b") * 100).round(1).alias("F3 b"),
-            pl.col("p_value").round(4).alias("p"),
-            "significant",
-            pl.col("cohens_d").round(2).alias("d"),
-            "effect_size",
-        )
-        .sort(by_protocol("method_a", "method_b"))
+    mode = best.group_by("protocol").agg(pl.col("confidence").mode().min().alias("level"))
+    overall = comparisons.filter(pl.col("benchmark") == "all").join(mode, on="protocol")
+    chosen = overall.filter(
+        (pl.col("test") != "mann_whitney") | (pl.col("confidence") == pl.col("level"))
     )
+    return chosen.select(
+        "protocol",
+        "test",
+        pl.col("confidence_a").alias("conf a"),
+        pl.col("confidence_b").alias("conf b"),
+        "method_a",
+        "method_b",
+        "n_a",
+        (pl.col("mean_f3_a") * 100).round(1).alias("F3 a"),
+        (pl.col("mean_f3_b") * 100).round(1).alias("F3 b"),
+        pl.col("p_value").round(4).alias("p"),
+        "significant",
+        pl.col("cohens_d").round(2).alias("d"),
+        "effect_size",
+    ).sort(by_protocol("test", "method_a", "method_b"))
 
 
 def auc_table(auc: pl.DataFrame) -> pl.DataFrame:

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.metrics import defined_ratio
+
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
 
@@ -105,3 +107,14 @@ class Protocol(ABC):
     def false_alarms(self, counts: pl.DataFrame) -> pl.DataFrame:
         """Add ``fp`` and ``tn`` to rows holding ``fp_nominal``, ``tn_nominal``,
         ``fp_anomalous`` and ``tn_anomalous``."""
+
+    def metric_value(self, num: pl.Expr, den: pl.Expr, tp: pl.Expr, defined: pl.Expr) -> pl.Expr:
+        """How a ratio of the counts is written in the per-simulation and micro rows: by
+        default ``num / den`` where the metric is defined and null elsewhere (PROTOCOL.md,
+        "Aggregation"; FPR is then ``FP / (FP + TN)`` whatever TP is)."""
+        return defined_ratio(num, den, tp, defined)
+
+    def frame_label_span(self, fps: float, ttf: float) -> int:
+        """Frames before an onset that the per-frame AUC labels positive: ``fps * ttf`` at
+        the simulation's own frame rate."""
+        return int(round(fps * ttf))
