@@ -1,0 +1,308 @@
+"""Every figure README.md and docs/results/README.md quote, derived from the Parquet tables.
+
+Usage:
+    .venv/bin/python scripts/quoted_figures.py [--replication DIR] [--study DIR]
+        [--failsafe DIR] [--failsafe-stop DIR] [--check FILE ...]
+
+Each option names a results folder and prints the figures quoted from it, one per line, in the
+words of the text:
+
+- ``--replication``: ``workbench replicate icst2024 ../shared/icst2024 --out DIR`` (README,
+  "Evaluation, replication and reports");
+- ``--study``: the evaluation of the benchmark study, both protocols (``scripts/
+  benchmark_study.sh``; docs/results/README.md and README "The benchmark study"): its
+  ``summary``, ``failures``, ``windows`` and ``comparisons`` tables;
+- ``--failsafe`` / ``--failsafe-stop``: ``workbench study failsafe --out DIR`` with
+  ``--failsafe slow`` / ``stop`` (their ``failsafe.parquet``).
+
+``--check FILE ...`` exits 1, naming each printed figure that none of the files holds (case,
+line breaks and repeated spaces ignored), so that a change of the code that moves a quoted figure
+shows up (tests/scripts/test_quoted_figures.py runs it on the shared ICST 2024 traces).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import polars as pl
+
+from workbench.evaluation.metrics import DEFINED_PREFIX, defined_exprs, metric_exprs
+from workbench.evaluation.protocols import by_protocol
+
+FAITHFUL, CORRECTED = "icst2024", "corrected"
+# the moderate-OOD and mutant benchmarks of the replication package (icse20 is extreme OOD)
+CHANGED_BENCHMARKS = ("mutants", "ood")
+
+
+def _read(folder: Path, table: str) -> pl.DataFrame:
+    path = folder / f"{table}.parquet"
+    if not path.is_file():
+        sys.exit(f"{folder}: no {table}.parquet (expected a results folder)")
+    return pl.read_parquet(path)
+
+
+def short_model(model: str) -> str:
+    """``dave2-track1-DE_5`` -> ``DE_5``, ``dave2-p10-track1-mcd_5_S32`` -> ``MCD_S32``."""
+    if "mcd" in model:
+        return "MCD_" + model.rsplit("_", 1)[-1]
+    return model.rsplit("-", 1)[-1]
+
+
+def _points(value: float) -> str:
+    return f"{abs(value) * 100:.0f}"
+
+
+def conformance_figures(folder: Path) -> list[str]:
+    """Thresholds and exact rows against the published results."""
+    table = _read(folder, "conformance")
+    fps = json.loads((folder / "run.json").read_text())["config"]["fps"]
+    per_model = table.filter(pl.col("confidence").is_null()).with_columns(
+        pl.col("model").map_elements(short_model, return_dtype=pl.String).alias("short")
+    )
+    error = table["max_threshold_rel_error"].max()
+    rows = " and ".join(
+        f"{r['n_exact']} of {r['n_rows']} ({r['short']})"
+        for r in per_model.sort("short").iter_rows(named=True)
+    )
+    worst = per_model["max_recall_difference"].max() * 100
+    return [
+        f"reproduces every published {fps:g} fps threshold to a relative {error:.1e}",
+        f"{rows} published (simulation, TTF) rows exactly",
+        f"worst recall difference of a row {worst:.1f} points",
+    ]
+
+
+def _macro_by_confidence(summary: pl.DataFrame) -> pl.DataFrame:
+    """Per model, benchmark and confidence: macro recall and F3 (mean over TTF) of each
+    protocol and the change corrected - faithful."""
+    macro = summary.filter(
+        (pl.col("level") == "benchmark")
+        & (pl.col("averaging") == "macro")
+        & pl.col("ttf").is_null()
+    )
+    wide = macro.pivot(
+        on="protocol", index=["model", "benchmark", "confidence"], values=["recall", "f3"]
+    )
+    return wide.with_columns(
+        (pl.col(f"recall_{CORRECTED}") - pl.col(f"recall_{FAITHFUL}")).alias("delta_recall"),
+        (pl.col(f"f3_{CORRECTED}") - pl.col(f"f3_{FAITHFUL}")).alias("delta_f3"),
+    )
+
+
+def _recall_causes(failures: pl.DataFrame) -> pl.DataFrame:
+    """Per model and benchmark, over the failures detectable under both protocols: the recall
+    lost to judging each failure on its own window (faithful threshold) and then to the
+    corrected threshold (the windows are the same frames at the package's 35 fps)."""
+    keys = ["model", "simulation", "benchmark", "confidence", "ttf", "failure"]
+    faithful = failures.filter(pl.col("protocol") == FAITHFUL).select(
+        *keys, pl.col("outcome").alias("faithful"), "window_score", "threshold"
+    )
+    corrected = failures.filter(pl.col("protocol") == CORRECTED).select(
+        *keys, pl.col("outcome").alias("corrected")
+    )
+    both = faithful.join(corrected, on=keys).filter(
+        (pl.col("faithful") != "undetectable") & (pl.col("corrected") != "undetectable")
+    )
+    own_window = (pl.col("window_score") >= pl.col("threshold")).mean()
+    return both.group_by("model", "benchmark").agg(
+        (own_window - (pl.col("faithful") == "detected").mean()).alias("accumulation"),
+        ((pl.col("corrected") == "detected").mean() - own_window).alias("thresholds"),
+    )
+
+
+def _f3_nominal_alarms_only(summary: pl.DataFrame) -> pl.DataFrame:
+    """Per model, benchmark and confidence: the corrected protocol's macro F3 (mean over TTF)
+    with the false alarms of the nominal runs only."""
+    rows = summary.filter(
+        (pl.col("protocol") == CORRECTED)
+        & (pl.col("level") == "simulation")
+        & pl.col("ttf").is_not_null()
+    ).with_columns(pl.col("fp_nominal").alias("fp"), pl.col("tn_nominal").alias("tn"))
+    f3 = rows.with_columns(*metric_exprs(), *defined_exprs()).filter(pl.col(DEFINED_PREFIX + "f3"))
+    per_sim = f3.group_by("model", "benchmark", "simulation", "confidence").agg(pl.col("f3").mean())
+    return per_sim.group_by("model", "benchmark", "confidence").agg(
+        pl.col("f3").mean().alias("f3_nominal_only")
+    )
+
+
+def protocol_figures(folder: Path) -> list[str]:
+    """What the corrected protocol changes on the mutants and moderate-OOD benchmarks."""
+    summary = _read(folder, "summary")
+    deltas = _macro_by_confidence(summary).filter(pl.col("benchmark").is_in(CHANGED_BENCHMARKS))
+    n_models, n_levels = deltas["model"].n_unique(), deltas["confidence"].n_unique()
+    causes = _recall_causes(_read(folder, "failures"))
+    mutants = causes.filter(pl.col("benchmark") == "mutants")
+    ood = causes.filter(pl.col("benchmark") == "ood")
+    by_windows = int((mutants["accumulation"] < mutants["thresholds"]).sum())
+    by_thresholds = int((ood["thresholds"] < ood["accumulation"]).sum())
+    share = (
+        deltas.join(_f3_nominal_alarms_only(summary), on=["model", "benchmark", "confidence"])
+        .group_by("model", "benchmark")
+        .agg(
+            (pl.col("f3_nominal_only") - pl.col(f"f3_{CORRECTED}")).mean().alias("alarms"),
+            (-pl.col("delta_f3")).mean().alias("lost"),
+        )
+        .with_columns((pl.col("alarms") / pl.col("lost")).alias("share"))
+    )
+    return [
+        f"lowers recall by {_points(deltas['delta_recall'].max())} to"
+        f" {_points(deltas['delta_recall'].min())} points and F3 by"
+        f" {_points(deltas['delta_f3'].max())} to {_points(deltas['delta_f3'].min())} points on"
+        f" the mutants and moderate-OOD benchmarks ({n_models} models, {n_levels} confidence"
+        " levels; macro over simulations, mean over TTF)",
+        f"on the mutants, in {by_windows} of {mutants.height} models, most of the recall lost on"
+        " failures detectable under both protocols is lost because a failure is no longer"
+        " credited with the windows of earlier failures",
+        f"on moderate OOD, in {by_thresholds} of {ood.height} models, most of it is lost to the"
+        " higher thresholds of unsmoothed nominal windows",
+        f"false alarms on the anomalous runs themselves, which the faithful protocol never"
+        f" counts, cost {share['share'].min() * 100:.0f} to {share['share'].max() * 100:.0f} % of"
+        " the F3 points lost",
+    ]
+
+
+def _study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
+    """The table "Results at confidence ...": every anomalous run pooled (micro)."""
+    rows = summary.filter(
+        (pl.col("level") == "all")
+        & (pl.col("averaging") == "micro")
+        & (pl.col("confidence") == confidence)
+    )
+    lines = []
+    for (protocol, scorer), group in rows.sort(by_protocol("scorer")).group_by(
+        ["protocol", "scorer"], maintain_order=True
+    ):
+        cells = []
+        for ttf in [*sorted(group["ttf"].drop_nulls().to_list()), None]:
+            r = group.filter(pl.col("ttf").is_null() if ttf is None else pl.col("ttf") == ttf)
+            values = [r[m][0] for m in ("precision", "recall", "f3")]
+            cells.append(" / ".join("-" if v is None else f"{v * 100:.0f}" for v in values))
+        lines.append(f"| {protocol} | {scorer} | " + " | ".join(cells) + " |")
+    return lines
+
+
+# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml
+STUDY_SETS = (("xood-", "extreme OOD"), ("mood-", "moderate OOD"), ("mutant-", "mutants"))
+
+
+def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
+    rows = failures.filter(
+        (pl.col("protocol") == CORRECTED)
+        & (pl.col("confidence") == confidence)
+        & (pl.col("ttf") == 1.0)
+        & (pl.col("outcome") != "undetectable")
+    )
+    lines = []
+    for prefix, name in STUDY_SETS:
+        part = rows.filter(pl.col("simulation").str.starts_with(prefix))
+        per = part.group_by("scorer").agg((pl.col("outcome") == "detected").sum()).sort("scorer")
+        detectable = (
+            part.filter(pl.col("scorer") == part["scorer"].min()).height if part.height else 0
+        )
+        found = ", ".join(f"{s} {n}" for s, n in per.iter_rows())
+        lines.append(f"{name} {detectable} — {found}")
+    return lines
+
+
+def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
+    """The benchmark study's figures (docs/results/README.md)."""
+    summary, failures = _read(folder, "summary"), _read(folder, "failures")
+    lines = _study_rows(summary, confidence) + _detected_per_set(failures, confidence)
+    lines += _comparison_figures(_read(folder, "comparisons"))
+    return lines + _anomalous_alarm_figures(folder, confidence)
+
+
+def _comparison_figures(comparisons: pl.DataFrame, confidence: float = 0.95) -> list[str]:
+    """Mann-Whitney U over per-simulation F3, every run pooled, corrected protocol."""
+    rows = comparisons.filter(
+        (pl.col("benchmark") == "all")
+        & (pl.col("test") == "mann_whitney")
+        & (pl.col("protocol") == CORRECTED)
+        & (pl.col("confidence") == confidence)
+    )
+    return [
+        f"{r['method_a']} vs {r['method_b']} at confidence {confidence:g}:"
+        f" p = {r['p_value']:.2g}, {r['effect_size']} effect"
+        for r in rows.sort("method_a", "method_b").iter_rows(named=True)
+    ]
+
+
+def _anomalous_alarm_figures(folder: Path, confidence: float) -> list[str]:
+    """Windows of the anomalous runs, away from failures, in which a scorer alarms."""
+    windows = _read(folder, "windows").filter(
+        pl.col("eligible") & (pl.col("protocol") == CORRECTED)
+    )
+    thresholds = _read(folder, "thresholds").filter(
+        (pl.col("protocol") == CORRECTED) & (pl.col("confidence") == confidence)
+    )
+    alarms = (
+        windows.join(
+            thresholds.select("scorer", "benchmark", "threshold"), on=["scorer", "benchmark"]
+        )
+        .filter(pl.col("value") > pl.col("threshold"))
+        .group_by("scorer")
+        .len()
+        .sort("scorer")
+    )
+    return [
+        f"{n} windows of the anomalous runs in which {scorer} alarms outside the 3 s before a"
+        " failure"
+        for scorer, n in alarms.iter_rows()
+    ]
+
+
+def failsafe_figures(folder: Path, arm: str) -> list[str]:
+    """One line per role of a fail-safe study (``failsafe.parquet``)."""
+    table = _read(folder, "failsafe")
+    lines = []
+    for (role,), group in table.group_by(["role"], maintain_order=True):
+        lines.append(
+            f"{arm}, {role}: {group.height} runs, failures {group['failures_without'].sum()}"
+            f" without and {group['failures_with'].sum()} with, {group['prevented'].sum()}"
+            f" prevented, {group['interventions'].sum()} interventions,"
+            f" {group['intervention_s'].sum():.0f} s engaged, monitor latency"
+            f" {group['latency_ms_p50'].median():.1f} / {group['latency_ms_p99'].max():.1f} ms"
+        )
+    return lines
+
+
+def _normalised(text: str) -> str:
+    return re.sub(r"\s+", " ", text.replace("`", "")).lower()
+
+
+def missing_from(lines: list[str], files: list[Path]) -> list[str]:
+    """The lines that none of ``files`` holds (case, whitespace and backquotes ignored)."""
+    texts = [_normalised(f.read_text()) for f in files]
+    return [line for line in lines if not any(_normalised(line) in t for t in texts)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replication", type=Path)
+    parser.add_argument("--study", type=Path)
+    parser.add_argument("--failsafe", type=Path)
+    parser.add_argument("--failsafe-stop", type=Path)
+    parser.add_argument("--check", type=Path, nargs="+", default=[])
+    args = parser.parse_args(argv)
+    lines: list[str] = []
+    if args.replication:
+        lines += conformance_figures(args.replication) + protocol_figures(args.replication)
+    if args.study:
+        lines += study_figures(args.study)
+    if args.failsafe:
+        lines += failsafe_figures(args.failsafe, "slow")
+    if args.failsafe_stop:
+        lines += failsafe_figures(args.failsafe_stop, "stop")
+    print("\n".join(lines))
+    missing = missing_from(lines, args.check) if args.check else []
+    for line in missing:
+        print(f"not quoted in {', '.join(map(str, args.check))}: {line}", file=sys.stderr)
+    return 1 if missing else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""scripts/quoted_figures.py: the figures README and docs/results quote, from the tables.
+
+On the shared ICST 2024 traces the replication figures it prints must all be in README.md, so
+that a change of the code that moves a quoted figure fails here.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from tests.evaluation.evaluation_factories import make_frames, nominal_scores
+from workbench.evaluation import EvaluationConfig
+from workbench.io.tables import write_results
+from workbench.pipeline.evaluate import run_protocols
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED = ROOT / ".." / "shared" / "icst2024"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location(
+        "quoted_figures", ROOT / "scripts" / "quoted_figures.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def replication(tmp_path_factory):
+    if not (SHARED / "results" / "35_fps").is_dir():
+        pytest.skip("shared/icst2024 not present")
+    out = tmp_path_factory.mktemp("replication")
+    result = CliRunner().invoke(
+        app, ["replicate", "icst2024", str(SHARED), "--out", str(out), "--no-report", "-q"]
+    )
+    assert result.exit_code == 0, result.output
+    return out, result.output
+
+
+def test_replicate_defaults_conform_to_the_published_tables(replication):
+    out, printed = replication
+    assert "exact rows" in printed and "worst ΔRe" in printed
+    assert "795/795" in printed  # every (simulation, TTF) row of every confidence level
+    table = pl.read_parquet(out / "conformance.parquet")
+    assert table["max_threshold_rel_error"].max() <= 1e-9
+    per_model = table.filter(pl.col("confidence").is_null())
+    assert per_model.height == 2 and per_model["exact_share"].min() >= 0.95
+
+
+def test_every_replication_figure_is_quoted_in_the_readme(replication, capsys):
+    out, _ = replication
+    code = _script().main(["--replication", str(out), "--check", str(ROOT / "README.md")])
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert "published (simulation, TTF) rows exactly" in printed.out
+
+
+def _study(tmp_path: Path) -> Path:
+    rng = np.random.default_rng(0)
+    parts = [
+        make_frames(
+            "nominal-a",
+            scores={"de5": nominal_scores(300), "so": nominal_scores(300, 2)},
+            role="nominal",
+        )
+    ]
+    for name in ("xood-fog-1-a", "mood-fog-0.2", "mutant-x-a"):
+        scores = {"de5": rng.gamma(4, 1.0, 200), "so": rng.gamma(4, 0.5, 200)}
+        parts.append(make_frames(name, scores=scores, onsets=[60, 150]))
+    config = EvaluationConfig(confidences=(0.95, 0.999))
+    tables = run_protocols(pl.concat(parts), config, ("icst2024", "corrected"))
+    write_results(tmp_path / "study", tables, {"command": "evaluate"})
+    return tmp_path / "study"
+
+
+def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys):
+    script = _script()
+    study = _study(tmp_path)
+    lines = script.study_figures(study)
+    assert lines[0].startswith("| icst2024 | de5 | ") and lines[0].count("|") == 7
+    assert [line.split(" — ")[0] for line in lines if " — " in line] == [
+        "extreme OOD 2",
+        "moderate OOD 2",
+        "mutants 2",
+    ]
+    assert any(line.startswith("de5 vs so at confidence 0.95: p = ") for line in lines)
+    failsafe = tmp_path / "failsafe"
+    failsafe.mkdir()
+    pl.DataFrame(
+        {
+            "role": ["nominal", "anomalous", "anomalous"],
+            "failures_without": [0, 8, 2],
+            "failures_with": [0, 8, 1],
+            "prevented": [0, 0, 1],
+            "interventions": [0, 3, 1],
+            "intervention_s": [0.0, 400.0, 12.5],
+            "latency_ms_p50": [5.9, 6.1, 6.3],
+            "latency_ms_p99": [8.9, 8.4, 9.9],
+        }
+    ).write_parquet(failsafe / "failsafe.parquet")
+    assert script.failsafe_figures(failsafe, "slow") == [
+        "slow, nominal: 1 runs, failures 0 without and 0 with, 0 prevented, 0 interventions,"
+        " 0 s engaged, monitor latency 5.9 / 8.9 ms",
+        "slow, anomalous: 2 runs, failures 10 without and 9 with, 1 prevented, 4 interventions,"
+        " 412 s engaged, monitor latency 6.2 / 9.9 ms",
+    ]
+    text = tmp_path / "text.md"
+    text.write_text(
+        "Slow, nominal: 1 runs, failures 0 without and 0\nwith, 0 prevented, 0 interventions,"
+        "  0 s engaged, monitor latency 5.9 / 8.9 ms. Slow, anomalous: 2 runs, ..."
+    )
+    code = script.main(["--failsafe", str(failsafe), "--check", str(text)])
+    err = capsys.readouterr().err
+    assert code == 1 and "slow, anomalous" in err and "slow, nominal" not in err
