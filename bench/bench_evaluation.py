@@ -19,11 +19,12 @@ from pathlib import Path
 
 import polars as pl
 
-from workbench.evaluation import EvaluationConfig, evaluate_frames, protocol_names
+from workbench.evaluation import EvaluationConfig, evaluate_frames, offtrack, protocol_names
 from workbench.evaluation.headlines import protocol_deltas
 from workbench.evaluation.metrics import metric_exprs
 from workbench.evaluation.protocols import CORRECTED, FAITHFUL
 from workbench.io import icst2024
+from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track
 
 DEFAULT = Path(__file__).resolve().parents[1] / ".." / "shared" / "icst2024"
 
@@ -37,9 +38,19 @@ def main() -> None:
     t0 = time.perf_counter()
     files = icst2024.find_score_files(args.data_dir)
     onsets = icst2024.read_failures(args.data_dir)
+    published = icst2024.read_published_results(icst2024.published_folder(args.data_dir))
+    runs = rebuilt_off_track(onsets, published, ReplicateOptions())  # as `replicate` does
+    rebuild_s = time.perf_counter() - t0
+
+    def off_track(name: str, n_frames: int):
+        return offtrack.off_track_series(n_frames, onsets[name], runs.runs[name])
+
     models = sorted(files["model"].unique().to_list())
     frames = {
-        m: icst2024.frame_table(files.filter(pl.col("model") == m), onsets, fps=35) for m in models
+        m: icst2024.frame_table(
+            files.filter(pl.col("model") == m), onsets, fps=35, off_track=off_track
+        )
+        for m in models
     }
     read_s = time.perf_counter() - t0
     n_sims = frames[models[0]]["simulation"].n_unique()
@@ -64,7 +75,10 @@ def main() -> None:
         f"data: {len(models)} models, {n_sims} simulations,"
         f" {len(base.confidences)} confidence levels, {len(base.ttfs)} TTF"
     )
-    print(f"read + build frame tables: {read_s:.2f} s")
+    print(
+        f"read + build frame tables: {read_s:.2f} s (of which rebuilding the off-track runs"
+        f" from the published undetectable sets {rebuild_s:.2f} s)"
+    )
     for protocol, seconds in best.items():
         print(
             f"evaluate, protocol {protocol}: {seconds:.2f} s (best of {args.repeat};"

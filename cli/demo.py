@@ -68,9 +68,8 @@ def demo(
             row["scorer"],
             ttf,
             *counts,
-            f"{row['precision']:.2f}",
-            f"{row['recall']:.2f}",
-            f"{row['f3']:.2f}",
+            # an undefined ratio (no alarm: no precision) is null
+            *["-" if row[m] is None else f"{row[m]:.2f}" for m in ("precision", "recall", "f3")],
         )
     console.print(table)
     timings = ", ".join(f"{step} {seconds:.0f} s" for step, seconds in result.seconds.items())

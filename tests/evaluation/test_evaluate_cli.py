@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
-from tests.evaluation.test_icst2024 import SHARED, write_layout
+from tests.evaluation.test_icst2024 import write_layout
 from tests.factories import make_simulation, write_log
 from workbench.evaluation import threshold_for
 from workbench.io.tables import load_thresholds
@@ -205,14 +204,63 @@ def test_replicate_cli_on_a_miniature_layout(tmp_path):
     assert "model" in load_thresholds(out).columns
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not (SHARED / "plots").is_dir(), reason="shared/icst2024 not present")
-def test_replicate_cli_on_the_shared_data(tmp_path):
+# the package's column prefix -> the outcome of the failures table
+_OUTCOMES = {"detected": "detected", "undetected": "missed", "undetectable": "undetectable"}
+
+
+def _published_csv(failures: pl.DataFrame, thresholds: pl.DataFrame, out: Path) -> None:
+    """The package's table layout (t95/<model>.csv) made from a faithful evaluation."""
+
+    def id_list(ids: pl.Expr) -> pl.Expr:
+        return pl.format("[{}]", ids.sort().cast(pl.String).str.join(", "))
+
+    lists = [
+        id_list(pl.col("onset_frame").filter(pl.col("outcome") == outcome)).alias(
+            f"{prefix}_failure_ids"
+        )
+        for prefix, outcome in _OUTCOMES.items()
+    ]
+    counts = [
+        (pl.col("outcome") == outcome).sum().alias(prefix) for prefix, outcome in _OUTCOMES.items()
+    ]
+    table = (
+        failures.group_by("simulation", "benchmark", "ttf")
+        .agg(
+            id_list(pl.col("onset_frame")).alias("FailureIDs"),
+            pl.len().alias("failures"),
+            *counts,
+            *lists,
+        )
+        .join(thresholds.select("benchmark", "threshold"), on="benchmark")
+        .sort("simulation", "ttf")
+        .with_columns(
+            pl.col("simulation").str.replace("/", "\\", literal=True).alias("simulation_name"),
+            pl.col("ttf").cast(pl.Int64).alias("ttm"),
+        )
+        .drop("simulation", "benchmark", "ttf")
+    )
+    (out / "t95").mkdir(parents=True)
+    table.write_csv(out / "t95" / "dave2-track1-DE_5.csv")
+
+
+def test_replicate_reads_published_tables_from_another_folder(tmp_path):
+    root = write_layout(tmp_path / "pkg")
+    first = tmp_path / "first"
+    args = ["replicate", "icst2024", str(root), "--confidence", "0.95", "--no-report", "-q"]
+    assert runner.invoke(app, [*args, "--out", str(first), "--protocol", "icst2024"]).exit_code == 0
+    model = pl.col("model") == "dave2-track1-DE_5"
+    failures = pl.read_parquet(first / "failures.parquet").filter(model)
+    thresholds = pl.read_parquet(first / "thresholds.parquet").filter(model)
+    _published_csv(failures, thresholds, tmp_path / "published")
     out = tmp_path / "out"
     result = runner.invoke(
-        app, ["replicate", "icst2024", str(SHARED), "--out", str(out), "--no-report", "-q"]
+        app, [*args, "--out", str(out), "--published", str(tmp_path / "published")]
     )
     assert result.exit_code == 0, result.output
-    assert "6 models, 55 simulations" in result.output
-    conformance = pl.read_parquet(out / "conformance.parquet")
-    assert conformance["agreement"].min() >= 0.995
+    assert "exact rows" in result.output
+    table = pl.read_parquet(out / "conformance.parquet").filter(pl.col("confidence").is_null())
+    assert table.select("model", "n_rows", "n_exact").rows() == [("dave2-track1-DE_5", 6, 6)]
+    run = json.loads((out / "run.json").read_text())
+    assert {v["source"] for v in run["off_track"]["simulations"].values()} == {"published"}
+    bad = runner.invoke(app, [*args, "--out", str(tmp_path / "bad"), "--off-track", "longest"])
+    assert bad.exit_code == 2 and "--off-track" in bad.output

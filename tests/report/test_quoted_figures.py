@@ -45,8 +45,10 @@ def replication(tmp_path_factory):
     return out, result.output
 
 
+@pytest.mark.slow
 def test_replicate_defaults_conform_to_the_published_tables(replication):
     out, printed = replication
+    assert "6 models, 55 simulations" in printed
     assert "exact rows" in printed and "worst ΔRe" in printed
     assert "795/795" in printed  # every (simulation, TTF) row of every confidence level
     table = pl.read_parquet(out / "conformance.parquet")
@@ -55,6 +57,7 @@ def test_replicate_defaults_conform_to_the_published_tables(replication):
     assert per_model.height == 2 and per_model["exact_share"].min() >= 0.95
 
 
+@pytest.mark.slow
 def test_every_replication_figure_is_quoted_in_the_readme(replication, capsys):
     out, _ = replication
     code = _script().main(["--replication", str(out), "--check", str(ROOT / "README.md")])

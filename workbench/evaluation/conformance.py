@@ -88,11 +88,51 @@ def _threshold_errors(thresholds: pl.DataFrame, published: pl.DataFrame) -> pl.D
     )
 
 
-def _aggregates() -> list[pl.Expr]:
-    return [
-        pl.col("rel").max().alias("max_threshold_rel_error"),
-        pl.col("rel").len().alias("n_thresholds"),
+_COLUMNS = (
+    "model",
+    "confidence",
+    "max_threshold_rel_error",
+    "n_thresholds",
+    "n_rows",
+    "n_exact",
+    "exact_share",
+    "max_recall_difference",
+    "n_decided",
+    "n_agree",
+    "agreement",
+    "n_all",
+    "n_all_agree",
+    "all_agreement",
+)
+
+
+def _per(
+    keys: list[str], errors: pl.DataFrame, rows: pl.DataFrame, outcomes: pl.DataFrame
+) -> pl.DataFrame:
+    """Threshold errors, exact rows and outcome agreement per ``keys``."""
+    decided = pl.col("published") != "undetectable"
+    same = (pl.col("published") == pl.col("outcome")).fill_null(False)
+    parts = [
+        errors.group_by(keys).agg(
+            pl.col("rel").max().alias("max_threshold_rel_error"),
+            pl.col("rel").len().alias("n_thresholds"),
+        ),
+        rows.group_by(keys).agg(
+            pl.len().alias("n_rows"),
+            pl.col("exact").sum().alias("n_exact"),
+            pl.col("recall_difference").abs().max().alias("max_recall_difference"),
+        ),
+        outcomes.group_by(keys).agg(
+            decided.sum().alias("n_decided"),
+            (decided & same).sum().alias("n_agree"),
+            pl.len().alias("n_all"),
+            same.sum().alias("n_all_agree"),
+        ),
     ]
+    joined = parts[0]
+    for part in parts[1:]:
+        joined = joined.join(part, on=keys, how="full", coalesce=True)
+    return joined
 
 
 def conformance(
@@ -119,66 +159,20 @@ def conformance(
     errors = _threshold_errors(thresholds, published)
     rows = conformance_rows(failures, published)
     mine = failures.select(*_ROW_KEYS, "onset_frame", "outcome")
-    outcomes = published_outcomes(published).join(
-        mine, on=[*_ROW_KEYS, "onset_frame"], how="left"
+    outcomes = published_outcomes(published).join(mine, on=[*_ROW_KEYS, "onset_frame"], how="left")
+    per_level = _per(["model", "confidence"], errors, rows, outcomes)
+    per_model = _per(["model"], errors, rows, outcomes).with_columns(
+        pl.lit(None, dtype=pl.Float64).alias("confidence")
     )
-    decided = pl.col("published") != "undetectable"
-    same = (pl.col("published") == pl.col("outcome")).fill_null(False)
-    parts = []
-    for keys in (["model", "confidence"], ["model"]):
-        part = (
-            errors.group_by(keys)
-            .agg(_aggregates())
-            .join(
-                rows.group_by(keys).agg(
-                    pl.len().alias("n_rows"),
-                    pl.col("exact").sum().alias("n_exact"),
-                    pl.col("recall_difference").abs().max().alias("max_recall_difference"),
-                ),
-                on=keys,
-                how="full",
-                coalesce=True,
-            )
-            .join(
-                outcomes.group_by(keys).agg(
-                    decided.sum().alias("n_decided"),
-                    (decided & same).sum().alias("n_agree"),
-                    pl.len().alias("n_all"),
-                    same.sum().alias("n_all_agree"),
-                ),
-                on=keys,
-                how="full",
-                coalesce=True,
-            )
-        )
-        if "confidence" not in keys:
-            part = part.with_columns(pl.lit(None, dtype=pl.Float64).alias("confidence"))
-        parts.append(part)
-    columns = [
-        "model",
-        "confidence",
-        "max_threshold_rel_error",
-        "n_thresholds",
-        "n_rows",
-        "n_exact",
-        "exact_share",
-        "max_recall_difference",
-        "n_decided",
-        "n_agree",
-        "agreement",
-        "n_all",
-        "n_all_agree",
-        "all_agreement",
-    ]
+    counts = ("n_thresholds", "n_rows", "n_exact", "n_decided", "n_agree", "n_all", "n_all_agree")
     return (
-        pl.concat(parts, how="diagonal_relaxed")
+        pl.concat([per_level, per_model], how="diagonal_relaxed")
         .with_columns(
             (pl.col("n_exact") / pl.col("n_rows")).alias("exact_share"),
             (pl.col("n_agree") / pl.col("n_decided")).alias("agreement"),
             (pl.col("n_all_agree") / pl.col("n_all")).alias("all_agreement"),
+            pl.col(*counts).cast(pl.Int64),
         )
-        .with_columns(pl.col("n_thresholds", "n_rows", "n_exact", "n_decided").cast(pl.Int64))
-        .with_columns(pl.col("n_agree", "n_all", "n_all_agree").cast(pl.Int64))
-        .select(columns)
+        .select(_COLUMNS)
         .sort("model", "confidence", nulls_last=True)
     )

@@ -139,6 +139,27 @@ class PublishedSets:
         mine = faithful_undetectable(self.onsets[:k], runs, fps, self.ttfs)
         return (mine != self.undetectable[:, :k]).sum(axis=0)
 
+    def costs(self, lengths: np.ndarray, fps: int) -> np.ndarray:
+        """Total disagreements with each constant run length (lengths that decide alike are
+        computed once)."""
+        seen: dict[tuple, int] = {}
+        out = np.zeros(lengths.size, dtype=np.int64)
+        for i, length in enumerate(lengths):
+            runs = clipped_runs(self.onsets, int(length))
+            key = _relevant(self.onsets, runs, fps, self.ttfs)
+            if key not in seen:
+                seen[key] = int(self.disagreements(runs, fps).sum())
+            out[i] = seen[key]
+        return out
+
+
+def _relevant(onsets: np.ndarray, runs: np.ndarray, fps: int, ttfs: Sequence[float]) -> tuple:
+    """``runs`` with every run that reaches no detection window of a later failure set to one
+    frame (the faithful rule gives the same decisions): a key for runs that decide alike."""
+    reach = int(fps * max(ttfs, default=1.0))
+    starts_of_windows = np.append(onsets[1:] - reach, np.iinfo(np.int64).max)
+    return tuple(np.where(onsets + runs > starts_of_windows, runs, 1).tolist())
+
 
 def clipped_runs(onsets: np.ndarray, length: int) -> np.ndarray:
     """``length`` for every run, each cut to the frames before the next onset."""
@@ -244,10 +265,7 @@ def rebuild_runs(
     names = {n for n, _ in sets}
     held = {n: PublishedSets.of(n, o, sets) for n, o in ordered.items() if n in names}
     lengths = _candidate_lengths(fps, sets)
-    cost = {
-        n: np.array([p.disagreements(int(length), fps).sum() for length in lengths])
-        for n, p in held.items()
-    }
+    cost = {n: p.costs(lengths, fps) for n, p in held.items()}
     result = RebuiltRuns({})
     for benchmark in sorted({benchmarks[n] for n in ordered}):
         mine = [n for n in held if benchmarks[n] == benchmark]

@@ -34,7 +34,7 @@ from workbench.scoring.base import (
 from workbench.scoring.seeding import frame_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-mcd.safetensors"
-TRAIN_HINT = "workbench train dave2 ... --dropout 0.05 (see docs/models.md)"
+TRAIN_HINT = "workbench train dave2 ... --dropout 0.1 (see docs/models.md)"
 
 
 @dataclass(frozen=True)
