@@ -159,3 +159,22 @@ def test_a_model_without_a_calibration_run_keeps_the_benchmarks_it_can_calibrate
     only_icse20 = files.filter(pl.col("benchmark") == "icse20")
     skipped = icst2024.model_frames(only_icse20, onsets, model, fps=35)
     assert skipped.frames is None and skipped.notes[0].startswith(f"{model}: no nominal run")
+
+
+def test_a_published_table_without_the_package_columns_is_named(tmp_path):
+    folder = tmp_path / "t95"
+    folder.mkdir()
+    pl.DataFrame({"simulation_name": ["a\\b"], "ttm": [1]}).write_csv(folder / "m.csv")
+    with pytest.raises(LogFormatError, match=r"m\.csv: expected the published columns"):
+        icst2024.read_published_results(tmp_path)
+    assert icst2024.read_published_results(tmp_path / "absent").height == 0
+
+
+def test_replicate_says_when_the_published_folder_holds_no_table(tmp_path):
+    from workbench.errors import UsageError
+    from workbench.pipeline.replicate import ReplicateOptions, replicate_icst2024
+
+    root = write_layout(tmp_path / "pkg")
+    options = ReplicateOptions(confidences=(0.95,), published=tmp_path / "empty")
+    with pytest.raises(UsageError, match="--published .*empty: no published table"):
+        replicate_icst2024(root, tmp_path / "out", options)

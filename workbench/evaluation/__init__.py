@@ -32,7 +32,12 @@ from workbench.evaluation.protocols import (
     protocol_names,
     resolve_protocols,
 )
-from workbench.evaluation.stats import cohens_d, compare_methods, mann_whitney
+from workbench.evaluation.stats import (
+    cohens_d,
+    compare_methods,
+    mann_whitney,
+    wilcoxon_signed_rank,
+)
 from workbench.evaluation.thresholds import GammaThreshold, fit_gamma_threshold
 from workbench.evaluation.windows import WindowAggregates, window_aggregates
 
@@ -65,5 +70,6 @@ __all__ = [
     "raises_alarm",
     "resolve_protocols",
     "threshold_for",
+    "wilcoxon_signed_rank",
     "window_aggregates",
 ]

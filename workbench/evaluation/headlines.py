@@ -34,7 +34,9 @@ def best_confidence(
         & pl.col("ttf").is_null()
     )
     return (
-        rows.sort(sort_keys, descending=[False] * (len(sort_keys) - 2) + [True, False])
+        rows.sort(
+            sort_keys, descending=[False] * (len(sort_keys) - 2) + [True, False], nulls_last=True
+        )
         .group_by(keys, maintain_order=True)
         .first()
         .select(*keys, "confidence", "precision", "recall", "f3")

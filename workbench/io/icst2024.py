@@ -315,6 +315,28 @@ _PUBLISHED_COLUMNS = (
 )
 
 
+def _published_row(r: dict, model: str, confidence: float, where: str) -> dict:
+    """One row of a published table, typed; ``LogFormatError`` naming ``where`` otherwise."""
+    try:
+        return {
+            "model": model,
+            "simulation": _simulation_name(r["simulation_name"]),
+            "confidence": confidence,
+            "ttf": float(r["ttm"]),
+            "threshold": float(r["threshold"]),
+            "failures": int(r["failures"]),
+            "detected": int(r["detected"]),
+            "undetected": int(r["undetected"]),
+            "undetectable": int(r["undetectable"]),
+            "failure_ids": _parse_id_list(r["FailureIDs"], where),
+            "detected_ids": _parse_id_list(r["detected_failure_ids"], where),
+            "undetected_ids": _parse_id_list(r["undetected_failure_ids"], where),
+            "undetectable_ids": _parse_id_list(r["undetectable_failure_ids"], where),
+        }
+    except (TypeError, ValueError) as error:
+        raise LogFormatError(f"{where}: expected numbers in the count columns ({error})") from None
+
+
 def published_folder(path: str | Path, fps: int = 35) -> Path:
     """The folder of published results of a replication-package folder (its
     ``results/<fps>_fps``), or ``path`` itself when it holds no such folder (a folder of
@@ -352,23 +374,7 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
             )
         for i, r in enumerate(table.iter_rows(named=True)):
             where = f"{path}: row {i + 2}"
-            rows.append(
-                {
-                    "model": path.stem,
-                    "simulation": _simulation_name(r["simulation_name"]),
-                    "confidence": confidence,
-                    "ttf": float(r["ttm"]),
-                    "threshold": float(r["threshold"]),
-                    "failures": int(r["failures"]),
-                    "detected": int(r["detected"]),
-                    "undetected": int(r["undetected"]),
-                    "undetectable": int(r["undetectable"]),
-                    "failure_ids": _parse_id_list(r["FailureIDs"], where),
-                    "detected_ids": _parse_id_list(r["detected_failure_ids"], where),
-                    "undetected_ids": _parse_id_list(r["undetected_failure_ids"], where),
-                    "undetectable_ids": _parse_id_list(r["undetectable_failure_ids"], where),
-                }
-            )
+            rows.append(_published_row(r, path.stem, confidence, where))
     schema = {
         "model": pl.String,
         "simulation": pl.String,

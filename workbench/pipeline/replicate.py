@@ -187,6 +187,11 @@ def replicate_icst2024(
     )
     folder = icst2024.published_folder(options.published or data_dir, options.fps)
     published = icst2024.read_published_results(folder)
+    if options.published is not None and published.height == 0:
+        raise UsageError(
+            f"--published {options.published}: no published table (t<conf>/<model>.csv, or"
+            f" results/{options.fps}_fps/t<conf>/<model>.csv) in it"
+        )
     onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
     runs = rebuilt_off_track(onsets, published, options)
     tables, evaluated, skipped, eval_seconds = _evaluate_models(
