@@ -79,7 +79,8 @@ def main() -> None:
         print(f"frames: {args.frames} (mean JPEG {size:.1f} KB), repeats: {args.repeats}")
         print(f"bare mcap write : {args.frames / bare:9.0f} frames/s")
         print(
-            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  (CSV + files + protobuf + 6 scalar channels)"
+            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  "
+            "(CSV + files + protobuf + 6 scalar channels)"
         )
         print(f"ratio ingest/bare: {bare / ingest:.2f} (target >= 0.50)")
 

@@ -60,7 +60,9 @@ def main() -> None:
     started = time.perf_counter()
     sim = LaneKeepingSimulator(track)
     print(
-        f"track {args.track}: {track.length:.0f} m lap; texture {sim.renderer.pyramid[0].shape[1]}x{sim.renderer.pyramid[0].shape[0]} texels, built in {time.perf_counter() - started:.2f} s"
+        f"track {args.track}: {track.length:.0f} m lap; texture "
+        f"{sim.renderer.pyramid[0].shape[1]}x{sim.renderer.pyramid[0].shape[0]} texels, "
+        f"built in {time.perf_counter() - started:.2f} s"
     )
     poses = [track.pose_at(i * 0.4) for i in range(n)]
     renderer = sim.renderer
@@ -71,7 +73,8 @@ def main() -> None:
 
     render_rate = _median_rate(render, n)
     print(
-        f"render (remap only)                 {render_rate:8.0f} frames/s  ({1000 / render_rate:.2f} ms)"
+        f"render (remap only)                 {render_rate:8.0f} frames/s  "
+        f"({1000 / render_rate:.2f} ms)"
     )
     import numpy as np
 
@@ -100,7 +103,8 @@ def main() -> None:
                 rates.append(result.fps)
             size = (Path(tmp) / "b0.mcap").stat().st_size / n / 1024
             print(
-                f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)"
+                f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  "
+                f"(expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)"
             )
 
     spec = EpisodeSpec(track=args.track, laps=3)
@@ -109,10 +113,12 @@ def main() -> None:
     result = run_episode(spec, ExpertDriver(physics.track), simulator=physics)
     rate = result.frames / (time.perf_counter() - started)
     print(
-        f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)"
+        f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  "
+        f"({result.frames} frames, {result.failures} failures)"
     )
     print(
-        f"real time at 20 Hz: the closed loop under the heaviest condition runs {statistics.median(rates) / 20:.0f}x faster than real time"
+        "real time at 20 Hz: the closed loop under the heaviest condition runs "
+        f"{statistics.median(rates) / 20:.0f}x faster than real time"
     )
 
 

@@ -76,7 +76,8 @@ def main() -> None:
     print(f"forward+backward+Adam  {step_ms:8.1f} ms/batch  ({step_ms / 128:.2f} ms/frame)")
     print(f"data share of a step   {prep_ms / total:8.2f}")
     print(
-        f"training throughput    {128 / total * 1e3:8.0f} frames/s  (an epoch of 4,000 frames: {4000 / (128 / total * 1e3):.0f} s)"
+        f"training throughput    {128 / total * 1e3:8.0f} frames/s  "
+        f"(an epoch of 4,000 frames: {4000 / (128 / total * 1e3):.0f} s)"
     )
 
     obs = SimpleNamespace(image=road_frame(0.1))

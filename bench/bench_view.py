@@ -175,16 +175,19 @@ def main() -> None:
 
         rec = result.recordings[0]
         print(
-            f"log: {args.frames} frames at {args.fps:g} Hz = {duration:.1f} s of driving, {size:.1f} MB MCAP "
-            f"({rec.images} camera + {sum(rec.attention_images.values())} attention images, 4 scorers, {rec.failures} failures)"
+            f"log: {args.frames} frames at {args.fps:g} Hz = {duration:.1f} s of driving, "
+            f"{size:.1f} MB MCAP ({rec.images} camera + {sum(rec.attention_images.values())} "
+            f"attention images, 4 scorers, {rec.failures} failures)"
         )
         print(f"import rerun:                  {import_s:6.2f} s")
         print(f"read frame table (part of view): {table_s:5.2f} s")
         print(
-            f"view --save (whole command):   {view_s:6.2f} s -> {out.stat().st_size / 1e6:.1f} MB .rrd"
+            f"view --save (whole command):   {view_s:6.2f} s -> "
+            f"{out.stat().st_size / 1e6:.1f} MB .rrd"
         )
         print(
-            f"  ratio to the recorded run:   {view_s / duration:6.3f}  ({duration / view_s:.0f}x faster than real time)"
+            f"  ratio to the recorded run:   {view_s / duration:6.3f}  "
+            f"({duration / view_s:.0f}x faster than real time)"
         )
         print(f"  per frame:                   {1e3 * view_s / args.frames:6.2f} ms")
         print(f"logging alone, columnar (every series, attention, events): {columnar_s:.3f} s")

@@ -64,7 +64,10 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
 
 
 def guarded(func: Any) -> Any:
-    """Decorator for command bodies: WorkbenchError -> message + exit code (also under CliRunner)."""
+    """Decorator for command bodies: WorkbenchError -> message + exit code.
+
+    (Also under CliRunner.)
+    """
     import functools
 
     @functools.wraps(func)

@@ -30,7 +30,7 @@ def scorers(
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Median ms/frame at batch 1 and 64, peak memory, model size, and the FLOP lower bound measured in the same run."""
+    """Median ms/frame at batch 1 and 64, peak memory, model size, and the FLOP lower bound measured in the same run."""  # noqa: E501 - command help; typer keeps line breaks
     from dataclasses import replace
 
     from rich.table import Table

@@ -30,12 +30,13 @@ def demo(
     scorers: list[str] | None = typer.Option(
         None,
         "--scorer",
-        help="Scorers to run instead of the demo's four (NAME[:k=v,...]; {selforacle} stands for the checkpoint the demo trains).",
+        help="Scorers to run instead of the demo's four (NAME[:k=v,...]; {selforacle} stands for "
+        "the checkpoint the demo trains).",
     ),
     force: bool = typer.Option(False, "--force", help="Recompute every step instead of resuming."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Score the sample logs with DE5, MC-Dropout, SelfOracle and ThirdEye, evaluate, report, record."""
+    """Score the sample logs with DE5, MC-Dropout, SelfOracle and ThirdEye, evaluate, report, record."""  # noqa: E501 - command help; typer keeps line breaks
     from rich.table import Table
 
     from workbench.pipeline.demo import DemoConfig, run_demo
@@ -75,7 +76,11 @@ def demo(
     console.print(table)
     timings = ", ".join(f"{step} {seconds:.0f} s" for step, seconds in result.seconds.items())
     console.print(
-        f"derived logs: {out / 'scored'}\nresults:      {result.results}\nreport:       {result.report}\nrecording:    {result.recording}  (open with: rerun {result.recording})\ntime:         {timings}"
+        f"derived logs: {out / 'scored'}\n"
+        f"results:      {result.results}\n"
+        f"report:       {result.report}\n"
+        f"recording:    {result.recording}  (open with: rerun {result.recording})\n"
+        f"time:         {timings}"
     )
 
 

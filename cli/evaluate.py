@@ -56,12 +56,14 @@ def evaluate(
     nominal: list[str] = typer.Option(
         [],
         "--nominal",
-        help="Simulation name or log stem to treat as nominal (repeatable); the others become anomalous.",
+        help="Simulation name or log stem to treat as nominal (repeatable); the others become "
+        "anomalous.",
     ),
     calibrate: list[str] = typer.Option(
         [],
         "--calibrate",
-        help="BENCHMARK=NOMINAL_SIM[,...]: calibrate a benchmark on these nominal simulations (repeatable).",
+        help="BENCHMARK=NOMINAL_SIM[,...]: calibrate a benchmark on these nominal simulations "
+        "(repeatable).",
     ),
     scorer: list[str] = typer.Option(
         [], "--scorer", "-s", help="Evaluate only these scorer labels (repeatable)."
@@ -95,7 +97,8 @@ def evaluate(
     )
     run = evaluate_logs(logs, out, config, options, quiet=quiet)
     console.print(
-        f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s"
+        f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, "
+        f"{run.seconds:.2f} s"
     )
     _print_table(run.headline(), "best confidence per scorer and benchmark (micro, mean over TTF):")
     if report:
@@ -156,7 +159,8 @@ def replicate_icst2024(
     off_track_run_s: float = typer.Option(
         0.0,
         "--off-track-run-s",
-        help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest consistent with the onsets).",
+        help="Length of the rebuilt off-track runs, seconds (0 = one frame, the shortest "
+        "consistent with the onsets).",
     ),
     model: list[str] = typer.Option(
         [], "--model", help="Only these models (score CSV stems; repeatable)."
@@ -205,7 +209,7 @@ def report(
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Self-contained HTML report (figures embedded) and its Markdown twin, from the Parquet tables."""
+    """Self-contained HTML report (figures embedded) and its Markdown twin, from the Parquet tables."""  # noqa: E501 - command help; typer keeps line breaks
     from workbench.pipeline.report import ReportOptions, write_report
 
     result = write_report(

@@ -34,13 +34,14 @@ def info(
         sim = summary.simulation
         console.print(f"[bold]{summary.path}[/]  ({summary.size_bytes / 1e6:.2f} MB)")
         console.print(
-            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  role {sim['role']}  "
-            f"origin {sim['origin']}  track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
-            f"model {sim['driving_model'] or '-'}"
+            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  "
+            f"role {sim['role']}  origin {sim['origin']}  track {sim['track'] or '-'}  "
+            f"condition {sim['condition'] or '-'}  model {sim['driving_model'] or '-'}"
         )
         console.print(
-            f"  {summary.frames} frames, {summary.duration_s:.2f} s, {summary.measured_fps:.2f} fps measured, "
-            f"{summary.failures} failures (off-track onsets at frames {summary.failure_onset_frames[:10]}"
+            f"  {summary.frames} frames, {summary.duration_s:.2f} s, "
+            f"{summary.measured_fps:.2f} fps measured, {summary.failures} failures "
+            f"(off-track onsets at frames {summary.failure_onset_frames[:10]}"
             f"{' ...' if summary.failures > 10 else ''})"
         )
         table = Table("topic", "schema", "messages", box=None, pad_edge=False)
@@ -49,7 +50,8 @@ def info(
         console.print(table)
         for label, record in summary.scorers.items():
             console.print(
-                f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}"
+                f"  scorer [magenta]{label}[/]: {record.get('scorer')} "
+                f"{json.dumps(record.get('config', {}))}"
             )
 
 

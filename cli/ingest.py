@@ -49,7 +49,8 @@ def udacity(
     )
     console.print(
         f"wrote {result.out}: {result.frames} frames ({result.variant} CSV, timestamps from the "
-        f"{result.timestamp_source}), {result.failures} failures{skipped}, in {result.seconds:.2f} s"
+        f"{result.timestamp_source}), {result.failures} failures{skipped}, "
+        f"in {result.seconds:.2f} s"
     )
 
 

@@ -15,7 +15,8 @@ from . import _common
 
 app = typer.Typer(
     name="workbench",
-    help="Predict safety misbehaviours of self-driving systems from the uncertainty of the driving network.",
+    help="Predict safety misbehaviours of self-driving systems from the uncertainty of the "
+    "driving network.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

@@ -24,7 +24,8 @@ def score(
     scores_only: bool = typer.Option(
         False,
         "--scores-only",
-        help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) instead of a full derived log.",
+        help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) "
+        "instead of a full derived log.",
     ),
     batch_size: int = typer.Option(64, "--batch-size", help="Frames decoded and scored at once."),
     executor: str = typer.Option(
@@ -35,7 +36,7 @@ def score(
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Score every camera frame of each log and write derived logs with /uncertainty/<label> channels."""
+    """Score every camera frame of each log and write derived logs with /uncertainty/<label> channels."""  # noqa: E501 - command help; typer keeps line breaks
     from workbench.pipeline.score import ScoreOptions, score_logs
     from workbench.scoring import parse_scorer_spec
 

@@ -74,9 +74,11 @@ def failsafe(
     )
     for row in study.totals().iter_rows(named=True):
         table.add_row(
-            row["role"], str(row["runs"]), str(row["failures_without"]), str(row["failures_with"]), str(row["prevented"]),
-            str(row["new_failures"]), str(row["interventions"]), f"{row['intervention_s']:.1f}",
-            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}", f"{row['frame_period_ms']:.0f}",
+            row["role"], str(row["runs"]), str(row["failures_without"]),
+            str(row["failures_with"]), str(row["prevented"]), str(row["new_failures"]),
+            str(row["interventions"]), f"{row['intervention_s']:.1f}",
+            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}",
+            f"{row['frame_period_ms']:.0f}",
         )  # fmt: skip
     console.print(table)
     label, threshold = study.table["monitor"][0], study.table["threshold"][0]

@@ -28,7 +28,7 @@ def selforacle(
     threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Train the SelfOracle VAE (dense 512, latent 2) on nominal frames; the score is its reconstruction MSE."""
+    """Train the SelfOracle VAE (dense 512, latent 2) on nominal frames; the score is its reconstruction MSE."""  # noqa: E501 - command help; typer keeps line breaks
     from workbench.pipeline.train_selforacle import train_selforacle_from_logs
 
     result = train_selforacle_from_logs(
@@ -43,8 +43,8 @@ def selforacle(
         quiet=quiet,
     )
     console.print(
-        f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, loss {result.losses[0]:.1f} -> "
-        f"{result.losses[-1]:.1f} in {result.seconds:.1f} s"
+        f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, "
+        f"loss {result.losses[0]:.1f} -> {result.losses[-1]:.1f} in {result.seconds:.1f} s"
     )
 
 

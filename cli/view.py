@@ -1,59 +1,74 @@
-"""`workbench view LOG.mcap... [--results DIR] [--confidence C] [--save OUT.rrd | --spawn | --serve]`."""
+"""`workbench view LOG.mcap...`: replay logs in rerun.
+
+``workbench view LOG.mcap... [--results DIR] [--confidence C] [--save OUT.rrd | --spawn | --serve]``
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from ._common import QUIET_OPTION, console, guarded
 
+if TYPE_CHECKING:
+    from workbench.pipeline.view import RecordingSummary
+
+# the options of `view` (module constants: one line each in the command's signature)
+LOGS = typer.Argument(..., help="Simulation or derived logs (.mcap); one recording each.")
+SAVE = typer.Option(
+    None,
+    "--save",
+    help="Write OUT.rrd (one log) or one <simulation>.rrd per log into a folder (the default: "
+    "LOG.rrd beside each log).",
+)
+SPAWN = typer.Option(False, "--spawn", help="Open the native rerun viewer (bound to 127.0.0.1).")
+SERVE = typer.Option(False, "--serve", help="Serve the web viewer on 127.0.0.1 until Ctrl-C.")
+RESULTS = typer.Option(
+    None,
+    "--results",
+    help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal "
+    "logs given.",
+)
+CONFIDENCE = typer.Option(0.999, "--confidence", help="Confidence level of the thresholds drawn.")
+PROTOCOL = typer.Option(
+    None,
+    "--protocol",
+    help="Protocol of the thresholds to take from --results when it holds several (default: "
+    "corrected).",
+)
+SCORERS = typer.Option(
+    None,
+    "--scorers",
+    help="Comma-separated scorer labels to show (default: every /uncertainty channel).",
+)
+HALF_WIDTH = typer.Option(
+    None,
+    "--half-width",
+    help="Road half-width (m) for logs whose metadata has none (default 3).",
+)
+PORT = typer.Option(
+    None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."
+)
+WEB_PORT = typer.Option(
+    None, "--web-port", help="HTTP port of the web viewer (--serve; default: a free one)."
+)
+
 
 @guarded
 def view(
-    logs: list[Path] = typer.Argument(
-        ..., help="Simulation or derived logs (.mcap); one recording each."
-    ),
-    save: Path | None = typer.Option(
-        None,
-        "--save",
-        help="Write OUT.rrd (one log) or one <simulation>.rrd per log into a folder (the default: LOG.rrd beside each log).",
-    ),
-    spawn: bool = typer.Option(
-        False, "--spawn", help="Open the native rerun viewer (bound to 127.0.0.1)."
-    ),
-    serve: bool = typer.Option(
-        False, "--serve", help="Serve the web viewer on 127.0.0.1 until Ctrl-C."
-    ),
-    results: Path | None = typer.Option(
-        None,
-        "--results",
-        help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal logs given.",
-    ),
-    confidence: float = typer.Option(
-        0.999, "--confidence", help="Confidence level of the thresholds drawn."
-    ),
-    protocol: str | None = typer.Option(
-        None,
-        "--protocol",
-        help="Protocol of the thresholds to take from --results when it holds several (default: corrected).",
-    ),
-    scorers: str | None = typer.Option(
-        None,
-        "--scorers",
-        help="Comma-separated scorer labels to show (default: every /uncertainty channel).",
-    ),
-    half_width: float | None = typer.Option(
-        None,
-        "--half-width",
-        help="Road half-width (m) for logs whose metadata has none (default 3).",
-    ),
-    port: int | None = typer.Option(
-        None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."
-    ),
-    web_port: int | None = typer.Option(
-        None, "--web-port", help="HTTP port of the web viewer (--serve; default: a free one)."
-    ),
+    logs: list[Path] = LOGS,
+    save: Path | None = SAVE,
+    spawn: bool = SPAWN,
+    serve: bool = SERVE,
+    results: Path | None = RESULTS,
+    confidence: float = CONFIDENCE,
+    protocol: str | None = PROTOCOL,
+    scorers: str | None = SCORERS,
+    half_width: float | None = HALF_WIDTH,
+    port: int | None = PORT,
+    web_port: int | None = WEB_PORT,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Replay logs in rerun: camera (with attention maps), scores with thresholds, steering, CTE,
@@ -87,20 +102,7 @@ def view(
     for note in result.notes:
         console.print(f"[yellow]note:[/] {note}")
     for rec in result.recordings:
-        thresholds = (
-            ", ".join(f"{label} {t.value:.4g}" for label, t in rec.thresholds.items()) or "none"
-        )
-        alarms = ", ".join(f"{label} {n}" for label, n in rec.alarm_starts.items()) or "-"
-        attention = (
-            f", attention {sum(rec.attention_images.values())} images"
-            if rec.attention_images
-            else ""
-        )
-        console.print(
-            f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
-            f"{rec.failures} failures, thresholds @ {confidence:g}: {thresholds}; alarms started: {alarms}; "
-            f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"
-        )
+        console.print(_describe(rec, confidence))
     written = ", ".join(map(str, result.outputs))
     where = {
         "save": f"wrote {written}",
@@ -111,6 +113,23 @@ def view(
     if mode == "serve" and result.viewer is not None:
         console.print("serving until Ctrl-C")
         result.viewer.wait()
+
+
+def _describe(rec: RecordingSummary, confidence: float) -> str:
+    """One line per recording: frames, failures, thresholds drawn, alarms, road half-width."""
+    thresholds = (
+        ", ".join(f"{label} {t.value:.4g}" for label, t in rec.thresholds.items()) or "none"
+    )
+    alarms = ", ".join(f"{label} {n}" for label, n in rec.alarm_starts.items()) or "-"
+    attention = (
+        f", attention {sum(rec.attention_images.values())} images" if rec.attention_images else ""
+    )
+    return (
+        f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
+        f"{rec.failures} failures, thresholds @ {confidence:g}: {thresholds}; "
+        f"alarms started: {alarms}; "
+        f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"
+    )
 
 
 def register(app: typer.Typer) -> None:

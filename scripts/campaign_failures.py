@@ -33,7 +33,8 @@ def main() -> None:
         row[1] += frames
         row[2] += failures
     print(
-        f"{'role':10s} {'driving model':32s} {'condition':18s} {'runs':>4s} {'frames':>7s} {'failures':>8s}"
+        f"{'role':10s} {'driving model':32s} {'condition':18s} "
+        f"{'runs':>4s} {'frames':>7s} {'failures':>8s}"
     )
     total = [0, 0, 0]
     for (role, model, condition), (runs, frames, failures) in sorted(rows.items()):

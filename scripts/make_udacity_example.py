@@ -5,7 +5,8 @@ It is six seconds of a workbench simulation log exported in the 21-column drivin
 form of the ICST'24 replication package, with Windows image paths as that simulator writes
 them on Windows and timestamped image names; the JPEG bytes are the recorded ones.
 
-    .venv/bin/python scripts/make_udacity_example.py [sample_logs/mutant.mcap] [--start 250] [--frames 120]
+    .venv/bin/python scripts/make_udacity_example.py [sample_logs/mutant.mcap] \\
+        [--start 250] [--frames 120]
 """
 
 from __future__ import annotations
@@ -60,9 +61,11 @@ def main() -> None:
         previous = crashed
         distance += row["speed"] / 20.0
         rows.append([
-            i, "change_label-0.5", "none", 0, "lake", 1, i, 0.0, 0.0, round(row["cte"], 4), round(row["steering"], 5),
-            round(row["throttle"], 4), round(row["speed"] * 2.23694, 3), round(row["brake"], 4), int(crashed),
-            round(distance, 2), row["t_ns"] // 1_000_000_000, 0.0, f"C:\\Users\\tester\\udacity-sim\\IMG\\{name}", obes, obes,
+            i, "change_label-0.5", "none", 0, "lake", 1, i, 0.0, 0.0, round(row["cte"], 4),
+            round(row["steering"], 5), round(row["throttle"], 4), round(row["speed"] * 2.23694, 3),
+            round(row["brake"], 4), int(crashed), round(distance, 2),
+            row["t_ns"] // 1_000_000_000, 0.0, f"C:\\Users\\tester\\udacity-sim\\IMG\\{name}",
+            obes, obes,
         ])  # fmt: skip
     with open(out / "driving_log.csv", "w", newline="") as handle:
         writer = csv.writer(handle)

@@ -4,7 +4,8 @@ nominal weather; a mutant is kept when it completes part of the lap (at least ``
 simulator puts a car back on the road after each failure; a model that leaves it every few
 seconds does not drive). The point of a mutant is a model that drives but fails sometimes.
 
-    .venv/bin/python scripts/select_mutants.py out/mutants/*.safetensors --keep-into sample_logs/models/mutants
+    .venv/bin/python scripts/select_mutants.py out/mutants/*.safetensors \\
+        --keep-into sample_logs/models/mutants
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ def main() -> None:
         else:
             verdict = "dropped: enough kept"
         print(
-            f"{path.stem:40s} {check.laps:5.2f} {check.failures:4d} {check.laps_before_first_failure:10.2f} {check.mean_abs_cte:9.2f}  {verdict}"
+            f"{path.stem:40s} {check.laps:5.2f} {check.failures:4d} "
+            f"{check.laps_before_first_failure:10.2f} {check.mean_abs_cte:9.2f}  {verdict}"
         )
         if keep:
             kept += 1

@@ -114,9 +114,9 @@ def write_log(path: Path, sim: Simulation) -> Path:
 UDACITY_HEADERS = {
     "original": list(ORIGINAL),
     "icse20": [
-        "FrameId", "Self Driving Model", "Anomaly Detector", "Threshold", "Track Name", "Lap Number",
-        "Check Point", "Loss", "Steering Angle", "Throttle", "Brake", "Speed", "Crashed", "center",
-        "Tot OBEs", "Tot Crashes",
+        "FrameId", "Self Driving Model", "Anomaly Detector", "Threshold", "Track Name",
+        "Lap Number", "Check Point", "Loss", "Steering Angle", "Throttle", "Brake", "Speed",
+        "Crashed", "center", "Tot OBEs", "Tot Crashes",
     ],
     "uq21": [
         "frameId", "model", "anomaly_detector", "threshold", "sim_name", "lap", "waypoint", "loss",

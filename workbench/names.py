@@ -10,7 +10,8 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9_.\-]+")
 
 
 def validate_name(name: str, what: str = "scorer label") -> str:
-    """``name`` if it holds only letters, digits, ``_``, ``.`` and ``-``; else :class:`ConfigError`."""
+    """``name`` if it holds only letters, digits, ``_``, ``.`` and ``-``; else
+    :class:`ConfigError`."""
     if not NAME_PATTERN.fullmatch(name):
         raise ConfigError(f"{what} '{name}' may contain only letters, digits, '_', '.' and '-'")
     return name

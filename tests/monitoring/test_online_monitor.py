@@ -1,4 +1,5 @@
-"""The online monitor in the closed loop: logged channels, and a fail-safe that prevents failures."""
+"""The online monitor in the closed loop: logged channels, and a fail-safe that prevents
+failures."""
 
 from __future__ import annotations
 

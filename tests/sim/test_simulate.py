@@ -291,7 +291,8 @@ def test_ray_campaign_records_the_same_bytes_as_local(tmp_path: Path) -> None:
 def test_campaign_command_and_its_alias_record_the_same_bytes(tmp_path: Path) -> None:
     campaign = tmp_path / "c.toml"
     campaign.write_text(
-        'duration_s = 0.5\ntrack = "oval"\n[[runs]]\nname = "c-{condition}"\ncondition = ["nominal", "rain:0.6"]\n'
+        'duration_s = 0.5\ntrack = "oval"\n[[runs]]\nname = "c-{condition}"\n'
+        'condition = ["nominal", "rain:0.6"]\n'
     )
     new = runner.invoke(
         app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "--quiet"]

@@ -286,7 +286,10 @@ def test_blueprint_has_one_score_view_per_scorer() -> None:
 
 
 def test_the_cli_does_not_import_rerun() -> None:
-    code = "import sys, cli.main; sys.exit(1 if any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules) else 0)"
+    code = (
+        "import sys, cli.main; "
+        "sys.exit(1 if any(m == 'rerun' or m.startswith('rerun.') for m in sys.modules) else 0)"
+    )
     assert (
         subprocess.run(
             [sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2]
@@ -395,7 +398,8 @@ def test_thresholds_of_workbench_evaluate_match_the_fit_on_the_fly(
 @pytest.mark.skipif(
     shutil.which("Xvfb") is None
     or not Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json").exists(),
-    reason="needs Xvfb and Mesa's software Vulkan driver (apt-get install xvfb mesa-vulkan-drivers)",
+    reason="needs Xvfb and Mesa's software Vulkan driver "
+    "(apt-get install xvfb mesa-vulkan-drivers)",
 )
 def test_spawn_streams_every_recording_to_a_native_viewer(
     tmp_path: Path, anomalous: Path, nominal: Path, monkeypatch

@@ -74,7 +74,8 @@ class RayExecutor:
             import ray
         except ImportError:
             raise UsageError(
-                "--executor ray needs Ray: pip install 'misbehaviour-workbench[ray]' (or .[ray] in a clone)"
+                "--executor ray needs Ray: pip install 'misbehaviour-workbench[ray]' "
+                "(or .[ray] in a clone)"
             ) from None
         if not ray.is_initialized():
             try:

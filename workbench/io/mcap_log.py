@@ -19,6 +19,7 @@ import numpy as np
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output
+from workbench.io.images import CameraBatch, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
 PROFILE = "workbench"
@@ -29,27 +30,6 @@ _JSON_SCHEMAS = (
     channels.CONDITION_SCHEMA,
     channels.SCORE_SCHEMA,
 )
-
-
-def _image_descriptor() -> tuple[type, bytes]:
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-    from google.protobuf.descriptor_pb2 import FileDescriptorSet
-
-    # The schema of a protobuf channel is a FileDescriptorSet of the message's file and
-    # everything it imports (google/protobuf/timestamp.proto here).
-    fds = FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(file_descriptor: Any) -> None:
-        for dep in file_descriptor.dependencies:
-            add(dep)
-        if file_descriptor.name in seen:
-            return
-        seen.add(file_descriptor.name)
-        file_descriptor.CopyToProto(fds.file.add())
-
-    add(CompressedImage.DESCRIPTOR.file)
-    return CompressedImage, fds.SerializeToString()
 
 
 class LogWriter:
@@ -127,7 +107,7 @@ class LogWriter:
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        cls, descriptor = _image_descriptor()
+        cls, descriptor = image_descriptor()
         self._image_cls = cls
         return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
@@ -250,37 +230,6 @@ class TopicInfo:
     schema_name: str
     message_encoding: str
     message_count: int
-
-
-@dataclass
-class CameraBatch:
-    """A batch of camera frames in log order: ``frame`` indexes, timestamps and JPEG bytes."""
-
-    frame: np.ndarray  # (B,) int64, index of the frame in the whole log
-    t_ns: np.ndarray  # (B,) int64
-    jpeg: list[bytes]
-
-    def decode(self, where: str = "") -> np.ndarray:
-        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
-        return np.stack(
-            [
-                decode_jpeg(data, f"{where} frame {int(i)}")
-                for i, data in zip(self.frame, self.jpeg, strict=True)
-            ]
-        )
-
-
-def decode_jpeg(data: bytes, where: str) -> np.ndarray:
-    """JPEG (or PNG) bytes -> ``(H, W, 3)`` RGB uint8, or :class:`LogFormatError` naming ``where``."""
-    import cv2
-
-    buffer = np.frombuffer(data, dtype=np.uint8)
-    image = cv2.imdecode(buffer, cv2.IMREAD_COLOR) if buffer.size else None
-    if image is None:
-        raise LogFormatError(
-            f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
-        )
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 class LogReader:
@@ -455,7 +404,8 @@ class LogReader:
                 raise SchemaError(f"{where}: expected a JSON channel with a jsonschema schema")
             if schema.name not in _JSON_SCHEMAS:
                 raise SchemaError(
-                    f"{where}: unknown schema '{schema.name}' (expected one of {', '.join(_JSON_SCHEMAS)})"
+                    f"{where}: unknown schema '{schema.name}' "
+                    f"(expected one of {', '.join(_JSON_SCHEMAS)})"
                 )
             schemas.check_embedded(schema.name, schema.data, where)
 
@@ -503,7 +453,8 @@ class LogReader:
         for schema, _channel, message in self.iter_raw([topic], start_ns, end_ns):
             if schema is None or schema.name != channels.IMAGE_SCHEMA:
                 raise SchemaError(
-                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, found {getattr(schema, 'name', None)}"
+                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, "
+                    f"found {getattr(schema, 'name', None)}"
                 )
             image = message_cls()
             try:

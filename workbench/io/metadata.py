@@ -57,7 +57,8 @@ class SimulationInfo:
             raise ConfigError(f"simulation '{self.name}': benchmark must not be empty")
         if self.role not in ROLES:
             raise ConfigError(
-                f"simulation '{self.name}': role must be one of {', '.join(ROLES)}, got '{self.role}'"
+                f"simulation '{self.name}': role must be one of {', '.join(ROLES)}, "
+                f"got '{self.role}'"
             )
 
     def to_record(self) -> dict[str, str]:

@@ -67,7 +67,8 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
             else []
         )
         raise LogFormatError(
-            f"{results_dir}: no table '{name}' ({path.name} missing; tables present: {', '.join(present) or 'none'})"
+            f"{results_dir}: no table '{name}' ({path.name} missing; "
+            f"tables present: {', '.join(present) or 'none'})"
         )
     try:
         return pl.read_parquet(path)

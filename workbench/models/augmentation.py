@@ -117,7 +117,8 @@ def augment(
 def augment_batch(
     images: np.ndarray, steering: np.ndarray, rng: np.random.Generator, config: AugmentConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Augment each sample of ``(B, 80, 160, 3)`` uint8 / ``(B,)`` with probability ``config.probability``.
+    """Augment each sample of ``(B, 80, 160, 3)`` uint8 / ``(B,)`` with probability
+    ``config.probability``.
 
     Returns new arrays (the inputs are left as they are).
     """

@@ -63,7 +63,8 @@ def build_model(card: dict[str, Any], where: str) -> nn.Module:
 
         return selforacle.SelfOracleVAE(selforacle.SelfOracleConfig(**config))
     raise ModelError(
-        f"{where}: unknown architecture '{architecture}' in the model card (expected dave2 or selforacle)"
+        f"{where}: unknown architecture '{architecture}' in the model card "
+        "(expected dave2 or selforacle)"
     )
 
 
@@ -97,7 +98,8 @@ def load_checkpoint(
     except RuntimeError as error:
         first = str(error).splitlines()[0:3]
         raise ModelError(
-            f"{path}: weights do not fit the {card.get('architecture')} architecture: {' '.join(first)}"
+            f"{path}: weights do not fit the {card.get('architecture')} architecture: "
+            f"{' '.join(first)}"
         ) from None
     model.eval()
     return model, card

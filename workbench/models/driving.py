@@ -48,7 +48,8 @@ class Dave2Driver:
             raise ModelError(f"driver {name}: mc_samples must be >= 0, got {mc_samples}")
         if mc_samples and not all(m.has_dropout for m in models):
             raise ModelError(
-                f"driver {name}: mc_samples={mc_samples} needs a model with dropout (card dropout_rate > 0)"
+                f"driver {name}: mc_samples={mc_samples} needs a model with dropout "
+                "(card dropout_rate > 0)"
             )
         self.models = models
         self.name = name
@@ -66,7 +67,10 @@ class Dave2Driver:
 
     @torch.inference_mode()
     def predict(self, frames: np.ndarray) -> np.ndarray:
-        """``(B, H, W, 3)`` RGB uint8 -> ``(B,)`` steering in [-1, 1] (mean over networks/samples)."""
+        """``(B, H, W, 3)`` RGB uint8 -> ``(B,)`` steering in [-1, 1].
+
+        The mean over networks/samples.
+        """
         x = preprocess_batch(frames)
         outputs = []
         for model in self.models:

@@ -1,4 +1,5 @@
-"""DeepCrime-like mutation operators for DAVE-2: ``OP:PARAM`` turns a training setup into a mutant's.
+"""DeepCrime-like mutation operators for DAVE-2: ``OP:PARAM`` turns a training setup into a
+mutant's.
 
 A mutant is the nominal model trained with one fault injected, so that it still drives but
 fails sometimes (the paper's "mutant" benchmark). Each operator changes the architecture
@@ -45,7 +46,8 @@ def _activation(
 ) -> tuple[Dave2Config, TrainConfig]:
     if param not in ACTIVATIONS:
         raise ConfigError(
-            f"mutant change_activation: unknown activation '{param}'. Available: {', '.join(ACTIVATIONS)}"
+            f"mutant change_activation: unknown activation '{param}'. "
+            f"Available: {', '.join(ACTIVATIONS)}"
         )
     if param == model.activation:
         raise ConfigError(f"mutant change_activation: the model already uses '{param}'")
@@ -79,7 +81,8 @@ def _regularisation(
     kind, _, strength_text = param.partition("=")
     if kind not in ("l1", "l2", "l1_l2"):
         raise ConfigError(
-            f"mutant add_regularisation: expected l1, l2 or l1_l2 (optionally =STRENGTH), got '{param}'"
+            "mutant add_regularisation: expected l1, l2 or l1_l2 (optionally =STRENGTH), "
+            f"got '{param}'"
         )
     try:
         strength = float(strength_text) if strength_text else DEFAULT_REGULARISATION
@@ -151,7 +154,8 @@ class Mutant:
         operator, sep, param = text.partition(":")
         if not sep or not param:
             raise ConfigError(
-                f"mutant '{text}': expected OP:PARAM, e.g. change_activation:elu. Operators: {', '.join(OPERATORS)}"
+                f"mutant '{text}': expected OP:PARAM, e.g. change_activation:elu. "
+                f"Operators: {', '.join(OPERATORS)}"
             )
         return cls(operator.strip(), param.strip())
 

@@ -55,7 +55,8 @@ def crop_resize(frame: np.ndarray) -> np.ndarray:
 
 
 def to_network_input(small: np.ndarray) -> np.ndarray:
-    """``(80, 160, 3)`` RGB uint8 (from :func:`crop_resize`) -> ``(80, 160, 3)`` float32 YUV in [-1, 1]."""
+    """``(80, 160, 3)`` RGB uint8 (from :func:`crop_resize`) -> ``(80, 160, 3)`` float32 YUV
+    in [-1, 1]."""
     if small.shape != (INPUT_HEIGHT, INPUT_WIDTH, 3) or small.dtype != np.uint8:
         raise ValueError(
             f"expected an (80, 160, 3) uint8 RGB image, got {small.shape} {small.dtype}"

@@ -76,7 +76,8 @@ class SelfOracleVAE(nn.Module):
 
 
 def selforacle_pixels(frames: np.ndarray) -> np.ndarray:
-    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` uint8: the whole frame resized to 80x160, flattened."""
+    """``(B, H, W, 3)`` RGB uint8 -> ``(B, 38400)`` uint8: the whole frame resized to 80x160,
+    flattened."""
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
         raise ValueError(
             f"expected a (B, H, W, 3) uint8 RGB batch, got {frames.shape} {frames.dtype}"
@@ -168,7 +169,8 @@ def train_selforacle(
         mean = total / n
         if not math.isfinite(mean):
             raise ConfigError(
-                f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); lower the learning rate"
+                f"SelfOracle training diverged at epoch {epoch + 1} (loss {mean}); "
+                "lower the learning rate"
             )
         losses.append(mean)
         if on_epoch is not None:

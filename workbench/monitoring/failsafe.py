@@ -28,7 +28,8 @@ class FailSafeConfig:
             raise ConfigError(f"--failsafe must be one of {', '.join(MODES)}, got '{self.mode}'")
         if self.safe_speed < 0 or self.quiet_s < 0:
             raise ConfigError(
-                f"fail-safe safe_speed and quiet_s must be >= 0, got {self.safe_speed}, {self.quiet_s}"
+                "fail-safe safe_speed and quiet_s must be >= 0, "
+                f"got {self.safe_speed}, {self.quiet_s}"
             )
 
     @property

@@ -1,4 +1,5 @@
-"""Building the online monitor of ``workbench simulate --monitor``: scorer + calibrated threshold."""
+"""Building the online monitor of ``workbench simulate --monitor``: scorer + calibrated
+threshold."""
 
 from __future__ import annotations
 

@@ -33,7 +33,8 @@ if TYPE_CHECKING:  # keeps torch out of importing this module
 
 @dataclass(frozen=True)
 class TrainingData:
-    """Training samples gathered from logs: crops ``(N, 80, 160, 3)`` uint8 RGB and ``(N,)`` steering."""
+    """Training samples gathered from logs: crops ``(N, 80, 160, 3)`` uint8 RGB and ``(N,)``
+    steering."""
 
     images: np.ndarray
     steering: np.ndarray
@@ -107,8 +108,8 @@ def load_training_data(
         mask &= selected
         if not mask.any():
             raise LogFormatError(
-                f"{log_path}: no usable training frame (need camera frames with {channels.STEERING} "
-                "samples, not off-track)"
+                f"{log_path}: no usable training frame "
+                f"(need camera frames with {channels.STEERING} samples, not off-track)"
             )
         with LogReader(log_path) as log:
             for batch in log.iter_camera(batch_size=256):
@@ -128,7 +129,10 @@ def load_training_data(
 
 @contextlib.contextmanager
 def _progress(quiet: bool, total_epochs: int, members: int) -> Iterator[Any]:
-    """A rich bar per member showing epoch, step and the running loss; yields (on_step, on_epoch, start_member)."""
+    """A rich bar per member showing epoch, step and the running loss.
+
+    Yields ``(on_step, on_epoch, start_member)``.
+    """
     if quiet:
         yield (None, None, lambda index: None)
         return
@@ -160,7 +164,8 @@ def _progress(quiet: bool, total_epochs: int, members: int) -> Iterator[Any]:
             progress.update(
                 task,
                 advance=1,
-                status=f"epoch {epoch} loss {state['running'] / state['count']:.4f} val {state['val']:.4f}",
+                status=f"epoch {epoch} loss {state['running'] / state['count']:.4f} "
+                f"val {state['val']:.4f}",
             )
 
         def on_epoch(record: EpochRecord) -> None:
@@ -172,7 +177,8 @@ def _progress(quiet: bool, total_epochs: int, members: int) -> Iterator[Any]:
             progress.update(state["task"], status=status)
             if not console.is_terminal:  # a log file gets one line per epoch instead of a live bar
                 console.print(
-                    f"{progress.tasks[state['task']].description}: {status} ({record.seconds:.1f} s)"
+                    f"{progress.tasks[state['task']].description}: {status} "
+                    f"({record.seconds:.1f} s)"
                 )
 
         yield (on_step, on_epoch, start_member)
@@ -210,6 +216,31 @@ def model_card(
         "torch_version": torch.__version__,
         "python": platform.python_version(),
     }
+
+
+def _member_path(out: Path, index: int, ensemble: bool) -> Path:
+    """Where member ``index`` is saved: inside the ensemble folder, or ``out`` itself."""
+    return out / f"member_{index:02d}.safetensors" if ensemble else out.with_suffix(".safetensors")
+
+
+def _write_ensemble_summary(
+    out: Path,
+    checkpoints: list[Path],
+    val_losses: list[float],
+    options: Dave2TrainOptions,
+    model_config: dict[str, Any],
+) -> None:
+    """``ensemble.json`` beside the members: their files, seeds, losses and the shared config."""
+    summary = {
+        "architecture": "dave2",
+        "members": [p.name for p in checkpoints],
+        "seeds": [options.seed + i for i in range(options.members)],
+        "val_losses": val_losses,
+        "mutant": options.mutant,
+        "config": model_config,
+    }
+    with atomic_path(out / "ensemble.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
 
 
 def train_dave2_models(
@@ -271,25 +302,12 @@ def train_dave2_models(
                 member=index if ensemble else None,
                 seed=seed,
             )
-            target = (
-                out / f"member_{index:02d}.safetensors"
-                if ensemble
-                else out.with_suffix(".safetensors")
-            )
+            target = _member_path(out, index, ensemble)
             checkpoints.append(save_checkpoint(result.model, target, card))
             val_losses.append(result.best_val_loss)
             epochs.append(len(result.history))
     if ensemble:
-        summary = {
-            "architecture": "dave2",
-            "members": [p.name for p in checkpoints],
-            "seeds": [options.seed + i for i in range(options.members)],
-            "val_losses": val_losses,
-            "mutant": options.mutant,
-            "config": model_config.to_dict(),
-        }
-        with atomic_path(out / "ensemble.json") as tmp:
-            tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        _write_ensemble_summary(out, checkpoints, val_losses, options, model_config.to_dict())
     return Dave2TrainResult(
         out, checkpoints, val_losses, epochs, int(len(data.images)), time.perf_counter() - started
     )

@@ -74,7 +74,8 @@ class ViewRequest:
         if self.mode == "save":
             if self.out is not None and self.out.suffix == ".rrd" and len(self.logs) > 1:
                 raise UsageError(
-                    f"view: {len(self.logs)} logs make one .rrd each; --save takes a folder, got '{self.out}'"
+                    f"view: {len(self.logs)} logs make one .rrd each; "
+                    f"--save takes a folder, got '{self.out}'"
                 )
             if self.out is not None and self.out.suffix and self.out.suffix != ".rrd":
                 raise UsageError(f"view: --save takes an .rrd file or a folder, got '{self.out}'")
@@ -82,7 +83,8 @@ class ViewRequest:
             raise UsageError("view: --save, --spawn and --serve exclude each other")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
             raise UsageError(
-                f"view: --results {self.results}: no thresholds.parquet in it (run `workbench evaluate` first)"
+                f"view: --results {self.results}: no thresholds.parquet in it "
+                "(run `workbench evaluate` first)"
             )
 
 
@@ -217,7 +219,8 @@ def resolve_thresholds(
                 continue
             if not nominal:
                 notes.append(
-                    f"no thresholds for benchmark '{benchmark}': give --results DIR or its nominal logs"
+                    f"no thresholds for benchmark '{benchmark}': "
+                    "give --results DIR or its nominal logs"
                 )
                 by_benchmark[benchmark] = {}
                 continue
@@ -266,7 +269,8 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
     unknown = [label for label in selected if label not in present]
     if unknown:
         raise UsageError(
-            f"view: --scorers {', '.join(unknown)}: not in the logs given (scorers present: {', '.join(present) or 'none'})"
+            f"view: --scorers {', '.join(unknown)}: not in the logs given "
+            f"(scorers present: {', '.join(present) or 'none'})"
         )
     result = []
     for table in tables:
@@ -365,7 +369,8 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise UsageError(
-            f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation"
+            f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "
+            "one recording per simulation"
         )
     per_table, notes = resolve_thresholds(tables, request)
     labels = sorted({label for t in tables for label in t.score_labels})

@@ -10,8 +10,9 @@ Conventions (those of ``PROTOCOL.md``):
   (frame 0 is never an onset: nothing says the car was on track before it);
 - an **alarm** is a frame whose score is at or above its threshold
   (:func:`workbench.evaluation.calibration.raises_alarm`); an alarm *starts* at a false->true
-  edge of that condition. With the default ``max`` window aggregation a frame is an alarm exactly when the
-  one-second window holding it is; with ``mean`` aggregation the windows fire later than frames;
+  edge of that condition. With the default ``max`` window aggregation a frame is an alarm
+  exactly when the one-second window holding it is; with ``mean`` aggregation the windows fire
+  later than frames;
 - the **detection windows** of a failure are the TTF seconds before its onset in which a
   warning counts as a prediction: ``[onset - ttf_max, onset - ttf_min)`` seconds (1 to 3 s by
   default), clipped at the start of the run.

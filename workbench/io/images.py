@@ -1,0 +1,70 @@
+"""Camera images of a log: the protobuf schema of the image channel and decoded frame batches.
+
+:mod:`workbench.io.mcap_log` writes and reads the channel; this module knows the message type
+(foxglove ``CompressedImage``) and turns its JPEG bytes into RGB arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import LogFormatError
+
+
+def image_descriptor() -> tuple[type, bytes]:
+    """The ``CompressedImage`` message class and its serialized FileDescriptorSet schema."""
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+    # The schema of a protobuf channel is a FileDescriptorSet of the message's file and
+    # everything it imports (google/protobuf/timestamp.proto here).
+    fds = FileDescriptorSet()
+    seen: set[str] = set()
+
+    def add(file_descriptor: Any) -> None:
+        for dep in file_descriptor.dependencies:
+            add(dep)
+        if file_descriptor.name in seen:
+            return
+        seen.add(file_descriptor.name)
+        file_descriptor.CopyToProto(fds.file.add())
+
+    add(CompressedImage.DESCRIPTOR.file)
+    return CompressedImage, fds.SerializeToString()
+
+
+@dataclass
+class CameraBatch:
+    """A batch of camera frames in log order: ``frame`` indexes, timestamps and JPEG bytes."""
+
+    frame: np.ndarray  # (B,) int64, index of the frame in the whole log
+    t_ns: np.ndarray  # (B,) int64
+    jpeg: list[bytes]
+
+    def decode(self, where: str = "") -> np.ndarray:
+        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
+        return np.stack(
+            [
+                decode_jpeg(data, f"{where} frame {int(i)}")
+                for i, data in zip(self.frame, self.jpeg, strict=True)
+            ]
+        )
+
+
+def decode_jpeg(data: bytes, where: str) -> np.ndarray:
+    """JPEG (or PNG) bytes -> ``(H, W, 3)`` RGB uint8.
+
+    Raises :class:`LogFormatError` naming ``where`` when the bytes do not decode.
+    """
+    import cv2
+
+    buffer = np.frombuffer(data, dtype=np.uint8)
+    image = cv2.imdecode(buffer, cv2.IMREAD_COLOR) if buffer.size else None
+    if image is None:
+        raise LogFormatError(
+            f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
+        )
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
