@@ -1,8 +1,12 @@
 """One error hierarchy for the whole workbench.
 
-The library raises these; the CLI prints the message and exits 1 (2 for usage errors)
-without a traceback unless ``--debug``. Messages say what was expected, what was found
-and where (file, topic, row, frame).
+The library raises these; the CLI prints the message without a traceback unless ``--debug``
+and exits with the error's ``exit_code``. The rule: **2** when the request is wrong (an option
+or its value, a number out of range, an unknown scorer, a configuration or campaign setting, an
+output that cannot be used as given), **1** when the data or the machine is (a log, CSV, image,
+model or results folder that is malformed or missing, a folder that cannot be written, a tool
+that failed). Messages say what was expected, what was found and where (file, topic, row,
+frame).
 """
 
 from __future__ import annotations
@@ -18,6 +22,15 @@ class UsageError(WorkbenchError):
     """The command was called wrongly (missing or contradictory options)."""
 
     exit_code = 2
+
+
+class OutputError(WorkbenchError):
+    """An output cannot be written (no permission, no space, a path that cannot be created)."""
+
+
+class ExternalToolError(WorkbenchError):
+    """A program the workbench runs (the rerun viewer, a benchmark subprocess) is missing or
+    failed."""
 
 
 class LogFormatError(WorkbenchError):
@@ -39,7 +52,9 @@ class SchemaError(LogFormatError):
 
 
 class UnknownScorerError(WorkbenchError):
-    """A scorer name that is not in the registry."""
+    """A scorer name that is not in the registry (a usage error: the name was typed)."""
+
+    exit_code = 2
 
     def __init__(self, name: str, available: list[str] | tuple[str, ...]):
         super().__init__(
@@ -57,7 +72,10 @@ class ModelError(WorkbenchError):
 
 
 class ConfigError(WorkbenchError):
-    """A configuration value is out of range or inconsistent."""
+    """A configuration value is out of range or inconsistent (a usage error: options, campaign
+    files and configuration objects are what the user asked for)."""
+
+    exit_code = 2
 
 
 class PackageDataError(WorkbenchError):

@@ -1,13 +1,114 @@
-"""Atomic output: write to a temporary file beside the target, rename into place on success."""
+"""Safe outputs, in one place: atomic writes (a temporary file beside the target, renamed into
+place on success), clear errors when the target cannot be written, the overwrite guard of
+commands that must not replace an input or a file they did not make, advisory locks for
+read-modify-write outputs, and the removal of temporaries that a killed process left behind.
+
+Temporaries are named ``.NAME.PID.tmp`` (``.NAME.PID.tmp.SUFFIX`` for libraries that look at
+the suffix); a later write of ``NAME`` removes those whose process is gone.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
-from collections.abc import Iterator
+import re
+import shutil
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
+
+from workbench.errors import OutputError, UsageError
+
+_TEMPORARY = re.compile(r"\.(?P<pid>\d+)\.tmp(\..*)?")
+
+
+def temporary_path(target: Path, suffix: str = "") -> Path:
+    """The temporary sibling this process writes ``target`` through."""
+    return target.with_name(f".{target.name}.{os.getpid()}.tmp{suffix}")
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
+
+
+def remove_orphans(target: Path) -> list[Path]:
+    """Remove the temporaries of ``target`` (files or folders) whose writing process is gone.
+
+    Only ``.NAME.PID.tmp*`` of this target's name are considered, and only those whose PID no
+    longer runs on this machine (a live process, or one of another user, keeps its file).
+    """
+    prefix = f".{target.name}"
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(target.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(prefix):
+            continue
+        match = _TEMPORARY.fullmatch(entry.name[len(prefix) :])
+        if match is None or _process_alive(int(match["pid"])):
+            continue
+        path = Path(entry.path)
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _reason(error: OSError) -> str:
+    if error.errno in (errno.EACCES, errno.EPERM):
+        return "permission denied"
+    if error.errno == errno.EROFS:
+        return "read-only file system"
+    if error.errno == errno.ENOSPC:
+        return "no space left on the device"
+    return error.strerror or type(error).__name__
+
+
+def prepare_target(target: Path, *, folder: bool = False) -> None:
+    """Check that ``target`` can be written as a file (or a ``folder``) and create its parent.
+
+    Raises:
+        UsageError: ``target`` is an existing folder where a file is expected (or a file where a
+            folder is expected), or its parent is a file.
+        OutputError: the parent folder cannot be created or written.
+    """
+    if not folder and target.is_dir():
+        raise UsageError(f"{target}: is a folder, expected the path of a file to write")
+    if folder and target.exists() and not target.is_dir():
+        raise UsageError(f"{target}: is a file, expected a folder to write into")
+    parent = target.parent
+    for ancestor in (parent, *parent.parents):
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise UsageError(f"{target}: cannot write here, {ancestor} is a file, not a folder")
+            break
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputError(
+            f"{target}: cannot create the folder {parent} ({_reason(error)})"
+        ) from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{target}: cannot write into {parent} (permission denied)")
+
+
+def _write_error(target: Path, error: OSError) -> OutputError:
+    return OutputError(f"{target}: cannot write it ({_reason(error)} in {target.parent})")
 
 
 @contextlib.contextmanager
@@ -16,17 +117,25 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
 
     An exception (or an interrupt) removes the temporary file, so a failed command never leaves
     a half-written output and never replaces a good one.
+
+    Raises:
+        UsageError: ``path`` is a folder.
+        OutputError: the folder of ``path`` cannot be written.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    handle = open(tmp, mode)  # noqa: SIM115 - closed below on every path
+    prepare_target(target)
+    remove_orphans(target)
+    tmp = temporary_path(target)
+    try:
+        handle = open(tmp, mode)  # noqa: SIM115 - closed below on every path
+    except OSError as error:
+        raise _write_error(target, error) from None
     try:
         yield handle
         handle.flush()
         os.fsync(handle.fileno())
         handle.close()
-        os.replace(tmp, target)
+        _replace(tmp, target)
     except BaseException:
         handle.close()
         tmp.unlink(missing_ok=True)
@@ -38,14 +147,107 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path next to ``path`` for libraries that write by name (Parquet,
     safetensors, rerun); rename it into place on a clean exit, remove it otherwise."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp{target.suffix}")
+    prepare_target(target)
+    remove_orphans(target)
+    tmp = temporary_path(target, target.suffix)
     try:
         yield tmp
-        os.replace(tmp, target)
+        _replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _replace(tmp: Path, target: Path) -> None:
+    try:
+        os.replace(tmp, target)
+    except IsADirectoryError:
+        raise UsageError(f"{target}: is a folder, expected the path of a file to write") from None
+    except OSError as error:
+        raise _write_error(target, error) from None
+
+
+def guard_overwrite(
+    target: str | Path,
+    inputs: Iterable[str | Path],
+    *,
+    force: bool,
+    describe: Callable[[Path], str | None] | None = None,
+) -> bool:
+    """Refuse an output that would destroy something: one of the ``inputs`` (the same file, also
+    through symbolic or hard links), or any existing file unless ``force``.
+
+    Args:
+        target: the output about to be written.
+        inputs: the files the command reads.
+        force: replace an existing file that is not an input.
+        describe: says what an existing file is when it is one of ours (e.g. "a workbench log
+            of simulation X"), None when it is not.
+
+    Returns:
+        True when ``target`` exists and will be replaced.
+
+    Raises:
+        UsageError: ``target`` is a folder, an input, or exists without ``force``.
+    """
+    target = Path(target)
+    prepare_target(target)
+    if not target.exists():
+        return False
+    found = os.stat(target)
+    for path in inputs:
+        with contextlib.suppress(OSError):
+            mine = os.stat(path)
+            if (mine.st_dev, mine.st_ino) == (found.st_dev, found.st_ino):
+                raise UsageError(
+                    f"{target}: is the input {path}; writing there would destroy it "
+                    "(choose another --out)"
+                )
+    if force:
+        return True
+    kind = describe(target) if describe is not None else None
+    if kind:
+        raise UsageError(f"{target}: exists ({kind}); pass --force to replace it")
+    raise UsageError(
+        f"{target}: exists and is not a workbench log; refusing to replace it "
+        "(pass --force to replace it anyway)"
+    )
+
+
+@contextlib.contextmanager
+def locked(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock (``fcntl.flock``) on ``.NAME.lock`` beside ``path``;
+    waits while another process holds it.
+
+    For outputs that are read, merged and rewritten (derived logs), so that two commands writing
+    the same file take turns instead of the last rename silently dropping the other's work. The
+    lock file is removed on release; a lock file of a killed process is simply taken over.
+    """
+    import fcntl
+
+    target = Path(path)
+    prepare_target(target)
+    lock = target.with_name(f".{target.name}.lock")
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:
+            raise _write_error(lock, error) from None
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            on_disk = os.stat(lock)
+        except FileNotFoundError:
+            on_disk = None
+        held = os.fstat(fd)
+        # The holder before us removed the file after we opened it: lock the new one instead.
+        if on_disk is not None and (on_disk.st_dev, on_disk.st_ino) == (held.st_dev, held.st_ino):
+            break
+        os.close(fd)
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
 def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:

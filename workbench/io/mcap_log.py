@@ -283,6 +283,16 @@ def decode_jpeg(data: bytes, where: str) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
+def _describe_damage(error: Exception) -> str:
+    from mcap.stream_reader import CRCValidationError
+
+    if isinstance(error, CRCValidationError):
+        return "its CRC does not match its contents"
+    if type(error).__name__ == "ZstdError":
+        return f"its zstd data cannot be decompressed ({error})"
+    return f"{type(error).__name__}: {error}"
+
+
 class LogReader:
     """Read a simulation log. Opens with the seeking reader (uses the summary and indexes, so a
     time range or one topic is read without scanning the file); a truncated or foreign file is
@@ -297,13 +307,19 @@ class LogReader:
             raise LogFormatError(f"{self.path}: no such file")
         if self.path.is_dir():
             raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
-        self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        try:
+            self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as error:
+            raise LogFormatError(f"{self.path}: cannot read ({error.strerror})") from None
         try:
             head = self._stream.read(8)
+            if not head:
+                raise LogFormatError(f"{self.path}: empty file (0 bytes), expected an MCAP log")
             if head != b"\x89MCAP0\r\n":
                 raise LogFormatError(f"{self.path}: not an MCAP file (bad magic {head!r})")
             self._stream.seek(0)
-            self._reader = make_reader(self._stream)
+            # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
+            self._reader = make_reader(self._stream, validate_crcs=True)
             self._summary = self._reader.get_summary()
         except LogFormatError:
             self._stream.close()
@@ -388,16 +404,33 @@ class LogReader:
         end_ns: int | None = None,
     ) -> Iterator[tuple[Any, Any, Any]]:
         """(schema, channel, message) in log-time order, without decoding."""
-        from mcap.exceptions import McapError
-
         try:
             yield from self._reader.iter_messages(
                 topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             )
-        except (McapError, EOFError, ValueError) as error:
-            raise LogFormatError(
-                f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})"
-            ) from None
+        except Exception as error:  # noqa: BLE001 - zstandard, mcap, struct raise their own
+            raise self._damage(error) from None
+
+    def _damage(self, error: Exception) -> LogFormatError:
+        """The error of a failed read, naming the first damaged chunk and its time range
+        (found by reading every chunk again, which only happens after a failure)."""
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Chunk
+        from mcap.stream_reader import breakup_chunk
+
+        for index in sorted(self._summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            try:
+                self._stream.seek(index.chunk_start_offset + 1 + 8)
+                breakup_chunk(Chunk.read(ReadDataStream(self._stream)), validate_crc=True)
+            except Exception as damage:  # noqa: BLE001 - the same libraries as above
+                start, end = index.message_start_time, index.message_end_time
+                return LogFormatError(
+                    f"{self.path}: damaged chunk at byte {index.chunk_start_offset} holding "
+                    f"the messages from t={start} ns to t={end} ns ({start / 1e9:.3f} s to "
+                    f"{end / 1e9:.3f} s): {_describe_damage(damage)}; the file is corrupt "
+                    "(restore it from a copy or record it again)"
+                )
+        return LogFormatError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})")
 
     def iter_json(
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
