@@ -1,23 +1,40 @@
-"""Result tables of an evaluation as Parquet files in one folder, written atomically.
+"""Result tables of an evaluation as Parquet files in one folder, replaced as a set.
 
 A results folder holds ``<name>.parquet`` for each table (``frames``, ``windows``,
 ``thresholds``, ``failures``, ``summary``, ``comparisons``, and ``auc``, ``simulations``,
-``conformance`` where computed) and ``run.json`` (configuration, protocol(s), inputs), written
-last. Columns are documented in ``docs/evaluation.md``.
+``conformance`` where computed) and ``run.json`` (configuration, protocol(s), inputs). Columns
+are documented in ``docs/evaluation.md``.
+
+Every table of a run carries the run's id (Parquet key-value metadata ``workbench_run_id``, also
+``run_id`` in ``run.json``). :func:`write_results` writes the whole set into a temporary sibling
+folder first, then renames the tables into place and ``run.json`` last: ``run.json`` is the
+commit mark. An interrupted write leaves the previous run whole (or, if it stopped among the
+renames, a folder without ``run.json`` that readers refuse), and :func:`read_table` refuses a
+table of another run, so tables of two runs are never read side by side.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import uuid
 from pathlib import Path
 from typing import Any
 
 import polars as pl
 
 from workbench.errors import LogFormatError
-from workbench.io.atomic import atomic_output, atomic_path
+from workbench.io.atomic import (
+    atomic_path,
+    prepare_target,
+    remove_orphans,
+    temporary_path,
+)
 
 RUN_FILE = "run.json"
+RUN_ID = "run_id"
+RUN_ID_KEY = "workbench_run_id"  # Parquet key-value metadata of every table of a run
 THRESHOLDS = "thresholds"
 THRESHOLD_COLUMNS = (
     "scorer",
@@ -33,7 +50,7 @@ THRESHOLD_COLUMNS = (
 
 
 def write_table(df: pl.DataFrame, path: str | Path) -> Path:
-    """Write one table as Parquet (zstd), atomically."""
+    """Write one stand-alone table as Parquet (zstd), atomically (not part of a run's set)."""
     path = Path(path)
     with atomic_path(path) as tmp:
         df.write_parquet(tmp, compression="zstd")
@@ -43,21 +60,85 @@ def write_table(df: pl.DataFrame, path: str | Path) -> Path:
 def write_results(
     out_dir: str | Path, tables: dict[str, pl.DataFrame], run: dict[str, Any]
 ) -> list[Path]:
-    """Write every table and then ``run.json`` into ``out_dir`` (created if needed)."""
+    """Replace the results in ``out_dir`` (created if needed) by ``tables`` and ``run.json``,
+    as one set (see the module docstring). Other files in the folder (a report, a benchmark
+    table) are left alone; tables of the previous run that this one lacks are removed.
+
+    Returns:
+        The paths written, ``run.json`` last.
+    """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [write_table(df, out / f"{name}.parquet") for name, df in tables.items()]
-    with atomic_output(out / RUN_FILE, "w") as handle:
-        json.dump({**run, "tables": sorted(tables)}, handle, indent=2, sort_keys=True, default=str)
-    written.append(out / RUN_FILE)
+    prepare_target(out, folder=True)
+    remove_orphans(out)
+    run_id = uuid.uuid4().hex
+    staging = temporary_path(out)
+    staging.mkdir()
+    try:
+        for name, df in tables.items():
+            df.write_parquet(
+                staging / f"{name}.parquet", compression="zstd", metadata={RUN_ID_KEY: run_id}
+            )
+        record = {**run, RUN_ID: run_id, "tables": sorted(tables)}
+        (staging / RUN_FILE).write_text(
+            json.dumps(record, indent=2, sort_keys=True, default=str)
+        )
+        _fsync_folder_files(staging)
+        out.mkdir(exist_ok=True)
+        # From here until the last rename the folder has no commit mark: readers refuse it.
+        (out / RUN_FILE).unlink(missing_ok=True)
+        for stale in out.glob("*.parquet"):
+            if stale.stem not in tables and _run_id_of(stale) is not None:
+                stale.unlink()
+        written = []
+        for name in tables:
+            os.replace(staging / f"{name}.parquet", out / f"{name}.parquet")
+            written.append(out / f"{name}.parquet")
+        os.replace(staging / RUN_FILE, out / RUN_FILE)
+        written.append(out / RUN_FILE)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return written
+
+
+def _fsync_folder_files(folder: Path) -> None:
+    for path in folder.iterdir():
+        with open(path, "rb") as handle:
+            os.fsync(handle.fileno())
+
+
+def _run_id_of(path: Path) -> str | None:
+    """The run id a table carries (None: a stand-alone table, or one written before run ids)."""
+    try:
+        return pl.read_parquet_metadata(path).get(RUN_ID_KEY)
+    except Exception:  # noqa: BLE001 - not a readable Parquet file: read_table says so
+        return None
+
+
+def _check_same_run(results_dir: Path, path: Path) -> None:
+    """A table of a run must belong to the run that ``run.json`` commits."""
+    table_id = _run_id_of(path)
+    if table_id is None:
+        return
+    run_path = results_dir / RUN_FILE
+    if not run_path.is_file():
+        raise LogFormatError(
+            f"{results_dir}: no run.json beside {path.name}: the run that wrote this folder "
+            "did not finish (interrupted?); evaluate again"
+        )
+    committed = read_run(results_dir).get(RUN_ID)
+    if committed != table_id:
+        raise LogFormatError(
+            f"{path}: {path.name} belongs to another run (run id {table_id}, while run.json "
+            f"commits {committed}): the folder mixes tables of two runs; evaluate again"
+        )
 
 
 def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
     """One table of a results folder.
 
     Raises:
-        LogFormatError: the folder or the table is missing or unreadable.
+        LogFormatError: the folder or the table is missing or unreadable, or the table belongs
+            to another run than the folder's ``run.json``.
     """
     path = Path(results_dir) / f"{name}.parquet"
     if not path.is_file():
@@ -67,8 +148,10 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
             else []
         )
         raise LogFormatError(
-            f"{results_dir}: no table '{name}' ({path.name} missing; tables present: {', '.join(present) or 'none'})"
+            f"{results_dir}: no table '{name}' ({path.name} missing; tables present: "
+            f"{', '.join(present) or 'none'})"
         )
+    _check_same_run(Path(results_dir), path)
     try:
         return pl.read_parquet(path)
     except Exception as error:  # noqa: BLE001 - pyarrow/polars raise several types
