@@ -85,3 +85,10 @@ def parse_float_list(text: str, option: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"{option}: expected comma-separated numbers, got '{text}'") from None
+
+
+def failure_count(failures: int | None) -> str:
+    """``"3 failures"``, or what a log without ``/track/off_track`` means: not zero failures."""
+    if failures is None:
+        return "no off-track channel (failures unknown)"
+    return f"{failures} failures"

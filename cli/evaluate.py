@@ -23,6 +23,9 @@ def _print_table(table, title: str) -> None:
     import polars as pl
 
     console.print(title)
+    # Confidence levels as written (0.99999, not 1.000 at the table's float precision).
+    if "confidence" in table.columns:
+        table = table.with_columns(pl.col("confidence").cast(pl.String))
     with pl.Config(
         tbl_rows=60,
         tbl_cols=12,
@@ -69,6 +72,11 @@ def evaluate(
     report: bool = typer.Option(
         False, "--report", help="Also write the HTML/Markdown report into OUT."
     ),
+    drop_nan: bool = typer.Option(
+        False,
+        "--drop-nan",
+        help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
@@ -92,8 +100,11 @@ def evaluate(
         benchmark=benchmark,
         nominal=tuple(nominal) if nominal else None,
         scorers=tuple(scorer) if scorer else None,
+        drop_nan=drop_nan,
     )
     run = evaluate_logs(logs, out, config, options, quiet=quiet)
+    for warning in run.warnings:
+        console.print(f"warning: {warning}")
     console.print(
         f"{run.out_dir}: {run.n_simulations} simulations, scorers {', '.join(run.scorers)}, {run.seconds:.2f} s"
     )

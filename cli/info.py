@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import console, guarded
+from ._common import console, failure_count, guarded
 
 
 @guarded
@@ -38,10 +38,15 @@ def info(
             f"origin {sim['origin']}  track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
             f"model {sim['driving_model'] or '-'}"
         )
+        onsets = summary.failure_onset_frames
+        where = (
+            f" (off-track onsets at frames {onsets[:10]}{' ...' if len(onsets) > 10 else ''})"
+            if summary.failures is not None
+            else ""
+        )
         console.print(
-            f"  {summary.frames} frames, {summary.duration_s:.2f} s, {summary.measured_fps:.2f} fps measured, "
-            f"{summary.failures} failures (off-track onsets at frames {summary.failure_onset_frames[:10]}"
-            f"{' ...' if summary.failures > 10 else ''})"
+            f"  {summary.frames} frames, {summary.duration_s:.2f} s, "
+            f"{summary.measured_fps:.2f} fps measured, {failure_count(summary.failures)}{where}"
         )
         table = Table("topic", "schema", "messages", box=None, pad_edge=False)
         for channel in summary.channels:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, failure_count, guarded
 
 
 @guarded
@@ -96,9 +96,10 @@ def view(
             if rec.attention_images
             else ""
         )
+        failures = failure_count(rec.failures)
         console.print(
             f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
-            f"{rec.failures} failures, thresholds @ {confidence:g}: {thresholds}; alarms started: {alarms}; "
+            f"{failures}, thresholds @ {confidence:g}: {thresholds}; alarms started: {alarms}; "
             f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"
         )
     written = ", ".join(map(str, result.outputs))

@@ -50,6 +50,7 @@ class Simulation:
     image_shape: tuple[int, int] = (16, 32)
     distinct_frames: int = 8  # camera images cycle through this many (real scorers want more)
     seed: int = 0
+    off_track_channel: bool = True  # False: a log that records no /track/off_track at all
 
     @property
     def t_ns(self) -> np.ndarray:
@@ -102,7 +103,8 @@ def write_log(path: Path, sim: Simulation) -> Path:
             log.scalar(ch.THROTTLE, int(t), 0.3)
             log.scalar(ch.SPEED, int(t), 8.0)
             log.scalar(ch.CTE, int(t), float(cte))
-            log.flag(ch.OFF_TRACK, int(t), bool(off))
+            if sim.off_track_channel:
+                log.flag(ch.OFF_TRACK, int(t), bool(off))
             for label, values in sim.scores.items():
                 log.score(label, int(t), float(values[i]))
     return path

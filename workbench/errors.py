@@ -40,9 +40,18 @@ class LogFormatError(WorkbenchError):
 class MissingChannelError(LogFormatError):
     """A log lacks a topic that the operation needs."""
 
-    def __init__(self, path: object, topic: str, available: list[str] | tuple[str, ...] = ()):
+    def __init__(
+        self,
+        path: object,
+        topic: str,
+        available: list[str] | tuple[str, ...] = (),
+        why: str = "",
+    ):
         listed = ", ".join(sorted(available)) or "none"
-        super().__init__(f"{path}: no messages on topic '{topic}' (topics present: {listed})")
+        because = f"; {why}" if why else ""
+        super().__init__(
+            f"{path}: no messages on topic '{topic}' (topics present: {listed}){because}"
+        )
         self.path = path
         self.topic = topic
 

@@ -160,6 +160,8 @@ def test_the_lock_makes_a_second_process_wait_and_leaves_no_file(tmp_path):
 
 def test_a_file_where_a_folder_is_expected(tmp_path):
     (tmp_path / "plain").write_text("x")
-    with pytest.raises(UsageError, match="plain is a file, not a folder"):
-        with atomic_output(tmp_path / "plain" / "out.mcap"):
-            pass
+    with (
+        pytest.raises(UsageError, match="plain is a file, not a folder"),
+        atomic_output(tmp_path / "plain" / "out.mcap"),
+    ):
+        pass

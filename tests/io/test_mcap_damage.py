@@ -26,9 +26,9 @@ def _chunks(path):
 
 def _log_with_chunks(tmp_path):
     """A log of several chunks (small chunk size), so that one in the middle can be damaged."""
+    from tests.factories import make_jpeg
     from workbench.io import LogWriter, SimulationInfo
     from workbench.io import channels as ch
-    from tests.factories import make_jpeg
 
     path = tmp_path / "run.mcap"
     info = SimulationInfo(name="run", benchmark="b", role="anomalous", origin="test")
@@ -70,7 +70,10 @@ def test_flipped_bytes_inside_a_zstd_chunk_fail_info_and_score_naming_file_and_c
     assert info.exit_code == 1, info.output
     assert "damaged chunk" in info.output and str(path) in info.output
     assert f"t={chunk.message_start_time} ns" in info.output and "Traceback" not in info.output
-    scored = runner.invoke(app, ["score", str(path), "-s", "deep_ensemble", "--out", str(tmp_path / "o"), "-q"])  # fmt: skip
+    out = tmp_path / "o"
+    scored = runner.invoke(
+        app, ["score", str(path), "-s", "deep_ensemble", "--out", str(out), "-q"]
+    )
     assert scored.exit_code == 1 and "damaged chunk" in scored.output, scored.output
     assert not (tmp_path / "o" / "run.mcap").exists()
 

@@ -44,6 +44,13 @@ class FrameTable:
     simulation: SimulationInfo
     scorers: dict[str, dict[str, Any]] = field(default_factory=dict)  # label -> scorer record
     path: Path | None = None
+    topics: tuple[str, ...] = ()  # the topics of the log that hold messages
+
+    @property
+    def has_off_track(self) -> bool:
+        """Whether the log records ``/track/off_track`` (without it, failures are unknown: a
+        column of nulls, not a run without failures)."""
+        return channels.OFF_TRACK in self.topics
 
     @property
     def score_labels(self) -> list[str]:
@@ -179,7 +186,10 @@ def read_frame_table(path: str | Path) -> FrameTable:
             for name, record in log.metadata().items()
             if name.startswith(channels.SCORER_METADATA_PREFIX)
         }
-    return FrameTable(df=pl.DataFrame(columns), simulation=simulation, scorers=scorers, path=path)
+    present = tuple(sorted(t for t, i in topics.items() if i.message_count > 0))
+    return FrameTable(
+        df=pl.DataFrame(columns), simulation=simulation, scorers=scorers, path=path, topics=present
+    )
 
 
 def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = None) -> FrameTable:
@@ -194,13 +204,14 @@ def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = Non
     digest = sha256_file(path)
     table_file = cache / f"{path.stem}.{digest[:16]}.parquet"
     meta_file = table_file.with_suffix(".json")
-    if table_file.exists() and meta_file.exists():
-        meta = json.loads(meta_file.read_text())
+    meta = json.loads(meta_file.read_text()) if table_file.exists() and meta_file.exists() else {}
+    if "topics" in meta:  # a cache entry written before topics were kept is read again
         return FrameTable(
             df=pl.read_parquet(table_file),
             simulation=SimulationInfo(**meta["simulation"]),
             scorers=meta["scorers"],
             path=path,
+            topics=tuple(meta["topics"]),
         )
     table = read_frame_table(path)
     from dataclasses import asdict
@@ -209,6 +220,12 @@ def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = Non
         table.df.write_parquet(tmp)
     with atomic_path(meta_file) as tmp:
         tmp.write_text(
-            json.dumps({"simulation": asdict(table.simulation), "scorers": table.scorers})
+            json.dumps(
+                {
+                    "simulation": asdict(table.simulation),
+                    "scorers": table.scorers,
+                    "topics": list(table.topics),
+                }
+            )
         )
     return table

@@ -79,9 +79,7 @@ def write_results(
                 staging / f"{name}.parquet", compression="zstd", metadata={RUN_ID_KEY: run_id}
             )
         record = {**run, RUN_ID: run_id, "tables": sorted(tables)}
-        (staging / RUN_FILE).write_text(
-            json.dumps(record, indent=2, sort_keys=True, default=str)
-        )
+        (staging / RUN_FILE).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
         _fsync_folder_files(staging)
         out.mkdir(exist_ok=True)
         # From here until the last rename the folder has no commit mark: readers refuse it.

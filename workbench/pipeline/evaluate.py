@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,12 +50,15 @@ class EvaluateOptions:
         nominal: simulation names (or log file stems) to treat as nominal; when given, every
             other input is anomalous. Default: the role in each log's metadata.
         scorers: restrict to these scorer labels (default: every /uncertainty/<label> channel).
+        drop_nan: evaluate without the frames whose score is NaN (counted in the warnings and
+            in ``run.json``) instead of refusing the log.
     """
 
     protocols: tuple[str, ...] = (DEFAULT_PROTOCOL,)
     benchmark: str | None = None
     nominal: tuple[str, ...] | None = None
     scorers: tuple[str, ...] | None = None
+    drop_nan: bool = False
 
 
 @dataclass
@@ -67,6 +70,7 @@ class EvaluationRun:
     seconds: float
     n_simulations: int
     scorers: list[str]
+    warnings: list[str] = field(default_factory=list)
 
     def headline(self) -> pl.DataFrame:
         """Best-confidence F3 (micro, averaged over ttf) per protocol, scorer and benchmark
@@ -104,9 +108,17 @@ def select_frame_columns(df: pl.DataFrame) -> pl.DataFrame:
     return df.select(*keep, *[SCORE_PREFIX + s for s in score_labels(df.columns)])
 
 
-def _read_log(path: str | Path, options: EvaluateOptions) -> tuple[pl.DataFrame, dict[str, Any]]:
-    """The frame table of one derived log (with the overrides of ``options``) and its entry
-    in ``run.json``'s ``inputs``."""
+def _read_log(
+    path: str | Path, options: EvaluateOptions
+) -> tuple[pl.DataFrame, dict[str, Any], list[str]]:
+    """The frame table of one derived log (with the overrides of ``options``), its entry in
+    ``run.json``'s ``inputs`` and the warnings about it.
+
+    Raises:
+        MissingChannelError: an anomalous log without ``/track/off_track``.
+        LogFormatError: a NaN score (unless ``options.drop_nan``).
+        CalibrationError: no ``/uncertainty/<scorer>`` channel.
+    """
     from workbench.io import read_frame_table
 
     table = read_frame_table(path)
@@ -119,11 +131,17 @@ def _read_log(path: str | Path, options: EvaluateOptions) -> tuple[pl.DataFrame,
         changes["role"] = "nominal" if listed else "anomalous"
     if changes:
         table.simulation = info.replace(**changes)
+    warnings = _check_off_track(path, table)
     df = select_frame_columns(table.with_identity())
     if not score_labels(df.columns):
         raise CalibrationError(
             f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
         )
+    df, dropped = _nan_scores(path, df, drop=options.drop_nan)
+    warnings += [
+        f"{path}: scorer '{label}': dropped {n} frame(s) with a NaN score (--drop-nan)"
+        for label, n in dropped.items()
+    ]
     entry = {
         "path": str(path),
         "simulation": table.simulation.name,
@@ -131,7 +149,57 @@ def _read_log(path: str | Path, options: EvaluateOptions) -> tuple[pl.DataFrame,
         "role": table.simulation.role,
         "scorers": table.score_labels,
     }
-    return df, entry
+    if dropped:
+        entry["dropped_nan"] = dropped
+    return df, entry, warnings
+
+
+def _check_off_track(path: str | Path, table: Any) -> list[str]:
+    """Without ``/track/off_track`` the failures of a log are unknown: an anomalous log cannot
+    be evaluated (its recall would silently read 0); a nominal one has none by definition."""
+    from workbench.errors import MissingChannelError
+    from workbench.io import channels
+
+    if table.has_off_track:
+        return []
+    name = table.simulation.name
+    if table.simulation.role == "anomalous":
+        raise MissingChannelError(
+            path,
+            channels.OFF_TRACK,
+            table.topics,
+            why=f"anomalous simulation '{name}' records no failures, so its recall cannot be "
+            "measured (ingest it from a CSV with a 'crashed' column, or pass "
+            f"--nominal {name} if it is nominal driving)",
+        )
+    return [
+        f"{path}: nominal simulation '{name}' has no {channels.OFF_TRACK} channel; evaluated "
+        "as failure-free (nominal driving has no failures by definition)"
+    ]
+
+
+def _nan_scores(
+    path: str | Path, df: pl.DataFrame, *, drop: bool
+) -> tuple[pl.DataFrame, dict[str, int]]:
+    """Refuse a NaN score naming the log, scorer and first frame, or (``drop``) turn NaN scores
+    into missing ones (a frame without a score) and count them per scorer."""
+    from workbench.errors import LogFormatError
+
+    dropped: dict[str, int] = {}
+    for label in score_labels(df.columns):
+        column = pl.col(SCORE_PREFIX + label)
+        bad = df.filter(column.is_nan())
+        if not bad.height:
+            continue
+        if not drop:
+            raise LogFormatError(
+                f"{path}: scorer '{label}': frame {bad['frame'][0]} has a NaN score "
+                f"({bad.height} frame(s) in all); expected a number for every scored frame "
+                "(pass --drop-nan to evaluate without them)"
+            )
+        dropped[label] = bad.height
+        df = df.with_columns(pl.when(column.is_nan()).then(None).otherwise(column).name.keep())
+    return df, dropped
 
 
 def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None) -> None:
@@ -169,15 +237,17 @@ def evaluate_logs(
     if not logs:
         raise UsageError("evaluate needs at least one log")
     started = time.perf_counter()
-    parts, inputs = [], []
+    parts, inputs, warnings = [], [], []
     with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
         for path in logs:
-            df, entry = _read_log(path, options)
+            df, entry, notes = _read_log(path, options)
             parts.append(df)
             inputs.append(entry)
+            warnings += notes
             advance(1)
     _check_inputs(inputs, options.scorers)
     frames = pl.concat(parts, how="diagonal_relaxed")
+    warnings += _ttf_longer_than_logs(frames, config.ttfs)
     tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
     seconds = time.perf_counter() - started
     run = {
@@ -194,7 +264,24 @@ def evaluate_logs(
     }
     write_results(out_dir, tables, run)
     scorers = sorted(tables["thresholds"]["scorer"].unique().to_list())
-    return EvaluationRun(Path(out_dir), tables, seconds, len(inputs), scorers)
+    return EvaluationRun(Path(out_dir), tables, seconds, len(inputs), scorers, warnings)
+
+
+def _ttf_longer_than_logs(frames: pl.DataFrame, ttfs: Sequence[float]) -> list[str]:
+    """A time to failure longer than an anomalous log: its windows before a failure are cut
+    at the start of the log, so that TTF measures less than it says."""
+    longest = max(ttfs)
+    durations = (
+        frames.filter(pl.col("role") == "anomalous")
+        .group_by("simulation", maintain_order=True)
+        .agg(((pl.col("t_ns").max() - pl.col("t_ns").min()) / 1e9).alias("seconds"))
+        .filter(pl.col("seconds") < longest)
+    )
+    return [
+        f"--ttf {longest:g} s is longer than simulation '{row['simulation']}' "
+        f"({row['seconds']:.2f} s): its windows before a failure are cut at the start of the log"
+        for row in durations.iter_rows(named=True)
+    ]
 
 
 def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None:

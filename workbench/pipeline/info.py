@@ -29,7 +29,7 @@ class LogSummary:
     frames: int
     duration_s: float
     measured_fps: float
-    failures: int
+    failures: int | None  # None: no /track/off_track channel, so failures are unknown
     failure_onset_frames: list[int]
     simulation: dict[str, Any]
     scorers: dict[str, Any] = field(default_factory=dict)
@@ -58,7 +58,7 @@ def log_info(path: str | Path) -> LogSummary:
         frames=table.n_frames,
         duration_s=float((t[-1] - t[0]) / 1e9) if len(t) > 1 else 0.0,
         measured_fps=round(table.measured_fps(), 3),
-        failures=len(onsets),
+        failures=len(onsets) if table.has_off_track else None,
         failure_onset_frames=[int(f) for f in onsets],
         simulation=asdict(table.simulation),
         scorers=table.scorers,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -97,7 +97,7 @@ class RecordingSummary:
     frames: int
     images: int
     attention_images: dict[str, int]
-    failures: int
+    failures: int | None  # None: the log has no off-track channel (failures unknown)
     alarm_starts: dict[str, int]
     thresholds: dict[str, Threshold]
     half_width_m: float
@@ -280,14 +280,7 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
                 or c.startswith(channels.score_column(label) + ":")
             )
         ]
-        result.append(
-            FrameTable(
-                df=table.df.drop(drop),
-                simulation=table.simulation,
-                scorers=table.scorers,
-                path=table.path,
-            )
-        )
+        result.append(replace(table, df=table.df.drop(drop)))
     return result
 
 
@@ -333,7 +326,7 @@ def _log_one(
         frames=logged.frames,
         images=logged.images,
         attention_images=logged.attention_images,
-        failures=logged.onsets,
+        failures=logged.onsets if table.has_off_track else None,
         alarm_starts=logged.alarm_starts,
         thresholds=thresholds,
         half_width_m=logged.half_width_m,
