@@ -1,4 +1,4 @@
-"""`workbench ingest udacity DIR_OR_CSV --out LOG.mcap`."""
+"""`workbench ingest udacity DIR_OR_CSV... --out LOG.mcap|DIR`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, failure_count, guarded
 
 ingest_app = typer.Typer(
     help="Turn logs recorded elsewhere into workbench simulation logs (MCAP).", no_args_is_help=True
@@ -16,10 +16,17 @@ ingest_app = typer.Typer(
 @ingest_app.command("udacity")
 @guarded
 def udacity(
-    source: Path = typer.Argument(
-        ..., help="A Udacity log folder (with driving_log.csv and IMG/) or the CSV itself."
+    sources: list[Path] = typer.Argument(
+        ...,
+        help="Udacity log folders (with driving_log.csv and IMG/) or the CSVs themselves.",
     ),
-    out: Path = typer.Option(..., "--out", "-o", help="The .mcap log to write."),
+    out: Path = typer.Option(
+        ...,
+        "--out",
+        "-o",
+        help="The .mcap log to write; a folder (OUT/NAME.mcap each) for several recordings "
+        "or --split-sessions.",
+    ),
     name: str | None = typer.Option(None, help="Simulation name (default: the folder name)."),
     benchmark: str = typer.Option("udacity", help="Benchmark the simulation belongs to."),
     role: str | None = typer.Option(
@@ -33,24 +40,52 @@ def udacity(
         "--skip-missing-images",
         help="Ingest the frames whose images exist; count the others.",
     ),
+    split_sessions: bool = typer.Option(
+        False,
+        "--split-sessions",
+        help="One log per recording session (NAME-1.mcap, NAME-2.mcap, ... in the --out folder).",
+    ),
+    session_gap: float = typer.Option(
+        10.0,
+        "--session-gap",
+        help="Seconds: a forward jump of more than this between frames starts a new session "
+        "(so does a step back).",
+    ),
+    force: bool = typer.Option(
+        False, "--force", help="Replace existing output files (never an input)."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest a driving_log.csv of the Udacity simulator or one of its research forks."""
-    from workbench.pipeline.ingest import UdacityIngestConfig, ingest_udacity
+    from workbench.pipeline.ingest import UdacityIngestConfig, ingest_recordings, ingest_udacity
 
     config = UdacityIngestConfig(
-        name=name, benchmark=benchmark, role=role, fps=fps, skip_missing_images=skip_missing_images
+        name=name,
+        benchmark=benchmark,
+        role=role,
+        fps=fps,
+        skip_missing_images=skip_missing_images,
+        force=force,
+        split_sessions=split_sessions,
+        session_gap_s=session_gap,
     )
-    result = ingest_udacity(source, out, config, quiet=quiet)
-    skipped = (
-        f", skipped {result.skipped_images} frames with missing images"
-        if result.skipped_images
-        else ""
-    )
-    console.print(
-        f"wrote {result.out}: {result.frames} frames ({result.variant} CSV, timestamps from the "
-        f"{result.timestamp_source}), {result.failures} failures{skipped}, in {result.seconds:.2f} s"
-    )
+    if split_sessions or len(sources) > 1:
+        results = ingest_recordings(sources, out, config, quiet=quiet)
+    else:
+        results = [ingest_udacity(sources[0], out, config, quiet=quiet)]
+    for result in results:
+        skipped = (
+            f", skipped {result.skipped_images} frames with missing images"
+            if result.skipped_images
+            else ""
+        )
+        verb = "replaced" if result.replaced else "wrote"
+        lines = f" from line {result.first_line}" if split_sessions else ""
+        console.print(
+            f"{verb} {result.out}: {result.frames} frames{lines} ({result.variant} CSV, "
+            f"timestamps from the {result.timestamp_source}), {failure_count(result.failures)}"
+            f"{skipped}, in {result.seconds:.2f} s"
+        )
 
 
 def register(app: typer.Typer) -> None:

@@ -130,11 +130,15 @@ assert [c for c in UDACITY_HEADERS["icse20"]] and len(UDACITY_HEADERS["icse20"])
 assert len(UDACITY_HEADERS["uq21"]) == len(UQ21)
 
 
-def image_name(i: int, style: str) -> str:
-    """Udacity image names: timestamped (``center_2016_12_01_13_30_48_287.jpg``) or plain."""
+def image_name(i: int, style: str, offset_ms: int = 0) -> str:
+    """Udacity image names: timestamped (``center_2016_12_01_13_30_48_287.jpg``) or plain.
+
+    ``offset_ms`` moves a timestamped name's clock (a second recording session appended to the
+    same CSV starts earlier or minutes later)."""
     if style == "timestamped":
-        ms = 1000 + i * 50  # 20 fps
-        return f"center_2016_12_01_13_30_{ms // 1000 + 47:02d}_{ms % 1000:03d}.jpg"
+        ms = 13 * 3_600_000 + 30 * 60_000 + 48_000 + i * 50 + offset_ms  # 20 fps
+        h, m, sec = ms // 3_600_000, ms // 60_000 % 60, ms // 1000 % 60
+        return f"center_2016_12_01_{h:02d}_{m:02d}_{sec:02d}_{ms % 1000:03d}.jpg"
     if style == "fork":
         ms = i * 50
         return f"2021_02_03_12_00_{ms // 1000:02d}_{ms % 1000:03d}.jpg"
@@ -151,22 +155,28 @@ def write_udacity_log(
     path_style: str = "absolute",
     crashed: Sequence[int] = (),
     seconds_per_row: Sequence[int] | None = None,
+    sessions: Sequence[tuple[int, int]] = (),
 ) -> Path:
     """Write ``folder/driving_log.csv`` and ``folder/IMG/*.jpg``; returns the folder.
 
-    ``path_style``: ``absolute`` (a path of another machine), ``relative`` (``IMG/x.jpg``) or
-    ``windows`` (``C:\\Users\\...\\IMG\\x.jpg``). ``crashed``: rows whose crashed flag is 1.
+    ``path_style``: ``absolute`` (a path of another machine), ``relative`` (``IMG/x.jpg``),
+    ``windows`` (``C:\\Users\\...\\IMG\\x.jpg``) or ``windows-spaces`` (folders with spaces,
+    as a Windows user's profile and recording folders often have). ``crashed``: rows whose
+    crashed flag is 1. ``sessions``: ``(first_row, offset_ms)`` pairs: from ``first_row`` on,
+    timestamped names are moved by ``offset_ms`` (a second recording session in the same CSV).
     """
     img = folder / "IMG"
     img.mkdir(parents=True, exist_ok=True)
     rows = []
     for i in range(n_frames):
-        name = image_name(i, names)
+        offset = next((ms for first, ms in sorted(sessions, reverse=True) if i >= first), 0)
+        name = image_name(i, names, offset)
         (img / name).write_bytes(make_jpeg(i))
         recorded = {
             "absolute": f"/home/someone/udacity/IMG/{name}",
             "relative": f"IMG/{name}",
             "windows": f"C:\\Users\\someone\\sim\\IMG\\{name}",
+            "windows-spaces": f"C:\\Users\\Some One\\Udacity Sim\\My Runs\\IMG\\{name}",
         }[path_style]
         crash = int(i in crashed)
         values = {  # every column of every variant (VARIANTS), by its normalised name

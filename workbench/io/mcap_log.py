@@ -554,3 +554,13 @@ class LogReader:
                 frames, times, jpegs = [], [], []
         if jpegs:
             yield CameraBatch(np.asarray(frames, np.int64), np.asarray(times, np.int64), jpegs)
+
+
+def describe_log(path: str | Path) -> str | None:
+    """``"a workbench log of simulation 'x'"`` when ``path`` is one, else None (for the
+    overwrite guard, :func:`workbench.io.atomic.guard_overwrite`)."""
+    try:
+        with LogReader(path) as log:
+            return f"a workbench log of simulation '{log.simulation().name}'"
+    except (LogFormatError, OSError):
+        return None

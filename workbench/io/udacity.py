@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import calendar
 import csv
+import math
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
@@ -92,7 +93,26 @@ class UdacityLog:
     t_ns: list[int] = field(default_factory=list)
     timestamp_source: str = ""
     skipped_images: list[str] = field(default_factory=list)
+    skipped_lines: list[int] = field(default_factory=list)  # CSV lines of ``skipped_images``
     first_row: dict[str, str] = field(default_factory=dict)
+
+    def session(self, start: int, end: int) -> UdacityLog:
+        """The rows ``start:end`` as a log of their own (one recording session), with the
+        skipped images of its lines."""
+        rows = self.rows[start:end]
+        first, last = rows[0].line, rows[-1].line
+        skipped = [
+            (name, line)
+            for name, line in zip(self.skipped_images, self.skipped_lines, strict=True)
+            if first <= line <= last
+        ]
+        return replace(
+            self,
+            rows=rows,
+            t_ns=[],
+            skipped_images=[name for name, _ in skipped],
+            skipped_lines=[line for _, line in skipped],
+        )
 
 
 def find_csv(source: str | Path) -> Path:
@@ -195,6 +215,20 @@ def _parse_bool(text: str, where: str) -> bool:
     raise LogFormatError(f"{where}: expected 0/1 or true/false for 'crashed', got {text!r}")
 
 
+def _refuse_other_delimiter(csv_path: Path, first_row: list[str]) -> None:
+    """A CSV written with ``;`` (a spreadsheet in a locale with decimal commas) reads as one
+    field per line; say so instead of "unknown columns"."""
+    if len(first_row) == 1:
+        for delimiter in (";", "\t", "|"):
+            if first_row[0].count(delimiter) >= 2:
+                shown = "tab" if delimiter == "\t" else f"'{delimiter}'"
+                raise LogFormatError(
+                    f"{csv_path}: line 1: the fields are separated by {shown}, expected commas "
+                    "(a spreadsheet's export in a locale with decimal commas?); save it as a "
+                    "comma-separated CSV"
+                )
+
+
 def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -> UdacityLog:
     """Parse a Udacity ``driving_log.csv`` (see the module docstring for what it accepts)."""
     csv_path = find_csv(source)
@@ -209,6 +243,7 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
     numbered = [(i + 1, row) for i, row in enumerate(lines) if any(cell.strip() for cell in row)]
     if not numbered:
         raise LogFormatError(f"{csv_path}: empty CSV, expected a header and at least one row")
+    _refuse_other_delimiter(csv_path, numbered[0][1])
     variant, header, columns = detect_variant(numbered[0][1], str(csv_path))
     body = numbered[1:] if header else numbered
     if not body:
@@ -248,6 +283,7 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
                     "(use --skip-missing-images to ingest the frames that exist)"
                 )
             log.skipped_images.append(name)
+            log.skipped_lines.append(line)
             continue
         log.rows.append(
             UdacityRow(line=line, image=image, image_name=name, values=values, crashed=crashed)
@@ -259,18 +295,19 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
     return log
 
 
-def frame_timestamps(log: UdacityLog, fps: float | None) -> tuple[list[int], str]:
-    """Timestamps (ns since the first frame) of every row, and where they came from.
+DEFAULT_SESSION_GAP_S = 10.0
+"""A forward jump of more than this many seconds between two frames starts a new session."""
 
-    Image names first, then the ``time`` column, then ``fps``; timestamps must strictly increase.
-    """
+
+def absolute_timestamps(log: UdacityLog, fps: float | None) -> tuple[list[int], str]:
+    """Timestamps (ns, on the clock of their source) of every row, and where they came from:
+    image names first, then the ``time`` column, then ``fps`` (not yet checked for order)."""
     from_names = [timestamp_from_name(row.image_name) for row in log.rows]
     if all(t is not None for t in from_names):
-        absolute = [int(t) for t in from_names if t is not None]
-        source = "image file names"
-    elif all("time" in row.values for row in log.rows):
+        return [int(t) for t in from_names if t is not None], "image file names"
+    if all("time" in row.values for row in log.rows):
         seconds = [row.values["time"] for row in log.rows]
-        absolute = []
+        absolute: list[int] = []
         start = 0
         while start < len(seconds):  # spread the frames of each whole second evenly
             end = start
@@ -279,26 +316,81 @@ def frame_timestamps(log: UdacityLog, fps: float | None) -> tuple[list[int], str
             count = end - start
             absolute.extend(int(round((seconds[start] + j / count) * 1e9)) for j in range(count))
             start = end
-        source = "time column"
-    elif fps is not None:
-        if fps <= 0:
-            raise UsageError(f"--fps must be positive, got {fps}")
-        absolute = [int(round(i * 1e9 / fps)) for i in range(len(log.rows))]
-        source = f"--fps {fps:g}"
-    else:
-        raise UsageError(
-            f"{log.csv_path}: the image names carry no timestamp and there is no 'time' column; "
-            "give the frame rate with --fps"
-        )
+        return absolute, "time column"
+    if fps is not None:
+        if not math.isfinite(fps) or fps <= 0:
+            raise UsageError(f"--fps must be a finite positive number, got {fps}")
+        return [int(round(i * 1e9 / fps)) for i in range(len(log.rows))], f"--fps {fps:g}"
+    raise UsageError(
+        f"{log.csv_path}: the image names carry no timestamp and there is no 'time' column; "
+        "give the frame rate with --fps"
+    )
+
+
+def session_starts(
+    log: UdacityLog, absolute: list[int], source: str, gap_s: float = DEFAULT_SESSION_GAP_S
+) -> list[int]:
+    """Rows where a recording session starts: the first, and each whose timestamp goes back or
+    jumps forward by more than ``gap_s`` seconds (a CSV the simulator appended a second
+    recording to). Within a session timestamps must strictly increase.
+
+    Raises:
+        LogFormatError: two consecutive frames with the same timestamp (names both lines).
+    """
+    starts = [0]
     for i in range(1, len(absolute)):
-        if absolute[i] <= absolute[i - 1]:
-            row, previous = log.rows[i], log.rows[i - 1]
-            raise LogFormatError(
-                f"{log.csv_path}: line {row.line}: timestamp from the {source} "
-                f"({row.image_name}) does not increase after line {previous.line} "
-                f"({previous.image_name}); "
-                "expected frames in time order"
+        step = absolute[i] - absolute[i - 1]
+        if step == 0:
+            raise _order_error(log, i, source, "does not increase after")
+        if step < 0 or step > gap_s * 1e9:
+            starts.append(i)
+    return starts
+
+
+def _order_error(
+    log: UdacityLog, i: int, source: str, what: str, detail: str = "", hint: str = ""
+) -> LogFormatError:
+    row, previous = log.rows[i], log.rows[i - 1]
+    return LogFormatError(
+        f"{log.csv_path}: line {row.line}: timestamp from the {source} ({row.image_name}) "
+        f"{what} line {previous.line} ({previous.image_name}){detail}; expected frames in time "
+        f"order{hint}"
+    )
+
+
+def frame_timestamps(
+    log: UdacityLog, fps: float | None, session_gap_s: float = DEFAULT_SESSION_GAP_S
+) -> tuple[list[int], str]:
+    """Timestamps (ns since the first frame) of every row of a one-session log, and where they
+    came from (see :func:`absolute_timestamps`).
+
+    Raises:
+        LogFormatError: timestamps that do not increase, or a second recording session (a step
+            back, or a jump forward of more than ``session_gap_s``): names its first line and
+            suggests ``--split-sessions``.
+    """
+    absolute, source = absolute_timestamps(log, fps)
+    starts = session_starts(log, absolute, source, session_gap_s)
+    if len(starts) > 1:
+        i = starts[1]
+        line = log.rows[i].line
+        step = (absolute[i] - absolute[i - 1]) / 1e9
+        hint = (
+            f"; a second recording session seems to start at line {line}: pass "
+            "--split-sessions to write one log per session"
+        )
+        if step < 0:
+            raise _order_error(
+                log, i, source, "does not increase after", f", {-step:.3f} s earlier", hint
             )
+        raise _order_error(
+            log,
+            i,
+            source,
+            "jumps forward after",
+            f" by {step:.1f} s, more than --session-gap {session_gap_s:g} s",
+            hint + ", or a larger --session-gap to keep one log",
+        )
     first = absolute[0]
     return [t - first for t in absolute], source
 
@@ -323,6 +415,56 @@ def read_image(log: UdacityLog, row: UdacityRow) -> bytes:
 def image_format(data: bytes) -> str:
     """``png`` or ``jpeg`` from the magic bytes (of an image :func:`check_image_bytes` passed)."""
     return "png" if data[:4] == b"\x89PNG" else "jpeg"
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None when
+    the header cannot be found (the decoder will then say what is wrong)."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte before a marker
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length field
+            i += 2
+            continue
+        # SOF0..SOF15 carry the size; C4 (DHT), C8 (JPG) and CC (DAC) share the range
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            height = int.from_bytes(data[i + 5 : i + 7], "big")
+            return int.from_bytes(data[i + 7 : i + 9], "big"), height
+        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+    return None
+
+
+class FrameSizeCheck:
+    """Every frame of a log must have the size of the first: a smaller image in a recording
+    (a stray thumbnail) would otherwise fail much later, in ``score``, naming no frame."""
+
+    def __init__(self, log: UdacityLog) -> None:
+        self.log = log
+        self.size: tuple[int, int] | None = None
+        self.first: UdacityRow | None = None
+
+    def __call__(self, row: UdacityRow, data: bytes) -> None:
+        size = image_size(data)
+        if size is None:
+            return
+        if self.size is None:
+            self.size, self.first = size, row
+            return
+        if size != self.size:
+            assert self.first is not None
+            raise LogFormatError(
+                f"{self.log.csv_path}: line {row.line}: image {row.image_name} is "
+                f"{size[0]}x{size[1]} pixels, but the recording's frames are "
+                f"{self.size[0]}x{self.size[1]} (line {self.first.line}, "
+                f"{self.first.image_name}); every frame of a log must have the same size"
+            )
 
 
 def check_image_bytes(data: bytes, where: str) -> None:
