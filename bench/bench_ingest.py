@@ -72,7 +72,9 @@ def main() -> None:
         for _ in range(args.repeats):  # interleaved so that machine noise hits both alike
             bare_times.append(bare_write(root / "bare.mcap", jpegs))
             start = time.perf_counter()
-            ingest_udacity(folder, root / "ingest.mcap", UdacityIngestConfig(force=True), quiet=True)
+            # force: each repeat replaces the log of the one before
+            config = UdacityIngestConfig(force=True)
+            ingest_udacity(folder, root / "ingest.mcap", config, quiet=True)
             ingest_times.append(time.perf_counter() - start)
         bare, ingest = statistics.median(bare_times), statistics.median(ingest_times)
         size = sum(len(j) for j in jpegs) / len(jpegs) / 1e3
