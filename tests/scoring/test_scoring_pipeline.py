@@ -216,7 +216,7 @@ def test_cli_unknown_scorer_lists_the_known_ones(tiny_log, tmp_path):
     result = CliRunner().invoke(
         app, ["score", str(tiny_log), "--scorer", "magic", "--out", str(tmp_path)]
     )
-    assert result.exit_code == 1
+    assert result.exit_code == 2  # a usage error: the name was typed wrong
     assert (
         "unknown scorer 'magic'" in result.output
         and "deep_ensemble, mc_dropout, selforacle, thirdeye" in result.output

@@ -26,7 +26,7 @@ import numpy as np
 from workbench import __version__
 from workbench.errors import UsageError, WorkbenchError
 from workbench.io import channels
-from workbench.io.atomic import sha256_file
+from workbench.io.atomic import locked, sha256_file
 from workbench.io.derived import ScoreChannel, read_scorer_records, write_derived_log
 from workbench.progress import progress_bar
 from workbench.resources import portable_model_name
@@ -192,8 +192,7 @@ class _Plan:
     n_frames: int
     compute: list[ScorerSpec]
     skipped: list[str]
-    kept: list[str]  # labels to copy from the existing output
-    existing: Path | None
+    kept: list[str]  # labels the existing output holds that this run does not recompute
 
 
 def output_path(source: Path, options: ScoreOptions) -> Path:
@@ -222,7 +221,9 @@ def _plan(
             f"{source}: the output would overwrite the input; choose another --out folder"
         )
     with LogReader(source) as log:
-        n_frames = log.require(channels.CAMERA).message_count
+        # frames out of time order would give a derived log that no reader accepts: refuse
+        # them now, naming the frame, rather than after the scoring
+        n_frames = len(log.camera_times())
     source_sha = sha256_file(source)
     existing = read_scorer_records(output) if output.exists() else {}
     # an output made from another version of the source is replaced entirely
@@ -242,8 +243,7 @@ def _plan(
             compute.append(spec)
     requested = {label for spec in specs for label in spec.output_labels().values()}
     kept = [label for label in existing if label not in requested or label in skipped]
-    previous = output if existing else None
-    return _Plan(source, output, source_sha, n_frames, compute, skipped, sorted(kept), previous)
+    return _Plan(source, output, source_sha, n_frames, compute, skipped, sorted(kept))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -270,17 +270,32 @@ def score_channels(run: ScorerRun) -> list[ScoreChannel]:
     return result
 
 
-def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> None:
-    """Write the derived log (or sidecar) of one input atomically."""
-    write_derived_log(
-        plan.source,
-        plan.output,
-        [channel for run in runs for channel in score_channels(run)],
-        source_sha256=plan.source_sha256,
-        scores_only=scores_only,
-        kept=plan.kept,
-        previous=plan.existing,
-    )
+def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> list[str]:
+    """Write the derived log (or sidecar) of one input atomically; returns the labels kept.
+
+    Under the output's advisory lock, the channels to keep are taken from the output as it is
+    *now*, not as it was when the run was planned: another ``score`` into the same folder may
+    have added a scorer meanwhile, and its channels are merged in instead of being lost.
+    """
+    new = [channel for run in runs for channel in score_channels(run)]
+    computed = {channel.label for channel in new}
+    with locked(plan.output):
+        existing = read_scorer_records(plan.output) if plan.output.exists() else {}
+        kept = sorted(
+            label
+            for label, record in existing.items()
+            if label not in computed and record.get("source_sha256") == plan.source_sha256
+        )
+        write_derived_log(
+            plan.source,
+            plan.output,
+            new,
+            source_sha256=plan.source_sha256,
+            scores_only=scores_only,
+            kept=kept,
+            previous=plan.output if kept else None,
+        )
+    return kept
 
 
 # ---------------------------------------------------------------------------------------------
@@ -358,15 +373,14 @@ def score_logs(
             for plan in group:
                 mine = runs[index : index + len(plan.compute)]
                 index += len(plan.compute)
-                if mine:
-                    write_output(plan, mine, options.scores_only)
+                kept = write_output(plan, mine, options.scores_only) if mine else plan.kept
                 results.append(
                     LogScoreResult(
                         source=plan.source,
                         output=plan.output,
                         n_frames=plan.n_frames,
                         computed=[lab for run in mine for lab in run.spec.output_labels().values()],
-                        kept=[label for label in plan.kept if label not in plan.skipped],
+                        kept=[label for label in kept if label not in plan.skipped],
                         skipped=plan.skipped,
                         seconds=time.perf_counter() - started,
                     )
