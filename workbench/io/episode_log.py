@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import cv2
 
-from workbench.errors import ConfigError
+from workbench.errors import OutputError
 from workbench.io import channels
 from workbench.io.mcap_log import LogWriter
 
@@ -43,7 +43,7 @@ class McapRecorder:
             bgr = cv2.cvtColor(obs.image, cv2.COLOR_RGB2BGR)
             ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
             if not ok:  # pragma: no cover - OpenCV fails only on invalid input
-                raise ConfigError(f"{log.path}: frame {obs.frame}: JPEG encoding failed")
+                raise OutputError(f"{log.path}: frame {obs.frame}: JPEG encoding failed")
             log.camera(t, jpeg.tobytes())
         log.scalar(channels.STEERING, t, steering)
         log.scalar(channels.THROTTLE, t, max(0.0, throttle))

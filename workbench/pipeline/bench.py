@@ -26,7 +26,7 @@ import numpy as np
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, ExternalToolError
 from workbench.io.atomic import atomic_path
 
 if TYPE_CHECKING:
@@ -196,7 +196,7 @@ def _isolated(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any
     )
     if done.returncode != 0:
         error = done.stderr.decode(errors="replace").strip()[-2000:]
-        raise ConfigError(f"bench case {case.name} failed: {error}")
+        raise ExternalToolError(f"bench case {case.name} failed: {error}")
     return json.loads(done.stdout.decode().strip().splitlines()[-1])
 
 

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.errors import ConfigError, UsageError
+from workbench.errors import ExternalToolError, UsageError
 
 LOCALHOST = "127.0.0.1"
 MODES = ("save", "spawn", "serve")
@@ -39,7 +39,7 @@ def rerun_executable() -> str:
         pass
     found = shutil.which("rerun")
     if found is None:
-        raise ConfigError(
+        raise ExternalToolError(
             "the rerun viewer executable was not found (install rerun-sdk, or set RERUN_CLI_PATH)"
         )
     return found
@@ -52,24 +52,46 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+def require_free_port(port: int, option: str) -> None:
+    """Refuse a port that something already listens on, naming it and the option that chose it
+    (the viewer would otherwise exit with nothing but its exit code).
+
+    Raises:
+        UsageError: ``port`` is taken on 127.0.0.1.
+    """
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        # as a server binds: a port in TIME_WAIT is free, one with a listener is not
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((LOCALHOST, port))
+        except OSError as error:
+            raise UsageError(
+                f"port {port} on {LOCALHOST} is already in use ({option} {port}: "
+                f"{error.strerror}); choose another with {option} N, or leave {option} out to "
+                "use a free one"
+            ) from None
+
+
 def wait_for_port(
-    port: int, timeout_s: float = 20.0, process: subprocess.Popen | None = None
+    port: int,
+    timeout_s: float = 20.0,
+    process: subprocess.Popen | None = None,
+    hint: str = "",
 ) -> None:
     """Block until something accepts connections on ``127.0.0.1:port``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if process is not None and process.poll() is not None:
-            raise ConfigError(
-                f"the rerun viewer exited with code {process.returncode} before listening on port "
-                f"{port} (no display for the native viewer? use --serve for the web viewer or "
-                "--save OUT.rrd)"
+            raise ExternalToolError(
+                f"the rerun viewer exited with code {process.returncode} before listening on "
+                f"port {port}{hint}"
             )
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
             sock.settimeout(0.2)
             if sock.connect_ex((LOCALHOST, port)) == 0:
                 return
         time.sleep(0.1)
-    raise ConfigError(
+    raise ExternalToolError(
         f"the rerun viewer did not listen on {LOCALHOST}:{port} within {timeout_s:g} s"
     )
 
@@ -111,6 +133,10 @@ def start_viewer(
     """
     if mode not in ("spawn", "serve"):
         raise UsageError(f"viewer mode must be 'spawn' or 'serve', got '{mode}'")
+    if grpc_port:
+        require_free_port(grpc_port, "--port")
+    if mode == "serve" and web_port:
+        require_free_port(web_port, "--web-port")
     grpc_port = grpc_port or free_port()
     args = [rerun_executable(), "--bind", LOCALHOST, "--port", str(grpc_port)]
     web_url = None
@@ -129,7 +155,13 @@ def start_viewer(
         stderr=subprocess.DEVNULL,
         start_new_session=mode == "spawn",
     )
-    wait_for_port(grpc_port, process=process)
+    hint = (
+        " (is one of its ports taken? choose others with --port and --web-port)"
+        if mode == "serve"
+        else " (no display for the native viewer? use --serve for the web viewer or "
+        "--save OUT.rrd)"
+    )
+    wait_for_port(grpc_port, process=process, hint=hint)
     if web_port is not None:
-        wait_for_port(web_port, process=process)
+        wait_for_port(web_port, process=process, hint=hint)
     return ViewerProcess(process, grpc_url, web_url)
