@@ -97,7 +97,8 @@ def _record_campaign(
     failures = sum(r.episode.failures for r in done.runs if r.episode)
     console.print(
         f"campaign {file}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
-        f"{done.count('replaced')} re-recorded (spec changed), {done.count('skipped')} already "
+        f"{done.count('replaced')} re-recorded (spec changed), "
+        f"{done.count('repaired')} re-recorded (unreadable), {done.count('skipped')} already "
         f"there; {failures} failures in the recorded runs; {done.seconds:.1f} s"
     )
 

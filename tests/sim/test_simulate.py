@@ -143,7 +143,7 @@ def test_cli_rejects_bad_input(tmp_path: Path) -> None:
     bad = runner.invoke(
         app, ["simulate", "--track", "monza", "--out", str(tmp_path / "x.mcap"), "-q"]
     )
-    assert bad.exit_code == 1 and "unknown track 'monza'" in bad.output
+    assert bad.exit_code == 2 and "unknown track 'monza'" in bad.output  # a bad option value
     mixed = runner.invoke(
         app, ["simulate", "--campaign", "c.toml", "--track", "lake", "--out", str(tmp_path)]
     )

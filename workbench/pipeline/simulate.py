@@ -40,7 +40,8 @@ CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
 @dataclass(frozen=True)
 class RunResult:
     """What recording one run did: ``status`` is ``recorded``, ``replaced`` (a log with another
-    spec was there) or ``skipped`` (the same spec was already recorded)."""
+    spec was there), ``repaired`` (an unreadable log was there: truncated, corrupt, foreign) or
+    ``skipped`` (the same spec was already recorded)."""
 
     name: str
     out: Path
@@ -119,14 +120,19 @@ def simulation_info(run: RunSpec, driver_name: str, driver_sha: str) -> Simulati
 def recorded_spec_hash(path: Path) -> str | None:
     """The spec hash a recorded log carries, or None when the file is missing, unreadable or
     was not written by ``simulate``."""
-    if not path.is_file():
-        return None
+    return _recorded(path)[1]
+
+
+def _recorded(path: Path) -> tuple[str, str | None]:
+    """What is at a campaign run's log: ``("missing"|"unreadable"|"log", spec hash or None)``."""
+    if not path.exists():
+        return "missing", None
     try:
         with LogReader(path) as reader:
             value = reader.simulation().extra.get("spec_hash")
     except LogFormatError:
-        return None
-    return value if isinstance(value, str) else None
+        return "unreadable", None
+    return "log", value if isinstance(value, str) else None
 
 
 def expected_frames(spec: EpisodeSpec) -> int:
@@ -251,22 +257,21 @@ def campaign_log_path(out_dir: str | Path, name: str) -> Path:
 
 
 def record_run(
-    run: RunSpec, out: Path, replaced: bool, progress: Callable[[int], None] | None = None
+    run: RunSpec, out: Path, status: str, progress: Callable[[int], None] | None = None
 ) -> RunResult:
     """Record one campaign run (the unit of work of an executor).
 
     Args:
         run: the run.
         out: its log.
-        replaced: a log with another spec was there (reported as ``replaced``).
+        status: what the result reports: ``recorded`` (no log was there), ``replaced`` (a log
+            with another spec was) or ``repaired`` (an unreadable file was).
         progress: ``advance(n_frames)`` as frames are recorded (the local executor's bar).
     """
     ticks = _Ticks(expected_frames(run.episode), progress)
     result = simulate(run, out, on_progress=ticks, _cache=_PROCESS_DRIVERS)
     ticks.complete()
-    if replaced:
-        result = RunResult(result.name, result.out, "replaced", result.episode, result.seconds)
-    return result
+    return RunResult(result.name, result.out, status, result.episode, result.seconds)
 
 
 def simulate_campaign(
@@ -297,17 +302,18 @@ def simulate_campaign(
     out_dir = Path(out_dir)
     started = time.perf_counter()
     results: dict[int, RunResult] = {}
-    tasks: list[tuple[RunSpec, Path, bool]] = []
+    tasks: list[tuple[RunSpec, Path, str]] = []
     weights: list[int] = []
     order: list[int] = []
     for i, run in enumerate(runs):
         out = campaign_log_path(out_dir, run.name)
         name, sha = _PROCESS_DRIVERS.identity(run)
-        was_there = out.exists()
-        if not force and was_there and recorded_spec_hash(out) == _digest(run, name, sha):
+        there, spec_hash = _recorded(out)
+        if not force and there == "log" and spec_hash == _digest(run, name, sha):
             results[i] = RunResult(run.name, out, "skipped")
             continue
-        tasks.append((run, out, was_there))
+        status = {"missing": "recorded", "unreadable": "repaired", "log": "replaced"}[there]
+        tasks.append((run, out, status))
         weights.append(expected_frames(run.episode))
         order.append(i)
     with progress_bar(
