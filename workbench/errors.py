@@ -33,6 +33,11 @@ class ExternalToolError(WorkbenchError):
     failed."""
 
 
+class InputError(WorkbenchError):
+    """An input is sound but not what the command needs (an anomalous log given to train on
+    nominal driving)."""
+
+
 class LogFormatError(WorkbenchError):
     """A log (MCAP, CSV, image) is malformed, truncated or foreign."""
 

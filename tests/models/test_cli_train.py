@@ -31,5 +31,5 @@ def test_train_dave2_reports_a_bad_mutant_without_traceback(tmp_path):
     result = runner.invoke(
         app, ["train", "dave2", str(log), "--out", str(tmp_path / "m"), "--mutant", "oops:1"]
     )
-    assert result.exit_code == 1
+    assert result.exit_code == 2  # a usage error: a bad --mutant value
     assert "unknown mutation operator" in result.output and "Traceback" not in result.output

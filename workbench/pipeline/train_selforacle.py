@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, InputError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
 from workbench.io.mcap_log import LogReader
@@ -68,7 +68,7 @@ def train_selforacle_from_logs(
         with LogReader(path) as log:
             info = log.simulation()
             if info.role != "nominal":
-                raise ConfigError(
+                raise InputError(
                     f"{path}: role '{info.role}'; SelfOracle trains on nominal logs only"
                 )
             count = 0
