@@ -34,9 +34,9 @@ def info(
         sim = summary.simulation
         console.print(f"[bold]{summary.path}[/]  ({summary.size_bytes / 1e6:.2f} MB)")
         console.print(
-            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  role {sim['role']}  "
-            f"origin {sim['origin']}  track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
-            f"model {sim['driving_model'] or '-'}"
+            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  "
+            f"role {sim['role']}  origin {sim['origin']}  track {sim['track'] or '-'}  "
+            f"condition {sim['condition'] or '-'}  model {sim['driving_model'] or '-'}"
         )
         onsets = summary.failure_onset_frames
         where = (
@@ -54,7 +54,8 @@ def info(
         console.print(table)
         for label, record in summary.scorers.items():
             console.print(
-                f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}"
+                f"  scorer [magenta]{label}[/]: {record.get('scorer')} "
+                f"{json.dumps(record.get('config', {}))}"
             )
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output
+from workbench.io.images import CameraBatch, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
 PROFILE = "workbench"
@@ -29,27 +30,6 @@ _JSON_SCHEMAS = (
     channels.CONDITION_SCHEMA,
     channels.SCORE_SCHEMA,
 )
-
-
-def _image_descriptor() -> tuple[type, bytes]:
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-    from google.protobuf.descriptor_pb2 import FileDescriptorSet
-
-    # The schema of a protobuf channel is a FileDescriptorSet of the message's file and
-    # everything it imports (google/protobuf/timestamp.proto here).
-    fds = FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(file_descriptor: Any) -> None:
-        for dep in file_descriptor.dependencies:
-            add(dep)
-        if file_descriptor.name in seen:
-            return
-        seen.add(file_descriptor.name)
-        file_descriptor.CopyToProto(fds.file.add())
-
-    add(CompressedImage.DESCRIPTOR.file)
-    return CompressedImage, fds.SerializeToString()
 
 
 class LogWriter:
@@ -127,7 +107,7 @@ class LogWriter:
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        cls, descriptor = _image_descriptor()
+        cls, descriptor = image_descriptor()
         self._image_cls = cls
         return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
@@ -252,47 +232,6 @@ class TopicInfo:
     message_count: int
 
 
-@dataclass
-class CameraBatch:
-    """A batch of camera frames in log order: ``frame`` indexes, timestamps and JPEG bytes."""
-
-    frame: np.ndarray  # (B,) int64, index of the frame in the whole log
-    t_ns: np.ndarray  # (B,) int64
-    jpeg: list[bytes]
-
-    def decode(self, where: str = "") -> np.ndarray:
-        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
-        return np.stack(
-            [
-                decode_jpeg(data, f"{where} frame {int(i)}")
-                for i, data in zip(self.frame, self.jpeg, strict=True)
-            ]
-        )
-
-
-def decode_jpeg(data: bytes, where: str) -> np.ndarray:
-    """JPEG (or PNG) bytes -> ``(H, W, 3)`` RGB uint8, or :class:`LogFormatError` naming ``where``."""
-    import cv2
-
-    buffer = np.frombuffer(data, dtype=np.uint8)
-    image = cv2.imdecode(buffer, cv2.IMREAD_COLOR) if buffer.size else None
-    if image is None:
-        raise LogFormatError(
-            f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
-        )
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
-def _describe_damage(error: Exception) -> str:
-    from mcap.stream_reader import CRCValidationError
-
-    if isinstance(error, CRCValidationError):
-        return "its CRC does not match its contents"
-    if type(error).__name__ == "ZstdError":
-        return f"its zstd data cannot be decompressed ({error})"
-    return f"{type(error).__name__}: {error}"
-
-
 class LogReader:
     """Read a simulation log. Opens with the seeking reader (uses the summary and indexes, so a
     time range or one topic is read without scanning the file); a truncated or foreign file is
@@ -412,25 +351,9 @@ class LogReader:
             raise self._damage(error) from None
 
     def _damage(self, error: Exception) -> LogFormatError:
-        """The error of a failed read, naming the first damaged chunk and its time range
-        (found by reading every chunk again, which only happens after a failure)."""
-        from mcap.data_stream import ReadDataStream
-        from mcap.records import Chunk
-        from mcap.stream_reader import breakup_chunk
+        from workbench.io.log_checks import damage_error
 
-        for index in sorted(self._summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            try:
-                self._stream.seek(index.chunk_start_offset + 1 + 8)
-                breakup_chunk(Chunk.read(ReadDataStream(self._stream)), validate_crc=True)
-            except Exception as damage:  # noqa: BLE001 - the same libraries as above
-                start, end = index.message_start_time, index.message_end_time
-                return LogFormatError(
-                    f"{self.path}: damaged chunk at byte {index.chunk_start_offset} holding "
-                    f"the messages from t={start} ns to t={end} ns ({start / 1e9:.3f} s to "
-                    f"{end / 1e9:.3f} s): {_describe_damage(damage)}; the file is corrupt "
-                    "(restore it from a copy or record it again)"
-                )
-        return LogFormatError(f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})")
+        return damage_error(self.path, self._stream, self._summary, error)
 
     def iter_json(
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
@@ -488,7 +411,8 @@ class LogReader:
                 raise SchemaError(f"{where}: expected a JSON channel with a jsonschema schema")
             if schema.name not in _JSON_SCHEMAS:
                 raise SchemaError(
-                    f"{where}: unknown schema '{schema.name}' (expected one of {', '.join(_JSON_SCHEMAS)})"
+                    f"{where}: unknown schema '{schema.name}' "
+                    f"(expected one of {', '.join(_JSON_SCHEMAS)})"
                 )
             schemas.check_embedded(schema.name, schema.data, where)
 
@@ -536,7 +460,8 @@ class LogReader:
         for schema, _channel, message in self.iter_raw([topic], start_ns, end_ns):
             if schema is None or schema.name != channels.IMAGE_SCHEMA:
                 raise SchemaError(
-                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, found {getattr(schema, 'name', None)}"
+                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, "
+                    f"found {getattr(schema, 'name', None)}"
                 )
             image = message_cls()
             try:
@@ -554,13 +479,3 @@ class LogReader:
                 frames, times, jpegs = [], [], []
         if jpegs:
             yield CameraBatch(np.asarray(frames, np.int64), np.asarray(times, np.int64), jpegs)
-
-
-def describe_log(path: str | Path) -> str | None:
-    """``"a workbench log of simulation 'x'"`` when ``path`` is one, else None (for the
-    overwrite guard, :func:`workbench.io.atomic.guard_overwrite`)."""
-    try:
-        with LogReader(path) as log:
-            return f"a workbench log of simulation '{log.simulation().name}'"
-    except (LogFormatError, OSError):
-        return None

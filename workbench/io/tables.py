@@ -146,8 +146,8 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
             else []
         )
         raise LogFormatError(
-            f"{results_dir}: no table '{name}' ({path.name} missing; tables present: "
-            f"{', '.join(present) or 'none'})"
+            f"{results_dir}: no table '{name}' ({path.name} missing; "
+            f"tables present: {', '.join(present) or 'none'})"
         )
     _check_same_run(Path(results_dir), path)
     try:

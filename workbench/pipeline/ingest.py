@@ -20,7 +20,8 @@ from workbench.errors import ConfigError, UsageError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
-from workbench.io.mcap_log import LogWriter, describe_log
+from workbench.io.log_checks import describe_log
+from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo, default_role
 from workbench.io.udacity import (
     DEFAULT_SESSION_GAP_S,
