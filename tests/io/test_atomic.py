@@ -93,14 +93,22 @@ def test_out_an_existing_folder_names_the_target_not_the_temporary(tmp_path):
     assert ".tmp" not in result.output and "Traceback" not in result.output
 
 
-def _write_in(folder: str, queue) -> None:
-    """In a child process without root's rights: try to write into ``folder``."""
+def _write_in(folder: str, queue, what: str = "file") -> None:
+    """In a child process without root's rights: try to write into ``folder`` (a file in it,
+    or results tables into the folder itself)."""
     if os.geteuid() == 0:
         os.setgid(65534)
         os.setuid(65534)
     try:
-        with atomic_output(Path(folder) / "out.mcap") as handle:
-            handle.write(b"x")
+        if what == "file":
+            with atomic_output(Path(folder) / "out.mcap") as handle:
+                handle.write(b"x")
+        else:
+            import polars as pl
+
+            from workbench.io.tables import write_results
+
+            write_results(folder, {"summary": pl.DataFrame({"x": [1]})}, {})
         queue.put("written")
     except WorkbenchError as error:
         queue.put(f"{type(error).__name__}: {error}")
@@ -108,16 +116,17 @@ def _write_in(folder: str, queue) -> None:
         queue.put(f"raw {type(error).__name__}: {error}")
 
 
-def test_a_read_only_folder_names_the_target_and_the_reason():
+@pytest.mark.parametrize("what", ["file", "results"])
+def test_a_read_only_folder_names_the_target_and_the_reason(what):
     base = Path(tempfile.mkdtemp(prefix="wb-readonly-"))
     try:
-        os.chmod(base, 0o755)  # traversable by the unprivileged child
+        os.chmod(base, 0o777)  # the unprivileged child may write beside the read-only folder
         readonly = base / "readonly"
         readonly.mkdir(mode=0o555)
         os.chmod(readonly, 0o555)
         queue = multiprocessing.get_context("fork").Queue()
         child = multiprocessing.get_context("fork").Process(
-            target=_write_in, args=(str(readonly), queue)
+            target=_write_in, args=(str(readonly), queue, what)
         )
         child.start()
         child.join(60)
@@ -128,7 +137,8 @@ def test_a_read_only_folder_names_the_target_and_the_reason():
 
         shutil.rmtree(base)
     assert message.startswith("OutputError:"), message
-    assert f"{readonly / 'out.mcap'}: cannot write" in message and "permission denied" in message
+    target = readonly / "out.mcap" if what == "file" else readonly
+    assert f"{target}: cannot write" in message and "permission denied" in message
     assert ".tmp" not in message
 
 

@@ -105,9 +105,13 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
         ) from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"{target}: cannot write into {parent} (permission denied)")
+    if folder and target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
+        raise OutputError(f"{target}: cannot write into this folder (permission denied)")
 
 
-def _write_error(target: Path, error: OSError) -> OutputError:
+def write_error(target: Path, error: OSError) -> OutputError:
+    """The :class:`OutputError` of an ``OSError`` met writing ``target`` (names the target and
+    the reason, never a temporary's name)."""
     return OutputError(f"{target}: cannot write it ({_reason(error)} in {target.parent})")
 
 
@@ -129,7 +133,7 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
     try:
         handle = open(tmp, mode)  # noqa: SIM115 - closed below on every path
     except OSError as error:
-        raise _write_error(target, error) from None
+        raise write_error(target, error) from None
     try:
         yield handle
         handle.flush()
@@ -164,7 +168,7 @@ def _replace(tmp: Path, target: Path) -> None:
     except IsADirectoryError:
         raise UsageError(f"{target}: is a folder, expected the path of a file to write") from None
     except OSError as error:
-        raise _write_error(target, error) from None
+        raise write_error(target, error) from None
 
 
 def guard_overwrite(
@@ -232,7 +236,7 @@ def locked(path: str | Path) -> Iterator[None]:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as error:
-            raise _write_error(lock, error) from None
+            raise write_error(lock, error) from None
         fcntl.flock(fd, fcntl.LOCK_EX)
         try:
             on_disk = os.stat(lock)

@@ -30,6 +30,7 @@ from workbench.io.atomic import (
     prepare_target,
     remove_orphans,
     temporary_path,
+    write_error,
 )
 
 RUN_FILE = "run.json"
@@ -70,32 +71,38 @@ def write_results(
     out = Path(out_dir)
     prepare_target(out, folder=True)
     remove_orphans(out)
-    run_id = uuid.uuid4().hex
     staging = temporary_path(out)
-    staging.mkdir()
     try:
-        for name, df in tables.items():
-            df.write_parquet(
-                staging / f"{name}.parquet", compression="zstd", metadata={RUN_ID_KEY: run_id}
-            )
-        record = {**run, RUN_ID: run_id, "tables": sorted(tables)}
-        (staging / RUN_FILE).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
-        _fsync_folder_files(staging)
-        out.mkdir(exist_ok=True)
-        # From here until the last rename the folder has no commit mark: readers refuse it.
-        (out / RUN_FILE).unlink(missing_ok=True)
-        for stale in out.glob("*.parquet"):
-            if stale.stem not in tables and _run_id_of(stale) is not None:
-                stale.unlink()
-        written = []
-        for name in tables:
-            os.replace(staging / f"{name}.parquet", out / f"{name}.parquet")
-            written.append(out / f"{name}.parquet")
-        os.replace(staging / RUN_FILE, out / RUN_FILE)
-        written.append(out / RUN_FILE)
+        staging.mkdir()
+        _write_set(out, staging, tables, run)
+    except OSError as error:
+        raise write_error(out, error) from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    return written
+    return [out / f"{name}.parquet" for name in tables] + [out / RUN_FILE]
+
+
+def _write_set(
+    out: Path, staging: Path, tables: dict[str, pl.DataFrame], run: dict[str, Any]
+) -> None:
+    """Write the set into ``staging``, then rename it into ``out``, ``run.json`` last."""
+    run_id = uuid.uuid4().hex
+    for name, df in tables.items():
+        df.write_parquet(
+            staging / f"{name}.parquet", compression="zstd", metadata={RUN_ID_KEY: run_id}
+        )
+    record = {**run, RUN_ID: run_id, "tables": sorted(tables)}
+    (staging / RUN_FILE).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
+    _fsync_folder_files(staging)
+    out.mkdir(exist_ok=True)
+    # From here until the last rename the folder has no commit mark: readers refuse it.
+    (out / RUN_FILE).unlink(missing_ok=True)
+    for stale in out.glob("*.parquet"):
+        if stale.stem not in tables and _run_id_of(stale) is not None:
+            stale.unlink()
+    for name in tables:
+        os.replace(staging / f"{name}.parquet", out / f"{name}.parquet")
+    os.replace(staging / RUN_FILE, out / RUN_FILE)
 
 
 def _fsync_folder_files(folder: Path) -> None:
