@@ -20,20 +20,26 @@ def _evaluate(logs, out: Path, *extra: str):
     return runner.invoke(app, ["evaluate", *map(str, logs), "--out", str(out), "-q", *extra])
 
 
-def _anomalous_without_off_track(tmp_path: Path) -> Path:
+def _anomalous(tmp_path: Path, name: str, a: np.ndarray, **simulation) -> Path:
+    """A 10 s anomalous log (failure at frame 70) with scores ``a`` and random ``b``."""
     rng = np.random.default_rng(3)
     return write_log(
-        tmp_path / "blind.mcap",
+        tmp_path / f"{name}.mcap",
         make_simulation(
-            name="blind",
+            name=name,
             n_frames=100,
             fps=10,
             onsets=[70],
-            scores={"a": rng.gamma(4, 0.25, 100), "b": rng.gamma(4, 0.5, 100)},
+            scores={"a": a, "b": rng.gamma(4, 0.5, 100)},
             image_shape=(4, 4),
-            off_track_channel=False,
+            **simulation,
         ),
     )
+
+
+def _anomalous_without_off_track(tmp_path: Path) -> Path:
+    a = np.random.default_rng(4).gamma(4, 0.25, 100)
+    return _anomalous(tmp_path, "blind", a, off_track_channel=False)
 
 
 def test_an_anomalous_log_without_off_track_is_an_error_naming_it(tmp_path):
@@ -66,28 +72,16 @@ def test_info_and_view_say_no_off_track_channel_not_zero_failures(tmp_path):
 
 
 def _with_nan(tmp_path: Path, frames=(5, 9, 40)) -> Path:
-    rng = np.random.default_rng(4)
-    a = rng.gamma(4, 0.25, 100) + np.where(np.arange(100) > 55, 5.0, 0.0)
+    a = np.random.default_rng(4).gamma(4, 0.25, 100) + np.where(np.arange(100) > 55, 5.0, 0.0)
     a[list(frames)] = np.nan
-    return write_log(
-        tmp_path / "nan.mcap",
-        make_simulation(
-            name="nanny",
-            n_frames=100,
-            fps=10,
-            onsets=[70],
-            off_track_frames=5,
-            scores={"a": a, "b": rng.gamma(4, 0.5, 100)},
-            image_shape=(4, 4),
-        ),
-    )
+    return _anomalous(tmp_path, "nanny", a, off_track_frames=5)
 
 
 def test_a_nan_score_is_refused_naming_log_scorer_and_frame(tmp_path):
     logs = [*_logs(tmp_path), _with_nan(tmp_path)]
     result = _evaluate(logs, tmp_path / "res")
     assert result.exit_code == 1, result.output
-    assert f"{tmp_path / 'nan.mcap'}: scorer 'a': frame 5 has a NaN score" in result.output
+    assert f"{tmp_path / 'nanny.mcap'}: scorer 'a': frame 5 has a NaN score" in result.output
     assert "3 frame(s) in all" in result.output and "--drop-nan" in result.output
 
 

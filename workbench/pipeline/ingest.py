@@ -31,6 +31,7 @@ from workbench.io.udacity import (
     read_udacity_log,
     session_starts,
 )
+from workbench.names import repeated
 from workbench.progress import progress_bar
 
 
@@ -258,8 +259,7 @@ def ingest_recordings(
             t_ns, timestamp_source = frame_timestamps(log, config.fps, config.session_gap_s)
             info = _simulation_info(log, config, timestamp_source, name)
             plans.append(_Planned(log, t_ns, _with_measured_fps(info, t_ns), out / f"{name}.mcap"))
-    names = [p.out.name for p in plans]
-    clashes = sorted({n for n in names if names.count(n) > 1})
+    clashes = repeated([p.out.name for p in plans])
     if clashes:
         raise UsageError(
             f"recordings with the same name would write the same log: {', '.join(clashes)} "
