@@ -158,8 +158,7 @@ def start_viewer(
     hint = (
         " (is one of its ports taken? choose others with --port and --web-port)"
         if mode == "serve"
-        else " (no display for the native viewer? use --serve for the web viewer or "
-        "--save OUT.rrd)"
+        else " (no display for the native viewer? use --serve for the web viewer or --save OUT.rrd)"
     )
     wait_for_port(grpc_port, process=process, hint=hint)
     if web_port is not None:
