@@ -63,3 +63,18 @@ def test_a_busy_viewer_port_names_the_port_and_how_to_pick_another(scored_log):
             assert f"port {port} on 127.0.0.1 is already in use ({option} {port}" in result.output
             assert f"choose another with {option} N" in result.output
             assert "display" not in result.output
+
+
+@pytest.mark.parametrize("value", ["nan", "inf"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["evaluate", "{log}", "--out", "{tmp}/r", "--protocol", "icst2024"],
+        ["simulate", "--duration", "0.5", "--out", "{tmp}/s.mcap", "-q"],
+    ],
+)
+def test_fps_nan_and_inf_are_usage_errors_everywhere(scored_log, tmp_path, args, value):
+    argv = [a.format(log=scored_log, tmp=tmp_path) for a in args] + ["--fps", value]
+    result = runner.invoke(app, argv)
+    assert result.exit_code == 2, result.output
+    assert "fps must be a finite number > 0" in result.output

@@ -70,8 +70,8 @@ class EvaluationConfig:
                 )
         if len(set(self.ttfs)) != len(self.ttfs):
             raise ConfigError(f"times to failure repeat: {self.ttfs}")
-        if self.fps is not None and not self.fps > 0:
-            raise ConfigError(f"fps must be > 0, got {self.fps}")
+        if self.fps is not None and not 0 < self.fps < float("inf"):
+            raise ConfigError(f"fps must be a finite number > 0, got {self.fps}")
         get_protocol(self.protocol).check_config(self)
         if self.window_s <= 0:
             raise ConfigError(f"window_s must be > 0, got {self.window_s}")

@@ -69,8 +69,8 @@ class EpisodeSpec:
     jpeg_quality: int = 90
 
     def __post_init__(self) -> None:
-        if not self.fps > 0:
-            raise ConfigError(f"episode: fps must be > 0, got {self.fps}")
+        if not 0 < self.fps < float("inf"):
+            raise ConfigError(f"episode: fps must be a finite number > 0, got {self.fps}")
         if self.duration_s is None and not self.laps > 0:
             raise ConfigError(f"episode: laps must be > 0, got {self.laps}")
         if self.duration_s is not None and not self.duration_s > 0:
