@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, failure_count, guarded
 
 if TYPE_CHECKING:
     from workbench.pipeline.view import RecordingSummary
@@ -126,7 +126,7 @@ def _describe(rec: RecordingSummary, confidence: float) -> str:
     )
     return (
         f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
-        f"{rec.failures} failures, thresholds @ {confidence:g}: {thresholds}; "
+        f"{failure_count(rec.failures)}, thresholds @ {confidence:g}: {thresholds}; "
         f"alarms started: {alarms}; "
         f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"
     )

@@ -246,13 +246,19 @@ class LogReader:
             raise LogFormatError(f"{self.path}: no such file")
         if self.path.is_dir():
             raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
-        self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        try:
+            self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as error:
+            raise LogFormatError(f"{self.path}: cannot read ({error.strerror})") from None
         try:
             head = self._stream.read(8)
+            if not head:
+                raise LogFormatError(f"{self.path}: empty file (0 bytes), expected an MCAP log")
             if head != b"\x89MCAP0\r\n":
                 raise LogFormatError(f"{self.path}: not an MCAP file (bad magic {head!r})")
             self._stream.seek(0)
-            self._reader = make_reader(self._stream)
+            # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
+            self._reader = make_reader(self._stream, validate_crcs=True)
             self._summary = self._reader.get_summary()
         except LogFormatError:
             self._stream.close()
@@ -337,16 +343,17 @@ class LogReader:
         end_ns: int | None = None,
     ) -> Iterator[tuple[Any, Any, Any]]:
         """(schema, channel, message) in log-time order, without decoding."""
-        from mcap.exceptions import McapError
-
         try:
             yield from self._reader.iter_messages(
                 topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             )
-        except (McapError, EOFError, ValueError) as error:
-            raise LogFormatError(
-                f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})"
-            ) from None
+        except Exception as error:  # noqa: BLE001 - zstandard, mcap, struct raise their own
+            raise self._damage(error) from None
+
+    def _damage(self, error: Exception) -> LogFormatError:
+        from workbench.io.log_checks import damage_error
+
+        return damage_error(self.path, self._stream, self._summary, error)
 
     def iter_json(
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
