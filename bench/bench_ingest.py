@@ -72,14 +72,17 @@ def main() -> None:
         for _ in range(args.repeats):  # interleaved so that machine noise hits both alike
             bare_times.append(bare_write(root / "bare.mcap", jpegs))
             start = time.perf_counter()
-            ingest_udacity(folder, root / "ingest.mcap", UdacityIngestConfig(), quiet=True)
+            # force: each repeat replaces the log of the one before
+            config = UdacityIngestConfig(force=True)
+            ingest_udacity(folder, root / "ingest.mcap", config, quiet=True)
             ingest_times.append(time.perf_counter() - start)
         bare, ingest = statistics.median(bare_times), statistics.median(ingest_times)
         size = sum(len(j) for j in jpegs) / len(jpegs) / 1e3
         print(f"frames: {args.frames} (mean JPEG {size:.1f} KB), repeats: {args.repeats}")
         print(f"bare mcap write : {args.frames / bare:9.0f} frames/s")
         print(
-            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  (CSV + files + protobuf + 6 scalar channels)"
+            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  "
+            "(CSV + files + protobuf + 6 scalar channels)"
         )
         print(f"ratio ingest/bare: {bare / ingest:.2f} (target >= 0.50)")
 

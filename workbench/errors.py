@@ -1,8 +1,12 @@
 """One error hierarchy for the whole workbench.
 
-The library raises these; the CLI prints the message and exits 1 (2 for usage errors)
-without a traceback unless ``--debug``. Messages say what was expected, what was found
-and where (file, topic, row, frame).
+The library raises these; the CLI prints the message without a traceback unless ``--debug``
+and exits with the error's ``exit_code``. The rule: **2** when the request is wrong (an option
+or its value, a number out of range, an unknown scorer, a configuration or campaign setting, an
+output that cannot be used as given), **1** when the data or the machine is (a log, CSV, image,
+model or results folder that is malformed or missing, a folder that cannot be written, a tool
+that failed). Messages say what was expected, what was found and where (file, topic, row,
+frame).
 """
 
 from __future__ import annotations
@@ -20,6 +24,20 @@ class UsageError(WorkbenchError):
     exit_code = 2
 
 
+class OutputError(WorkbenchError):
+    """An output cannot be written (no permission, no space, a path that cannot be created)."""
+
+
+class ExternalToolError(WorkbenchError):
+    """A program the workbench runs (the rerun viewer, a benchmark subprocess) is missing or
+    failed."""
+
+
+class InputError(WorkbenchError):
+    """An input is sound but not what the command needs (an anomalous log given to train on
+    nominal driving)."""
+
+
 class LogFormatError(WorkbenchError):
     """A log (MCAP, CSV, image) is malformed, truncated or foreign."""
 
@@ -27,9 +45,18 @@ class LogFormatError(WorkbenchError):
 class MissingChannelError(LogFormatError):
     """A log lacks a topic that the operation needs."""
 
-    def __init__(self, path: object, topic: str, available: list[str] | tuple[str, ...] = ()):
+    def __init__(
+        self,
+        path: object,
+        topic: str,
+        available: list[str] | tuple[str, ...] = (),
+        why: str = "",
+    ):
         listed = ", ".join(sorted(available)) or "none"
-        super().__init__(f"{path}: no messages on topic '{topic}' (topics present: {listed})")
+        because = f"; {why}" if why else ""
+        super().__init__(
+            f"{path}: no messages on topic '{topic}' (topics present: {listed}){because}"
+        )
         self.path = path
         self.topic = topic
 
@@ -39,7 +66,9 @@ class SchemaError(LogFormatError):
 
 
 class UnknownScorerError(WorkbenchError):
-    """A scorer name that is not in the registry."""
+    """A scorer name that is not in the registry (a usage error: the name was typed)."""
+
+    exit_code = 2
 
     def __init__(self, name: str, available: list[str] | tuple[str, ...]):
         super().__init__(
@@ -57,7 +86,10 @@ class ModelError(WorkbenchError):
 
 
 class ConfigError(WorkbenchError):
-    """A configuration value is out of range or inconsistent."""
+    """A configuration value is out of range or inconsistent (a usage error: options, campaign
+    files and configuration objects are what the user asked for)."""
+
+    exit_code = 2
 
 
 class PackageDataError(WorkbenchError):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -74,7 +74,8 @@ class ViewRequest:
         if self.mode == "save":
             if self.out is not None and self.out.suffix == ".rrd" and len(self.logs) > 1:
                 raise UsageError(
-                    f"view: {len(self.logs)} logs make one .rrd each; --save takes a folder, got '{self.out}'"
+                    f"view: {len(self.logs)} logs make one .rrd each; "
+                    f"--save takes a folder, got '{self.out}'"
                 )
             if self.out is not None and self.out.suffix and self.out.suffix != ".rrd":
                 raise UsageError(f"view: --save takes an .rrd file or a folder, got '{self.out}'")
@@ -82,7 +83,8 @@ class ViewRequest:
             raise UsageError("view: --save, --spawn and --serve exclude each other")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
             raise UsageError(
-                f"view: --results {self.results}: no thresholds.parquet in it (run `workbench evaluate` first)"
+                f"view: --results {self.results}: no thresholds.parquet in it "
+                "(run `workbench evaluate` first)"
             )
 
 
@@ -97,7 +99,7 @@ class RecordingSummary:
     frames: int
     images: int
     attention_images: dict[str, int]
-    failures: int
+    failures: int | None  # None: the log has no off-track channel (failures unknown)
     alarm_starts: dict[str, int]
     thresholds: dict[str, Threshold]
     half_width_m: float
@@ -217,7 +219,8 @@ def resolve_thresholds(
                 continue
             if not nominal:
                 notes.append(
-                    f"no thresholds for benchmark '{benchmark}': give --results DIR or its nominal logs"
+                    f"no thresholds for benchmark '{benchmark}': "
+                    "give --results DIR or its nominal logs"
                 )
                 by_benchmark[benchmark] = {}
                 continue
@@ -266,7 +269,8 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
     unknown = [label for label in selected if label not in present]
     if unknown:
         raise UsageError(
-            f"view: --scorers {', '.join(unknown)}: not in the logs given (scorers present: {', '.join(present) or 'none'})"
+            f"view: --scorers {', '.join(unknown)}: not in the logs given "
+            f"(scorers present: {', '.join(present) or 'none'})"
         )
     result = []
     for table in tables:
@@ -280,14 +284,7 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
                 or c.startswith(channels.score_column(label) + ":")
             )
         ]
-        result.append(
-            FrameTable(
-                df=table.df.drop(drop),
-                simulation=table.simulation,
-                scorers=table.scorers,
-                path=table.path,
-            )
-        )
+        result.append(replace(table, df=table.df.drop(drop)))
     return result
 
 
@@ -333,7 +330,7 @@ def _log_one(
         frames=logged.frames,
         images=logged.images,
         attention_images=logged.attention_images,
-        failures=logged.onsets,
+        failures=logged.onsets if table.has_off_track else None,
         alarm_starts=logged.alarm_starts,
         thresholds=thresholds,
         half_width_m=logged.half_width_m,
@@ -365,7 +362,8 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise UsageError(
-            f"view: several logs hold the same simulation name ({', '.join(duplicates)}); one recording per simulation"
+            f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "
+            "one recording per simulation"
         )
     per_table, notes = resolve_thresholds(tables, request)
     labels = sorted({label for t in tables for label in t.score_labels})
