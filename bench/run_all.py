@@ -21,6 +21,7 @@ BENCHMARKS = [
     ("bench_sim.py", ["--frames", "100"]),
     ("bench_train.py", ["--batches", "3"]),
     ("bench_scorers.py", ["--quick"]),
+    ("bench_thirdeye.py", ["--batch", "8", "--rounds", "1"]),
     ("bench_evaluation.py", ["--repeat", "1"]),
     ("bench_view.py", ["--frames", "300"]),
 ]
