@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -117,46 +119,102 @@ def test_mc_dropout_shares_conv1_and_draws_fresh_masks_per_sample():
     assert len(np.unique(predictions[0])) == 16  # no two samples share their masks
 
 
-def test_mc_dropout_masks_drop_the_configured_fraction():
-    from workbench.scoring.mc_dropout import PerFrameDropout
-    from workbench.scoring.seeding import frame_generator
+def masks_of(dropout, frames, per_frame, layers=1):
+    """The keep masks ``(layers, frames, per_frame)`` the dropout draws for frames 0..frames."""
+    dropout.start(seed=0, first_frame=0, frames=frames)
+    return np.stack([dropout.keep(per_frame) for _ in range(layers)])
 
+
+def test_mc_dropout_masks_drop_the_configured_fraction_exactly_to_16_bits():
+    from workbench.scoring.mc_dropout import PerFrameDropout
+
+    for rate in (0.05, 0.25, 0.5):
+        dropout = PerFrameDropout(rate)
+        assert abs(dropout.rate - rate) <= 2**-17 and dropout.scale == 1 / (1 - dropout.rate)
+        keep = masks_of(dropout, frames=2, per_frame=400_000)
+        for row in keep[0]:  # each frame's stream drops its own share: 4 sigma of a binomial
+            assert abs((1 - row.mean()) - dropout.rate) < 4 * np.sqrt(rate * (1 - rate) / 4e5)
     dropout = PerFrameDropout(0.25)
-    dropout.generators = [frame_generator(0, 0), frame_generator(0, 1)]
-    dropout.rows_per_frame = 1
+    dropout.start(seed=0, first_frame=0, frames=2)
     out = dropout(torch.ones(2, 100_000))
-    for row in out:  # each frame's generator drops its own quarter
-        assert abs((row == 0).float().mean().item() - 0.25) < 0.01
     assert set(out.unique().tolist()) == {0.0, 1.0}  # the 1 / (1 - rate) scale lives in the weights
+    with pytest.raises(ConfigError, match="16-bit"):
+        PerFrameDropout(1e-6)
+
+
+def test_mc_dropout_masks_are_independent_across_samples_frames_and_layers():
+    from workbench.scoring.mc_dropout import PerFrameDropout
+
+    rate, samples, features = 0.3, 8, 20_000
+    keep = masks_of(PerFrameDropout(rate), frames=3, per_frame=samples * features, layers=2)
+    drop = ~keep.reshape(2, 3, samples, features)
+    tolerance = 4 * np.sqrt(rate**2 * (1 - rate**2) / features)  # 4 sigma of a joint rate
+    pairs = [
+        (drop[0, 0, 0], drop[0, 0, 1]),  # two samples of one frame
+        (drop[0, 0, 0], drop[0, 1, 0]),  # the same sample of two frames
+        (drop[0, 2, 5], drop[1, 2, 5]),  # one sample in two layers
+    ]
+    for a, b in pairs:  # dropped together as often as independent draws would be
+        assert abs((a & b).mean() - rate**2) < tolerance
+    assert not (drop[0, 0, 0] == drop[0, 0, 1]).all()
+
+
+def test_mc_dropout_masks_depend_only_on_seed_frame_and_layer():
+    from workbench.scoring.mc_dropout import PerFrameDropout
+
+    dropout = PerFrameDropout(0.2)
+    together = masks_of(dropout, frames=4, per_frame=1000, layers=3)
+    dropout.start(seed=0, first_frame=2, frames=1)  # frame 2 on its own
+    alone = np.stack([dropout.keep(1000) for _ in range(3)])
+    np.testing.assert_array_equal(alone[:, 0], together[:, 2])
+    dropout.start(seed=1, first_frame=2, frames=1)
+    assert not np.array_equal(dropout.keep(1000), together[0, 2])
+
+
+def test_mc_dropout_scores_do_not_depend_on_the_batch_size():
+    batch = frames(7, shape=(160, 320))
+    model = dave2(0, dropout=0.2)
+    config = MCDropoutConfig(samples=6, max_rows=12)  # two frames per chunk
+    whole = MCDropoutScorer(config, model).predictions(batch)
+    for size in (1, 3):
+        scorer = MCDropoutScorer(config, dave2(0, dropout=0.2))
+        parts = [scorer.predictions(batch[i : i + size]) for i in range(0, len(batch), size)]
+        # the same masks; the convolutions may sum in another order at another batch size
+        np.testing.assert_allclose(np.concatenate(parts), whole, rtol=0, atol=1e-6)
+    wide = MCDropoutScorer(replace(config, max_rows=48), dave2(0, dropout=0.2)).predictions(batch)
+    np.testing.assert_allclose(wide, whole, rtol=0, atol=1e-6)
+    assert np.ptp(whole, axis=1).min() > 1e-4  # while another mask moves a prediction by more
 
 
 def test_mc_dropout_equals_inverted_dropout_computed_by_hand():
     from workbench.models.dave2 import CONV_LAYERS, DENSE_LAYERS
-    from workbench.scoring.seeding import frame_generator
+    from workbench.scoring.seeding import frame_bit_generator
 
     rate, samples = 0.3, 4
     scorer = MCDropoutScorer(MCDropoutConfig(samples=samples, seed=5), dave2(0, dropout=rate))
     batch = frames(2)
     predictions = scorer.predictions(batch)
     reference = dave2(0, dropout=rate)
-    threshold = round(rate * 2**31)
+    threshold = round(rate * 65536)
     for frame in range(2):
-        generator = frame_generator(5, frame)
 
-        def drop(h, generator=generator):
-            bits = torch.empty_like(h, dtype=torch.int32).random_(generator=generator)
-            return h * (bits >= threshold) / (1 - rate)
+        def drop(h, layer, frame=frame):
+            # 16-bit draws of stream (seed, frame, layer), in memory order: (S, H, W, C) for
+            # the channels_last convolutions, (S, features) for the dense layers
+            draws = frame_bit_generator(5, frame, layer).random_raw(-(-h.numel() // 4))
+            keep = torch.from_numpy(draws.view(np.uint16)[: h.numel()] >= threshold)
+            if h.dim() == 4:
+                n, c, height, width = h.shape
+                keep = keep.view(n, height, width, c).permute(0, 3, 1, 2)
+            return h * keep.view(h.shape) / (1 - threshold / 65536)
 
         with torch.inference_mode():
-            h = drop(
-                torch.relu(
-                    reference.conv1(preprocess_batch(batch[frame : frame + 1]))
-                ).repeat_interleave(samples, 0)
-            )
-            for name in CONV_LAYERS[1:] + DENSE_LAYERS[:-1]:
+            first = torch.relu(reference.conv1(preprocess_batch(batch[frame : frame + 1])))
+            h = drop(first.repeat_interleave(samples, 0), 0)
+            for layer, name in enumerate(CONV_LAYERS[1:] + DENSE_LAYERS[:-1], start=1):
                 if name == "fc1":
                     h = torch.flatten(h, 1)
-                h = drop(torch.relu(getattr(reference, name)(h)))
+                h = drop(torch.relu(getattr(reference, name)(h)), layer)
             expected = reference.fc4(h)[:, 0].double().numpy()
         np.testing.assert_allclose(predictions[frame], expected, rtol=1e-5, atol=1e-6)
 

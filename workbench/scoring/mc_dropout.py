@@ -5,12 +5,15 @@ steering predictions made with dropout kept active; higher = more uncertain.
 
 The layers before the first dropout (conv1 and its activation) are computed once per frame and
 shared by the S samples. Every sample of every frame draws fresh dropout masks, as in the
-published method. The masks come from a generator seeded per frame from ``(seed, frame index)``,
-so a frame's score does not depend on the batch size or on which machine scored it, and the
-masks are drawn as raw 31-bit integers compared with ``rate * 2**31`` (about twice as fast on CPU
-as ``torch.nn.functional.dropout``, which draws one Bernoulli variate at a time; drop rate exact
-to 2**-31). The inverted-dropout scale is folded into the next layer's weights, so applying a
-mask is one in-place pass.
+published method. Each frame's masks come from a random stream of its own, seeded from
+``(seed, frame index)`` (:func:`workbench.scoring.seeding.frame_bit_generator`), so a frame's
+score depends neither on the batch size nor on the machine that scored it. The masks are drawn
+as 16-bit random integers (raw generator output, 0.4 ns per element here) and an element is
+dropped when its integer is below ``round(rate * 65536)``: the drop rate is exact to 2**-17, and
+drawing is about 15x faster than ``torch.nn.functional.dropout``'s one Bernoulli variate at a
+time, which made mask drawing most of MC-Dropout's cost. The inverted-dropout scale is folded
+into the next layer's weights, so applying a mask is one in-place pass (for conv1's shared
+output, the copy to the S samples and the mask are one pass).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from workbench.scoring.base import (
     check_frames,
     sample_statistics,
 )
-from workbench.scoring.seeding import frame_generator
+from workbench.scoring.seeding import frame_bit_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-mcd.safetensors"
 TRAIN_HINT = "workbench train dave2 ... --dropout 0.05 (see docs/models.md)"
@@ -72,31 +75,97 @@ class MCDropoutConfig:
         return f"mcd_s{self.samples}"
 
 
-class PerFrameDropout(nn.Module):
-    """Dropout whose masks come from one generator per frame (``rows_per_frame`` rows each).
+MASK_LEVELS = 2**16  # masks are 16-bit random integers compared with a threshold
 
-    It only zeroes: the inverted-dropout scale 1 / (1 - rate) is folded into the weights of the
-    layer after each dropout (see :class:`MCDropoutScorer`), which saves two passes over every
+
+def drop_threshold(rate: float) -> int:
+    """The 16-bit threshold of ``rate``: an element is dropped when its draw is below it.
+
+    Raises:
+        ConfigError: a rate above 0 too small (or too close to 1) for 16-bit masks.
+    """
+    threshold = round(rate * MASK_LEVELS)
+    if rate > 0 and not 0 < threshold < MASK_LEVELS:
+        raise ConfigError(
+            f"mc_dropout: rate {rate} cannot be drawn with 16-bit masks "
+            f"(use a rate in [{1 / MASK_LEVELS:.1e}, {1 - 1 / MASK_LEVELS:.6f}])"
+        )
+    return threshold
+
+
+def frame_rows(x: torch.Tensor, frames: int) -> torch.Tensor:
+    """``x`` as a ``(frames, -1)`` view of its memory, in memory order (NCHW or NHWC).
+
+    The masks are drawn in this order, so they do not depend on how a layer computes."""
+    if not x.is_contiguous() and x.dim() == 4:
+        x = x.permute(0, 2, 3, 1)  # channels_last: its memory order is (N, H, W, C)
+    if not x.is_contiguous():
+        raise ValueError(f"dropout needs a dense activation, got strides {x.stride()}")
+    return x.view(frames, -1)
+
+
+class PerFrameDropout(nn.Module):
+    """Dropout whose masks come from random streams of their own per frame and layer.
+
+    Before a chunk of frames, :meth:`start` names the frames (``seed``, index of the first,
+    count). The k-th call after it drops out the k-th dropout layer of the network: frame f's
+    mask there is drawn from the stream ``(seed, f, k)``
+    (:func:`~workbench.scoring.seeding.frame_bit_generator`), ``rows x features`` 16-bit
+    integers in the activation's memory order. So a frame's masks depend on nothing but (seed,
+    frame index, layer): not on the other frames of the batch nor on the chunking. It only
+    zeroes: the inverted-dropout scale 1 / (1 - rate) is folded into the weights of the layer
+    after each dropout (see :class:`MCDropoutScorer`), which saves two passes over every
     activation. It works in place on activations that nothing else reads.
     """
 
     def __init__(self, rate: float) -> None:
         super().__init__()
-        self.rate = float(rate)
-        self.threshold = int(round(self.rate * 2**31))
+        self.threshold = drop_threshold(rate)
+        self.rate = self.threshold / MASK_LEVELS  # the rate drawn, within 2**-17 of ``rate``
         self.scale = 1.0 / (1.0 - self.rate)
-        self.generators: list[torch.Generator] = []
-        self.rows_per_frame = 1
+        self.seed = 0
+        self.first_frame = 0
+        self.frames = 1
+        self.layer = 0
+
+    def start(self, seed: int, first_frame: int, frames: int) -> None:
+        """The next calls drop out the layers of frames ``first_frame ..+frames`` of ``seed``."""
+        self.seed, self.first_frame, self.frames, self.layer = seed, first_frame, frames, 0
+
+    def keep(self, per_frame: int) -> np.ndarray:
+        """``(frames, per_frame)`` bool, True = keep: the masks of the next layer."""
+        keep = np.empty((self.frames, per_frame), dtype=np.bool_)
+        words = -(-per_frame // 4)  # random_raw gives 64 bits = four 16-bit draws
+        for i, row in enumerate(keep):
+            stream = frame_bit_generator(self.seed, self.first_frame + i, self.layer)
+            draws = stream.random_raw(words).view(np.uint16)[:per_frame]
+            np.greater_equal(draws, self.threshold, out=row)
+        self.layer += 1
+        return keep
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.rate == 0.0:
+        if self.threshold == 0:
             return x
-        bits = torch.empty_like(x, dtype=torch.int32)
-        step = self.rows_per_frame
-        for i, generator in enumerate(self.generators):
-            # default random_ on int32 draws uniformly from [0, 2**31 - 1]
-            bits[i * step : (i + 1) * step].random_(generator=generator)
-        return x.masked_fill_(bits < self.threshold, 0.0)
+        rows = frame_rows(x, self.frames).numpy()  # numpy's bool multiply measured 5x masked_fill_
+        np.multiply(rows, self.keep(rows.shape[1]), out=rows)
+        return x
+
+    def expand(self, shared: torch.Tensor, samples: int) -> torch.Tensor:
+        """``(frames, ...)`` -> ``(frames * samples, ...)``: each frame's activation copied to
+        its ``samples`` rows and dropped out, in one pass (what repeating and then calling the
+        module gives, with the same masks)."""
+        if self.threshold == 0:
+            self.layer += 1
+            return shared.repeat_interleave(samples, dim=0)
+        rows = frame_rows(shared, self.frames).numpy()
+        keep = self.keep(samples * rows.shape[1]).reshape(self.frames, samples, -1)
+        out = torch.empty((self.frames, samples, rows.shape[1]))
+        np.multiply(rows[:, None, :], keep, out=out.numpy())
+        out = out.view(self.frames * samples, -1)
+        if shared.dim() == 4 and not shared.is_contiguous():  # channels_last: (N, H, W, C) rows
+            _, channels, height, width = shared.shape
+            return out.view(-1, height, width, channels).permute(0, 3, 1, 2)
+        return out.view(self.frames * samples, *shared.shape[1:])
 
 
 class MCDropoutScorer(SingleCheckpointScorer):
@@ -132,6 +201,8 @@ class MCDropoutScorer(SingleCheckpointScorer):
         self.model.requires_grad_(False)
         self.dropout = PerFrameDropout(rate)
         self.model.dropout = self.dropout
+        # channels_last (NHWC) convolutions measured 1.5x faster here at S x frames rows
+        self.model.to(memory_format=torch.channels_last)
         if isinstance(self.model.act, nn.ReLU):
             self.model.act = nn.ReLU(inplace=True)
         if rate > 0:
@@ -162,19 +233,15 @@ class MCDropoutScorer(SingleCheckpointScorer):
         samples = self.config.samples
         per_chunk = max(1, self.config.max_rows // samples)
         out = np.empty((len(frames), samples), dtype=np.float64)
-        self.dropout.rows_per_frame = samples
         with torch.inference_mode():
-            x = preprocess_batch(frames)
+            x = preprocess_batch(frames).contiguous(memory_format=torch.channels_last)
             for start in range(0, len(frames), per_chunk):
                 chunk = x[start : start + per_chunk]
                 n = len(chunk)
-                self.dropout.generators = [
-                    frame_generator(self.config.seed, self._next_frame + start + i)
-                    for i in range(n)
-                ]
+                self.dropout.start(self.config.seed, self._next_frame + start, n)
                 # conv1 has no dropout before it: compute it once and share it by the S samples
                 shared = self.model.act(self.model.conv1(chunk))
-                h = self.dropout(shared.repeat_interleave(samples, dim=0))
+                h = self.dropout.expand(shared, samples)
                 y = self.model.fc4(self.model.hidden(h, start=1))
                 out[start : start + n] = y.reshape(n, samples).double().numpy()
         self._next_frame += len(frames)
