@@ -85,3 +85,17 @@ def parse_float_list(text: str, option: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"{option}: expected comma-separated numbers, got '{text}'") from None
+
+
+def print_wide(renderable: Any, width: int = 170) -> None:
+    """Print a wide table whole when the output is not a terminal (a file or pipe has no width of
+    its own; rich would squeeze it into 80 columns)."""
+    if console.is_terminal:
+        console.print(renderable)
+        return
+    previous = console.width
+    console.width = max(previous, width)
+    try:
+        console.print(renderable)
+    finally:
+        console.width = previous

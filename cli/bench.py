@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import QUIET_OPTION, console, guarded, print_wide
 
 bench_app = typer.Typer(
     help="Benchmarks whose figures the README and the issues quote.", no_args_is_help=True
@@ -30,12 +30,13 @@ def scorers(
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Median ms/frame at batch 1 and 64, peak memory, model size, and the FLOP lower bound measured in the same run."""
+    """Median ms/frame at batch 1 and 64, peak memory, model size, and the roofline bound (FLOPs at
+    the matmul rate or bytes at the copy bandwidth, measured in the same run)."""
     from dataclasses import replace
 
     from rich.table import Table
 
-    from workbench.pipeline.bench import BenchScorersConfig, bench_scorers, online_speedup
+    from workbench.pipeline.bench import BenchScorersConfig, bench_scorers, fused_speedups
 
     config = BenchScorersConfig.quick_config() if quick else BenchScorersConfig()
     if threads is not None:
@@ -45,33 +46,27 @@ def scorers(
     result = bench_scorers(config, out, quiet=quiet)
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)
-    for column in (
-        "batch",
-        "ms/frame",
-        "bound ms",
-        "ratio",
-        "GFLOP/frame",
-        "peak GFLOP/s",
-        "peak RSS MB",
-        "model MB",
-    ):
+    columns = {
+        "batch": lambda r: str(r["batch"]),
+        "ms/frame": lambda r: f"{r['ms_per_frame']:.2f}",
+        "FLOP bound ms": lambda r: f"{r['flop_bound_ms_per_frame']:.2f}",
+        "memory bound ms": lambda r: f"{r['memory_bound_ms_per_frame']:.2f}",
+        "binds": lambda r: r["binding"],
+        "ratio": lambda r: f"{r['ratio_to_bound']:.2f}",
+        "GFLOP/frame": lambda r: f"{r['flop_per_frame'] / 1e9:.3f}",
+        "MB/frame": lambda r: f"{r['bytes_per_frame'] / 1e6:.2f}",
+        "GFLOP/s": lambda r: f"{r['matmul_peak_gflops']:.0f}",
+        "GB/s": lambda r: f"{r['memory_bandwidth_gbs']:.1f}",
+        "peak RSS MB": lambda r: f"{r['peak_rss_mb']:.0f}",
+        "model MB": lambda r: f"{r['model_mb']:.1f}",
+    }
+    for column in columns:
         table.add_column(column, justify="right")
     for row in result.iter_rows(named=True):
-        table.add_row(
-            row["case"],
-            str(row["batch"]),
-            f"{row['ms_per_frame']:.2f}",
-            f"{row['bound_ms_per_frame']:.2f}",
-            f"{row['ratio_to_bound']:.2f}",
-            f"{row['flop_per_frame'] / 1e9:.3f}",
-            f"{row['matmul_peak_gflops']:.0f}",
-            f"{row['peak_rss_mb']:.0f}",
-            f"{row['model_mb']:.1f}",
-        )
-    console.print(table)
-    speedup = online_speedup(result)
-    if speedup is not None:
-        console.print(f"DE5 at batch 1: fused is {speedup:.2f}x the loop over its 5 members")
+        table.add_row(row["case"], *(cell(row) for cell in columns.values()))
+    print_wide(table)
+    for case, batch, speedup in fused_speedups(result):
+        console.print(f"{case} at batch {batch}: fused is {speedup:.2f}x the loop over its members")
     console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import polars as pl
 import pytest
 from typer.testing import CliRunner
@@ -23,12 +24,40 @@ def test_quick_bench_writes_the_table(tmp_path):
     assert (table["ms_per_frame"] > 0).all() and (table["matmul_peak_gflops"] > 0).all()
     de5 = table.filter(pl.col("case") == "de5").row(0, named=True)
     assert de5["flop_per_frame"] == 5 * dave2_flops()
-    assert de5["bound_ms_per_frame"] == pytest.approx(
+    assert de5["flop_bound_ms_per_frame"] == pytest.approx(
         de5["flop_per_frame"] / de5["matmul_peak_gflops"] / 1e6
     )
+    assert de5["memory_bound_ms_per_frame"] == pytest.approx(
+        de5["bytes_per_frame"] / de5["memory_bandwidth_gbs"] / 1e6
+    )
+    # the roofline: the larger of the two bounds, and the table says which one
+    for row in table.iter_rows(named=True):
+        flop, memory = row["flop_bound_ms_per_frame"], row["memory_bound_ms_per_frame"]
+        assert row["bound_ms_per_frame"] == max(flop, memory)
+        assert row["binding"] == ("memory" if memory > flop else "flop")
     assert de5["best_ms_per_frame"] <= de5["ms_per_frame"] and de5["ratio_to_bound"] > 0
     assert 7.0 < de5["model_mb"] < 8.5  # 5 x 386,619 fp32 parameters
+    # bytes per frame: the weights once per call, plus the frame and the layer outputs
+    de5_b8 = table.filter((pl.col("case") == "de5") & (pl.col("batch") == 8)).row(0, named=True)
+    per_call = de5["bytes_per_frame"] - de5_b8["bytes_per_frame"]
+    assert per_call == pytest.approx(de5["model_mb"] * 1e6 * (1 - 1 / 8))
+    assert de5_b8["bytes_per_frame"] > 160 * 320 * 3  # at least the camera frame
     assert "fused is" in result.output and "de5_loop" in result.output
+
+
+def test_layer_output_bytes_counts_every_weighted_layer_once(tmp_path):
+    from workbench.pipeline.bench import layer_output_bytes
+    from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer
+    from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
+
+    frames = np.zeros((1, 160, 320, 3), np.uint8)
+    config = DeepEnsembleConfig(members=2, fused=False)
+    loop = DeepEnsembleScorer.with_random_weights(config)
+    # DAVE-2 layer outputs per frame: 24x38x78, 36x17x37, 48x7x17, 64x5x15, 64x3x13, 100, 50, 10, 1
+    per_member = 24 * 38 * 78 + 36 * 17 * 37 + 48 * 7 * 17 + 64 * 5 * 15 + 64 * 3 * 13 + 161
+    assert layer_output_bytes(loop, frames) == 2 * 4 * per_member
+    vae = SelfOracleScorer.with_random_weights(SelfOracleScorerConfig())
+    assert layer_output_bytes(vae, frames) > 4 * 38_400  # at least the reconstruction
 
 
 def test_flop_counts_of_dave2():

@@ -4,13 +4,17 @@ The cases are those the registered scorers declare (:data:`workbench.scoring.REG
 entry's ``bench_cases``: DE 5/10/50 fused and as a loop over members, MC-Dropout S 32/64/128,
 SelfOracle, ThirdEye). For each case and each batch size (1 = online monitoring, 64 = offline):
 the median (and best) milliseconds per frame, preprocessing included; the peak resident memory
-of a fresh process that only builds and runs that scorer; the model size. Beside it, measured in
-the same process: the fp32 matrix-multiply rate, the scorer's FLOPs per frame (convolutions and
-dense layers only), the lower bound they imply (FLOPs / rate) and the ratio measured / bound.
-The machine is shared and its speed drifts, so every timed call is paired with a matrix product
-timed right after it, and the ratio is the median over calls. Models are randomly initialised
-(the cost does not depend on the weights); frames are random 160x320 RGB images (the
-simulator's camera).
+of a fresh process that only builds and runs that scorer; the model size.
+
+Beside it, the roofline bound, measured in the same process: a case cannot be faster than its
+FLOPs at the fp32 matrix-multiply rate (the FLOP bound), nor than the bytes it must move at the
+memory bandwidth of a large copy (the memory bound: its weights once per call, so
+weights / batch per frame, plus the camera frame and the output of every layer once). Its bound
+is the larger of the two, and the table says which binds: SelfOracle at batch 1 reads 157 MB of
+weights per frame, so memory binds there. The ratio is measured time / bound. The machine is
+shared and its speed drifts, so every timed call is paired with a matrix product and a copy timed
+right after it, and the ratio is the median over calls. Models are randomly initialised (the cost
+does not depend on the weights); frames are random 160x320 RGB images (the simulator's camera).
 """
 
 from __future__ import annotations
@@ -98,6 +102,59 @@ def matmul_peak_gflops(n: int = 1024, repeats: int = 10) -> float:
     return 2 * n**3 / best / 1e9
 
 
+COPY_MB = 64  # the bandwidth probe: a copy well beyond the 4 MB of L2 per core
+
+
+class Probes:
+    """The two rates of the roofline, each timed in one short operation after every call:
+    fp32 matrix multiply (GFLOP/s) and memory copy (GB/s, bytes read + written)."""
+
+    def __init__(self, matmul_n: int = 768, copy_mb: int = COPY_MB) -> None:
+        import torch
+
+        self.a, self.b = torch.randn(matmul_n, matmul_n), torch.randn(matmul_n, matmul_n)
+        self.product = torch.empty(matmul_n, matmul_n)
+        self.source = torch.ones(copy_mb * 2**20 // 4)
+        self.target = torch.empty_like(self.source)
+        self.target.copy_(self.source)  # touch every page before timing
+
+    def matmul_gflops(self) -> float:
+        import torch
+
+        start = time.perf_counter()
+        torch.mm(self.a, self.b, out=self.product)
+        return 2 * self.a.shape[0] ** 3 / (time.perf_counter() - start) / 1e9
+
+    def copy_gbs(self) -> float:
+        start = time.perf_counter()
+        self.target.copy_(self.source)
+        moved = 2 * self.source.numel() * self.source.element_size()
+        return moved / (time.perf_counter() - start) / 1e9
+
+
+def layer_output_bytes(scorer: Any, frames: np.ndarray) -> int:
+    """Bytes of the outputs of every layer with weights that one ``score(frames)`` computes.
+
+    Counted with a global forward hook, so it needs nothing of the scorer; per frame it is the
+    activation traffic a layer-by-layer computation cannot avoid (each output written once)."""
+    import torch
+
+    total = 0
+
+    def count(module: Any, _inputs: Any, output: Any) -> None:
+        nonlocal total
+        if isinstance(output, torch.Tensor) and next(module.parameters(False), None) is not None:
+            total += output.numel() * output.element_size()
+
+    handle = torch.nn.modules.module.register_module_forward_hook(count)
+    try:
+        scorer.reset()
+        scorer.score(frames)
+    finally:
+        handle.remove()
+    return total
+
+
 def build_case(case: BenchCase, seed: int) -> Any:
     """A scorer of ``case`` with randomly initialised models (seeded with ``seed``)."""
     import torch
@@ -112,20 +169,13 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def _matmul_gflops(a: Any, b: Any, out: Any) -> float:
-    import torch
-
-    start = time.perf_counter()
-    torch.mm(a, b, out=out)
-    return 2 * a.shape[0] ** 3 / (time.perf_counter() - start) / 1e9
-
-
 def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
     """Time one case at every batch size; one row per batch size.
 
     The machine is shared, so its speed drifts: every timed call of the scorer is paired with a
-    768x768 fp32 matrix product timed right after it, and the ratio to the FLOP bound is the
-    median over calls of (call time) / (FLOPs / the paired matmul rate).
+    768x768 fp32 matrix product and a 64 MB copy timed right after it, and the ratio to the
+    bound is the median over calls of (call time) / max(FLOPs / the paired matmul rate,
+    bytes / the paired copy rate).
     """
     import torch
 
@@ -134,27 +184,31 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
     peak_before = matmul_peak_gflops()
     scorer = build_case(case, config.seed)
     flops = int(scorer.flops_per_frame())
+    weights = int(scorer.model_bytes())
     rng = np.random.default_rng(config.seed)
-    n = 768
-    a, b, product = torch.randn(n, n), torch.randn(n, n), torch.empty(n, n)
+    probes = Probes()
+    one = rng.integers(0, 256, (1, *FRAME_SHAPE), dtype=np.uint8)
+    activations = one.nbytes + layer_output_bytes(scorer, one)
     rows = []
     for batch in config.batch_sizes:
         frames = rng.integers(0, 256, (batch, *FRAME_SHAPE), dtype=np.uint8)
         scorer.reset()
         scorer.score(frames)  # warm-up (allocations, lazy initialisation)
-        times: list[float] = []
-        peaks: list[float] = []
+        moved = weights / batch + activations  # bytes per frame
+        times, gflops, gbs = [], [], []
         spent = 0.0
         while len(times) < config.min_calls or spent < config.min_seconds:
             start = time.perf_counter()
             scorer.score(frames)
             elapsed = time.perf_counter() - start
-            peaks.append(_matmul_gflops(a, b, product))
+            gflops.append(probes.matmul_gflops())
+            gbs.append(probes.copy_gbs())
             times.append(elapsed / batch * 1e3)
             spent += elapsed
-        ms = np.asarray(times)
-        gflops = np.asarray(peaks)
-        bounds = flops / (gflops * 1e9) * 1e3
+        ms, peak, bandwidth = np.asarray(times), np.asarray(gflops), np.asarray(gbs)
+        bounds = np.maximum(flops / (peak * 1e9), moved / (bandwidth * 1e9)) * 1e3
+        flop_bound = flops / (np.median(peak) * 1e9) * 1e3
+        memory_bound = moved / (np.median(bandwidth) * 1e9) * 1e3
         rows.append(
             {
                 "case": case.name,
@@ -166,11 +220,16 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
                 "best_ms_per_frame": float(ms.min()),
                 "calls": len(times),
                 "flop_per_frame": flops,
-                "matmul_peak_gflops": float(np.median(gflops)),
+                "bytes_per_frame": float(moved),
+                "matmul_peak_gflops": float(np.median(peak)),
                 "matmul_peak_before_gflops": peak_before,
-                "bound_ms_per_frame": float(flops / (np.median(gflops) * 1e9) * 1e3),
+                "memory_bandwidth_gbs": float(np.median(bandwidth)),
+                "flop_bound_ms_per_frame": float(flop_bound),
+                "memory_bound_ms_per_frame": float(memory_bound),
+                "bound_ms_per_frame": float(max(flop_bound, memory_bound)),
+                "binding": "memory" if memory_bound > flop_bound else "flop",
                 "ratio_to_bound": float(np.median(ms / bounds)),
-                "model_mb": scorer.model_bytes() / 1e6,
+                "model_mb": weights / 1e6,
             }
         )
     rss_peak = _rss_mb()
@@ -227,15 +286,14 @@ def bench_scorers(
     return table
 
 
-def online_speedup(table: pl.DataFrame) -> float | None:
-    """How many times faster the fused DE5 is than the loop over its members at batch 1."""
-
-    def at(case: str) -> float | None:
-        values = table.filter((pl.col("case") == case) & (pl.col("batch") == 1))["ms_per_frame"]
-        return float(values[0]) if len(values) else None
-
-    fused, loop = at("de5"), at("de5_loop")
-    return loop / fused if fused and loop else None
+def fused_speedups(table: pl.DataFrame) -> list[tuple[str, int, float]]:
+    """(case, batch, loop ms / fused ms) for every fused case measured beside its ``_loop``."""
+    ms = {(r["case"], r["batch"]): r["ms_per_frame"] for r in table.iter_rows(named=True)}
+    return [
+        (case, batch, ms[f"{case}_loop", batch] / value)
+        for (case, batch), value in ms.items()
+        if (f"{case}_loop", batch) in ms and value > 0
+    ]
 
 
 def _main() -> None:
