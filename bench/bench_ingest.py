@@ -2,6 +2,9 @@
 
     .venv/bin/python bench/bench_ingest.py [--frames 2000]
 
+Repeats are interleaved and the best of each is compared (other processes on a shared machine
+only ever slow a run down); the ratio of the medians is printed beside it.
+
 The bare write is the upper bound: one channel, the JPEG bytes already in memory, no CSV, no
 protobuf wrapping, no scalar channels. Ingest parses the CSV, reads every image file, wraps it in
 a foxglove.CompressedImage and writes the scalar channels too. Target: ratio >= 0.5.
@@ -10,6 +13,7 @@ a foxglove.CompressedImage and writes the scalar channels too. Target: ratio >= 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -74,14 +78,21 @@ def main() -> None:
             start = time.perf_counter()
             ingest_udacity(folder, root / "ingest.mcap", UdacityIngestConfig(), quiet=True)
             ingest_times.append(time.perf_counter() - start)
-        bare, ingest = statistics.median(bare_times), statistics.median(ingest_times)
+        # the best of the interleaved repeats: other processes only ever slow a run down
+        bare, ingest = min(bare_times), min(ingest_times)
+        median = statistics.median(bare_times) / statistics.median(ingest_times)
         size = sum(len(j) for j in jpegs) / len(jpegs) / 1e3
         print(f"frames: {args.frames} (mean JPEG {size:.1f} KB), repeats: {args.repeats}")
         print(f"bare mcap write : {args.frames / bare:9.0f} frames/s")
         print(
-            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  (CSV + files + protobuf + 6 scalar channels)"
+            f"workbench ingest: {args.frames / ingest:9.0f} frames/s  "
+            "(CSV + files + protobuf + 6 scalar channels)"
         )
-        print(f"ratio ingest/bare: {bare / ingest:.2f} (target >= 0.50)")
+        print(
+            f"ratio ingest/bare: {bare / ingest:.2f} best of {args.repeats} (target >= 0.50); "
+            f"{median:.2f} of the medians"
+        )
+        print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

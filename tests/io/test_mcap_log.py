@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.factories import make_jpeg, make_simulation, rerun_mcap_check, write_log
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
@@ -205,3 +207,33 @@ def test_parquet_cache_of_frame_tables(tmp_path):
     assert again.df.equals(first.df) and again.simulation == first.simulation
     write_log(path, make_simulation(n_frames=9))  # a changed log gets a new key
     assert read_frame_table_cached(path, tmp_path / "cache").n_frames == 9
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 2**63 - 1),
+    st.binary(max_size=300),
+    st.sampled_from(["jpeg", "png", ""]),
+    st.sampled_from(["camera_front", "", "cam/é"]),
+)
+def test_hand_encoded_images_are_what_protobuf_serialises(t_ns, data, fmt, frame_id):
+    from workbench.io.mcap_log import _image_descriptor, compressed_image
+
+    cls, _ = _image_descriptor()
+    message = cls(data=data, format=fmt, frame_id=frame_id)
+    message.timestamp.FromNanoseconds(t_ns)
+    assert compressed_image(t_ns, data, fmt, frame_id) == message.SerializeToString()
+
+
+def test_a_frames_scalars_in_one_call_are_one_message_per_topic(tmp_path):
+    path = tmp_path / "log.mcap"
+    with LogWriter(path, _info()) as log:
+        for i in range(3):
+            log.camera(i * 50_000_000, make_jpeg(i))
+            log.scalars(i * 50_000_000, {ch.STEERING: 0.1 * i, ch.SPEED: 8 + i})
+    df = read_frame_table(path).df
+    np.testing.assert_allclose(df["steering"].to_list(), [0.0, 0.1, 0.2])
+    np.testing.assert_allclose(df["speed"].to_list(), [8.0, 9.0, 10.0])
+    with LogWriter(tmp_path / "bad.mcap", _info()) as log, pytest.raises(SchemaError) as error:
+        log.scalars(50_000_000, {ch.STEERING: 0.0, ch.SPEED: float("nan")})
+    assert ch.SPEED in str(error.value) and "t=50000000" in str(error.value)

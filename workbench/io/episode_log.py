@@ -45,11 +45,16 @@ class McapRecorder:
             if not ok:  # pragma: no cover - OpenCV fails only on invalid input
                 raise ConfigError(f"{log.path}: frame {obs.frame}: JPEG encoding failed")
             log.camera(t, jpeg.tobytes())
-        log.scalar(channels.STEERING, t, steering)
-        log.scalar(channels.THROTTLE, t, max(0.0, throttle))
-        log.scalar(channels.BRAKE, t, max(0.0, -throttle))
-        log.scalar(channels.SPEED, t, obs.speed)
-        log.scalar(channels.CTE, t, obs.cte)
+        log.scalars(
+            t,
+            {
+                channels.STEERING: steering,
+                channels.THROTTLE: max(0.0, throttle),
+                channels.BRAKE: max(0.0, -throttle),
+                channels.SPEED: obs.speed,
+                channels.CTE: obs.cte,
+            },
+        )
         log.flag(channels.OFF_TRACK, t, obs.off_track)
 
     def condition(self, t_ns: int, name: str, intensity: float) -> None:

@@ -7,9 +7,10 @@ This is the only module that opens MCAP files. Everything downstream gets a pola
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -52,6 +53,41 @@ def _image_descriptor() -> tuple[type, bytes]:
     return CompressedImage, fds.SerializeToString()
 
 
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while value > 0x7F:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+@functools.cache
+def _image_tail(fmt: str, frame_id: str) -> bytes:
+    """Fields 3 (format) and 4 (frame_id) of a CompressedImage, the same for every frame."""
+    tail = b""
+    for tag, text in ((b"\x1a", fmt), (b"\x22", frame_id)):
+        if text:
+            encoded = text.encode()
+            tail += tag + _varint(len(encoded)) + encoded
+    return tail
+
+
+def compressed_image(t_ns: int, data: bytes, fmt: str, frame_id: str) -> bytes:
+    """The protobuf encoding of ``foxglove.CompressedImage(timestamp, frame_id, data, format)``.
+
+    Written by hand, byte for byte what ``SerializeToString`` gives (fields in number order:
+    1 timestamp, 2 data, 3 format, 4 frame_id; a zero field left out, the timestamp always
+    present), at a fraction of the cost of building a message object per frame.
+    """
+    seconds, nanos = divmod(int(t_ns), 1_000_000_000)
+    stamp = (b"\x08" + _varint(seconds) if seconds else b"") + (
+        b"\x10" + _varint(nanos) if nanos else b""
+    )
+    body = b"\x12" + _varint(len(data)) + data if data else b""
+    return b"\x0a" + _varint(len(stamp)) + stamp + body + _image_tail(fmt, frame_id)
+
+
 class LogWriter:
     """Write one simulation log, atomically (temporary file renamed on a clean ``close``).
 
@@ -85,7 +121,6 @@ class LogWriter:
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
         self._channel_ids: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
-        self._image_cls: type | None = None
         self._closed = False
         if simulation is not None:
             self.metadata(channels.SIMULATION_METADATA, simulation.to_record())
@@ -127,8 +162,7 @@ class LogWriter:
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        cls, descriptor = _image_descriptor()
-        self._image_cls = cls
+        _cls, descriptor = _image_descriptor()
         return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
     # -- messages -------------------------------------------------------------------------
@@ -156,11 +190,7 @@ class LogWriter:
         self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg"
     ) -> None:
         """A ``foxglove.CompressedImage`` holding ``jpeg`` as it is (never re-encoded)."""
-        channel_id = self._image_channel(topic)
-        assert self._image_cls is not None
-        message = self._image_cls(data=jpeg, format=fmt, frame_id=frame_id)
-        message.timestamp.FromNanoseconds(int(t_ns))
-        self.raw(channel_id, t_ns, message.SerializeToString())
+        self.raw(self._image_channel(topic), t_ns, compressed_image(t_ns, jpeg, fmt, frame_id))
 
     def camera(self, t_ns: int, jpeg: bytes) -> None:
         """One front-camera frame."""
@@ -168,15 +198,34 @@ class LogWriter:
 
     def scalar(self, topic: str, t_ns: int, value: float) -> None:
         """One ``workbench.Scalar`` sample (steering, throttle, speed, cte, ...)."""
-        value = float(value)
-        if not math.isfinite(value):
-            raise SchemaError(f"{self.path}: {topic} at t={t_ns} ns: value {value} is not finite")
-        # Built by hand: the payload is valid by construction, and scalars are most messages.
-        self.raw(
-            self._json_channel(topic, channels.SCALAR_SCHEMA),
-            t_ns,
-            b'{"value": %s}' % repr(value).encode(),
-        )
+        self.scalars(t_ns, {topic: value})
+
+    def scalars(self, t_ns: int, values: Mapping[str, float]) -> None:
+        """One ``workbench.Scalar`` sample on each topic of ``values``, all at ``t_ns``.
+
+        A frame's scalar channels in one call: they are most of a log's messages, so the
+        timestamp is checked once and each message goes straight to the MCAP writer.
+        """
+        if t_ns < 0:
+            raise LogFormatError(f"{self.path}: negative timestamp {t_ns} ns")
+        t = int(t_ns)
+        for topic, raw_value in values.items():
+            value = float(raw_value)
+            if not math.isfinite(value):
+                raise SchemaError(f"{self.path}: {topic} at t={t} ns: value {value} is not finite")
+            channel_id = self._channel_ids.get(topic)
+            if channel_id is None:
+                channel_id = self._json_channel(topic, channels.SCALAR_SCHEMA)
+            sequence = self._sequence.get(channel_id, 0)
+            self._sequence[channel_id] = sequence + 1
+            # Built by hand: the payload is valid by construction.
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=t,
+                publish_time=t,
+                data=b'{"value": %s}' % repr(value).encode(),
+                sequence=sequence,
+            )
 
     def flag(self, topic: str, t_ns: int, value: bool) -> None:
         """One ``workbench.Flag`` sample (off-track)."""

@@ -96,13 +96,13 @@ def ingest_udacity(
     info = _simulation_info(log, config, timestamp_source, fps)
     out = Path(out)
     bar = progress_bar(len(log.rows), f"ingest {info.name}", quiet=quiet)
+    scalar_topics = udacity.SCALAR_TOPICS.items()
     with LogWriter(out, info) as writer, bar as advance:
         for row, t in zip(log.rows, t_ns, strict=True):
             image = udacity.read_image(log, row)
             writer.image(channels.CAMERA, t, image, fmt=udacity.image_format(image))
-            for key, topic in udacity.SCALAR_TOPICS.items():
-                if key in row.values:
-                    writer.scalar(topic, t, row.values[key])
+            values = row.values
+            writer.scalars(t, {topic: values[key] for key, topic in scalar_topics if key in values})
             if row.crashed is not None:
                 writer.flag(channels.OFF_TRACK, t, row.crashed)
             advance(1)
