@@ -22,6 +22,12 @@ console = Console(stderr=False, highlight=False, soft_wrap=True)
 err_console = Console(stderr=True, highlight=False)
 
 QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
+ONLINE_THREADS_OPTION = typer.Option(
+    1,
+    "--threads",
+    help="torch CPU threads of the driving model and the monitor (batch 1: one is fastest, and "
+    "holds up next to other busy processes).",
+)
 
 
 def fail(error: WorkbenchError) -> None:

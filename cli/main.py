@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import sys
 
-import typer
+from workbench.threads import configure_openmp
 
-from . import _common
+configure_openmp()  # before anything imports torch: OpenMP threads that sleep when they wait
+
+import typer  # noqa: E402
+
+from . import _common  # noqa: E402
 
 app = typer.Typer(
     name="workbench",

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CONFIDENCE_OPTION,
@@ -173,6 +173,7 @@ def simulate(
     failsafe: str | None = FAILSAFE,
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Drive the built-in simulator in closed loop and record the run as an MCAP log
@@ -181,6 +182,9 @@ def simulate(
     from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.monitor import MonitorOptions
     from workbench.pipeline.simulate import simulate as record
+    from workbench.threads import set_torch_threads
+
+    set_torch_threads(threads)
 
     per_run = {
         "driver": driver, "track": track, "condition": condition, "laps": laps,
@@ -222,10 +226,14 @@ def campaign(
     force: bool = _force_option(),
     executor: str = _executor_option(),
     address: str | None = _address_option(),
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign into the --out folder, skipping those already recorded
     with the same spec (an interrupted campaign resumes where it stopped)."""
+    from workbench.threads import set_torch_threads
+
+    set_torch_threads(threads)
     _record_campaign(file, out, quiet=quiet, force=force, executor=executor, address=address)
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CONFIDENCE_OPTION,
@@ -42,10 +42,15 @@ def failsafe(
     only: list[str] | None = typer.Option(
         None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."
     ),
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
     from rich.table import Table
+
+    from workbench.threads import set_torch_threads
+
+    set_torch_threads(threads)
 
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import load_campaign
