@@ -135,7 +135,8 @@ class PerFrameDropout(nn.Module):
     def keep(self, per_frame: int) -> np.ndarray:
         """``(frames, per_frame)`` bool, True = keep: the masks of the next layer."""
         keep = np.empty((self.frames, per_frame), dtype=np.bool_)
-        words = -(-per_frame // 4)  # random_raw gives 64 bits = four 16-bit draws
+        words = -(-per_frame // 4)  # random_raw gives 64 bits = four 16-bit draws (in the
+        # machine's byte order: the same draws on every little-endian machine)
         for i, row in enumerate(keep):
             stream = frame_bit_generator(self.seed, self.first_frame + i, self.layer)
             draws = stream.random_raw(words).view(np.uint16)[:per_frame]
@@ -155,7 +156,6 @@ class PerFrameDropout(nn.Module):
         its ``samples`` rows and dropped out, in one pass (what repeating and then calling the
         module gives, with the same masks)."""
         if self.threshold == 0:
-            self.layer += 1
             return shared.repeat_interleave(samples, dim=0)
         rows = frame_rows(shared, self.frames).numpy()
         keep = self.keep(samples * rows.shape[1]).reshape(self.frames, samples, -1)
