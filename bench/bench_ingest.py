@@ -76,7 +76,9 @@ def main() -> None:
         for _ in range(args.repeats):  # interleaved so that machine noise hits both alike
             bare_times.append(bare_write(root / "bare.mcap", jpegs))
             start = time.perf_counter()
-            ingest_udacity(folder, root / "ingest.mcap", UdacityIngestConfig(), quiet=True)
+            # force: each repeat replaces the log of the one before
+            config = UdacityIngestConfig(force=True)
+            ingest_udacity(folder, root / "ingest.mcap", config, quiet=True)
             ingest_times.append(time.perf_counter() - start)
         # the best of the interleaved repeats: other processes only ever slow a run down
         bare, ingest = min(bare_times), min(ingest_times)

@@ -70,7 +70,10 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
 
 
 def guarded(func: Any) -> Any:
-    """Decorator for command bodies: WorkbenchError -> message + exit code (also under CliRunner)."""
+    """Decorator for command bodies: WorkbenchError -> message + exit code.
+
+    (Also under CliRunner.)
+    """
     import functools
 
     @functools.wraps(func)
@@ -105,3 +108,10 @@ def print_wide(renderable: Any, width: int = 170) -> None:
         console.print(renderable)
     finally:
         console.width = previous
+
+
+def failure_count(failures: int | None) -> str:
+    """``"3 failures"``, or what a log without ``/track/off_track`` means: not zero failures."""
+    if failures is None:
+        return "no off-track channel (failures unknown)"
+    return f"{failures} failures"

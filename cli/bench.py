@@ -30,8 +30,7 @@ def scorers(
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Median ms/frame at batch 1 and 64, peak memory, model size, and the roofline bound (FLOPs at
-    the matmul rate or bytes at the copy bandwidth, measured in the same run)."""
+    """Median ms/frame at batch 1 and 64, peak memory, model size, and the roofline bound (FLOPs at the matmul rate or bytes at the copy bandwidth, the larger) measured in the same run."""  # noqa: E501 - command help; typer keeps line breaks
     from dataclasses import replace
 
     from rich.table import Table

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import console, guarded
+from ._common import console, failure_count, guarded
 
 
 @guarded
@@ -34,14 +34,19 @@ def info(
         sim = summary.simulation
         console.print(f"[bold]{summary.path}[/]  ({summary.size_bytes / 1e6:.2f} MB)")
         console.print(
-            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  role {sim['role']}  "
-            f"origin {sim['origin']}  track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
-            f"model {sim['driving_model'] or '-'}"
+            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  "
+            f"role {sim['role']}  origin {sim['origin']}  track {sim['track'] or '-'}  "
+            f"condition {sim['condition'] or '-'}  model {sim['driving_model'] or '-'}"
+        )
+        onsets = summary.failure_onset_frames
+        where = (
+            f" (off-track onsets at frames {onsets[:10]}{' ...' if len(onsets) > 10 else ''})"
+            if summary.failures is not None
+            else ""
         )
         console.print(
-            f"  {summary.frames} frames, {summary.duration_s:.2f} s, {summary.measured_fps:.2f} fps measured, "
-            f"{summary.failures} failures (off-track onsets at frames {summary.failure_onset_frames[:10]}"
-            f"{' ...' if summary.failures > 10 else ''})"
+            f"  {summary.frames} frames, {summary.duration_s:.2f} s, "
+            f"{summary.measured_fps:.2f} fps measured, {failure_count(summary.failures)}{where}"
         )
         table = Table("topic", "schema", "messages", box=None, pad_edge=False)
         for channel in summary.channels:
@@ -49,7 +54,8 @@ def info(
         console.print(table)
         for label, record in summary.scorers.items():
             console.print(
-                f"  scorer [magenta]{label}[/]: {record.get('scorer')} {json.dumps(record.get('config', {}))}"
+                f"  scorer [magenta]{label}[/]: {record.get('scorer')} "
+                f"{json.dumps(record.get('config', {}))}"
             )
 
 

@@ -217,9 +217,9 @@ def test_parquet_cache_of_frame_tables(tmp_path):
     st.sampled_from(["camera_front", "", "cam/é"]),
 )
 def test_hand_encoded_images_are_what_protobuf_serialises(t_ns, data, fmt, frame_id):
-    from workbench.io.mcap_log import _image_descriptor, compressed_image
+    from workbench.io.images import compressed_image, image_descriptor
 
-    cls, _ = _image_descriptor()
+    cls, _ = image_descriptor()
     message = cls(data=data, format=fmt, frame_id=frame_id)
     message.timestamp.FromNanoseconds(t_ns)
     assert compressed_image(t_ns, data, fmt, frame_id) == message.SerializeToString()
