@@ -28,6 +28,9 @@ def scorers(
     min_calls: int | None = typer.Option(
         None, "--min-calls", help="Timed calls per case and batch size, at least."
     ),
+    case: list[str] | None = typer.Option(
+        None, "--case", help="Only this case (repeatable: de5, de5_loop, mcd_s32, ...)."
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Median ms/frame at batch 1 and 64, peak memory, model size, and the roofline bound (FLOPs at the matmul rate or bytes at the copy bandwidth, the larger) measured in the same run."""  # noqa: E501 - command help; typer keeps line breaks
@@ -42,6 +45,8 @@ def scorers(
         config = replace(config, threads=threads)
     if min_calls is not None:
         config = replace(config, min_calls=min_calls)
+    if case:
+        config = replace(config, cases=config.only_cases(case))
     result = bench_scorers(config, out, quiet=quiet)
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)

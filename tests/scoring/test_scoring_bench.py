@@ -84,3 +84,13 @@ def test_an_isolated_case_runs_in_a_fresh_interpreter(tmp_path):
         row["flop_per_frame"] == 5 * dave2_flops()
         and row["peak_rss_mb"] >= row["rss_before_mb"] > 0
     )
+
+
+def test_cases_can_be_chosen_by_name():
+    from workbench.errors import ConfigError
+    from workbench.pipeline.bench import BenchScorersConfig
+
+    config = BenchScorersConfig.quick_config()
+    assert [c.name for c in config.only_cases(["de5_loop", "de5"])] == ["de5", "de5_loop"]
+    with pytest.raises(ConfigError, match="no case de7"):
+        config.only_cases(["de7"])

@@ -85,6 +85,15 @@ class BenchScorersConfig:
 
         return self.cases or registered_bench_cases(quick=self.quick)
 
+    def only_cases(self, names: list[str]) -> tuple[BenchCase, ...]:
+        """The selected cases named ``names`` (a name of no case is a :class:`ConfigError`)."""
+        cases = self.selected_cases()
+        unknown = sorted(set(names) - {c.name for c in cases})
+        if unknown:
+            known = ", ".join(c.name for c in cases)
+            raise ConfigError(f"bench: no case {', '.join(unknown)} (cases: {known})")
+        return tuple(c for c in cases if c.name in names)
+
 
 def matmul_peak_gflops(n: int = 1024, repeats: int = 10) -> float:
     """Best fp32 matrix-multiply rate (GFLOP/s) of ``n x n`` products with the current threads."""
