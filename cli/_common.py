@@ -22,6 +22,12 @@ console = Console(stderr=False, highlight=False, soft_wrap=True)
 err_console = Console(stderr=True, highlight=False)
 
 QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
+ONLINE_THREADS_OPTION = typer.Option(
+    1,
+    "--threads",
+    help="torch CPU threads of the driving model and the monitor (batch 1: one is fastest, and "
+    "holds up next to other busy processes).",
+)
 
 
 def fail(error: WorkbenchError) -> None:
@@ -88,6 +94,20 @@ def parse_float_list(text: str, option: str) -> list[float]:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UsageError(f"{option}: expected comma-separated numbers, got '{text}'") from None
+
+
+def print_wide(renderable: Any, width: int = 170) -> None:
+    """Print a wide table whole when the output is not a terminal (a file or pipe has no width of
+    its own; rich would squeeze it into 80 columns)."""
+    if console.is_terminal:
+        console.print(renderable)
+        return
+    previous = console.width
+    console.width = max(previous, width)
+    try:
+        console.print(renderable)
+    finally:
+        console.width = previous
 
 
 def failure_count(failures: int | None) -> str:

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +35,41 @@ def image_descriptor() -> tuple[type, bytes]:
 
     add(CompressedImage.DESCRIPTOR.file)
     return CompressedImage, fds.SerializeToString()
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while value > 0x7F:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+@functools.cache
+def _image_tail(fmt: str, frame_id: str) -> bytes:
+    """Fields 3 (format) and 4 (frame_id) of a CompressedImage, the same for every frame."""
+    tail = b""
+    for tag, text in ((b"\x1a", fmt), (b"\x22", frame_id)):
+        if text:
+            encoded = text.encode()
+            tail += tag + _varint(len(encoded)) + encoded
+    return tail
+
+
+def compressed_image(t_ns: int, data: bytes, fmt: str, frame_id: str) -> bytes:
+    """The protobuf encoding of ``foxglove.CompressedImage(timestamp, frame_id, data, format)``.
+
+    Written by hand, byte for byte what ``SerializeToString`` gives (fields in number order:
+    1 timestamp, 2 data, 3 format, 4 frame_id; a zero field left out, the timestamp always
+    present), at a fraction of the cost of building a message object per frame.
+    """
+    seconds, nanos = divmod(int(t_ns), 1_000_000_000)
+    stamp = (b"\x08" + _varint(seconds) if seconds else b"") + (
+        b"\x10" + _varint(nanos) if nanos else b""
+    )
+    body = b"\x12" + _varint(len(data)) + data if data else b""
+    return b"\x0a" + _varint(len(stamp)) + stamp + body + _image_tail(fmt, frame_id)
 
 
 @dataclass

@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -19,7 +19,7 @@ import numpy as np
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output
-from workbench.io.images import CameraBatch, image_descriptor
+from workbench.io.images import CameraBatch, compressed_image, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
 PROFILE = "workbench"
@@ -65,7 +65,6 @@ class LogWriter:
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
         self._channel_ids: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
-        self._image_cls: type | None = None
         self._closed = False
         if simulation is not None:
             self.metadata(channels.SIMULATION_METADATA, simulation.to_record())
@@ -107,8 +106,7 @@ class LogWriter:
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        cls, descriptor = image_descriptor()
-        self._image_cls = cls
+        _cls, descriptor = image_descriptor()
         return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
     # -- messages -------------------------------------------------------------------------
@@ -136,11 +134,7 @@ class LogWriter:
         self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg"
     ) -> None:
         """A ``foxglove.CompressedImage`` holding ``jpeg`` as it is (never re-encoded)."""
-        channel_id = self._image_channel(topic)
-        assert self._image_cls is not None
-        message = self._image_cls(data=jpeg, format=fmt, frame_id=frame_id)
-        message.timestamp.FromNanoseconds(int(t_ns))
-        self.raw(channel_id, t_ns, message.SerializeToString())
+        self.raw(self._image_channel(topic), t_ns, compressed_image(t_ns, jpeg, fmt, frame_id))
 
     def camera(self, t_ns: int, jpeg: bytes) -> None:
         """One front-camera frame."""
@@ -148,15 +142,34 @@ class LogWriter:
 
     def scalar(self, topic: str, t_ns: int, value: float) -> None:
         """One ``workbench.Scalar`` sample (steering, throttle, speed, cte, ...)."""
-        value = float(value)
-        if not math.isfinite(value):
-            raise SchemaError(f"{self.path}: {topic} at t={t_ns} ns: value {value} is not finite")
-        # Built by hand: the payload is valid by construction, and scalars are most messages.
-        self.raw(
-            self._json_channel(topic, channels.SCALAR_SCHEMA),
-            t_ns,
-            b'{"value": %s}' % repr(value).encode(),
-        )
+        self.scalars(t_ns, {topic: value})
+
+    def scalars(self, t_ns: int, values: Mapping[str, float]) -> None:
+        """One ``workbench.Scalar`` sample on each topic of ``values``, all at ``t_ns``.
+
+        A frame's scalar channels in one call: they are most of a log's messages, so the
+        timestamp is checked once and each message goes straight to the MCAP writer.
+        """
+        if t_ns < 0:
+            raise LogFormatError(f"{self.path}: negative timestamp {t_ns} ns")
+        t = int(t_ns)
+        for topic, raw_value in values.items():
+            value = float(raw_value)
+            if not math.isfinite(value):
+                raise SchemaError(f"{self.path}: {topic} at t={t} ns: value {value} is not finite")
+            channel_id = self._channel_ids.get(topic)
+            if channel_id is None:
+                channel_id = self._json_channel(topic, channels.SCALAR_SCHEMA)
+            sequence = self._sequence.get(channel_id, 0)
+            self._sequence[channel_id] = sequence + 1
+            # Built by hand: the payload is valid by construction.
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=t,
+                publish_time=t,
+                data=b'{"value": %s}' % repr(value).encode(),
+                sequence=sequence,
+            )
 
     def flag(self, topic: str, t_ns: int, value: bool) -> None:
         """One ``workbench.Flag`` sample (off-track)."""

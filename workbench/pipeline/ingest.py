@@ -144,14 +144,14 @@ def _write(plan: _Planned, quiet: bool) -> IngestResult:
     log = plan.log
     check_size = udacity.FrameSizeCheck(log)
     bar = progress_bar(len(log.rows), f"ingest {plan.info.name}", quiet=quiet)
+    scalar_topics = udacity.SCALAR_TOPICS.items()
     with LogWriter(plan.out, plan.info) as writer, bar as advance:
         for row, t in zip(log.rows, plan.t_ns, strict=True):
             image = udacity.read_image(log, row)
             check_size(row, image)
             writer.image(channels.CAMERA, t, image, fmt=udacity.image_format(image))
-            for key, topic in udacity.SCALAR_TOPICS.items():
-                if key in row.values:
-                    writer.scalar(topic, t, row.values[key])
+            values = row.values  # a frame's scalar channels in one call
+            writer.scalars(t, {topic: values[key] for key, topic in scalar_topics if key in values})
             if row.crashed is not None:
                 writer.flag(channels.OFF_TRACK, t, row.crashed)
             advance(1)
