@@ -115,6 +115,23 @@ def test_documents_embed_and_link_the_figures(results):
     assert "Mann-Whitney" in md and "| protocol | method |" in md
 
 
+def _timelines(results, cap):
+    report = build_report(results, {"command": "evaluate", "config": {}}, max_timelines=cap)
+    drawn = [name for name in report.figures() if name.startswith("timeline_")]
+    return drawn, to_markdown(report, "figs")
+
+
+def test_the_timeline_cap_covers_every_simulation_first_then_every_method(results):
+    # 3 anomalous simulations x 2 methods
+    drawn, md = _timelines(results, 4)
+    assert len(drawn) == 4 and "Showing 4 of 6 timelines" in md
+    assert all(f"a{k}, " in md for k in range(3))
+    drawn, md = _timelines(results, 100)  # raising the cap draws them all, and says nothing
+    assert len(drawn) == 6 and "Showing" not in md
+    for k in range(3):
+        assert f"a{k}, x:" in md and f"a{k}, y:" in md
+
+
 def test_write_report_from_a_results_folder(tmp_path, results):
     write_results(tmp_path, results, {"command": "evaluate", "config": {}})
     out = write_report(tmp_path, ReportOptions(max_timelines=0))

@@ -144,17 +144,23 @@ def _timeline_protocol(failures: pl.DataFrame) -> str:
 
 
 def _pick_timelines(candidates: pl.DataFrame, max_timelines: int) -> list[dict[str, Any]]:
-    """Spread the cap over simulations first: one method per simulation, round-robin over
-    methods."""
+    """Spread the cap over simulations first: one method per simulation (the methods in turn),
+    then a second method of every simulation, and so on; the picks in (simulation, method)
+    order."""
     methods = candidates["method"].unique().sort().to_list()
-    picked: list[dict[str, Any]] = []
+    per_simulation = []
     for i, sim in enumerate(candidates["simulation"].unique().sort().to_list()):
-        if len(picked) >= max_timelines:
-            break
-        options = candidates.filter(pl.col("simulation") == sim)
-        row = options.filter(pl.col("method") == methods[i % len(methods)])
-        picked.append((row if row.height else options).row(0, named=True))
-    return picked
+        rows = candidates.filter(pl.col("simulation") == sim).rows(named=True)
+        # simulation i starts with method i (mod the methods), then the ones after it
+        per_simulation.append(
+            sorted(rows, key=lambda r: (methods.index(r["method"]) - i) % len(methods))
+        )
+    picked: list[dict[str, Any]] = []
+    for turn in range(max(map(len, per_simulation), default=0)):
+        for rows in per_simulation:
+            if turn < len(rows) and len(picked) < max_timelines:
+                picked.append(rows[turn])
+    return sorted(picked, key=lambda r: (r["simulation"], methods.index(r["method"])))
 
 
 def _fps_of(sims: pl.DataFrame, protocol: str) -> dict[tuple[str | None, str], float]:
@@ -241,8 +247,8 @@ def _timelines(
     picked = _pick_timelines(candidates, max_timelines)
     if len(picked) < total:
         message = (
-            f"Showing {len(picked)} of {total} timelines (simulation x method): one method per"
-            " simulation, in turn; raise --max-timelines for more."
+            f"Showing {len(picked)} of {total} timelines (simulation x method): one method of"
+            " every simulation first, then more; raise --max-timelines for more."
         )
         report.p(message)
         report.notes.append(message)
