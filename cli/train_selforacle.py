@@ -1,10 +1,12 @@
-"""`workbench train selforacle LOG.mcap... --out PATH`: the SelfOracle VAE baseline."""
+"""`workbench train selforacle LOG.mcap... [--out PATH]`: the SelfOracle VAE baseline."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import typer
+
+from workbench.resources import SELFORACLE_MODEL
 
 from ._common import QUIET_OPTION, console, guarded
 from .train import train_app
@@ -16,7 +18,11 @@ def selforacle(
         ..., help="Nominal simulation logs (.mcap); every camera frame is a training sample."
     ),
     out: Path = typer.Option(
-        ..., "--out", "-o", help="Checkpoint to write (.safetensors + .json card; 157 MB)."
+        Path(SELFORACLE_MODEL),
+        "--out",
+        "-o",
+        help="Checkpoint to write (.safetensors + .json card; 157 MB); by default where the "
+        "`selforacle` scorer looks.",
     ),
     epochs: int = typer.Option(10, "--epochs", help="Training epochs."),
     seed: int = typer.Option(

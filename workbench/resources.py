@@ -23,6 +23,11 @@ from workbench.errors import ModelError, PackageDataError
 SCHEMAS = "schemas"
 SAMPLE_LOGS = "sample_logs"
 SAMPLE_SCHEME = "sample:"
+# Trained baseline models that cannot ship (SelfOracle's VAE is 157 MB) have one home, relative
+# to the current folder: `workbench train selforacle` writes there by default, and the
+# `selforacle` scorer looks there by default.
+TRAINED_MODELS = "models"
+SELFORACLE_MODEL = f"{TRAINED_MODELS}/selforacle.safetensors"
 _MODELS = "models"
 _WEIGHTS = ".safetensors"
 

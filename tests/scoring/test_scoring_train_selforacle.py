@@ -55,3 +55,34 @@ def test_train_selforacle_refuses_anomalous_logs(tmp_path):
         app, ["train", "selforacle", str(anomalous), "--out", str(tmp_path / "x")]
     )
     assert result.exit_code == 1 and "nominal logs only" in result.output
+
+
+@pytest.mark.slow
+def test_the_trained_vae_has_one_home_that_the_default_scorer_finds(tmp_path, monkeypatch):
+    nominal = write_log(
+        tmp_path / "nominal.mcap",
+        make_simulation(n_frames=4, image_shape=(40, 80), role="nominal", name="nom"),
+    )
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    score = ["score", str(nominal), "--scorer", "selforacle", "--out", "derived", "-q"]
+    missing = runner.invoke(app, score)
+    assert missing.exit_code == 1
+    for hint in (
+        str(tmp_path / "models" / "selforacle.safetensors"),  # where it looked
+        "`workbench train selforacle NOMINAL.mcap` writes it",
+        "selforacle:model=PATH",
+        "DEMO_OUT/models/selforacle.safetensors",  # where the demo puts its own
+    ):
+        assert hint in " ".join(missing.output.split()), missing.output
+    trained = runner.invoke(app, ["train", "selforacle", str(nominal), "--epochs", "1", "-q"])
+    assert trained.exit_code == 0, trained.output
+    assert "wrote models/selforacle.safetensors" in trained.output
+    scored = runner.invoke(app, score)
+    assert scored.exit_code == 0, scored.output
+    assert (
+        read_frame_table(tmp_path / "derived" / "nominal.mcap").scorers["selforacle"]["config"][
+            "model"
+        ]
+        == "models/selforacle.safetensors"
+    )

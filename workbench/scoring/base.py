@@ -203,13 +203,15 @@ class SingleCheckpointScorer:
     architecture: ClassVar[str]
     model_description: ClassVar[str]
     train_hint: ClassVar[str]
+    model_hint: ClassVar[str | None] = None  # what a missing checkpoint's error says instead
 
     @classmethod
     def checkpoint(cls, config: Any, root: Path | None) -> Path:
         """The weights file ``config.model`` names (see :func:`model_file` for ``root``)."""
-        return model_file(config.model, root, cls.model_description, cls.train_hint).with_suffix(
-            ".safetensors"
+        found = model_file(
+            config.model, root, cls.model_description, cls.train_hint, hint=cls.model_hint
         )
+        return found.with_suffix(".safetensors")
 
     @classmethod
     def from_files(cls, config: Any, root: Path | None) -> Any:
@@ -229,14 +231,18 @@ class SingleCheckpointScorer:
         return sum(p.numel() * p.element_size() for p in self.model.parameters())  # type: ignore[attr-defined]
 
 
-def model_file(path: str | Path, root: Path | None, what: str, how: str) -> Path:
+def model_file(
+    path: str | Path, root: Path | None, what: str, how: str, *, hint: str | None = None
+) -> Path:
     """Resolve a model path (``sample:NAME``, shipped, relative to ``root`` or the current folder:
     :func:`workbench.resources.resolve_model`); a missing one is a
-    :class:`~workbench.errors.ModelError` that says which command makes it."""
+    :class:`~workbench.errors.ModelError` that says which command makes it (``how``), or
+    ``hint`` when given."""
     from workbench.errors import ModelError
     from workbench.resources import resolve_model
 
     resolved = resolve_model(path, root)
     if not resolved.exists() and not resolved.with_suffix(".safetensors").exists():
-        raise ModelError(f"{resolved}: no {what} there; make it with `{how}` or pass model=PATH")
+        advice = hint or f"make it with `{how}` or pass model=PATH"
+        raise ModelError(f"{resolved}: no {what} there; {advice}")
     return resolved

@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from workbench.errors import ConfigError, ModelError
+from workbench.resources import SELFORACLE_MODEL
 from workbench.scoring.base import (
     MAIN_OUTPUT,
     BenchCase,
@@ -23,9 +24,13 @@ from workbench.scoring.base import (
     check_frames,
 )
 
-DEFAULT_MODEL = "sample_logs/models/selforacle.safetensors"
-TRAIN_HINT = (
-    "workbench train selforacle NOMINAL.mcap --out sample_logs/models/selforacle.safetensors"
+# the VAE's home (workbench.resources): where `workbench train selforacle` writes by default
+DEFAULT_MODEL = SELFORACLE_MODEL
+TRAIN_HINT = "workbench train selforacle NOMINAL.mcap"
+MODEL_HINT = (
+    f"`{TRAIN_HINT}` writes it to {DEFAULT_MODEL} of the current folder, where the default "
+    "scorer looks; or name one with selforacle:model=PATH (the demo trains one into "
+    "DEMO_OUT/models/selforacle.safetensors)"
 )
 
 
@@ -55,6 +60,7 @@ class SelfOracleScorer(SingleCheckpointScorer):
     architecture = "selforacle"
     model_description = "SelfOracle VAE"
     train_hint = TRAIN_HINT
+    model_hint = MODEL_HINT
 
     name = "selforacle"
     outputs = (MAIN_OUTPUT,)
