@@ -8,6 +8,7 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from workbench.errors import WorkbenchError
 
@@ -18,17 +19,25 @@ class _State:
 
 
 STATE = _State()
-console = Console(stderr=False, highlight=False, soft_wrap=True)
-err_console = Console(stderr=True, highlight=False)
+# Markup is off, so user text (paths, names, messages such as "[[runs]] #1") prints as written.
+# A styled line passes markup=True and puts every piece of user text through `plain`.
+console = Console(stderr=False, highlight=False, soft_wrap=True, markup=False)
+err_console = Console(stderr=True, highlight=False, markup=False)
 
 QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
+
+
+def plain(value: object) -> str:
+    """``value`` as text that a styled (``markup=True``) line prints as written: rich would take
+    ``[[runs]]`` or ``[bold]`` in a path, a name or a message for markup."""
+    return escape(str(value))
 
 
 def fail(error: WorkbenchError) -> None:
     """Print a library error the way the CLI promises: one message, no traceback unless --debug."""
     if STATE.debug:
         traceback.print_exception(error)
-    err_console.print(f"[bold red]error:[/] {error}", markup=True, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {plain(error)}", markup=True, soft_wrap=True)
     raise typer.Exit(code=error.exit_code)
 
 
@@ -41,7 +50,7 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
     except WorkbenchError as error:
         if STATE.debug:
             traceback.print_exception(error)
-        err_console.print(f"error: {error}", markup=False, soft_wrap=True)
+        err_console.print(f"error: {error}", soft_wrap=True)
         return error.exit_code
     except typer.Exit as exit_:
         return exit_.exit_code
@@ -57,9 +66,7 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
         if STATE.debug:
             traceback.print_exception(error)
         else:
-            err_console.print(
-                f"error: {type(error).__name__}: {error}", markup=False, soft_wrap=True
-            )
+            err_console.print(f"error: {type(error).__name__}: {error}", soft_wrap=True)
         return 1
 
 

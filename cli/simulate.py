@@ -47,6 +47,13 @@ BENCHMARK = typer.Option(None, help="Benchmark of the run (default 'workbench').
 ROLE = typer.Option(
     None, help="nominal or anomalous (default: nominal for the nominal condition, else anomalous)."
 )
+THREADS = typer.Option(
+    1,
+    "--threads",
+    help="torch CPU threads of a model driver and the monitor (default 1: at batch 1 more "
+    "threads mostly wait; a model-driven log is the same byte for byte only with the same "
+    "thread count).",
+)
 CAMPAIGN_ALIAS = typer.Option(
     None, "--campaign", help="Same as `simulate campaign FILE` (with --out DIR).", hidden=True
 )
@@ -85,14 +92,21 @@ def _address_option(hidden: bool = False) -> str | None:
 
 
 def _record_campaign(
-    file: Path, out: Path, *, quiet: bool, force: bool, executor: str, address: str | None
+    file: Path,
+    out: Path,
+    *,
+    quiet: bool,
+    force: bool,
+    executor: str,
+    address: str | None,
+    threads: int,
 ) -> None:
     from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
-        runs, out, quiet=quiet, force=force, executor=executor, address=address
+        runs, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
     )
     failures = sum(r.episode.failures for r in done.runs if r.episode)
     console.print(
@@ -163,6 +177,7 @@ def simulate(
     name: str | None = NAME,
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
+    threads: int = THREADS,
     campaign: Path | None = CAMPAIGN_ALIAS,
     force: bool = _force_option(hidden=True),
     executor: str = _executor_option(hidden=True),
@@ -195,7 +210,13 @@ def simulate(
     if campaign is not None:  # the alias of `simulate campaign FILE`
         folder = _alias_out(out, given, monitored=monitor is not None)
         _record_campaign(
-            campaign, folder, quiet=quiet, force=force, executor=executor, address=address
+            campaign,
+            folder,
+            quiet=quiet,
+            force=force,
+            executor=executor,
+            address=address,
+            threads=threads,
         )
         return
     if executor != "local" or address is not None:
@@ -211,7 +232,7 @@ def simulate(
     data = {"name": out.stem, **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []
-    result = record(runs[0], out, quiet=quiet, monitors=monitors)
+    result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)
 
 
@@ -223,11 +244,14 @@ def campaign(
     force: bool = _force_option(),
     executor: str = _executor_option(),
     address: str | None = _address_option(),
+    threads: int = THREADS,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign into the --out folder, skipping those already recorded
     with the same spec (an interrupted campaign resumes where it stopped)."""
-    _record_campaign(file, out, quiet=quiet, force=force, executor=executor, address=address)
+    _record_campaign(
+        file, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
+    )
 
 
 def register(app: typer.Typer) -> None:

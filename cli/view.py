@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from ._common import QUIET_OPTION, console, failure_count, guarded
+from ._common import QUIET_OPTION, console, failure_count, guarded, plain
 
 if TYPE_CHECKING:
     from workbench.pipeline.view import RecordingSummary
@@ -100,9 +100,11 @@ def view(
     )
     result = run_view(request, quiet=quiet)
     for note in result.notes:
-        console.print(f"[yellow]note:[/] {note}")
+        console.print(f"[yellow]note:[/] {plain(note)}", markup=True)
     for rec in result.recordings:
-        console.print(_describe(rec, confidence))
+        console.print(
+            f"[cyan]{plain(rec.name)}[/] {plain(_describe(rec, confidence))}", markup=True
+        )
     written = ", ".join(map(str, result.outputs))
     where = {
         "save": f"wrote {written}",
@@ -116,7 +118,8 @@ def view(
 
 
 def _describe(rec: RecordingSummary, confidence: float) -> str:
-    """One line per recording: frames, failures, thresholds drawn, alarms, road half-width."""
+    """One line per recording (after its name): frames, failures, thresholds drawn, alarms,
+    road half-width."""
     thresholds = (
         ", ".join(f"{label} {t.value:.4g}" for label, t in rec.thresholds.items()) or "none"
     )
@@ -125,7 +128,7 @@ def _describe(rec: RecordingSummary, confidence: float) -> str:
         f", attention {sum(rec.attention_images.values())} images" if rec.attention_images else ""
     )
     return (
-        f"[cyan]{rec.name}[/] ({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
+        f"({rec.role}, {rec.benchmark}): {rec.frames} frames{attention}, "
         f"{failure_count(rec.failures)}, thresholds @ {confidence:g}: {thresholds}; "
         f"alarms started: {alarms}; "
         f"road half-width {rec.half_width_m:g} m ({rec.half_width_source})"

@@ -19,6 +19,7 @@ def progress_bar(
         yield lambda n=1: None
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -36,5 +37,6 @@ def progress_bar(
         TimeRemainingColumn(),
     )
     with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
-        task = progress.add_task(description, total=total)
+        # the description names the user's files: text, not markup (`runs/[a].mcap`)
+        task = progress.add_task(escape(description), total=total)
         yield lambda n=1: progress.advance(task, n)

@@ -139,6 +139,62 @@ def test_cli_single_run(tmp_path: Path) -> None:
     assert (info.name, info.role, info.condition, info.seed) == ("cli", "anomalous", "night:1", 3)
 
 
+class _ThreadsSeen:
+    """A driver that notes torch's CPU thread count at every step (and steers straight)."""
+
+    name = "threads-seen"
+    sha256 = ""
+
+    def __init__(self) -> None:
+        self.seen: set[int] = set()
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def act(self, obs: Observation) -> float:
+        import torch
+
+        self.seen.add(torch.get_num_threads())
+        return 0.0
+
+
+def test_a_model_driven_run_uses_one_torch_thread_unless_told(tmp_path: Path) -> None:
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)  # what torch would take on its own on a 2-core machine
+    try:
+        one = _ThreadsSeen()
+        simulate(_run(duration_s=0.2), tmp_path / "one.mcap", driver=one)
+        assert one.seen == {1} and torch.get_num_threads() == 2  # restored after the run
+        two = _ThreadsSeen()
+        simulate(_run(duration_s=0.2), tmp_path / "two.mcap", driver=two, threads=2)
+        assert two.seen == {2}
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_threads_below_one_are_a_usage_error(tmp_path: Path) -> None:
+    single = runner.invoke(app, ["simulate", "--threads", "0", "--out", str(tmp_path / "x.mcap")])
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('[[runs]]\ntrack = "oval"\nduration_s = 0.2\n')
+    many = runner.invoke(
+        app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "c"), "--threads", "0"]
+    )
+    for result in (single, many):
+        assert result.exit_code == 2 and "--threads must be at least 1, got 0" in result.output
+    assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "c").exists()
+
+
+def test_campaign_errors_print_the_file_s_own_words(tmp_path: Path) -> None:
+    """`[[runs]]` in a message is text, not rich markup (it used to print as `[]`)."""
+    campaign = tmp_path / "typo.toml"
+    campaign.write_text("[[runs]]\ntypo_key = 1\n")
+    result = runner.invoke(app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "[[runs]] #1: unknown key(s) typo_key" in result.output
+
+
 def test_cli_rejects_bad_input(tmp_path: Path) -> None:
     bad = runner.invoke(
         app, ["simulate", "--track", "monza", "--out", str(tmp_path / "x.mcap"), "-q"]

@@ -8,6 +8,7 @@ exists and carries the same spec hash is skipped.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -15,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import LogFormatError
+from workbench.errors import LogFormatError, UsageError
 from workbench.io.episode_log import McapRecorder
 from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import SimulationInfo
@@ -190,6 +191,34 @@ def _driver_for(run: RunSpec, sim: Any, cache: _DriverCache) -> Driver:
     return cache.model(run.driver_path)
 
 
+DEFAULT_THREADS = 1  # a closed loop runs the network at batch 1: more threads only wait
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block with ``threads`` torch CPU threads (the previous count restored after),
+    when torch is in use at all: a model driver or an online monitor has imported it; an
+    expert run never loads torch for this.
+
+    Batch-1 inference does too little work per call to share out: with more threads than
+    one, the extra ones mostly spin-wait, and on a busy machine a step takes many times
+    longer (100 DE5-driven frames under load: 20.7 s with torch's default, 1.2 s with one).
+    """
+    if threads < 1:
+        raise UsageError(f"--threads must be at least 1, got {threads}")
+    if "torch" not in sys.modules:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def simulate(
     run: RunSpec,
     out: Path,
@@ -198,6 +227,7 @@ def simulate(
     monitors: Sequence[StepMonitor] = (),
     on_progress: Callable[[float], None] | None = None,
     quiet: bool = True,
+    threads: int = DEFAULT_THREADS,
     _cache: _DriverCache | None = None,
 ) -> RunResult:
     """Record one run into ``out`` (an ``.mcap`` file, written atomically).
@@ -211,6 +241,9 @@ def simulate(
             the run's :class:`~workbench.io.episode_log.McapRecorder` and log through it.
         on_progress: called with the completed fraction after each frame.
         quiet: no progress bar (when ``on_progress`` is None).
+        threads: torch CPU threads of the model driver and the monitors (:func:`torch_threads`).
+            A model-driven log is the same byte for byte only with the same thread count
+            (and machine and library versions): torch's kernels split their sums by thread.
     """
     sim = build_simulator(run.episode, render=True)
     if driver is None:
@@ -218,6 +251,7 @@ def simulate(
     info = simulation_info(run, driver.name, driver.sha256)
     started = time.perf_counter()
     with (
+        torch_threads(threads),
         _progress(run, on_progress, quiet) as tick,
         LogWriter(out, info, chunk_size=CHUNK_SIZE) as log,
     ):
@@ -257,7 +291,11 @@ def campaign_log_path(out_dir: str | Path, name: str) -> Path:
 
 
 def record_run(
-    run: RunSpec, out: Path, status: str, progress: Callable[[int], None] | None = None
+    run: RunSpec,
+    out: Path,
+    status: str,
+    threads: int = DEFAULT_THREADS,
+    progress: Callable[[int], None] | None = None,
 ) -> RunResult:
     """Record one campaign run (the unit of work of an executor).
 
@@ -266,10 +304,11 @@ def record_run(
         out: its log.
         status: what the result reports: ``recorded`` (no log was there), ``replaced`` (a log
             with another spec was) or ``repaired`` (an unreadable file was).
+        threads: torch CPU threads of a model driver (:func:`torch_threads`).
         progress: ``advance(n_frames)`` as frames are recorded (the local executor's bar).
     """
     ticks = _Ticks(expected_frames(run.episode), progress)
-    result = simulate(run, out, on_progress=ticks, _cache=_PROCESS_DRIVERS)
+    result = simulate(run, out, on_progress=ticks, threads=threads, _cache=_PROCESS_DRIVERS)
     ticks.complete()
     return RunResult(result.name, result.out, status, result.episode, result.seconds)
 
@@ -282,6 +321,7 @@ def simulate_campaign(
     force: bool = False,
     executor: str = "local",
     address: str | None = None,
+    threads: int = DEFAULT_THREADS,
 ) -> CampaignResult:
     """Record every run into ``out_dir/<name>.mcap``, skipping those already recorded with the
     same spec (unless ``force``). Each log is written atomically, so an interrupted campaign
@@ -295,14 +335,18 @@ def simulate_campaign(
         executor: ``local`` (in this process, one run after the other) or ``ray`` (one task per
             run; ``out_dir`` and the model paths must be reachable from every node).
         address: the Ray cluster (None: a local Ray instance).
+        threads: torch CPU threads of each run's model driver (:func:`torch_threads`).
     """
     from workbench.distributed import make_executor
+
+    if threads < 1:
+        raise UsageError(f"--threads must be at least 1, got {threads}")
 
     pool = make_executor(executor, address)
     out_dir = Path(out_dir)
     started = time.perf_counter()
     results: dict[int, RunResult] = {}
-    tasks: list[tuple[RunSpec, Path, str]] = []
+    tasks: list[tuple[RunSpec, Path, str, int]] = []
     weights: list[int] = []
     order: list[int] = []
     for i, run in enumerate(runs):
@@ -313,7 +357,7 @@ def simulate_campaign(
             results[i] = RunResult(run.name, out, "skipped")
             continue
         status = {"missing": "recorded", "unreadable": "repaired", "log": "replaced"}[there]
-        tasks.append((run, out, status))
+        tasks.append((run, out, status, threads))
         weights.append(expected_frames(run.episode))
         order.append(i)
     with progress_bar(
