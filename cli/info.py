@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import console, failure_count, guarded
+from ._common import console, failure_count, guarded, plain
 
 
 @guarded
@@ -19,8 +19,6 @@ def info(
 ) -> None:
     """Channels, message counts, duration, measured fps, failures and metadata of logs;
     without a log, the version and where the schemas, sample logs and shipped models are."""
-    from rich.table import Table
-
     from workbench.pipeline.info import log_info
 
     if not logs:
@@ -31,32 +29,51 @@ def info(
         typer.echo(json.dumps([s.to_dict() for s in summaries], indent=2, default=str))
         return
     for summary in summaries:
-        sim = summary.simulation
-        console.print(f"[bold]{summary.path}[/]  ({summary.size_bytes / 1e6:.2f} MB)")
+        _print_summary(summary)
+
+
+def _print_summary(summary) -> None:  # noqa: ANN001 - a workbench.pipeline.info.LogSummary
+    from rich.table import Table
+
+    from workbench.pipeline.info import SIDECAR
+
+    sim = summary.simulation
+    size = f"{summary.size_bytes / 1e6:.2f} MB"
+    console.print(f"[bold]{plain(summary.path)}[/]  ({size}, {summary.kind})", markup=True)
+    if summary.source is not None:
+        sha = str(summary.source.get("sha256", ""))[:12]
+        console.print(f"  source {summary.source.get('path')}  (sha256 {sha}...)")
+    details = (
+        f"  benchmark {sim['benchmark']}  role {sim['role']}  origin {sim['origin']}  "
+        f"track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
+        f"model {sim['driving_model'] or '-'}"
+    )
+    console.print(f"  simulation [cyan]{plain(sim['name'])}[/]{plain(details)}", markup=True)
+    onsets = summary.failure_onset_frames
+    if summary.kind == SIDECAR:
+        failures = "failures: see the source log"
+    elif summary.failures is None:
+        failures = failure_count(None)
+    else:
+        more = " ..." if len(onsets) > 10 else ""
+        failures = (
+            f"{failure_count(summary.failures)} (off-track onsets at frames {onsets[:10]}{more})"
+        )
+    scored = " scored" if summary.kind == SIDECAR else ""
+    console.print(
+        f"  {summary.frames} frames{scored}, {summary.duration_s:.2f} s, "
+        f"{summary.measured_fps:.2f} fps measured, {failures}"
+    )
+    table = Table("topic", "schema", "messages", box=None, pad_edge=False)
+    for channel in summary.channels:
+        table.add_row(channel.topic, channel.schema, str(channel.messages))
+    console.print(table)
+    for label, record in summary.scorers.items():
+        config = json.dumps(record.get("config", {}))
         console.print(
-            f"  simulation [cyan]{sim['name']}[/]  benchmark {sim['benchmark']}  "
-            f"role {sim['role']}  origin {sim['origin']}  track {sim['track'] or '-'}  "
-            f"condition {sim['condition'] or '-'}  model {sim['driving_model'] or '-'}"
+            f"  scorer [magenta]{plain(label)}[/]: {plain(record.get('scorer'))} {plain(config)}",
+            markup=True,
         )
-        onsets = summary.failure_onset_frames
-        where = (
-            f" (off-track onsets at frames {onsets[:10]}{' ...' if len(onsets) > 10 else ''})"
-            if summary.failures is not None
-            else ""
-        )
-        console.print(
-            f"  {summary.frames} frames, {summary.duration_s:.2f} s, "
-            f"{summary.measured_fps:.2f} fps measured, {failure_count(summary.failures)}{where}"
-        )
-        table = Table("topic", "schema", "messages", box=None, pad_edge=False)
-        for channel in summary.channels:
-            table.add_row(channel.topic, channel.schema, str(channel.messages))
-        console.print(table)
-        for label, record in summary.scorers.items():
-            console.print(
-                f"  scorer [magenta]{label}[/]: {record.get('scorer')} "
-                f"{json.dumps(record.get('config', {}))}"
-            )
 
 
 def show_installation(as_json: bool) -> None:
@@ -67,7 +84,8 @@ def show_installation(as_json: bool) -> None:
     if as_json:
         typer.echo(json.dumps(found, indent=2))
         return
-    console.print(f"[bold]workbench {found['version']}[/] ({found['layout']}: {found['package']})")
+    where = plain(f"({found['layout']}: {found['package']})")
+    console.print(f"[bold]workbench {found['version']}[/] {where}", markup=True)
     console.print(f"  schemas      {found['schemas']}  ({', '.join(found['schema_names'])})")
     logs = ", ".join(found["sample_log_names"])
     console.print(f"  sample logs  {found['sample_logs'] or '-'}  ({logs})")

@@ -132,6 +132,28 @@ def test_scores_only_sidecar_holds_scores_and_a_reference(specs, tiny_log, tmp_p
     assert rerun_mcap_check(result.output).returncode == 0
 
 
+def test_info_describes_a_sidecar_and_its_source(specs, tiny_log, tmp_path):
+    import json
+
+    out = tmp_path / "[out]"  # a folder name that rich would take for markup
+    [sidecar] = score_logs(
+        [tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=out, scores_only=True)
+    )
+    [derived] = score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=out))
+    shown = CliRunner().invoke(app, ["info", str(sidecar.output), str(derived.output)])
+    assert shown.exit_code == 0, shown.output
+    assert f"{sidecar.output}  (" in shown.output and "scores-only sidecar)" in shown.output
+    assert f"source {tiny_log}  (sha256 {sha256_file(tiny_log)[:12]}" in shown.output
+    assert "10 frames scored" in shown.output and "failures: see the source log" in shown.output
+    assert "/uncertainty/de3" in shown.output and "scorer de3: deep_ensemble" in shown.output
+    assert f"{derived.output}  (" in shown.output and "derived log)" in shown.output
+    as_json = CliRunner().invoke(app, ["info", "--json", str(sidecar.output)])
+    [summary] = json.loads(as_json.output)
+    assert summary["kind"] == "scores-only sidecar" and summary["frames"] == 10
+    assert summary["source"] == {"path": str(tiny_log), "sha256": sha256_file(tiny_log)}
+    assert summary["failures"] is None and set(summary["scorers"]) == {"de3"}
+
+
 def test_thirdeye_attention_maps_as_an_image_channel(models, tiny_log, tmp_path):
     spec = parse_scorer_spec(f"thirdeye:model={models['member']},smooth_samples=2,maps=1,label=te")
     [result] = score_logs([tiny_log], [spec], ScoreOptions(out_dir=tmp_path / "out"))

@@ -24,7 +24,7 @@ import polars as pl
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
 from workbench.io.mcap_log import LogReader
-from workbench.io.metadata import SimulationInfo, decode_record
+from workbench.io.metadata import SimulationInfo, scorer_records
 
 BASE_SCHEMA: dict[str, Any] = {
     channels.FRAME: pl.Int64,
@@ -179,13 +179,7 @@ def read_frame_table(path: str | Path) -> FrameTable:
                 if dtype == pl.Float64:
                     vals = [None if v is None else float(v) for v in vals]
                 columns[column] = align_to_frames(frame_t, times, vals, dtype)
-        scorers = {
-            name[len(channels.SCORER_METADATA_PREFIX) :]: decode_record(
-                record, "workbench.ScorerMetadata", f"{path}: metadata '{name}'"
-            )
-            for name, record in log.metadata().items()
-            if name.startswith(channels.SCORER_METADATA_PREFIX)
-        }
+        scorers = scorer_records(log.metadata(), str(path))
     present = tuple(sorted(t for t, i in topics.items() if i.message_count > 0))
     return FrameTable(
         df=pl.DataFrame(columns), simulation=simulation, scorers=scorers, path=path, topics=present

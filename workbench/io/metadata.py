@@ -15,6 +15,7 @@ from typing import Any
 from workbench import __version__
 from workbench.errors import ConfigError, SchemaError
 from workbench.io import schemas
+from workbench.io.channels import SCORER_METADATA_PREFIX
 
 ROLES = ("nominal", "anomalous")
 NOMINAL_CONDITIONS = ("", "nominal")
@@ -121,3 +122,15 @@ def decode_record(
                 f"{where}: field '{key}' should be JSON text, got {text[:60]!r}"
             ) from None
     return parsed
+
+
+def scorer_records(metadata: dict[str, dict[str, str]], where: str) -> dict[str, dict[str, Any]]:
+    """``label -> scorer record`` of a log's metadata: every ``scorer:<label>`` record, typed
+    (``where`` names the log in errors)."""
+    return {
+        name[len(SCORER_METADATA_PREFIX) :]: decode_record(
+            record, "workbench.ScorerMetadata", f"{where}: metadata '{name}'"
+        )
+        for name, record in metadata.items()
+        if name.startswith(SCORER_METADATA_PREFIX)
+    }

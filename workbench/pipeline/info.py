@@ -1,4 +1,10 @@
-"""``info``: what a log holds (channels, counts, duration, fps, failures, metadata)."""
+"""``info``: what a log holds (channels, counts, duration, fps, failures, metadata).
+
+Three kinds of log: a simulation log (``simulate``, ``ingest``), a derived log (``score``: the
+simulation log plus scorer channels and a ``source`` record) and a scores-only sidecar
+(``score --scores-only``: the scorer channels and the ``source`` record, no camera), which is
+described from its score channels and points to its source log.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +12,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
-from workbench.io.frame_table import read_frame_table
+from workbench.io.frame_table import measured_fps, read_frame_table
 from workbench.io.mcap_log import LogReader
+from workbench.io.metadata import scorer_records
+
+SIMULATION_LOG = "simulation log"
+DERIVED_LOG = "derived log"
+SIDECAR = "scores-only sidecar"
 
 
 @dataclass(frozen=True)
@@ -34,6 +47,8 @@ class LogSummary:
     simulation: dict[str, Any]
     scorers: dict[str, Any] = field(default_factory=dict)
     other_metadata: dict[str, Any] = field(default_factory=dict)
+    kind: str = SIMULATION_LOG  # or DERIVED_LOG, SIDECAR
+    source: dict[str, Any] | None = None  # the ``source`` record (path, sha256) of score outputs
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -42,19 +57,18 @@ class LogSummary:
 def log_info(path: str | Path) -> LogSummary:
     """Summarise one log; raises :class:`~workbench.errors.LogFormatError` for a bad file."""
     path = Path(path)
-    table = read_frame_table(path)
     with LogReader(path) as log:
         topics = log.topics()
         metadata = log.metadata()
+        if channels.CAMERA not in topics and channels.SOURCE_METADATA in metadata:
+            return _sidecar_info(path, log)
+    table = read_frame_table(path)
     onsets = onset_frames(table.df[channels.OFF_TRACK_COLUMN].to_numpy())
     t = table.df[channels.T_NS].to_numpy()
     return LogSummary(
         path=str(path),
         size_bytes=path.stat().st_size,
-        channels=[
-            ChannelSummary(i.topic, i.schema_name, i.message_count)
-            for i in sorted(topics.values(), key=lambda i: i.topic)
-        ],
+        channels=_channels(topics),
         frames=table.n_frames,
         duration_s=float((t[-1] - t[0]) / 1e9) if len(t) > 1 else 0.0,
         measured_fps=round(table.measured_fps(), 3),
@@ -62,10 +76,50 @@ def log_info(path: str | Path) -> LogSummary:
         failure_onset_frames=[int(f) for f in onsets],
         simulation=asdict(table.simulation),
         scorers=table.scorers,
-        other_metadata={
-            k: v
-            for k, v in metadata.items()
-            if k != channels.SIMULATION_METADATA
-            and not k.startswith(channels.SCORER_METADATA_PREFIX)
-        },
+        other_metadata=_other_metadata(metadata),
+        kind=DERIVED_LOG if channels.SOURCE_METADATA in metadata else SIMULATION_LOG,
+        source=metadata.get(channels.SOURCE_METADATA),
+    )
+
+
+def _channels(topics: dict[str, Any]) -> list[ChannelSummary]:
+    return [
+        ChannelSummary(i.topic, i.schema_name, i.message_count)
+        for i in sorted(topics.values(), key=lambda i: i.topic)
+    ]
+
+
+def _other_metadata(metadata: dict[str, dict[str, str]]) -> dict[str, Any]:
+    own = (channels.SIMULATION_METADATA, channels.SOURCE_METADATA)
+    return {
+        k: v
+        for k, v in metadata.items()
+        if k not in own and not k.startswith(channels.SCORER_METADATA_PREFIX)
+    }
+
+
+def _sidecar_info(path: Path, log: LogReader) -> LogSummary:
+    """A scores-only sidecar: frames, duration and fps of its scored frames (the timestamps of
+    its first score channel); failures are the source log's business (None here)."""
+    topics = log.topics()
+    metadata = log.metadata()
+    scores = sorted(t for t in topics if t.startswith(channels.UNCERTAINTY_PREFIX))
+    t = np.array(
+        [int(m.log_time) for _, _, m in log.iter_raw(topics=scores[:1])] if scores else [],
+        dtype=np.int64,
+    )
+    return LogSummary(
+        path=str(path),
+        size_bytes=path.stat().st_size,
+        channels=_channels(topics),
+        frames=len(t),
+        duration_s=float((t[-1] - t[0]) / 1e9) if len(t) > 1 else 0.0,
+        measured_fps=round(measured_fps(t), 3),
+        failures=None,
+        failure_onset_frames=[],
+        simulation=asdict(log.simulation()),
+        scorers=scorer_records(metadata, str(path)),
+        other_metadata=_other_metadata(metadata),
+        kind=SIDECAR,
+        source=metadata[channels.SOURCE_METADATA],
     )
