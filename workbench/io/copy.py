@@ -7,6 +7,7 @@ recorded: the same schema bytes, channel metadata, timestamps and payloads, neve
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from workbench.io.mcap_log import LogReader, LogWriter
 
@@ -42,15 +43,7 @@ def copy_messages(
             continue
         channel_id = ids.get(channel.id)
         if channel_id is None:
-            channel_id = writer.channel(
-                channel.topic,
-                schema.name if schema is not None else "",
-                schema.encoding if schema is not None else "",
-                bytes(schema.data) if schema is not None else b"",
-                channel.message_encoding,
-                dict(channel.metadata),
-            )
-            ids[channel.id] = channel_id
+            channel_id = ids[channel.id] = same_channel(writer, schema, channel)
         if before_message is not None:
             before_message(int(message.log_time))
         writer.raw(
@@ -61,6 +54,19 @@ def copy_messages(
         )
         copied += 1
     return copied
+
+
+def same_channel(writer: LogWriter, schema: Any, channel: Any) -> int:
+    """Register ``channel`` of another log (with its ``schema``, None for schemaless) in
+    ``writer`` with the same topic, schema bytes, encodings and metadata; its new id."""
+    return writer.channel(
+        channel.topic,
+        schema.name if schema is not None else "",
+        schema.encoding if schema is not None else "",
+        bytes(schema.data) if schema is not None else b"",
+        channel.message_encoding,
+        dict(channel.metadata),
+    )
 
 
 def copy_metadata(

@@ -72,7 +72,7 @@ _PRODUCT_DEFAULTS = {
     "direction": "normal",
 }
 _RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
-_ALLOWED = _EPISODE_KEYS | _RUN_KEYS
+CAMPAIGN_KEYS = frozenset(_EPISODE_KEYS | _RUN_KEYS)  # what a campaign file may set
 _PLACEHOLDERS = ("driver", "track", "condition", "seed", "direction", "benchmark", "role")
 
 
@@ -95,9 +95,9 @@ def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
 
 
 def _check_keys(table: dict[str, Any], where: str, what: str, extra: str = "") -> None:
-    unknown = sorted(set(table) - _ALLOWED)
+    unknown = sorted(set(table) - CAMPAIGN_KEYS)
     if unknown:
-        allowed = extra + ", ".join(sorted(_ALLOWED))
+        allowed = extra + ", ".join(sorted(CAMPAIGN_KEYS))
         raise ConfigError(f"{where}: unknown {what} {', '.join(unknown)}; allowed: {allowed}")
 
 
