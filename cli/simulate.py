@@ -85,14 +85,21 @@ def _address_option(hidden: bool = False) -> str | None:
 
 
 def _record_campaign(
-    file: Path, out: Path, *, quiet: bool, force: bool, executor: str, address: str | None
+    file: Path,
+    out: Path,
+    *,
+    quiet: bool,
+    force: bool,
+    executor: str,
+    address: str | None,
+    threads: int,
 ) -> None:
     from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
-        runs, out, quiet=quiet, force=force, executor=executor, address=address
+        runs, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
     )
     failures = sum(r.episode.failures for r in done.runs if r.episode)
     console.print(
@@ -183,9 +190,6 @@ def simulate(
     from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.monitor import MonitorOptions
     from workbench.pipeline.simulate import simulate as record
-    from workbench.threads import set_torch_threads
-
-    set_torch_threads(threads)
 
     per_run = {
         "driver": driver, "track": track, "condition": condition, "laps": laps,
@@ -199,7 +203,13 @@ def simulate(
     if campaign is not None:  # the alias of `simulate campaign FILE`
         folder = _alias_out(out, given, monitored=monitor is not None)
         _record_campaign(
-            campaign, folder, quiet=quiet, force=force, executor=executor, address=address
+            campaign,
+            folder,
+            quiet=quiet,
+            force=force,
+            executor=executor,
+            address=address,
+            threads=threads,
         )
         return
     if executor != "local" or address is not None:
@@ -215,7 +225,7 @@ def simulate(
     data = {"name": out.stem, **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []
-    result = record(runs[0], out, quiet=quiet, monitors=monitors)
+    result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)
 
 
@@ -232,10 +242,9 @@ def campaign(
 ) -> None:
     """Record every run of a campaign into the --out folder, skipping those already recorded
     with the same spec (an interrupted campaign resumes where it stopped)."""
-    from workbench.threads import set_torch_threads
-
-    set_torch_threads(threads)
-    _record_campaign(file, out, quiet=quiet, force=force, executor=executor, address=address)
+    _record_campaign(
+        file, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
+    )
 
 
 def register(app: typer.Typer) -> None:

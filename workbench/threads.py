@@ -14,7 +14,9 @@ monitor) gains nothing from a second thread and loses most under load, so it run
 from __future__ import annotations
 
 import os
-from collections.abc import MutableMapping
+import sys
+from collections.abc import Iterator, MutableMapping
+from contextlib import contextmanager
 
 ONLINE_THREADS = 1
 OPENMP_VARIABLES = ("OMP_NUM_THREADS", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
@@ -33,12 +35,41 @@ def configure_openmp(environ: MutableMapping[str, str] | None = None) -> bool:
     return True
 
 
-def set_torch_threads(threads: int) -> None:
-    """Run torch's CPU work on ``threads`` threads (>= 1)."""
+def check_threads(threads: int) -> None:
+    """Refuse a thread count below one (a usage error naming ``--threads``)."""
     from workbench.errors import UsageError
 
     if threads < 1:
-        raise UsageError(f"--threads must be >= 1, got {threads}")
+        raise UsageError(f"--threads must be at least 1, got {threads}")
+
+
+def set_torch_threads(threads: int) -> None:
+    """Run torch's CPU work on ``threads`` threads (>= 1) from now on."""
+    check_threads(threads)
     import torch
 
     torch.set_num_threads(threads)
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block with ``threads`` torch CPU threads (the previous count restored after),
+    when torch is in use at all: a model driver or an online monitor has imported it; an
+    expert run never loads torch for this.
+
+    Batch-1 inference does too little work per call to share out: with more threads than
+    one, the extra ones mostly spin-wait, and on a busy machine a step takes many times
+    longer (100 DE5-driven frames under load: 20.7 s with torch's default, 1.2 s with one).
+    """
+    check_threads(threads)
+    if "torch" not in sys.modules:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

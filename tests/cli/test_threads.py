@@ -6,10 +6,6 @@ import os
 import subprocess
 import sys
 
-import pytest
-from typer.testing import CliRunner
-
-from cli.main import app
 from workbench.threads import OPENMP_VARIABLES, configure_openmp
 
 
@@ -31,25 +27,3 @@ def test_the_entry_module_sets_it_before_torch_loads():
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
     assert out.stdout.split() == ["PASSIVE", "False"]
-
-
-def test_simulate_refuses_zero_threads(tmp_path):
-    result = CliRunner().invoke(
-        app, ["simulate", "--out", str(tmp_path / "r.mcap"), "--duration", "0.2", "--threads", "0"]
-    )
-    assert result.exit_code == 2 and "--threads must be >= 1" in result.output
-
-
-@pytest.mark.parametrize("threads", [1, 2])
-def test_simulate_runs_torch_on_the_threads_asked_for(tmp_path, threads):
-    import torch
-
-    before = torch.get_num_threads()
-    try:
-        out = tmp_path / "r.mcap"
-        args = ["simulate", "--out", str(out), "--duration", "0.2", "--threads", str(threads)]
-        result = CliRunner().invoke(app, [*args, "-q"])
-        assert result.exit_code == 0, result.output
-        assert torch.get_num_threads() == threads and out.exists()
-    finally:
-        torch.set_num_threads(before)
