@@ -1,13 +1,22 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import polars as pl
 import pytest
 from scipy.stats import mannwhitneyu, wilcoxon
 
-from workbench.evaluation import auc_pr, auc_roc, cohens_d, compare_methods, mann_whitney
+from workbench.evaluation import (
+    auc_pr,
+    auc_roc,
+    cohens_d,
+    compare_methods,
+    detection_metrics,
+    mann_whitney,
+)
+from workbench.evaluation.metrics import package_ratio
 from workbench.evaluation.stats import effect_size_label, wilcoxon_signed_rank
 
 
@@ -23,6 +32,66 @@ def test_auc_pr_by_hand():
     assert auc_pr([2.0, 3.0], [0.0, 1.0]) == pytest.approx(1.0)
     # ranking: 3 (pos), 2 (neg), 1 (pos): points (0,1) (0.5,1) (0.5,0.5) (1,2/3)
     assert auc_pr([3.0, 1.0], [2.0]) == pytest.approx(0.5 * 1 + 0.5 * (0.5 + 2 / 3) / 2)
+
+
+def test_auc_roc_leaves_nan_scores_out():
+    assert auc_roc([np.nan, 2.0], [1.0, np.nan]) == 1.0
+    assert math.isnan(auc_roc([1.0], []))
+    assert math.isnan(auc_roc([np.nan], [1.0]))
+
+
+def test_auc_pr_of_a_single_positive_ranked_second():
+    # ranking 3 (neg), 2 (pos), 1 (neg): points (recall, precision) (0, 1), (0, 0), (1, 1/2);
+    # the curve stops at full recall: area 0 + (0 + 1/2) / 2
+    assert auc_pr([2.0], [1.0, 3.0]) == pytest.approx(0.25)
+
+
+def test_auc_pr_merges_tied_scores_into_one_threshold():
+    # 2 (pos), then 1 shared by a positive and a negative: one threshold at 1, TP 2, FP 1:
+    # points (0, 1), (1/2, 1), (1, 2/3); separating the tie would add the point (1, 1) (area 1)
+    assert auc_pr([1.0, 2.0], [1.0]) == pytest.approx(0.5 + 0.5 * (1 + 2 / 3) / 2)
+
+
+def test_auc_pr_without_one_side_is_nan_and_ignores_nan_scores():
+    assert math.isnan(auc_pr([], [1.0]))
+    assert math.isnan(auc_pr([1.0], []))
+    assert math.isnan(auc_pr([np.nan], [1.0]))
+    assert auc_pr([np.nan, 2.0], [1.0, np.nan]) == pytest.approx(1.0)
+
+
+def test_aucs_of_integer_scores_are_those_of_the_same_floats():
+    pos, neg = np.array([3, 1], dtype=np.uint8), np.array([2, 0], dtype=np.uint8)
+    assert auc_pr(pos, neg) == auc_pr([3.0, 1.0], [2.0, 0.0]) == pytest.approx(19 / 24)
+    assert auc_roc(pos, neg) == auc_roc([3.0, 1.0], [2.0, 0.0]) == 0.75
+
+
+def test_an_auc_without_one_side_is_nan_without_a_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert math.isnan(auc_roc([1.0, 2.0], []))
+        assert math.isnan(auc_roc([], [1.0, 2.0]))
+        assert math.isnan(auc_pr([1.0, 2.0], []))
+
+
+def test_false_alarms_without_a_failure_define_precision_but_not_f3():
+    # no failure: F3's denominator 0.1 FP is positive, yet F3 (like recall) is undefined
+    assert detection_metrics(tp=0, fn=0, fp=2, tn=10) == {
+        "precision": 0.0,
+        "recall": None,
+        "f3": None,
+        "fpr": pytest.approx(2 / 12),
+    }
+
+
+def test_package_convention_with_a_single_true_positive():
+    # TP = 1 is the smallest TP whose ratios the package reports as ratios (TP = 0: all 0)
+    m = detection_metrics(tp=1, fn=1, fp=2, tn=6, convention=package_ratio)
+    assert m == {
+        "precision": pytest.approx(1 / 3),
+        "recall": pytest.approx(1 / 2),
+        "f3": pytest.approx(1 / (1 + 0.1 * 2 + 0.9 * 1)),
+        "fpr": pytest.approx(2 / 8),
+    }
 
 
 def test_cohens_d_and_labels():

@@ -11,7 +11,7 @@ def _as_bool(flags: np.ndarray) -> np.ndarray:
     if values.dtype == object:  # a polars Boolean column with nulls
         return np.array([v is not None and bool(v) for v in values], dtype=bool)
     if values.dtype.kind == "f":
-        return np.nan_to_num(values, nan=0.0) > 0
+        return values > 0  # NaN > 0 is false: NaN counts as false
     return values.astype(bool)
 
 

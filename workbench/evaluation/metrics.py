@@ -106,6 +106,13 @@ def detection_metrics(
     return {k: (None if v[0] is None else float(v[0])) for k, v in row.to_dict().items()}
 
 
+def _scored(scores: np.ndarray) -> np.ndarray:
+    """The scores as float64 (auc_pr ranks by negated scores: unsigned ones would wrap), NaN
+    (not scored) left out."""
+    values = np.asarray(scores, dtype=np.float64)
+    return values[~np.isnan(values)]
+
+
 def auc_roc(positives: np.ndarray, negatives: np.ndarray) -> float:
     """Area under the ROC curve: P(score of a positive > score of a negative), ties count 1/2.
 
@@ -118,9 +125,7 @@ def auc_roc(positives: np.ndarray, negatives: np.ndarray) -> float:
     """
     from scipy.stats import rankdata
 
-    pos = np.asarray(positives, dtype=np.float64)
-    neg = np.asarray(negatives, dtype=np.float64)
-    pos, neg = pos[~np.isnan(pos)], neg[~np.isnan(neg)]
+    pos, neg = _scored(positives), _scored(negatives)
     if pos.size == 0 or neg.size == 0:
         return float("nan")
     ranks = rankdata(np.concatenate([pos, neg]))
@@ -136,14 +141,13 @@ def auc_pr(positives: np.ndarray, negatives: np.ndarray) -> float:
     Returns:
         The area in [0, 1]; NaN when there is no positive or no negative.
     """
-    pos = np.asarray(positives, dtype=np.float64)
-    neg = np.asarray(negatives, dtype=np.float64)
-    pos, neg = pos[~np.isnan(pos)], neg[~np.isnan(neg)]
+    pos, neg = _scored(positives), _scored(negatives)
     if pos.size == 0 or neg.size == 0:
         return float("nan")
     scores = np.concatenate([pos, neg])
     labels = np.concatenate([np.ones(pos.size), np.zeros(neg.size)])
-    order = np.argsort(-scores, kind="mergesort")
+    # any sort kind: tied scores are merged into one threshold below
+    order = np.argsort(-scores, kind="mergesort")  # pragma: no mutate
     scores, labels = scores[order], labels[order]
     last_of_value = np.flatnonzero(np.append(np.diff(scores) != 0, True))
     tp = np.cumsum(labels)[last_of_value]

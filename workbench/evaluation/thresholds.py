@@ -52,7 +52,14 @@ def _ppf(confidence: float, shape: float, scale: float) -> float:
     from scipy.stats import gamma
 
     _check_confidence(confidence)
-    return float(gamma.ppf(confidence, shape, loc=0.0, scale=scale))
+    return float(
+        gamma.ppf(
+            confidence,
+            shape,
+            loc=0.0,  # pragma: no mutate (loc=0 is ppf's default; spelled out like floc=0)
+            scale=scale,
+        )
+    )
 
 
 def fit_gamma_threshold(
@@ -77,7 +84,8 @@ def fit_gamma_threshold(
 
     _check_confidence(confidence)
     label = f" ({where})" if where else ""
-    values = np.asarray(aggregates, dtype=np.float64).ravel()
+    # equivalent without dtype for numeric aggregates: every check and the fit read numbers
+    values = np.asarray(aggregates, dtype=np.float64).ravel()  # pragma: no mutate
     if np.isnan(values).any():
         raise CalibrationError(
             f"cannot fit a threshold{label}: {int(np.isnan(values).sum())} aggregates are NaN"

@@ -131,7 +131,8 @@ def window_aggregates(
         )
     if window_s <= 0:
         raise CalibrationError(f"window length must be > 0 s, got {window_s}")
-    t = np.asarray(t_ns, dtype=np.int64)
+    # timestamps are whole ns: as floats they fall in the same windows
+    t = np.asarray(t_ns, dtype=np.int64)  # pragma: no mutate
     s = np.asarray(scores, dtype=np.float64)
     if t.shape != s.shape:
         raise CalibrationError(f"t_ns and scores differ in length: {t.shape} vs {s.shape}")
@@ -140,6 +141,6 @@ def window_aggregates(
     return WindowAggregates(
         index=out["window"].to_numpy(),
         start_ns=start_ns + out["start_ns"].to_numpy(),
-        value=out["value"].to_numpy().astype(np.float64),
+        value=out["value"].to_numpy(),
         n_frames=out["n_frames"].to_numpy(),
     )

@@ -1,0 +1,174 @@
+"""Every row of a summary worked out by hand: per simulation, per benchmark and over all of
+them, micro and macro, per TTF and averaged over the TTFs (PROTOCOL.md, "Aggregation")."""
+
+from __future__ import annotations
+
+import polars as pl
+import pytest
+
+from tests.evaluation.evaluation_factories import two_benchmark_campaign, where
+from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation.summary import summary_columns
+
+# (level, benchmark, simulation, averaging, ttf) -> counts and metrics
+# per simulation: x1 TTF 1: TP 1, FN 1, FP 0 + 1, TN 30 + 11; TTF 2: both missed
+EXPECTED = {
+    ("simulation", "x", "x1", "none", 1.0): dict(
+        failures=2, tp=1, fn=1, undetectable=0, fp_nominal=0, tn_nominal=30,
+        fp_anomalous=1, tn_anomalous=11, fp=1, tn=41, n_simulations=1,
+        precision=1 / 2, recall=1 / 2, f3=1 / 2, fpr=1 / 42,
+    ),
+    ("simulation", "x", "x1", "none", 2.0): dict(
+        failures=2, tp=0, fn=2, fp=1, tn=41, precision=0.0, recall=0.0, f3=0.0, fpr=1 / 42,
+    ),
+    # no failure, no alarm: only the FPR is defined
+    ("simulation", "x", "x2", "none", 1.0): dict(
+        failures=0, tp=0, fn=0, fp_anomalous=0, tn_anomalous=10, fp=0, tn=40,
+        precision=None, recall=None, f3=None, fpr=0.0,
+    ),
+    ("simulation", "y", "y1", "none", 2.0): dict(
+        failures=1, tp=1, fn=0, fp=0, tn=36, precision=1.0, recall=1.0, f3=1.0, fpr=0.0,
+    ),
+    # a simulation's mean over the TTFs where a metric is defined (no counts)
+    ("simulation", "x", "x1", "none", None): dict(
+        tp=None, n_simulations=1, precision=1 / 4, recall=1 / 4, f3=1 / 4, fpr=1 / 42,
+    ),
+    ("simulation", "x", "x2", "none", None): dict(
+        precision=None, recall=None, f3=None, fpr=0.0,
+    ),
+    # benchmark x pooled: nominal TN 30 counted once, anomalous TN 11 + 10
+    ("benchmark", "x", None, "micro", 1.0): dict(
+        failures=2, tp=1, fn=1, undetectable=0, fp_nominal=0, tn_nominal=30,
+        fp_anomalous=1, tn_anomalous=21, fp=1, tn=51, n_simulations=2,
+        precision=1 / 2, recall=1 / 2, f3=1 / 2, fpr=1 / 52,
+    ),
+    ("benchmark", "x", None, "micro", 2.0): dict(
+        tp=0, fn=2, fp=1, tn=51, precision=0.0, recall=0.0, f3=0.0, fpr=1 / 52,
+    ),
+    # macro: means over the simulations where each metric is defined (x2: FPR only);
+    # n_simulations counts those with a detectable failure
+    ("benchmark", "x", None, "macro", 1.0): dict(
+        tp=1, fn=1, fp=1, tn=51, n_simulations=1,
+        precision=1 / 2, recall=1 / 2, f3=1 / 2, fpr=(1 / 42 + 0) / 2,
+    ),
+    ("benchmark", "x", None, "micro", None): dict(
+        tp=None, n_simulations=2, precision=1 / 4, recall=1 / 4, f3=1 / 4, fpr=1 / 52,
+    ),
+    ("benchmark", "x", None, "macro", None): dict(
+        tp=None, n_simulations=1, precision=1 / 4, recall=1 / 4, f3=1 / 4, fpr=1 / 84,
+    ),
+    ("benchmark", "y", None, "micro", 1.0): dict(
+        tp=1, fn=0, fp=0, tn=36, n_simulations=1, precision=1.0, recall=1.0, f3=1.0, fpr=0.0,
+    ),
+    # every benchmark pooled: TP 1 + 1, nominal TN 30 + 30, anomalous TN 11 + 10 + 6
+    ("all", "all", None, "micro", 1.0): dict(
+        failures=3, tp=2, fn=1, undetectable=0, fp_nominal=0, tn_nominal=60,
+        fp_anomalous=1, tn_anomalous=27, fp=1, tn=87, n_simulations=3,
+        precision=2 / 3, recall=2 / 3, f3=2 / 3, fpr=1 / 88,
+    ),
+    ("all", "all", None, "micro", 2.0): dict(
+        tp=1, fn=2, fp=1, tn=87, precision=1 / 2, recall=1 / 3, f3=1 / (1 + 0.1 + 1.8),
+        fpr=1 / 88,
+    ),
+    ("all", "all", None, "macro", 1.0): dict(
+        n_simulations=2, precision=3 / 4, recall=3 / 4, f3=3 / 4, fpr=(1 / 42) / 3,
+    ),
+    ("all", "all", None, "macro", 2.0): dict(
+        n_simulations=2, precision=1 / 2, recall=1 / 2, f3=1 / 2, fpr=(1 / 42) / 3,
+    ),
+    ("all", "all", None, "micro", None): dict(
+        n_simulations=3, precision=(2 / 3 + 1 / 2) / 2, recall=(2 / 3 + 1 / 3) / 2,
+        f3=(2 / 3 + 1 / 2.9) / 2, fpr=1 / 88,
+    ),
+    # per-simulation means over the TTFs (x1 1/4, y1 1), then over the simulations
+    ("all", "all", None, "macro", None): dict(
+        n_simulations=2, precision=(1 / 4 + 1) / 2, recall=(1 / 4 + 1) / 2,
+        f3=(1 / 4 + 1) / 2, fpr=(1 / 42) / 3,
+    ),
+}  # fmt: skip
+
+
+def _summary(**config) -> pl.DataFrame:
+    config = EvaluationConfig(confidences=(0.99999,), ttfs=(1, 2), **config)
+    return evaluate_frames(two_benchmark_campaign(), config, compare=False).summary
+
+
+@pytest.fixture(scope="module")
+def summary() -> pl.DataFrame:
+    return _summary()
+
+
+@pytest.fixture(scope="module")
+def faithful_summary() -> pl.DataFrame:
+    return _summary(protocol="icst2024", fps=10)
+
+
+def _check_row(summary: pl.DataFrame, key: tuple, expected: dict) -> None:
+    level, benchmark, simulation, averaging, ttf = key
+    rows = summary.filter(
+        where(level=level, benchmark=benchmark, simulation=simulation, averaging=averaging, ttf=ttf)
+    )
+    assert rows.height == 1, rows
+    row = rows.row(0, named=True)
+    assert row["confidence"] == 0.99999
+    for column, value in expected.items():
+        if value is None or isinstance(value, int):
+            assert row[column] == value, column
+        else:
+            assert row[column] == pytest.approx(value, rel=1e-12), column
+
+
+@pytest.mark.parametrize("key", list(EXPECTED), ids=lambda k: "-".join(map(str, k)))
+def test_summary_row_by_hand(summary, key):
+    assert summary["protocol"].unique().to_list() == ["corrected"]
+    _check_row(summary, key, EXPECTED[key])
+
+
+def test_summary_has_every_row_and_column_once(summary):
+    # per simulation: 3 simulations x (2 TTFs + their mean); per benchmark: 2 x 2 averagings x
+    # (2 + 1); all: 2 averagings x (2 + 1)
+    assert summary.columns == list(summary_columns())
+    assert summary.group_by("level").len().sort("level").rows() == [
+        ("all", 6),
+        ("benchmark", 12),
+        ("simulation", 9),
+    ]
+    assert summary.select(pl.col("n_simulations").is_null().sum()).item() == 0
+    assert summary["n_simulations"].dtype == pl.Int64
+    ordered = summary.sort(
+        "scorer", "level", "averaging", "benchmark", "simulation", "confidence", "ttf",
+        nulls_last=True,
+    )  # fmt: skip
+    assert summary.equals(ordered)
+
+
+# The same campaign under the faithful protocol: x1's second failure at TTF 1 is judged on both
+# windows (detected); false alarms on nominal runs only (none); every ratio 0 when TP is 0.
+FAITHFUL_EXPECTED = {
+    ("simulation", "x", "x1", "none", 1.0): dict(
+        tp=2, fn=0, fp_anomalous=0, tn_anomalous=0, fp=0, tn=30,
+        precision=1.0, recall=1.0, f3=1.0, fpr=0.0,
+    ),
+    ("simulation", "x", "x1", "none", 2.0): dict(
+        tp=0, fn=2, fp=0, tn=30, precision=0.0, recall=0.0, f3=0.0, fpr=0.0,
+    ),
+    ("simulation", "x", "x2", "none", 1.0): dict(
+        tp=0, fn=0, fp=0, tn=30, precision=0.0, recall=0.0, f3=0.0, fpr=0.0,
+    ),
+    ("benchmark", "x", None, "micro", 2.0): dict(
+        tp=0, fn=2, fp=0, tn=30, precision=0.0, recall=0.0, f3=0.0, fpr=0.0,
+    ),
+    # macro means skip what is undefined (x2: no TP + FP, no failure), whatever the convention
+    ("benchmark", "x", None, "macro", 1.0): dict(
+        n_simulations=1, precision=1.0, recall=1.0, f3=1.0, fpr=0.0,
+    ),
+    ("all", "all", None, "micro", 1.0): dict(
+        tp=3, fn=0, fp=0, tn=60, n_simulations=3, precision=1.0, recall=1.0, f3=1.0,
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("key", list(FAITHFUL_EXPECTED), ids=lambda k: "-".join(map(str, k)))
+def test_faithful_summary_row_by_hand(faithful_summary, key):
+    assert faithful_summary["protocol"].unique().to_list() == ["icst2024"]
+    _check_row(faithful_summary, key, FAITHFUL_EXPECTED[key])

@@ -1,0 +1,85 @@
+"""AUC-ROC and AUC-PR of an evaluation by hand: the window level (detection windows against
+nominal windows) and the frame level (frames before an onset against the others)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import polars as pl
+import pytest
+
+from tests.evaluation.evaluation_factories import two_benchmark_campaign, where
+from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation.threshold_free import AUC_SCHEMA, frame_positives
+
+
+@pytest.fixture(scope="module")
+def auc() -> pl.DataFrame:
+    # two confidence levels: the window level reads the failures of the first one only
+    config = EvaluationConfig(confidences=(0.99999, 0.9999), ttfs=(1, 2))
+    return evaluate_frames(two_benchmark_campaign(), config, compare=False).auc
+
+
+def _row(auc, level, benchmark, ttf, simulation=None):
+    rows = auc.filter(where(level=level, benchmark=benchmark, ttf=ttf, simulation=simulation))
+    assert rows.height == 1, rows
+    return rows.row(0, named=True)
+
+
+def test_window_aucs_by_hand(auc):
+    # x, TTF 1: positives 1000 (x1's first failure) and 0 (its second); negatives: the 30
+    # nominal windows of nom-x, all distinct and in (0, 1000). ROC: 1/2. PR: (0, 1), (1/2, 1),
+    # then 30 negatives at recall 1/2 down to precision 1/31, then (1, 2/32)
+    x1 = _row(auc, "window", "x", 1.0)
+    assert (x1["n_positive"], x1["n_negative"], x1["simulation"]) == (2, 30, None)
+    assert x1["auc_roc"] == pytest.approx(0.5)
+    assert x1["auc_pr"] == pytest.approx(0.5 + 0.5 * (1 / 31 + 2 / 32) / 2)
+    # x, TTF 2: both positives are 0, below every negative
+    x2 = _row(auc, "window", "x", 2.0)
+    assert (x2["auc_roc"], x2["auc_pr"]) == (0.0, pytest.approx((0 + 2 / 32) / 2))
+    # y: one positive at 1000 above all 30 negatives
+    y = _row(auc, "window", "y", 1.0)
+    assert (y["n_positive"], y["n_negative"], y["auc_roc"], y["auc_pr"]) == (1, 30, 1.0, 1.0)
+
+
+def test_frame_aucs_by_hand(auc):
+    # x1, TTF 1 (span 10 frames at 10 fps): positives are frames 40..50 and 140..150 (22):
+    # ten at 1000, twelve at 0; negatives (178): ten at 1000 (frames 0..9), 168 at 0.
+    # Pairs won (ties 1/2): 10 * (168 + 10/2) + 12 * (168/2)
+    row = _row(auc, "frame", "x", 1.0, "x1")
+    assert (row["n_positive"], row["n_negative"]) == (22, 178)
+    assert row["auc_roc"] == pytest.approx((10 * 173 + 12 * 84) / (22 * 178))
+    # TTF 2 (span 20): positives 30..50 and 130..150 (42: ten at 1000), negatives 158
+    row = _row(auc, "frame", "x", 2.0, "x1")
+    assert (row["n_positive"], row["n_negative"]) == (42, 158)
+    assert row["auc_roc"] == pytest.approx((10 * (148 + 5) + 32 * 74) / (42 * 158))
+    # y1, TTF 1: positives 40..50 (ten at 1000, frame 50 at 0), negatives: 30..39 at 1000
+    row = _row(auc, "frame", "y", 1.0, "y1")
+    assert (row["n_positive"], row["n_negative"]) == (11, 89)
+    assert row["auc_roc"] == pytest.approx((10 * (79 + 5) + 1 * 79 / 2) / (11 * 89))
+    # x2 has no failure: no positive frame, no AUC
+    row = _row(auc, "frame", "x", 1.0, "x2")
+    assert (row["n_positive"], row["n_negative"]) == (0, 100)
+    assert math.isnan(row["auc_roc"]) and math.isnan(row["auc_pr"])
+
+
+def test_auc_table_has_one_row_per_level_benchmark_ttf_and_simulation(auc):
+    assert auc.columns == [*AUC_SCHEMA, "protocol"]
+    assert auc["protocol"].unique().to_list() == ["corrected"]
+    assert auc.filter(pl.col("level") == "window").height == 2 * 2  # benchmarks x TTFs
+    assert auc.filter(pl.col("level") == "frame").height == 3 * 2  # anomalous runs x TTFs
+    assert auc["scorer"].unique().to_list() == ["s"]
+
+
+def test_frame_positives_by_hand():
+    off = np.array([0, 0, 0, 0, 1, 1, 0, 0, 1], dtype=bool)
+    # span 1: frames i on track with i + 1 off track are 3 and 7: positives [3, 4] and [7, 8]
+    assert np.flatnonzero(frame_positives(off, 1)).tolist() == [3, 4, 7, 8]
+    # span 2: i = 2, 3 (frame 5 is off track too) and 6: [2, 4], [3, 5], [6, 8]
+    assert np.flatnonzero(frame_positives(off, 2)).tolist() == [2, 3, 4, 5, 6, 7, 8]
+    # span 0: no frame is on and off track at once
+    assert not frame_positives(off, 0).any()
+    # span 8: frame 0 is on track, frame 8 off: every frame within 8 of frame 0; span 9: none
+    assert frame_positives(off, 8).all()
+    assert not frame_positives(off, 9).any()
