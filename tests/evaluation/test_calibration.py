@@ -21,6 +21,7 @@ from workbench.evaluation import (
     raises_alarm,
     window_aggregates,
 )
+from workbench.evaluation.calibration import calibration_groups
 from workbench.evaluation.events import onset_mask
 from workbench.monitoring import WindowMaxAlarm, alarm_series
 
@@ -126,3 +127,120 @@ def test_onset_flags_of_runs_laid_end_to_end():
     first = np.array([1, 0, 0, 0, 0, 1, 0, 0], dtype=bool)  # runs of 5 and 3 frames
     assert np.flatnonzero(onset_mask(off)).tolist() == [3, 5]
     assert np.flatnonzero(onset_mask(off, first_of_run=first)).tolist() == [3]
+
+
+def _sims(*rows: tuple[str, str, str]) -> pl.DataFrame:
+    return pl.DataFrame(rows, schema=["simulation", "benchmark", "role"], orient="row")
+
+
+def test_calibration_groups_own_nominal_runs_and_nominal_only_benchmarks():
+    sims = _sims(
+        ("anom-a", "a", "anomalous"),
+        ("nom-b", "b", "nominal"),
+        ("nom-a", "a", "nominal"),
+        ("nom-a2", "a", "nominal"),
+    )
+    # b has no anomalous run: calibrated too (thresholds for an online monitor)
+    assert calibration_groups(sims, None).rows() == [
+        ("a", "nom-a"),
+        ("a", "nom-a2"),
+        ("b", "nom-b"),
+    ]
+    missing = pl.concat([sims, _sims(("anom-c", "c", "anomalous"))])
+    with pytest.raises(
+        CalibrationError,
+        match=r"^benchmark 'c' has no nominal simulation .* present: nom-a, nom-a2, nom-b;",
+    ):
+        calibration_groups(missing, None)
+
+
+def test_calibration_groups_of_a_mapping():
+    sims = _sims(
+        ("anom-a", "a", "anomalous"),
+        ("anom-c", "c", "anomalous"),
+        ("nom-a", "a", "nominal"),
+        ("nom-b", "b", "nominal"),
+    )
+    # c named, a on its own; b (nominal only, not in the mapping) is not calibrated
+    groups = calibration_groups(sims, {"c": ("nom-b", "nom-a")})
+    assert groups.rows() == [("a", "nom-a"), ("c", "nom-b"), ("c", "nom-a")]
+    assert groups.schema == {"benchmark": pl.String, "simulation": pl.String}
+    with pytest.raises(CalibrationError, match=r"on anom-a, which is an anomalous simulation \("):
+        calibration_groups(sims, {"c": ("anom-a",)})
+    with pytest.raises(
+        CalibrationError,
+        match=r"on ghost, which is not among the inputs .* present: nom-a, nom-b\)",
+    ):
+        calibration_groups(sims, {"c": ("ghost", "nom-a")})
+    anomalous_only = sims.filter(pl.col("role") == "anomalous")
+    with pytest.raises(CalibrationError, match=r"simulations present: none\)$"):
+        calibration_groups(anomalous_only, {"a": ("x",), "c": ("x",)})
+    with pytest.raises(CalibrationError, match=r"present: none;"):
+        calibration_groups(anomalous_only, None)
+
+
+def test_threshold_rows_count_windows_fits_and_levels():
+    # 30 nominal windows, the first five all zero (left out of the fit)
+    scores = nominal_scores(300, seed=2)
+    scores[:50] = 0.0
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=scores, role="nominal"),
+            make_frames("anom", scores=np.ones(80), onsets=[40]),
+        ]
+    )
+    result = evaluate_frames(frames, EvaluationConfig(confidences=(0.9, 0.99), ttfs=(1,)))
+    values = result.windows.filter(pl.col("simulation") == "nom")["value"].to_numpy()
+    fit = fit_gamma_threshold(values, 0.9)
+    rows = result.thresholds.sort("confidence").to_dicts()
+    assert [r["confidence"] for r in rows] == [0.9, 0.99]
+    for row, confidence in zip(rows, (0.9, 0.99), strict=True):
+        assert row == dict(
+            protocol="corrected",
+            scorer="s",
+            benchmark="bench",
+            confidence=confidence,
+            threshold=fit.at(confidence).threshold,
+            shape=fit.shape,
+            scale=fit.scale,
+            n_windows=30,
+            n_fitted=25,
+            aggregation="max",
+            nominal_simulations=["nom"],
+        )
+
+
+def test_fit_on_nominal_runs_uses_the_window_and_aggregation_given():
+    t, s = (np.arange(80) * 1e8).astype(np.int64), nominal_scores(80, seed=4)
+    half = window_aggregates(t, s, window_s=0.5, aggregation="mean").value
+    assert half.size == 16
+    assert fit_nominal_threshold(
+        [(t, s)], 0.95, window_s=0.5, aggregation="mean"
+    ) == fit_gamma_threshold(half, 0.95)
+    with pytest.raises(CalibrationError, match=r"^cannot fit a threshold \(monitor 'a'\)"):
+        fit_nominal_threshold([(t, np.zeros(80))], 0.95, where="monitor 'a'")
+
+
+def test_threshold_of_a_table_by_benchmark_and_default_protocol():
+    rows = [
+        {"scorer": "a", "benchmark": "b", "confidence": 0.9, "threshold": 1.0, "protocol": p}
+        for p in ("corrected", "icst2024")
+    ]
+    table = _table(rows)
+    # the faithful protocol also calibrated benchmark c: the default protocol's rows decide
+    extra = _table([{**rows[1], "benchmark": "c", "threshold": 7.0}])
+    with_c = pl.concat([table, extra])
+    found = calibrated_threshold(with_c, "a", 0.9)
+    assert (found.value, found.benchmark, found.protocol) == (1.0, "b", "corrected")
+    assert calibrated_threshold(with_c, "a", 0.9, benchmark="c", protocol="icst2024").value == 7.0
+    # a table of the default protocol alone needs no choice
+    only = table.filter(pl.col("protocol") == "corrected")
+    assert calibrated_threshold(only, "a", 0.9).protocol is None
+    # two protocols, neither the default: nothing says which
+    other = table.with_columns(pl.Series("protocol", ["icst2024", "icst2024-v2"]))
+    with pytest.raises(CalibrationError, match="2 thresholds match .* restrict by protocol$"):
+        calibrated_threshold(other, "a", 0.9)
+    two = pl.concat([only, only.with_columns(pl.lit("c").alias("benchmark"))])
+    assert calibrated_threshold(two, "a", 0.9, benchmark="c").benchmark == "c"
+    with pytest.raises(CalibrationError, match=r"^results: scorer 'a' is calibrated for"):
+        calibrated_threshold(two, "a", 0.9, where="results")

@@ -69,6 +69,9 @@ def test_corrected_window_may_start_at_the_first_frame_and_excludes_its_end():
     # the frame at the window's end (1.0 s) off track: outside the window, still detectable
     off[10] = 1
     assert _corrected_windows(off, t, [30], 3.0)[2].tolist() == [None]
+    # one off-track frame inside a window that starts at the first frame
+    off[5] = 1
+    assert _corrected_windows(off, t, [30], 3.0)[2].tolist() == ["overlaps_failure"]
 
 
 def test_faithful_detection_windows_by_hand():
@@ -84,9 +87,29 @@ def test_faithful_detection_windows_by_hand():
     # an onset at frame 10 has its window from frame 0; at frame 9 it would start before it
     lo, hi, reason = faithful_detection_windows(np.zeros(40), np.array([9, 10]), 10.0, 1.0)
     assert (lo.tolist(), hi.tolist(), reason.tolist()) == ([0, 0], [0, 10], ["before_start", None])
-    # frame counts: int(fps) frames a second (10.9 -> 10); ttf 2: [f - 20, f - 10)
-    lo, hi, reason = faithful_detection_windows(np.zeros(40), np.array([25]), 10.9, 2.0)
+    # frame counts: int(fps) frames a second (10.9 -> 10); ttf 2: [f - 20, f - 10), checked
+    # over [5, 15]: off-track frames at 16..18 are outside it
+    off = np.zeros(40, dtype=np.int64)
+    off[16:19] = 1
+    lo, hi, reason = faithful_detection_windows(off, np.array([25]), 10.9, 2.0)
     assert (lo.tolist(), hi.tolist(), reason.tolist()) == ([5], [15], [None])
+    # the check ends at the onset: a run going on after it is not counted
+    off = np.zeros(40, dtype=np.int64)
+    off[[10, 20, 21]] = 1
+    assert faithful_detection_windows(off, np.array([20]), 10.0, 1.0)[2].tolist() == [None]
+
+
+def test_faithful_windows_are_written_as_ones_into_the_working_copy():
+    # ttf 1: the window [10, 20] of the onset at 20 is accepted and written as ones. The onset
+    # at 30 then reads [20, 30]: frame 20 (written) and its own onset, 2: detectable; the onset
+    # at 29 reads [19, 29]: frames 19 and 20 (written) and its own onset, 3: overlaps
+    def reasons(onsets):
+        off = np.zeros(40, dtype=np.int64)
+        off[onsets] = 1
+        return faithful_detection_windows(off, np.array(onsets), 10.0, 1.0)[2].tolist()
+
+    assert reasons([20, 30]) == [None, None]
+    assert reasons([20, 29]) == [None, "overlaps_failure"]
 
 
 def _one_failure_after_a_nominal_run(scores, **config):
@@ -140,6 +163,19 @@ def test_failure_rows_of_a_simulation_after_another():
         score=0.0,
         outcome="missed",
     )
+
+
+def test_a_one_frame_window_at_the_first_row_of_the_frame_table():
+    # "a-anom" sorts first; frames at 0 s and from 1.0 s on: ttf 2 before the onset at 2.0 s
+    # reads [0, 1) s, the first row alone
+    anomalous = make_frames("a-anom", scores=np.full(40, 100.0), onsets=[20]).filter(
+        (pl.col("frame") == 0) | (pl.col("frame") >= 10)
+    )
+    frames = pl.concat([anomalous, make_frames("nom", scores=nominal_scores(300), role="nominal")])
+    result = evaluate_frames(frames, EvaluationConfig(confidences=(0.99,), ttfs=(2,)))
+    row = result.failures.row(0, named=True)
+    assert (row["window_first_frame"], row["window_last_frame"]) == (0, 0)
+    assert (row["window_start_ns"], row["window_end_ns"], row["outcome"]) == (0, 0, "detected")
 
 
 def test_a_frame_gap_before_an_onset_leaves_it_undetectable():

@@ -139,3 +139,34 @@ def test_a_metric_is_one_entry_of_metrics(monkeypatch):
     per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_not_null())
     tp, fn, fp = (per_sim[c][0] for c in ("tp", "fn", "fp"))
     assert per_sim["f1"][0] == pytest.approx(tp / (tp + 0.5 * fp + 0.5 * fn) if tp else 0.0)
+
+
+def test_both_is_no_protocol_name_nor_alias(third_protocol):
+    class Both(_NominalAlarmsOnly):
+        name = "both"
+
+    class AliasBoth(_NominalAlarmsOnly):
+        name = "another"
+        aliases = ("both",)
+
+    for protocol in (Both(), AliasBoth()):
+        with pytest.raises(ConfigError, match="protocol name 'both' is already taken"):
+            register(protocol)
+    assert "another" not in protocol_names()
+
+
+def test_protocols_in_registration_order_unknown_ones_after():
+    assert registry.ordered(["zz", "corrected", "aa", "icst2024"]) == [
+        "icst2024",
+        "corrected",
+        "aa",
+        "zz",
+    ]
+    assert registry.ordered({"corrected"}) == ["corrected"]
+    table = pl.DataFrame({"protocol": ["zz", "corrected", "aa", "icst2024"], "x": [1, 2, 3, 4]})
+    assert table.sort(registry.by_protocol("x"))["protocol"].to_list() == [
+        "icst2024",
+        "corrected",
+        "aa",
+        "zz",
+    ]

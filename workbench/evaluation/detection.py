@@ -75,9 +75,10 @@ def range_reduce(
 def _with_window_bounds(result: pl.DataFrame, df: pl.DataFrame) -> pl.DataFrame:
     """First/last frame and time of each detectable failure's window (null otherwise)."""
     frame, t = df["frame"].to_numpy(), df["t_ns"].to_numpy()
-    lo_g, hi_g = result["lo"].to_numpy(), result["hi"].to_numpy()
-    first_row = np.minimum(lo_g, len(frame) - 1)
-    last_row = np.clip(hi_g - 1, 0, len(frame) - 1)
+    # a detectable window is rows [lo, hi) with 0 <= lo < hi <= len(frame); an undetectable
+    # failure (lo = hi = 0) reads row 0 here and is nulled below
+    first_row = result["lo"].to_numpy()
+    last_row = np.maximum(result["hi"].to_numpy() - 1, 0)
     return result.with_columns(
         pl.Series("window_first_frame", frame[first_row]),
         pl.Series("window_last_frame", frame[last_row]),
@@ -109,7 +110,7 @@ def failure_windows(
         zip(
             sims["simulation"].to_list(),
             np.concatenate([[0], np.cumsum(sims["n_frames"].to_numpy())[:-1]]).tolist(),
-            strict=True,
+            strict=True,  # pragma: no mutate (two columns of one table: the same pairs)
         )
     )
     out = []

@@ -152,6 +152,11 @@ def simulation_table(df: pl.DataFrame, frame_rate: pl.Expr) -> pl.DataFrame:
     return sims
 
 
+def per_simulation(sims: pl.DataFrame, column: str) -> dict[str, object]:
+    """``simulation -> value`` of one column of the simulation table."""
+    return dict(zip(sims["simulation"].to_list(), sims[column].to_list(), strict=True))
+
+
 def long_scores(df: pl.DataFrame, labels: list[str]) -> pl.DataFrame:
     """One row per (frame, scorer): the identity and time columns, ``scorer`` and ``score``."""
     return df.unpivot(

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.evaluation.frames import SCORE_PREFIX
+from workbench.evaluation.frames import SCORE_PREFIX, per_simulation
 from workbench.evaluation.metrics import auc_pr, auc_roc
 
 if TYPE_CHECKING:
@@ -115,7 +115,7 @@ def frame_aucs(
     :func:`frame_positives` labels positive against the others; the protocol says how many
     frames before an onset are positive (``Protocol.frame_label_span``: the package counts 15
     per second whatever the frame rate, the corrected protocol the simulation's own fps)."""
-    fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
+    fps_of = per_simulation(sims, "fps")
     anomalous = df.filter(pl.col("role") == "anomalous")
     off_all = anomalous["off_track"].to_numpy()
     score_all = {

@@ -85,7 +85,11 @@ def by_protocol(*columns: str | pl.Expr) -> list[str | pl.Expr]:
     """Sort keys: the ``protocol`` column in registration order (as ``both`` runs and writes
     them: faithful first; unknown names after, by name), then ``columns``."""
     rank = {name: i for i, name in enumerate(_PROTOCOLS)}
-    order = pl.col("protocol").replace_strict(rank, default=len(rank), return_dtype=pl.Int64)
+    order = pl.col("protocol").replace_strict(
+        rank,
+        default=len(rank),
+        return_dtype=pl.Int64,  # pragma: no mutate (what Python int ranks give anyway)
+    )
     return [order, "protocol", *columns]
 
 

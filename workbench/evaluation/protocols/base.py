@@ -112,7 +112,7 @@ class Protocol(ABC):
         """How a ratio of the counts is written in the per-simulation and micro rows: by
         default ``num / den`` where the metric is defined and null elsewhere (PROTOCOL.md,
         "Aggregation"; FPR is then ``FP / (FP + TN)`` whatever TP is)."""
-        return defined_ratio(num, den, tp, defined)
+        return defined_ratio(num, den, tp, defined)  # pragma: no mutate (reads no `tp`)
 
     def frame_label_span(self, fps: float, ttf: float) -> int:
         """Frames before an onset that the per-frame AUC labels positive: ``fps * ttf`` at

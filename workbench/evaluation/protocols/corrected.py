@@ -107,8 +107,9 @@ class CorrectedProtocol(Protocol):
         starts before the first frame, holds an off-track frame or holds no frame."""
         w0 = onset_t_ns - int(round(ttf * NS_PER_S))
         w1 = w0 + int(round(config.window_s * NS_PER_S))
-        lo = np.searchsorted(t_ns, w0, side="left")
-        hi = np.searchsorted(t_ns, w1, side="left")
+        # side="left" is the default, spelled out: the window is [w0, w1)
+        lo = np.searchsorted(t_ns, w0, side="left")  # pragma: no mutate
+        hi = np.searchsorted(t_ns, w1, side="left")  # pragma: no mutate
         cum = np.concatenate([[0], np.cumsum(off_track)])
         before = w0 < t_ns[0]
         overlaps = (cum[hi] - cum[lo]) > 0

@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 
 from workbench.errors import ConfigError
-from workbench.evaluation.frames import NS_PER_S, SCORE_PREFIX
+from workbench.evaluation.frames import NS_PER_S, SCORE_PREFIX, per_simulation
 from workbench.evaluation.metrics import package_ratio
 from workbench.evaluation.protocols.base import Protocol
 
@@ -57,7 +57,7 @@ def _nominal_windows_of(
             if aggregation == "max"
             else p.rolling_mean(fps, min_samples=1)
         ).alias(c)
-        for p, c in zip(prior, cols, strict=True)
+        for p, c in zip(prior, cols, strict=True)  # pragma: no mutate (prior is built from cols)
     ]
     return (
         smoothed.with_columns(
@@ -88,7 +88,7 @@ def faithful_nominal_windows(
     at every index ``i > 0`` with ``i % fps == 0``, and at the last index, emit the max (or mean)
     of ``sma[i-fps:i]``. That gives ``nw`` aggregates per simulation.
     """
-    fps_of = dict(zip(sims["simulation"].to_list(), sims["fps"].to_list(), strict=True))
+    fps_of = per_simulation(sims, "fps")
     parts = [
         _nominal_windows_of(
             df.filter(pl.col("simulation") == name), int(fps_of[name]), labels, aggregation
@@ -103,7 +103,7 @@ def faithful_nominal_windows(
             index=list(_WINDOW_INDEX),
             on=[SCORE_PREFIX + s for s in labels],
             variable_name="scorer",
-            value_name="value",
+            value_name="value",  # pragma: no mutate (unpivot's default name)
         )
         .with_columns(
             pl.col("scorer").str.slice(len(SCORE_PREFIX)),
@@ -127,11 +127,13 @@ def faithful_detection_windows(
         ``(lo, hi, reason)`` as :meth:`Protocol.detection_windows`.
     """
     k = onset_pos.size
-    lo = np.zeros(k, dtype=np.int64)
-    hi = np.zeros(k, dtype=np.int64)
-    reason = np.full(k, None, dtype=object)
+    # as floats the rows are whole numbers, which the caller casts to Int64; a None fill is an
+    # object array anyway; a bool or float off-track series sums and is written the same
+    lo = np.zeros(k, dtype=np.int64)  # pragma: no mutate
+    hi = np.zeros(k, dtype=np.int64)  # pragma: no mutate
+    reason = np.full(k, None, dtype=object)  # pragma: no mutate
     a, b = int(int(fps) * ttf), int(int(fps) * (ttf - 1))
-    work = np.asarray(off_track, dtype=np.int64).copy()
+    work = np.asarray(off_track, dtype=np.int64).copy()  # pragma: no mutate
     # sequential by definition: accepted windows are written into `work`
     for j, f in enumerate(onset_pos):
         if f - a < 0:
@@ -217,7 +219,7 @@ class Icst2024Protocol(Protocol):
 
     def metric_value(self, num: pl.Expr, den: pl.Expr, tp: pl.Expr, defined: pl.Expr) -> pl.Expr:
         """Every ratio 0 when TP is 0, the package's convention (its published tables)."""
-        return package_ratio(num, den, tp, defined)
+        return package_ratio(num, den, tp, defined)  # pragma: no mutate (reads no `defined`)
 
     def frame_label_span(self, fps: float, ttf: float) -> int:
         """``15 * ttf`` frames, the package's hard-coded rate, whatever ``fps`` is."""
