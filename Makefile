@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install lint bench clean
+.PHONY: demo test install lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -29,5 +29,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/run_all.py $(BENCH_ARGS)
 
+# Mutation testing of the evaluation core against tests/evaluation (docs/testing.md); the last
+# line printed is the score. MUTATION_ARGS: e.g. --resume, or mutant name globs.
+mutation: $(STAMP)
+	OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE $(PY) scripts/mutation.py $(MUTATION_ARGS)
+
 clean:
-	rm -rf $(VENV) demo_out
+	rm -rf $(VENV) demo_out mutants

@@ -141,28 +141,20 @@ def test_failure_rows_of_a_simulation_after_another():
         threshold=threshold,
         reason=None,
     )
-    assert rows[0] == dict(
-        common,
-        ttf=1.0,
-        window_first_frame=40,
-        window_last_frame=49,
-        window_start_ns=4 * S,
-        window_end_ns=4 * S + 9 * S // 10,
-        window_score=100.0,
-        score=100.0,
-        outcome="detected",
-    )
-    assert rows[1] == dict(
-        common,
-        ttf=2.0,
-        window_first_frame=30,
-        window_last_frame=39,
-        window_start_ns=3 * S,
-        window_end_ns=3 * S + 9 * S // 10,
-        window_score=0.0,
-        score=0.0,
-        outcome="missed",
-    )
+    # TTF s: frames 10 (5 - s) .. 10 (5 - s) + 9, scored 100 at TTF 1, 0 at TTF 2
+    for row, ttf, score, outcome in zip(rows, (1, 2), (100.0, 0.0), ("detected", "missed")):
+        start = 5 - ttf
+        assert row == dict(
+            common,
+            ttf=float(ttf),
+            window_first_frame=10 * start,
+            window_last_frame=10 * start + 9,
+            window_start_ns=start * S,
+            window_end_ns=start * S + 9 * S // 10,
+            window_score=score,
+            score=score,
+            outcome=outcome,
+        )
 
 
 def test_a_one_frame_window_at_the_first_row_of_the_frame_table():

@@ -3,6 +3,8 @@ them, micro and macro, per TTF and averaged over the TTFs (PROTOCOL.md, "Aggrega
 
 from __future__ import annotations
 
+import warnings
+
 import polars as pl
 import pytest
 
@@ -172,3 +174,11 @@ FAITHFUL_EXPECTED = {
 def test_faithful_summary_row_by_hand(faithful_summary, key):
     assert faithful_summary["protocol"].unique().to_list() == ["icst2024"]
     _check_row(faithful_summary, key, FAITHFUL_EXPECTED[key])
+
+
+def test_an_evaluation_warns_about_nothing():
+    # e.g. polars warns when asked to check the sortedness of an as-of join by groups
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _summary()
+    assert [str(w.message) for w in caught] == []
