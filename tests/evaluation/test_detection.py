@@ -142,7 +142,8 @@ def test_failure_rows_of_a_simulation_after_another():
         reason=None,
     )
     # TTF s: frames 10 (5 - s) .. 10 (5 - s) + 9, scored 100 at TTF 1, 0 at TTF 2
-    for row, ttf, score, outcome in zip(rows, (1, 2), (100.0, 0.0), ("detected", "missed")):
+    expected = [(1, 100.0, "detected"), (2, 0.0, "missed")]
+    for row, (ttf, score, outcome) in zip(rows, expected, strict=True):
         start = 5 - ttf
         assert row == dict(
             common,
