@@ -7,7 +7,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from tests.evaluation.evaluation_factories import make_frames, nominal_scores
+from tests.evaluation.evaluation_factories import make_frames, nominal_scores, where
 from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.detection import range_reduce
 from workbench.evaluation.protocols import CorrectedProtocol
@@ -255,3 +255,70 @@ def test_each_failure_is_judged_on_its_own_benchmarks_and_scorers_threshold():
     for scorer in ("a", "b"):
         assert outcomes[(scorer, "anom-low")] == (th[(scorer, "low")], "detected")
         assert outcomes[(scorer, "anom-high")] == (th[(scorer, "high")], "missed")
+
+
+def test_range_reduce_counts_are_integers():
+    # the counts are the `_n` column of the scored failures (Int64), also when ranges exist
+    count = range_reduce(np.array([1.0, NAN, 3.0]), np.array([0]), np.array([3]), "max")[1]
+    assert (count.tolist(), count.dtype) == ([2], np.int64)
+
+
+def test_max_and_mean_aggregate_the_window_as_configured():
+    # window [4, 5) s holds 0, 1, ..., 9: max 9, mean 4.5
+    scores = np.zeros(100)
+    scores[40:50] = np.arange(10.0)
+    for aggregation, expected in (("max", 9.0), ("mean", 4.5)):
+        result = _one_failure_after_a_nominal_run(scores, aggregation=aggregation)
+        row = result.failures.filter(pl.col("ttf") == 1.0).row(0, named=True)
+        assert (row["window_score"], row["score"]) == (expected, expected)
+
+
+def test_faithful_mean_over_windows_with_none_and_one_scored_frame():
+    # fps 10, ttf 1: windows 40..49 (nothing scored), 90..99 (one frame of 6), 140..149 (ten
+    # of 0). Accumulated means: none (0 / 0), 6 / 1 = 6, (6 + 0) / (1 + 10) = 6 / 11
+    scores = np.zeros(200)
+    scores[40:50] = NAN
+    scores[90:100] = NAN
+    scores[95] = 6.0
+    frames = pl.concat(
+        [
+            make_frames("a-nom", scores=nominal_scores(300), role="nominal"),
+            make_frames("b-anom", scores=scores, onsets=[50, 100, 150]),
+        ]
+    )
+    config = EvaluationConfig(
+        protocol="icst2024", fps=10, confidences=(0.99,), ttfs=(1,), aggregation="mean"
+    )
+    rows = evaluate_frames(frames, config).failures.sort("failure")
+    assert rows["window_score"].to_list() == [None, 6.0, 0.0]
+    assert rows["score"].to_list() == pytest.approx([None, 6.0, 6.0 / 11.0])
+    # no score is no alarm
+    assert rows["outcome"][0] == "missed"
+
+
+def test_failure_table_is_ordered_by_scorer_simulation_confidence_ttf_failure():
+    # two scorers (columns "b" before "a"), two runs, two confidences, two TTFs. x1's onsets
+    # at 1.5 s and 2.0 s: failure 0 is detectable at TTF 1 only (TTF 2 starts before the
+    # first frame), failure 1 at TTF 2 only (its TTF 1 window holds failure 0's frame)
+    def both(scores):
+        return {"b": scores, "a": np.asarray(scores) * 2}
+
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=both(nominal_scores(300)), role="nominal"),
+            make_frames("x1", scores=both(np.zeros(40)), onsets=[15, 20]),
+            make_frames("x2", scores=both(np.zeros(40)), onsets=[30]),
+        ]
+    )
+    config = EvaluationConfig(confidences=(0.9, 0.99), ttfs=(1, 2))
+    failures = evaluate_frames(frames, config).failures
+    keys = ["scorer", "simulation", "confidence", "ttf", "failure"]
+    rows = failures.select(keys).rows()
+    assert len(rows) == 2 * 2 * 2 * 3 and rows == sorted(set(rows))
+    x1 = failures.filter(where(scorer="a", simulation="x1", confidence=0.9))
+    assert x1.select("ttf", "failure", "reason").rows() == [
+        (1.0, 0, None),
+        (1.0, 1, "overlaps_failure"),
+        (2.0, 0, "before_start"),
+        (2.0, 1, None),
+    ]

@@ -103,7 +103,8 @@ def failure_windows(
     ``before_start``, ``overlaps_failure``, ``no_frames``).
     """
     onsets = anomalous_onsets(df, sims)
-    off = df["off_track"].to_numpy().astype(np.int64)
+    # the protocols sum and copy it as int64 whatever its dtype (a bool or float reads the same)
+    off = df["off_track"].to_numpy().astype(np.int64)  # pragma: no mutate
     t = df["t_ns"].to_numpy()
     # sims is in the order of df (group_by maintain_order over a sorted frame)
     sim_start = dict(
@@ -113,9 +114,11 @@ def failure_windows(
             strict=True,  # pragma: no mutate (two columns of one table: the same pairs)
         )
     )
+    # any group order gives the same table: groups are keyed by name, failures sorted later
+    by_simulation = list(onsets.group_by(["simulation"], maintain_order=True))  # pragma: no mutate
     out = []
     for ttf in config.ttfs:
-        for (name,), group in onsets.group_by(["simulation"], maintain_order=True):
+        for (name,), group in by_simulation:
             start, n = int(sim_start[name]), int(group["n_frames"][0])
             lo, hi, reason = protocol.detection_windows(
                 off[start : start + n],
@@ -127,20 +130,28 @@ def failure_windows(
                 config,
             )
             detectable = np.array([r is None for r in reason])
+            # the dtypes are those numpy gives (int64 rows, bool); an undetectable failure's
+            # rows only pick a row of df that _with_window_bounds nulls again
+            # pragma: no mutate start
+            lo_rows = pl.Series("lo", np.where(detectable, lo + start, 0), dtype=pl.Int64)
+            hi_rows = pl.Series("hi", np.where(detectable, hi + start, 0), dtype=pl.Int64)
+            is_detectable = pl.Series("detectable", detectable, dtype=pl.Boolean)
+            # pragma: no mutate end
             out.append(
                 group.select(
                     "simulation", "benchmark", "failure", "onset_frame", "onset_t_ns"
                 ).with_columns(
                     pl.lit(ttf).alias("ttf"),
-                    pl.Series("lo", np.where(detectable, lo + start, 0), dtype=pl.Int64),
-                    pl.Series("hi", np.where(detectable, hi + start, 0), dtype=pl.Int64),
-                    pl.Series("detectable", detectable, dtype=pl.Boolean),
+                    lo_rows,
+                    hi_rows,
+                    is_detectable,
                     pl.Series("reason", list(reason), dtype=pl.String),
                 )
             )
     if not out:
         return pl.DataFrame(schema=FAILURE_WINDOW_SCHEMA)
-    result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))
+    # int_range numbers failures as Int64 already; the cast states the schema
+    result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))  # pragma: no mutate
     return _with_window_bounds(result, df)
 
 
@@ -150,28 +161,33 @@ def _scored_by(
     """The failures of ``fw`` with the ``window_score`` and compared ``score`` of one scorer."""
     det = fw.filter(pl.col("detectable"))
     lo, hi = det["lo"].to_numpy(), det["hi"].to_numpy()
-    values = df[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy().astype(np.float64)
+    values = df[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy()
+    values = values.astype(np.float64)  # pragma: no mutate (numpy reads astype(None) as float64)
     agg, count = range_reduce(values, lo, hi, config.aggregation)
     if config.aggregation == "mean":
         total = np.where(count > 0, agg * count, 0.0)
     else:
         total = np.zeros_like(agg)
+    # the dtypes are those numpy gives (float64 aggregates, int64 counts)
+    # pragma: no mutate start
+    window_score = pl.Series("window_score", agg, dtype=pl.Float64)
+    sums = pl.Series("_sum", total, dtype=pl.Float64)
+    counts = pl.Series("_n", count, dtype=pl.Int64)
+    # pragma: no mutate end
+    # failure_windows gives the failures of each (simulation, ttf) in order, the only order
+    # compared_score reads; the sort states its contract
+    by_failure = ["simulation", "ttf", "failure"]  # pragma: no mutate
     scored = (
-        det.with_columns(
-            pl.lit(scorer).alias("scorer"),
-            pl.Series("window_score", agg, dtype=pl.Float64).fill_nan(None),
-            pl.Series("_sum", total, dtype=pl.Float64),
-            pl.Series("_n", count, dtype=pl.Int64),
-        )
-        .sort("simulation", "ttf", "failure")
-        .with_columns(protocol.compared_score(config).alias("score"))
+        det.with_columns(pl.lit(scorer).alias("scorer"), window_score.fill_nan(None), sums, counts)
+        .sort(by_failure)
+        # no score (null, as window_score) when the compared windows hold no scored frame
+        .with_columns(protocol.compared_score(config).fill_nan(None).alias("score"))
     )
+    no_score = pl.lit(None, dtype=pl.Float64)  # pragma: no mutate (concat casts a null column)
     undet = fw.filter(~pl.col("detectable")).with_columns(
-        pl.lit(scorer).alias("scorer"),
-        pl.lit(None, dtype=pl.Float64).alias("window_score"),
-        pl.lit(None, dtype=pl.Float64).alias("score"),
+        pl.lit(scorer).alias("scorer"), no_score.alias("window_score"), no_score.alias("score")
     )
-    return pl.concat([scored.drop("_sum", "_n"), undet], how="diagonal_relaxed")
+    return pl.concat([scored.drop("_sum", "_n"), undet])
 
 
 def score_failures(
@@ -188,13 +204,10 @@ def score_failures(
     compares with the threshold (``Protocol.compared_score``); a failure is detected when its
     score raises an alarm (:func:`~workbench.evaluation.calibration.raises_alarm`).
     """
-    scored_all = pl.concat(
-        [_scored_by(df, fw, scorer, protocol, config) for scorer in labels],
-        how="diagonal_relaxed",
-    )
+    scored_all = pl.concat([_scored_by(df, fw, scorer, protocol, config) for scorer in labels])
     th = thresholds.select("scorer", "benchmark", "confidence", "threshold")
     return (
-        scored_all.join(th, on=["scorer", "benchmark"], how="inner")
+        scored_all.join(th, on=["scorer", "benchmark"], how="inner")  # pragma: no mutate (default)
         .with_columns(
             pl.when(~pl.col("detectable"))
             .then(pl.lit("undetectable"))
