@@ -95,12 +95,16 @@ def _summary(**config) -> pl.DataFrame:
     return evaluate_frames(two_benchmark_campaign(), config, compare=False).summary
 
 
-@pytest.fixture(scope="module")
+# function scope, not module: mutation testing credits a function to the tests that call it,
+# and a module fixture calls it in the first of them only
+@pytest.fixture
 def summary() -> pl.DataFrame:
     return _summary()
 
 
-@pytest.fixture(scope="module")
+# function scope, not module: mutation testing credits a function to the tests that call it,
+# and a module fixture calls it in the first of them only
+@pytest.fixture
 def faithful_summary() -> pl.DataFrame:
     return _summary(protocol="icst2024", fps=10)
 
@@ -182,3 +186,25 @@ def test_an_evaluation_warns_about_nothing():
         warnings.simplefilter("always")
         _summary()
     assert [str(w.message) for w in caught] == []
+
+
+def test_summary_is_ordered_by_scorer_level_averaging_benchmark_simulation_confidence_ttf():
+    # two scorers and two confidence levels; x1 and x2 renamed z1 and z2, so that the
+    # simulations of benchmark x sort after y's (a1) by name but before them by benchmark
+    names = {"x1": "z1", "x2": "z2", "y1": "a1"}
+    frames = two_benchmark_campaign().with_columns(
+        pl.col("simulation").replace(names), (pl.col("score:s") * 2).alias("score:r")
+    )
+    config = EvaluationConfig(confidences=(0.9999, 0.99999), ttfs=(1, 2))
+    summary = evaluate_frames(frames, config, compare=False).summary
+    keys = ["scorer", "level", "averaging", "benchmark", "simulation", "confidence", "ttf"]
+    rows = summary.select(keys).rows()
+
+    def nulls_last(row):
+        return [(value is None, value) for value in row]
+
+    assert len(set(rows)) == len(rows) == 2 * 2 * (9 + 12 + 6)
+    assert rows == sorted(rows, key=nulls_last)
+    assert summary.filter(pl.col("level") == "simulation")["simulation"].unique(
+        maintain_order=True
+    ).to_list() == ["z1", "z2", "a1"]

@@ -14,7 +14,9 @@ from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.threshold_free import AUC_SCHEMA, frame_positives
 
 
-@pytest.fixture(scope="module")
+# function scope, not module: mutation testing credits a function to the tests that call it,
+# and a module fixture calls it in the first of them only
+@pytest.fixture
 def auc() -> pl.DataFrame:
     # two confidence levels: the window level reads the failures of the first one only
     config = EvaluationConfig(confidences=(0.99999, 0.9999), ttfs=(1, 2))

@@ -130,21 +130,17 @@ def failure_windows(
                 config,
             )
             detectable = np.array([r is None for r in reason])
-            # the dtypes are those numpy gives (int64 rows, bool); an undetectable failure's
-            # rows only pick a row of df that _with_window_bounds nulls again
-            # pragma: no mutate start
-            lo_rows = pl.Series("lo", np.where(detectable, lo + start, 0), dtype=pl.Int64)
-            hi_rows = pl.Series("hi", np.where(detectable, hi + start, 0), dtype=pl.Int64)
-            is_detectable = pl.Series("detectable", detectable, dtype=pl.Boolean)
-            # pragma: no mutate end
+            # rows 0 for an undetectable failure (any row would do: _with_window_bounds nulls it)
+            lo_rows, hi_rows = (lo + start) * detectable, (hi + start) * detectable
             out.append(
                 group.select(
                     "simulation", "benchmark", "failure", "onset_frame", "onset_t_ns"
                 ).with_columns(
                     pl.lit(ttf).alias("ttf"),
-                    lo_rows,
-                    hi_rows,
-                    is_detectable,
+                    # the dtypes numpy gives: int64 rows, bool
+                    pl.Series("lo", lo_rows, dtype=pl.Int64),  # pragma: no mutate
+                    pl.Series("hi", hi_rows, dtype=pl.Int64),  # pragma: no mutate
+                    pl.Series("detectable", detectable, dtype=pl.Boolean),  # pragma: no mutate
                     pl.Series("reason", list(reason), dtype=pl.String),
                 )
             )
@@ -168,12 +164,10 @@ def _scored_by(
         total = np.where(count > 0, agg * count, 0.0)
     else:
         total = np.zeros_like(agg)
-    # the dtypes are those numpy gives (float64 aggregates, int64 counts)
-    # pragma: no mutate start
-    window_score = pl.Series("window_score", agg, dtype=pl.Float64)
-    sums = pl.Series("_sum", total, dtype=pl.Float64)
-    counts = pl.Series("_n", count, dtype=pl.Int64)
-    # pragma: no mutate end
+    # the dtypes numpy gives: float64 aggregates, int64 counts
+    window_score = pl.Series("window_score", agg, dtype=pl.Float64)  # pragma: no mutate
+    sums = pl.Series("_sum", total, dtype=pl.Float64)  # pragma: no mutate
+    counts = pl.Series("_n", count, dtype=pl.Int64)  # pragma: no mutate
     # failure_windows gives the failures of each (simulation, ttf) in order, the only order
     # compared_score reads; the sort states its contract
     by_failure = ["simulation", "ttf", "failure"]  # pragma: no mutate

@@ -94,7 +94,9 @@ def nominal_counts(nominal: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
     each nominal simulation counted once: benchmarks that share it and its threshold (the same
     calibration) pool one set of windows. Judged against different thresholds, its windows are
     different decisions and count once per threshold."""
-    once = nominal.unique(subset=[*keys, "simulation", "threshold"], keep="first")
+    # rows alike in keys, simulation and threshold hold the same counts: any one would do
+    subset = [*keys, "simulation", "threshold"]
+    once = nominal.unique(subset=subset, keep="first")  # pragma: no mutate
     return once.group_by(keys).agg(pl.col("fp_nominal", "tn_nominal").sum())
 
 
@@ -122,7 +124,9 @@ def _per_simulation(
     nominal = nominal_counts(nominal_fp, ["scorer", "benchmark", "confidence"])
     return (
         grid.join(counts, on=["scorer", "simulation", "confidence", "ttf"], how="left")
-        .join(nominal, on=["scorer", "benchmark", "confidence"], how="left")
+        # every benchmark with an anomalous run has calibrated nominal windows (else no
+        # threshold): the left join (and the fill of its nulls below) never misses
+        .join(nominal, on=["scorer", "benchmark", "confidence"], how="left")  # pragma: no mutate
         .join(anomalous_fp, on=["scorer", "simulation", "confidence"], how="left")
         .with_columns(pl.col(*_FILLED).fill_null(0))
         .with_columns((pl.col("tp") + pl.col("fn")).alias("failures"))
@@ -154,7 +158,10 @@ def _pooled(
         pl.len().cast(pl.Int64).alias("n_simulations"),
     )
     on = [k for k in keys if k != "ttf"]
-    counts = protocol.false_alarms(sums.join(nominal, on=on, how="left").fill_null(0))
+    # every benchmark with an anomalous run has calibrated nominal windows: the join never
+    # misses, the fill is a guard
+    with_nominal = sums.join(nominal, on=on, how="left").fill_null(0)  # pragma: no mutate
+    counts = protocol.false_alarms(with_nominal)
     micro = _with_metrics(counts, protocol).with_columns(pl.lit("micro").alias("averaging"))
     macro = counts.drop("n_simulations").join(
         _macro(per_sim, keys, pl.col("failures") > 0), on=keys
@@ -169,14 +176,15 @@ def _mean_over_ttf(rows: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
     at some TTF."""
     names = metric_names()
     return (
-        rows.group_by(keys, maintain_order=True)
+        rows.group_by(keys, maintain_order=True)  # pragma: no mutate (the summary is sorted)
         .agg(
             *[pl.col(m).filter(pl.col(DEFINED_PREFIX + m)).mean() for m in names],
             *[pl.col(DEFINED_PREFIX + m).any() for m in names],
             (pl.col("failures") > 0).any().alias("_detectable"),
             pl.col("n_simulations").first(),
         )
-        .with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))
+        # the summary's relaxed concat would give the same null Float64 ttf
+        .with_columns(pl.lit(None, dtype=pl.Float64).alias("ttf"))  # pragma: no mutate
     )
 
 
@@ -196,7 +204,7 @@ def summarise(
     nominal_fp, anomalous_fp = false_alarms(windows, thresholds, groups)
     counts = _per_simulation(failures, anomalous_fp, nominal_fp, sims, labels, config)
     per_sim = _with_metrics(protocol.false_alarms(counts), protocol).with_columns(
-        pl.lit(1, dtype=pl.Int64).alias("n_simulations")
+        pl.lit(1, dtype=pl.Int64).alias("n_simulations")  # pragma: no mutate (cast below)
     )
     used = nominal_fp.join(per_sim.select("benchmark").unique(), on="benchmark")
     per_ttf, averaged = [], []
@@ -218,14 +226,15 @@ def summarise(
             macro.with_columns(
                 *named,
                 pl.lit("macro").alias("averaging"),
-                pl.lit(None, dtype=pl.Float64).alias("ttf"),
+                # the relaxed concat below gives the same null Float64 ttf
+                pl.lit(None, dtype=pl.Float64).alias("ttf"),  # pragma: no mutate
             )
         )
     simulation = [pl.lit("simulation").alias("level"), pl.lit("none").alias("averaging")]
     summary = pl.concat(
         [
             per_sim.drop("onsets").with_columns(simulation),
-            per_sim_avg.with_columns(*simulation, pl.lit(1, dtype=pl.Int64).alias("n_simulations")),
+            per_sim_avg.with_columns(simulation),
             *per_ttf,
             *averaged,
         ],
