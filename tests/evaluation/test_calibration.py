@@ -21,7 +21,7 @@ from workbench.evaluation import (
     raises_alarm,
     window_aggregates,
 )
-from workbench.evaluation.calibration import calibration_groups
+from workbench.evaluation.calibration import THRESHOLD_SCHEMA, calibration_groups, fit_thresholds
 from workbench.evaluation.events import onset_mask
 from workbench.monitoring import WindowMaxAlarm, alarm_series
 
@@ -165,7 +165,10 @@ def test_calibration_groups_of_a_mapping():
     groups = calibration_groups(sims, {"c": ("nom-b", "nom-a")})
     assert groups.rows() == [("a", "nom-a"), ("c", "nom-b"), ("c", "nom-a")]
     assert groups.schema == {"benchmark": pl.String, "simulation": pl.String}
-    with pytest.raises(CalibrationError, match=r"on anom-a, which is an anomalous simulation \("):
+    with pytest.raises(
+        CalibrationError,
+        match=r"benchmark 'c' is calibrated on anom-a, which is an anomalous simulation \(",
+    ):
         calibration_groups(sims, {"c": ("anom-a",)})
     with pytest.raises(
         CalibrationError,
@@ -244,3 +247,17 @@ def test_threshold_of_a_table_by_benchmark_and_default_protocol():
     assert calibrated_threshold(two, "a", 0.9, benchmark="c").benchmark == "c"
     with pytest.raises(CalibrationError, match=r"^results: scorer 'a' is calibrated for"):
         calibrated_threshold(two, "a", 0.9, where="results")
+
+
+def test_no_calibration_group_fits_no_threshold_and_keeps_the_schema():
+    groups = pl.DataFrame(schema={"benchmark": pl.String, "simulation": pl.String})
+    windows = pl.DataFrame(
+        schema={
+            "role": pl.String,
+            "simulation": pl.String,
+            "scorer": pl.String,
+            "value": pl.Float64,
+        }
+    )
+    thresholds = fit_thresholds(windows, groups, ["s"], EvaluationConfig())
+    assert (thresholds.height, thresholds.schema) == (0, pl.Schema(THRESHOLD_SCHEMA))

@@ -57,6 +57,8 @@ def test_faithful_nominal_windows_by_hand():
     b = w["b"].row(0, named=True)
     assert (w["b"].height, b["value"], b["first_frame"], b["start_ns"]) == (1, 5.0, 0, 0)
     assert (b["last_frame"], b["end_ns"]) == (8, 8 * S // 10)
+    # its off-track flag covers the nine frames before the last one: False, not unknown
+    assert b["off_track"] is False
     # c at 1 fps: a window at every frame after the first, each the frame before it
     assert w["c"]["value"].to_list() == [4.0, 3.0, 2.0]
     # d, 2 frames at 2 fps: one window at the last frame, of the first frame alone

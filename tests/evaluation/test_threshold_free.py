@@ -9,7 +9,12 @@ import numpy as np
 import polars as pl
 import pytest
 
-from tests.evaluation.evaluation_factories import two_benchmark_campaign, where
+from tests.evaluation.evaluation_factories import (
+    make_frames,
+    nominal_scores,
+    two_benchmark_campaign,
+    where,
+)
 from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.threshold_free import AUC_SCHEMA, frame_positives
 
@@ -85,3 +90,12 @@ def test_frame_positives_by_hand():
     # span 8: frame 0 is on track, frame 8 off: every frame within 8 of frame 0; span 9: none
     assert frame_positives(off, 8).all()
     assert not frame_positives(off, 9).any()
+
+
+def test_auc_table_keeps_its_schema_without_an_anomalous_run():
+    # nominal runs only: no failure and no anomalous frame, so no row; the columns and their
+    # types stay those of AUC_SCHEMA (whole-second TTFs included: ttf is Float64)
+    frames = make_frames("nom", scores=nominal_scores(300), role="nominal")
+    auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1, 2))).auc
+    assert auc.height == 0
+    assert auc.schema == pl.Schema({**AUC_SCHEMA, "protocol": pl.String})

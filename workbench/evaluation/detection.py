@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation.calibration import raises_alarm
-from workbench.evaluation.frames import SCORE_PREFIX, anomalous_onsets
+from workbench.evaluation.frames import anomalous_onsets, score_values
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -157,8 +157,7 @@ def _scored_by(
     """The failures of ``fw`` with the ``window_score`` and compared ``score`` of one scorer."""
     det = fw.filter(pl.col("detectable"))
     lo, hi = det["lo"].to_numpy(), det["hi"].to_numpy()
-    values = df[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy()
-    values = values.astype(np.float64)  # pragma: no mutate (numpy reads astype(None) as float64)
+    values = score_values(df, scorer)
     agg, count = range_reduce(values, lo, hi, config.aggregation)
     if config.aggregation == "mean":
         total = np.where(count > 0, agg * count, 0.0)

@@ -8,6 +8,7 @@ Input: one polars frame of many simulations, one row per camera frame, with the 
 
 from __future__ import annotations
 
+import numpy as np
 import polars as pl
 
 from workbench.errors import CalibrationError, SchemaError
@@ -155,6 +156,11 @@ def simulation_table(df: pl.DataFrame, frame_rate: pl.Expr) -> pl.DataFrame:
 def per_simulation(sims: pl.DataFrame, column: str) -> dict[str, object]:
     """``simulation -> value`` of one column of the simulation table."""
     return dict(zip(sims["simulation"].to_list(), sims[column].to_list(), strict=True))
+
+
+def score_values(df: pl.DataFrame, scorer: str) -> np.ndarray:
+    """``(n,)`` float64 scores of ``scorer`` over the rows of ``df``, NaN where unscored."""
+    return df[SCORE_PREFIX + scorer].fill_null(np.nan).to_numpy().astype(np.float64)
 
 
 def long_scores(df: pl.DataFrame, labels: list[str]) -> pl.DataFrame:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.evaluation.frames import SCORE_PREFIX, per_simulation
+from workbench.evaluation.frames import per_simulation, score_values
 from workbench.evaluation.metrics import auc_pr, auc_roc
 
 if TYPE_CHECKING:
@@ -71,10 +71,12 @@ def window_aucs(
         .agg(pl.col("value").drop_nulls().alias("neg"))
     )
     rows = []
-    joined = positives.join(negatives, on=["scorer", "benchmark"], how="left")
+    # every benchmark with a failure has calibrated nominal windows (else no threshold): the
+    # join never misses; lists of floats (empty ones too) read as float64 without a dtype
+    joined = positives.join(negatives, on=["scorer", "benchmark"], how="left")  # pragma: no mutate
     for r in joined.iter_rows(named=True):
-        pos = np.asarray(r["pos"], dtype=np.float64)
-        neg = np.asarray(r["neg"] or [], dtype=np.float64)
+        pos = np.asarray(r["pos"], dtype=np.float64)  # pragma: no mutate
+        neg = np.asarray(r["neg"] or [], dtype=np.float64)  # pragma: no mutate
         rows.append(
             _auc_row(
                 "window",
@@ -95,9 +97,10 @@ def frame_positives(off: np.ndarray, span: int) -> np.ndarray:
     """``(n,)`` bool: frame ``j`` is positive when some frame ``i`` in ``[j - span, j]`` is on
     track while frame ``i + span`` is off track (the replication package's per-frame label)."""
     n = off.size
-    starts = np.zeros(n, dtype=np.int64)
-    if n > span:
-        starts[: n - span] = (~off[: n - span] & off[span:]).astype(np.int64)
+    # counted as int64 or as numpy's default float64 alike; with n == span the slice is empty
+    starts = np.zeros(n, dtype=np.int64)  # pragma: no mutate
+    if n > span:  # pragma: no mutate
+        starts[: n - span] = (~off[: n - span] & off[span:]).astype(np.int64)  # pragma: no mutate
     # frame j is positive when a start lies in [j - span, j]
     cum = np.concatenate([[0], np.cumsum(starts)])
     j = np.arange(n)
@@ -118,10 +121,7 @@ def frame_aucs(
     fps_of = per_simulation(sims, "fps")
     anomalous = df.filter(pl.col("role") == "anomalous")
     off_all = anomalous["off_track"].to_numpy()
-    score_all = {
-        s: anomalous[SCORE_PREFIX + s].fill_null(np.nan).to_numpy().astype(np.float64)
-        for s in labels
-    }
+    score_all = {s: score_values(anomalous, s) for s in labels}
     bounds = anomalous.group_by("simulation", maintain_order=True).agg(
         pl.col("benchmark").first(), pl.len().alias("n")
     )

@@ -171,7 +171,7 @@ class Icst2024Protocol(Protocol):
             return pl.lit(float(int(config.fps)))
         seconds = pl.col("t_last_ns") // NS_PER_S
         return (
-            pl.when(seconds > 0)
+            pl.when(seconds > 0)  # pragma: no mutate (polars' x // 0 is null too)
             .then((pl.col("max_frame") // seconds).cast(pl.Float64))
             .otherwise(None)
         )
