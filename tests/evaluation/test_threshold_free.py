@@ -29,7 +29,9 @@ def auc() -> pl.DataFrame:
 
 
 def _row(auc, level, benchmark, ttf, simulation=None):
-    rows = auc.filter(where(level=level, benchmark=benchmark, ttf=ttf, simulation=simulation))
+    rows = auc.filter(
+        where(level=level, scorer="s", benchmark=benchmark, ttf=ttf, simulation=simulation)
+    )
     assert rows.height == 1, rows
     return rows.row(0, named=True)
 
