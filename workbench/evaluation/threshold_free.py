@@ -122,12 +122,12 @@ def frame_aucs(
     anomalous = df.filter(pl.col("role") == "anomalous")
     off_all = anomalous["off_track"].to_numpy()
     score_all = {s: score_values(anomalous, s) for s in labels}
-    bounds = anomalous.group_by("simulation", maintain_order=True).agg(
-        pl.col("benchmark").first(), pl.len().alias("n")
-    )
+    # sims is in the order of df (one row per simulation, in a frame table sorted by
+    # simulation): each anomalous run's rows follow the previous run's
+    runs = sims.filter(pl.col("role") == "anomalous").select("simulation", "benchmark", "n_frames")
     rows = []
     begin = 0
-    for name, benchmark, n in bounds.iter_rows():
+    for name, benchmark, n in runs.iter_rows():
         off = off_all[begin : begin + n]
         for ttf in config.ttfs:
             label = frame_positives(off, protocol.frame_label_span(fps_of[name], ttf))
