@@ -101,3 +101,11 @@ def test_auc_table_keeps_its_schema_without_an_anomalous_run():
     auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1, 2))).auc
     assert auc.height == 0
     assert auc.schema == pl.Schema({**AUC_SCHEMA, "protocol": pl.String})
+
+
+def test_window_rows_are_ordered_by_scorer_benchmark_and_ttf():
+    frames = two_benchmark_campaign().with_columns((pl.col("score:s") * 2).alias("score:r"))
+    config = EvaluationConfig(confidences=(0.99999,), ttfs=(1, 2))
+    auc = evaluate_frames(frames, config, compare=False).auc
+    rows = auc.filter(pl.col("level") == "window").select("scorer", "benchmark", "ttf").rows()
+    assert rows == [(s, b, t) for s in ("r", "s") for b in ("x", "y") for t in (1.0, 2.0)]

@@ -60,8 +60,9 @@ def window_aucs(
         failures.filter(
             (pl.col("confidence") == config.confidences[0]) & (pl.col("outcome") != "undetectable")
         )
-        .group_by("scorer", "benchmark", "ttf", maintain_order=True)
+        .group_by("scorer", "benchmark", "ttf")
         .agg(pl.col("window_score").drop_nulls().alias("pos"))
+        .sort("scorer", "benchmark", "ttf")
     )
     negatives = (
         windows.filter(pl.col("role") == "nominal")
