@@ -21,7 +21,9 @@ from ._monitor import (
 simulate_app = typer.Typer(no_args_is_help=False)
 
 # the options of one run (module constants: one line each in the command's signature)
-OUT = typer.Option(None, "--out", "-o", help="The .mcap log to write.")
+OUT = typer.Option(
+    None, "--out", "-o", help="The .mcap log to write (without it the run is driven, not recorded)."
+)
 DRIVER = typer.Option(
     None, help="'expert' (default) or the path of a trained model (checkpoint or ensemble folder)."
 )
@@ -126,7 +128,7 @@ def _alias_out(out: Path | None, given: dict[str, object], *, monitored: bool) -
     return out
 
 
-def _print_run(out: Path, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
+def _print_run(out: Path | None, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
     for online in monitors:
         report = online.report
         console.print(
@@ -138,8 +140,9 @@ def _print_run(out: Path, result, monitors: list, confidence: float) -> None:  #
         )
     ep = result.episode
     truncated = " (stopped at the frame cap)" if ep.truncated else ""
+    where = f"wrote {out}" if out is not None else "drove the run (not recorded: no --out)"
     console.print(
-        f"wrote {out}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
+        f"{where}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
         f"{ep.mean_abs_cte:.2f} m{truncated}; {result.seconds:.1f} s ({result.fps:.0f} frames/s)"
     )
 
@@ -199,15 +202,14 @@ def simulate(
         return
     if executor != "local" or address is not None:
         raise UsageError("--executor and --address apply to campaigns only")
-    if out is None or out.suffix != ".mcap":
+    if out is not None and out.suffix != ".mcap":
         raise UsageError(
-            f"--out {out or '(missing)'}: expected a .mcap file (or use `simulate campaign FILE "
-            "--out DIR`)"
+            f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed, quiet_period
     )
-    data = {"name": out.stem, **given}
+    data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors)

@@ -49,6 +49,7 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
         channels.SPEED,
         channels.CTE,
         channels.OFF_TRACK,
+        channels.LATERAL_SPEED,
     ):
         assert topics[topic].message_count == 30
     assert topics[channels.CONDITION].message_count == 30  # ramped: every frame
@@ -57,6 +58,8 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
     table = read_frame_table(out).df
     assert table.height == 30
     assert table["t_ns"].to_list()[:3] == [0, 50_000_000, 100_000_000]
+    lateral = table["lateral_speed"].to_numpy()
+    assert np.isfinite(lateral).all() and np.abs(lateral).max() < 1.0  # rolling, not sliding
     intensity = table["condition_intensity"].to_numpy()
     assert (
         intensity[0] == 0.0
@@ -319,8 +322,8 @@ def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
         app, ["simulate", "--seed", "3", "campaign", str(campaign), "--out", str(tmp_path)]
     )
     assert before.exit_code == 2 and "drop --seed" in before.output
-    missing = runner.invoke(app, ["simulate", "--track", "oval"])
-    assert missing.exit_code == 2 and "expected a .mcap file" in missing.output
+    wrong = runner.invoke(app, ["simulate", "--track", "oval", "--out", str(tmp_path / "x.txt")])
+    assert wrong.exit_code == 2 and "expected a .mcap file" in wrong.output
     remote = runner.invoke(
         app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"]
     )

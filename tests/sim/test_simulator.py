@@ -53,6 +53,43 @@ def test_expert_drives_three_laps_without_failure(name: str, direction: str) -> 
     assert result.max_abs_cte < 0.5 * sim.track.half_width
 
 
+@pytest.mark.parametrize(
+    ("speed", "condition", "keeps_the_road"),
+    [
+        (14.0, "nominal", True),  # the 36 m bends ask for 5.4 m/s^2: dry asphalt gives 9.8
+        (14.0, "snow:1", False),  # packed snow gives 2.9: the car runs wide
+        (6.0, "snow:1", True),  # at 6 m/s the bends ask for 1.0
+    ],
+)
+def test_speed_and_grip_decide_whether_the_expert_keeps_the_lake_road(
+    speed: float, condition: str, keeps_the_road: bool
+) -> None:
+    spec = EpisodeSpec(track="lake", speed=speed, condition=condition, laps=1.0)
+    sim = build_simulator(spec, render=False)
+    result = run_episode(spec, ExpertDriver(sim.track, vehicle=sim.vehicle), simulator=sim)
+    assert result.laps >= 1.0 and not result.truncated
+    if keeps_the_road:
+        assert result.failures == 0
+    else:
+        assert result.failures >= 1
+
+
+def test_the_three_lake_runs_from_the_cli() -> None:
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    runner = CliRunner()
+    failures = []
+    for speed, condition in (("14", "nominal"), ("14", "snow:1"), ("6", "snow:1")):
+        args = ["simulate", "--driver", "expert", "--track", "lake", "--speed", speed]
+        result = runner.invoke(app, [*args, "--condition", condition, "--laps", "1", "-q"])
+        assert result.exit_code == 0, result.output
+        assert "not recorded" in result.output
+        failures.append(int(result.output.split(" failures")[0].rsplit(" ", 1)[1]))
+    assert failures[0] == 0 and failures[1] >= 1 and failures[2] == 0
+
+
 def test_constant_hard_steer_fails_repeatedly() -> None:
     spec = EpisodeSpec(track="lake", duration_s=30.0)
     for steering in (1.0, -1.0):

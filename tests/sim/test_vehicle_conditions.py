@@ -1,38 +1,10 @@
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from workbench.errors import ConfigError
 from workbench.sim.conditions import parse_condition
-from workbench.sim.vehicle import VehicleParams, VehicleState, cruise_throttle, step_bicycle
-
-
-def test_full_right_steer_drives_a_clockwise_circle_of_the_minimum_radius() -> None:
-    params = VehicleParams()
-    state = VehicleState(0.0, 0.0, 0.0, 5.0)
-    radius = params.wheelbase / math.tan(params.max_wheel_angle)
-    quarter = math.pi / 2 * radius / 5.0  # seconds for a quarter circle
-    steps = 100
-    for _ in range(steps):
-        state = step_bicycle(
-            state, 1.0, cruise_throttle(state.speed, 5.0, params), quarter / steps, params
-        )
-    # turning right from heading +x: a quarter circle ends at (R, -R) heading -y
-    assert state.x == pytest.approx(radius, rel=1e-3)
-    assert state.y == pytest.approx(-radius, rel=1e-3)
-    assert state.yaw == pytest.approx(-math.pi / 2, abs=1e-3)
-
-
-def test_straight_ahead_and_speed_controller() -> None:
-    params = VehicleParams()
-    state = VehicleState(0.0, 0.0, 0.0, 0.0)
-    for _ in range(400):
-        state = step_bicycle(state, 0.0, cruise_throttle(state.speed, 8.0, params), 0.05, params)
-    assert state.speed == pytest.approx(8.0, abs=0.05)
-    assert state.y == 0.0 and state.yaw == 0.0
-    assert cruise_throttle(8.0, 0.0, params) == -1.0  # a stop command brakes hard
+from workbench.sim.weather import EFFECTS, road_grip
 
 
 def test_parse_condition_fixed_ramp_and_combination() -> None:
@@ -66,3 +38,26 @@ def test_parse_condition_fixed_ramp_and_combination() -> None:
 def test_bad_conditions_say_what_is_wrong(text: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         parse_condition(text)
+
+
+@pytest.mark.parametrize(
+    ("intensities", "grip"),
+    [
+        ({}, 1.0),  # nominal: dry asphalt
+        ({"fog": 1.0}, 1.0),  # fog and night change what the camera sees, not the road
+        ({"night": 1.0}, 1.0),
+        ({"rain": 1.0}, 0.6),  # heavy rain: a wet road
+        ({"rain": 0.5}, 0.8),  # linear in the intensity
+        ({"snow": 1.0}, 0.3),  # packed snow
+        ({"snow": 0.5}, 0.65),
+        ({"rain": 1.0, "snow": 0.5}, 0.6),  # one road surface: the most slippery layer decides
+        ({"snow": 0.0}, 1.0),
+    ],
+)
+def test_road_grip_by_condition(intensities: dict[str, float], grip: float) -> None:
+    assert road_grip(intensities) == pytest.approx(grip)
+
+
+def test_every_registered_effect_has_a_grip_in_zero_one() -> None:
+    for effect in EFFECTS.values():
+        assert 0.0 < effect.grip(1.0) <= effect.grip(0.5) <= effect.grip(0.0) == 1.0

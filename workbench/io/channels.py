@@ -7,6 +7,7 @@ STEERING = "/vehicle/steering"
 THROTTLE = "/vehicle/throttle"
 SPEED = "/vehicle/speed"
 BRAKE = "/vehicle/brake"
+LATERAL_SPEED = "/vehicle/lateral_speed"  # optional: simulators that model tyre slip
 CTE = "/track/cte"
 OFF_TRACK = "/track/off_track"
 CONDITION = "/sim/condition"
@@ -33,6 +34,7 @@ THROTTLE_COLUMN = "throttle"
 SPEED_COLUMN = "speed"
 BRAKE_COLUMN = "brake"
 CTE_COLUMN = "cte"
+LATERAL_SPEED_COLUMN = "lateral_speed"
 OFF_TRACK_COLUMN = "off_track"
 
 # Scalar topics and the frame-table column each one becomes.
@@ -42,6 +44,7 @@ SCALAR_COLUMNS: dict[str, str] = {
     SPEED: SPEED_COLUMN,
     BRAKE: BRAKE_COLUMN,
     CTE: CTE_COLUMN,
+    LATERAL_SPEED: LATERAL_SPEED_COLUMN,
 }
 FLAG_COLUMNS: dict[str, str] = {OFF_TRACK: OFF_TRACK_COLUMN}
 

@@ -50,6 +50,8 @@ class McapRecorder:
         log.scalar(channels.BRAKE, t, max(0.0, -throttle))
         log.scalar(channels.SPEED, t, obs.speed)
         log.scalar(channels.CTE, t, obs.cte)
+        if obs.lateral_speed is not None:
+            log.scalar(channels.LATERAL_SPEED, t, obs.lateral_speed)
         log.flag(channels.OFF_TRACK, t, obs.off_track)
 
     def condition(self, t_ns: int, name: str, intensity: float) -> None:

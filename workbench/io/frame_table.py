@@ -5,8 +5,9 @@ latest frame before it (samples before the first frame belong to none). When sev
 fall on one frame the last one wins; a frame that no sample falls on holds null.
 
 Columns: ``frame`` (Int64, 0..n-1), ``t_ns`` (Int64, ns since the start of the run),
-``steering``, ``throttle``, ``speed``, ``brake``, ``cte`` (Float64), ``off_track`` (Boolean),
-``condition`` (String), ``condition_intensity`` (Float64), and for every uncertainty channel
+``steering``, ``throttle``, ``speed``, ``brake``, ``cte``, ``lateral_speed`` (Float64),
+``off_track`` (Boolean), ``condition`` (String), ``condition_intensity`` (Float64), and for
+every uncertainty channel
 ``score:<label>`` plus ``score:<label>:<field>`` for its other numeric fields. Channels a log
 lacks are null columns (``cte`` of a Udacity log without one, say), so every table has the same
 base schema.
@@ -185,14 +186,17 @@ def read_frame_table(path: str | Path) -> FrameTable:
 def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = None) -> FrameTable:
     """:func:`read_frame_table` with a Parquet cache keyed by the log's sha256.
 
-    The cache holds the frame table and its metadata; a changed log gets a new key.
+    The cache holds the frame table and its metadata; a changed log, or a change of the base
+    schema (a new channel), gets a new key.
     """
+    import hashlib
     import json
 
     path = Path(path)
     cache = Path(cache_dir) if cache_dir is not None else path.parent / ".workbench-cache"
     digest = sha256_file(path)
-    table_file = cache / f"{path.stem}.{digest[:16]}.parquet"
+    layout = hashlib.sha256(repr(sorted(BASE_SCHEMA.items())).encode()).hexdigest()[:6]
+    table_file = cache / f"{path.stem}.{digest[:16]}.{layout}.parquet"
     meta_file = table_file.with_suffix(".json")
     if table_file.exists() and meta_file.exists():
         meta = json.loads(meta_file.read_text())

@@ -40,10 +40,11 @@ CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
 @dataclass(frozen=True)
 class RunResult:
     """What recording one run did: ``status`` is ``recorded``, ``replaced`` (a log with another
-    spec was there) or ``skipped`` (the same spec was already recorded)."""
+    spec was there), ``skipped`` (the same spec was already recorded) or ``driven`` (driven
+    without a log; ``out`` is None)."""
 
     name: str
-    out: Path
+    out: Path | None
     status: str
     episode: EpisodeResult | None = None
     seconds: float = 0.0
@@ -186,7 +187,7 @@ def _driver_for(run: RunSpec, sim: Any, cache: _DriverCache) -> Driver:
 
 def simulate(
     run: RunSpec,
-    out: Path,
+    out: Path | None,
     *,
     driver: Driver | None = None,
     monitors: Sequence[StepMonitor] = (),
@@ -198,7 +199,8 @@ def simulate(
 
     Args:
         run: what to record.
-        out: the log to write (replaced if it exists).
+        out: the log to write (replaced if it exists); None drives the run without recording
+            it (status ``driven``; the expert then runs without rendering, ten times faster).
         driver: a driver to use instead of the one ``run.driver`` names (its name and sha256
             are recorded).
         monitors: step monitors plugged into the loop (online scoring, fail-safe); they get
@@ -206,24 +208,28 @@ def simulate(
         on_progress: called with the completed fraction after each frame.
         quiet: no progress bar (when ``on_progress`` is None).
     """
-    sim = build_simulator(run.episode, render=True)
+    looks = out is not None or bool(monitors) or driver is not None or not run.is_expert
+    sim = build_simulator(run.episode, render=looks)
     if driver is None:
         driver = _driver_for(run, sim, _cache or _DriverCache())
-    info = simulation_info(run, driver.name, driver.sha256)
     started = time.perf_counter()
-    with (
-        _progress(run, on_progress, quiet) as tick,
-        LogWriter(out, info, chunk_size=CHUNK_SIZE) as log,
-    ):
-        recorder = McapRecorder(log, run.episode.jpeg_quality)
-        episode = run_episode(
-            run.episode,
-            driver,
-            recorder=recorder,
-            monitors=monitors,
-            simulator=sim,
-            on_progress=tick,
-        )
+    with _progress(run, on_progress, quiet) as tick:
+        if out is None:
+            episode = run_episode(
+                run.episode, driver, monitors=monitors, simulator=sim, on_progress=tick
+            )
+            return RunResult(run.name, None, "driven", episode, time.perf_counter() - started)
+        info = simulation_info(run, driver.name, driver.sha256)
+        with LogWriter(out, info, chunk_size=CHUNK_SIZE) as log:
+            recorder = McapRecorder(log, run.episode.jpeg_quality)
+            episode = run_episode(
+                run.episode,
+                driver,
+                recorder=recorder,
+                monitors=monitors,
+                simulator=sim,
+                on_progress=tick,
+            )
     return RunResult(run.name, out, "recorded", episode, time.perf_counter() - started)
 
 

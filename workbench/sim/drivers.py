@@ -43,6 +43,11 @@ class Driver(Protocol):
 class ExpertDriver:
     """Pure pursuit on the true centreline of ``track``, with small correlated steering noise.
 
+    It knows its car: the pursuit corrects for the rear tyres' slip and the steering for the
+    understeer at the current speed (both their linear, steady-state values), so it tracks the
+    centreline closely up to the grip limit. It steers only; the loop's cruise controller holds
+    the speed.
+
     Args:
         track: the track the car drives (the same, possibly reversed, object the simulator uses).
         lookahead_s: pursuit look-ahead as time at the current speed, seconds.
@@ -85,13 +90,25 @@ class ExpertDriver:
         self._state = 0.0
 
     def act(self, obs: Observation) -> float:
+        vehicle = self.vehicle
         lookahead = max(self.min_lookahead, self.lookahead_s * obs.speed)
         tx, ty, _ = self.track.pose_at(obs.track_s + lookahead)
         dx, dy = tx - obs.x, ty - obs.y
-        alpha = math.atan2(dy, dx) - obs.yaw
-        distance = math.hypot(dx, dy)
-        wheel = math.atan2(2.0 * self.vehicle.wheelbase * math.sin(alpha), max(distance, 1e-6))
-        steering = -wheel / self.vehicle.max_wheel_angle
+        # pure pursuit steers the velocity of the rear axle, which in a bend points outward of
+        # the car's heading by the rear tyres' slip angle: take the steady-state one of the
+        # road's curvature here (a feed-forward; the measured slip would close a fast loop
+        # through the actuator delay)
+        speed2_curvature = obs.speed**2 * self.track.curvature_at(obs.track_s)
+        rear_slip = vehicle.rear_slip_gradient * speed2_curvature
+        alpha = math.atan2(dy, dx) - (obs.yaw - rear_slip)
+        distance = max(math.hypot(dx, dy), 1e-6)
+        curvature = 2.0 * math.sin(alpha) / distance  # of the arc through the target point
+        # the road-wheel angle that drives that arc in steady cornering: the kinematic angle
+        # plus the understeer of the car at this speed (the expert knows its car)
+        wheel = math.atan(vehicle.wheelbase * curvature) + (
+            vehicle.understeer_gradient * obs.speed**2 * curvature
+        )
+        steering = -wheel / vehicle.max_wheel_angle
         if self.noise > 0:
             self._state = self._alpha * self._state + math.sqrt(
                 1 - self._alpha**2

@@ -30,7 +30,7 @@ from workbench.sim.vehicle import VehicleParams, cruise_throttle
 SIMULATOR_NAME = "workbench-lanekeeping"
 # Bump when the rendering or the physics change what a spec records, so that resumed
 # campaigns re-record instead of keeping logs of an older simulator.
-SIMULATOR_VERSION = "4"
+SIMULATOR_VERSION = "5"
 DIRECTIONS = ("normal", "reverse")
 
 

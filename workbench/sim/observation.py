@@ -22,7 +22,7 @@ class Observation:
         yaw: heading of the car, radians, counter-clockwise from +x.
         speed: forward speed, m/s.
         steering: steering command applied during the previous step, in [-1, 1] (positive =
-            right), 0 at the first frame.
+            right), 0 at the first frame; with actuator latency, the command of an earlier frame.
         throttle: throttle command applied during the previous step, in [-1, 1] (negative =
             braking).
         cte: signed cross-track error, metres, positive = right of the centreline (in the
@@ -37,6 +37,9 @@ class Observation:
         intensity: condition intensity in force at this frame, in [0, 1] (the largest of the
             components of a combination; 0 for nominal).
         intensities: intensity of each component of the condition at this frame.
+        lateral_speed: sideways speed of the reference point, m/s, positive = to the right:
+            zero while the tyres roll without slip, large in a slide; ``None`` when the
+            simulator does not know it.
     """
 
     frame: int
@@ -57,6 +60,7 @@ class Observation:
     condition: str = "nominal"
     intensity: float = 0.0
     intensities: tuple[tuple[str, float], ...] = ()
+    lateral_speed: float | None = None
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ that fills in an :class:`~workbench.sim.observation.Observation`.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -19,8 +20,8 @@ from workbench.sim.camera import CameraParams, GroundRenderer
 from workbench.sim.conditions import Condition
 from workbench.sim.observation import Observation
 from workbench.sim.track import Track
-from workbench.sim.vehicle import VehicleParams, VehicleState, step_bicycle
-from workbench.sim.weather import apply_weather, weather_maps
+from workbench.sim.vehicle import VehicleParams, VehicleState, cruise_throttle, step_vehicle
+from workbench.sim.weather import apply_weather, road_grip, weather_maps
 
 
 @runtime_checkable
@@ -50,11 +51,17 @@ class LaneKeepingSimulator:
     centreline ``respawn_ahead`` metres beyond where it left the road, with the heading of the
     road, and the run goes on: one run holds several failures, each with its own onset.
 
+    The car is the dynamic bicycle of :mod:`workbench.sim.vehicle`, integrated at its fixed
+    internal step whatever ``fps`` is; the road's grip follows the condition in force
+    (:func:`workbench.sim.weather.road_grip`), and each command reaches the actuators
+    ``vehicle.latency_periods`` frames after the frame it was computed from.
+
     Args:
         track: the road (reverse it with :meth:`Track.reversed` to drive the other way).
         condition: weather and light, with its intensity schedule.
         fps: frames per second (fixed step ``1 / fps``).
-        speed: initial speed, m/s (the loop's cruise controller holds its own target).
+        speed: initial speed, m/s (the loop's cruise controller holds its own target; the
+            commands in flight at the start hold this speed straight ahead).
         render: draw camera frames; ``False`` runs the physics only (``obs.image`` is None).
         ramp_laps: a ramped condition goes from its start to its end intensity over this many
             laps of progress; when None, over ``ramp_frames`` frames.
@@ -108,6 +115,12 @@ class LaneKeepingSimulator:
         x, y, heading = self.track.pose_at(self.start_s)
         self.state = VehicleState(x, y, heading, self.initial_speed)
         self.frame = 0
+        self._ticks = 0
+        # the commands already on their way to the actuators: straight ahead at this speed
+        hold = cruise_throttle(self.initial_speed, self.initial_speed, self.vehicle)
+        self._in_flight: deque[tuple[float, float]] = deque(
+            [(0.0, hold)] * self.vehicle.latency_periods
+        )
         self._last_s = self.track.project(x, y).s
         self._progress_m = 0.0
         self._off = False
@@ -123,9 +136,15 @@ class LaneKeepingSimulator:
                 f"simulator frame {self.frame}: steering {steering} and throttle {throttle} "
                 "must be finite"
             )
-        self._steering = min(1.0, max(-1.0, float(steering)))
-        self._throttle = min(1.0, max(-1.0, float(throttle)))
-        self.state = step_bicycle(self.state, self._steering, self._throttle, self.dt, self.vehicle)
+        self._in_flight.append((min(1.0, max(-1.0, float(steering))), min(1.0, max(-1.0, float(throttle)))))
+        self._steering, self._throttle = self._in_flight.popleft()
+        # the physics clock runs at its own fixed step: the ticks up to the next frame's time
+        ticks = int(math.floor((self.frame + 1) * self.dt / self.vehicle.physics_step + 1e-6))
+        grip = road_grip(self.condition.intensities(self.ramp_fraction()))
+        self.state = step_vehicle(
+            self.state, self._steering, self._throttle, ticks - self._ticks, self.vehicle, grip
+        )
+        self._ticks = ticks
         self.frame += 1
         self._advance_progress()
         respawned = False
@@ -151,13 +170,16 @@ class LaneKeepingSimulator:
             y - lateral * math.cos(heading),
             _wrap(heading + heading_error),
             self.state.speed,
+            wheel_angle=self.state.wheel_angle,
         )
+        self.state.roll_without_slip(self.vehicle)
         self._advance_progress()
         return self._observe(respawned=False)
 
     def _respawn(self, progress_m: float) -> None:
         x, y, heading = self.track.pose_at(self.start_s + progress_m)
-        self.state = VehicleState(x, y, heading, self.state.speed)
+        self.state = VehicleState(x, y, heading, self.state.speed, wheel_angle=self.state.wheel_angle)
+        self.state.roll_without_slip(self.vehicle)
         self._off = False
         self._off_frames = 0
         self._advance_progress()
@@ -197,6 +219,7 @@ class LaneKeepingSimulator:
             y=self.state.y,
             yaw=self.state.yaw,
             speed=self.state.speed,
+            lateral_speed=-self.state.reference_lateral_speed(self.vehicle),
             steering=self._steering,
             throttle=self._throttle,
             cte=proj.cte,

@@ -256,6 +256,17 @@ class Track:
         padded = np.concatenate([self.curvature[-w:], self.curvature, self.curvature[:w]])
         return np.convolve(padded, kernel, mode="same")[w:-w]
 
+    @cached_property
+    def _curvature_4m(self) -> np.ndarray:
+        return self.curvature_smooth(4.0)
+
+    def curvature_at(self, s: float) -> float:
+        """Signed curvature (1/m, positive = left turn) of the road at arc length ``s``
+        (wrapped to the lap), averaged over 4 m."""
+        curvature = self._curvature_4m
+        index = int(np.searchsorted(self.s, s % self.length, side="right")) - 1
+        return float(curvature[index % len(curvature)])
+
     def clearance(self) -> float:
         """Smallest distance between two centreline points more than 3 road widths apart along
         the lap (how close the road comes to itself), metres."""

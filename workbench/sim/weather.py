@@ -19,7 +19,10 @@ Effects compose in a fixed order of stages (ground cover, light, atmosphere, tra
 particles, opaque particles, lens), and within a stage in registration order, so ``night+fog``
 is a dark fog and ``snow+night`` shows flakes in the headlights. A new condition is one
 subclass that overrides the stages it acts in, plus one :func:`register_effect` call; anything
-else a condition changes (the grip of the road, for the vehicle model) belongs on its class too.
+else a condition changes belongs on its class too: the grip of the road (:attr:`WeatherEffect.
+grip_at_full`, read by the vehicle model through :func:`road_grip`) falls with rain (to 0.6 of
+dry at intensity 1: a wet road in heavy rain) and snow (to 0.3: packed snow); fog and night
+leave it alone (sources in ``docs/sim.md``).
 """
 
 from __future__ import annotations
@@ -116,6 +119,12 @@ class WeatherEffect:
     name: ClassVar[str]
     extinction: ClassVar[float] = 0.0  # 1/m at intensity 1
     haze: ClassVar[np.ndarray | None] = None  # colour of the haze it adds, if any
+    grip_at_full: ClassVar[float] = 1.0  # road grip at intensity 1, as a fraction of dry
+
+    def grip(self, intensity: float) -> float:
+        """Road grip at ``intensity`` as a fraction of dry asphalt's: linear from 1 (none of
+        the condition) to :attr:`grip_at_full` (the fully developed condition)."""
+        return 1.0 + (self.grip_at_full - 1.0) * min(1.0, max(0.0, intensity))
 
     def cover(self, frame: WeatherFrame, intensity: float) -> None:
         """Stage 1: what lies on the ground and the colour of the sky."""
@@ -149,6 +158,7 @@ class Snow(WeatherEffect):
     name = "snow"
     extinction = 0.035
     haze = SNOW
+    grip_at_full = 0.3  # packed snow
 
     def cover(self, frame: WeatherFrame, intensity: float) -> None:
         frame.blend(SNOW, intensity * frame.ground * (0.85 - 0.35 * frame.road))
@@ -174,6 +184,7 @@ class Rain(WeatherEffect):
     name = "rain"
     extinction = 0.03
     haze = RAIN_SKY
+    grip_at_full = 0.6  # wet asphalt under heavy rain
 
     def cover(self, frame: WeatherFrame, intensity: float) -> None:
         frame.rgb *= 1.0 - 0.35 * intensity
@@ -232,6 +243,13 @@ def register_effect(effect: WeatherEffect) -> WeatherEffect:
 # the haze colours summed fog first (the arithmetic of the recorded logs depends on it).
 for _effect in (Fog(), Snow(), Rain(), Night()):
     register_effect(_effect)
+
+
+def road_grip(intensities: dict[str, float]) -> float:
+    """Grip of the road under a condition (effect name -> intensity), as a fraction of dry
+    asphalt's: the lowest of the effects' (the road has one surface, and the most slippery
+    layer on it decides; ``rain+snow`` is as slippery as its snow)."""
+    return min((EFFECTS[name].grip(i) for name, i in intensities.items() if i > 0), default=1.0)
 
 
 def _atmosphere(frame: WeatherFrame, active: list[tuple[WeatherEffect, float]]) -> None:

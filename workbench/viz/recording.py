@@ -22,6 +22,8 @@ Entity paths (relative to the recording root):
 ``driving/cte/left_edge``,       the road edges at -/+ half-width (horizontal lines)
 ``driving/cte/right_edge``
 ``driving/cte/off_track``        CTE at off-track frames (markers)
+``driving/cte/lateral_speed``    sideways speed (m/s, positive = right) when the log has it: a
+                                 slide shows as a growing lateral speed before the car leaves
 ``timeline/off_track``           off-track band (``StateChange`` lane)
 ``timeline/detection_window``    the 1-3 s before each onset (``StateChange`` lane)
 ``timeline/alarm/<label>``       when each scorer is above its threshold (``StateChange`` lane)
@@ -341,6 +343,9 @@ def _log_driving(
     if off_track.any():
         marks = np.where(off_track, np.nan_to_num(cte, nan=0.0), np.nan)
         _send_scalars(rec, "driving/cte/off_track", t_ns, frames, marks)
+    lateral = _column(df, channels.LATERAL_SPEED_COLUMN)
+    if np.isfinite(lateral).any():
+        _send_scalars(rec, "driving/cte/lateral_speed", t_ns, frames, lateral)
 
 
 def _log_scores(
@@ -430,7 +435,9 @@ def build_blueprint(labels: list[str], attention_labels: list[str] | None = None
     right = rrb.Vertical(
         *score_views,
         rrb.TimeSeriesView(origin="/driving/steering", name="steering", plot_legend=legend),
-        rrb.TimeSeriesView(origin="/driving/cte", name="cross-track error", plot_legend=legend),
+        rrb.TimeSeriesView(
+            origin="/driving/cte", name="cross-track error · lateral speed", plot_legend=legend
+        ),
         rrb.StateTimelineView(origin="/timeline", name="off track · detection windows · alarms"),
         # The state view needs room for one lane per alarm plus off-track and windows.
         row_shares=[2] * len(score_views) + [2, 2, 3],

@@ -94,6 +94,7 @@ def log_series_styles(
     line("driving/cte/left_edge", edge, GREY, 1.0)
     line("driving/cte/right_edge", edge, GREY, 1.0)
     points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
+    line("driving/cte/lateral_speed", "lateral speed (m/s; a slide)", ORANGE, 1.0)
     rec.log(
         "timeline/off_track",
         rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]),
