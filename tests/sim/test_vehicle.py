@@ -57,7 +57,8 @@ def test_at_walking_pace_full_lock_drives_the_kinematic_circle() -> None:
 
 @pytest.mark.parametrize("speed", [10.0, 15.0, 20.0])
 def test_steady_cornering_follows_the_understeer_gradient(speed: float) -> None:
-    # with grip to spare the tyres are linear: r = v delta / (L + K v^2) (Rajamani eq. 3.15)
+    # with grip to spare the tyres are linear: the steady yaw rate of the linear single-track
+    # model is r = v delta / (L + K v^2), K the understeer gradient
     delta = 0.02
     state = _corner(VehicleState(0, 0, 0, speed, wheel_angle=delta), delta, speed, 10.0, 100.0)
     gradient = PARAMS.mass / PARAMS.wheelbase * (1.4 / 60_000 - 1.2 / 80_000)

@@ -136,7 +136,9 @@ class LaneKeepingSimulator:
                 f"simulator frame {self.frame}: steering {steering} and throttle {throttle} "
                 "must be finite"
             )
-        self._in_flight.append((min(1.0, max(-1.0, float(steering))), min(1.0, max(-1.0, float(throttle)))))
+        self._in_flight.append(
+            (min(1.0, max(-1.0, float(steering))), min(1.0, max(-1.0, float(throttle))))
+        )
         self._steering, self._throttle = self._in_flight.popleft()
         # the physics clock runs at its own fixed step: the ticks up to the next frame's time
         ticks = int(math.floor((self.frame + 1) * self.dt / self.vehicle.physics_step + 1e-6))
@@ -178,7 +180,9 @@ class LaneKeepingSimulator:
 
     def _respawn(self, progress_m: float) -> None:
         x, y, heading = self.track.pose_at(self.start_s + progress_m)
-        self.state = VehicleState(x, y, heading, self.state.speed, wheel_angle=self.state.wheel_angle)
+        self.state = VehicleState(
+            x, y, heading, self.state.speed, wheel_angle=self.state.wheel_angle
+        )
         self.state.roll_without_slip(self.vehicle)
         self._off = False
         self._off_frames = 0

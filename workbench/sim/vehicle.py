@@ -93,8 +93,8 @@ class VehicleParams:
     def __post_init__(self) -> None:
         positive = (
             "mass", "yaw_inertia", "cg_to_front", "cg_to_rear", "cornering_stiffness_front",
-            "cornering_stiffness_rear", "dry_friction", "rear_grip", "max_wheel_angle", "steering_rate",
-            "max_accel", "max_brake", "speed_gain", "physics_step",
+            "cornering_stiffness_rear", "dry_friction", "rear_grip", "max_wheel_angle",
+            "steering_rate", "max_accel", "max_brake", "speed_gain", "physics_step",
         )  # fmt: skip
         for name in positive:
             if not getattr(self, name) > 0:
