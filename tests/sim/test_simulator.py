@@ -148,3 +148,28 @@ def test_stop_command_from_a_monitor_brings_the_car_to_a_halt() -> None:
     assert speeds[19] == pytest.approx(8.0, abs=0.1)
     assert speeds[-1] == 0.0
     assert math.isfinite(sum(speeds))
+
+
+def test_a_monitor_can_steer_instead_of_the_driver() -> None:
+    """The handover hook: a monitor's steering override is applied and logged as the steering
+    applied, here a fallback expert taking over from a driver that steers off the road."""
+    from workbench.sim.observation import Command
+
+    spec = EpisodeSpec(track="oval", duration_s=10.0)
+    sim = build_simulator(spec, render=False)
+    fallback = ExpertDriver(sim.track, vehicle=sim.vehicle)
+
+    class Handover:
+        def start(self, spec, log) -> None:  # noqa: ANN001
+            fallback.reset(0)
+
+        def on_step(self, obs: Observation, steering: float) -> Command:
+            return Command(steering=fallback.act(obs))
+
+        def finish(self) -> None:
+            pass
+
+    alone = run_episode(spec, ConstantDriver(1.0), render=False)
+    assert alone.failures >= 1
+    helped = run_episode(spec, ConstantDriver(1.0), simulator=sim, monitors=[Handover()])
+    assert helped.failures == 0 and helped.max_abs_cte < 1.0

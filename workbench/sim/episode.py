@@ -1,9 +1,10 @@
 """The closed loop: simulator, driver, step monitors, cruise controller and the recorder.
 
 One call of :func:`run_episode` is one simulation. Each frame: the driver steers from the
-observation, every monitor sees the observation (and may ask for a lower target speed: the
-fail-safe hook), the cruise controller turns the target speed into a throttle, the frame and its
-commands are reported to the run's recorder (:class:`EpisodeRecorder`; the pipeline's writes
+observation, every monitor sees the observation and the driver's steering (and may ask for a
+lower target speed or steer instead of the driver: the fail-safe hooks), the cruise controller
+turns the target speed into a throttle, the frame and the commands applied are reported to the
+run's recorder (:class:`EpisodeRecorder`; the pipeline's writes
 MCAP), and the simulator steps.
 """
 
@@ -166,8 +167,8 @@ class StepMonitor(Protocol):
     before the first frame; a monitor that logs channels of its own needs a recorder that takes
     them (the MCAP one takes ``score``, ``flag`` and ``metadata``) and should use ``obs.t_ns`` as
     the timestamp. ``on_step`` gets each observation and the steering the driver chose for it
-    and may return a :class:`Command` (e.g. a lower target speed) for the coming step;
-    ``finish`` is called after the last frame.
+    and may return a :class:`Command` (a lower target speed, a steering override) for the coming
+    step; ``finish`` is called after the last frame.
     """
 
     def start(self, spec: EpisodeSpec, recorder: EpisodeRecorder | None) -> None: ...
@@ -316,16 +317,21 @@ def _steer(driver: Driver, obs: Observation) -> float:
     return min(1.0, max(-1.0, float(steering)))
 
 
-def _target_speed(
+def _commands(
     cruise: float, monitors: Sequence[StepMonitor], obs: Observation, steering: float
-) -> float:
-    """The speed to hold in the coming step: the cruise speed, or the lowest a monitor asks."""
-    target = cruise
+) -> tuple[float, float]:
+    """The speed to hold and the steering to apply in the coming step: the cruise speed or the
+    lowest a monitor asks, and the driver's steering or the first override a monitor gives."""
+    target, override = cruise, None
     for monitor in monitors:
         command = monitor.on_step(obs, steering)
-        if command is not None and command.target_speed is not None:
+        if command is None:
+            continue
+        if command.target_speed is not None:
             target = min(target, command.target_speed)
-    return target
+        if override is None and command.steering is not None:
+            override = command.steering
+    return target, steering if override is None else override
 
 
 def run_episode(
@@ -375,8 +381,7 @@ def run_episode(
                 truncated = length.laps is not None
                 break
             obs = recovery.apply(sim, obs, tally.frames)
-            steering = _steer(driver, obs)
-            target = _target_speed(spec.speed, monitors, obs, steering)
+            target, steering = _commands(spec.speed, monitors, obs, _steer(driver, obs))
             throttle = cruise_throttle(obs.speed, target, vehicle)
             report.frame(obs, steering, throttle)
             tally.add(obs)

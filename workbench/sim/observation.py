@@ -70,10 +70,16 @@ class Command:
     Attributes:
         target_speed: speed the throttle controller should hold, m/s (0 brakes to a halt).
             When several monitors answer, the lowest target wins.
+        steering: steering to apply instead of the driver's, in [-1, 1] (a fallback
+            controller's during a handover); the log records it as the steering applied. When
+            several monitors answer, the first one's wins.
     """
 
     target_speed: float | None = None
+    steering: float | None = None
 
     def __post_init__(self) -> None:
         if self.target_speed is not None and not (self.target_speed >= 0.0):
             raise ValueError(f"Command.target_speed must be >= 0 m/s, got {self.target_speed}")
+        if self.steering is not None and not (-1.0 <= self.steering <= 1.0):
+            raise ValueError(f"Command.steering must be in [-1, 1], got {self.steering}")
