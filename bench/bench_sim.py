@@ -2,14 +2,16 @@
 
     .venv/bin/python bench/bench_sim.py [--frames 400] [--track lake]
 
-Figures (median of 5 repeats, frames per second, one thread):
+Figures (median of 5 repeats, frames per CPU-second of this process, one thread, so that a
+machine shared with other work still gives the one-core figure; the wall-clock rate of the
+closed loop is printed beside it):
 - render: ground-plane remap only (texture gather per mipmap level);
 - frame: render + the condition's weather effects (what the driver sees);
 - closed loop: expert act + physics + render + weather + JPEG encode + MCAP write of every
   channel, i.e. ``simulate`` end to end without the CLI start-up;
 - physics only: the loop without rendering (what the expert-lap tests use).
-Target: >= 100 frames/s for the frame and the closed-loop step (20 Hz is real time; 5x real
-time or better).
+Target: >= 300 frames/s for the closed-loop step in nominal weather (20 Hz is real time) and
+>= 100 frames/s under the heaviest condition.
 """
 
 from __future__ import annotations
@@ -42,11 +44,12 @@ CONDITIONS = ("nominal", "fog:0.6", "rain:0.8", "snow:0.8", "night:1", "night:1+
 
 
 def _median_rate(fn, frames: int, repeats: int = 5) -> float:  # noqa: ANN001
+    """Frames per CPU-second of ``fn(frames)``, the median of ``repeats`` calls."""
     rates = []
     for _ in range(repeats):
-        started = time.perf_counter()
+        started = time.process_time()
         fn(frames)
-        rates.append(frames / (time.perf_counter() - started))
+        rates.append(frames / max(time.process_time() - started, 1e-9))
     return statistics.median(rates)
 
 
@@ -90,24 +93,28 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         for text in ("nominal", "night:1+fog:0.5+rain:0.5"):
-            rates = []
+            rates, walls = [], []
             for r in range(3):
                 spec = EpisodeSpec(track=args.track, condition=text, duration_s=n / 20.0)
+                started = time.process_time()
                 result = simulate(
                     RunSpec(f"bench{r}", "bench", "nominal", "expert", spec),
                     Path(tmp) / f"b{r}.mcap",
                 )
-                rates.append(result.fps)
+                rates.append(result.episode.frames / (time.process_time() - started))
+                walls.append(result.fps)
             size = (Path(tmp) / "b0.mcap").stat().st_size / n / 1024
             print(
-                f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + physics + render + JPEG + MCAP; {size:.1f} KiB/frame)"
+                f"closed loop {text:23s} {statistics.median(rates):8.0f} frames/s  (expert + "
+                f"physics + render + JPEG + MCAP; {size:.1f} KiB/frame; wall "
+                f"{statistics.median(walls):.0f} frames/s)"
             )
 
     spec = EpisodeSpec(track=args.track, laps=3)
     physics = build_simulator(spec, render=False)
-    started = time.perf_counter()
+    started = time.process_time()
     result = run_episode(spec, ExpertDriver(physics.track), simulator=physics)
-    rate = result.frames / (time.perf_counter() - started)
+    rate = result.frames / (time.process_time() - started)
     print(
         f"physics only (3 laps, no camera)    {rate:8.0f} frames/s  ({result.frames} frames, {result.failures} failures)"
     )

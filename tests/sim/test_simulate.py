@@ -247,6 +247,7 @@ def test_campaign_records_then_resumes(tmp_path: Path, fake_models: list[Path]) 
         ('[[runs]]\nname = "same"\nseed = [1, 2]', "also produced by"),
         ("fps = 20", "at least one"),
         ('[[runs]]\nrole = "weird"', "role must be one of"),
+        ('[[runs]]\nspeed = ["fast"]', "speed must be a number"),
     ],
 )
 def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: str) -> None:
@@ -256,6 +257,17 @@ def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: st
     path.write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_campaign(path)
+
+
+def test_speeds_and_start_points_expand_like_the_other_lists(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(
+        '[[runs]]\nname = "r-{speed}-{start_s}"\ncondition = "fog:ramp(0,1)"\n'
+        "speed = [6, 10.5]\nstart_s = [0, 180]\n"
+    )
+    runs = load_campaign(path)
+    assert [r.name for r in runs] == ["r-6-0", "r-6-180", "r-10.5-0", "r-10.5-180"]
+    assert [(r.episode.speed, r.episode.start_s) for r in runs[:2]] == [(6.0, 0.0), (6.0, 180.0)]
 
 
 def test_the_documented_example_campaign_parses(tmp_path: Path) -> None:

@@ -63,17 +63,21 @@ class RunSpec:
 
 
 _EPISODE_KEYS = {f.name for f in fields(EpisodeSpec)}
-_PRODUCT_KEYS = ("driver", "track", "condition", "seed", "direction")
+_PRODUCT_KEYS = ("driver", "track", "condition", "seed", "direction", "speed", "start_s")
 _PRODUCT_DEFAULTS = {
     "driver": EXPERT,
     "track": "lake",
     "condition": "nominal",
     "seed": 0,
     "direction": "normal",
+    "speed": EpisodeSpec.speed,
+    "start_s": EpisodeSpec.start_s,
 }
 _RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
 _ALLOWED = _EPISODE_KEYS | _RUN_KEYS
-_PLACEHOLDERS = ("driver", "track", "condition", "seed", "direction", "benchmark", "role")
+_PLACEHOLDERS = (
+    "driver", "track", "condition", "seed", "direction", "speed", "start_s", "benchmark", "role",
+)  # fmt: skip
 
 
 def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
@@ -113,6 +117,12 @@ def _axes(merged: dict[str, Any], where: str) -> list[list[Any]]:
     return axes
 
 
+def _number(value: Any, key: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: {key} must be a number, got {value!r}")
+    return float(value)
+
+
 def _run_name(template: str, where: str, **values: Any) -> str:
     try:
         return to_name(template.format(**values))
@@ -127,7 +137,8 @@ def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> It
     """The runs of one ``[[runs]]`` table (merged with the top-level defaults), in product order."""
     template = merged.get("name", DEFAULT_NAME)
     episode_kw = {k: merged[k] for k in _EPISODE_KEYS if k in merged and k not in _PRODUCT_KEYS}
-    for driver, track, condition, seed, direction in itertools.product(*_axes(merged, where)):
+    axes = _axes(merged, where)
+    for driver, track, condition, seed, direction, speed, start_s in itertools.product(*axes):
         if not isinstance(seed, int) or isinstance(seed, bool):
             raise ConfigError(f"{where}: seed must be an integer, got {seed!r}")
         try:
@@ -136,6 +147,8 @@ def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> It
                 condition=str(condition),
                 seed=seed,
                 direction=str(direction),
+                speed=_number(speed, "speed", where),
+                start_s=_number(start_s, "start_s", where),
                 **episode_kw,
             )
         except (TypeError, ConfigError) as error:
@@ -147,7 +160,8 @@ def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> It
         label = EXPERT if driver_path is None else driver_path.with_suffix("").name
         name = _run_name(
             template, where, driver=label, track=track, condition=condition, seed=seed,
-            direction=direction, benchmark=benchmark, role=role,
+            direction=direction, speed=f"{float(speed):g}", start_s=f"{float(start_s):g}",
+            benchmark=benchmark, role=role,
         )  # fmt: skip
         noise = float(merged.get("expert_noise", 0.02))
         try:
