@@ -5,11 +5,11 @@
 #   scripts/benchmark_study.sh                  # from the repository root
 #   OUT=out CAMPAIGN=out/benchmark JOBS=2 scripts/benchmark_study.sh
 #
-# 1. records the campaign (campaigns/benchmark.toml; resumable, ~25 min here);
+# 1. records the campaign (campaigns/benchmark.toml; resumable, ~1 h here under load);
 # 2. trains the SelfOracle VAE on the campaign's nominal runs;
-# 3. scores a subset of the runs (every nominal, extreme-OOD and mutant run; the moderate-OOD
-#    runs at intensities 0.2, 0.6 and 1.0) with DE5, MC-Dropout and the two baselines, in
-#    JOBS parallel processes (one torch thread each);
+# 3. scores its runs (every nominal, ramped, grip and mutant run, and the fixed-intensity runs
+#    on the default track) with DE5, MC-Dropout and the two baselines, in JOBS parallel
+#    processes (one torch thread each);
 # 4. evaluates with the corrected protocol and writes the report into docs/results/.
 #
 # CPU budget: the MC-Dropout and SmoothGrad sample counts are halved (S=16, n=10) from the
@@ -35,10 +35,8 @@ if [ ! -f "$STUDY/models/selforacle.safetensors" ]; then
     $WB train selforacle "$CAMPAIGN"/nominal-*.mcap --out "$STUDY/models/selforacle.safetensors" --epochs 4 --every 3 --quiet
 fi
 
-logs=("$CAMPAIGN"/nominal-*.mcap "$CAMPAIGN"/xood-*.mcap "$CAMPAIGN"/mutant-*.mcap)
-for kind in fog rain snow; do
-    for level in 0.2 0.6 1; do logs+=("$CAMPAIGN/mood-$kind-$level.mcap"); done
-done
+logs=("$CAMPAIGN"/nominal-*.mcap "$CAMPAIGN"/ramp-*.mcap "$CAMPAIGN"/grip-*.mcap
+      "$CAMPAIGN"/mutant-*.mcap "$CAMPAIGN"/fixed-*-lake.mcap)
 SCORERS=(--scorer deep_ensemble --scorer "mc_dropout:samples=16" --scorer "selforacle:model=$STUDY/models/selforacle.safetensors" --scorer "thirdeye:smooth_samples=10")
 
 step "score ${#logs[@]} runs in $JOBS processes"

@@ -4,7 +4,7 @@
 #   scripts/make_sample_logs.sh            # from the repository root
 #   WORK=out/sample_build scripts/make_sample_logs.sh
 #
-# 1. records the expert's training data (campaigns/training.toml, ~4,700 frames) into $WORK;
+# 1. records the expert's training data (campaigns/training.toml, ~6,100 frames) into $WORK;
 # 2. trains the 5-member DAVE-2 ensemble (seeds 0..4) -> sample_logs/models/dave2-de5/;
 # 3. trains the MC-Dropout DAVE-2 (dropout 0.1 after every hidden layer, seed 100)
 #    -> sample_logs/models/dave2-mcd.safetensors;

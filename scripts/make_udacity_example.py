@@ -43,7 +43,9 @@ def main() -> None:
     out = Path(args.out)
     shutil.rmtree(out, ignore_errors=True)
     (out / "IMG").mkdir(parents=True)
-    table = read_frame_table(args.log).df.slice(args.start, args.frames)
+    source = read_frame_table(args.log)
+    table = source.df.slice(args.start, args.frames)
+    model, track = source.simulation.driving_model, source.simulation.track
     with LogReader(args.log) as reader:
         jpegs = [j for batch in reader.iter_camera(64) for j in batch.jpeg][
             args.start : args.start + args.frames
@@ -60,7 +62,7 @@ def main() -> None:
         previous = crashed
         distance += row["speed"] / 20.0
         rows.append([
-            i, "change_label-0.5", "none", 0, "lake", 1, i, 0.0, 0.0, round(row["cte"], 4), round(row["steering"], 5),
+            i, model, "none", 0, track, 1, i, 0.0, 0.0, round(row["cte"], 4), round(row["steering"], 5),
             round(row["throttle"], 4), round(row["speed"] * 2.23694, 3), round(row["brake"], 4), int(crashed),
             round(distance, 2), row["t_ns"] // 1_000_000_000, 0.0, f"C:\\Users\\tester\\udacity-sim\\IMG\\{name}", obes, obes,
         ])  # fmt: skip

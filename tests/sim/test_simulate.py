@@ -262,11 +262,13 @@ def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: st
 def test_speeds_and_start_points_expand_like_the_other_lists(tmp_path: Path) -> None:
     path = tmp_path / "c.toml"
     path.write_text(
-        '[[runs]]\nname = "r-{speed}-{start_s}"\ncondition = "fog:ramp(0,1)"\n'
-        "speed = [6, 10.5]\nstart_s = [0, 180]\n"
+        '[[runs]]\nname = "r-{condition_name}-{speed}-{start_s}"\n'
+        'condition = "night:ramp(0,1)+fog:ramp(0,1)"\nspeed = [6, 10.5]\nstart_s = [0, 180]\n'
     )
     runs = load_campaign(path)
-    assert [r.name for r in runs] == ["r-6-0", "r-6-180", "r-10.5-0", "r-10.5-180"]
+    assert [r.name for r in runs] == [
+        "r-night-fog-6-0", "r-night-fog-6-180", "r-night-fog-10.5-0", "r-night-fog-10.5-180",
+    ]  # fmt: skip
     assert [(r.episode.speed, r.episode.start_s) for r in runs[:2]] == [(6.0, 0.0), (6.0, 180.0)]
 
 

@@ -76,7 +76,8 @@ _PRODUCT_DEFAULTS = {
 _RUN_KEYS = {"name", "benchmark", "role", "driver", "expert_noise"}
 _ALLOWED = _EPISODE_KEYS | _RUN_KEYS
 _PLACEHOLDERS = (
-    "driver", "track", "condition", "seed", "direction", "speed", "start_s", "benchmark", "role",
+    "driver", "track", "condition", "condition_name", "seed", "direction", "speed", "start_s",
+    "benchmark", "role",
 )  # fmt: skip
 
 
@@ -159,9 +160,10 @@ def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> It
         role = str(merged["role"]) if "role" in merged else default_role(condition=str(condition))
         label = EXPERT if driver_path is None else driver_path.with_suffix("").name
         name = _run_name(
-            template, where, driver=label, track=track, condition=condition, seed=seed,
-            direction=direction, speed=f"{float(speed):g}", start_s=f"{float(start_s):g}",
-            benchmark=benchmark, role=role,
+            template, where, driver=label, track=track, condition=condition,
+            condition_name=episode.parsed_condition.name, seed=seed, direction=direction,
+            speed=f"{float(speed):g}", start_s=f"{float(start_s):g}", benchmark=benchmark,
+            role=role,
         )  # fmt: skip
         noise = float(merged.get("expert_noise", 0.02))
         try:
