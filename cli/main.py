@@ -9,13 +9,18 @@ from __future__ import annotations
 
 import sys
 
-import typer
+from workbench.threads import configure_openmp
 
-from . import _common
+configure_openmp()  # before anything imports torch: OpenMP threads that sleep when they wait
+
+import typer  # noqa: E402
+
+from . import _common  # noqa: E402
 
 app = typer.Typer(
     name="workbench",
-    help="Predict safety misbehaviours of self-driving systems from the uncertainty of the driving network.",
+    help="Predict safety misbehaviours of self-driving systems from the uncertainty of the "
+    "driving network.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

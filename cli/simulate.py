@@ -10,7 +10,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CONFIDENCE_OPTION,
@@ -87,19 +87,27 @@ def _address_option(hidden: bool = False) -> str | None:
 
 
 def _record_campaign(
-    file: Path, out: Path, *, quiet: bool, force: bool, executor: str, address: str | None
+    file: Path,
+    out: Path,
+    *,
+    quiet: bool,
+    force: bool,
+    executor: str,
+    address: str | None,
+    threads: int,
 ) -> None:
     from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
-        runs, out, quiet=quiet, force=force, executor=executor, address=address
+        runs, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
     )
     failures = sum(r.episode.failures for r in done.runs if r.episode)
     console.print(
         f"campaign {file}: {len(done.runs)} runs into {out}: {done.count('recorded')} recorded, "
-        f"{done.count('replaced')} re-recorded (spec changed), {done.count('skipped')} already "
+        f"{done.count('replaced')} re-recorded (spec changed), "
+        f"{done.count('repaired')} re-recorded (unreadable), {done.count('skipped')} already "
         f"there; {failures} failures in the recorded runs; {done.seconds:.1f} s"
     )
 
@@ -176,6 +184,7 @@ def simulate(
     failsafe: str | None = FAILSAFE,
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Drive the built-in simulator in closed loop and record the run as an MCAP log
@@ -197,7 +206,13 @@ def simulate(
     if campaign is not None:  # the alias of `simulate campaign FILE`
         folder = _alias_out(out, given, monitored=monitor is not None)
         _record_campaign(
-            campaign, folder, quiet=quiet, force=force, executor=executor, address=address
+            campaign,
+            folder,
+            quiet=quiet,
+            force=force,
+            executor=executor,
+            address=address,
+            threads=threads,
         )
         return
     if executor != "local" or address is not None:
@@ -212,7 +227,7 @@ def simulate(
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []
-    result = record(runs[0], out, quiet=quiet, monitors=monitors)
+    result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)
 
 
@@ -224,11 +239,14 @@ def campaign(
     force: bool = _force_option(),
     executor: str = _executor_option(),
     address: str | None = _address_option(),
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign into the --out folder, skipping those already recorded
     with the same spec (an interrupted campaign resumes where it stopped)."""
-    _record_campaign(file, out, quiet=quiet, force=force, executor=executor, address=address)
+    _record_campaign(
+        file, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
+    )
 
 
 def register(app: typer.Typer) -> None:

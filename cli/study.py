@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import QUIET_OPTION, console, guarded
+from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CONFIDENCE_OPTION,
@@ -42,10 +42,15 @@ def failsafe(
     only: list[str] | None = typer.Option(
         None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."
     ),
+    threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
     from rich.table import Table
+
+    from workbench.threads import set_torch_threads
+
+    set_torch_threads(threads)
 
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import load_campaign
@@ -74,9 +79,11 @@ def failsafe(
     )
     for row in study.totals().iter_rows(named=True):
         table.add_row(
-            row["role"], str(row["runs"]), str(row["failures_without"]), str(row["failures_with"]), str(row["prevented"]),
-            str(row["new_failures"]), str(row["interventions"]), f"{row['intervention_s']:.1f}",
-            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}", f"{row['frame_period_ms']:.0f}",
+            row["role"], str(row["runs"]), str(row["failures_without"]),
+            str(row["failures_with"]), str(row["prevented"]), str(row["new_failures"]),
+            str(row["interventions"]), f"{row['intervention_s']:.1f}",
+            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}",
+            f"{row['frame_period_ms']:.0f}",
         )  # fmt: skip
     console.print(table)
     label, threshold = study.table["monitor"][0], study.table["threshold"][0]

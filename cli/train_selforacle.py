@@ -1,10 +1,12 @@
-"""`workbench train selforacle LOG.mcap... --out PATH`: the SelfOracle VAE baseline."""
+"""`workbench train selforacle LOG.mcap... [--out PATH]`: the SelfOracle VAE baseline."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import typer
+
+from workbench.resources import SELFORACLE_MODEL
 
 from ._common import QUIET_OPTION, console, guarded
 from .train import train_app
@@ -16,7 +18,11 @@ def selforacle(
         ..., help="Nominal simulation logs (.mcap); every camera frame is a training sample."
     ),
     out: Path = typer.Option(
-        ..., "--out", "-o", help="Checkpoint to write (.safetensors + .json card; 157 MB)."
+        Path(SELFORACLE_MODEL),
+        "--out",
+        "-o",
+        help="Checkpoint to write (.safetensors + .json card; 157 MB); by default where the "
+        "`selforacle` scorer looks.",
     ),
     epochs: int = typer.Option(10, "--epochs", help="Training epochs."),
     seed: int = typer.Option(
@@ -24,11 +30,16 @@ def selforacle(
     ),
     batch_size: int = typer.Option(64, "--batch-size"),
     learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
+    kl_weight: float = typer.Option(
+        0.0,
+        "--kl-weight",
+        help="Weight of the KL term of the loss (0 = upstream's track1-MSE-latent2; 1 = its VAE).",
+    ),
     every: int = typer.Option(1, "--every", help="Use every k-th frame of each log."),
     threads: int = typer.Option(1, "--threads", help="torch CPU threads."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Train the SelfOracle VAE (dense 512, latent 2) on nominal frames; the score is its reconstruction MSE."""
+    """Train the SelfOracle VAE (dense 512, latent 2) on nominal frames; the score is its reconstruction MSE."""  # noqa: E501 - command help; typer keeps line breaks
     from workbench.pipeline.train_selforacle import train_selforacle_from_logs
 
     result = train_selforacle_from_logs(
@@ -38,13 +49,14 @@ def selforacle(
         seed=seed,
         batch_size=batch_size,
         learning_rate=learning_rate,
+        kl_weight=kl_weight,
         every=every,
         threads=threads,
         quiet=quiet,
     )
     console.print(
-        f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, loss {result.losses[0]:.1f} -> "
-        f"{result.losses[-1]:.1f} in {result.seconds:.1f} s"
+        f"wrote {result.out}: SelfOracle VAE on {result.n_frames} frames, "
+        f"loss {result.losses[0]:.1f} -> {result.losses[-1]:.1f} in {result.seconds:.1f} s"
     )
 
 

@@ -78,7 +78,7 @@ def _table(header: list[str], rows: list[list[object]], markdown: bool) -> None:
         for row in rows:
             print("| " + " | ".join(str(c) for c in row) + " |")
     else:
-        widths = [max(len(str(x)) for x in [h] + [r[i] for r in rows]) for i, h in enumerate(header)]
+        widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
         print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
         for row in rows:
             print("  ".join(str(c).ljust(w) for c, w in zip(row, widths, strict=True)))
@@ -138,7 +138,8 @@ def main() -> None:
         for r in ramped
     ]  # fmt: skip
     if rows:
-        _table(["ramped run", "condition", "speed", "failures", "intensity at each failure"], rows, md)
+        header = ["ramped run", "condition", "speed", "failures", "intensity at each failure"]
+        _table(header, rows, md)
     _table(["count", "value"], [[k, v] for k, v in summary(runs).items()], md)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -19,6 +19,7 @@ import numpy as np
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output
+from workbench.io.images import CameraBatch, compressed_image, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
 PROFILE = "workbench"
@@ -29,27 +30,6 @@ _JSON_SCHEMAS = (
     channels.CONDITION_SCHEMA,
     channels.SCORE_SCHEMA,
 )
-
-
-def _image_descriptor() -> tuple[type, bytes]:
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-    from google.protobuf.descriptor_pb2 import FileDescriptorSet
-
-    # The schema of a protobuf channel is a FileDescriptorSet of the message's file and
-    # everything it imports (google/protobuf/timestamp.proto here).
-    fds = FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(file_descriptor: Any) -> None:
-        for dep in file_descriptor.dependencies:
-            add(dep)
-        if file_descriptor.name in seen:
-            return
-        seen.add(file_descriptor.name)
-        file_descriptor.CopyToProto(fds.file.add())
-
-    add(CompressedImage.DESCRIPTOR.file)
-    return CompressedImage, fds.SerializeToString()
 
 
 class LogWriter:
@@ -85,7 +65,6 @@ class LogWriter:
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
         self._channel_ids: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
-        self._image_cls: type | None = None
         self._closed = False
         if simulation is not None:
             self.metadata(channels.SIMULATION_METADATA, simulation.to_record())
@@ -127,8 +106,7 @@ class LogWriter:
     def _image_channel(self, topic: str) -> int:
         if topic in self._channel_ids:
             return self._channel_ids[topic]
-        cls, descriptor = _image_descriptor()
-        self._image_cls = cls
+        _cls, descriptor = image_descriptor()
         return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
     # -- messages -------------------------------------------------------------------------
@@ -156,11 +134,7 @@ class LogWriter:
         self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg"
     ) -> None:
         """A ``foxglove.CompressedImage`` holding ``jpeg`` as it is (never re-encoded)."""
-        channel_id = self._image_channel(topic)
-        assert self._image_cls is not None
-        message = self._image_cls(data=jpeg, format=fmt, frame_id=frame_id)
-        message.timestamp.FromNanoseconds(int(t_ns))
-        self.raw(channel_id, t_ns, message.SerializeToString())
+        self.raw(self._image_channel(topic), t_ns, compressed_image(t_ns, jpeg, fmt, frame_id))
 
     def camera(self, t_ns: int, jpeg: bytes) -> None:
         """One front-camera frame."""
@@ -168,15 +142,34 @@ class LogWriter:
 
     def scalar(self, topic: str, t_ns: int, value: float) -> None:
         """One ``workbench.Scalar`` sample (steering, throttle, speed, cte, ...)."""
-        value = float(value)
-        if not math.isfinite(value):
-            raise SchemaError(f"{self.path}: {topic} at t={t_ns} ns: value {value} is not finite")
-        # Built by hand: the payload is valid by construction, and scalars are most messages.
-        self.raw(
-            self._json_channel(topic, channels.SCALAR_SCHEMA),
-            t_ns,
-            b'{"value": %s}' % repr(value).encode(),
-        )
+        self.scalars(t_ns, {topic: value})
+
+    def scalars(self, t_ns: int, values: Mapping[str, float]) -> None:
+        """One ``workbench.Scalar`` sample on each topic of ``values``, all at ``t_ns``.
+
+        A frame's scalar channels in one call: they are most of a log's messages, so the
+        timestamp is checked once and each message goes straight to the MCAP writer.
+        """
+        if t_ns < 0:
+            raise LogFormatError(f"{self.path}: negative timestamp {t_ns} ns")
+        t = int(t_ns)
+        for topic, raw_value in values.items():
+            value = float(raw_value)
+            if not math.isfinite(value):
+                raise SchemaError(f"{self.path}: {topic} at t={t} ns: value {value} is not finite")
+            channel_id = self._channel_ids.get(topic)
+            if channel_id is None:
+                channel_id = self._json_channel(topic, channels.SCALAR_SCHEMA)
+            sequence = self._sequence.get(channel_id, 0)
+            self._sequence[channel_id] = sequence + 1
+            # Built by hand: the payload is valid by construction.
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=t,
+                publish_time=t,
+                data=b'{"value": %s}' % repr(value).encode(),
+                sequence=sequence,
+            )
 
     def flag(self, topic: str, t_ns: int, value: bool) -> None:
         """One ``workbench.Flag`` sample (off-track)."""
@@ -252,37 +245,6 @@ class TopicInfo:
     message_count: int
 
 
-@dataclass
-class CameraBatch:
-    """A batch of camera frames in log order: ``frame`` indexes, timestamps and JPEG bytes."""
-
-    frame: np.ndarray  # (B,) int64, index of the frame in the whole log
-    t_ns: np.ndarray  # (B,) int64
-    jpeg: list[bytes]
-
-    def decode(self, where: str = "") -> np.ndarray:
-        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
-        return np.stack(
-            [
-                decode_jpeg(data, f"{where} frame {int(i)}")
-                for i, data in zip(self.frame, self.jpeg, strict=True)
-            ]
-        )
-
-
-def decode_jpeg(data: bytes, where: str) -> np.ndarray:
-    """JPEG (or PNG) bytes -> ``(H, W, 3)`` RGB uint8, or :class:`LogFormatError` naming ``where``."""
-    import cv2
-
-    buffer = np.frombuffer(data, dtype=np.uint8)
-    image = cv2.imdecode(buffer, cv2.IMREAD_COLOR) if buffer.size else None
-    if image is None:
-        raise LogFormatError(
-            f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
-        )
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
 class LogReader:
     """Read a simulation log. Opens with the seeking reader (uses the summary and indexes, so a
     time range or one topic is read without scanning the file); a truncated or foreign file is
@@ -297,13 +259,19 @@ class LogReader:
             raise LogFormatError(f"{self.path}: no such file")
         if self.path.is_dir():
             raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
-        self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        try:
+            self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as error:
+            raise LogFormatError(f"{self.path}: cannot read ({error.strerror})") from None
         try:
             head = self._stream.read(8)
+            if not head:
+                raise LogFormatError(f"{self.path}: empty file (0 bytes), expected an MCAP log")
             if head != b"\x89MCAP0\r\n":
                 raise LogFormatError(f"{self.path}: not an MCAP file (bad magic {head!r})")
             self._stream.seek(0)
-            self._reader = make_reader(self._stream)
+            # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
+            self._reader = make_reader(self._stream, validate_crcs=True)
             self._summary = self._reader.get_summary()
         except LogFormatError:
             self._stream.close()
@@ -388,16 +356,17 @@ class LogReader:
         end_ns: int | None = None,
     ) -> Iterator[tuple[Any, Any, Any]]:
         """(schema, channel, message) in log-time order, without decoding."""
-        from mcap.exceptions import McapError
-
         try:
             yield from self._reader.iter_messages(
                 topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             )
-        except (McapError, EOFError, ValueError) as error:
-            raise LogFormatError(
-                f"{self.path}: corrupt MCAP data ({type(error).__name__}: {error})"
-            ) from None
+        except Exception as error:  # noqa: BLE001 - zstandard, mcap, struct raise their own
+            raise self._damage(error) from None
+
+    def _damage(self, error: Exception) -> LogFormatError:
+        from workbench.io.log_checks import damage_error
+
+        return damage_error(self.path, self._stream, self._summary, error)
 
     def iter_json(
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
@@ -455,7 +424,8 @@ class LogReader:
                 raise SchemaError(f"{where}: expected a JSON channel with a jsonschema schema")
             if schema.name not in _JSON_SCHEMAS:
                 raise SchemaError(
-                    f"{where}: unknown schema '{schema.name}' (expected one of {', '.join(_JSON_SCHEMAS)})"
+                    f"{where}: unknown schema '{schema.name}' "
+                    f"(expected one of {', '.join(_JSON_SCHEMAS)})"
                 )
             schemas.check_embedded(schema.name, schema.data, where)
 
@@ -503,7 +473,8 @@ class LogReader:
         for schema, _channel, message in self.iter_raw([topic], start_ns, end_ns):
             if schema is None or schema.name != channels.IMAGE_SCHEMA:
                 raise SchemaError(
-                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, found {getattr(schema, 'name', None)}"
+                    f"{self.path}: {topic}: expected schema {channels.IMAGE_SCHEMA}, "
+                    f"found {getattr(schema, 'name', None)}"
                 )
             image = message_cls()
             try:

@@ -32,6 +32,8 @@ from workbench.sim.episode import (
     run_episode,
 )
 from workbench.sim.track import make_track
+from workbench.threads import ONLINE_THREADS as DEFAULT_THREADS
+from workbench.threads import check_threads, torch_threads
 
 ORIGIN = "workbench-sim"
 CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
@@ -40,8 +42,9 @@ CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
 @dataclass(frozen=True)
 class RunResult:
     """What recording one run did: ``status`` is ``recorded``, ``replaced`` (a log with another
-    spec was there), ``skipped`` (the same spec was already recorded) or ``driven`` (driven
-    without a log; ``out`` is None)."""
+    spec was there), ``repaired`` (an unreadable log was there: truncated, corrupt, foreign),
+    ``skipped`` (the same spec was already recorded) or ``driven`` (driven without a log; ``out``
+    is None)."""
 
     name: str
     out: Path | None
@@ -120,14 +123,19 @@ def simulation_info(run: RunSpec, driver_name: str, driver_sha: str) -> Simulati
 def recorded_spec_hash(path: Path) -> str | None:
     """The spec hash a recorded log carries, or None when the file is missing, unreadable or
     was not written by ``simulate``."""
-    if not path.is_file():
-        return None
+    return _recorded(path)[1]
+
+
+def _recorded(path: Path) -> tuple[str, str | None]:
+    """What is at a campaign run's log: ``("missing"|"unreadable"|"log", spec hash or None)``."""
+    if not path.exists():
+        return "missing", None
     try:
         with LogReader(path) as reader:
             value = reader.simulation().extra.get("spec_hash")
     except LogFormatError:
-        return None
-    return value if isinstance(value, str) else None
+        return "unreadable", None
+    return "log", value if isinstance(value, str) else None
 
 
 def expected_frames(spec: EpisodeSpec) -> int:
@@ -193,6 +201,7 @@ def simulate(
     monitors: Sequence[StepMonitor] = (),
     on_progress: Callable[[float], None] | None = None,
     quiet: bool = True,
+    threads: int = DEFAULT_THREADS,
     _cache: _DriverCache | None = None,
 ) -> RunResult:
     """Record one run into ``out`` (an ``.mcap`` file, written atomically).
@@ -207,13 +216,16 @@ def simulate(
             the run's :class:`~workbench.io.episode_log.McapRecorder` and log through it.
         on_progress: called with the completed fraction after each frame.
         quiet: no progress bar (when ``on_progress`` is None).
+        threads: torch CPU threads of the model driver and the monitors (:func:`torch_threads`).
+            A model-driven log is the same byte for byte only with the same thread count
+            (and machine and library versions): torch's kernels split their sums by thread.
     """
     looks = out is not None or bool(monitors) or driver is not None or not run.is_expert
     sim = build_simulator(run.episode, render=looks)
     if driver is None:
         driver = _driver_for(run, sim, _cache or _DriverCache())
     started = time.perf_counter()
-    with _progress(run, on_progress, quiet) as tick:
+    with torch_threads(threads), _progress(run, on_progress, quiet) as tick:
         if out is None:
             episode = run_episode(
                 run.episode, driver, monitors=monitors, simulator=sim, on_progress=tick
@@ -257,22 +269,26 @@ def campaign_log_path(out_dir: str | Path, name: str) -> Path:
 
 
 def record_run(
-    run: RunSpec, out: Path, replaced: bool, progress: Callable[[int], None] | None = None
+    run: RunSpec,
+    out: Path,
+    status: str,
+    threads: int = DEFAULT_THREADS,
+    progress: Callable[[int], None] | None = None,
 ) -> RunResult:
     """Record one campaign run (the unit of work of an executor).
 
     Args:
         run: the run.
         out: its log.
-        replaced: a log with another spec was there (reported as ``replaced``).
+        status: what the result reports: ``recorded`` (no log was there), ``replaced`` (a log
+            with another spec was) or ``repaired`` (an unreadable file was).
+        threads: torch CPU threads of a model driver (:func:`torch_threads`).
         progress: ``advance(n_frames)`` as frames are recorded (the local executor's bar).
     """
     ticks = _Ticks(expected_frames(run.episode), progress)
-    result = simulate(run, out, on_progress=ticks, _cache=_PROCESS_DRIVERS)
+    result = simulate(run, out, on_progress=ticks, threads=threads, _cache=_PROCESS_DRIVERS)
     ticks.complete()
-    if replaced:
-        result = RunResult(result.name, result.out, "replaced", result.episode, result.seconds)
-    return result
+    return RunResult(result.name, result.out, status, result.episode, result.seconds)
 
 
 def simulate_campaign(
@@ -283,6 +299,7 @@ def simulate_campaign(
     force: bool = False,
     executor: str = "local",
     address: str | None = None,
+    threads: int = DEFAULT_THREADS,
 ) -> CampaignResult:
     """Record every run into ``out_dir/<name>.mcap``, skipping those already recorded with the
     same spec (unless ``force``). Each log is written atomically, so an interrupted campaign
@@ -296,24 +313,27 @@ def simulate_campaign(
         executor: ``local`` (in this process, one run after the other) or ``ray`` (one task per
             run; ``out_dir`` and the model paths must be reachable from every node).
         address: the Ray cluster (None: a local Ray instance).
+        threads: torch CPU threads of each run's model driver (:func:`torch_threads`).
     """
     from workbench.distributed import make_executor
 
+    check_threads(threads)
     pool = make_executor(executor, address)
     out_dir = Path(out_dir)
     started = time.perf_counter()
     results: dict[int, RunResult] = {}
-    tasks: list[tuple[RunSpec, Path, bool]] = []
+    tasks: list[tuple[RunSpec, Path, str, int]] = []
     weights: list[int] = []
     order: list[int] = []
     for i, run in enumerate(runs):
         out = campaign_log_path(out_dir, run.name)
         name, sha = _PROCESS_DRIVERS.identity(run)
-        was_there = out.exists()
-        if not force and was_there and recorded_spec_hash(out) == _digest(run, name, sha):
+        there, spec_hash = _recorded(out)
+        if not force and there == "log" and spec_hash == _digest(run, name, sha):
             results[i] = RunResult(run.name, out, "skipped")
             continue
-        tasks.append((run, out, was_there))
+        status = {"missing": "recorded", "unreadable": "repaired", "log": "replaced"}[there]
+        tasks.append((run, out, status, threads))
         weights.append(expected_frames(run.episode))
         order.append(i)
     with progress_bar(

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, InputError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
 from workbench.io.mcap_log import LogReader
@@ -34,11 +34,13 @@ def train_selforacle_from_logs(
     seed: int = 0,
     batch_size: int = 64,
     learning_rate: float = 1e-4,
+    kl_weight: float = 0.0,
     every: int = 1,
     threads: int = 1,
     quiet: bool = True,
 ) -> SelfOracleTrainResult:
-    """Train the VAE on every ``every``-th camera frame of ``logs`` and write the checkpoint.
+    """Train the VAE on every ``every``-th camera frame of ``logs`` and write the checkpoint
+    (``kl_weight``: see :class:`~workbench.models.selforacle.SelfOracleTraining`).
 
     Logs whose ``simulation`` record says ``anomalous`` are refused: SelfOracle learns what
     nominal driving looks like.
@@ -58,7 +60,11 @@ def train_selforacle_from_logs(
     if every < 1:
         raise ConfigError(f"--every must be >= 1, got {every}")
     training = SelfOracleTraining(
-        epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed
+        epochs=epochs,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        kl_weight=kl_weight,
+        seed=seed,
     )
     started = time.perf_counter()
     torch.set_num_threads(threads)
@@ -68,7 +74,7 @@ def train_selforacle_from_logs(
         with LogReader(path) as log:
             info = log.simulation()
             if info.role != "nominal":
-                raise ConfigError(
+                raise InputError(
                     f"{path}: role '{info.role}'; SelfOracle trains on nominal logs only"
                 )
             count = 0
