@@ -126,6 +126,7 @@ class EpisodeResult:
         mean_abs_cte: mean |cte| over the frames, metres.
         max_abs_cte: largest |cte|, metres.
         truncated: the run hit its frame cap before covering its laps.
+        ended_by_monitor: a step monitor ended the run (``Command.end_run``).
     """
 
     frames: int
@@ -136,6 +137,7 @@ class EpisodeResult:
     mean_abs_cte: float = 0.0
     max_abs_cte: float = 0.0
     truncated: bool = False
+    ended_by_monitor: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -269,7 +271,9 @@ class _Tally:
         self.abs_cte_sum += abs_cte
         self.abs_cte_max = max(self.abs_cte_max, abs_cte)
 
-    def result(self, spec: EpisodeSpec, last: Observation, truncated: bool) -> EpisodeResult:
+    def result(
+        self, spec: EpisodeSpec, last: Observation, truncated: bool, ended: bool = False
+    ) -> EpisodeResult:
         onsets = onset_frames(np.array(self.off_track, dtype=bool))
         failure_frames = tuple(self.frame_ids[i] for i in onsets)
         return EpisodeResult(
@@ -281,6 +285,7 @@ class _Tally:
             mean_abs_cte=self.abs_cte_sum / max(self.frames, 1),
             max_abs_cte=self.abs_cte_max,
             truncated=truncated,
+            ended_by_monitor=ended,
         )
 
 
@@ -319,10 +324,11 @@ def _steer(driver: Driver, obs: Observation) -> float:
 
 def _commands(
     cruise: float, monitors: Sequence[StepMonitor], obs: Observation, steering: float
-) -> tuple[float, float]:
+) -> tuple[float, float, bool]:
     """The speed to hold and the steering to apply in the coming step: the cruise speed or the
-    lowest a monitor asks, and the driver's steering or the first override a monitor gives."""
-    target, override = cruise, None
+    lowest a monitor asks, and the driver's steering or the first override a monitor gives; and
+    whether a monitor ends the run after this frame."""
+    target, override, end = cruise, None, False
     for monitor in monitors:
         command = monitor.on_step(obs, steering)
         if command is None:
@@ -331,7 +337,8 @@ def _commands(
             target = min(target, command.target_speed)
         if override is None and command.steering is not None:
             override = command.steering
-    return target, steering if override is None else override
+        end = end or command.end_run
+    return target, steering if override is None else override, end
 
 
 def run_episode(
@@ -369,7 +376,7 @@ def run_episode(
     recovery = _Recovery(spec)
     report = _Report(recorder, spec.parsed_condition.ramped)
     tally = _Tally()
-    truncated = False
+    truncated = ended = False
 
     driver.reset(spec.seed)
     for monitor in monitors:
@@ -381,16 +388,18 @@ def run_episode(
                 truncated = length.laps is not None
                 break
             obs = recovery.apply(sim, obs, tally.frames)
-            target, steering = _commands(spec.speed, monitors, obs, _steer(driver, obs))
+            target, steering, ended = _commands(spec.speed, monitors, obs, _steer(driver, obs))
             throttle = cruise_throttle(obs.speed, target, vehicle)
             report.frame(obs, steering, throttle)
             tally.add(obs)
             if on_progress is not None:
                 on_progress(length.fraction(obs, tally.frames))
+            if ended:
+                break
             obs = sim.step(steering, throttle)
     finally:
         for monitor in monitors:
             monitor.finish()
-    result = tally.result(spec, obs, truncated)
+    result = tally.result(spec, obs, truncated, ended)
     report.finish(result)
     return result

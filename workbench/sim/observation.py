@@ -73,10 +73,13 @@ class Command:
         steering: steering to apply instead of the driver's, in [-1, 1] (a fallback
             controller's during a handover); the log records it as the steering applied. When
             several monitors answer, the first one's wins.
+        end_run: end the run after this frame (a fail-safe that gave up: a car stranded in a
+            minimal-risk stop); the result says ``ended_by_monitor``.
     """
 
     target_speed: float | None = None
     steering: float | None = None
+    end_run: bool = False
 
     def __post_init__(self) -> None:
         if self.target_speed is not None and not (self.target_speed >= 0.0):
