@@ -19,6 +19,7 @@ from workbench.evaluation import (
     fit_nominal_threshold,
     is_false_alarm,
     raises_alarm,
+    threshold_for,
     window_aggregates,
 )
 from workbench.evaluation.calibration import calibration_groups
@@ -194,7 +195,10 @@ def test_threshold_rows_count_windows_fits_and_levels():
     fit = fit_gamma_threshold(values, 0.9)
     rows = result.thresholds.sort("confidence").to_dicts()
     assert [r["confidence"] for r in rows] == [0.9, 0.99]
-    for row, confidence in zip(rows, (0.9, 0.99), strict=True):
+    # conformal: of the 30 windows (zeros included), the ceil(31 * 0.9) = 28th smallest; at
+    # 0.99 the rank ceil(31 * 0.99) = 31 exceeds 30: no finite threshold keeps the bound
+    conformal = [float(np.sort(values)[27]), float("inf")]
+    for row, confidence, expected in zip(rows, (0.9, 0.99), conformal, strict=True):
         assert row == dict(
             protocol="corrected",
             scorer="s",
@@ -207,6 +211,7 @@ def test_threshold_rows_count_windows_fits_and_levels():
             n_fitted=25,
             aggregation="max",
             nominal_simulations=["nom"],
+            conformal_threshold=expected,
         )
 
 
@@ -244,3 +249,80 @@ def test_threshold_of_a_table_by_benchmark_and_default_protocol():
     assert calibrated_threshold(two, "a", 0.9, benchmark="c").benchmark == "c"
     with pytest.raises(CalibrationError, match=r"^results: scorer 'a' is calibrated for"):
         calibrated_threshold(two, "a", 0.9, where="results")
+
+
+# -- the split-conformal threshold ------------------------------------------------------------
+
+
+def test_conformal_threshold_is_the_hand_computed_order_statistic():
+    from workbench.evaluation.calibration import conformal_rank, conformal_threshold
+
+    values = np.array([0.5, 0.1, 0.9, 0.3, 0.7, 0.2, 0.8, 0.4, 0.6])  # n = 9, sorted 0.1..0.9
+    # alpha 0.2: ceil(10 * 0.8) = 8 -> the 8th smallest, 0.8
+    assert conformal_rank(9, 0.8) == 8
+    assert conformal_threshold(values, 0.8) == 0.8
+    # alpha 0.5: ceil(10 * 0.5) = 5 -> 0.5; alpha 0.25: ceil(7.5) = 8 -> 0.8
+    assert conformal_threshold(values, 0.5) == 0.5
+    assert conformal_threshold(values, 0.75) == 0.8
+    # alpha 0.1: ceil(10 * 0.9) = 9 -> the largest; alpha 0.05: rank 10 > n -> +inf
+    assert conformal_threshold(values, 0.9) == 0.9
+    assert conformal_threshold(values, 0.95) == float("inf")
+    # NaN windows (not scored) are left out: the same 9 values
+    assert conformal_threshold(np.append(values, np.nan), 0.8) == 0.8
+
+
+def test_conformal_rank_is_exact_where_the_product_is_an_integer():
+    from workbench.evaluation.calibration import conformal_rank, windows_needed
+
+    assert conformal_rank(999, 0.999) == 999  # 1000 * 0.999 = 999 exactly
+    assert conformal_rank(998, 0.999) == 999  # > n: undefined
+    assert windows_needed(0.999) == 999 and windows_needed(0.95) == 19 and windows_needed(0.5) == 1
+    with pytest.raises(CalibrationError, match="strictly between 0 and 1"):
+        conformal_rank(10, 1.0)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.floats(0, 100, allow_nan=False), min_size=1, max_size=200),
+    st.floats(0.01, 0.99),
+)
+def test_conformal_threshold_keeps_the_false_alarm_bound_on_its_own_sample(values, confidence):
+    # on the calibration sample itself at most floor(alpha (n + 1)) values lie above the
+    # threshold: the finite-sample form of the guarantee
+    from workbench.evaluation.calibration import conformal_threshold
+
+    threshold = conformal_threshold(np.array(values), confidence)
+    above = int(np.sum(np.array(values) > threshold))
+    if np.isfinite(threshold):
+        assert threshold in values
+        # n - rank values at most lie above the rank-th smallest: alpha (n + 1) - 1
+        assert above <= (1 - confidence) * (len(values) + 1) - 1 + 1e-9
+    else:
+        assert (len(values) + 1) * confidence > len(values)  # the rank exceeded n
+
+
+def test_evaluation_writes_both_thresholds_and_the_lookup_picks_by_method():
+    from workbench.evaluation.calibration import conformal_threshold
+
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=nominal_scores(300, seed=5), role="nominal"),
+            make_frames("anom", scores=np.ones(80), onsets=[40]),
+        ]
+    )
+    result = evaluate_frames(frames, EvaluationConfig(confidences=(0.95,), ttfs=(1,)))
+    table = result.thresholds
+    assert "threshold" in table.columns and "conformal_threshold" in table.columns
+    row = table.row(0, named=True)
+    windows = result.windows.filter(
+        (pl.col("role") == "nominal") & (pl.col("scorer") == row["scorer"])
+    )
+    assert row["conformal_threshold"] == conformal_threshold(windows["value"].to_numpy(), 0.95)
+    gamma = threshold_for(table, row["scorer"], row["benchmark"], 0.95)
+    conformal = threshold_for(table, row["scorer"], row["benchmark"], 0.95, method="conformal")
+    assert (gamma, conformal) == (row["threshold"], row["conformal_threshold"])
+    with pytest.raises(CalibrationError, match="gamma, conformal"):
+        threshold_for(table, row["scorer"], row["benchmark"], 0.95, method="median")
+    with pytest.raises(CalibrationError, match="rerun `workbench evaluate`"):
+        threshold_for(table.drop("conformal_threshold"), row["scorer"], row["benchmark"], 0.95,
+                      method="conformal")  # fmt: skip

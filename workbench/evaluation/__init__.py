@@ -10,6 +10,7 @@ from __future__ import annotations
 from workbench.evaluation.calibration import (
     CalibratedThreshold,
     calibrated_threshold,
+    conformal_threshold,
     fit_nominal_threshold,
     is_false_alarm,
     raises_alarm,
@@ -55,6 +56,7 @@ __all__ = [
     "auc_pr",
     "auc_roc",
     "calibrated_threshold",
+    "conformal_threshold",
     "cohens_d",
     "compare_methods",
     "detection_metrics",

@@ -5,6 +5,9 @@ One home for each rule, used by the evaluation, the viewer (``workbench.pipeline
 ``workbench.viz``) and the online monitor (``workbench.monitoring``) alike:
 
 - windows: :mod:`workbench.evaluation.windows` (:func:`fit_nominal_threshold` fits on them);
+- the two threshold methods (:data:`METHODS`): the paper's Gamma fit
+  (:mod:`workbench.evaluation.thresholds`) and the distribution-free split-conformal quantile
+  (:func:`conformal_threshold`), both on the same nominal windows;
 - the alarm comparison: :func:`raises_alarm` (a score at or above the threshold: an alarm, a
   detection) and :func:`is_false_alarm` (a window aggregate above it: a false positive), as
   PROTOCOL.md and the replication package have it;
@@ -43,7 +46,10 @@ THRESHOLD_SCHEMA = {
     "n_fitted": pl.Int64,
     "aggregation": pl.String,
     "nominal_simulations": pl.List(pl.String),
+    "conformal_threshold": pl.Float64,
 }
+# The threshold methods and the column of the thresholds table each one reads.
+METHODS = {"gamma": "threshold", "conformal": "conformal_threshold"}
 
 
 def raises_alarm(score: Any, threshold: Any) -> Any:
@@ -58,6 +64,50 @@ def is_false_alarm(value: Any, threshold: Any) -> Any:
     """A window without a failure counts as a false positive when its aggregate is above the
     threshold (and as a true negative otherwise)."""
     return value > threshold
+
+
+def conformal_rank(n: int, confidence: float) -> int:
+    """The rank ``ceil((n + 1) * confidence)`` of the split-conformal quantile among ``n``
+    calibration values (``confidence = 1 - alpha``); it may exceed ``n``."""
+    if not 0.0 < confidence < 1.0:
+        raise CalibrationError(f"confidence must lie strictly between 0 and 1, got {confidence}")
+    # the tolerance keeps a product that is an integer in exact arithmetic (1000 * 0.999) from
+    # being rounded up by the floating-point error
+    return int(np.ceil((n + 1) * confidence - 1e-9))
+
+
+def conformal_threshold(values: np.ndarray, confidence: float) -> float:
+    """The split-conformal threshold: the ``ceil((n + 1)(1 - alpha))``-th smallest of ``n``
+    nominal window aggregates, ``alpha = 1 - confidence``.
+
+    Under exchangeability of the calibration windows and a new nominal window ``V``,
+    ``P(V > threshold) <= alpha`` whatever their distribution (Vovk et al. 2005; Lei et al.
+    2018, split conformal). When the rank exceeds ``n`` (fewer than ``confidence / (1 -
+    confidence)`` windows) no calibration value is high enough to carry the guarantee: the
+    threshold is ``+inf`` (never alarms), which is the only threshold that keeps it; the online
+    monitor refuses such a threshold with an error that says how many windows it needs.
+
+    Args:
+        values: nominal window aggregates; NaN (windows without score) are left out.
+        confidence: ``1 - alpha``, in (0, 1).
+
+    Raises:
+        CalibrationError: a confidence outside (0, 1), or no finite value.
+    """
+    values = np.asarray(values, dtype=float)
+    values = np.sort(values[np.isfinite(values)])
+    if values.size == 0:
+        raise CalibrationError("conformal threshold: no finite nominal window aggregate")
+    rank = conformal_rank(values.size, confidence)
+    return float("inf") if rank > values.size else float(values[rank - 1])
+
+
+def windows_needed(confidence: float) -> int:
+    """The fewest calibration windows with a finite conformal threshold at ``confidence``."""
+    n = max(1, int(np.ceil(confidence / (1 - confidence) - 1e-6)))
+    while conformal_rank(n, confidence) > n:
+        n += 1
+    return n
 
 
 # --------------------------------------------------------------------------------------------
@@ -139,9 +189,8 @@ def fit_thresholds(
                 f"scorer '{scorer}', benchmark '{benchmark}',"
                 f" nominal simulation(s) {', '.join(names)}"
             )
-            fit = fit_gamma_threshold(
-                values.drop_nulls().to_numpy(), config.confidences[0], where=where
-            )
+            nominal_values = values.drop_nulls().to_numpy()
+            fit = fit_gamma_threshold(nominal_values, config.confidences[0], where=where)
             for confidence in config.confidences:
                 at = fit.at(confidence)
                 rows.append(
@@ -157,6 +206,7 @@ def fit_thresholds(
                         "n_fitted": at.n,
                         "aggregation": config.aggregation,
                         "nominal_simulations": names,
+                        "conformal_threshold": conformal_threshold(nominal_values, confidence),
                     }
                 )
     return pl.DataFrame(rows, schema=THRESHOLD_SCHEMA)
@@ -195,6 +245,7 @@ def threshold_for(
     *,
     model: str | None = None,
     protocol: str | None = None,
+    method: str = "gamma",
 ) -> float:
     """Pick one threshold out of a ``thresholds`` table (see ``docs/evaluation.md``).
 
@@ -205,10 +256,13 @@ def threshold_for(
         confidence: confidence level, matched to 1e-12.
         model: restrict to this model (tables written by ``replicate``).
         protocol: restrict to this protocol (a name or an alias) when the table holds several.
+        method: ``gamma`` (the ``threshold`` column) or ``conformal`` (``conformal_threshold``).
 
     Raises:
-        CalibrationError: no row, or several rows (say which column to restrict).
+        CalibrationError: no row, several rows (say which column to restrict), an unknown
+            method or a table without its column.
     """
+    column = _method_column(table, method)
     rows = table.filter(
         (pl.col("scorer") == scorer)
         & (pl.col("benchmark") == benchmark)
@@ -235,7 +289,21 @@ def threshold_for(
             f"{rows.height} thresholds match scorer '{scorer}', benchmark '{benchmark}',"
             f" confidence {confidence}; restrict by {', '.join(extra) or 'model/protocol'}"
         )
-    return float(rows["threshold"][0])
+    return float(rows[column][0])
+
+
+def _method_column(table: pl.DataFrame, method: str) -> str:
+    if method not in METHODS:
+        raise CalibrationError(
+            f"calibration method must be one of {', '.join(METHODS)}, got '{method}'"
+        )
+    column = METHODS[method]
+    if column not in table.columns:
+        raise CalibrationError(
+            f"the thresholds table has no '{column}' column (written before the {method} "
+            "method existed, or by `replicate`): rerun `workbench evaluate` on its logs"
+        )
+    return column
 
 
 @dataclass(frozen=True)
@@ -279,6 +347,7 @@ def calibrated_threshold(
     benchmark: str | None = None,
     protocol: str | None = None,
     where: str = "thresholds",
+    method: str = "gamma",
 ) -> CalibratedThreshold:
     """The threshold of ``scorer`` at ``confidence`` in a ``thresholds`` table, as the viewer
     and the online monitor take it.
@@ -295,6 +364,7 @@ def calibrated_threshold(
         benchmark: the benchmark to calibrate for.
         protocol: the protocol whose thresholds to take.
         where: the table's origin, for error messages.
+        method: ``gamma`` or ``conformal`` (:data:`METHODS`).
 
     Raises:
         CalibrationError: no such threshold, an ambiguous benchmark, or several rows left.
@@ -307,5 +377,5 @@ def calibrated_threshold(
         table = _preferred(table, "protocol", DEFAULT_PROTOCOL)
     table = _preferred(table, "aggregation", ONLINE_AGGREGATION)
     benchmark = benchmark if benchmark is not None else _only_benchmark(table, scorer, where)
-    value = threshold_for(table, scorer, benchmark, confidence, protocol=chosen)
+    value = threshold_for(table, scorer, benchmark, confidence, protocol=chosen, method=method)
     return CalibratedThreshold(value, benchmark, chosen)
