@@ -31,15 +31,16 @@ def test_study_counts_prevented_failures_and_nominal_interventions(tmp_path):
         tmp_path,
     )
 
-    def monitor():
-        return OnlineMonitor(
-            BrightnessScorer(),
-            "sky",
-            MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("slow", safe_speed=3.0)),
-        )
+    def monitor(failsafe):
+        return OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(0.1, failsafe=failsafe))
 
     study = failsafe_study(
-        runs, monitor, tmp_path / "study", driver_for=lambda run: LateExpert("lake"), quiet=True
+        runs,
+        monitor,
+        FailSafeConfig("slow", safe_speed=3.0),
+        tmp_path / "study",
+        driver_for=lambda run: LateExpert("lake"),
+        quiet=True,
     )
     table = study.table
     assert table["simulation"].to_list() == ["late-nominal", "late-fog"]
@@ -50,8 +51,19 @@ def test_study_counts_prevented_failures_and_nominal_interventions(tmp_path):
     assert (table["latency_ms_p99"] >= table["latency_ms_p50"]).all()
     assert pl.read_parquet(tmp_path / "study" / "failsafe.parquet").height == 2
     assert (tmp_path / "study" / "failsafe" / "late-fog.mcap").exists()
+    assert (tmp_path / "study" / "baseline" / "late-fog.json").exists()
     totals = study.totals()
     assert totals.filter(pl.col("role") == "nominal")["interventions"].item() == 1
+    # the alarm is on from the first frame: every failure was warned the full 10 s ahead, or
+    # as long as the run had lasted
+    summary = study.summary
+    leads = [lead for leads in table["lead_time_s"].to_list() for lead in leads]
+    assert all(lead is not None and 0 < lead <= 10 for lead in leads)
+    assert summary["lead_time_s"]["n"] == len(leads) and summary["lead_time_s"]["unwarned"] == 0
+    assert summary["prevented_fraction"] == 1.0 and summary["caused"] == 0
+    assert summary["autonomy_ratio_nominal"] == 0.0 and summary["stranded"] == 0
+    # the nominal run was not calibrated on (no calibration record): every window alarmed
+    assert summary["nominal_false_alarm_rate"] == 1.0 and summary["held_out_nominal_runs"] == 1
 
 
 def test_study_folder_layout(tmp_path):

@@ -110,3 +110,27 @@ def test_monitored_log_carries_score_threshold_and_alarm_channels(tmp_path):
     assert '"mode": "stop"' in record["failsafe"] and float(record["latency_ms_p50"]) > 0
     # stopped: the car brakes to a halt and stays there
     assert df["speed"][-1] == pytest.approx(0.0, abs=1e-6)
+
+
+def _handover(fallback: str) -> OnlineMonitor:
+    # the sky is bright in nominal weather: a threshold below it keeps the alarm on, so the
+    # fallback drives from the first frame
+    return OnlineMonitor(
+        BrightnessScorer(),
+        "sky",
+        MonitorConfig(threshold=0.1, failsafe=FailSafeConfig("handover", fallback=fallback)),
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fallback", ["expert", "lanekeeper"])
+def test_handover_avoids_the_failure_the_same_seed_has_without_it(fallback):
+    baseline = _run(None)
+    assert baseline.failures >= 1  # the late driver leaves the road at cruising speed
+    monitor = _handover(fallback)
+    protected = _run(monitor)
+    assert protected.failures == 0
+    report = monitor.report
+    assert report.interventions == 1 and report.autonomous_m == 0.0  # the fallback drove
+    assert report.distance_m > 0 and report.time_to_safe_s  # it braked to the safe speed
+    assert report.time_to_safe_s[0] < 3.0

@@ -1,39 +1,52 @@
 """The fail-safe study: the same runs with and without the monitor's fail-safe in the loop.
 
-For every run of a campaign it records the run as it is (the baseline; resumed like any
-campaign) and again with an online monitor whose alarms slow the car down or stop it. The table
-says, per run, the failures without and with the fail-safe, the interventions (in nominal runs:
-false alarms that cost time), the progress and frames each run needed, and the monitor's
-per-frame latency against the frame period.
+Every run of a campaign is recorded twice with the same spec, so the two runs of a pair share
+seed, start point and weather particles: the *baseline* with the monitor only watching (its
+alarms give the lead times and, on nominal runs, the false-alarm rate) and the *failsafe* run
+with the monitor's fail-safe acting. The per-run table says the failures without and with, the
+interventions (in nominal runs: false alarms that cost time or distance), distances, stranded
+stops, lead times, the time each intervention needed to make the car safe, and the monitor's
+per-frame latency against the frame period; :mod:`workbench.pipeline.failsafe_metrics`
+summarises it.
 
 Layout of a study folder (:func:`arm_dir`, :func:`study_log_path`, :func:`study_table_path`):
-``baseline/<run>.mcap`` (without the fail-safe), ``failsafe/<run>.mcap`` (with it) and
-``failsafe.parquet`` (the table).
+``baseline/<run>.mcap`` (the monitor watching), ``failsafe/<run>.mcap`` (the fail-safe acting),
+``<arm>/<run>.json`` (each run's record, for resuming) and ``failsafe.parquet`` (the table).
+The baseline arm may live elsewhere (``baseline_dir``), so that studies of several modes on one
+campaign share it. An interrupted study resumes: a run whose record matches its spec, driver,
+monitor and fail-safe is not driven again.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import polars as pl
 
-from workbench.io.channels import EPISODE_METADATA
+from workbench.io.atomic import atomic_output
 from workbench.io.tables import write_table
+from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.campaign import RunSpec
-from workbench.pipeline.info import log_info
-from workbench.pipeline.simulate import RunResult, campaign_log_path, simulate, simulate_campaign
+from workbench.pipeline.failsafe_metrics import false_alarm_windows, lead_times, summarise
+from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulate
 from workbench.progress import progress_bar
 from workbench.sim.drivers import Driver
+from workbench.sim.episode import SIMULATOR_VERSION
 
 STUDY_TABLE = "failsafe"
-BASELINE = "baseline"  # the runs as they are
+BASELINE = "baseline"  # the runs as they are, the monitor watching
 FAILSAFE = "failsafe"  # the same runs with the monitor's fail-safe in the loop
 ARMS = (BASELINE, FAILSAFE)
+
+MakeMonitor = Callable[[FailSafeConfig | None], OnlineMonitor]
+"""Builds a fresh monitor for one run with the fail-safe given (None: watching only)."""
 
 
 def arm_dir(out_dir: str | Path, arm: str) -> Path:
@@ -55,19 +68,26 @@ def study_table_path(out_dir: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class FailSafeStudy:
-    """The per-run table and where the logs are."""
+    """The per-run rows, their summary, and where the logs are."""
 
-    table: pl.DataFrame
+    runs: list[dict[str, Any]]
+    summary: dict[str, Any]
     out_dir: Path
     seconds: float
+    table: pl.DataFrame = field(repr=False)
 
     @property
     def table_path(self) -> Path:
         """The Parquet file of :attr:`table`."""
         return study_table_path(self.out_dir)
 
+    def to_json(self) -> dict[str, Any]:
+        """``{"summary": ..., "runs": [...]}``: what ``study failsafe --json`` prints."""
+        return {"summary": self.summary, "runs": self.runs}
+
     def totals(self) -> pl.DataFrame:
-        """Per role: runs, failures without and with, prevented, interventions, latency."""
+        """Per role: runs, failures without and with, prevented, caused, interventions,
+        distance, stranded runs and latency."""
         return (
             self.table.group_by("role", maintain_order=True)
             .agg(
@@ -75,9 +95,11 @@ class FailSafeStudy:
                 pl.col("failures_without").sum(),
                 pl.col("failures_with").sum(),
                 pl.col("prevented").sum(),
-                pl.col("new_failures").sum(),
+                pl.col("caused").sum(),
                 pl.col("interventions").sum(),
                 pl.col("intervention_s").sum(),
+                (pl.col("distance_m").sum() / 1000.0).alias("km"),
+                pl.col("stranded").sum(),
                 pl.col("latency_ms_p50").median(),
                 pl.col("latency_ms_p99").max(),
                 pl.col("frame_period_ms").first(),
@@ -86,89 +108,168 @@ class FailSafeStudy:
         )
 
 
-def _baseline_outcome(path: Path) -> tuple[int, float, int]:
-    """(off-track onsets, laps covered, frames) of a recorded baseline log."""
-    summary = log_info(path)
-    episode = summary.other_metadata.get(EPISODE_METADATA, {})
-    return summary.failures, float(episode.get("laps", "nan")), summary.frames
+def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
+    """What a run's record depends on: spec, driver, simulator, thresholds and fail-safe."""
+    config = monitor.config
+    payload = {
+        "episode": run.episode.to_dict(),
+        "driver": run.driver,
+        "driver_path": str(run.driver_path),
+        "simulator": SIMULATOR_VERSION,
+        "label": monitor.label,
+        "threshold": config.threshold,
+        "release": config.release,
+        "window_s": config.window_s,
+        "failsafe": asdict(config.failsafe) if config.failsafe else None,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
-def _record_baselines(
-    runs: Sequence[RunSpec],
-    out_dir: Path,
-    driver_for: Callable[[RunSpec], Driver] | None,
-    quiet: bool,
-) -> None:
-    if driver_for is None:  # resumed like any campaign
-        simulate_campaign(runs, arm_dir(out_dir, BASELINE), quiet=quiet)
-        return
-    # custom drivers have no checkpoint hash to resume by: record the baselines afresh
-    for run in runs:
-        simulate(run, study_log_path(out_dir, BASELINE, run.name), driver=driver_for(run))
-
-
-def _row(run: RunSpec, out_dir: Path, result: RunResult, monitor: OnlineMonitor) -> dict[str, Any]:
-    """One run's line of the table: the baseline log against the run with the fail-safe."""
-    without, laps_without, frames_without = _baseline_outcome(
-        study_log_path(out_dir, BASELINE, run.name)
-    )
-    episode = result.episode
+def _measure(run: RunSpec, out: Path, monitor: OnlineMonitor, driver: Driver | None, cache: Any):
+    """Drive one run with ``monitor`` and return its record (the fields of :func:`_row`)."""
+    result = simulate(run, out, driver=driver, monitors=[monitor], quiet=True, _cache=cache)
+    episode, report, trace = result.episode, monitor.report, monitor.trace
     assert episode is not None
-    report = monitor.report
+    last = len(trace["t_ns"]) - 1
+    failure_ns = [int(trace["t_ns"][min(frame, last)]) for frame in episode.failure_frames]
+    windows, false_alarms = false_alarm_windows(
+        trace["t_ns"], trace["score"], monitor.config.threshold, monitor.config.window_s
+    )
+    return {
+        "failures": episode.failures,
+        "laps": episode.laps,
+        "frames": episode.frames,
+        "lead_time_s": lead_times(trace["t_ns"], trace["alarm"], failure_ns),
+        "nominal_windows": windows,
+        "false_alarms": false_alarms,
+        **{k: v for k, v in report.to_dict().items() if k != "label"},
+    }
+
+
+def _record(
+    run: RunSpec, folder: Path, monitor: OnlineMonitor, driver: Driver | None, cache: Any
+) -> dict[str, Any]:
+    """The run's record in ``folder``: read back when it matches, else driven and written."""
+    key = _key(run, monitor)
+    log, saved = campaign_log_path(folder, run.name), folder / f"{run.name}.json"
+    if driver is None and log.exists() and saved.exists():
+        record = json.loads(saved.read_text())
+        if record.get("key") == key:
+            return record
+    record = {"key": key, **_measure(run, log, monitor, driver, cache)}
+    with atomic_output(saved, "w") as handle:
+        handle.write(json.dumps(record, indent=1))
+    return record
+
+
+def _row(
+    run: RunSpec, base: dict[str, Any], acted: dict[str, Any], monitor: OnlineMonitor
+) -> dict[str, Any]:
+    """One run's line: the baseline record against the record with the fail-safe."""
+    config, failsafe = monitor.config, monitor.config.failsafe
+    assert failsafe is not None
+    calibrated_on = set(config.calibration.get("nominal_simulations", []))
+    distance = acted["distance_m"]
     return {
         "simulation": run.name,
         "benchmark": run.benchmark,
         "role": run.role,
         "condition": run.episode.condition,
         "driver": run.driver,
-        "failures_without": without,
-        "failures_with": episode.failures,
-        "prevented": max(0, without - episode.failures),
-        "new_failures": max(0, episode.failures - without),
-        "interventions": report.interventions,
-        "alarms": report.alarms,
-        "intervention_s": report.intervention_s,
-        "laps_without": laps_without,
-        "laps_with": episode.laps,
-        "frames_without": frames_without,
-        "frames_with": episode.frames,
-        "latency_ms_p50": report.latency_ms_p50,
-        "latency_ms_p99": report.latency_ms_p99,
-        "frame_period_ms": report.frame_period_ms,
-        "threshold": monitor.config.threshold,
+        "seed": run.episode.seed,
+        "start_s": run.episode.start_s,
+        "speed": run.episode.speed,
+        "mode": failsafe.mode,
+        "fallback": failsafe.fallback if failsafe.mode == "handover" else None,
+        "failures_without": base["failures"],
+        "failures_with": acted["failures"],
+        "prevented": max(0, base["failures"] - acted["failures"]),
+        "caused": max(0, acted["failures"] - base["failures"]),
+        "interventions": acted["interventions"],
+        "alarms": acted["alarms"],
+        "intervention_s": acted["intervention_s"],
+        "stranded": bool(acted["stranded"]),
+        "distance_m": distance,
+        "autonomous_m": acted["autonomous_m"],
+        "autonomy_ratio": acted["autonomous_m"] / distance if distance > 0 else None,
+        "laps_without": base["laps"],
+        "laps_with": acted["laps"],
+        "frames_without": base["frames"],
+        "frames_with": acted["frames"],
+        "lead_time_s": base["lead_time_s"],
+        "time_to_safe_s": acted["time_to_safe_s"],
+        "held_out": run.role == "nominal" and run.name not in calibrated_on,
+        "nominal_windows": base["nominal_windows"] if run.role == "nominal" else 0,
+        "false_alarms": base["false_alarms"] if run.role == "nominal" else 0,
+        "latency_ms_p50": acted["latency_ms_p50"],
+        "latency_ms_p99": acted["latency_ms_p99"],
+        "frame_period_ms": acted["frame_period_ms"],
+        "threshold": config.threshold,
+        "release_threshold": config.release,
         "monitor": monitor.label,
+    }
+
+
+def _setting(monitor: OnlineMonitor) -> dict[str, Any]:
+    config, failsafe = monitor.config, monitor.config.failsafe
+    assert failsafe is not None
+    return {
+        "mode": failsafe.mode,
+        "fallback": failsafe.fallback if failsafe.mode == "handover" else None,
+        "monitor": monitor.label,
+        "calibration_method": config.calibration.get("method", "gamma"),
+        "confidence": config.confidence,
+        "threshold": config.threshold,
+        "release_confidence": config.release_confidence,
+        "release_threshold": config.release,
+        "failsafe": asdict(failsafe),
     }
 
 
 def failsafe_study(
     runs: Sequence[RunSpec],
-    make_monitor: Callable[[], OnlineMonitor],
+    make_monitor: MakeMonitor,
+    failsafe: FailSafeConfig,
     out_dir: str | Path,
     *,
+    baseline_dir: str | Path | None = None,
     driver_for: Callable[[RunSpec], Driver] | None = None,
     quiet: bool = False,
 ) -> FailSafeStudy:
-    """Record every run without and with the fail-safe; tabulate what changed.
+    """Record every run with the monitor watching and with its fail-safe acting; tabulate and
+    summarise what changed.
 
     Args:
         runs: the campaign's runs (``workbench.pipeline.campaign.load_campaign``).
-        make_monitor: builds a fresh :class:`OnlineMonitor` (with a fail-safe) for one run.
+        make_monitor: builds a fresh :class:`OnlineMonitor` for one run with the fail-safe
+            given, or watching only for None (``MonitorOptions.build_with``).
+        failsafe: the fail-safe under study.
         out_dir: the study folder (layout: the module docstring).
-        driver_for: a driver for a run instead of the one the run names (custom drivers).
+        baseline_dir: the baseline arm's folder (default ``out_dir/baseline``).
+        driver_for: a driver for a run instead of the one the run names (custom drivers; their
+            runs are driven afresh, without resuming).
         quiet: no progress bars.
     """
     out_dir = Path(out_dir)
-    started = time.perf_counter()
-    _record_baselines(runs, out_dir, driver_for, quiet)
-    rows = []
-    with progress_bar(len(runs), "fail-safe runs", quiet=quiet) as advance:
+    base_dir = Path(baseline_dir) if baseline_dir is not None else arm_dir(out_dir, BASELINE)
+    started, cache = time.perf_counter(), _DriverCache()
+    rows, monitor = [], make_monitor(failsafe)
+    with progress_bar(2 * len(runs), "fail-safe study runs", quiet=quiet) as advance:
         for run in runs:
-            monitor = make_monitor()
             driver = driver_for(run) if driver_for is not None else None
-            out = study_log_path(out_dir, FAILSAFE, run.name)
-            result = simulate(run, out, driver=driver, monitors=[monitor], quiet=True)
-            rows.append(_row(run, out_dir, result, monitor))
+            base = _record(run, base_dir, make_monitor(None), driver, cache)
+            advance(1)
+            monitor = make_monitor(failsafe)
+            driver = driver_for(run) if driver_for is not None else None  # a fresh one
+            acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache)
+            rows.append(_row(run, base, acted, monitor))
             advance(1)
     table = pl.DataFrame(rows)
     write_table(table, study_table_path(out_dir))
-    return FailSafeStudy(table=table, out_dir=out_dir, seconds=time.perf_counter() - started)
+    return FailSafeStudy(
+        runs=rows,
+        summary=summarise(rows, _setting(monitor)),
+        out_dir=out_dir,
+        seconds=time.perf_counter() - started,
+        table=table,
+    )
