@@ -13,8 +13,14 @@ import typer
 from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
+    CALIBRATION_METHOD_OPTION,
     CONFIDENCE_OPTION,
+    FAILSAFE_HELP,
+    FALLBACK_OPTION,
+    MAX_STOP_OPTION,
+    MIN_HOLD_OPTION,
     QUIET_PERIOD_OPTION,
+    RELEASE_CONFIDENCE_OPTION,
     SAFE_SPEED_OPTION,
 )
 
@@ -63,12 +69,7 @@ CALIBRATION = typer.Option(
     "--calibration",
     help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds.",
 )
-FAILSAFE = typer.Option(
-    None,
-    "--failsafe",
-    help="With --monitor: act on alarms, 'slow' (to --safe-speed) or 'stop'; resume after "
-    "--quiet-period.",
-)
+FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
 def _force_option(hidden: bool = False) -> bool:
@@ -184,6 +185,11 @@ def simulate(
     failsafe: str | None = FAILSAFE,
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
+    release_confidence: float = RELEASE_CONFIDENCE_OPTION,
+    min_hold: float = MIN_HOLD_OPTION,
+    max_stop: float = MAX_STOP_OPTION,
+    fallback: str = FALLBACK_OPTION,
+    calibration_method: str = CALIBRATION_METHOD_OPTION,
     threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -222,8 +228,10 @@ def simulate(
             f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
     options = MonitorOptions(
-        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed, quiet_period
-    )
+        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed,
+        quiet_period, release_confidence if failsafe else None, min_hold, max_stop, fallback,
+        calibration_method,
+    )  # fmt: skip
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []

@@ -1,22 +1,58 @@
-"""`workbench study failsafe`: a campaign with and without the online monitor's fail-safe."""
+"""`workbench study failsafe`: a campaign with the online monitor watching and with its fail-safe
+acting (``docs/failsafe.md``)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
-from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
+from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, err_console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
+    CALIBRATION_METHOD_OPTION,
     CONFIDENCE_OPTION,
+    FALLBACK_OPTION,
+    MAX_STOP_OPTION,
+    MIN_HOLD_OPTION,
     QUIET_PERIOD_OPTION,
+    RELEASE_CONFIDENCE_OPTION,
     SAFE_SPEED_OPTION,
 )
 
 study_app = typer.Typer(
     help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True
 )
+
+
+def _print_totals(study, out) -> None:  # noqa: ANN001
+    from rich.table import Table
+
+    table = Table(
+        "role", "runs", "failures without", "failures with", "prevented", "caused",
+        "interventions", "engaged s", "km", "stranded", "latency p50 ms", "p99 ms", "frame ms",
+    )  # fmt: skip
+    for row in study.totals().iter_rows(named=True):
+        table.add_row(
+            row["role"], str(row["runs"]), str(row["failures_without"]),
+            str(row["failures_with"]), str(row["prevented"]), str(row["caused"]),
+            str(row["interventions"]), f"{row['intervention_s']:.1f}", f"{row['km']:.2f}",
+            str(row["stranded"]), f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}",
+            f"{row['frame_period_ms']:.0f}",
+        )  # fmt: skip
+    out.print(table)
+    s = study.summary
+    lead, rate = s["lead_time_s"], s["nominal_false_alarm_rate"]
+    out.print(
+        f"{s['mode']}{' (' + s['fallback'] + ')' if s['fallback'] else ''}: prevented "
+        f"{s['prevented']} of {s['failures_without']} failures, caused {s['caused']}; "
+        f"{s['nominal_interventions']} interventions over {s['nominal_km']:.2f} nominal km; "
+        f"lead time p50 {lead['p50']} s ({lead['unwarned']} unwarned); false-alarm rate "
+        f"{rate} on {s['held_out_nominal_windows']} held-out nominal windows (alpha "
+        f"{s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
+        f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
+    )
 
 
 @study_app.command("failsafe")
@@ -36,18 +72,31 @@ def failsafe(
     ),
     confidence: float = CONFIDENCE_OPTION,
     calibration_benchmark: str | None = CALIBRATION_BENCHMARK_OPTION,
-    mode: str = typer.Option("slow", "--failsafe", help="slow or stop."),
+    calibration_method: str = CALIBRATION_METHOD_OPTION,
+    mode: str = typer.Option("slow", "--failsafe", help="slow, stop or handover."),
+    fallback: str = FALLBACK_OPTION,
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
+    release_confidence: float = RELEASE_CONFIDENCE_OPTION,
+    min_hold: float = MIN_HOLD_OPTION,
+    max_stop: float = MAX_STOP_OPTION,
+    baseline: Path | None = typer.Option(
+        None,
+        "--baseline",
+        help="Folder of the baseline runs (default OUT/baseline); studies of several modes on "
+        "one campaign can share it.",
+    ),
     only: list[str] | None = typer.Option(
         None, "--only", help="Only runs whose name contains this text (repeatable: any of them)."
+    ),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print one JSON object {summary, runs} on stdout (tables: stderr)."
     ),
     threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Record every run of a campaign without and with the fail-safe and tabulate what changed."""
-    from rich.table import Table
-
+    """Record every run of a campaign with the monitor watching and with its fail-safe acting,
+    and tabulate what changed."""
     from workbench.threads import set_torch_threads
 
     set_torch_threads(threads)
@@ -58,39 +107,23 @@ def failsafe(
     from workbench.pipeline.monitor import MonitorOptions
 
     options = MonitorOptions(
-        monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period
-    )
+        monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period,
+        release_confidence, min_hold, max_stop, fallback, calibration_method,
+    )  # fmt: skip
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
-    study = failsafe_study(runs, options.build, out, quiet=quiet)  # a fresh monitor per run
-    table = Table(
-        "role",
-        "runs",
-        "failures without",
-        "failures with",
-        "prevented",
-        "new",
-        "interventions",
-        "engaged s",
-        "latency p50 ms",
-        "p99 ms",
-        "frame ms",
-    )
-    for row in study.totals().iter_rows(named=True):
-        table.add_row(
-            row["role"], str(row["runs"]), str(row["failures_without"]),
-            str(row["failures_with"]), str(row["prevented"]), str(row["new_failures"]),
-            str(row["interventions"]), f"{row['intervention_s']:.1f}",
-            f"{row['latency_ms_p50']:.1f}", f"{row['latency_ms_p99']:.1f}",
-            f"{row['frame_period_ms']:.0f}",
-        )  # fmt: skip
-    console.print(table)
-    label, threshold = study.table["monitor"][0], study.table["threshold"][0]
-    console.print(
-        f"threshold {threshold:.4g} ({label} at {confidence}); table {study.table_path}; "
-        f"{study.seconds:.0f} s"
-    )
+    config = options.failsafe_config()
+    assert config is not None
+    study = failsafe_study(
+        runs, options.build_with, config, out, baseline_dir=baseline, quiet=quiet
+    )  # a fresh monitor per run
+    if as_json:
+        if not quiet:
+            _print_totals(study, err_console)
+        typer.echo(json.dumps(study.to_json(), indent=1, allow_nan=False))
+        return
+    _print_totals(study, console)
 
 
 def register(app: typer.Typer) -> None:

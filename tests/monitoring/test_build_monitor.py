@@ -114,10 +114,11 @@ def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mc
             {
                 "scorer": "mon",
                 "benchmark": "ood",
-                "confidence": 0.999,
+                "confidence": confidence,
                 "threshold": 0.0,
                 "protocol": "workbench",
             }
+            for confidence in (0.95, 0.999)  # engage, and the default release confidence
         ],
     )
     out = tmp_path / "run.mcap"
@@ -152,10 +153,11 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
             {
                 "scorer": "mon",
                 "benchmark": "ood",
-                "confidence": 0.999,
+                "confidence": confidence,
                 "threshold": 0.0,
                 "protocol": "workbench",
             }
+            for confidence in (0.95, 0.999)  # engage, and the default release confidence
         ],
     )
     campaign = tmp_path / "c.toml"
@@ -175,8 +177,11 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
         app, args + ["--calibration", str(results), "--out", str(out), "--only", "fog", "--quiet"]
     )
     assert result.exit_code == 0, result.output
-    assert "threshold 0 (mon at 0.999)" in result.output
-    assert sorted(p.name for p in (out / "failsafe").iterdir()) == ["a-fog-0.5.mcap"]
+    assert "threshold 0 (mon, gamma)" in result.output and "prevented 0 of 0" in result.output
+    assert sorted(p.name for p in (out / "failsafe").iterdir()) == [
+        "a-fog-0.5.json",
+        "a-fog-0.5.mcap",
+    ]
     none = CliRunner().invoke(
         app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"]
     )
@@ -215,3 +220,61 @@ def test_monitor_options_check_what_goes_together_and_build_fresh_monitors(tmp_p
     first, second = options.build(), options.build()
     assert first is not second and first.config.threshold == second.config.threshold == 0.3
     assert first.config.failsafe.mode == "stop" and first.config.failsafe.quiet_s == 1.0
+
+
+def test_study_failsafe_json_prints_one_object_with_summary_and_runs(tmp_path, mcd_model):
+    import json
+
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    results = _thresholds(
+        tmp_path,
+        [
+            {
+                "scorer": "mon",
+                "benchmark": "ood",
+                "confidence": confidence,
+                "threshold": 0.0,
+                "protocol": "workbench",
+                "conformal_threshold": 0.0,
+            }
+            for confidence in (0.95, 0.999)
+        ],
+    )
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        'duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n'
+    )
+    args = [
+        "study", "failsafe", "--campaign", str(campaign), "--calibration", str(results),
+        "--monitor", f"mc_dropout:model={mcd_model},samples=4,label=mon", "--out",
+        str(tmp_path / "study"), "--failsafe", "handover", "--fallback", "lanekeeper",
+        "--calibration-method", "conformal", "--json", "--quiet",
+    ]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    payload = json.loads(result.stdout)  # exactly one JSON object, nothing else on stdout
+    assert set(payload) == {"summary", "runs"}
+    summary_keys = {
+        "failures_without", "failures_with", "prevented", "caused", "prevented_fraction",
+        "nominal_km", "nominal_interventions", "nominal_interventions_per_km",
+        "autonomy_ratio_anomalous", "autonomy_ratio_nominal", "stranded", "lead_time_s",
+        "time_to_safe_s", "alpha", "nominal_false_alarm_rate", "mode", "fallback",
+        "calibration_method",
+    }  # fmt: skip
+    summary = payload["summary"]
+    assert summary_keys <= set(summary)
+    assert {"p10", "p50", "p90", "n", "unwarned"} <= set(summary["lead_time_s"])
+    assert (summary["mode"], summary["fallback"]) == ("handover", "lanekeeper")
+    assert summary["calibration_method"] == "conformal"
+    assert summary["alpha"] == pytest.approx(0.001)
+    run_keys = {
+        "simulation", "role", "mode", "failures_without", "failures_with", "prevented",
+        "caused", "interventions", "distance_m", "autonomy_ratio", "stranded", "lead_time_s",
+    }  # fmt: skip
+    assert [r["simulation"] for r in payload["runs"]] == ["a-nominal", "a-fog-0.5"]
+    assert all(run_keys <= set(r) and r["mode"] == "handover" for r in payload["runs"])
+    # the threshold 0 alarms at once: the lanekeeper drove all of both runs
+    assert summary["nominal_interventions"] == 1 and summary["autonomy_ratio_nominal"] == 0.0

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -82,8 +83,9 @@ class FailSafeStudy:
         return study_table_path(self.out_dir)
 
     def to_json(self) -> dict[str, Any]:
-        """``{"summary": ..., "runs": [...]}``: what ``study failsafe --json`` prints."""
-        return {"summary": self.summary, "runs": self.runs}
+        """``{"summary": ..., "runs": [...]}``: what ``study failsafe --json`` prints (NaN and
+        infinities as null, so that it is strict JSON)."""
+        return _json_safe({"summary": self.summary, "runs": self.runs})
 
     def totals(self) -> pl.DataFrame:
         """Per role: runs, failures without and with, prevented, caused, interventions,
@@ -106,6 +108,16 @@ class FailSafeStudy:
             )
             .sort("role")
         )
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
