@@ -28,10 +28,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import polars as pl
 
 from workbench.io.atomic import atomic_output
 from workbench.io.tables import write_table
+from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.campaign import RunSpec
@@ -121,41 +123,54 @@ def _json_safe(value: Any) -> Any:
 
 
 def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
-    """What a run's record depends on: spec, driver, simulator, thresholds and fail-safe."""
+    """What a run's record depends on: spec, driver, simulator, scorer and, with a fail-safe
+    acting, the thresholds and the fail-safe (a watching monitor's trace does not depend on
+    its threshold: the baseline arm serves every threshold and mode)."""
     config = monitor.config
-    payload = {
+    payload: dict[str, Any] = {
         "episode": run.episode.to_dict(),
         "driver": run.driver,
         "driver_path": str(run.driver_path),
         "simulator": SIMULATOR_VERSION,
         "label": monitor.label,
-        "threshold": config.threshold,
-        "release": config.release,
-        "window_s": config.window_s,
-        "failsafe": asdict(config.failsafe) if config.failsafe else None,
+        "scorer": config.calibration.get("scorer", getattr(monitor.scorer, "name", "")),
     }
+    if config.failsafe is not None:
+        payload.update(
+            threshold=config.threshold,
+            release=config.release,
+            window_s=config.window_s,
+            failsafe=asdict(config.failsafe),
+        )
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 def _measure(run: RunSpec, out: Path, monitor: OnlineMonitor, driver: Driver | None, cache: Any):
-    """Drive one run with ``monitor`` and return its record (the fields of :func:`_row`)."""
+    """Drive one run with ``monitor`` and return its record: the result, the monitor's report
+    and its score trace with the failure onsets (lead times and false alarms follow from them
+    for any threshold: :func:`_warnings`)."""
     result = simulate(run, out, driver=driver, monitors=[monitor], quiet=True, _cache=cache)
     episode, report, trace = result.episode, monitor.report, monitor.trace
     assert episode is not None
     last = len(trace["t_ns"]) - 1
-    failure_ns = [int(trace["t_ns"][min(frame, last)]) for frame in episode.failure_frames]
-    windows, false_alarms = false_alarm_windows(
-        trace["t_ns"], trace["score"], monitor.config.threshold, monitor.config.window_s
-    )
     return {
         "failures": episode.failures,
         "laps": episode.laps,
         "frames": episode.frames,
-        "lead_time_s": lead_times(trace["t_ns"], trace["alarm"], failure_ns),
-        "nominal_windows": windows,
-        "false_alarms": false_alarms,
+        "failure_ns": [int(trace["t_ns"][min(frame, last)]) for frame in episode.failure_frames],
+        "t_ns": trace["t_ns"].tolist(),
+        "score": trace["score"].tolist(),
         **{k: v for k, v in report.to_dict().items() if k != "label"},
     }
+
+
+def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], int, int]:
+    """(lead time per failure, nominal windows, false alarms) of a record under ``config``'s
+    threshold and window (:mod:`workbench.pipeline.failsafe_metrics`)."""
+    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
+    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    windows, false_alarms = false_alarm_windows(t_ns, scores, config.threshold, config.window_s)
+    return lead_times(t_ns, alarm, record["failure_ns"]), windows, false_alarms
 
 
 def _record(
@@ -182,6 +197,7 @@ def _row(
     assert failsafe is not None
     calibrated_on = set(config.calibration.get("nominal_simulations", []))
     distance = acted["distance_m"]
+    leads, windows, false_alarms = _warnings(base, config)
     return {
         "simulation": run.name,
         "benchmark": run.benchmark,
@@ -208,11 +224,11 @@ def _row(
         "laps_with": acted["laps"],
         "frames_without": base["frames"],
         "frames_with": acted["frames"],
-        "lead_time_s": base["lead_time_s"],
+        "lead_time_s": leads,
         "time_to_safe_s": acted["time_to_safe_s"],
         "held_out": run.role == "nominal" and run.name not in calibrated_on,
-        "nominal_windows": base["nominal_windows"] if run.role == "nominal" else 0,
-        "false_alarms": base["false_alarms"] if run.role == "nominal" else 0,
+        "nominal_windows": windows if run.role == "nominal" else 0,
+        "false_alarms": false_alarms if run.role == "nominal" else 0,
         "latency_ms_p50": acted["latency_ms_p50"],
         "latency_ms_p99": acted["latency_ms_p99"],
         "frame_period_ms": acted["frame_period_ms"],
