@@ -14,7 +14,8 @@ Layout of a study folder (:func:`arm_dir`, :func:`study_log_path`, :func:`study_
 ``<arm>/<run>.json`` (each run's record, for resuming) and ``failsafe.parquet`` (the table).
 The baseline arm may live elsewhere (``baseline_dir``), so that studies of several modes on one
 campaign share it. An interrupted study resumes: a run whose record matches its spec, driver,
-monitor and fail-safe is not driven again.
+monitor and fail-safe is not driven again. A run whose baseline never alarms is not driven with
+the fail-safe either (it would never engage: the same run; :func:`_never_alarms`).
 """
 
 from __future__ import annotations
@@ -164,6 +165,15 @@ def _measure(run: RunSpec, out: Path, monitor: OnlineMonitor, driver: Driver | N
     }
 
 
+def _never_alarms(record: dict[str, Any], config: Any) -> bool:
+    """Whether the watched run never raised an alarm against ``config``'s engage threshold.
+    Then the fail-safe would never engage and, runs being deterministic for their spec, the
+    run with it is the baseline run itself: the study takes the baseline's record for it
+    instead of driving it again (its row says ``failsafe_driven: false``; no log is written)."""
+    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
+    return not alarm_series(t_ns, scores, config.threshold, config.window_s).any()
+
+
 def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], int, int]:
     """(lead time per failure, nominal windows, false alarms) of a record under ``config``'s
     threshold and window (:mod:`workbench.pipeline.failsafe_metrics`)."""
@@ -288,9 +298,12 @@ def failsafe_study(
             base = _record(run, base_dir, make_monitor(None), driver, cache)
             advance(1)
             monitor = make_monitor(failsafe)
-            driver = driver_for(run) if driver_for is not None else None  # a fresh one
-            acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache)
-            rows.append(_row(run, base, acted, monitor))
+            if _never_alarms(base, monitor.config):
+                acted = base  # the fail-safe never engages: the same run, frame for frame
+            else:
+                driver = driver_for(run) if driver_for is not None else None  # a fresh one
+                acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache)
+            rows.append({**_row(run, base, acted, monitor), "failsafe_driven": acted is not base})
             advance(1)
     table = pl.DataFrame(rows)
     write_table(table, study_table_path(out_dir))
