@@ -20,6 +20,23 @@ def _thresholds(tmp_path, rows):
     return tmp_path / "results"
 
 
+def _zero_thresholds(tmp_path):
+    """Thresholds 0 (always in alarm) for 'mon' at the engage and the default release levels,
+    by both methods."""
+    rows = [
+        {
+            "scorer": "mon",
+            "benchmark": "ood",
+            "confidence": confidence,
+            "threshold": 0.0,
+            "protocol": "workbench",
+            "conformal_threshold": 0.0,
+        }
+        for confidence in (0.95, 0.999)
+    ]
+    return _thresholds(tmp_path, rows)
+
+
 @pytest.fixture
 def mcd_model(tmp_path):
     import torch
@@ -108,19 +125,7 @@ def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mc
     from cli.main import app
     from workbench.io import read_frame_table
 
-    results = _thresholds(
-        tmp_path,
-        [
-            {
-                "scorer": "mon",
-                "benchmark": "ood",
-                "confidence": confidence,
-                "threshold": 0.0,
-                "protocol": "workbench",
-            }
-            for confidence in (0.95, 0.999)  # engage, and the default release confidence
-        ],
-    )
+    results = _zero_thresholds(tmp_path)
     out = tmp_path / "run.mcap"
     args = ["simulate", "--duration", "1.5", "--condition", "fog:0.5", "--out", str(out), "--quiet"]
     monitor = [
@@ -147,19 +152,7 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
 
     from cli.main import app
 
-    results = _thresholds(
-        tmp_path,
-        [
-            {
-                "scorer": "mon",
-                "benchmark": "ood",
-                "confidence": confidence,
-                "threshold": 0.0,
-                "protocol": "workbench",
-            }
-            for confidence in (0.95, 0.999)  # engage, and the default release confidence
-        ],
-    )
+    results = _zero_thresholds(tmp_path)
     campaign = tmp_path / "c.toml"
     campaign.write_text(
         'duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n'
@@ -229,20 +222,7 @@ def test_study_failsafe_json_prints_one_object_with_summary_and_runs(tmp_path, m
 
     from cli.main import app
 
-    results = _thresholds(
-        tmp_path,
-        [
-            {
-                "scorer": "mon",
-                "benchmark": "ood",
-                "confidence": confidence,
-                "threshold": 0.0,
-                "protocol": "workbench",
-                "conformal_threshold": 0.0,
-            }
-            for confidence in (0.95, 0.999)
-        ],
-    )
+    results = _zero_thresholds(tmp_path)
     campaign = tmp_path / "c.toml"
     campaign.write_text(
         'duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\ncondition = ["nominal", "fog:0.5"]\n'
