@@ -1,0 +1,78 @@
+"""The fail-safe study's measures on hand-made traces: lead times, false alarms, the summary."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.pipeline.failsafe_metrics import (
+    false_alarm_windows,
+    lead_times,
+    percentiles,
+    summarise,
+)
+
+S = 1_000_000_000  # one second in ns
+
+
+def test_lead_time_runs_from_the_first_alarm_in_the_last_ten_seconds():
+    t = np.arange(0, 30 * S, S // 2)  # 2 frames per second for 30 s
+    alarm = np.zeros(t.size, dtype=bool)
+    alarm[(t >= 12 * S) & (t < 14 * S)] = True  # an alarm 12-14 s
+    alarm[(t >= 17 * S) & (t <= 20 * S)] = True  # and one 17-20 s
+    # onset at 20 s: the first alarming frame within 10-20 s is at 12 s -> 8 s ahead
+    # onset at 29 s: window 19-29 s, first alarm in it at 19 s -> 10 s
+    # onset at 5 s: no alarm before it -> unwarned
+    assert lead_times(t, alarm, [20 * S, 29 * S, 5 * S]) == [8.0, 10.0, None]
+    # an alarm on for longer than the window counts as the window
+    always = np.ones(t.size, dtype=bool)
+    assert lead_times(t, always, [25 * S]) == [10.0]
+
+
+def test_false_alarms_are_window_maxima_above_the_threshold():
+    t = np.arange(0, 4 * S, S // 4)  # 4 windows of 4 frames
+    scores = np.zeros(t.size)
+    scores[1], scores[6], scores[12] = 2.0, 1.0, 0.5  # window maxima 2, 1, 0, 0.5
+    # above 1 (strictly, as false positives are counted): only the first window
+    assert false_alarm_windows(t, scores, 1.0) == (4, 1)
+    assert false_alarm_windows(t, scores, 0.4) == (4, 3)
+
+
+def test_percentiles_of_nothing_are_none():
+    assert percentiles([]) == {"n": 0, "p10": None, "p50": None, "p90": None, "max": None}
+    assert percentiles([1.0, None, 3.0])["p50"] == 2.0
+
+
+def _run(role, without, with_, **extra):
+    base = {
+        "role": role, "failures_without": without, "failures_with": with_,
+        "prevented": max(0, without - with_), "caused": max(0, with_ - without),
+        "distance_m": 1000.0, "autonomous_m": 1000.0, "interventions": 0, "stranded": False,
+        "lead_time_s": [], "time_to_safe_s": [], "held_out": role == "nominal",
+        "nominal_windows": 100 if role == "nominal" else 0, "false_alarms": 0,
+    }  # fmt: skip
+    return {**base, **extra}
+
+
+def test_summary_counts_prevented_caused_per_km_and_autonomy():
+    rows = [
+        _run("nominal", 0, 0, interventions=1, autonomous_m=900.0, false_alarms=2),
+        _run("nominal", 0, 0, held_out=False, nominal_windows=0),
+        _run("anomalous", 3, 0, autonomous_m=250.0, lead_time_s=[2.0, None, 4.0]),
+        _run("anomalous", 1, 2, stranded=True, time_to_safe_s=[1.5]),
+    ]
+    summary = summarise(rows, {"mode": "stop", "confidence": 0.99})
+    assert (summary["failures_without"], summary["failures_with"]) == (4, 2)
+    assert (summary["prevented"], summary["caused"]) == (3, 1)
+    assert summary["prevented_fraction"] == 0.75
+    assert summary["nominal_km"] == 2.0 and summary["nominal_interventions"] == 1
+    assert summary["nominal_interventions_per_km"] == 0.5
+    assert summary["autonomy_ratio_nominal"] == pytest.approx(1900 / 2000)
+    assert summary["autonomy_ratio_anomalous"] == pytest.approx(1250 / 2000)
+    assert summary["stranded"] == 1 and summary["mode"] == "stop"
+    assert summary["lead_time_s"]["n"] == 2 and summary["lead_time_s"]["unwarned"] == 1
+    assert summary["lead_time_s"]["p50"] == 3.0 and summary["time_to_safe_s"]["max"] == 1.5
+    # only the held-out nominal run's windows count: 2 of 100
+    assert summary["held_out_nominal_windows"] == 100
+    assert summary["nominal_false_alarm_rate"] == 0.02
+    assert summary["alpha"] == pytest.approx(0.01)
