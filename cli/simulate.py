@@ -143,7 +143,8 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
         console.print(
             f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
             f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
-            f"{report.interventions} fail-safe interventions; latency p50 "
+            f"{report.interventions} fail-safe interventions"
+            f"{' (stranded: the run ended in a stop)' if report.stranded else ''}; latency p50 "
             f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
             f"(frame period {report.frame_period_ms:.0f} ms)"
         )
