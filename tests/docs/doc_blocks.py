@@ -151,12 +151,12 @@ def transcript(text: str) -> list[TranscriptStep]:
     return steps
 
 
-_TIME = re.compile(r"\b\d+(\.\d+)?\s?(s|ms)\b")
+_TIME = re.compile(r"\b\d+(\.\d+)?\s?(s|ms|frames/s)\b")
 
 
 def normalise(line: str) -> str:
     """A line as compared: whitespace runs collapsed, durations (``0.30 s``, ``27 s``, ``5 ms``)
-    replaced by ``<time>``, since they differ from run to run."""
+    and rates (``30 frames/s``) replaced by ``<time>``, since they differ from run to run."""
     return " ".join(_TIME.sub("<time>", line).split())
 
 
