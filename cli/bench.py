@@ -70,7 +70,7 @@ def scorers(
         table.add_row(row["case"], *(cell(row) for cell in columns.values()))
     print_wide(table)
     for case, batch, speedup in fused_speedups(result):
-        console.print(f"{case} at batch {batch}: fused is {speedup:.2f}x the loop over its members")
+        console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
     console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
 
 

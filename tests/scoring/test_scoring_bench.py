@@ -42,7 +42,7 @@ def test_quick_bench_writes_the_table(tmp_path):
     per_call = de5["bytes_per_frame"] - de5_b8["bytes_per_frame"]
     assert per_call == pytest.approx(de5["model_mb"] * 1e6 * (1 - 1 / 8))
     assert de5_b8["bytes_per_frame"] > 160 * 320 * 3  # at least the camera frame
-    assert "fused is" in result.output and "de5_loop" in result.output
+    assert "the speed of the loop" in result.output and "de5_loop" in result.output
 
 
 def test_layer_output_bytes_counts_every_weighted_layer_once(tmp_path):

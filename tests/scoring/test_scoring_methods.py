@@ -57,7 +57,8 @@ def test_sample_statistics_matches_numpy(values, ddof):
 def test_fused_ensemble_equals_the_loop_over_members():
     members = [dave2(seed) for seed in range(4)]
     x = preprocess_batch(frames(6))
-    scorer = DeepEnsembleScorer(DeepEnsembleConfig(max_rows=8), members)  # 2 frames per chunk
+    config = DeepEnsembleConfig(max_rows=8, fused_max_frames=0)  # 2 frames per chunk, all fused
+    scorer = DeepEnsembleScorer(config, members)
     fused = scorer.predictions(frames(6))
     loop = loop_predictions(members, x).double().numpy()
     assert fused.shape == (6, 4)
@@ -71,10 +72,36 @@ def test_fused_ensemble_equals_the_loop_with_another_activation():
 
     torch.manual_seed(0)
     members = [Dave2(Dave2Config(activation="elu")) for _ in range(3)]
-    fused = DeepEnsembleScorer(DeepEnsembleConfig(), members).predictions(frames(3))
+    config = DeepEnsembleConfig(fused_max_frames=0)
+    fused = DeepEnsembleScorer(config, members).predictions(frames(3))
     np.testing.assert_allclose(
         fused, loop_predictions(members, preprocess_batch(frames(3))).numpy(), atol=1e-6
     )
+
+
+@pytest.mark.parametrize(
+    ("max_rows", "max_frames", "fused_calls"),
+    # 3 members: max_rows 3 gives chunks of 1 frame (5 of them), 12 gives chunks of 4 and 1
+    [(3, 1, [1] * 5), (12, 1, [1]), (12, 3, [1]), (12, 4, [4, 1]), (12, 0, [4, 1])],
+)
+def test_chunks_up_to_fused_max_frames_run_fused_and_larger_ones_the_loop(
+    max_rows, max_frames, fused_calls
+):
+    members = [dave2(seed) for seed in range(3)]
+    config = DeepEnsembleConfig(max_rows=max_rows, fused_max_frames=max_frames)
+    scorer = DeepEnsembleScorer(config, members)
+    network, calls = scorer.fused, []
+    scorer.fused = lambda x: calls.append(len(x)) or network(x)
+    predicted = scorer.predictions(frames(5))
+    assert calls == fused_calls
+    np.testing.assert_allclose(
+        predicted, loop_predictions(members, preprocess_batch(frames(5))).numpy(), atol=1e-6
+    )
+
+
+def test_fused_max_frames_below_zero_is_refused():
+    with pytest.raises(ConfigError, match="fused_max_frames"):
+        DeepEnsembleConfig(fused_max_frames=-1)
 
 
 def test_identical_members_give_zero_variance():

@@ -296,13 +296,15 @@ def bench_scorers(
 
 
 def fused_speedups(table: pl.DataFrame) -> list[tuple[str, int, float]]:
-    """(case, batch, loop ms / fused ms) for every fused case measured beside its ``_loop``."""
+    """(case, batch, loop ms / case ms) for every case measured beside its ``_loop``
+    (``de5`` and ``de5_fused`` beside ``de5_loop``)."""
     ms = {(r["case"], r["batch"]): r["ms_per_frame"] for r in table.iter_rows(named=True)}
-    return [
-        (case, batch, ms[f"{case}_loop", batch] / value)
-        for (case, batch), value in ms.items()
-        if (f"{case}_loop", batch) in ms and value > 0
-    ]
+    speedups = []
+    for (case, batch), value in ms.items():
+        loop = (f"{case.removesuffix('_fused')}_loop", batch)
+        if not case.endswith("_loop") and loop in ms and value > 0:
+            speedups.append((case, batch, ms[loop] / value))
+    return speedups
 
 
 def _main() -> None:

@@ -46,6 +46,12 @@ class DeepEnsembleConfig:
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
+        fused_max_frames: with ``fused``, chunks of at most this many frames run fused and
+            larger ones run the loop (0: every chunk fused). Measured here (DE5, interleaved,
+            1 and 2 threads): fused is 1.2-1.9x faster than the loop for one frame (the online
+            monitor's batch), the loop 1.3-1.8x faster from 8 frames on (oneDNN's grouped
+            convolutions lose to N plain ones once a chunk has enough work); in between the
+            runs went either way, so the default fuses only where every run favoured it.
         max_rows: frames x members computed at once (bounds memory and keeps the
             activations in cache: small chunks measured fastest; does not change results).
     """
@@ -54,6 +60,7 @@ class DeepEnsembleConfig:
     members: int = 0
     ddof: int = 0
     fused: bool = True
+    fused_max_frames: int = 1
     max_rows: int = 100
 
     def __post_init__(self) -> None:
@@ -63,6 +70,11 @@ class DeepEnsembleConfig:
             raise ConfigError(f"deep_ensemble: ddof must be 0 or 1, got {self.ddof}")
         if self.max_rows < 1:
             raise ConfigError(f"deep_ensemble: max_rows must be >= 1, got {self.max_rows}")
+        if self.fused_max_frames < 0:
+            raise ConfigError(
+                "deep_ensemble: fused_max_frames must be >= 0 (0 = always fused), "
+                f"got {self.fused_max_frames}"
+            )
 
 
 class FusedDave2Ensemble(nn.Module):
@@ -217,11 +229,15 @@ class DeepEnsembleScorer:
                 chunk = x[start : start + per_chunk].contiguous(memory_format=torch.channels_last)
                 y = (
                     self.fused(chunk)
-                    if self.fused is not None
+                    if self._runs_fused(len(chunk))
                     else loop_predictions(self.members, chunk)
                 )
                 out[start : start + len(chunk)] = y.double().numpy()
         return out
+
+    def _runs_fused(self, frames: int) -> bool:
+        limit = self.config.fused_max_frames
+        return self.fused is not None and (limit == 0 or frames <= limit)
 
     def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
         """Per frame: variance across members (score), mean, std; n_samples = N."""
@@ -249,15 +265,22 @@ def member_paths(config: DeepEnsembleConfig, root: Path | None) -> list[Path]:
     return paths
 
 
-def _bench_case(members: int, fused: bool, quick: bool) -> BenchCase:
-    name = f"de{members}" + ("" if fused else "_loop")
-    config = DeepEnsembleConfig(members=members, fused=fused)
-    return BenchCase(name, config, size=members, quick=quick)
+_BENCH_VARIANTS = {  # name suffix -> (fused, fused_max_frames)
+    "": (True, DeepEnsembleConfig.fused_max_frames),  # the default: fused for single frames
+    "_fused": (True, 0),  # the fused network at every batch size
+    "_loop": (False, 0),  # the plain loop over members
+}
 
 
-# the fused network against the plain loop over members, at 5, 10 and 50 members
+def _bench_case(members: int, suffix: str, quick: bool) -> BenchCase:
+    fused, max_frames = _BENCH_VARIANTS[suffix]
+    config = DeepEnsembleConfig(members=members, fused=fused, fused_max_frames=max_frames)
+    return BenchCase(f"de{members}{suffix}", config, size=members, quick=quick)
+
+
+# the default, the fused network everywhere and the plain loop, at 5, 10 and 50 members
 BENCH_CASES = tuple(
-    _bench_case(n, fused, quick=n == 5) for n in (5, 10, 50) for fused in (True, False)
+    _bench_case(n, suffix, quick=n == 5) for n in (5, 10, 50) for suffix in _BENCH_VARIANTS
 )
 
 
