@@ -47,11 +47,12 @@ class DeepEnsembleConfig:
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
         fused_max_frames: with ``fused``, chunks of at most this many frames run fused and
-            larger ones run the loop (0: every chunk fused). Measured here (DE5, interleaved,
-            1 and 2 threads): fused is 1.2-1.9x faster than the loop for one frame (the online
-            monitor's batch), the loop 1.3-1.8x faster from 8 frames on (oneDNN's grouped
-            convolutions lose to N plain ones once a chunk has enough work); in between the
-            runs went either way, so the default fuses only where every run favoured it.
+            larger ones run the loop (0: every chunk fused). Measured here
+            (``bench/bench_ensemble.py``, DE5, 1 and 2 threads): fused is 1.2-1.9x faster than
+            the loop for one frame (the online monitor's batch), the loop 1.2-1.8x faster from
+            8 frames on (oneDNN's grouped convolutions lose to N plain ones once a chunk has
+            enough work); at 2-4 frames the runs disagreed, so the default fuses only where
+            every run favoured it.
         max_rows: frames x members computed at once (bounds memory and keeps the
             activations in cache: small chunks measured fastest; does not change results).
     """
