@@ -13,15 +13,23 @@ import typer
 from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
+    CALIBRATION_METHOD_OPTION,
     CONFIDENCE_OPTION,
+    FAILSAFE_HELP,
+    FALLBACK_OPTION,
+    MAX_STOP_OPTION,
+    MIN_HOLD_OPTION,
     QUIET_PERIOD_OPTION,
+    RELEASE_CONFIDENCE_OPTION,
     SAFE_SPEED_OPTION,
 )
 
 simulate_app = typer.Typer(no_args_is_help=False)
 
 # the options of one run (module constants: one line each in the command's signature)
-OUT = typer.Option(None, "--out", "-o", help="The .mcap log to write.")
+OUT = typer.Option(
+    None, "--out", "-o", help="The .mcap log to write (without it the run is driven, not recorded)."
+)
 DRIVER = typer.Option(
     None, help="'expert' (default) or the path of a trained model (checkpoint or ensemble folder)."
 )
@@ -61,12 +69,7 @@ CALIBRATION = typer.Option(
     "--calibration",
     help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds.",
 )
-FAILSAFE = typer.Option(
-    None,
-    "--failsafe",
-    help="With --monitor: act on alarms, 'slow' (to --safe-speed) or 'stop'; resume after "
-    "--quiet-period.",
-)
+FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
 def _force_option(hidden: bool = False) -> bool:
@@ -134,20 +137,22 @@ def _alias_out(out: Path | None, given: dict[str, object], *, monitored: bool) -
     return out
 
 
-def _print_run(out: Path, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
+def _print_run(out: Path | None, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
     for online in monitors:
         report = online.report
         console.print(
             f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
             f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
-            f"{report.interventions} fail-safe interventions; latency p50 "
+            f"{report.interventions} fail-safe interventions"
+            f"{' (stranded: the run ended in a stop)' if report.stranded else ''}; latency p50 "
             f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
             f"(frame period {report.frame_period_ms:.0f} ms)"
         )
     ep = result.episode
     truncated = " (stopped at the frame cap)" if ep.truncated else ""
+    where = f"wrote {out}" if out is not None else "drove the run (not recorded: no --out)"
     console.print(
-        f"wrote {out}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
+        f"{where}: {ep.frames} frames, {ep.laps:.2f} laps, {ep.failures} failures, mean |cte| "
         f"{ep.mean_abs_cte:.2f} m{truncated}; {result.seconds:.1f} s ({result.fps:.0f} frames/s)"
     )
 
@@ -181,6 +186,11 @@ def simulate(
     failsafe: str | None = FAILSAFE,
     safe_speed: float = SAFE_SPEED_OPTION,
     quiet_period: float = QUIET_PERIOD_OPTION,
+    release_confidence: float = RELEASE_CONFIDENCE_OPTION,
+    min_hold: float = MIN_HOLD_OPTION,
+    max_stop: float = MAX_STOP_OPTION,
+    fallback: str = FALLBACK_OPTION,
+    calibration_method: str = CALIBRATION_METHOD_OPTION,
     threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -214,15 +224,16 @@ def simulate(
         return
     if executor != "local" or address is not None:
         raise UsageError("--executor and --address apply to campaigns only")
-    if out is None or out.suffix != ".mcap":
+    if out is not None and out.suffix != ".mcap":
         raise UsageError(
-            f"--out {out or '(missing)'}: expected a .mcap file (or use `simulate campaign FILE "
-            "--out DIR`)"
+            f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
     options = MonitorOptions(
-        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed, quiet_period
-    )
-    data = {"name": out.stem, **given}
+        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed,
+        quiet_period, release_confidence if failsafe else None, min_hold, max_stop, fallback,
+        calibration_method,
+    )  # fmt: skip
+    data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)

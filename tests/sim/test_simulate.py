@@ -49,6 +49,7 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
         channels.SPEED,
         channels.CTE,
         channels.OFF_TRACK,
+        channels.LATERAL_SPEED,
     ):
         assert topics[topic].message_count == 30
     assert topics[channels.CONDITION].message_count == 30  # ramped: every frame
@@ -57,6 +58,8 @@ def test_log_follows_the_contract(tmp_path: Path) -> None:
     table = read_frame_table(out).df
     assert table.height == 30
     assert table["t_ns"].to_list()[:3] == [0, 50_000_000, 100_000_000]
+    lateral = table["lateral_speed"].to_numpy()
+    assert np.isfinite(lateral).all() and np.abs(lateral).max() < 1.0  # rolling, not sliding
     intensity = table["condition_intensity"].to_numpy()
     assert (
         intensity[0] == 0.0
@@ -300,6 +303,7 @@ def test_campaign_records_then_resumes(tmp_path: Path, fake_models: list[Path]) 
         ('[[runs]]\nname = "same"\nseed = [1, 2]', "also produced by"),
         ("fps = 20", "at least one"),
         ('[[runs]]\nrole = "weird"', "role must be one of"),
+        ('[[runs]]\nspeed = ["fast"]', "speed must be a number"),
     ],
 )
 def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: str) -> None:
@@ -309,6 +313,19 @@ def test_campaign_errors_name_the_problem(tmp_path: Path, text: str, message: st
     path.write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_campaign(path)
+
+
+def test_speeds_and_start_points_expand_like_the_other_lists(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(
+        '[[runs]]\nname = "r-{condition_name}-{speed}-{start_s}"\n'
+        'condition = "night:ramp(0,1)+fog:ramp(0,1)"\nspeed = [6, 10.5]\nstart_s = [0, 180]\n'
+    )
+    runs = load_campaign(path)
+    assert [r.name for r in runs] == [
+        "r-night-fog-6-0", "r-night-fog-6-180", "r-night-fog-10.5-0", "r-night-fog-10.5-180",
+    ]  # fmt: skip
+    assert [(r.episode.speed, r.episode.start_s) for r in runs[:2]] == [(6.0, 0.0), (6.0, 180.0)]
 
 
 def test_the_documented_example_campaign_parses(tmp_path: Path) -> None:
@@ -376,8 +393,8 @@ def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
         app, ["simulate", "--seed", "3", "campaign", str(campaign), "--out", str(tmp_path)]
     )
     assert before.exit_code == 2 and "drop --seed" in before.output
-    missing = runner.invoke(app, ["simulate", "--track", "oval"])
-    assert missing.exit_code == 2 and "expected a .mcap file" in missing.output
+    wrong = runner.invoke(app, ["simulate", "--track", "oval", "--out", str(tmp_path / "x.txt")])
+    assert wrong.exit_code == 2 and "expected a .mcap file" in wrong.output
     remote = runner.invoke(
         app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"]
     )

@@ -45,16 +45,16 @@ class McapRecorder:
             if not ok:  # pragma: no cover - OpenCV fails only on invalid input
                 raise OutputError(f"{log.path}: frame {obs.frame}: JPEG encoding failed")
             log.camera(t, jpeg.tobytes())
-        log.scalars(
-            t,
-            {
-                channels.STEERING: steering,
-                channels.THROTTLE: max(0.0, throttle),
-                channels.BRAKE: max(0.0, -throttle),
-                channels.SPEED: obs.speed,
-                channels.CTE: obs.cte,
-            },
-        )
+        scalars = {
+            channels.STEERING: steering,
+            channels.THROTTLE: max(0.0, throttle),
+            channels.BRAKE: max(0.0, -throttle),
+            channels.SPEED: obs.speed,
+            channels.CTE: obs.cte,
+        }
+        if obs.lateral_speed is not None:
+            scalars[channels.LATERAL_SPEED] = obs.lateral_speed
+        log.scalars(t, scalars)
         log.flag(channels.OFF_TRACK, t, obs.off_track)
 
     def condition(self, t_ns: int, name: str, intensity: float) -> None:

@@ -1,9 +1,10 @@
 """The closed loop: simulator, driver, step monitors, cruise controller and the recorder.
 
 One call of :func:`run_episode` is one simulation. Each frame: the driver steers from the
-observation, every monitor sees the observation (and may ask for a lower target speed: the
-fail-safe hook), the cruise controller turns the target speed into a throttle, the frame and its
-commands are reported to the run's recorder (:class:`EpisodeRecorder`; the pipeline's writes
+observation, every monitor sees the observation and the driver's steering (and may ask for a
+lower target speed or steer instead of the driver: the fail-safe hooks), the cruise controller
+turns the target speed into a throttle, the frame and the commands applied are reported to the
+run's recorder (:class:`EpisodeRecorder`; the pipeline's writes
 MCAP), and the simulator steps.
 """
 
@@ -30,7 +31,7 @@ from workbench.sim.vehicle import VehicleParams, cruise_throttle
 SIMULATOR_NAME = "workbench-lanekeeping"
 # Bump when the rendering or the physics change what a spec records, so that resumed
 # campaigns re-record instead of keeping logs of an older simulator.
-SIMULATOR_VERSION = "4"
+SIMULATOR_VERSION = "5"
 DIRECTIONS = ("normal", "reverse")
 
 
@@ -125,6 +126,7 @@ class EpisodeResult:
         mean_abs_cte: mean |cte| over the frames, metres.
         max_abs_cte: largest |cte|, metres.
         truncated: the run hit its frame cap before covering its laps.
+        ended_by_monitor: a step monitor ended the run (``Command.end_run``).
     """
 
     frames: int
@@ -135,6 +137,7 @@ class EpisodeResult:
     mean_abs_cte: float = 0.0
     max_abs_cte: float = 0.0
     truncated: bool = False
+    ended_by_monitor: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -166,8 +169,8 @@ class StepMonitor(Protocol):
     before the first frame; a monitor that logs channels of its own needs a recorder that takes
     them (the MCAP one takes ``score``, ``flag`` and ``metadata``) and should use ``obs.t_ns`` as
     the timestamp. ``on_step`` gets each observation and the steering the driver chose for it
-    and may return a :class:`Command` (e.g. a lower target speed) for the coming step;
-    ``finish`` is called after the last frame.
+    and may return a :class:`Command` (a lower target speed, a steering override) for the coming
+    step; ``finish`` is called after the last frame.
     """
 
     def start(self, spec: EpisodeSpec, recorder: EpisodeRecorder | None) -> None: ...
@@ -268,7 +271,9 @@ class _Tally:
         self.abs_cte_sum += abs_cte
         self.abs_cte_max = max(self.abs_cte_max, abs_cte)
 
-    def result(self, spec: EpisodeSpec, last: Observation, truncated: bool) -> EpisodeResult:
+    def result(
+        self, spec: EpisodeSpec, last: Observation, truncated: bool, ended: bool = False
+    ) -> EpisodeResult:
         onsets = onset_frames(np.array(self.off_track, dtype=bool))
         failure_frames = tuple(self.frame_ids[i] for i in onsets)
         return EpisodeResult(
@@ -280,6 +285,7 @@ class _Tally:
             mean_abs_cte=self.abs_cte_sum / max(self.frames, 1),
             max_abs_cte=self.abs_cte_max,
             truncated=truncated,
+            ended_by_monitor=ended,
         )
 
 
@@ -316,16 +322,23 @@ def _steer(driver: Driver, obs: Observation) -> float:
     return min(1.0, max(-1.0, float(steering)))
 
 
-def _target_speed(
+def _commands(
     cruise: float, monitors: Sequence[StepMonitor], obs: Observation, steering: float
-) -> float:
-    """The speed to hold in the coming step: the cruise speed, or the lowest a monitor asks."""
-    target = cruise
+) -> tuple[float, float, bool]:
+    """The speed to hold and the steering to apply in the coming step: the cruise speed or the
+    lowest a monitor asks, and the driver's steering or the first override a monitor gives; and
+    whether a monitor ends the run after this frame."""
+    target, override, end = cruise, None, False
     for monitor in monitors:
         command = monitor.on_step(obs, steering)
-        if command is not None and command.target_speed is not None:
+        if command is None:
+            continue
+        if command.target_speed is not None:
             target = min(target, command.target_speed)
-    return target
+        if override is None and command.steering is not None:
+            override = command.steering
+        end = end or command.end_run
+    return target, steering if override is None else override, end
 
 
 def run_episode(
@@ -363,7 +376,7 @@ def run_episode(
     recovery = _Recovery(spec)
     report = _Report(recorder, spec.parsed_condition.ramped)
     tally = _Tally()
-    truncated = False
+    truncated = ended = False
 
     driver.reset(spec.seed)
     for monitor in monitors:
@@ -375,17 +388,18 @@ def run_episode(
                 truncated = length.laps is not None
                 break
             obs = recovery.apply(sim, obs, tally.frames)
-            steering = _steer(driver, obs)
-            target = _target_speed(spec.speed, monitors, obs, steering)
+            target, steering, ended = _commands(spec.speed, monitors, obs, _steer(driver, obs))
             throttle = cruise_throttle(obs.speed, target, vehicle)
             report.frame(obs, steering, throttle)
             tally.add(obs)
             if on_progress is not None:
                 on_progress(length.fraction(obs, tally.frames))
+            if ended:
+                break
             obs = sim.step(steering, throttle)
     finally:
         for monitor in monitors:
             monitor.finish()
-    result = tally.result(spec, obs, truncated)
+    result = tally.result(spec, obs, truncated, ended)
     report.finish(result)
     return result

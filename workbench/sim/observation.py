@@ -22,7 +22,7 @@ class Observation:
         yaw: heading of the car, radians, counter-clockwise from +x.
         speed: forward speed, m/s.
         steering: steering command applied during the previous step, in [-1, 1] (positive =
-            right), 0 at the first frame.
+            right), 0 at the first frame; with actuator latency, the command of an earlier frame.
         throttle: throttle command applied during the previous step, in [-1, 1] (negative =
             braking).
         cte: signed cross-track error, metres, positive = right of the centreline (in the
@@ -37,6 +37,9 @@ class Observation:
         intensity: condition intensity in force at this frame, in [0, 1] (the largest of the
             components of a combination; 0 for nominal).
         intensities: intensity of each component of the condition at this frame.
+        lateral_speed: sideways speed of the reference point, m/s, positive = to the right:
+            zero while the tyres roll without slip, large in a slide; ``None`` when the
+            simulator does not know it.
     """
 
     frame: int
@@ -57,6 +60,7 @@ class Observation:
     condition: str = "nominal"
     intensity: float = 0.0
     intensities: tuple[tuple[str, float], ...] = ()
+    lateral_speed: float | None = None
 
 
 @dataclass(frozen=True)
@@ -66,10 +70,19 @@ class Command:
     Attributes:
         target_speed: speed the throttle controller should hold, m/s (0 brakes to a halt).
             When several monitors answer, the lowest target wins.
+        steering: steering to apply instead of the driver's, in [-1, 1] (a fallback
+            controller's during a handover); the log records it as the steering applied. When
+            several monitors answer, the first one's wins.
+        end_run: end the run after this frame (a fail-safe that gave up: a car stranded in a
+            minimal-risk stop); the result says ``ended_by_monitor``.
     """
 
     target_speed: float | None = None
+    steering: float | None = None
+    end_run: bool = False
 
     def __post_init__(self) -> None:
         if self.target_speed is not None and not (self.target_speed >= 0.0):
             raise ValueError(f"Command.target_speed must be >= 0 m/s, got {self.target_speed}")
+        if self.steering is not None and not (-1.0 <= self.steering <= 1.0):
+            raise ValueError(f"Command.steering must be in [-1, 1], got {self.steering}")
