@@ -343,3 +343,33 @@ def test_evaluation_writes_both_thresholds_and_the_lookup_picks_by_method():
     with pytest.raises(CalibrationError, match="rerun `workbench evaluate`"):
         threshold_for(table.drop("conformal_threshold"), row["scorer"], row["benchmark"], 0.95,
                       method="conformal")  # fmt: skip
+
+
+def test_conformal_edges_by_hand():
+    from workbench.evaluation.calibration import conformal_rank, conformal_threshold, windows_needed
+
+    # confidence 0 is no level (its quantile would be the smallest value: every window alarms)
+    with pytest.raises(CalibrationError, match="strictly between 0 and 1, got 0.0"):
+        conformal_rank(10, 0.0)
+    with pytest.raises(CalibrationError, match="no finite nominal window aggregate"):
+        conformal_threshold(np.array([np.nan, np.inf]), 0.9)
+    # c / (1 - c) = 9.0000005, just above 9: the estimate 9 falls short by one. Rank
+    # ceil(10 c) = 10 > 9 windows; ceil(11 c) = 10 <= 10: ten windows are needed
+    confidence = 9.0000005 / 10.0000005
+    assert (conformal_rank(9, confidence), conformal_rank(10, confidence)) == (10, 10)
+    assert windows_needed(confidence) == 10
+
+
+def test_calibrated_threshold_by_method():
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=nominal_scores(300, seed=5), role="nominal"),
+            make_frames("anom", scores=np.ones(80), onsets=[40]),
+        ]
+    )
+    table = evaluate_frames(frames, EvaluationConfig(confidences=(0.95,), ttfs=(1,))).thresholds
+    row = table.row(0, named=True)
+    assert row["threshold"] != row["conformal_threshold"]
+    for method, column in (("gamma", "threshold"), ("conformal", "conformal_threshold")):
+        chosen = calibrated_threshold(table, "s", 0.95, method=method)
+        assert chosen.value == row[column]
