@@ -214,6 +214,14 @@ def test_aggregate_windows_keeps_the_order_of_appearance_and_drops_unscored_wind
         3_000_000_000,
     ]
 
+    # many series and windows: the order of appearance is kept, not only by chance
+    keys = [k for k in ("c", "b", "a") for _ in range(40)]
+    many = pl.DataFrame(
+        {"key": keys, "t_ns": [w * 1_000_000_000 for w in range(40)] * 3, "score": 1.0}
+    )
+    out = aggregate_windows(many, ["key"], window_s=1.0, aggregation="max")
+    assert out.select("key", "window").rows() == list(zip(keys, list(range(40)) * 3, strict=True))
+
 
 def test_window_aggregates_refuse_bad_arguments_saying_why():
     t, s = np.arange(3) * 100_000_000, np.ones(3)
