@@ -29,10 +29,16 @@ def score(
     ),
     batch_size: int = typer.Option(64, "--batch-size", help="Frames decoded and scored at once."),
     executor: str = typer.Option(
-        "local", "--executor", help="local (in-process) or ray (one task per log and scorer)."
+        "local",
+        "--executor",
+        help="local (in-process), processes (a pool of one-thread workers on this machine) or "
+        "ray (one task per log and scorer).",
     ),
     address: str | None = typer.Option(
         None, "--address", help="Ray cluster address (default: start a local Ray)."
+    ),
+    jobs: int | None = typer.Option(
+        None, "--jobs", help="With --executor processes: worker processes (default: the CPUs)."
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -48,6 +54,7 @@ def score(
         batch_size=batch_size,
         executor=executor,
         address=address,
+        jobs=jobs,
     )
     for result in score_logs(logs, specs, options, quiet=quiet):
         done = ", ".join(result.computed) or "nothing new"

@@ -15,7 +15,7 @@ from workbench.pipeline.score import ScoreOptions, score_logs
 def test_make_executor_names_the_choices():
     assert isinstance(make_executor("local"), LocalExecutor)
     assert isinstance(make_executor("ray", "auto"), RayExecutor)
-    with pytest.raises(UsageError, match="local, ray"):
+    with pytest.raises(UsageError, match="local, processes, ray"):
         make_executor("dask")
     with pytest.raises(UsageError, match="--address is only for --executor ray"):
         make_executor("local", "auto")

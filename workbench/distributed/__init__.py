@@ -1,4 +1,4 @@
-"""Executors: local (default, in-process) and Ray (one task per log and scorer)."""
+"""Executors: local (default, in-process), a pool of local processes, and Ray."""
 
 from __future__ import annotations
 
@@ -6,8 +6,16 @@ from workbench.distributed.executors import (
     EXECUTORS,
     Executor,
     LocalExecutor,
+    ProcessExecutor,
     RayExecutor,
     make_executor,
 )
 
-__all__ = ["EXECUTORS", "Executor", "LocalExecutor", "RayExecutor", "make_executor"]
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "LocalExecutor",
+    "ProcessExecutor",
+    "RayExecutor",
+    "make_executor",
+]

@@ -42,6 +42,8 @@ class DemoConfig:
         selforacle_epochs: training epochs of the VAE (short: a demo, not a study).
         confidence: confidence level of the summary printed at the end.
         force: recompute every step.
+        executor: where the scorers run: ``processes`` (one one-thread worker per CPU; on 2
+            cores 66.5 s against 91.9 s for one process with two threads) or ``local``.
     """
 
     out_dir: Path = Path("demo_out")
@@ -50,6 +52,7 @@ class DemoConfig:
     selforacle_epochs: int = 8
     confidence: float = 0.999
     force: bool = False
+    executor: str = "processes"
 
     def __post_init__(self) -> None:
         if self.selforacle_epochs < 1:
@@ -142,7 +145,10 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
     scored = [
         r.output
         for r in score_logs(
-            logs, specs, ScoreOptions(out_dir=out / "scored", force=config.force), quiet=quiet
+            logs,
+            specs,
+            ScoreOptions(out_dir=out / "scored", force=config.force, executor=config.executor),
+            quiet=quiet,
         )
     ]
     seconds["score"] = time.perf_counter() - started

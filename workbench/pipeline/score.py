@@ -45,8 +45,9 @@ class ScoreOptions:
         force: recompute scorers whose results are already in the output.
         scores_only: write the small ``.scores.mcap`` sidecar instead of a full derived log.
         batch_size: frames decoded and scored at once.
-        executor: ``local`` or ``ray``.
+        executor: ``local``, ``processes`` or ``ray``.
         address: Ray cluster address (None = a local Ray instance).
+        jobs: with ``processes``, the worker processes (None: the CPU count).
         root: resolve relative model paths under this folder only (None: shipped models from
             the package data, other paths from the current folder; see workbench.resources).
     """
@@ -57,6 +58,7 @@ class ScoreOptions:
     batch_size: int = 64
     executor: str = "local"
     address: str | None = None
+    jobs: int | None = None
     root: Path | None = None
 
     def __post_init__(self) -> None:
@@ -346,7 +348,7 @@ def score_logs(
     from workbench.distributed import make_executor
 
     sources = _check_request(logs, specs)
-    executor = make_executor(options.executor, options.address)
+    executor = make_executor(options.executor, options.address, options.jobs)
     started = time.perf_counter()
     hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
     plans = [_plan(source, specs, hashes, options) for source in sources]

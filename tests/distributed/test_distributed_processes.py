@@ -1,0 +1,72 @@
+"""The process-pool executor gives exactly the local executor's results, and its errors still
+name the problem."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.factories import make_simulation, write_log
+from tests.scoring.scoring_factories import tiny_specs, write_models
+from workbench.distributed import ProcessExecutor, make_executor
+from workbench.errors import ModelError, UsageError
+from workbench.io import read_frame_table
+from workbench.pipeline.score import ScoreOptions, score_logs
+from workbench.scoring import parse_scorer_spec
+
+
+def _logs(folder, n=2):
+    return [
+        write_log(
+            folder / f"s{i}.mcap",
+            make_simulation(n_frames=6, image_shape=(40, 80), name=f"s{i}", seed=i),
+        )
+        for i in range(n)
+    ]
+
+
+def test_jobs_are_checked_and_only_for_processes():
+    assert make_executor("processes", jobs=3).jobs == 3
+    assert ProcessExecutor().jobs >= 1
+    with pytest.raises(UsageError, match="--jobs must be >= 1"):
+        make_executor("processes", jobs=0)
+    with pytest.raises(UsageError, match="--jobs is only for --executor processes"):
+        make_executor("local", jobs=2)
+
+
+def test_process_executor_matches_the_local_executor(tmp_path):
+    specs = tiny_specs(write_models(tmp_path / "models"))
+    logs = _logs(tmp_path / "in")
+    chosen = [specs["deep_ensemble"], specs["mc_dropout"], specs["thirdeye"]]
+    local = score_logs(logs, chosen, ScoreOptions(out_dir=tmp_path / "local"))
+    pooled = score_logs(
+        logs, chosen, ScoreOptions(out_dir=tmp_path / "pool", executor="processes", jobs=2)
+    )
+    for a, b in zip(local, pooled, strict=True):
+        assert a.computed == b.computed == ["de3", "mcd_s4", "thirdeye_avg", "thirdeye_avg_grad"]
+        left, right = read_frame_table(a.output), read_frame_table(b.output)
+        assert left.df.equals(right.df)
+        assert left.scorers == right.scorers
+
+
+def test_an_error_in_a_worker_keeps_its_message(tmp_path):
+    [log] = _logs(tmp_path / "in", n=1)
+    missing = parse_scorer_spec(f"mc_dropout:model={tmp_path / 'nope.safetensors'}")
+    options = ScoreOptions(out_dir=tmp_path / "out", executor="processes", jobs=1)
+    with pytest.raises(ModelError, match="nope.safetensors"):
+        score_logs([log], [missing], options)
+
+
+def _fails_like_a_log_without_camera(path: str, progress=None):  # noqa: ANN001, ARG001
+    from workbench.errors import MissingChannelError
+
+    raise MissingChannelError(path, "/camera/front", ["/vehicle/cte"])
+
+
+def test_an_error_raised_in_a_worker_comes_back_with_its_message():
+    from workbench.errors import LogFormatError
+
+    executor = ProcessExecutor(jobs=1)
+    # MissingChannelError's constructor takes other arguments than the message, so it cannot
+    # be rebuilt from its pickle: it comes back as its base class with the same message
+    with pytest.raises(LogFormatError, match=r"x\.mcap: no messages on topic '/camera/front'"):
+        executor.map(_fails_like_a_log_without_camera, [("x.mcap",)], [1])
