@@ -97,10 +97,6 @@ def failsafe(
 ) -> None:
     """Record every run of a campaign with the monitor watching and with its fail-safe acting,
     and tabulate what changed."""
-    from workbench.threads import set_torch_threads
-
-    set_torch_threads(threads)
-
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.failsafe_study import failsafe_study
@@ -116,7 +112,7 @@ def failsafe(
     config = options.failsafe_config()
     assert config is not None
     study = failsafe_study(
-        runs, options.build_with, config, out, baseline_dir=baseline, quiet=quiet
+        runs, options.build_with, config, out, baseline_dir=baseline, threads=threads, quiet=quiet
     )  # a fresh monitor per run
     if as_json:
         if not quiet:

@@ -43,14 +43,6 @@ def check_threads(threads: int) -> None:
         raise UsageError(f"--threads must be at least 1, got {threads}")
 
 
-def set_torch_threads(threads: int) -> None:
-    """Run torch's CPU work on ``threads`` threads (>= 1) from now on."""
-    check_threads(threads)
-    import torch
-
-    torch.set_num_threads(threads)
-
-
 @contextmanager
 def torch_threads(threads: int) -> Iterator[None]:
     """Run the block with ``threads`` torch CPU threads (the previous count restored after),

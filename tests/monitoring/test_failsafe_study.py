@@ -6,6 +6,7 @@ import polars as pl
 import pytest
 
 from tests.monitoring.test_online_monitor import BrightnessScorer, LateExpert
+from workbench.errors import UsageError
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
 from workbench.pipeline.campaign import parse_campaign
@@ -74,3 +75,43 @@ def test_study_folder_layout(tmp_path):
     assert study_table_path(tmp_path) == tmp_path / "failsafe.parquet"
     with pytest.raises(ValueError, match="arm must be one of baseline, failsafe"):
         arm_dir(tmp_path, "handover")
+
+
+class ThreadCountingExpert(LateExpert):
+    """The late expert, noting how many torch threads it is driven with."""
+
+    def __init__(self, track_name: str, seen: set[int]) -> None:
+        super().__init__(track_name)
+        self.seen = seen
+
+    def act(self, obs) -> float:  # noqa: ANN001
+        import torch
+
+        self.seen.add(torch.get_num_threads())
+        return super().act(obs)
+
+
+def test_study_runs_on_the_threads_asked_for(tmp_path):
+    import torch
+
+    runs = parse_campaign(
+        {"duration_s": 0.5, "runs": [{"name": "short", "track": "lake"}]}, tmp_path
+    )
+    seen: set[int] = set()
+
+    def monitor(failsafe):
+        return OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(0.1, failsafe=failsafe))
+
+    before = torch.get_num_threads()
+    failsafe_study(
+        runs,
+        monitor,
+        FailSafeConfig("slow"),
+        tmp_path / "study",
+        driver_for=lambda run: ThreadCountingExpert("lake", seen),
+        threads=2,
+        quiet=True,
+    )
+    assert seen == {2} and torch.get_num_threads() == before  # restored after each run
+    with pytest.raises(UsageError, match="--threads must be at least 1"):
+        failsafe_study(runs, monitor, FailSafeConfig("slow"), tmp_path / "x", threads=0)

@@ -43,6 +43,8 @@ from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulat
 from workbench.progress import progress_bar
 from workbench.sim.drivers import Driver
 from workbench.sim.episode import SIMULATOR_VERSION
+from workbench.threads import ONLINE_THREADS as DEFAULT_THREADS
+from workbench.threads import check_threads
 
 STUDY_TABLE = "failsafe"
 BASELINE = "baseline"  # the runs as they are, the monitor watching
@@ -146,11 +148,20 @@ def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
-def _measure(run: RunSpec, out: Path, monitor: OnlineMonitor, driver: Driver | None, cache: Any):
+def _measure(
+    run: RunSpec,
+    out: Path,
+    monitor: OnlineMonitor,
+    driver: Driver | None,
+    cache: Any,
+    threads: int,
+):
     """Drive one run with ``monitor`` and return its record: the result, the monitor's report
     and its score trace with the failure onsets (lead times and false alarms follow from them
     for any threshold: :func:`_warnings`)."""
-    result = simulate(run, out, driver=driver, monitors=[monitor], quiet=True, _cache=cache)
+    result = simulate(
+        run, out, driver=driver, monitors=[monitor], quiet=True, threads=threads, _cache=cache
+    )
     episode, report, trace = result.episode, monitor.report, monitor.trace
     assert episode is not None
     last = len(trace["t_ns"]) - 1
@@ -184,7 +195,12 @@ def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], 
 
 
 def _record(
-    run: RunSpec, folder: Path, monitor: OnlineMonitor, driver: Driver | None, cache: Any
+    run: RunSpec,
+    folder: Path,
+    monitor: OnlineMonitor,
+    driver: Driver | None,
+    cache: Any,
+    threads: int,
 ) -> dict[str, Any]:
     """The run's record in ``folder``: read back when it matches, else driven and written."""
     key = _key(run, monitor)
@@ -193,7 +209,7 @@ def _record(
         record = json.loads(saved.read_text())
         if record.get("key") == key:
             return record
-    record = {"key": key, **_measure(run, log, monitor, driver, cache)}
+    record = {"key": key, **_measure(run, log, monitor, driver, cache, threads)}
     with atomic_output(saved, "w") as handle:
         handle.write(json.dumps(record, indent=1))
     return record
@@ -272,6 +288,7 @@ def failsafe_study(
     *,
     baseline_dir: str | Path | None = None,
     driver_for: Callable[[RunSpec], Driver] | None = None,
+    threads: int = DEFAULT_THREADS,
     quiet: bool = False,
 ) -> FailSafeStudy:
     """Record every run with the monitor watching and with its fail-safe acting; tabulate and
@@ -286,8 +303,11 @@ def failsafe_study(
         baseline_dir: the baseline arm's folder (default ``out_dir/baseline``).
         driver_for: a driver for a run instead of the one the run names (custom drivers; their
             runs are driven afresh, without resuming).
+        threads: torch CPU threads of the driver and the monitor in every run
+            (:func:`workbench.threads.torch_threads`).
         quiet: no progress bars.
     """
+    check_threads(threads)
     out_dir = Path(out_dir)
     base_dir = Path(baseline_dir) if baseline_dir is not None else arm_dir(out_dir, BASELINE)
     started, cache = time.perf_counter(), _DriverCache()
@@ -295,14 +315,14 @@ def failsafe_study(
     with progress_bar(2 * len(runs), "fail-safe study runs", quiet=quiet) as advance:
         for run in runs:
             driver = driver_for(run) if driver_for is not None else None
-            base = _record(run, base_dir, make_monitor(None), driver, cache)
+            base = _record(run, base_dir, make_monitor(None), driver, cache, threads)
             advance(1)
             monitor = make_monitor(failsafe)
             if _never_alarms(base, monitor.config):
                 acted = base  # the fail-safe never engages: the same run, frame for frame
             else:
                 driver = driver_for(run) if driver_for is not None else None  # a fresh one
-                acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache)
+                acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache, threads)
             rows.append({**_row(run, base, acted, monitor), "failsafe_driven": acted is not base})
             advance(1)
     table = pl.DataFrame(rows)
