@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 import pickle
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
 from workbench.errors import UsageError, WorkbenchError
@@ -90,15 +90,10 @@ class ProcessExecutor:
             return []
         workers = min(self.jobs, len(tasks))
         context = multiprocessing.get_context("spawn")
-        results: list[Any] = [None] * len(tasks)
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_one_thread) as pool:
             futures = {pool.submit(_call_in_worker, fn, args): i for i, args in enumerate(tasks)}
-            for future in as_completed(futures):
-                i = futures[future]
-                results[i] = future.result()
-                if advance is not None:
-                    advance(int(weights[i]))
-        return results
+            finished = ((futures[f], f.result()) for f in as_completed(futures))
+            return _in_task_order(finished, weights, advance)
 
 
 def _one_thread() -> None:
@@ -116,7 +111,7 @@ def _call_in_worker(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
     constructor takes other arguments than the message) comes back as its nearest base class
     that can, with the same message, so that the CLI still names the problem and exits alike."""
     try:
-        return fn(*args, progress=None)
+        return _call_without_progress(fn, args)
     except WorkbenchError as error:
         raise _picklable(error) from None
 
@@ -178,24 +173,37 @@ class RayExecutor:
         ray = self._ray()
         remote = ray.remote(num_cpus=self.num_cpus, max_retries=0)(_call_without_progress)
         refs = [remote.remote(fn, args) for args in tasks]
-        index = {ref: i for i, ref in enumerate(refs)}
-        results: list[Any] = [None] * len(refs)
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                i = index[ref]
-                try:
-                    results[i] = ray.get(ref)
-                except ray.exceptions.RayTaskError as error:
-                    # re-raise the task's own exception, so a WorkbenchError keeps its message
-                    cause = getattr(error, "cause", None)
-                    if isinstance(cause, Exception):
-                        raise cause from None
-                    raise
-                if advance is not None:
-                    advance(int(weights[i]))
-        return results
+        return _in_task_order(_ray_finished(ray, refs), weights, advance)
+
+
+def _ray_finished(ray: Any, refs: list[Any]) -> Iterator[tuple[int, Any]]:
+    """(task index, result) of each Ray task as it finishes."""
+    index = {ref: i for i, ref in enumerate(refs)}
+    pending = list(refs)
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for ref in done:
+            try:
+                yield index[ref], ray.get(ref)
+            except ray.exceptions.RayTaskError as error:
+                # re-raise the task's own exception, so a WorkbenchError keeps its message
+                cause = getattr(error, "cause", None)
+                if isinstance(cause, Exception):
+                    raise cause from None
+                raise
+
+
+def _in_task_order(
+    finished: Iterable[tuple[int, Any]], weights: Sequence[int], advance: Advance | None
+) -> list[Any]:
+    """Results of tasks that finish in any order, put back in task order; ``advance`` gets each
+    task's weight as it finishes."""
+    results: list[Any] = [None] * len(weights)
+    for i, value in finished:
+        results[i] = value
+        if advance is not None:
+            advance(int(weights[i]))
+    return results
 
 
 def _call_without_progress(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
