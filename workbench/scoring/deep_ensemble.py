@@ -49,7 +49,7 @@ class DeepEnsembleConfig:
         fused_max_frames: with ``fused``, chunks of at most this many frames run fused and
             larger ones run the loop (0: every chunk fused). Measured here
             (``bench/bench_ensemble.py``, DE5, 1 and 2 threads): fused is 1.2-1.9x faster than
-            the loop for one frame (the online monitor's batch), the loop 1.2-1.8x faster from
+            the loop for one frame (the online monitor's batch), the loop 1.15-1.8x faster from
             8 frames on (oneDNN's grouped convolutions lose to N plain ones once a chunk has
             enough work); at 2-4 frames the runs disagreed, so the default fuses only where
             every run favoured it.
