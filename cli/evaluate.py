@@ -247,13 +247,20 @@ def report(
     max_timelines: int = typer.Option(
         24, "--max-timelines", help="At most this many simulation timelines."
     ),
+    failsafe: list[Path] | None = typer.Option(
+        None,
+        "--failsafe",
+        help="JSON output of `workbench study failsafe --json` (repeatable): a fail-safe table.",
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Self-contained HTML report (figures embedded) and its Markdown twin, from the Parquet tables."""  # noqa: E501 - command help; typer keeps line breaks
     from workbench.pipeline.report import ReportOptions, write_report
 
     result = write_report(
-        results, ReportOptions(out_dir=out, max_timelines=max_timelines), quiet=quiet
+        results,
+        ReportOptions(out_dir=out, max_timelines=max_timelines, failsafe=tuple(failsafe or ())),
+        quiet=quiet,
     )
     console.print(f"{result.html}\n{result.markdown}")
     for note in result.notes:

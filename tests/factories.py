@@ -51,6 +51,7 @@ class Simulation:
     distinct_frames: int = 8  # camera images cycle through this many (real scorers want more)
     seed: int = 0
     off_track_channel: bool = True  # False: a log that records no /track/off_track at all
+    episode_record: bool = False  # True: an `episode` metadata record as the simulator writes
 
     @property
     def t_ns(self) -> np.ndarray:
@@ -107,6 +108,8 @@ def write_log(path: Path, sim: Simulation) -> Path:
                 log.flag(ch.OFF_TRACK, int(t), bool(off))
             for label, values in sim.scores.items():
                 log.score(label, int(t), float(values[i]))
+        if sim.episode_record:
+            log.metadata("episode", {"frames": str(sim.n_frames), "failures": str(len(sim.onsets))})
     return path
 
 

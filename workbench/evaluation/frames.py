@@ -19,6 +19,9 @@ from workbench.evaluation.events import onset_mask
 SCORE_PREFIX = "score:"
 IDENTITY = ("simulation", "benchmark", "role")
 REQUIRED = (*IDENTITY, "frame", "t_ns", "off_track")
+# kept when present (simulator logs): the weather and its intensity, for per-condition and
+# per-intensity views of the results; no rule of the evaluation reads them
+OPTIONAL = ("condition", "condition_intensity")
 ROLES = ("nominal", "anomalous")
 NS_PER_S = 1_000_000_000
 
@@ -103,7 +106,11 @@ def prepare_frames(
     labels = _scorers_to_evaluate(frames, scorers)
     _check_identity(frames)
     df = (
-        frames.select(*REQUIRED, *[pl.col(SCORE_PREFIX + s).cast(pl.Float64) for s in labels])
+        frames.select(
+            *REQUIRED,
+            *[c for c in OPTIONAL if c in frames.columns],
+            *[pl.col(SCORE_PREFIX + s).cast(pl.Float64) for s in labels],
+        )
         .with_columns(
             pl.col("off_track").cast(pl.Boolean).fill_null(False),
             pl.col("t_ns").cast(pl.Int64),

@@ -255,3 +255,21 @@ def summarise(
             nulls_last=True,
         )
     )
+
+
+def micro_by(per_simulation: pl.DataFrame, by: str, protocol: Protocol) -> pl.DataFrame:
+    """Micro rows per (scorer, confidence, ``by``), for each TTF and their mean (``ttf`` null),
+    from a summary's per-simulation rows of one protocol with a grouping column ``by`` added
+    (a set of runs, a condition): the counts of the group's simulations pooled as a benchmark's
+    are, each benchmark's nominal windows counted once per threshold."""
+    rows = per_simulation.filter(pl.col("ttf").is_not_null())
+    keys = ["scorer", "confidence", by]
+    # the simulations of one benchmark hold the same nominal counts (one threshold): take one
+    nominal = (
+        rows.unique(subset=[*keys, "benchmark"], keep="first")
+        .group_by(keys)
+        .agg(pl.col("fp_nominal", "tn_nominal").sum())
+    )
+    pooled = _pooled(rows.with_columns(*defined_exprs()), nominal, [*keys, "ttf"], protocol)
+    micro = pooled.filter(pl.col("averaging") == "micro")
+    return pl.concat([micro, _mean_over_ttf(micro, keys)], how="diagonal_relaxed")

@@ -19,7 +19,7 @@ from workbench.evaluation import (
     evaluate_frames,
     resolve_protocols,
 )
-from workbench.evaluation.frames import SCORE_PREFIX, score_labels
+from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_labels
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
 from workbench.progress import progress_bar
@@ -102,8 +102,9 @@ def run_protocols(
 
 
 def select_frame_columns(df: pl.DataFrame) -> pl.DataFrame:
-    """Identity, time, off-track and the ``score:<label>`` columns of a frame table."""
-    keep = ["simulation", "benchmark", "role", "frame", "t_ns", "off_track"]
+    """Identity, time, off-track, condition (when logged) and the ``score:<label>`` columns of a
+    frame table."""
+    keep = [*REQUIRED, *[c for c in OPTIONAL if c in df.columns]]
     return df.select(*keep, *[SCORE_PREFIX + s for s in score_labels(df.columns)])
 
 

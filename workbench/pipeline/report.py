@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, LogFormatError
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
-OPTIONAL = ("comparisons", "auc", "simulations", "conformance")
+OPTIONAL = ("comparisons", "auc", "simulations", "conformance", "windows")
 FIGURE_DIR = "report_figures"
 
 
@@ -21,10 +23,12 @@ class ReportOptions:
         out_dir: folder of ``report.html``, ``report.md`` and ``report_figures/`` (default: the
             results folder).
         max_timelines: at most this many timelines (one per anomalous simulation and method).
+        failsafe: JSON outputs of ``study failsafe --json``, one row each in a fail-safe table.
     """
 
     out_dir: Path | None = None
     max_timelines: int = 24
+    failsafe: tuple[Path, ...] = ()
 
     def __post_init__(self) -> None:
         if self.max_timelines < 0:
@@ -37,6 +41,28 @@ class ReportResult:
     markdown: Path
     figures: list[Path]
     notes: list[str] = field(default_factory=list)
+
+
+def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
+    """The ``summary`` of a ``study failsafe --json`` output.
+
+    Raises:
+        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode``.
+    """
+    path = Path(path)
+    try:
+        summary = json.loads(path.read_text())["summary"]
+    except FileNotFoundError:
+        raise LogFormatError(
+            f"{path}: no such file (expected `study failsafe --json` output)"
+        ) from None
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise LogFormatError(
+            f"{path}: not the JSON of `study failsafe --json` ({{summary, runs}}): {exc}"
+        ) from None
+    if not isinstance(summary, dict) or "mode" not in summary:
+        raise LogFormatError(f"{path}: its 'summary' has no 'mode' (not a fail-safe study)")
+    return summary
 
 
 def write_report(
@@ -75,8 +101,15 @@ def write_report(
             if has_table(results_dir, BENCH_SCORERS)
             else None
         )
+        studies = [read_failsafe_summary(path) for path in options.failsafe]
         advance(1)
-        report = build_report(tables, run, max_timelines=options.max_timelines, bench_scorers=bench)
+        report = build_report(
+            tables,
+            run,
+            max_timelines=options.max_timelines,
+            bench_scorers=bench,
+            failsafe=studies,
+        )
         advance(1)
         figure_paths = []
         for name, png in report.figures().items():

@@ -116,3 +116,25 @@ def timeline_figure(
     ax.legend(handles, [f"window: {k}" for k in OUTCOME_COLOURS], loc="upper right", fontsize=7)
     ax.grid(alpha=0.2)
     return _png(fig)
+
+
+def intensity_figure(rows: pl.DataFrame) -> bytes:
+    """Ramped runs: the condition's intensity at the first alarm against the intensity at the
+    first failure, one marker per method; below the diagonal the alarm came first. Runs that
+    never failed are drawn at the right edge (x = 1.05), runs never alarmed at the top."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 4.6))
+    markers = "osD^vP*X"
+    for k, method in enumerate(rows["method"].unique().sort().to_list()):
+        m = rows.filter(pl.col("method") == method)
+        x = m["failure_intensity"].fill_null(1.05).to_numpy()
+        y = m["alarm_intensity"].fill_null(1.05).to_numpy()
+        ax.scatter(x, y, marker=markers[k % len(markers)], alpha=0.7, s=28, label=method)
+    ax.plot([0, 1.05], [0, 1.05], color="#616161", lw=0.8, ls="--")
+    ax.set_xlim(-0.02, 1.09)
+    ax.set_ylim(-0.02, 1.09)
+    ax.set_xlabel("intensity at the first failure (1.05: none)")
+    ax.set_ylabel("intensity at the first alarm (1.05: none)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    return _png(fig)

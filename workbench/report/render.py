@@ -22,7 +22,7 @@ from workbench.evaluation.protocols import (
     by_protocol,
     ordered,
 )
-from workbench.report import figures
+from workbench.report import figures, sections
 from workbench.report import tables as rt
 
 
@@ -339,20 +339,69 @@ def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.D
         report.table(rt.auc_table(tables["auc"]))
 
 
+def _condition_sections(
+    report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame
+) -> None:
+    """Per condition, and the intensity at failures and first alarms of ramped runs (logs with
+    a logged condition only)."""
+    frames = tables["frames"]
+    if "condition" not in frames.columns:
+        return
+    report.h2("Results per condition")
+    report.p(
+        "Anomalous runs grouped by their condition; each method at its best confidence level,"
+        " the group's counts pooled (micro) and averaged over TTF; failures: onsets in the runs."
+    )
+    groups = sections.simulation_conditions(frames)
+    report.table(sections.grouped_table(tables["summary"], groups, best, "condition"))
+    rows = sections.intensity_rows(frames, tables["windows"], tables["thresholds"], best)
+    if rows.height == 0:
+        return
+    report.h2("Intensity at the first failure and the first alarm (ramped runs)")
+    report.p(
+        f"Runs whose condition thickens during the run; protocol {DEFAULT_PROTOCOL}, each method"
+        " at its best confidence level. The first alarm is the end of the first window at or"
+        " above the threshold; lead: seconds from it to the first failure (negative: after)."
+    )
+    report.table(sections.intensity_table(rows))
+    report.figure(
+        figures.intensity_figure(rows),
+        "intensity",
+        "Condition intensity at the first alarm against that at the first failure, per ramped"
+        " run and method (below the diagonal: warned before the failure)",
+    )
+
+
+def _failsafe_section(report: Report, failsafe: list[dict[str, Any]]) -> None:
+    report.h2("Fail-safe studies")
+    report.p(
+        "One row per `workbench study failsafe` (its --json summary): failures without and with"
+        " the fail-safe, nominal interventions, autonomy ratios, stranded runs, lead times, time"
+        " to safe and the false-alarm rate on held-out nominal windows."
+    )
+    report.table(sections.failsafe_table(failsafe))
+
+
 def build_report(
     tables: dict[str, pl.DataFrame],
     run: dict[str, Any],
     *,
     max_timelines: int = 24,
     bench_scorers: pl.DataFrame | None = None,
+    failsafe: list[dict[str, Any]] | None = None,
 ) -> Report:
     """The whole report from the result tables (``summary``, ``thresholds``, ``failures``,
-    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance`` when present)."""
+    ``frames``, ``comparisons``; ``auc``, ``simulations``, ``conformance``, ``windows`` when
+    present) and the summaries of fail-safe studies (``study failsafe --json``)."""
     summary = tables["summary"]
     report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
     _overview(report, summary, run)
     best = rt.best_confidence(summary)
     _metric_sections(report, tables, best)
+    if "windows" in tables:
+        _condition_sections(report, tables, best)
+    if failsafe:
+        _failsafe_section(report, failsafe)
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
         report.p("From bench_scorers.parquet (workbench bench scorers).")

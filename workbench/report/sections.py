@@ -1,0 +1,253 @@
+"""Report sections beyond the paper's tables: results per condition, the condition's intensity
+at failures and first alarms of ramped runs, and fail-safe studies.
+
+The first two need the ``condition`` and ``condition_intensity`` columns that ``evaluate`` keeps
+in its frame table when the logs have them (simulator logs); without them the sections are
+left out.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import polars as pl
+
+from workbench.evaluation.calibration import raises_alarm
+from workbench.evaluation.protocols import DEFAULT_PROTOCOL, by_protocol, get_protocol
+from workbench.evaluation.summary import micro_by
+from workbench.report import tables as rt
+
+# a run whose intensity changes by more than this is ramped (intensities are logged as floats)
+RAMPED_SPAN = 1e-6
+
+
+def simulation_conditions(frames: pl.DataFrame) -> pl.DataFrame:
+    """``simulation`` -> ``condition`` (its first frame's), for frames with the column."""
+    return frames.group_by("simulation").agg(pl.col("condition").first()).sort("simulation")
+
+
+def grouped_table(
+    summary: pl.DataFrame, groups: pl.DataFrame, best: pl.DataFrame, by: str
+) -> pl.DataFrame:
+    """Per protocol, method (at its best confidence) and group (``groups``: ``simulation`` ->
+    ``by``): anomalous runs, failures, and precision, recall and F3 in percent, the group's
+    counts pooled (micro) and averaged over TTF. Undefined metrics are empty."""
+    per_sim = (
+        rt.with_method(summary)
+        .filter(pl.col("level") == "simulation")
+        .join(groups, on="simulation")
+    )
+    parts = []
+    for (protocol,), rows in per_sim.group_by(["protocol"], maintain_order=True):
+        rows = rows.join(
+            best.filter(pl.col("protocol") == protocol).select("method", "confidence"),
+            on=["method", "confidence"],
+        )
+        pooled = micro_by(rows, by, get_protocol(protocol)).filter(pl.col("ttf").is_null())
+        runs = rows.group_by("scorer", by).agg(pl.col("simulation").n_unique().alias("runs"))
+        onsets = (
+            rows.group_by("scorer", by, "simulation")
+            .agg((pl.col("failures") + pl.col("undetectable")).max().alias("onsets"))
+            .group_by("scorer", by)
+            .agg(pl.col("onsets").sum())
+        )
+        parts.append(
+            pooled.join(runs, on=["scorer", by])
+            .join(onsets, on=["scorer", by])
+            .with_columns(pl.lit(protocol).alias("protocol"))
+        )
+    if not parts:
+        return pl.DataFrame()
+    table = rt.with_method(pl.concat(parts, how="diagonal_relaxed"))
+    return table.sort(by_protocol("method", by)).select(
+        "protocol",
+        "method",
+        "confidence",
+        by,
+        "runs",
+        pl.col("onsets").alias("failures"),
+        *[(pl.col(m) * 100).round(1).alias(label) for m, label in _METRIC_LABELS],
+    )
+
+
+_METRIC_LABELS = (("precision", "Pr"), ("recall", "Re"), ("f3", "F3"))
+
+
+def _alarm_windows(
+    windows: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame, protocol: str
+) -> pl.DataFrame:
+    """The windows (of ``protocol``) that raise an alarm, each method at its best confidence."""
+    chosen = rt.with_method(thresholds).join(
+        best.filter(pl.col("protocol") == protocol).select("method", "confidence"),
+        on=["method", "confidence"],
+    )
+    return (
+        rt.with_method(windows)
+        .filter(pl.col("protocol") == protocol)
+        .join(
+            chosen.filter(pl.col("protocol") == protocol).select(
+                "method", "benchmark", "confidence", "threshold"
+            ),
+            on=["method", "benchmark"],
+        )
+        .filter(raises_alarm(pl.col("value"), pl.col("threshold")))
+    )
+
+
+def intensity_rows(
+    frames: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame
+) -> pl.DataFrame:
+    """Per ramped anomalous simulation and method: the condition's intensity and time at the
+    first failure onset and at the first alarm (the end of the first window at or above the
+    method's threshold, default protocol, best confidence), and the lead (s) of that alarm."""
+    if "condition_intensity" not in frames.columns:
+        return pl.DataFrame()
+    level = frames.select("simulation", "frame", "t_ns", "condition", "condition_intensity")
+    ramped = (
+        frames.filter(pl.col("role") == "anomalous")
+        .group_by("simulation")
+        .agg(
+            (pl.col("condition_intensity").max() - pl.col("condition_intensity").min()).alias(
+                "span"
+            )
+        )
+        .filter(pl.col("span") > RAMPED_SPAN)
+        .select("simulation")
+    )
+    first_failure = (
+        frames.join(ramped, on="simulation")
+        .filter(pl.col("onset"))
+        .group_by("simulation")
+        .agg(pl.col("frame").min().alias("failure_frame"))
+    )
+    protocol = DEFAULT_PROTOCOL
+    if protocol not in windows["protocol"].unique().to_list():
+        return pl.DataFrame()
+    first_alarm = (
+        _alarm_windows(windows, thresholds, best, protocol)
+        .join(ramped, on="simulation")
+        .group_by("simulation", "method")
+        .agg(pl.col("last_frame").min().alias("alarm_frame"))
+    )
+    methods = rt.with_method(windows).select("method").unique()
+    at = level.rename({"frame": "at"})
+    rows = (
+        ramped.join(methods, how="cross")
+        .join(first_failure, on="simulation", how="left")
+        .join(first_alarm, on=["simulation", "method"], how="left")
+        .join(
+            at.select(
+                "simulation",
+                "at",
+                "condition",
+                pl.col("condition_intensity").alias("failure_intensity"),
+                pl.col("t_ns").alias("failure_t_ns"),
+            ),
+            left_on=["simulation", "failure_frame"],
+            right_on=["simulation", "at"],
+            how="left",
+        )
+        .join(
+            at.select(
+                "simulation",
+                "at",
+                pl.col("condition_intensity").alias("alarm_intensity"),
+                pl.col("t_ns").alias("alarm_t_ns"),
+            ),
+            left_on=["simulation", "alarm_frame"],
+            right_on=["simulation", "at"],
+            how="left",
+        )
+    )
+    conditions = simulation_conditions(frames)
+    return (
+        rows.drop("condition")
+        .join(conditions, on="simulation")
+        .with_columns(((pl.col("failure_t_ns") - pl.col("alarm_t_ns")) / 1e9).alias("lead_s"))
+        .select(
+            "simulation",
+            "condition",
+            "method",
+            "failure_intensity",
+            "alarm_intensity",
+            "lead_s",
+        )
+        .sort("simulation", "method")
+    )
+
+
+def intensity_table(rows: pl.DataFrame) -> pl.DataFrame:
+    """Per method, over the ramped runs: runs, runs with a failure, those alarmed before it,
+    and the median intensity at the first failure and at the first alarm, and median lead."""
+    alarmed_first = pl.col("lead_s") > 0
+    return (
+        rows.group_by("method")
+        .agg(
+            pl.len().alias("ramped_runs"),
+            pl.col("failure_intensity").is_not_null().sum().alias("with_failure"),
+            alarmed_first.sum().alias("alarm_before_failure"),
+            pl.col("alarm_intensity").is_not_null().sum().alias("with_alarm"),
+            pl.col("failure_intensity").median().round(3).alias("intensity_failure_p50"),
+            pl.col("alarm_intensity").median().round(3).alias("intensity_alarm_p50"),
+            pl.col("lead_s")
+            .filter(pl.col("failure_intensity").is_not_null())
+            .median()
+            .round(2)
+            .alias("lead_s_p50"),
+        )
+        .sort("method")
+    )
+
+
+FAILSAFE_COLUMNS = (
+    "mode",
+    "calibration",
+    "failures without",
+    "with",
+    "prevented",
+    "caused",
+    "nominal km",
+    "nominal interventions (/km)",
+    "autonomy anomalous",
+    "autonomy nominal",
+    "stranded",
+    "lead time s p10/p50/p90 (unwarned)",
+    "time to safe s p50/max",
+    "false-alarm rate (windows) vs alpha",
+)
+
+
+def _f(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def failsafe_cells(summary: dict[str, Any]) -> list[str]:
+    """One fail-safe study's row (the ``summary`` of ``study failsafe --json``), as text in the
+    order of :data:`FAILSAFE_COLUMNS`."""
+    s = summary
+    mode = s["mode"] + (f" {s['fallback']}" if s.get("fallback") else "")
+    lead, safe = s["lead_time_s"], s["time_to_safe_s"]
+    fraction = s["prevented_fraction"]
+    alpha = "-" if s.get("alpha") is None else f"{s['alpha']:.3g}"
+    return [
+        mode,
+        f"{s['calibration_method']} {s['confidence']}",
+        str(s["failures_without"]),
+        str(s["failures_with"]),
+        f"{s['prevented']} ({_f(None if fraction is None else 100 * fraction, 0)} %)",
+        str(s["caused"]),
+        _f(s["nominal_km"]),
+        f"{s['nominal_interventions']} ({_f(s['nominal_interventions_per_km'])})",
+        _f(s["autonomy_ratio_anomalous"]),
+        _f(s["autonomy_ratio_nominal"]),
+        str(s["stranded"]),
+        f"{_f(lead['p10'], 1)}/{_f(lead['p50'], 1)}/{_f(lead['p90'], 1)} ({lead['unwarned']})",
+        f"{_f(safe['p50'], 1)}/{_f(safe['max'], 1)}",
+        f"{_f(s['nominal_false_alarm_rate'], 4)} ({s['held_out_nominal_windows']}) vs {alpha}",
+    ]
+
+
+def failsafe_table(summaries: list[dict[str, Any]]) -> pl.DataFrame:
+    """One row per fail-safe study, the columns of :data:`FAILSAFE_COLUMNS` (text)."""
+    rows = [failsafe_cells(s) for s in summaries]
+    return pl.DataFrame(rows, schema=list(FAILSAFE_COLUMNS), orient="row")
