@@ -171,3 +171,17 @@ def test_report_cli_failsafe_option(tables, tmp_path):
     failed = runner.invoke(app, ["report", str(results), "--failsafe", str(bad), "--quiet"])
     assert failed.exit_code != 0
     assert "bad.json" in failed.output and "study failsafe --json" in failed.output
+
+
+def test_a_new_report_removes_the_figures_it_no_longer_draws(tables, tmp_path):
+    results = tmp_path / "results"
+    write_results(results, tables, {"command": "test", "config": {}})
+    stale = results / "report_figures" / "timeline_999.png"
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"old")
+    other = results / "report_figures" / "notes.txt"
+    other.write_text("kept")
+    result = CliRunner().invoke(app, ["report", str(results), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert not stale.exists() and other.exists()
+    assert (results / "report_figures" / "intensity.png").exists()

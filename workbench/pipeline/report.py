@@ -117,6 +117,10 @@ def write_report(
             with atomic_output(path) as handle:
                 handle.write(png)
             figure_paths.append(path)
+        # the figures folder is the report's own: a figure of an earlier report that this one
+        # does not draw (fewer timelines, another study) would be linked by nothing and mislead
+        for stale in sorted(set((out / FIGURE_DIR).glob("*.png")) - set(figure_paths)):
+            stale.unlink()
         html_path, md_path = out / "report.html", out / "report.md"
         with atomic_output(html_path, "w") as handle:
             handle.write(to_html(report))
