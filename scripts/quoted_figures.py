@@ -2,7 +2,7 @@
 
 Usage:
     .venv/bin/python scripts/quoted_figures.py [--replication DIR] [--study DIR]
-        [--failsafe DIR] [--failsafe-stop DIR] [--check FILE ...]
+        [--failsafe DIR] [--failsafe-stop DIR] [--failsafe-json FILE ...] [--check FILE ...]
 
 Each option names a results folder and prints the figures quoted from it, one per line, in the
 words of the text:
@@ -10,8 +10,10 @@ words of the text:
 - ``--replication``: ``workbench replicate icst2024 ../shared/icst2024 --out DIR`` (README,
   "Evaluation, replication and reports");
 - ``--study``: the evaluation of the benchmark study, both protocols (``scripts/
-  benchmark_study.sh``; docs/results/README.md and README "The benchmark study"): its
-  ``summary``, ``failures``, ``windows`` and ``comparisons`` tables;
+  benchmark_study.py``, ``out/study/results``; docs/results/README.md and README "The benchmark
+  study"): its ``summary``, ``failures``, ``windows``, ``auc``, ``comparisons``, ``frames`` and
+  ``bench_scorers`` tables;
+- ``--failsafe-json FILE ...``: outputs of ``study failsafe --json`` (one line each);
 - ``--failsafe`` / ``--failsafe-stop``: ``workbench study failsafe --out DIR`` with
   ``--failsafe slow`` / ``stop`` (their ``failsafe.parquet``).
 
@@ -185,8 +187,15 @@ def _study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
     return lines
 
 
-# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml
-STUDY_SETS = (("xood-", "extreme OOD"), ("mood-", "moderate OOD"), ("mutant-", "mutants"))
+# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml (v2)
+STUDY_SETS = (
+    ("ramp-", "ramped OOD"),
+    ("fixed-", "fixed moderate OOD"),
+    ("grip-", "grip"),
+    ("mutant-", "mutants"),
+)
+# the paper's four methods, compared with each other (the sweep's scorers are not)
+STUDY_METHODS = ("de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad")
 
 
 def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
@@ -208,27 +217,96 @@ def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
     return lines
 
 
+def _best_figures(summary: pl.DataFrame) -> list[str]:
+    """Each scorer's best confidence level (highest F3, every run pooled, mean over TTF)."""
+    from workbench.evaluation.headlines import best_confidence
+
+    best = best_confidence(summary, ["protocol", "scorer"], averaging="micro")
+    return [
+        f"{r['protocol']}: {r['scorer']} best F3 {r['f3'] * 100:.0f} % at confidence"
+        f" {r['confidence']:g}"
+        for r in best.sort(by_protocol("scorer")).iter_rows(named=True)
+    ]
+
+
+def _auc_figures(auc: pl.DataFrame) -> list[str]:
+    """Window-level AUC-ROC and AUC-PR of every scorer, TTF 1 s and 3 s."""
+    rows = auc.filter((pl.col("level") == "window") & pl.col("ttf").is_in([1.0, 3.0]))
+    lines = []
+    for (protocol, scorer), group in rows.sort(by_protocol("scorer")).group_by(
+        ["protocol", "scorer"], maintain_order=True
+    ):
+        g = group.sort("ttf")
+        roc = " / ".join(f"{v:.2f}" for v in g["auc_roc"])
+        pr = " / ".join(f"{v:.2f}" for v in g["auc_pr"])
+        lines.append(f"{protocol}: {scorer} AUC-ROC {roc}, AUC-PR {pr} (TTF 1 s / 3 s)")
+    return lines
+
+
 def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
     """The benchmark study's figures (docs/results/README.md)."""
     summary, failures = _read(folder, "summary"), _read(folder, "failures")
     lines = _study_rows(summary, confidence) + _detected_per_set(failures, confidence)
-    lines += _comparison_figures(_read(folder, "comparisons"))
+    lines += _best_figures(summary) + _auc_figures(_read(folder, "auc"))
+    lines += _comparison_figures(_read(folder, "comparisons"), confidence)
+    lines += _intensity_figures(folder)
+    if (folder / "bench_scorers.parquet").is_file():
+        lines += _cost_figures(_read(folder, "bench_scorers"))
     return lines + _anomalous_alarm_figures(folder, confidence)
 
 
-def _comparison_figures(comparisons: pl.DataFrame, confidence: float = 0.95) -> list[str]:
-    """Mann-Whitney U over per-simulation F3, every run pooled, corrected protocol."""
-    rows = comparisons.filter(
-        (pl.col("benchmark") == "all")
-        & (pl.col("test") == "mann_whitney")
-        & (pl.col("protocol") == CORRECTED)
-        & (pl.col("confidence") == confidence)
+def _pair_of_methods() -> pl.Expr:
+    return pl.col("method_a").is_in(STUDY_METHODS) & pl.col("method_b").is_in(STUDY_METHODS)
+
+
+def _comparison_figures(comparisons: pl.DataFrame, confidence: float) -> list[str]:
+    """Mann-Whitney U over per-simulation F3 at ``confidence`` and the paired Wilcoxon at each
+    method's best confidence, every run pooled, both protocols, the paper's methods."""
+    rows = comparisons.filter((pl.col("benchmark") == "all") & _pair_of_methods())
+    mann_whitney = rows.filter(
+        (pl.col("test") == "mann_whitney") & (pl.col("confidence") == confidence)
     )
+    wilcoxon = rows.filter(pl.col("test") == "wilcoxon")
+    lines = []
+    for test, part, where in (
+        ("Mann-Whitney", mann_whitney, f"at confidence {confidence:g}"),
+        ("Wilcoxon", wilcoxon, "at their best confidence levels"),
+    ):
+        for r in part.sort(by_protocol("method_a", "method_b")).iter_rows(named=True):
+            p_value = "undefined" if r["p_value"] is None else f"{r['p_value']:.2g}"
+            lines.append(
+                f"{test}, {r['protocol']}: {r['method_a']} vs {r['method_b']} {where}:"
+                f" p = {p_value}, {r['effect_size']} effect"
+            )
+    return lines
+
+
+def _intensity_figures(folder: Path) -> list[str]:
+    """Per method, over the ramped runs: alarmed before the first failure, median intensities."""
+    from workbench.report import sections
+    from workbench.report import tables as rt
+
+    tables = {name: _read(folder, name) for name in ("frames", "windows", "thresholds")}
+    best = rt.best_confidence(_read(folder, "summary"))
+    rows = sections.intensity_rows(tables["frames"], tables["windows"], tables["thresholds"], best)
+    if rows.height == 0:
+        return []
     return [
-        f"{r['method_a']} vs {r['method_b']} at confidence {confidence:g}:"
-        f" p = {r['p_value']:.2g}, {r['effect_size']} effect"
-        for r in rows.sort("method_a", "method_b").iter_rows(named=True)
+        f"{r['method']}: {r['alarm_before_failure']} of {r['with_failure']} failing ramped runs"
+        f" alarmed before the first failure; median intensity at the first alarm"
+        f" {r['intensity_alarm_p50']:.2f}, at the first failure {r['intensity_failure_p50']:.2f}"
+        for r in sections.intensity_table(rows).iter_rows(named=True)
     ]
+
+
+def _cost_figures(bench: pl.DataFrame) -> list[str]:
+    """Median ms per frame at batch 1 and 64 and peak memory of each benchmarked case."""
+    lines = []
+    for (case,), group in bench.group_by(["case"], maintain_order=True):
+        ms = {r["batch"]: r["ms_per_frame"] for r in group.iter_rows(named=True)}
+        cells = ", ".join(f"{ms[b]:.1f} ms/frame at batch {b}" for b in sorted(ms))
+        lines.append(f"{case}: {cells}, peak RSS {group['peak_rss_mb'].max():.0f} MB")
+    return lines
 
 
 def _anomalous_alarm_figures(folder: Path, confidence: float) -> list[str]:
@@ -270,6 +348,21 @@ def failsafe_figures(folder: Path, arm: str) -> list[str]:
     return lines
 
 
+def failsafe_json_figures(path: Path) -> list[str]:
+    """One line of a ``study failsafe --json`` output's summary."""
+    s = json.loads(path.read_text())["summary"]
+    mode = s["mode"] + (f" {s['fallback']}" if s.get("fallback") else "")
+    per_km = s["nominal_interventions_per_km"]
+    return [
+        f"{mode}, {s['calibration_method']} {s['confidence']:g}: {s['prevented']} of"
+        f" {s['failures_without']} failures prevented, {s['caused']} caused,"
+        f" {s['nominal_interventions']} nominal interventions in {s['nominal_km']:.2f} km"
+        f" ({'-' if per_km is None else f'{per_km:.2f}'} per km), {s['stranded']} stranded,"
+        f" autonomy {s['autonomy_ratio_anomalous']:.2f} anomalous /"
+        f" {s['autonomy_ratio_nominal']:.2f} nominal"
+    ]
+
+
 def _normalised(text: str) -> str:
     return re.sub(r"\s+", " ", text.replace("`", "")).lower()
 
@@ -286,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--study", type=Path)
     parser.add_argument("--failsafe", type=Path)
     parser.add_argument("--failsafe-stop", type=Path)
+    parser.add_argument("--failsafe-json", type=Path, nargs="+", default=[])
     parser.add_argument("--check", type=Path, nargs="+", default=[])
     args = parser.parse_args(argv)
     lines: list[str] = []
@@ -297,6 +391,8 @@ def main(argv: list[str] | None = None) -> int:
         lines += failsafe_figures(args.failsafe, "slow")
     if args.failsafe_stop:
         lines += failsafe_figures(args.failsafe_stop, "stop")
+    for path in args.failsafe_json:
+        lines += failsafe_json_figures(path)
     print("\n".join(lines))
     missing = missing_from(lines, args.check) if args.check else []
     for line in missing:

@@ -7,6 +7,7 @@ that a change of the code that moves a quoted figure fails here.
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -71,14 +72,14 @@ def _study(tmp_path: Path) -> Path:
     parts = [
         make_frames(
             "nominal-a",
-            scores={"de5": nominal_scores(300), "so": nominal_scores(300, 2)},
+            scores={"de5": nominal_scores(300), "selforacle": nominal_scores(300, 2)},
             role="nominal",
         )
     ]
-    for name in ("xood-fog-1-a", "mood-fog-0.2", "mutant-x-a"):
-        scores = {"de5": rng.gamma(4, 1.0, 200), "so": rng.gamma(4, 0.5, 200)}
+    for name in ("ramp-fog-8ms-0m", "fixed-fog-0.5-lake", "grip-rain-1-10ms", "mutant-x-a"):
+        scores = {"de5": rng.gamma(4, 1.0, 200), "selforacle": rng.gamma(4, 0.5, 200)}
         parts.append(make_frames(name, scores=scores, onsets=[60, 150]))
-    config = EvaluationConfig(confidences=(0.95, 0.999))
+    config = EvaluationConfig(confidences=(0.95, 0.999), ttfs=(1.0, 2.0, 3.0))
     tables = run_protocols(pl.concat(parts), config, ("icst2024", "corrected"))
     write_results(tmp_path / "study", tables, {"command": "evaluate"})
     return tmp_path / "study"
@@ -90,11 +91,17 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     lines = script.study_figures(study)
     assert lines[0].startswith("| icst2024 | de5 | ") and lines[0].count("|") == 7
     assert [line.split(" — ")[0] for line in lines if " — " in line] == [
-        "extreme OOD 2",
-        "moderate OOD 2",
+        "ramped OOD 2",
+        "fixed moderate OOD 2",
+        "grip 2",
         "mutants 2",
     ]
-    assert any(line.startswith("de5 vs so at confidence 0.95: p = ") for line in lines)
+    assert any(line.startswith("corrected: de5 best F3 ") for line in lines)
+    assert any(line.startswith("icst2024: selforacle AUC-ROC ") for line in lines)
+    assert any(
+        line.startswith("Mann-Whitney, corrected: de5 vs selforacle at confidence 0.999: p = ")
+        for line in lines
+    )
     failsafe = tmp_path / "failsafe"
     failsafe.mkdir()
     pl.DataFrame(
@@ -114,6 +121,19 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
         " 0 s engaged, monitor latency 5.9 / 8.9 ms",
         "slow, anomalous: 2 runs, failures 10 without and 9 with, 1 prevented, 4 interventions,"
         " 412 s engaged, monitor latency 6.2 / 9.9 ms",
+    ]
+    study_json = tmp_path / "slow.json"
+    summary = {
+        "mode": "handover", "fallback": "expert", "calibration_method": "gamma",
+        "confidence": 0.999, "prevented": 3, "failures_without": 4, "caused": 0,
+        "nominal_interventions": 1, "nominal_km": 2.0, "nominal_interventions_per_km": 0.5,
+        "stranded": 0, "autonomy_ratio_anomalous": 0.25, "autonomy_ratio_nominal": 0.99,
+    }  # fmt: skip
+    study_json.write_text(json.dumps({"summary": summary, "runs": []}))
+    assert script.failsafe_json_figures(study_json) == [
+        "handover expert, gamma 0.999: 3 of 4 failures prevented, 0 caused, 1 nominal"
+        " interventions in 2.00 km (0.50 per km), 0 stranded, autonomy 0.25 anomalous / 0.99"
+        " nominal"
     ]
     text = tmp_path / "text.md"
     text.write_text(
