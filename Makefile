@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install lint bench mutation clean
+.PHONY: demo test install lint bench mutation study clean
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -33,6 +33,12 @@ bench: $(STAMP)
 # line printed is the score. MUTATION_ARGS: e.g. --resume, or mutant name globs.
 mutation: $(STAMP)
 	OMP_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE $(PY) scripts/mutation.py $(MUTATION_ARGS)
+
+# The benchmark study (docs/results/README.md): campaign v2 at the paper's settings, both
+# protocols, the fail-safe study; regenerates docs/results/ and resumes when run again.
+# STUDY_ARGS: e.g. --jobs 4, --only report.
+study: $(STAMP)
+	$(PY) scripts/benchmark_study.py $(STUDY_ARGS)
 
 clean:
 	rm -rf $(VENV) demo_out mutants

@@ -48,6 +48,9 @@ BLOCK_TIMEOUT_S = 300
 LINKED_FOLDERS = ("campaigns", "scripts", "bench")  # read by the commands, never written
 OUTPUT_OPTIONS = ("--out", "-o", "--save")
 HYPOTHETICAL = ("my_",)  # the files a how-to asks the reader to write (my_scorer.py)
+# what the commands write (git-ignored): present in a working checkout, never in a clone, so a
+# path under them is not a repository file either way
+OUTPUT_FOLDERS = ("out", "demo_out", "bench_out")
 _ROOT = typer.main.get_command(app)
 
 
@@ -207,7 +210,7 @@ def _repository_path(token: str) -> Path | None:
     if any(part.startswith(HYPOTHETICAL) for part in Path(token).parts):
         return None
     head = Path(token).parts[0] if Path(token).parts else ""
-    if head in ("..", ".venv") or not (REPO / head).exists():
+    if head in ("..", ".venv", *OUTPUT_FOLDERS) or not (REPO / head).exists():
         return None
     if "/" not in token and not (REPO / token).is_file():
         return None  # a plain word that happens to be a top-level name
