@@ -25,11 +25,13 @@ Stages (``--only STAGE`` runs one; ``--list`` prints them):
 7. ``evaluate``: every scorer, both protocols, every confidence level and TTF;
 8. ``cost``: ``workbench bench scorers`` for the study's scorers (RQ4; ms per frame at batch 1
    and 64, memory) into the results folder, where the report finds it;
-9. ``report``: ``workbench report`` into DOCS with the per-intensity view and the fail-safe
+9. ``paper``: ``workbench replicate icst2024`` on the paper's published traces (when
+   ``../shared/icst2024`` is there), for the paper's rows beside the study's;
+10. ``report``: ``workbench report`` into DOCS with the per-intensity view and the fail-safe
    table, and DOCS/tables.md (per set and condition; ``scripts/study_tables.py``);
-10. ``figures``: DOCS/figures.txt, every figure DOCS/README.md quotes, from the tables
+11. ``figures``: DOCS/figures.txt, every figure DOCS/README.md quotes, from the tables
     (``scripts/quoted_figures.py``), and the quoted ones the tables no longer give;
-11. ``study``: DOCS/study.json (:func:`study_record`).
+12. ``study``: DOCS/study.json (:func:`study_record`).
 
 Wall seconds of each stage are summed over the invocations that ran it (OUT/study/stages.json),
 so a resumed study reports what it cost in all.
@@ -155,6 +157,10 @@ class Layout:
         return self.failsafe / f"{arm.name}.json"
 
     @property
+    def paper(self) -> Path:
+        return self.study / "paper"
+
+    @property
     def stages(self) -> Path:
         return self.study / "stages.json"
 
@@ -277,6 +283,18 @@ def stage_cost(layout: Layout, jobs: int) -> None:
     run(["bench", "scorers", *cases, "--threads", str(jobs), "--out", layout.results, "--quiet"])
 
 
+# the score traces published with the paper, where the checkout has them (see README)
+PAPER_TRACES = ROOT.parent / "shared" / "icst2024"
+
+
+def stage_paper(layout: Layout, jobs: int) -> None:
+    """The paper's own models on its published traces, both protocols, beside the study."""
+    if not (PAPER_TRACES / "results").is_dir():
+        print(f"= {PAPER_TRACES} absent: the paper's rows are left out")
+        return
+    run(["replicate", "icst2024", PAPER_TRACES, "--out", layout.paper, "--no-report", "--quiet"])
+
+
 def stage_report(layout: Layout, jobs: int) -> None:
     studies = [a for arm in FAILSAFE_ARMS for a in ("--failsafe", layout.failsafe_json(arm))]
     run(["report", layout.results, "--out", layout.docs, *studies, "--quiet"])
@@ -295,6 +313,8 @@ def stage_figures(layout: Layout, jobs: int) -> None:
     studies = [str(layout.failsafe_json(arm)) for arm in FAILSAFE_ARMS]
     command = [sys.executable, str(ROOT / "scripts" / "quoted_figures.py"),
                "--study", str(layout.results), "--failsafe-json", *studies]  # fmt: skip
+    if (layout.paper / "run.json").exists():
+        command += ["--paper", str(layout.paper)]
     printed = subprocess.run(command, check=True, capture_output=True, text=True).stdout
     (layout.docs / "figures.txt").write_text(printed)
     readme = layout.docs / "README.md"
@@ -322,6 +342,7 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "failsafe": stage_failsafe,
     "evaluate": stage_evaluate,
     "cost": stage_cost,
+    "paper": stage_paper,
     "report": stage_report,
     "figures": stage_figures,
     "study": stage_study,

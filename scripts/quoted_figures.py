@@ -2,7 +2,8 @@
 
 Usage:
     .venv/bin/python scripts/quoted_figures.py [--replication DIR] [--study DIR]
-        [--failsafe DIR] [--failsafe-stop DIR] [--failsafe-json FILE ...] [--check FILE ...]
+        [--failsafe DIR] [--failsafe-stop DIR] [--failsafe-json FILE ...] [--paper DIR]
+        [--check FILE ...]
 
 Each option names a results folder and prints the figures quoted from it, one per line, in the
 words of the text:
@@ -14,6 +15,8 @@ words of the text:
   study"): its ``summary``, ``failures``, ``windows``, ``auc``, ``comparisons``, ``frames`` and
   ``bench_scorers`` tables;
 - ``--failsafe-json FILE ...``: outputs of ``study failsafe --json`` (one line each);
+- ``--paper``: ``workbench replicate icst2024 ../shared/icst2024 --out DIR``, the rows of the
+  paper's own models at confidence 0.999 set beside the study's (docs/results/README.md);
 - ``--failsafe`` / ``--failsafe-stop``: ``workbench study failsafe --out DIR`` with
   ``--failsafe slow`` / ``stop`` (their ``failsafe.parquet``).
 
@@ -348,6 +351,31 @@ def failsafe_figures(folder: Path, arm: str) -> list[str]:
     return lines
 
 
+def paper_figures(folder: Path, confidence: float = 0.999) -> list[str]:
+    """The paper's own traces (``replicate icst2024``), both protocols, at ``confidence``: one
+    table row per protocol, benchmark and model, precision / recall / F3 for each TTF and their
+    mean (micro), in the shape of the study's rows (docs/results/README.md)."""
+    summary = _read(folder, "summary").filter(
+        (pl.col("level") == "benchmark")
+        & (pl.col("averaging") == "micro")
+        & (pl.col("confidence") == confidence)
+    )
+    lines = []
+    keys = ["protocol", "benchmark", "model"]
+    order = summary.with_columns(
+        pl.col("model").map_elements(short_model, return_dtype=pl.String).alias("short")
+    ).sort(by_protocol("benchmark", "short"))
+    for (protocol, benchmark, model), group in order.group_by(keys, maintain_order=True):
+        cells = []
+        for ttf in [*sorted(group["ttf"].drop_nulls().to_list()), None]:
+            r = group.filter(pl.col("ttf").is_null() if ttf is None else pl.col("ttf") == ttf)
+            values = [r[m][0] for m in ("precision", "recall", "f3")]
+            cells.append(" / ".join("-" if v is None else f"{v * 100:.0f}" for v in values))
+        row = f"| {protocol} | {benchmark} | {short_model(model)} | " + " | ".join(cells) + " |"
+        lines.append(row)
+    return lines
+
+
 def failsafe_json_figures(path: Path) -> list[str]:
     """One line of a ``study failsafe --json`` output's summary."""
     s = json.loads(path.read_text())["summary"]
@@ -380,6 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--failsafe", type=Path)
     parser.add_argument("--failsafe-stop", type=Path)
     parser.add_argument("--failsafe-json", type=Path, nargs="+", default=[])
+    parser.add_argument("--paper", type=Path)
     parser.add_argument("--check", type=Path, nargs="+", default=[])
     args = parser.parse_args(argv)
     lines: list[str] = []
@@ -391,6 +420,8 @@ def main(argv: list[str] | None = None) -> int:
         lines += failsafe_figures(args.failsafe, "slow")
     if args.failsafe_stop:
         lines += failsafe_figures(args.failsafe_stop, "stop")
+    if args.paper:
+        lines += paper_figures(args.paper)
     for path in args.failsafe_json:
         lines += failsafe_json_figures(path)
     print("\n".join(lines))

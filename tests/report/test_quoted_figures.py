@@ -143,3 +143,15 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     code = script.main(["--failsafe", str(failsafe), "--check", str(text)])
     err = capsys.readouterr().err
     assert code == 1 and "slow, anomalous" in err and "slow, nominal" not in err
+
+
+@pytest.mark.slow
+def test_the_papers_rows_come_from_its_traces(replication):
+    out, _ = replication
+    lines = _script().paper_figures(out)
+    # 6 models x 3 benchmarks x 2 protocols, the faithful protocol first
+    assert len(lines) == 36
+    assert lines[0].startswith("| icst2024 | icse20 | DE_10 | ")
+    de5_ood = [line for line in lines if line.startswith("| icst2024 | ood | DE_5 | ")]
+    # the published DE_5 detects every detectable moderate-OOD failure 1 s ahead
+    assert de5_ood and de5_ood[0].split(" | ")[3] == "100 / 100 / 100"
