@@ -201,39 +201,43 @@ STUDY_SETS = (
 STUDY_METHODS = ("de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad")
 
 
+def _row(*cells: object) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
 def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
+    """Rows: per set, the detectable failures at TTF 1 s and those each scorer detects."""
     rows = failures.filter(
         (pl.col("protocol") == CORRECTED)
         & (pl.col("confidence") == confidence)
         & (pl.col("ttf") == 1.0)
         & (pl.col("outcome") != "undetectable")
     )
-    lines = []
+    scorers = sorted(rows["scorer"].unique().to_list())
+    lines = [_row("set", "detectable", *scorers), "|---" * (len(scorers) + 2) + "|"]
     for prefix, name in STUDY_SETS:
         part = rows.filter(pl.col("simulation").str.starts_with(prefix))
-        per = part.group_by("scorer").agg((pl.col("outcome") == "detected").sum()).sort("scorer")
-        detectable = (
-            part.filter(pl.col("scorer") == part["scorer"].min()).height if part.height else 0
+        found = dict(
+            part.group_by("scorer").agg((pl.col("outcome") == "detected").sum()).iter_rows()
         )
-        found = ", ".join(f"{s} {n}" for s, n in per.iter_rows())
-        lines.append(f"{name} {detectable} — {found}")
+        detectable = part.filter(pl.col("scorer") == scorers[0]).height if scorers else 0
+        lines.append(_row(name, detectable, *[found.get(s, 0) for s in scorers]))
     return lines
 
 
 def _best_figures(summary: pl.DataFrame) -> list[str]:
-    """Each scorer's best confidence level (highest F3, every run pooled, mean over TTF)."""
+    """Rows: each scorer's best confidence level (highest F3, every run pooled, mean over TTF)."""
     from workbench.evaluation.headlines import best_confidence
 
     best = best_confidence(summary, ["protocol", "scorer"], averaging="micro")
     return [
-        f"{r['protocol']}: {r['scorer']} best F3 {r['f3'] * 100:.0f} % at confidence"
-        f" {r['confidence']:g}"
+        _row(r["protocol"], r["scorer"], f"{r['confidence']:g}", f"{r['f3'] * 100:.0f}")
         for r in best.sort(by_protocol("scorer")).iter_rows(named=True)
     ]
 
 
 def _auc_figures(auc: pl.DataFrame) -> list[str]:
-    """Window-level AUC-ROC and AUC-PR of every scorer, TTF 1 s and 3 s."""
+    """Rows: window-level AUC-ROC and AUC-PR of every scorer at TTF 1 s and 3 s."""
     rows = auc.filter((pl.col("level") == "window") & pl.col("ttf").is_in([1.0, 3.0]))
     lines = []
     for (protocol, scorer), group in rows.sort(by_protocol("scorer")).group_by(
@@ -242,12 +246,12 @@ def _auc_figures(auc: pl.DataFrame) -> list[str]:
         g = group.sort("ttf")
         roc = " / ".join(f"{v:.2f}" for v in g["auc_roc"])
         pr = " / ".join(f"{v:.2f}" for v in g["auc_pr"])
-        lines.append(f"{protocol}: {scorer} AUC-ROC {roc}, AUC-PR {pr} (TTF 1 s / 3 s)")
+        lines.append(_row(protocol, scorer, roc, pr))
     return lines
 
 
 def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
-    """The benchmark study's figures (docs/results/README.md)."""
+    """The benchmark study's figures (docs/results/README.md), as Markdown table rows."""
     summary, failures = _read(folder, "summary"), _read(folder, "failures")
     lines = _study_rows(summary, confidence) + _detected_per_set(failures, confidence)
     lines += _best_figures(summary) + _auc_figures(_read(folder, "auc"))
@@ -263,29 +267,28 @@ def _pair_of_methods() -> pl.Expr:
 
 
 def _comparison_figures(comparisons: pl.DataFrame, confidence: float) -> list[str]:
-    """Mann-Whitney U over per-simulation F3 at ``confidence`` and the paired Wilcoxon at each
-    method's best confidence, every run pooled, both protocols, the paper's methods."""
+    """Rows: Mann-Whitney U over per-simulation F3 at ``confidence`` and the paired Wilcoxon at
+    each method's best confidence, every run pooled, both protocols, the paper's methods."""
     rows = comparisons.filter((pl.col("benchmark") == "all") & _pair_of_methods())
     mann_whitney = rows.filter(
         (pl.col("test") == "mann_whitney") & (pl.col("confidence") == confidence)
     )
     wilcoxon = rows.filter(pl.col("test") == "wilcoxon")
     lines = []
-    for test, part, where in (
-        ("Mann-Whitney", mann_whitney, f"at confidence {confidence:g}"),
-        ("Wilcoxon", wilcoxon, "at their best confidence levels"),
-    ):
+    for test, part in ((f"Mann-Whitney {confidence:g}", mann_whitney), ("Wilcoxon", wilcoxon)):
         for r in part.sort(by_protocol("method_a", "method_b")).iter_rows(named=True):
             p_value = "undefined" if r["p_value"] is None else f"{r['p_value']:.2g}"
-            lines.append(
-                f"{test}, {r['protocol']}: {r['method_a']} vs {r['method_b']} {where}:"
-                f" p = {p_value}, {r['effect_size']} effect"
+            pair = f"{r['method_a']} vs {r['method_b']}"
+            f3 = " vs ".join(
+                "-" if v is None else f"{v * 100:.0f}" for v in (r["mean_f3_a"], r["mean_f3_b"])
             )
+            lines.append(_row(test, r["protocol"], pair, f3, p_value, r["effect_size"]))
     return lines
 
 
 def _intensity_figures(folder: Path) -> list[str]:
-    """Per method, over the ramped runs: alarmed before the first failure, median intensities."""
+    """Rows per method, over the ramped runs: alarmed before the first failure, median
+    intensities at the first alarm and failure."""
     from workbench.report import sections
     from workbench.report import tables as rt
 
@@ -295,25 +298,29 @@ def _intensity_figures(folder: Path) -> list[str]:
     if rows.height == 0:
         return []
     return [
-        f"{r['method']}: {r['alarm_before_failure']} of {r['with_failure']} failing ramped runs"
-        f" alarmed before the first failure; median intensity at the first alarm"
-        f" {r['intensity_alarm_p50']:.2f}, at the first failure {r['intensity_failure_p50']:.2f}"
+        _row(
+            r["method"],
+            f"{r['alarm_before_failure']} of {r['with_failure']}",
+            f"{r['intensity_alarm_p50']:.2f}",
+            f"{r['intensity_failure_p50']:.2f}",
+            f"{r['lead_s_p50']:.1f}",
+        )
         for r in sections.intensity_table(rows).iter_rows(named=True)
     ]
 
 
 def _cost_figures(bench: pl.DataFrame) -> list[str]:
-    """Median ms per frame at batch 1 and 64 and peak memory of each benchmarked case."""
+    """Rows: median ms per frame at batch 1 and 64, and peak memory, of each benchmarked case."""
     lines = []
     for (case,), group in bench.group_by(["case"], maintain_order=True):
         ms = {r["batch"]: r["ms_per_frame"] for r in group.iter_rows(named=True)}
-        cells = ", ".join(f"{ms[b]:.1f} ms/frame at batch {b}" for b in sorted(ms))
-        lines.append(f"{case}: {cells}, peak RSS {group['peak_rss_mb'].max():.0f} MB")
+        cells = [f"{ms[b]:.1f}" for b in sorted(ms)]
+        lines.append(_row(case, *cells, f"{group['peak_rss_mb'].max():.0f}"))
     return lines
 
 
 def _anomalous_alarm_figures(folder: Path, confidence: float) -> list[str]:
-    """Windows of the anomalous runs, away from failures, in which a scorer alarms."""
+    """Rows: windows of the anomalous runs, away from failures, in which a scorer alarms."""
     windows = _read(folder, "windows").filter(
         pl.col("eligible") & (pl.col("protocol") == CORRECTED)
     )
@@ -326,14 +333,11 @@ def _anomalous_alarm_figures(folder: Path, confidence: float) -> list[str]:
         )
         .filter(pl.col("value") > pl.col("threshold"))
         .group_by("scorer")
-        .len()
-        .sort("scorer")
+        .agg(pl.len().alias("alarms"))
     )
-    return [
-        f"{n} windows of the anomalous runs in which {scorer} alarms outside the 3 s before a"
-        " failure"
-        for scorer, n in alarms.iter_rows()
-    ]
+    totals = windows.group_by("scorer").agg(pl.len().alias("windows"))
+    table = totals.join(alarms, on="scorer", how="left").fill_null(0).sort("scorer")
+    return [_row(scorer, n, total) for scorer, total, n in table.iter_rows()]
 
 
 def failsafe_figures(folder: Path, arm: str) -> list[str]:
@@ -377,18 +381,10 @@ def paper_figures(folder: Path, confidence: float = 0.999) -> list[str]:
 
 
 def failsafe_json_figures(path: Path) -> list[str]:
-    """One line of a ``study failsafe --json`` output's summary."""
-    s = json.loads(path.read_text())["summary"]
-    mode = s["mode"] + (f" {s['fallback']}" if s.get("fallback") else "")
-    per_km = s["nominal_interventions_per_km"]
-    return [
-        f"{mode}, {s['calibration_method']} {s['confidence']:g}: {s['prevented']} of"
-        f" {s['failures_without']} failures prevented, {s['caused']} caused,"
-        f" {s['nominal_interventions']} nominal interventions in {s['nominal_km']:.2f} km"
-        f" ({'-' if per_km is None else f'{per_km:.2f}'} per km), {s['stranded']} stranded,"
-        f" autonomy {s['autonomy_ratio_anomalous']:.2f} anomalous /"
-        f" {s['autonomy_ratio_nominal']:.2f} nominal"
-    ]
+    """The row of a ``study failsafe --json`` output in the report's fail-safe table."""
+    from workbench.report.sections import failsafe_cells
+
+    return [_row(*failsafe_cells(json.loads(path.read_text())["summary"]))]
 
 
 def _normalised(text: str) -> str:

@@ -90,18 +90,16 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     study = _study(tmp_path)
     lines = script.study_figures(study)
     assert lines[0].startswith("| icst2024 | de5 | ") and lines[0].count("|") == 7
-    assert [line.split(" — ")[0] for line in lines if " — " in line] == [
-        "ramped OOD 2",
-        "fixed moderate OOD 2",
-        "grip 2",
-        "mutants 2",
-    ]
-    assert any(line.startswith("corrected: de5 best F3 ") for line in lines)
-    assert any(line.startswith("icst2024: selforacle AUC-ROC ") for line in lines)
-    assert any(
-        line.startswith("Mann-Whitney, corrected: de5 vs selforacle at confidence 0.999: p = ")
-        for line in lines
-    )
+    sets = [line.split(" | ")[0].lstrip("| ") for line in lines if " OOD | " in line]
+    assert sets == ["ramped OOD", "fixed moderate OOD"]
+    assert "| set | detectable | de5 | selforacle |" in lines
+    # each set's row: detectable failures and, per scorer, those detected
+    grip = next(line for line in lines if line.startswith("| grip | "))
+    detectable, *found = (int(c) for c in grip.strip("| ").split(" | ")[1:])
+    assert detectable == 2 and all(0 <= n <= detectable for n in found)
+    assert any(line.startswith("| corrected | de5 | ") and line.count("|") == 5 for line in lines)
+    mann_whitney = [line for line in lines if line.startswith("| Mann-Whitney 0.999 | corrected")]
+    assert mann_whitney and " | de5 vs selforacle | " in mann_whitney[0]
     failsafe = tmp_path / "failsafe"
     failsafe.mkdir()
     pl.DataFrame(
@@ -125,15 +123,18 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     study_json = tmp_path / "slow.json"
     summary = {
         "mode": "handover", "fallback": "expert", "calibration_method": "gamma",
-        "confidence": 0.999, "prevented": 3, "failures_without": 4, "caused": 0,
-        "nominal_interventions": 1, "nominal_km": 2.0, "nominal_interventions_per_km": 0.5,
-        "stranded": 0, "autonomy_ratio_anomalous": 0.25, "autonomy_ratio_nominal": 0.99,
+        "confidence": 0.999, "prevented": 3, "failures_without": 4, "failures_with": 1,
+        "caused": 0, "prevented_fraction": 0.75, "nominal_interventions": 1, "nominal_km": 2.0,
+        "nominal_interventions_per_km": 0.5, "stranded": 0, "autonomy_ratio_anomalous": 0.25,
+        "autonomy_ratio_nominal": 0.99, "alpha": 0.001, "held_out_nominal_windows": 100,
+        "nominal_false_alarm_rate": 0.01,
+        "lead_time_s": {"p10": 1.0, "p50": 2.0, "p90": 3.0, "unwarned": 0},
+        "time_to_safe_s": {"p50": 1.0, "max": 2.0},
     }  # fmt: skip
     study_json.write_text(json.dumps({"summary": summary, "runs": []}))
     assert script.failsafe_json_figures(study_json) == [
-        "handover expert, gamma 0.999: 3 of 4 failures prevented, 0 caused, 1 nominal"
-        " interventions in 2.00 km (0.50 per km), 0 stranded, autonomy 0.25 anomalous / 0.99"
-        " nominal"
+        "| handover expert | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 2.00 | 1 (0.50) | 0.25 | 0.99"
+        " | 0 | 1.0/2.0/3.0 (0) | 1.0/2.0 | 0.0100 (100) vs 0.001 |"
     ]
     text = tmp_path / "text.md"
     text.write_text(
