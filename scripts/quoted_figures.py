@@ -201,6 +201,11 @@ STUDY_SETS = (
 STUDY_METHODS = ("de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad")
 
 
+def _num(value: float | None, digits: int) -> str:
+    """``value`` with ``digits`` decimals; ``-`` when undefined (a method that never alarms)."""
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
 def _row(*cells: object) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
@@ -301,9 +306,9 @@ def _intensity_figures(folder: Path) -> list[str]:
         _row(
             r["method"],
             f"{r['alarm_before_failure']} of {r['with_failure']}",
-            f"{r['intensity_alarm_p50']:.2f}",
-            f"{r['intensity_failure_p50']:.2f}",
-            f"{r['lead_s_p50']:.1f}",
+            _num(r["intensity_alarm_p50"], 2),
+            _num(r["intensity_failure_p50"], 2),
+            _num(r["lead_s_p50"], 1),
         )
         for r in sections.intensity_table(rows).iter_rows(named=True)
     ]
