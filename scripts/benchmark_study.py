@@ -299,8 +299,7 @@ def stage_report(layout: Layout, jobs: int) -> None:
     studies = [a for arm in FAILSAFE_ARMS for a in ("--failsafe", layout.failsafe_json(arm))]
     run(["report", layout.results, "--out", layout.docs, *studies, "--quiet"])
     tables = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "study_tables.py"), str(layout.results),
-         "--campaign", str(layout.campaign)],
+        [sys.executable, str(ROOT / "scripts" / "study_tables.py"), str(layout.results)],
         check=True, capture_output=True, text=True,
     ).stdout  # fmt: skip
     (layout.docs / "tables.md").write_text(tables)

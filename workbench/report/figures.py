@@ -136,5 +136,6 @@ def intensity_figure(rows: pl.DataFrame) -> bytes:
     ax.set_xlabel("intensity at the first failure (1.05: none)")
     ax.set_ylabel("intensity at the first alarm (1.05: none)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    # outside the axes: the runs without a failure sit at the right edge
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return _png(fig)
