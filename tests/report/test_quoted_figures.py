@@ -156,3 +156,12 @@ def test_the_papers_rows_come_from_its_traces(replication):
     de5_ood = [line for line in lines if line.startswith("| icst2024 | ood | DE_5 | ")]
     # the published DE_5 detects every detectable moderate-OOD failure 1 s ahead
     assert de5_ood and de5_ood[0].split(" | ")[3] == "100 / 100 / 100"
+
+
+def test_the_study_readme_quotes_every_figure_the_study_printed():
+    """docs/results/figures.txt is what the study's tables gave (scripts/benchmark_study.py
+    writes it); every line of it must stand in docs/results/README.md."""
+    results = ROOT / "docs" / "results"
+    lines = (results / "figures.txt").read_text().splitlines()
+    assert len(lines) > 100
+    assert _script().missing_from(lines, [results / "README.md"]) == []
