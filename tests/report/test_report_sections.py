@@ -10,6 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
+from tests.report.test_report import _frames as plain_frames
 from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.summary import micro_by
@@ -24,21 +25,10 @@ ALARM_FROM, ONSET = 60, 90  # the ramped run's score jumps at frame 60; it leave
 
 
 def _frames(name, score, role, condition, intensity, onsets=()):
-    n = len(score)
-    off = np.zeros(n, dtype=bool)
-    off[list(onsets)] = True
-    return pl.DataFrame(
-        {
-            "simulation": [name] * n,
-            "benchmark": ["b"] * n,
-            "role": [role] * n,
-            "frame": np.arange(n),
-            "t_ns": (np.arange(n) * 1e9 / FPS).astype(np.int64),
-            "off_track": off,
-            "condition": [condition] * n,
-            "condition_intensity": np.asarray(intensity, dtype=np.float64),
-            "score:x": score,
-        }
+    """test_report's frames with a logged condition and its intensity per frame."""
+    return plain_frames(name, {"x": score}, role=role, onsets=onsets, fps=FPS).with_columns(
+        pl.lit(condition).alias("condition"),
+        pl.Series("condition_intensity", np.asarray(intensity, dtype=np.float64)),
     )
 
 

@@ -94,6 +94,18 @@ def _alarm_windows(
     )
 
 
+def _state_at(rows: pl.DataFrame, level: pl.DataFrame, event: str) -> pl.DataFrame:
+    """``rows`` with the intensity and time of the frame in ``<event>_frame``, as
+    ``<event>_intensity`` and ``<event>_t_ns`` (null where the event did not happen)."""
+    state = level.select(
+        "simulation",
+        pl.col("frame").alias(f"{event}_frame"),
+        pl.col("condition_intensity").alias(f"{event}_intensity"),
+        pl.col("t_ns").alias(f"{event}_t_ns"),
+    )
+    return rows.join(state, on=["simulation", f"{event}_frame"], how="left")
+
+
 def intensity_rows(
     frames: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame
 ) -> pl.DataFrame:
@@ -102,7 +114,7 @@ def intensity_rows(
     method's threshold, default protocol, best confidence), and the lead (s) of that alarm."""
     if "condition_intensity" not in frames.columns:
         return pl.DataFrame()
-    level = frames.select("simulation", "frame", "t_ns", "condition", "condition_intensity")
+    level = frames.select("simulation", "frame", "t_ns", "condition_intensity")
     ramped = (
         frames.filter(pl.col("role") == "anomalous")
         .group_by("simulation")
@@ -130,39 +142,15 @@ def intensity_rows(
         .agg(pl.col("last_frame").min().alias("alarm_frame"))
     )
     methods = rt.with_method(windows).select("method").unique()
-    at = level.rename({"frame": "at"})
     rows = (
         ramped.join(methods, how="cross")
         .join(first_failure, on="simulation", how="left")
         .join(first_alarm, on=["simulation", "method"], how="left")
-        .join(
-            at.select(
-                "simulation",
-                "at",
-                "condition",
-                pl.col("condition_intensity").alias("failure_intensity"),
-                pl.col("t_ns").alias("failure_t_ns"),
-            ),
-            left_on=["simulation", "failure_frame"],
-            right_on=["simulation", "at"],
-            how="left",
-        )
-        .join(
-            at.select(
-                "simulation",
-                "at",
-                pl.col("condition_intensity").alias("alarm_intensity"),
-                pl.col("t_ns").alias("alarm_t_ns"),
-            ),
-            left_on=["simulation", "alarm_frame"],
-            right_on=["simulation", "at"],
-            how="left",
-        )
     )
+    rows = _state_at(_state_at(rows, level, "failure"), level, "alarm")
     conditions = simulation_conditions(frames)
     return (
-        rows.drop("condition")
-        .join(conditions, on="simulation")
+        rows.join(conditions, on="simulation")
         .with_columns(((pl.col("failure_t_ns") - pl.col("alarm_t_ns")) / 1e9).alias("lead_s"))
         .select(
             "simulation",
