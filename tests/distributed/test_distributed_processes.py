@@ -70,3 +70,35 @@ def test_an_error_raised_in_a_worker_comes_back_with_its_message():
     # be rebuilt from its pickle: it comes back as its base class with the same message
     with pytest.raises(LogFormatError, match=r"x\.mcap: no messages on topic '/camera/front'"):
         executor.map(_fails_like_a_log_without_camera, [("x.mcap",)], [1])
+
+
+class _InterruptedExecutor:
+    """A distributed executor (every task at once) that is interrupted after ``tasks`` tasks."""
+
+    name = "interrupted"
+
+    def __init__(self, tasks: int) -> None:
+        self.tasks = tasks
+
+    def map(self, fn, tasks, weights, advance=None, on_result=None):  # noqa: ANN001
+        for i, args in enumerate(tasks[: self.tasks]):
+            on_result(i, fn(*args, progress=None))
+        raise KeyboardInterrupt
+
+
+def test_an_interrupted_distributed_run_keeps_the_logs_it_finished(tmp_path, monkeypatch):
+    import workbench.distributed as distributed
+
+    specs = tiny_specs(write_models(tmp_path / "models"))
+    chosen = [specs["deep_ensemble"], specs["mc_dropout"]]
+    logs = _logs(tmp_path / "in", n=2)
+    out = tmp_path / "out"
+    # the first log's two tasks and one of the second's finish, then the run is interrupted
+    monkeypatch.setattr(distributed, "make_executor", lambda *a: _InterruptedExecutor(3))
+    with pytest.raises(KeyboardInterrupt):
+        score_logs(logs, chosen, ScoreOptions(out_dir=out, executor="processes"))
+    assert (out / "s0.mcap").exists() and not (out / "s1.mcap").exists()
+    monkeypatch.undo()
+    again = score_logs(logs, chosen, ScoreOptions(out_dir=out))
+    assert again[0].computed == [] and again[0].skipped == ["de3", "mcd_s4"]
+    assert again[1].computed == ["de3", "mcd_s4"]

@@ -27,6 +27,7 @@ from workbench.errors import UsageError, WorkbenchError
 
 EXECUTORS = ("local", "processes", "ray")
 Advance = Callable[[int], None]
+OnResult = Callable[[int, Any], None]
 
 
 class Executor(Protocol):
@@ -40,9 +41,12 @@ class Executor(Protocol):
         tasks: Sequence[tuple[Any, ...]],
         weights: Sequence[int],
         advance: Advance | None = None,
+        on_result: OnResult | None = None,
     ) -> list[Any]:
         """Results in task order. ``weights[i]`` is task i's share of the progress total (its
-        frames); ``advance(n)`` is called as the work is done."""
+        frames); ``advance(n)`` is called as the work is done; ``on_result(i, result)`` as
+        each task finishes, in this process (so that what is finished can be written before
+        the rest is done: an interrupted run keeps it)."""
         ...
 
 
@@ -57,8 +61,10 @@ class LocalExecutor:
         tasks: Sequence[tuple[Any, ...]],
         weights: Sequence[int],
         advance: Advance | None = None,
+        on_result: OnResult | None = None,
     ) -> list[Any]:
-        return [fn(*args, progress=advance) for args in tasks]
+        finished = ((i, fn(*args, progress=advance)) for i, args in enumerate(tasks))
+        return _in_task_order(finished, weights, None, on_result)
 
 
 class ProcessExecutor:
@@ -82,6 +88,7 @@ class ProcessExecutor:
         tasks: Sequence[tuple[Any, ...]],
         weights: Sequence[int],
         advance: Advance | None = None,
+        on_result: OnResult | None = None,
     ) -> list[Any]:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -93,7 +100,7 @@ class ProcessExecutor:
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_one_thread) as pool:
             futures = {pool.submit(_call_in_worker, fn, args): i for i, args in enumerate(tasks)}
             finished = ((futures[f], f.result()) for f in as_completed(futures))
-            return _in_task_order(finished, weights, advance)
+            return _in_task_order(finished, weights, advance, on_result)
 
 
 def _one_thread() -> None:
@@ -167,13 +174,14 @@ class RayExecutor:
         tasks: Sequence[tuple[Any, ...]],
         weights: Sequence[int],
         advance: Advance | None = None,
+        on_result: OnResult | None = None,
     ) -> list[Any]:
         if not tasks:
             return []
         ray = self._ray()
         remote = ray.remote(num_cpus=self.num_cpus, max_retries=0)(_call_without_progress)
         refs = [remote.remote(fn, args) for args in tasks]
-        return _in_task_order(_ray_finished(ray, refs), weights, advance)
+        return _in_task_order(_ray_finished(ray, refs), weights, advance, on_result)
 
 
 def _ray_finished(ray: Any, refs: list[Any]) -> Iterator[tuple[int, Any]]:
@@ -194,15 +202,20 @@ def _ray_finished(ray: Any, refs: list[Any]) -> Iterator[tuple[int, Any]]:
 
 
 def _in_task_order(
-    finished: Iterable[tuple[int, Any]], weights: Sequence[int], advance: Advance | None
+    finished: Iterable[tuple[int, Any]],
+    weights: Sequence[int],
+    advance: Advance | None,
+    on_result: OnResult | None = None,
 ) -> list[Any]:
     """Results of tasks that finish in any order, put back in task order; ``advance`` gets each
-    task's weight as it finishes."""
+    task's weight and ``on_result`` its index and result as it finishes."""
     results: list[Any] = [None] * len(weights)
     for i, value in finished:
         results[i] = value
         if advance is not None:
             advance(int(weights[i]))
+        if on_result is not None:
+            on_result(i, value)
     return results
 
 

@@ -353,38 +353,65 @@ def score_logs(
     hashes = {spec.label: model_hashes(spec, options.root) for spec in specs}
     plans = [_plan(source, specs, hashes, options) for source in sources]
 
-    def tasks_of(group: list[_Plan]) -> list[tuple[Any, ...]]:
-        root = None if options.root is None else str(options.root)
-        return [
-            (str(p.source), spec, options.batch_size, root, p.source_sha256)
-            for p in group
-            for spec in p.compute
-        ]
-
-    # In-process, each log's output is written as soon as its scorers are done, so an
-    # interrupted run keeps (and a rerun skips) the logs finished so far; a distributed
-    # executor gets every task at once to run them side by side.
-    groups = [[plan] for plan in plans] if executor.name == "local" else [plans]
+    # Each log's output is written as soon as its last scorer is done, whichever executor runs
+    # it, so an interrupted run keeps (and a rerun skips) the logs finished so far. A
+    # distributed executor gets every task at once to run them side by side; in-process, one
+    # log's tasks at a time, so that only one log's results (attention maps) are held.
+    indexes = list(range(len(plans)))
+    groups = [[k] for k in indexes] if executor.name == "local" else [indexes]
     total = sum(plan.n_frames * len(plan.compute) for plan in plans)
-    results = []
+    results: dict[int, LogScoreResult] = {}
     with progress_bar(total, f"score ({executor.name})", quiet=quiet or total == 0) as advance:
         for group in groups:
-            weights = [plan.n_frames for plan in group for _spec in plan.compute]
-            runs = executor.map(run_scorer, tasks_of(group), weights, advance)
-            index = 0
-            for plan in group:
-                mine = runs[index : index + len(plan.compute)]
-                index += len(plan.compute)
-                kept = write_output(plan, mine, options.scores_only) if mine else plan.kept
-                results.append(
-                    LogScoreResult(
-                        source=plan.source,
-                        output=plan.output,
-                        n_frames=plan.n_frames,
-                        computed=[lab for run in mine for lab in run.spec.output_labels().values()],
-                        kept=[label for label in kept if label not in plan.skipped],
-                        skipped=plan.skipped,
-                        seconds=time.perf_counter() - started,
-                    )
-                )
-    return results
+            _score_group(
+                [plans[k] for k in group], group, executor, options, advance, started, results
+            )
+    return [results[k] for k in indexes]
+
+
+def _score_group(
+    group: list[_Plan],
+    indexes: list[int],
+    executor: Any,
+    options: ScoreOptions,
+    advance: Any,
+    started: float,
+    results: dict[int, LogScoreResult],
+) -> None:
+    """Run the tasks of ``group``; write each log's output when its last task finishes and
+    put its :class:`LogScoreResult` into ``results`` under the plan's index (``indexes``)."""
+    root = None if options.root is None else str(options.root)
+    tasks = [
+        (str(p.source), spec, options.batch_size, root, p.source_sha256)
+        for p in group
+        for spec in p.compute
+    ]
+    owner = [k for k, plan in enumerate(group) for _spec in plan.compute]
+    left = [len(plan.compute) for plan in group]
+    finished: dict[int, Any] = {}
+
+    def done(k: int, runs: list[Any], kept: list[str]) -> None:
+        plan = group[k]
+        results[indexes[k]] = LogScoreResult(
+            source=plan.source,
+            output=plan.output,
+            n_frames=plan.n_frames,
+            computed=[lab for run in runs for lab in run.spec.output_labels().values()],
+            kept=[label for label in kept if label not in plan.skipped],
+            skipped=plan.skipped,
+            seconds=time.perf_counter() - started,
+        )
+
+    def write_when_complete(i: int, run: Any) -> None:
+        finished[i] = run
+        k = owner[i]
+        left[k] -= 1
+        if left[k] == 0:
+            mine = [finished.pop(j) for j in range(len(tasks)) if owner[j] == k]
+            done(k, mine, write_output(group[k], mine, options.scores_only))
+
+    for k, plan in enumerate(group):
+        if not plan.compute:
+            done(k, [], plan.kept)
+    weights = [group[k].n_frames for k in owner]
+    executor.map(run_scorer, tasks, weights, advance, on_result=write_when_complete)
