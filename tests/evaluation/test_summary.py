@@ -208,3 +208,30 @@ def test_summary_is_ordered_by_scorer_level_averaging_benchmark_simulation_confi
     assert summary.filter(pl.col("level") == "simulation")["simulation"].unique(
         maintain_order=True
     ).to_list() == ["z1", "z2", "a1"]
+
+
+def test_micro_by_pools_a_group_of_runs_across_benchmarks_by_hand(summary):
+    """x1 and y1 in one group: their counts add, and each benchmark's nominal windows count
+    once (30 + 30 TN); x2 alone keeps its benchmark's 30 nominal TN. The mean over TTF is the
+    mean of the TTF rows."""
+    from workbench.evaluation.protocols import get_protocol
+    from workbench.evaluation.summary import micro_by
+
+    per_sim = summary.filter(pl.col("level") == "simulation").with_columns(
+        pl.col("simulation").replace_strict({"x1": "g", "y1": "g", "x2": "h"}).alias("group")
+    )
+    rows = micro_by(per_sim, "group", get_protocol("corrected"))
+    assert rows.height == 6  # 2 groups x (2 TTFs + their mean)
+    g1 = rows.filter(where(group="g", ttf=1.0)).row(0, named=True)
+    # TTF 1: x1 TP 1 FN 1 FP 1 TN 11, y1 TP 1 TN 6, nominal TN 30 (x) + 30 (y)
+    assert (g1["tp"], g1["fn"], g1["fp"], g1["tn"], g1["n_simulations"]) == (2, 1, 1, 77, 2)
+    assert g1["precision"] == pytest.approx(2 / 3) and g1["recall"] == pytest.approx(2 / 3)
+    assert g1["f3"] == pytest.approx(2 / 3) and g1["fpr"] == pytest.approx(1 / 78)
+    g2 = rows.filter(where(group="g", ttf=2.0)).row(0, named=True)
+    # TTF 2: x1's failures both missed, y1's detected
+    assert (g2["tp"], g2["fn"], g2["fp"], g2["tn"]) == (1, 2, 1, 77)
+    mean = rows.filter(where(group="g", ttf=None)).row(0, named=True)
+    assert mean["f3"] == pytest.approx((2 / 3 + 1 / (1 + 0.1 + 1.8)) / 2)
+    h = rows.filter(where(group="h", ttf=1.0)).row(0, named=True)
+    assert (h["tp"], h["fn"], h["fp"], h["tn"]) == (0, 0, 0, 40)
+    assert h["recall"] is None and h["fpr"] == 0.0
