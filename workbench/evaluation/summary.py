@@ -264,9 +264,10 @@ def micro_by(per_simulation: pl.DataFrame, by: str, protocol: Protocol) -> pl.Da
     are, each benchmark's nominal windows counted once per threshold."""
     rows = per_simulation.filter(pl.col("ttf").is_not_null())
     keys = ["scorer", "confidence", by]
-    # the simulations of one benchmark hold the same nominal counts (one threshold): take one
+    # the simulations of one benchmark hold the same nominal counts (one threshold): any one
+    # will do, so which one `unique` keeps is not a decision
     nominal = (
-        rows.unique(subset=[*keys, "benchmark"], keep="first")
+        rows.unique(subset=[*keys, "benchmark"], keep="first")  # pragma: no mutate
         .group_by(keys)
         .agg(pl.col("fp_nominal", "tn_nominal").sum())
     )
