@@ -40,7 +40,6 @@ so a resumed study reports what it cost in all.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import subprocess
@@ -302,7 +301,7 @@ def stage_report(layout: Layout, jobs: int) -> None:
         [sys.executable, str(ROOT / "scripts" / "study_tables.py"), str(layout.results)],
         check=True, capture_output=True, text=True,
     ).stdout  # fmt: skip
-    (layout.docs / "tables.md").write_text(tables)
+    write_text(layout.docs / "tables.md", tables)
 
 
 def stage_figures(layout: Layout, jobs: int) -> None:
@@ -315,7 +314,7 @@ def stage_figures(layout: Layout, jobs: int) -> None:
     if (layout.paper / "run.json").exists():
         command += ["--paper", str(layout.paper)]
     printed = subprocess.run(command, check=True, capture_output=True, text=True).stdout
-    (layout.docs / "figures.txt").write_text(printed)
+    write_text(layout.docs / "figures.txt", printed)
     readme = layout.docs / "README.md"
     if readme.exists():
         check = subprocess.run([*command, "--check", str(readme)], capture_output=True, text=True)
@@ -328,7 +327,7 @@ def stage_figures(layout: Layout, jobs: int) -> None:
 def stage_study(layout: Layout, jobs: int) -> None:
     record = study_record(layout, jobs)
     path = layout.docs / "study.json"
-    path.write_text(json.dumps(record, indent=2, sort_keys=False) + "\n")
+    write_text(path, json.dumps(record, indent=2, sort_keys=False) + "\n")
     print(f"wrote {path}: {record['runs']} runs, {record['failures']} failures")
 
 
@@ -352,10 +351,6 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
 # study.json
 
 
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def scorer_configs(scored_log: Path) -> dict[str, dict[str, Any]]:
     """Label -> the full configuration its derived-log record holds (``name`` first)."""
     from workbench.io.derived import read_scorer_records
@@ -373,11 +368,13 @@ def scorer_configs(scored_log: Path) -> dict[str, dict[str, Any]]:
 def failsafe_rows(layout: Layout) -> list[dict[str, Any]]:
     """One row per arm: the ``summary`` of ``study failsafe --json`` (it carries ``mode``,
     ``fallback``, ``calibration_method`` and ``confidence``)."""
+    from workbench.pipeline.report import read_failsafe_summary
+
     rows = []
     for arm in FAILSAFE_ARMS:
         path = layout.failsafe_json(arm)
         if path.exists():
-            summary = json.loads(path.read_text())["summary"]
+            summary = read_failsafe_summary(path)
             rows.append({"arm": arm.name, "mode": arm.mode, **summary})
     return rows
 
@@ -402,6 +399,7 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
     from campaign_failures import read_run
 
     from workbench.evaluation.protocols import get_protocol, protocol_names
+    from workbench.io.atomic import sha256_file
 
     runs = [read_run(log) for log in campaign_logs(layout)]
     per_set: dict[str, dict[str, int]] = {}
@@ -413,7 +411,7 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
     results = json.loads((layout.results / "run.json").read_text())
     return {
         "study": "benchmark study v2 (scripts/benchmark_study.py)",
-        "campaign": {"file": str(CAMPAIGN), "sha256": file_sha256(ROOT / CAMPAIGN)},
+        "campaign": {"file": str(CAMPAIGN), "sha256": sha256_file(ROOT / CAMPAIGN)},
         "runs": len(runs),
         "failures": sum(r.failures for r in runs),
         "frames": sum(r.frames for r in runs),
@@ -424,7 +422,7 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
         "evaluation": {k: results["config"].get(k) for k in ("confidences", "ttfs", "aggregation")},
         "failsafe_campaign": {
             "file": str(FAILSAFE_CAMPAIGN),
-            "sha256": file_sha256(ROOT / FAILSAFE_CAMPAIGN),
+            "sha256": sha256_file(ROOT / FAILSAFE_CAMPAIGN),
             "monitor": FAILSAFE_MONITOR,
         },
         "failsafe": failsafe_rows(layout),
@@ -437,16 +435,21 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
+def write_text(path: Path, text: str) -> None:
+    """Write ``path`` atomically (a temporary file renamed into place), as the workbench does."""
+    from workbench.io.atomic import atomic_output
+
+    with atomic_output(path, "w") as handle:
+        handle.write(text)
+
+
 def record_stage(layout: Layout, stage: str, seconds: float) -> None:
     """Add ``seconds`` to the stage's wall time in OUT/study/stages.json (atomically)."""
     stages = json.loads(layout.stages.read_text()) if layout.stages.exists() else {}
     entry = stages.setdefault(stage, {"wall_s": 0.0, "invocations": 0})
     entry["wall_s"] = round(entry["wall_s"] + seconds, 1)
     entry["invocations"] += 1
-    layout.stages.parent.mkdir(parents=True, exist_ok=True)
-    tmp = layout.stages.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(stages, indent=1) + "\n")
-    tmp.replace(layout.stages)
+    write_text(layout.stages, json.dumps(stages, indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,12 +11,12 @@ windows against alpha.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from workbench.pipeline.report import read_failsafe_summary  # noqa: E402
 from workbench.report.sections import FAILSAFE_COLUMNS, failsafe_cells  # noqa: E402
 
 
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| " + " | ".join(FAILSAFE_COLUMNS) + " |")
     print("|" + "---|" * len(FAILSAFE_COLUMNS))
     for path in args.studies:
-        print(row(json.loads(path.read_text())["summary"]))
+        print(row(read_failsafe_summary(path)))
     return 0
 
 
