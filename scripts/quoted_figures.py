@@ -170,8 +170,21 @@ def protocol_figures(folder: Path) -> list[str]:
     ]
 
 
-def _study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
-    """The table "Results at confidence ...": every anomalous run pooled (micro)."""
+def _ttf_cells(group: pl.DataFrame) -> list[str]:
+    """``precision / recall / F3`` in percent (``-``: undefined) for each TTF of ``group``, in
+    order, then for their mean (the row whose ``ttf`` is null)."""
+    cells = []
+    for ttf in [*sorted(group["ttf"].drop_nulls().to_list()), None]:
+        r = group.filter(pl.col("ttf").is_null() if ttf is None else pl.col("ttf") == ttf)
+        values = [r[m][0] for m in ("precision", "recall", "f3")]
+        cells.append(" / ".join("-" if v is None else f"{v * 100:.0f}" for v in values))
+    return cells
+
+
+def study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
+    """Rows of the table "every anomalous run pooled at ``confidence``" (micro): protocol,
+    scorer, then precision / recall / F3 for each TTF and their mean (docs/results/README.md,
+    and tables.md through scripts/study_tables.py)."""
     rows = summary.filter(
         (pl.col("level") == "all")
         & (pl.col("averaging") == "micro")
@@ -181,12 +194,7 @@ def _study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
     for (protocol, scorer), group in rows.sort(by_protocol("scorer")).group_by(
         ["protocol", "scorer"], maintain_order=True
     ):
-        cells = []
-        for ttf in [*sorted(group["ttf"].drop_nulls().to_list()), None]:
-            r = group.filter(pl.col("ttf").is_null() if ttf is None else pl.col("ttf") == ttf)
-            values = [r[m][0] for m in ("precision", "recall", "f3")]
-            cells.append(" / ".join("-" if v is None else f"{v * 100:.0f}" for v in values))
-        lines.append(f"| {protocol} | {scorer} | " + " | ".join(cells) + " |")
+        lines.append(_row(protocol, scorer, *_ttf_cells(group)))
     return lines
 
 
@@ -258,10 +266,10 @@ def _auc_figures(auc: pl.DataFrame) -> list[str]:
 def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
     """The benchmark study's figures (docs/results/README.md), as Markdown table rows."""
     summary, failures = _read(folder, "summary"), _read(folder, "failures")
-    lines = _study_rows(summary, confidence) + _detected_per_set(failures, confidence)
+    lines = study_rows(summary, confidence) + _detected_per_set(failures, confidence)
     lines += _best_figures(summary) + _auc_figures(_read(folder, "auc"))
     lines += _comparison_figures(_read(folder, "comparisons"), confidence)
-    lines += _intensity_figures(folder)
+    lines += _intensity_figures(folder, summary)
     if (folder / "bench_scorers.parquet").is_file():
         lines += _cost_figures(_read(folder, "bench_scorers"))
     return lines + _anomalous_alarm_figures(folder, confidence)
@@ -291,14 +299,14 @@ def _comparison_figures(comparisons: pl.DataFrame, confidence: float) -> list[st
     return lines
 
 
-def _intensity_figures(folder: Path) -> list[str]:
+def _intensity_figures(folder: Path, summary: pl.DataFrame) -> list[str]:
     """Rows per method, over the ramped runs: alarmed before the first failure, median
     intensities at the first alarm and failure."""
     from workbench.report import sections
     from workbench.report import tables as rt
 
     tables = {name: _read(folder, name) for name in ("frames", "windows", "thresholds")}
-    best = rt.best_confidence(_read(folder, "summary"))
+    best = rt.best_confidence(summary)
     rows = sections.intensity_rows(tables["frames"], tables["windows"], tables["thresholds"], best)
     if rows.height == 0:
         return []
@@ -375,21 +383,16 @@ def paper_figures(folder: Path, confidence: float = 0.999) -> list[str]:
         pl.col("model").map_elements(short_model, return_dtype=pl.String).alias("short")
     ).sort(by_protocol("benchmark", "short"))
     for (protocol, benchmark, model), group in order.group_by(keys, maintain_order=True):
-        cells = []
-        for ttf in [*sorted(group["ttf"].drop_nulls().to_list()), None]:
-            r = group.filter(pl.col("ttf").is_null() if ttf is None else pl.col("ttf") == ttf)
-            values = [r[m][0] for m in ("precision", "recall", "f3")]
-            cells.append(" / ".join("-" if v is None else f"{v * 100:.0f}" for v in values))
-        row = f"| {protocol} | {benchmark} | {short_model(model)} | " + " | ".join(cells) + " |"
-        lines.append(row)
+        lines.append(_row(protocol, benchmark, short_model(model), *_ttf_cells(group)))
     return lines
 
 
 def failsafe_json_figures(path: Path) -> list[str]:
     """The row of a ``study failsafe --json`` output in the report's fail-safe table."""
+    from workbench.pipeline.report import read_failsafe_summary
     from workbench.report.sections import failsafe_cells
 
-    return [_row(*failsafe_cells(json.loads(path.read_text())["summary"]))]
+    return [_row(*failsafe_cells(read_failsafe_summary(path)))]
 
 
 def _normalised(text: str) -> str:

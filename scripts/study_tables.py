@@ -24,8 +24,10 @@ from pathlib import Path
 import polars as pl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from workbench.evaluation.protocols import by_protocol  # noqa: E402
+from quoted_figures import study_rows  # noqa: E402
+
 from workbench.io.tables import read_table  # noqa: E402
 from workbench.report import sections  # noqa: E402
 from workbench.report import tables as rt  # noqa: E402
@@ -59,26 +61,11 @@ def per_set(summary: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
     return sections.grouped_table(summary, groups, best, "set")
 
 
-def at_confidence(summary: pl.DataFrame, confidence: float) -> pl.DataFrame:
-    """Every anomalous run pooled (micro) at ``confidence``: Pr / Re / F3 per TTF and mean."""
-    rows = rt.with_method(summary).filter(
-        (pl.col("level") == "all")
-        & (pl.col("averaging") == "micro")
-        & ((pl.col("confidence") - confidence).abs() < 1e-12)
-    )
-    rows = rows.with_columns(
-        pl.col("ttf").map_elements(lambda t: f"{t:g} s", return_dtype=pl.String).fill_null("mean")
-    )
-    cells = rows.with_columns(
-        pl.concat_str(
-            [(pl.col(m) * 100).round(0).cast(pl.Int64).cast(pl.String).fill_null("-")
-             for m in ("precision", "recall", "f3")],
-            separator=" / ",
-        ).alias("cell")
-    )  # fmt: skip
-    wide = cells.pivot(on="ttf", index=["protocol", "method"], values="cell")
-    ttfs = [c for c in wide.columns if c.endswith(" s")]
-    return wide.sort(by_protocol("method")).select("protocol", "method", *sorted(ttfs), "mean")
+def pooled_header(summary: pl.DataFrame) -> list[str]:
+    """The header of quoted_figures' pooled rows: protocol, method, each TTF, mean."""
+    ttfs = [f"TTF {t:g} s" for t in sorted(summary["ttf"].drop_nulls().unique().to_list())]
+    columns = ["protocol", "method", *ttfs, "mean"]
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
 
 
 def per_ramped_run(tables: dict[str, pl.DataFrame], best: pl.DataFrame) -> pl.DataFrame:
@@ -119,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Precision / recall / F3 in percent (micro), for each TTF and their mean; - : undefined.",
         "",
-        markdown(at_confidence(summary, args.confidence)),
+        *pooled_header(summary),
+        *study_rows(summary, args.confidence),
         "",
         "## Intensity at the first failure and at each method's first alarm (ramped runs)",
         "",
