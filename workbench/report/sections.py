@@ -77,19 +77,17 @@ def _alarm_windows(
     windows: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame, protocol: str
 ) -> pl.DataFrame:
     """The windows (of ``protocol``) that raise an alarm, each method at its best confidence."""
-    chosen = rt.with_method(thresholds).join(
-        best.filter(pl.col("protocol") == protocol).select("method", "confidence"),
-        on=["method", "confidence"],
+    mine = pl.col("protocol") == protocol
+    chosen = (
+        rt.with_method(thresholds)
+        .filter(mine)
+        .join(best.filter(mine).select("method", "confidence"), on=["method", "confidence"])
+        .select("method", "benchmark", "threshold")
     )
     return (
         rt.with_method(windows)
-        .filter(pl.col("protocol") == protocol)
-        .join(
-            chosen.filter(pl.col("protocol") == protocol).select(
-                "method", "benchmark", "confidence", "threshold"
-            ),
-            on=["method", "benchmark"],
-        )
+        .filter(mine)
+        .join(chosen, on=["method", "benchmark"])
         .filter(raises_alarm(pl.col("value"), pl.col("threshold")))
     )
 
@@ -112,7 +110,8 @@ def intensity_rows(
     """Per ramped anomalous simulation and method: the condition's intensity and time at the
     first failure onset and at the first alarm (the end of the first window at or above the
     method's threshold, default protocol, best confidence), and the lead (s) of that alarm."""
-    if "condition_intensity" not in frames.columns:
+    protocol = DEFAULT_PROTOCOL
+    if "condition_intensity" not in frames.columns or protocol not in windows["protocol"]:
         return pl.DataFrame()
     level = frames.select("simulation", "frame", "t_ns", "condition_intensity")
     ramped = (
@@ -132,9 +131,6 @@ def intensity_rows(
         .group_by("simulation")
         .agg(pl.col("frame").min().alias("failure_frame"))
     )
-    protocol = DEFAULT_PROTOCOL
-    if protocol not in windows["protocol"].unique().to_list():
-        return pl.DataFrame()
     first_alarm = (
         _alarm_windows(windows, thresholds, best, protocol)
         .join(ramped, on="simulation")
