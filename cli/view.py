@@ -48,6 +48,17 @@ HALF_WIDTH = typer.Option(
     "--half-width",
     help="Road half-width (m) for logs whose metadata has none (default 3).",
 )
+PAIR = typer.Option(
+    False,
+    "--pair",
+    help="Two logs of one spec (a fail-safe study's baseline and fail-safe runs, two drivers) "
+    "as one recording, side by side on one timeline.",
+)
+ALIGN = typer.Option(
+    "distance",
+    "--align",
+    help="--pair: line the runs up by distance driven (from /vehicle/speed) or by time.",
+)
 PORT = typer.Option(
     None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."
 )
@@ -67,6 +78,8 @@ def view(
     protocol: str | None = PROTOCOL,
     scorers: str | None = SCORERS,
     half_width: float | None = HALF_WIDTH,
+    pair: bool = PAIR,
+    align: str = ALIGN,
     port: int | None = PORT,
     web_port: int | None = WEB_PORT,
     quiet: bool = QUIET_OPTION,
@@ -94,6 +107,8 @@ def view(
         config=config,
         grpc_port=port,
         web_port=web_port,
+        pair=pair,
+        align=align,
         scorers=None
         if scorers is None
         else tuple(x.strip() for x in scorers.split(",") if x.strip()),
@@ -111,7 +126,8 @@ def view(
         "spawn": f"sent to the native viewer at {result.url}",
         "serve": f"web viewer at {result.url}",
     }[mode]
-    console.print(f"{where}: {len(result.recordings)} recording(s) in {result.seconds:.2f} s")
+    made = "one recording of the pair" if pair else f"{len(result.recordings)} recording(s)"
+    console.print(f"{where}: {made} in {result.seconds:.2f} s")
     if mode == "serve" and result.viewer is not None:
         console.print("serving until Ctrl-C")
         result.viewer.wait()

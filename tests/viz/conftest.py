@@ -39,11 +39,17 @@ def write_derived_log(
     attention: str | None = None,
     extra: dict | None = None,
     cte: bool = True,
+    speed: np.ndarray | None = None,
+    monitor: dict[str, np.ndarray] | None = None,
+    recorded_threshold: float | None = None,
 ) -> Path:
     """A derived log: camera, steering, CTE, off-track runs ``[start, end)``, score channels.
 
     ``scores`` maps label -> ``(n_frames,)`` scores (default: ``mcd`` ramping 0 -> 1); labels in
-    ``stochastic`` also get ``mean``/``variance``/``std``/``n_samples`` fields.
+    ``stochastic`` also get ``mean``/``variance``/``std``/``n_samples`` fields. ``speed``: an
+    ``(n_frames,)`` ``/vehicle/speed`` series (m/s); ``monitor``: flag -> ``(n_frames,)`` bool
+    on ``/monitor/<flag>`` and ``recorded_threshold`` in every score message, as the online
+    monitor writes them.
     """
     info = SimulationInfo(
         name=name, benchmark=benchmark, role=role, origin="test", fps=fps, extra=dict(extra or {})
@@ -62,6 +68,11 @@ def write_derived_log(
             if cte:
                 log.scalar(channels.CTE, t, 3.0 if flags[i] else 0.05 * i / n_frames)
             log.flag(channels.OFF_TRACK, t, bool(flags[i]))
+            if speed is not None:
+                log.scalar(channels.SPEED, t, float(speed[i]))
+            for flag, states in (monitor or {}).items():
+                log.flag(channels.MONITOR_PREFIX + flag, t, bool(states[i]))
+            recorded = {} if recorded_threshold is None else {"threshold": recorded_threshold}
             for label, values in scores.items():
                 if label in stochastic:
                     log.score(
@@ -72,9 +83,10 @@ def write_derived_log(
                         variance=values[i],
                         std=float(np.sqrt(values[i])),
                         n_samples=8,
+                        **recorded,
                     )
                 else:
-                    log.score(label, t, values[i])
+                    log.score(label, t, values[i], **recorded)
             if attention is not None:
                 log.image(channels.attention_topic(attention), t, png(255 - i), fmt="png")
     return path

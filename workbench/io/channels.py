@@ -14,6 +14,8 @@ CONDITION = "/sim/condition"
 UNCERTAINTY_PREFIX = "/uncertainty/"
 ATTENTION_PREFIX = "/attention/"
 MONITOR_PREFIX = "/monitor/"
+# what the online monitor records as workbench.Flag: its alarm and the fail-safe's state
+MONITOR_FLAGS = ("alarm", "failsafe")
 
 # Schema names (the JSON Schema files in schemas/ are named after them).
 SCALAR_SCHEMA = "workbench.Scalar"

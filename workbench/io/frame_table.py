@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from workbench.errors import LogFormatError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
 from workbench.io.mcap_log import LogReader
@@ -227,3 +228,31 @@ def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = Non
             )
         )
     return table
+
+
+def read_monitor_states(path: str | Path, n_frames: int) -> dict[str, np.ndarray]:
+    """What the online monitor of a monitored run recorded (``/monitor/alarm``,
+    ``/monitor/failsafe``): state -> ``(n_frames,)`` bool, each flag holding until the next
+    sample; empty for a log without a monitor."""
+    path = Path(path)
+    with LogReader(path) as log:
+        topics = [
+            channels.MONITOR_PREFIX + flag
+            for flag in channels.MONITOR_FLAGS
+            if channels.MONITOR_PREFIX + flag in log.topics()
+        ]
+        if not topics:
+            return {}
+        frame_t, messages = log.read_frames_and_json(topics)
+    if len(frame_t) != n_frames:
+        raise LogFormatError(
+            f"{path}: {len(frame_t)} camera frames, but its frame table has {n_frames}"
+        )
+    states = {}
+    for topic in topics:
+        times, payloads = messages[topic]
+        aligned = align_to_frames(frame_t, times, [bool(p["value"]) for p in payloads], pl.Boolean)
+        states[topic[len(channels.MONITOR_PREFIX) :]] = (
+            aligned.fill_null(strategy="forward").fill_null(False).to_numpy().astype(bool)
+        )
+    return states

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,16 +24,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import UsageError
+from workbench.errors import ConfigError, UsageError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
-from workbench.io.frame_table import FrameTable, read_frame_table
+from workbench.io.frame_table import FrameTable, read_frame_table, read_monitor_states
 from workbench.io.mcap_log import LogReader
 from workbench.progress import progress_bar
-from workbench.viz.timeline import Threshold, ViewConfig
+from workbench.viz.timeline import Threshold, ViewConfig, recorded_thresholds
 
 if TYPE_CHECKING:
     from workbench.viz.viewer import ViewerProcess
+
+
+ALIGNMENTS = ("distance", "time")
+"""Timelines the two runs of ``view --pair`` can line up on."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +57,10 @@ class ViewRequest:
         grpc_port, web_port: viewer ports (default: free ones), ``spawn``/``serve`` only.
         scorers: show only these scorer labels (their scores and attention maps); ``None``
             shows every ``/uncertainty/*`` and ``/attention/*`` channel.
+        pair: two logs of the same spec (a fail-safe study's baseline and fail-safe runs, two
+            drivers) as one recording, side by side on one timeline.
+        align: ``pair`` only: the timeline they line up on, ``distance`` (distance driven, from
+            ``/vehicle/speed``) or ``time``.
     """
 
     logs: tuple[Path, ...]
@@ -63,16 +72,29 @@ class ViewRequest:
     grpc_port: int | None = None
     web_port: int | None = None
     scorers: tuple[str, ...] | None = None
+    pair: bool = False
+    align: str = "distance"
 
     def __post_init__(self) -> None:
         from workbench.viz.viewer import MODES
 
         if not self.logs:
             raise UsageError("view: give at least one .mcap log")
+        if self.pair and len(self.logs) != 2:
+            raise UsageError(f"view --pair: give exactly two logs, got {len(self.logs)}")
+        if self.align not in ALIGNMENTS:
+            raise UsageError(
+                f"view: --align must be one of {', '.join(ALIGNMENTS)}, got '{self.align}'"
+            )
         if self.mode not in MODES:
             raise UsageError(f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'")
         if self.mode == "save":
-            if self.out is not None and self.out.suffix == ".rrd" and len(self.logs) > 1:
+            if (
+                self.out is not None
+                and self.out.suffix == ".rrd"
+                and len(self.logs) > 1
+                and not self.pair
+            ):
                 raise UsageError(
                     f"view: {len(self.logs)} logs make one .rrd each; "
                     f"--save takes a folder, got '{self.out}'"
@@ -218,14 +240,20 @@ def resolve_thresholds(
             if not labels:
                 continue
             if not nominal:
-                notes.append(
-                    f"no thresholds for benchmark '{benchmark}': "
-                    "give --results DIR or its nominal logs"
-                )
+                if not any(recorded_thresholds(t) for t in group):
+                    notes.append(
+                        f"no thresholds for benchmark '{benchmark}': "
+                        "give --results DIR or its nominal logs"
+                    )
                 by_benchmark[benchmark] = {}
                 continue
             by_benchmark[benchmark] = fit_thresholds(nominal, labels, confidence)
-        per_table = [by_benchmark.get(t.simulation.benchmark, {}) for t in tables]
+        # A monitored run carries the threshold its online monitor used: the line to draw when
+        # nothing calibrates its benchmark here (the fail-safe study's runs, viewed as a pair).
+        per_table = [
+            {**recorded_thresholds(t), **by_benchmark.get(t.simulation.benchmark, {})}
+            for t in tables
+        ]
     for t, found in zip(tables, per_table, strict=True):
         missing = [label for label in t.score_labels if label not in found]
         if missing and request.results is not None:
@@ -319,6 +347,7 @@ def _log_one(
                 for topic in attention_topics
             },
             thresholds=thresholds,
+            monitor_states=read_monitor_states(path, table.n_frames),
         )
         logged = log_simulation(rec, view, config)
     info = table.simulation
@@ -348,7 +377,7 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
         request: logs, mode and options.
         quiet: no progress bar.
     """
-    from workbench.viz.recording import build_blueprint, new_stream
+    from workbench.viz.recording import new_stream
     from workbench.viz.viewer import start_viewer
 
     started = time.perf_counter()
@@ -360,52 +389,39 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
         tables = _select_scorers(tables, request.scorers)
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
+    if duplicates and not request.pair:
         raise UsageError(
             f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "
-            "one recording per simulation"
+            "one recording per simulation (or two of one spec side by side: --pair)"
         )
     per_table, notes = resolve_thresholds(tables, request)
-    labels = sorted({label for t in tables for label in t.score_labels})
-    attention = sorted({label for p in paths for label in _attention_labels(p, request.scorers)})
-    blueprint = build_blueprint(labels, attention)
-    total_frames = sum(t.n_frames for t in tables)
-
-    outputs = [
-        _output_path(request, path, table.simulation.name)
-        for path, table in zip(paths, tables, strict=True)
-    ]
+    plans = _plan_recordings(request, paths, tables)
     viewer = (
         start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port)
         if request.mode != "save"
         else None
     )
     summaries: list[RecordingSummary] = []
-    with progress_bar(total_frames, "view", quiet=quiet) as advance:
-        for i, (path, table, thresholds) in enumerate(zip(paths, tables, per_table, strict=True)):
-            rec = new_stream(table.simulation.name)
-            if viewer is None:
-                # Each file appears complete or not at all.
-                with atomic_path(outputs[i]) as tmp:
-                    rec.save(tmp, default_blueprint=blueprint)
+    with progress_bar(sum(t.n_frames for t in tables), "view", quiet=quiet) as advance:
+        for plan in plans:
+            rec = new_stream(plan.name)
+            with _connected(rec, viewer, plan.output, plan.blueprint):
+                for i, sink in plan.runs:
                     summaries.append(
                         _log_one(
-                            rec, path, table, thresholds, request.config, advance, request.scorers
+                            sink(rec),
+                            paths[i],
+                            tables[i],
+                            per_table[i],
+                            request.config,
+                            advance,
+                            request.scorers,
                         )
                     )
-                    rec.flush()
-                    rec.disconnect()
-            else:
-                rec.connect_grpc(viewer.grpc_url, default_blueprint=blueprint)
-                summaries.append(
-                    _log_one(rec, path, table, thresholds, request.config, advance, request.scorers)
-                )
-                rec.flush()
-                rec.disconnect()
     return ViewResult(
         recordings=summaries,
         mode=request.mode,
-        outputs=outputs if viewer is None else [],
+        outputs=[plan.output for plan in plans] if viewer is None else [],
         url=(viewer.web_url or viewer.grpc_url) if viewer is not None else None,
         seconds=time.perf_counter() - started,
         notes=notes,
@@ -413,11 +429,66 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     )
 
 
-def _output_path(request: ViewRequest, log: Path, name: str) -> Path:
+@dataclass(frozen=True)
+class _RecordingPlan:
+    """One recording to make: its name, file (``save``), layout, and the runs logged into it as
+    ``(index of the log, how to wrap the stream for it)``."""
+
+    name: str
+    output: Path
+    blueprint: Any
+    runs: list[tuple[int, Callable[[Any], Any]]]
+
+
+def _plan_recordings(
+    request: ViewRequest, paths: list[Path], tables: list[FrameTable]
+) -> list[_RecordingPlan]:
+    """One recording per log, or with ``pair`` one recording holding both, each run under its
+    own entity root (:func:`workbench.viz.pair.pair_layout`)."""
+    from workbench.viz.pair import pair_layout
+    from workbench.viz.recording import build_blueprint
+
+    labels = sorted({label for t in tables for label in t.score_labels})
+    if not request.pair:
+        attention = sorted({x for p in paths for x in _attention_labels(p, request.scorers)})
+        blueprint = build_blueprint(labels, attention)
+        return [
+            _RecordingPlan(t.simulation.name, _output_path(request, p, t.simulation.name),
+                           blueprint, [(i, lambda rec: rec)])
+            for i, (p, t) in enumerate(zip(paths, tables, strict=True))
+        ]  # fmt: skip
+    try:
+        layout = pair_layout(tables, [p.parent.name for p in paths], labels, request.align)
+    except ConfigError as error:
+        raise UsageError(f"view --pair: {error}; use --align time") from None
+    output = _output_path(request, paths[0], "--".join(r for r, _t in layout.sides), ".pair.rrd")
+    return [_RecordingPlan(layout.name, output, layout.blueprint, list(enumerate(layout.sinks)))]
+
+
+@contextmanager
+def _connected(
+    rec: Any, viewer: ViewerProcess | None, output: Path, blueprint: Any
+) -> Iterator[None]:
+    """``rec`` connected to the viewer, or saved to ``output`` (complete or not at all), for the
+    block; flushed and disconnected after it."""
+    if viewer is None:
+        with atomic_path(output) as tmp:
+            rec.save(tmp, default_blueprint=blueprint)
+            yield
+            rec.flush()
+            rec.disconnect()
+    else:
+        rec.connect_grpc(viewer.grpc_url, default_blueprint=blueprint)
+        yield
+        rec.flush()
+        rec.disconnect()
+
+
+def _output_path(request: ViewRequest, log: Path, name: str, suffix: str = ".rrd") -> Path:
     """Where ``save`` writes the recording of ``log``: beside it, the given file, or
-    ``<folder>/<simulation name>.rrd``."""
+    ``<folder>/<simulation name>.rrd`` (``suffix`` ``.pair.rrd`` for a pair)."""
     if request.out is None:
-        return log.with_suffix(".rrd")
+        return log.with_suffix(suffix)
     if request.out.suffix == ".rrd":
         return request.out
-    return request.out / (re.sub(r"[^A-Za-z0-9_.+=:-]", "_", name) + ".rrd")
+    return request.out / (re.sub(r"[^A-Za-z0-9_.+=:-]", "_", name) + suffix)

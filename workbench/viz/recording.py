@@ -44,9 +44,12 @@ import polars as pl
 
 from workbench.io import channels
 from workbench.io.frame_table import FrameTable
+from workbench.viz.sink import TIME, SimulationSink
 from workbench.viz.styles import (
     ALARM_STATE,
+    BLUE,
     OFF_TRACK_STATE,
+    ORANGE,
     log_info_document,
     log_series_styles,
     window_state,
@@ -65,8 +68,6 @@ if TYPE_CHECKING:
     import rerun.blueprint as rrb
 
 APPLICATION_ID = "misbehaviour-workbench"
-TIME = "time"
-FRAME = "frame"
 # Rows (top, bottom) of a 160-row camera frame that the DAVE-2 input leaves out (sky, hood): the
 # crop of workbench.models.preprocessing, repeated here because viz must not import torch
 # (tests/viz check that the two agree).
@@ -93,12 +94,16 @@ class SimulationView:
         camera: the front-camera frames.
         attention: label -> attention-map images (ThirdEye), possibly empty.
         thresholds: label -> threshold at ``config.confidence``; scorers without one get no line.
+        monitor_states: what the online monitor of a monitored run recorded
+            (``/monitor/alarm``, ``/monitor/failsafe``): state name -> ``(n,)`` bool per frame
+            (see :data:`MONITOR_STATES`); empty for logs without a monitor.
     """
 
     table: FrameTable
     camera: ImageStream
     attention: dict[str, ImageStream] = field(default_factory=dict)
     thresholds: dict[str, Threshold] = field(default_factory=dict)
+    monitor_states: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -134,17 +139,8 @@ def media_type(data: bytes) -> str:
     return "image/png" if data[:8] == b"\x89PNG\r\n\x1a\n" else "image/jpeg"
 
 
-def _times(t_ns: np.ndarray, frames: np.ndarray) -> list[Any]:
-    import rerun as rr
-
-    return [
-        rr.TimeColumn(TIME, duration=np.asarray(t_ns, dtype=np.int64).astype("timedelta64[ns]")),
-        rr.TimeColumn(FRAME, sequence=np.asarray(frames, dtype=np.int64)),
-    ]
-
-
 def _send_scalars(
-    rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: np.ndarray
+    rec: SimulationSink, path: str, t_ns: np.ndarray, frames: np.ndarray, values: np.ndarray
 ) -> int:
     """Send a scalar series; frames whose value is NaN (null in the table) are left out."""
     import rerun as rr
@@ -155,28 +151,28 @@ def _send_scalars(
         return 0
     rec.send_columns(
         path,
-        indexes=_times(t_ns[keep], frames[keep]),
+        indexes=rec.index(t_ns[keep], frames[keep]),
         columns=rr.Scalars.columns(scalars=values[keep]),
         strict=True,
     )
     return int(keep.sum())
 
 
-def _send_hline(rec: rr.RecordingStream, path: str, t_ns: np.ndarray, value: float) -> None:
+def _send_hline(rec: SimulationSink, path: str, t_ns: np.ndarray, value: float) -> None:
     """A horizontal line across the run: the same value at the first and the last frame."""
     ends = np.array([0, len(t_ns) - 1])
     _send_scalars(rec, path, t_ns[ends], ends, np.full(2, value))
 
 
 def _send_states(
-    rec: rr.RecordingStream, path: str, t_ns: np.ndarray, frames: np.ndarray, values: list[str]
+    rec: SimulationSink, path: str, t_ns: np.ndarray, frames: np.ndarray, values: list[str]
 ) -> None:
     import rerun as rr
 
     if len(frames):
         rec.send_columns(
             path,
-            indexes=_times(t_ns[frames], frames),
+            indexes=rec.index(t_ns[frames], frames),
             columns=rr.StateChange.columns(state=values),
             strict=True,
         )
@@ -197,7 +193,7 @@ def _image_shape(data: bytes) -> tuple[int, int]:
 
 
 def _send_images(
-    rec: rr.RecordingStream,
+    rec: SimulationSink,
     path: str,
     stream: ImageStream,
     frame_t_ns: np.ndarray,
@@ -222,7 +218,7 @@ def _send_images(
         frames = np.maximum(np.searchsorted(frame_t_ns, t_ns, side="right") - 1, 0)
         rec.send_columns(
             path,
-            indexes=_times(t_ns, frames),
+            indexes=rec.index(t_ns, frames),
             columns=rr.EncodedImage.columns(blob=data, media_type=[media_type(d) for d in data]),
             strict=True,
         )
@@ -250,15 +246,19 @@ def attention_placement(
 
 
 def log_simulation(
-    rec: rr.RecordingStream, view: SimulationView, config: ViewConfig
+    rec: rr.RecordingStream | SimulationSink, view: SimulationView, config: ViewConfig
 ) -> LoggedSummary:
     """Log one simulation into ``rec`` (columnar); returns what was logged.
 
     Args:
-        rec: the simulation's own recording stream, already connected to a sink.
-        view: frame table, camera frames, attention maps and thresholds.
+        rec: the simulation's own recording stream, already connected to a sink, or a
+            :class:`SimulationSink` over one (an entity root and the distance timeline: one side
+            of a pair).
+        view: frame table, camera frames, attention maps, thresholds and monitor states.
         config: confidence, detection windows, road half-width default, attention opacity.
     """
+    if not isinstance(rec, SimulationSink):
+        rec = SimulationSink(rec)
     df = view.table.df
     info = view.table.simulation
     n = df.height
@@ -267,7 +267,9 @@ def log_simulation(
     timeline = build_timeline(df, view.thresholds, config)
     half_width, half_width_source = road_half_width(info.extra, config.default_half_width_m)
 
-    log_series_styles(rec, view, config, half_width, half_width_source)
+    log_series_styles(
+        rec, view, config, half_width, half_width_source, legend=rec.legend, tint=rec.tint
+    )
     log_info_document(rec, view, config, timeline, half_width, half_width_source)
     images, camera_hw = _send_images(rec, "camera/image", view.camera, t_ns)
     attention_counts = _log_attention(rec, view, t_ns, camera_hw)
@@ -279,6 +281,7 @@ def log_simulation(
     _log_driving(rec, view.table, t_ns, frames, off_track, half_width)
     _log_scores(rec, view, timeline, t_ns, frames)
     _log_bands(rec, timeline, config, t_ns, off_track)
+    _log_monitor_states(rec, view.monitor_states, t_ns)
     _log_events(rec, timeline)
     return LoggedSummary(
         name=info.name,
@@ -293,7 +296,7 @@ def log_simulation(
 
 
 def _log_attention(
-    rec: rr.RecordingStream,
+    rec: SimulationSink,
     view: SimulationView,
     t_ns: np.ndarray,
     camera_hw: tuple[int, int] | None,
@@ -321,7 +324,7 @@ def _log_attention(
 
 
 def _log_driving(
-    rec: rr.RecordingStream,
+    rec: SimulationSink,
     table: FrameTable,
     t_ns: np.ndarray,
     frames: np.ndarray,
@@ -349,7 +352,7 @@ def _log_driving(
 
 
 def _log_scores(
-    rec: rr.RecordingStream,
+    rec: SimulationSink,
     view: SimulationView,
     timeline: Timeline,
     t_ns: np.ndarray,
@@ -375,7 +378,7 @@ def _log_scores(
 
 
 def _log_bands(
-    rec: rr.RecordingStream,
+    rec: SimulationSink,
     timeline: Timeline,
     config: ViewConfig,
     t_ns: np.ndarray,
@@ -388,7 +391,26 @@ def _log_bands(
     _send_states(rec, "timeline/detection_window", t_ns, window_frames, window_states)
 
 
-def _log_events(rec: rr.RecordingStream, timeline: Timeline) -> None:
+MONITOR_STATES = {"alarm": ("monitor alarm", ORANGE), "failsafe": ("fail-safe engaged", BLUE)}
+"""State lanes of a monitored run (``timeline/monitor/<state>``): legend and colour."""
+
+
+def _log_monitor_states(
+    rec: SimulationSink, states: dict[str, np.ndarray], t_ns: np.ndarray
+) -> None:
+    """One lane per state the online monitor recorded: when its alarm was on and when the
+    fail-safe was engaged."""
+    import rerun as rr
+
+    for state, mask in states.items():
+        label, colour = MONITOR_STATES.get(state, (state, ORANGE))
+        path = f"timeline/monitor/{state}"
+        rec.log(path, rr.StateConfiguration(values=[label], colors=[colour]), static=True)
+        frames, values = mask_changes(mask, label)
+        _send_states(rec, path, t_ns, frames, values)
+
+
+def _log_events(rec: SimulationSink, timeline: Timeline) -> None:
     """Onsets, window openings and alarms as a text log."""
     import rerun as rr
 
@@ -398,7 +420,7 @@ def _log_events(rec: rr.RecordingStream, timeline: Timeline) -> None:
     event_t_ns = np.array([e.t_ns for e in timeline.events], dtype=np.int64)
     rec.send_columns(
         "events",
-        indexes=_times(event_t_ns, event_frames),
+        indexes=rec.index(event_t_ns, event_frames),
         columns=rr.TextLog.columns(
             text=[e.text for e in timeline.events], level=[e.level for e in timeline.events]
         ),

@@ -31,6 +31,12 @@ SCORE_COLOURS = [
 ]
 
 
+def tinted(colour: tuple[int, ...], fraction: float) -> tuple[int, ...]:
+    """``colour`` (RGBA) blended towards white by ``fraction`` in [0, 1], alpha kept."""
+    r, g, b, a = colour
+    return (*(round(c + (255 - c) * fraction) for c in (r, g, b)), a)
+
+
 def window_state(config: ViewConfig) -> str:
     """The state (and legend) of the detection-window lane, e.g. ``3-1 s before failure``."""
     return f"{config.ttf_max_s:g}-{config.ttf_min_s:g} s before failure"
@@ -42,19 +48,35 @@ def log_series_styles(
     config: ViewConfig,
     half_width: float,
     half_width_source: str,
+    *,
+    legend: str = "",
+    tint: float = 0.0,
 ) -> None:
-    """Names, colours and markers of every series, logged once as static data."""
+    """Names, colours and markers of every series, logged once as static data.
+
+    ``legend`` starts every series name (the side of a pair, e.g. ``"baseline: "``) and ``tint``
+    blends every colour towards white by that fraction, so two runs on one plot stay apart.
+    """
     import rerun as rr
 
     labels = view.table.score_labels
 
     def line(path: str, name: str, colour: tuple[int, ...], width: float = 1.5) -> None:
-        rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=width), static=True)
+        rec.log(
+            path,
+            rr.SeriesLines(names=legend + name, colors=tinted(colour, tint), widths=width),
+            static=True,
+        )
 
     def points(path: str, name: str, colour: tuple[int, ...], marker: str, size: float) -> None:
         rec.log(
             path,
-            rr.SeriesPoints(names=name, colors=colour, markers=marker, marker_sizes=size),
+            rr.SeriesPoints(
+                names=legend + name,
+                colors=tinted(colour, tint),
+                markers=marker,
+                marker_sizes=size,
+            ),
             static=True,
         )
 

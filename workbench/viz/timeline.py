@@ -29,6 +29,7 @@ from workbench.errors import ConfigError
 from workbench.evaluation.calibration import raises_alarm
 from workbench.evaluation.events import onset_frames, rising_edges
 from workbench.io import channels
+from workbench.io.frame_table import FrameTable
 
 DEFAULT_ROAD_HALF_WIDTH_M = 3.0
 """Road half-width (m) for the CTE limit lines when a log's metadata gives none (the built-in
@@ -285,3 +286,39 @@ def mask_changes(mask: np.ndarray, label: str) -> tuple[np.ndarray, list[str]]:
     frames = np.concatenate([[0], change]) if mask[0] else change
     values = [label if mask[f] else "" for f in frames]
     return frames.astype(np.int64), values
+
+
+def odometer_m(t_ns: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
+    """``(n,)`` distance driven (m) at each frame from the logged speed, trapezoid rule.
+
+    Two runs of the same spec start at the same place, so distance driven is distance along the
+    track until one of them leaves it: the axis on which a slowed fail-safe run and its baseline
+    show the same bend at the same point. Frames without a speed sample take the last one before
+    (0 before the first).
+
+    Raises:
+        ConfigError: no frame has a finite speed.
+    """
+    t_s = (np.asarray(t_ns, dtype=np.int64) - int(t_ns[0])) / 1e9 if len(t_ns) else np.zeros(0)
+    speed = np.asarray(speed_mps, dtype=np.float64)
+    if not np.isfinite(speed).any():
+        raise ConfigError("no /vehicle/speed sample: distance along the track is unknown")
+    known = np.isfinite(speed)
+    last = np.maximum.accumulate(np.where(known, np.arange(len(speed)), -1))
+    filled = np.where(last >= 0, speed[np.maximum(last, 0)], 0.0)
+    filled = np.abs(filled)
+    steps = np.diff(t_s) * (filled[1:] + filled[:-1]) / 2.0
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def recorded_thresholds(table: FrameTable) -> dict[str, Threshold]:
+    """The thresholds the online monitor of a monitored run recorded with its scores
+    (``score:<label>:threshold``), at the monitor's own confidence."""
+    result = {}
+    for label in table.score_labels:
+        column = channels.score_column(label, "threshold")
+        if column in table.df.columns:
+            values = table.df[column].drop_nulls()
+            if values.len():
+                result[label] = Threshold(float(values[-1]), "recorded by the online monitor")
+    return result
