@@ -2,15 +2,16 @@
 """Render a screenshot of the rerun viewer showing logs, headless (for docs/images/viewer.png).
 
     .venv/bin/python scripts/screenshot_viewer.py LOG.mcap... --out docs/images/viewer.png \
-        [--at SECONDS] [--confidence 0.999] [--results DIR] [--size 1600x900]
+        [--at SECONDS] [--confidence 0.999] [--results DIR] [--size 1600x900] [--pair]
 
 Steps: ``workbench view --save`` writes an ``.rrd``; the native rerun viewer is started on a
 virtual X display (``Xvfb``, started here when ``$DISPLAY`` is unset) with Mesa's software Vulkan
 driver (lavapipe), bound to 127.0.0.1; the viewer is driven over gRPC with
 ``rerun.experimental.ViewerClient``: open the files, show the first anomalous log with the time
 cursor just after its first warning inside a detection window (else its first warning, else its
-first failure; or ``--at``), pause, save a screenshot. Every process started here is
-stopped at the end.
+first failure; or ``--at``), pause, save a screenshot. With ``--pair`` the two logs are one
+recording (``view --pair``, lined up by distance driven) and the cursor goes to the same moment
+of the first log on the distance timeline. Every process started here is stopped at the end.
 
 Needs (Debian/Ubuntu): ``apt-get install -y xvfb mesa-vulkan-drivers libvulkan1 xdotool``
 (``xdotool`` optional: it parks the pointer so that no hover tooltip hides the plots).
@@ -69,6 +70,7 @@ def main() -> int:
         "--scorers", default=None, help="comma-separated scorer labels to show (default: all)"
     )
     parser.add_argument("--size", default="1600x900", help="window size in points")
+    parser.add_argument("--pair", action="store_true", help="two logs side by side (view --pair)")
     parser.add_argument(
         "--settle", type=float, default=20.0, help="seconds to let the software renderer draw"
     )
@@ -87,20 +89,20 @@ def main() -> int:
             results=args.results,
             config=ViewConfig(confidence=args.confidence),
             scorers=None if args.scorers is None else tuple(args.scorers.split(",")),
+            pair=args.pair,
         ),
         quiet=True,
     )
     from workbench.io import read_frame_table
     from workbench.viz.recording import recording_id
 
-    anomalous = [
-        (p, r) for p, r in zip(args.logs, result.recordings, strict=True) if r.role == "anomalous"
-    ] or list(zip(args.logs, result.recordings, strict=True))
+    logged = list(zip(args.logs, result.recordings, strict=True))
+    anomalous = [(p, r) for p, r in logged if r.role == "anomalous"] or logged
     path, rec = anomalous[0]
     shown = recording_id(rec.name)
+    df = read_frame_table(path).df
     at = args.at
     if at is None:
-        df = read_frame_table(path).df
         timeline = build_timeline(df, rec.thresholds, ViewConfig(confidence=args.confidence))
         # The moment worth a picture: a warning inside a detection window (it predicts the
         # failure that follows), else the first warning, else the first failure.
@@ -110,6 +112,17 @@ def main() -> int:
         frame = (predicting or alarms or [int(f) for f in timeline.onsets] or [df.height // 2])[0]
         at = float(df["t_ns"][frame]) / 1e9 + 0.25
     print(f"showing {rec.name} at t = {at:.2f} s")
+    cursor: dict = {"timeline": "time", "duration": at}
+    if args.pair:
+        from workbench.viz.pair import pair_layout
+        from workbench.viz.timeline import odometer_m
+
+        tables = [read_frame_table(p) for p in args.logs]
+        layout = pair_layout(tables, [p.parent.name for p in args.logs], [], "distance")
+        shown = recording_id(layout.name)
+        distance = odometer_m(df["t_ns"].to_numpy(), df["speed"].fill_null(np.nan).to_numpy())
+        frame = int(np.searchsorted(df["t_ns"].to_numpy(), at * 1e9))
+        cursor = {"timeline": "distance_cm", "sequence": round(distance[frame] * 100)}
 
     env = dict(os.environ)
     env.setdefault("XDG_RUNTIME_DIR", str(work))
@@ -151,7 +164,7 @@ def main() -> int:
                 # application part of the store id; the recording id is kept.
                 (target,) = [r for r in client.get_state().recordings if r.store_id.endswith(shown)]
                 client.set_location(target.location)
-                client.set_time("time", duration=at, play_state="paused", recording=target.store_id)
+                client.set_time(**cursor, play_state="paused", recording=target.store_id)
                 break
             except Exception as error:  # noqa: BLE001 - the recording may still be loading
                 problem = error
