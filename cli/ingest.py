@@ -1,4 +1,5 @@
-"""`workbench ingest udacity DIR_OR_CSV... --out LOG.mcap|DIR`."""
+"""`workbench ingest udacity DIR_OR_CSV... --out LOG.mcap|DIR` (the other formats:
+:mod:`.ingest_sources`)."""
 
 from __future__ import annotations
 
@@ -90,4 +91,6 @@ def udacity(
 
 def register(app: typer.Typer) -> None:
     """Add the `ingest` group to the app."""
+    from . import ingest_sources  # noqa: F401 - adds udacity-gym, donkey and ros2 to the group
+
     app.add_typer(ingest_app, name="ingest")
