@@ -39,6 +39,7 @@ def _register_all() -> None:
         bench,
         demo,
         evaluate,
+        export,
         info,
         ingest,
         samples,
@@ -63,6 +64,7 @@ def _register_all() -> None:
         bench,
         demo,
         samples,
+        export,
     ):
         module.register(app)
 

@@ -4,6 +4,8 @@
 
 - one checkpoint (``model.safetensors`` with its card): the network's prediction;
 - an ensemble folder (``member_*.safetensors``): the mean of the members' predictions;
+- an ONNX model ``NAME.onnx`` with its JSON sidecar, or a folder of them
+  (:mod:`workbench.models.onnx_models`): the mean of their predictions;
 - an MC-Dropout checkpoint (card ``config.dropout_rate > 0``): by default dropout is off at
   driving time (weight-scaling inference, the usual deterministic approximation of the MC mean,
   one forward pass per frame); ``mc_samples=S`` drives with the mean of S stochastic passes
@@ -28,6 +30,7 @@ import torch
 from workbench.errors import ModelError
 from workbench.models.checkpoints import checkpoint_sha256, ensemble_members, load_checkpoint
 from workbench.models.dave2 import Dave2
+from workbench.models.onnx_models import OnnxDriver, is_onnx, onnx_sha256
 from workbench.models.preprocessing import preprocess_batch
 
 
@@ -98,7 +101,9 @@ class Dave2Driver:
 
 def driver_sha256(path: Path) -> str:
     """The recorded hash: the checkpoint's sha256, or for an ensemble folder the sha256 of the
-    members' hashes joined by newlines in member order."""
+    members' hashes joined by newlines in member order (ONNX models: :func:`onnx_sha256`)."""
+    if is_onnx(path):
+        return onnx_sha256(path)
     members = ensemble_members(path)
     if path.is_dir():
         joined = "\n".join(checkpoint_sha256(m) for m in members)
@@ -106,9 +111,14 @@ def driver_sha256(path: Path) -> str:
     return checkpoint_sha256(members[0])
 
 
-def load_driver(path: str | Path, *, mc_samples: int = 0) -> Dave2Driver:
-    """A driver from a DAVE-2 checkpoint or ensemble folder (see the module docstring)."""
+def load_driver(path: str | Path, *, mc_samples: int = 0) -> Dave2Driver | OnnxDriver:
+    """A driver from a DAVE-2 checkpoint or ensemble folder (see the module docstring), or
+    from an ONNX model or folder of them (:class:`~workbench.models.onnx_models.OnnxDriver`)."""
     path = Path(path)
+    if is_onnx(path):
+        if mc_samples:
+            raise ModelError(f"{path}: an ONNX model drives deterministically (no mc_samples)")
+        return OnnxDriver(path)
     if not path.exists() and not path.with_suffix(".safetensors").exists():
         raise ModelError(
             f"{path}: no such model (expected a .safetensors checkpoint or an ensemble folder)"

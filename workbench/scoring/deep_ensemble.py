@@ -41,8 +41,9 @@ class DeepEnsembleConfig:
     """Configuration of the ``deep_ensemble`` scorer.
 
     Attributes:
-        model: ensemble folder of ``member_*.safetensors`` (or ``sample:NAME``; relative paths
-            as :func:`workbench.resources.resolve_model` says).
+        model: ensemble folder of ``member_*.safetensors``, or of ``.onnx`` models with their
+            sidecars (or ``sample:NAME``; relative paths as
+            :func:`workbench.resources.resolve_model` says).
         members: use the first ``members`` members (0 = all in the folder).
         ddof: delta degrees of freedom of the variance (0 default; upstream offline used 1).
         fused: run the members as one fused network (True) or as a loop over models.
@@ -186,16 +187,27 @@ class DeepEnsembleScorer:
         )
 
     @classmethod
-    def from_files(cls, config: DeepEnsembleConfig, root: Path | None) -> DeepEnsembleScorer:
+    def from_files(cls, config: DeepEnsembleConfig, root: Path | None) -> Any:
+        """The members' checkpoints as a (fused) torch ensemble; ``.onnx`` members as an
+        :class:`~workbench.scoring.onnx_ensemble.OnnxDeepEnsembleScorer`."""
         from workbench.models.checkpoints import load_checkpoint
+        from workbench.models.onnx_models import SUFFIX, OnnxSteeringModel
 
-        members = [load_checkpoint(path, expect="dave2")[0] for path in member_paths(config, root)]
+        paths = member_paths(config, root)
+        if paths[0].suffix == SUFFIX:
+            from workbench.scoring.onnx_ensemble import OnnxDeepEnsembleScorer
+
+            return OnnxDeepEnsembleScorer(config, [OnnxSteeringModel(p) for p in paths])
+        members = [load_checkpoint(path, expect="dave2")[0] for path in paths]
         return cls(config, members)
 
     @staticmethod
     def model_paths(config: Any, root: Path | None) -> list[Path]:
-        """The model files ``config`` selects (without loading them)."""
-        return member_paths(config, root)
+        """The model files ``config`` selects (without loading them); an ONNX member's sidecar
+        too (it decides the member's input)."""
+        paths = member_paths(config, root)
+        sidecars = [p.with_suffix(".json") for p in paths if p.suffix == ".onnx"]
+        return paths + [p for p in sidecars if p.exists()]
 
     @classmethod
     def with_random_weights(cls, config: DeepEnsembleConfig) -> DeepEnsembleScorer:
@@ -251,12 +263,14 @@ class DeepEnsembleScorer:
 
 
 def member_paths(config: DeepEnsembleConfig, root: Path | None) -> list[Path]:
-    """The member checkpoints the configuration selects."""
+    """The member checkpoints the configuration selects (``.onnx`` files of a folder without
+    ``member_*.safetensors``)."""
     from workbench.models.checkpoints import ensemble_members
+    from workbench.models.onnx_models import is_onnx, onnx_members
     from workbench.scoring.base import model_file
 
     folder = model_file(config.model, root, "DAVE-2 ensemble", TRAIN_HINT)
-    paths = ensemble_members(folder)
+    paths = onnx_members(folder) if is_onnx(folder) else ensemble_members(folder)
     if config.members:
         if config.members > len(paths):
             raise ConfigError(
