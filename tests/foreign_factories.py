@@ -63,8 +63,6 @@ def write_ros2_bag(
         connections = {}
         for t, topic, message, kind in sorted(messages, key=lambda m: m[0]):
             if topic not in connections:
-                connections[topic] = writer.add_connection(
-                    topic, kind.__msgtype__, typestore=store
-                )
+                connections[topic] = writer.add_connection(topic, kind.__msgtype__, typestore=store)
             writer.write(connections[topic], t, store.serialize_cdr(message, kind.__msgtype__))
     return path

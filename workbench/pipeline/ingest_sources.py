@@ -129,6 +129,17 @@ def _info(
     )
 
 
+def _why(last: RecordedFrame, first: RecordedFrame, config: SourceIngestConfig) -> str:
+    """How a session boundary was found, in words."""
+    if first.session != last.session:
+        return f"the session id changes from {last.session} to {first.session}"
+    step = (first.t_ns - last.t_ns) / 1e9
+    if step < 0:
+        return f"the time steps back by {-step:.3f} s"
+    gap = config.session_gap_s
+    return f"the time jumps forward by {step:.1f} s, more than --session-gap {gap:g} s"
+
+
 def _plans(
     recording: Recording, sessions: Sessions | None, config: SourceIngestConfig, out: Path
 ) -> list[_Plan]:
@@ -142,8 +153,8 @@ def _plans(
         if len(parts) > 1:
             raise LogFormatError(
                 f"{parts[1][0].where}: a second recording session starts here "
-                f"({len(parts)} sessions in {recording.source}); pass --split-sessions to write "
-                "one log per session"
+                f"({_why(parts[0][-1], parts[1][0], config)}; {len(parts)} sessions in "
+                f"{recording.source}); pass --split-sessions to write one log per session"
             )
         return [_Plan(frames, _info(recording, frames, name, config), out)]
     return [
