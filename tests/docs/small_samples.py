@@ -61,11 +61,13 @@ def cut_log(source: Path, out: Path, first: int, stop: int) -> None:
 
 
 def write_small_samples(dest: Path) -> Path:
-    """``dest/sample_logs``: the shipped models and Udacity example as they are, each sample
-    log cut short (:func:`frame_window`)."""
+    """``dest/sample_logs``: the shipped models, the Udacity example and the recordings of other
+    tools as they are, each sample log cut short (:func:`frame_window`)."""
     source = sample_logs_dir()
     folder = dest / "sample_logs"
     shutil.copytree(source, folder, ignore=shutil.ignore_patterns("*.mcap", "selforacle.*"))
     for log in sorted(source.glob("*.mcap")):
         cut_log(log, folder / log.name, *frame_window(log))
+    for bag in sorted(source.glob("foreign/*/*.mcap")):  # ROS 2 bags, not simulation logs
+        shutil.copy2(bag, folder / bag.relative_to(source))
     return folder

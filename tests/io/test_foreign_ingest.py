@@ -1,6 +1,6 @@
-"""`ingest udacity-gym`, `ingest donkey`, `ingest ros2`: the fixtures of each format (written by
-the ecosystems' own code, tests/fixtures/foreign/README.md) become simulation logs with the right
-frames, timestamps, units and sessions, through the CLI and real MCAP files."""
+"""`ingest udacity-gym`, `ingest donkey`, `ingest ros2`: the example recordings of each format
+(written by the ecosystems' own code, sample_logs/foreign/README.md) become simulation logs
+with the right frames, timestamps, units and sessions, through the CLI and real MCAP files."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from tests.factories import REPO
 from tests.foreign_factories import CAMERA, OFF_TRACK, SPEED, STEERING, steering_rad, write_ros2_bag
 from workbench.io import read_frame_table
 
-FIXTURES = REPO / "tests" / "fixtures" / "foreign"
+FIXTURES = REPO / "sample_logs" / "foreign"
 runner = CliRunner()
 
 
