@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The tool as a user installs it: build the wheel, install it with its dependencies into a
 # fresh virtual environment (torch from the 2.13 CPU line first, as the Makefile does), and run
-# the README's commands from a folder outside the checkout. Also checks that site-packages holds
+# the README's commands from a folder outside the checkout (with one ingest of another tool's
+# recording and one ONNX score). Also checks that site-packages holds
 # no top-level `cli` and that nothing is written into the installed package data.
 #
 #   bash .ci/wheel_smoke.sh        # from anywhere; PYTHON=python3.11 by default
@@ -53,12 +54,30 @@ wb simulate --duration 3 --out sim.mcap --quiet
 wb info sim.mcap
 wb samples --out samples
 wb ingest udacity samples/udacity-example --out example.mcap --benchmark udacity-demo --quiet
+wb ingest donkey samples/foreign/donkey-tub --out donkey --split-sessions --quiet
+wb ingest ros2 samples/foreign/ros2-bag --out bag.mcap --camera /camera/compressed \
+    --steering /steering --off-track /off_track --quiet
+workbench info bag.mcap --json | "$py" -c '
+import json, sys
+[summary] = json.load(sys.stdin)
+assert (summary["frames"], summary["failures"]) == (20, 1), summary
+'
 wb score sim.mcap --scorer deep_ensemble --out scored --quiet
 workbench info scored/sim.mcap --json | "$py" -c '
 import json, sys
 [summary] = json.load(sys.stdin)
 hashes = summary["scorers"]["de5"]["model_sha256"]
 assert sorted(hashes) == [f"sample:dave2-de5/member_0{i}.safetensors" for i in range(5)], hashes
+'
+wb export onnx sample:dave2-de5 --out de5-onnx --quiet
+wb score sim.mcap --scorer deep_ensemble:model=de5-onnx,label=de5onnx --out scored-onnx --quiet
+"$py" -c '
+import sys
+import numpy as np
+from workbench.io import read_frame_table
+torch_, onnx_ = (read_frame_table(f"{d}/sim.mcap").df for d in ("scored", "scored-onnx"))
+difference = np.abs(torch_["score:de5"].to_numpy() - onnx_["score:de5onnx"].to_numpy()).max()
+assert difference < 1e-5, difference
 '
 
 written="$(find "$site/workbench" -newer "$WORK/installed" -not -name '*.pyc' -not -type d)"
