@@ -68,19 +68,13 @@ def udacity_gym(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest the log.csv and frames of udacity-gym's LogObservationCallback."""
-    from workbench.io.udacity_gym import gym_sessions, read_udacity_gym
-    from workbench.pipeline.ingest_sources import ingest_recording
+    from workbench.pipeline.ingest_sources import ingest_udacity_gym
 
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, split_sessions=split_sessions,
         session_gap_s=session_gap, off_track_cte=off_track_cte,
     )  # fmt: skip
-    recording = read_udacity_gym(source)
-    gap = config.session_gap_s
-    results = ingest_recording(
-        recording, out, config, sessions=lambda r: gym_sessions(r, gap), quiet=quiet
-    )
-    _report(results, split_sessions)
+    _report(ingest_udacity_gym(source, out, config, quiet=quiet), split_sessions)
 
 
 @ingest_app.command("donkey")
@@ -97,15 +91,13 @@ def donkey(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest a Donkey Car tub (v2); deleted records are skipped, each _session_id is a session."""
-    from workbench.io.donkey import read_tub, tub_sessions
-    from workbench.pipeline.ingest_sources import ingest_recording
+    from workbench.pipeline.ingest_sources import ingest_donkey
 
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, split_sessions=split_sessions,
         off_track_cte=off_track_cte,
     )  # fmt: skip
-    results = ingest_recording(read_tub(tub), out, config, sessions=tub_sessions, quiet=quiet)
-    _report(results, split_sessions)
+    _report(ingest_donkey(tub, out, config, quiet=quiet), split_sessions)
 
 
 @ingest_app.command("ros2")
@@ -137,8 +129,8 @@ def ros2(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest a ROS 2 bag: the camera's frames with the latest value of each other topic."""
-    from workbench.io.ros2 import read_bag, read_topic_map
-    from workbench.pipeline.ingest_sources import ingest_recording
+    from workbench.io.ros2 import read_topic_map
+    from workbench.pipeline.ingest_sources import ingest_ros2
 
     topics = read_topic_map(
         topic_map, camera=camera, steering=steering, speed=speed, cte=cte, off_track=off_track,
@@ -147,5 +139,4 @@ def ros2(
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, off_track_cte=off_track_cte
     )
-    results = ingest_recording(read_bag(bag, topics), out, config, quiet=quiet)
-    _report(results, False)
+    _report(ingest_ros2(bag, topics, out, config, quiet=quiet), False)

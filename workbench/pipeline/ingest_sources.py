@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from workbench.io.recording import (
 )
 from workbench.io.udacity import DEFAULT_SESSION_GAP_S, image_format
 from workbench.progress import progress_bar
+
+if TYPE_CHECKING:
+    from workbench.io.ros2 import TopicMap
 
 Sessions = Callable[[Recording], list[int]]
 """Where a recording's sessions start (frame indices, the first 0)."""
@@ -234,3 +238,39 @@ def ingest_recording(
         for frame in plan.frames:
             check_size(frame, frame.image_bytes())
     return [_write(plan, config, quiet) for plan in plans]
+
+
+def ingest_udacity_gym(
+    source: str | Path, out: str | Path, config: SourceIngestConfig, *, quiet: bool = False
+) -> list[SourceIngestResult]:
+    """``ingest udacity-gym``: :func:`workbench.io.udacity_gym.read_udacity_gym`, sessions by
+    the Udacity reader's rule (``config.session_gap_s``)."""
+    from workbench.io.udacity_gym import gym_sessions, read_udacity_gym
+
+    def sessions(recording: Recording) -> list[int]:
+        return gym_sessions(recording, config.session_gap_s)
+
+    return ingest_recording(read_udacity_gym(source), out, config, sessions=sessions, quiet=quiet)
+
+
+def ingest_donkey(
+    tub: str | Path, out: str | Path, config: SourceIngestConfig, *, quiet: bool = False
+) -> list[SourceIngestResult]:
+    """``ingest donkey``: :func:`workbench.io.donkey.read_tub`, one session per ``_session_id``."""
+    from workbench.io.donkey import read_tub, tub_sessions
+
+    return ingest_recording(read_tub(tub), out, config, sessions=tub_sessions, quiet=quiet)
+
+
+def ingest_ros2(
+    bag: str | Path,
+    topics: TopicMap,
+    out: str | Path,
+    config: SourceIngestConfig,
+    *,
+    quiet: bool = False,
+) -> list[SourceIngestResult]:
+    """``ingest ros2``: :func:`workbench.io.ros2.read_bag` through ``topics`` (one session)."""
+    from workbench.io.ros2 import read_bag
+
+    return ingest_recording(read_bag(bag, topics), out, config, quiet=quiet)
