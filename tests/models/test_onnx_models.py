@@ -171,3 +171,16 @@ def test_export_equals_torch_to_1e5(tmp_path):
     )
     assert forced.exit_code == 2 and "writing there would destroy it" in forced.output
     assert "architecture" in json.loads((folder / "member_00.json").read_text())
+
+
+def test_onnxruntime_threads_follow_torch(tmp_path, monkeypatch):
+    from workbench.threads import torch_threads
+
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    model = OnnxSteeringModel(affine_of_mean(tmp_path / "m.onnx", 1.0, 0.0))
+    for threads in (1, 2, 1):
+        with torch_threads(threads):
+            assert model.predict(constant_frames([5])).tolist() == [5.0]
+            options = model._session.get_session_options()
+            assert options.intra_op_num_threads == threads
+            assert options.get_session_config_entry("session.intra_op.allow_spinning") == "0"
