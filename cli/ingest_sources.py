@@ -121,6 +121,9 @@ def ros2(
     max_steering_angle: float | None = typer.Option(
         None, "--max-steering-angle", help="Degrees of wheel angle at full lock (default 25)."
     ),
+    max_hold: float | None = typer.Option(
+        None, "--max-hold", help="Seconds a topic's latest value may be old at a frame (default 1)."
+    ),
     name: str | None = NAME,
     benchmark: str = BENCHMARK,
     role: str | None = ROLE,
@@ -135,6 +138,7 @@ def ros2(
     topics = read_topic_map(
         topic_map, camera=camera, steering=steering, speed=speed, cte=cte, off_track=off_track,
         steering_unit=steering_unit, max_steering_angle_deg=max_steering_angle,
+        max_hold_s=max_hold,
     )  # fmt: skip
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, off_track_cte=off_track_cte

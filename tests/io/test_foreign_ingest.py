@@ -90,9 +90,7 @@ def test_donkey_missing_image_names_catalog_line(tmp_path):
     (tub / "images" / "5_cam_image_array_.jpg").unlink()
     result = _ingest("donkey", tub, "--out", tmp_path / "logs", "--split-sessions")
     assert result.exit_code == 1
-    assert "catalog_1.catalog: line 3: image '5_cam_image_array_.jpg' not found" in (
-        _said(result)
-    )
+    assert "catalog_1.catalog: line 3: image '5_cam_image_array_.jpg' not found" in (_said(result))
     assert not (tmp_path / "logs").exists() or not any((tmp_path / "logs").iterdir())
 
 
@@ -231,13 +229,18 @@ def test_ros2_errors_name_the_topic(tmp_path):
     assert "no topic /nope in the bag" in result.output
     result = _ingest("ros2", bag, "--out", tmp_path / "o.mcap", "--camera", STEERING,
                      "--steering", STEERING)  # fmt: skip
-    assert "is std_msgs/msg/Float32, expected sensor_msgs/msg/CompressedImage" in (
-        _said(result)
-    )
+    assert "is std_msgs/msg/Float32, expected sensor_msgs/msg/CompressedImage" in (_said(result))
     result = _ros2(bag, tmp_path / "o.mcap", "--speed", f"{SPEED}:linear.x")
     assert "message has no field 'linear'" in result.output
     result = _ros2(bag, tmp_path / "o.mcap", "--max-steering-angle", 1)
     assert "beyond full lock (1 degrees)" in result.output
+    slow = write_ros2_bag(tmp_path / "slow", frames=4, steering_hz=5)
+    result = _ros2(slow, tmp_path / "o.mcap", "--max-hold", 0.1)
+    # steering every 200 ms from -100 ms: the frame at 50 ms holds the value of -100 ms
+    assert "topic /camera/compressed at t=1700000000050000000 ns: the latest /steering message" in (
+        _said(result)
+    )
+    assert "is 0.150 s old, more than --max-hold 0.1 s" in _said(result)
     result = _ingest("ros2", bag, "--out", tmp_path / "o.mcap", "--camera", CAMERA)
     assert result.exit_code == 2 and "needs a steering topic" in result.output
     assert not (tmp_path / "o.mcap").exists()

@@ -130,7 +130,7 @@ class _Series:
         if age > max_hold_s:
             raise LogFormatError(
                 f"{where}: the latest {self.spec} message is {age:.3f} s old, more than "
-                f"max_hold_s {max_hold_s:g} s (the topic stopped publishing?)"
+                f"--max-hold {max_hold_s:g} s (the topic stopped publishing?)"
             )
         return self.values[i - 1]
 
