@@ -73,10 +73,20 @@ def test_frame_aucs_by_hand(auc):
     assert math.isnan(row["auc_roc"]) and math.isnan(row["auc_pr"])
 
 
+def _auc_schema() -> dict[str, pl.DataType]:
+    """The columns of the auc table: AUC_SCHEMA with ``kind`` after ``scorer``, and the
+    protocol."""
+    names = list(AUC_SCHEMA)
+    at = names.index("scorer") + 1
+    columns = [*names[:at], "kind", *names[at:]]
+    return {**{c: AUC_SCHEMA.get(c, pl.String) for c in columns}, "protocol": pl.String}
+
+
 def test_auc_table_has_one_row_per_level_benchmark_ttf_and_simulation(auc):
-    assert auc.columns == [*AUC_SCHEMA, "protocol"]
+    assert auc.columns == list(_auc_schema())
     assert auc["protocol"].unique().to_list() == ["corrected"]
     assert auc.filter(pl.col("level") == "window").height == 2 * 2  # benchmarks x TTFs
+    assert auc.filter(pl.col("level") == "window_anomalous").height == 2 * 2
     assert auc.filter(pl.col("level") == "frame").height == 3 * 2  # anomalous runs x TTFs
     assert auc["scorer"].unique().to_list() == ["s"]
 
@@ -100,7 +110,7 @@ def test_auc_table_keeps_its_schema_without_an_anomalous_run():
     frames = make_frames("nom", scores=nominal_scores(300), role="nominal")
     auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1, 2))).auc
     assert auc.height == 0
-    assert auc.schema == pl.Schema({**AUC_SCHEMA, "protocol": pl.String})
+    assert auc.schema == pl.Schema(_auc_schema())
 
 
 def test_window_rows_are_ordered_by_scorer_benchmark_and_ttf():

@@ -35,6 +35,10 @@ class EvaluationConfig:
         window_s: corrected protocol: window length, seconds of simulation time.
         guard_s: corrected protocol: windows that start less than this before an onset (or hold
             an off-track frame) are not counted as false alarms on anomalous runs.
+        warmup_s: the first seconds of every run, the simulator's transient (the car starts at
+            cruising speed): first alarms are taken after it, alarms in it counted apart
+            (``alarms`` table).
+        exclude_warmup: also take the warm-up out of detection and false-alarm counts.
     """
 
     protocol: str = DEFAULT_PROTOCOL
@@ -45,6 +49,8 @@ class EvaluationConfig:
     calibration: Mapping[str, tuple[str, ...]] | None = field(default=None, hash=False)
     window_s: float = 1.0
     guard_s: float = 3.0
+    warmup_s: float = 2.0
+    exclude_warmup: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "protocol", canonical_name(self.protocol))
@@ -77,6 +83,8 @@ class EvaluationConfig:
             raise ConfigError(f"window_s must be > 0, got {self.window_s}")
         if self.guard_s < 0:
             raise ConfigError(f"guard_s must be >= 0, got {self.guard_s}")
+        if not 0 <= self.warmup_s < float("inf"):
+            raise ConfigError(f"warmup_s must be a finite number >= 0, got {self.warmup_s}")
         if self.calibration is not None:
             fixed = {}
             for benchmark, sims in self.calibration.items():
@@ -101,4 +109,6 @@ class EvaluationConfig:
             else {k: list(v) for k, v in self.calibration.items()},
             "window_s": self.window_s,
             "guard_s": self.guard_s,
+            "warmup_s": self.warmup_s,
+            "exclude_warmup": self.exclude_warmup,
         }

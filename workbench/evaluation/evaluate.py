@@ -2,25 +2,41 @@
 
 Input: the concatenated frame tables (:mod:`workbench.evaluation.frames`). Output
 (:class:`EvaluationResult`): the tables ``frames``, ``windows``, ``thresholds``, ``failures``,
-``summary``, ``auc``, ``simulations`` and ``comparisons`` (schemas in ``docs/evaluation.md``).
+``summary``, ``auc``, ``simulations``, ``comparisons`` and ``alarms`` (schemas in
+``docs/evaluation.md``); the reference methods (:mod:`workbench.evaluation.references`) asked
+for are evaluated as scorers, and ``summary``, ``auc``, ``comparisons`` and ``alarms`` say in
+``kind`` whether a row is a method's or a reference's.
 The protocol object is chosen once, from the configuration; every step that differs between
 protocols asks it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import polars as pl
 
-from workbench.evaluation.calibration import calibration_groups, fit_thresholds
+from workbench.evaluation import references as refs
+from workbench.evaluation.alarms import (
+    alarm_table,
+    anomalous_windows,
+    exclude_warmup_failures,
+    exclude_warmup_windows,
+)
+from workbench.evaluation.calibration import (
+    THRESHOLD_SCHEMA,
+    calibration_groups,
+    fit_thresholds,
+)
 from workbench.evaluation.config import EvaluationConfig
 from workbench.evaluation.detection import failure_windows, score_failures
 from workbench.evaluation.frames import prepare_frames, simulation_table
+from workbench.evaluation.hard_negatives import anomalous_negative_aucs
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.stats import compare_methods
 from workbench.evaluation.summary import summarise
-from workbench.evaluation.threshold_free import threshold_free
+from workbench.evaluation.threshold_free import AUC_SCHEMA, threshold_free
 from workbench.evaluation.windows import WINDOW_COLUMNS
 
 
@@ -36,7 +52,10 @@ class EvaluationResult:
     auc: pl.DataFrame
     simulations: pl.DataFrame
     comparisons: pl.DataFrame
+    alarms: pl.DataFrame
     config: EvaluationConfig
+    references: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     TABLES = (
         "frames",
@@ -47,6 +66,7 @@ class EvaluationResult:
         "auc",
         "simulations",
         "comparisons",
+        "alarms",
     )
 
     def tables(self) -> dict[str, pl.DataFrame]:
@@ -60,6 +80,7 @@ def evaluate_frames(
     *,
     scorers: list[str] | None = None,
     compare: bool = True,
+    references: Sequence[str] = (),
 ) -> EvaluationResult:
     """Evaluate every scorer of a long frame table under one protocol.
 
@@ -68,28 +89,44 @@ def evaluate_frames(
         config: protocol, confidence levels, times to failure, aggregation, calibration groups.
         scorers: restrict to these scorer labels (default: every ``score:<label>`` column).
         compare: compute the pairwise comparisons of the scorers.
+        references: reference methods to evaluate beside the scorers
+            (:data:`~workbench.evaluation.references.REFERENCE_NAMES`); one the frame table
+            cannot give is left out, said in ``notes``.
 
     Raises:
         CalibrationError: no nominal simulation for a benchmark, degenerate nominal scores, a
             simulation without scores of a scorer.
-        SchemaError: missing columns, inconsistent identities.
+        SchemaError: missing columns, inconsistent identities, a scorer named as a reference.
     """
     config = config or EvaluationConfig()
     protocol = get_protocol(config.protocol)
-    df, labels = prepare_frames(frames, scorers)
+    frames, added, notes = refs.add_references(frames, references)
+    df, labels = prepare_frames(frames, None if scorers is None else [*scorers, *added])
     sims = simulation_table(df, protocol.frame_rate(config))
     groups = calibration_groups(sims, config.calibration)
     windows = (
         protocol.windows(df, sims, labels, groups, config)
         .with_columns(pl.lit(config.protocol).alias("protocol"))
         .select(WINDOW_COLUMNS)
-        .sort("scorer", "simulation", "window")
     )
-    thresholds = fit_thresholds(windows, groups, labels, config)
+    if config.exclude_warmup:
+        windows = exclude_warmup_windows(windows, sims, config)
+    windows = windows.sort("scorer", "simulation", "window")
+    thresholds = _thresholds(windows, groups, labels, config)
     fw = failure_windows(df, sims, protocol, config)
+    if config.exclude_warmup:
+        fw = exclude_warmup_failures(fw, sims, config)
     failures = score_failures(df, fw, labels, thresholds, protocol, config)
     summary = summarise(failures, windows, thresholds, groups, sims, labels, protocol, config)
-    auc = threshold_free(df, failures, windows, groups, sims, labels, protocol, config)
+    anomalous = anomalous_windows(df, sims, labels, config)
+    auc = pl.concat(
+        [
+            threshold_free(df, failures, windows, groups, sims, labels, protocol, config),
+            pl.DataFrame(
+                anomalous_negative_aucs(df, failures, anomalous, config), schema=AUC_SCHEMA
+            ).with_columns(pl.lit(config.protocol).alias("protocol")),
+        ]
+    )
     comparisons = compare_methods(summary if compare else summary.head(0), key="scorer")
     return EvaluationResult(
         frames=df.drop("pos"),
@@ -97,8 +134,33 @@ def evaluate_frames(
         thresholds=thresholds,
         failures=failures,
         summary=summary,
-        auc=auc,
+        auc=refs.with_kind(auc),
         simulations=sims.with_columns(pl.lit(config.protocol).alias("protocol")),
-        comparisons=comparisons,
+        comparisons=comparison_kind(comparisons),
+        alarms=alarm_table(windows, anomalous, df, thresholds, sims, groups, config),
         config=config,
+        references=added,
+        notes=notes,
     )
+
+
+def _thresholds(
+    windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str], config: EvaluationConfig
+) -> pl.DataFrame:
+    """Gamma fits for the scorers, the rule of each rule reference
+    (:data:`~workbench.evaluation.references.RULE_THRESHOLDS`)."""
+    fitted = [s for s in labels if s not in refs.RULE_THRESHOLDS]
+    rules = refs.rule_thresholds(
+        groups, windows, labels, config.protocol, config.confidences, config.aggregation
+    )
+    return pl.concat(
+        [fit_thresholds(windows, groups, fitted, config), rules.select(list(THRESHOLD_SCHEMA))]
+    )
+
+
+def comparison_kind(comparisons: pl.DataFrame) -> pl.DataFrame:
+    """``comparisons`` with ``kind``: ``"reference"`` when either method of the pair is a
+    reference, ``"method"`` otherwise."""
+    either = refs.is_reference("method_a") | refs.is_reference("method_b")
+    kind = pl.when(either).then(pl.lit(refs.REFERENCE_KIND)).otherwise(pl.lit(refs.METHOD_KIND))
+    return comparisons.with_columns(kind.alias("kind"))

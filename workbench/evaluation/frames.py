@@ -20,8 +20,9 @@ SCORE_PREFIX = "score:"
 IDENTITY = ("simulation", "benchmark", "role")
 REQUIRED = (*IDENTITY, "frame", "t_ns", "off_track")
 # kept when present (simulator logs): the weather and its intensity, for per-condition and
-# per-intensity views of the results; no rule of the evaluation reads them
-OPTIONAL = ("condition", "condition_intensity")
+# per-intensity views of the results, and the cross-track error; no rule of the evaluation
+# reads them, the reference methods (workbench.evaluation.references) score with them
+OPTIONAL = ("condition", "condition_intensity", "cte")
 ROLES = ("nominal", "anomalous")
 NS_PER_S = 1_000_000_000
 

@@ -19,6 +19,7 @@ from workbench.evaluation.metrics import (
     metric_exprs,
     metric_names,
 )
+from workbench.evaluation.references import kind_of
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -42,6 +43,7 @@ _IDENTITY_COLUMNS = (
     "level",
     "averaging",
     "scorer",
+    "kind",
     "benchmark",
     "simulation",
     "confidence",
@@ -241,7 +243,7 @@ def summarise(
         how="diagonal_relaxed",
     )
     return (
-        summary.with_columns(pl.lit(config.protocol).alias("protocol"))
+        summary.with_columns(pl.lit(config.protocol).alias("protocol"), kind_of("scorer"))
         .select(summary_columns())
         .with_columns(pl.col("n_simulations").cast(pl.Int64))
         .sort(
