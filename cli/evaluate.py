@@ -79,10 +79,29 @@ def evaluate(
         "--drop-nan",
         help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
     ),
+    no_references: bool = typer.Option(
+        False,
+        "--no-references",
+        help="Leave out the reference methods (always_anomalous, condition_intensity,"
+        " drift_cte) evaluated beside the scorers by default.",
+    ),
+    warmup_s: float = typer.Option(
+        2.0,
+        "--warmup-s",
+        help="Seconds at the start of each run reported apart (the simulator's start"
+        " transient): first alarms are taken after them, their alarms counted apart.",
+    ),
+    exclude_warmup: bool = typer.Option(
+        False,
+        "--exclude-warmup",
+        help="Also leave the warm-up out of detection and false-alarm counts.",
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
-    """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
+    """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs, and
+    for the reference methods beside them."""
     from workbench.evaluation import EvaluationConfig
+    from workbench.evaluation.references import REFERENCE_NAMES
     from workbench.pipeline.evaluate import (
         EvaluateOptions,
         evaluate_logs,
@@ -96,6 +115,8 @@ def evaluate(
         aggregation=aggregation,
         fps=fps,
         calibration=parse_calibration(calibrate),
+        warmup_s=warmup_s,
+        exclude_warmup=exclude_warmup,
     )
     options = EvaluateOptions(
         protocols=protocols_of(protocol),
@@ -103,6 +124,7 @@ def evaluate(
         nominal=tuple(nominal) if nominal else None,
         scorers=tuple(scorer) if scorer else None,
         drop_nan=drop_nan,
+        references=() if no_references else REFERENCE_NAMES,
     )
     run = evaluate_logs(logs, out, config, options, quiet=quiet)
     for warning in run.warnings:

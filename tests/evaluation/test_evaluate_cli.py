@@ -13,6 +13,7 @@ from cli.main import app
 from tests.evaluation.test_icst2024 import write_layout
 from tests.factories import make_simulation, write_log
 from workbench.evaluation import threshold_for
+from workbench.evaluation.references import REFERENCE_NAMES
 from workbench.io.tables import load_thresholds
 
 runner = CliRunner()
@@ -79,18 +80,46 @@ def test_evaluate_writes_every_table(tmp_path):
         ],
     )
     assert result.exit_code == 0, result.output
-    for name in ("frames", "windows", "thresholds", "failures", "summary", "comparisons", "auc"):
+    tables = ("frames", "windows", "thresholds", "failures", "summary", "comparisons", "auc")
+    for name in (*tables, "alarms"):
         assert (out / f"{name}.parquet").is_file()
     run = json.loads((out / "run.json").read_text())
     assert run["protocols"] == ["icst2024", "corrected"] and len(run["inputs"]) == 3
+    # the factory's logs carry a condition and a cross-track error: every reference is there
+    assert run["references"] == {"evaluated": sorted(REFERENCE_NAMES), "left_out": []}
+    assert run["warmup_s"] == {"seconds": 2.0, "excluded": False}
     th = load_thresholds(out)
-    assert set(th["scorer"]) == {"a", "b"} and set(th["protocol"]) == {"icst2024", "corrected"}
+    assert set(th["scorer"]) == {"a", "b", *REFERENCE_NAMES}
+    assert set(th["protocol"]) == {"icst2024", "corrected"}
     assert threshold_for(th, "a", "bench", 0.99, protocol="workbench") > threshold_for(
         th, "a", "bench", 0.9, protocol="workbench"
     )
     failures = pl.read_parquet(out / "failures.parquet")
-    assert failures.height == 2 * 2 * 2 * 2 * 2  # sims x scorers x levels x ttf x protocols
+    # sims x (scorers + references) x levels x ttf x protocols
+    assert failures.height == 2 * 5 * 2 * 2 * 2
     assert "best confidence" in result.output
+    alarms = pl.read_parquet(out / "alarms.parquet")
+    # (nominal + 2 anomalous runs) x 5 x 2 levels x 2 protocols
+    assert alarms.height == 3 * 5 * 2 * 2
+    assert set(alarms["kind"]) == {"method", "reference"}
+
+
+def test_evaluate_without_references_and_with_the_warmup_excluded(tmp_path):
+    logs = _logs(tmp_path)
+    out = tmp_path / "res"
+    args = ["evaluate", *map(str, logs), "--out", str(out), "--ttf", "1", "-q"]
+    result = runner.invoke(app, [*args, "--no-references", "--warmup-s", "3", "--exclude-warmup"])
+    assert result.exit_code == 0, result.output
+    run = json.loads((out / "run.json").read_text())
+    assert run["references"]["evaluated"] == []
+    assert run["warmup_s"] == {"seconds": 3.0, "excluded": True}
+    assert run["config"]["warmup_s"] == 3.0 and run["config"]["exclude_warmup"] is True
+    assert set(pl.read_parquet(out / "summary.parquet")["kind"]) == {"method"}
+    # the nominal run's 12 one-second windows less the 3 of the warm-up
+    alarms = pl.read_parquet(out / "alarms.parquet").filter(pl.col("role") == "nominal")
+    assert set(alarms["eligible_windows"]) == {9}
+    bad = runner.invoke(app, [*args, "--warmup-s", "-1"])
+    assert bad.exit_code != 0 and "warmup_s" in bad.output
 
 
 def test_evaluate_report_flag_and_report_command(tmp_path):

@@ -22,6 +22,7 @@ from workbench.evaluation import (
 from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_labels
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
+from workbench.evaluation.references import REFERENCE_NAMES
 from workbench.progress import progress_bar
 
 
@@ -51,6 +52,9 @@ class EvaluateOptions:
         scorers: restrict to these scorer labels (default: every /uncertainty/<label> channel).
         drop_nan: evaluate without the frames whose score is NaN (counted in the warnings and
             in ``run.json``) instead of refusing the log.
+        references: the reference methods to evaluate beside the scorers (default: all of
+            :data:`~workbench.evaluation.references.REFERENCE_NAMES`; ``()``: none, as
+            ``--no-references``).
     """
 
     protocols: tuple[str, ...] = (DEFAULT_PROTOCOL,)
@@ -58,6 +62,7 @@ class EvaluateOptions:
     nominal: tuple[str, ...] | None = None
     scorers: tuple[str, ...] | None = None
     drop_nan: bool = False
+    references: tuple[str, ...] = REFERENCE_NAMES
 
 
 @dataclass
@@ -83,16 +88,28 @@ def run_protocols(
     protocols: Sequence[str],
     *,
     scorers: Sequence[str] | None = None,
+    references: Sequence[str] = (),
+    notes: list[str] | None = None,
 ) -> dict[str, pl.DataFrame]:
     """Evaluate one frame table under each protocol; tables concatenated (``protocol`` column).
 
-    The ``frames`` table is protocol-free and kept once.
+    The ``frames`` table is protocol-free and kept once. ``references``: the reference methods
+    to evaluate too; why one was left out is appended to ``notes`` (once).
     """
     results: list[EvaluationResult] = []
     for protocol in protocols:
         # a protocol that does not use a setting (fps: the corrected one measures it) ignores it
         config = replace(base, protocol=protocol)
-        results.append(evaluate_frames(frames, config, scorers=list(scorers) if scorers else None))
+        results.append(
+            evaluate_frames(
+                frames,
+                config,
+                scorers=list(scorers) if scorers else None,
+                references=references,
+            )
+        )
+    if notes is not None:
+        notes.extend(results[0].notes)
     tables: dict[str, pl.DataFrame] = {"frames": results[0].frames}
     for name in EvaluationResult.TABLES:
         if name == "frames":
@@ -248,7 +265,16 @@ def evaluate_logs(
     _check_inputs(inputs, options.scorers)
     frames = pl.concat(parts, how="diagonal_relaxed")
     warnings += _ttf_longer_than_logs(frames, config.ttfs)
-    tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
+    notes: list[str] = []
+    tables = run_protocols(
+        frames,
+        config,
+        options.protocols,
+        scorers=options.scorers,
+        references=options.references,
+        notes=notes,
+    )
+    warnings += notes
     seconds = time.perf_counter() - started
     run = {
         "command": "evaluate",
@@ -260,10 +286,18 @@ def evaluate_logs(
             "benchmark": options.benchmark,
             "nominal": sorted(set(options.nominal)) if options.nominal else None,
         },
+        "references": {
+            "evaluated": sorted(
+                tables["summary"].filter(pl.col("kind") == "reference")["scorer"].unique().to_list()
+            ),
+            "left_out": notes,
+        },
+        "warmup_s": {"seconds": config.warmup_s, "excluded": config.exclude_warmup},
         "seconds": round(seconds, 3),
     }
     write_results(out_dir, tables, run)
-    scorers = sorted(tables["thresholds"]["scorer"].unique().to_list())
+    used = tables["thresholds"]["scorer"].unique().to_list()
+    scorers = sorted(s for s in used if s not in REFERENCE_NAMES)
     return EvaluationRun(Path(out_dir), tables, seconds, len(inputs), scorers, warnings)
 
 
