@@ -44,10 +44,18 @@ CHANGED_BENCHMARKS = ("mutants", "ood")
 
 
 def _read(folder: Path, table: str) -> pl.DataFrame:
+    """A results table without the rows of the reference methods: the figures quoted here are
+    the methods' (the references are quoted beside them in their own sentences)."""
+    from workbench.evaluation.references import REFERENCE_NAMES
+
     path = folder / f"{table}.parquet"
     if not path.is_file():
         sys.exit(f"{folder}: no {table}.parquet (expected a results folder)")
-    return pl.read_parquet(path)
+    df = pl.read_parquet(path)
+    for column in ("model", "scorer", "method_a", "method_b"):
+        if column in df.columns:
+            df = df.filter(~pl.col(column).is_in(REFERENCE_NAMES))
+    return df
 
 
 def short_model(model: str) -> str:

@@ -84,11 +84,24 @@ def test_replicate_on_a_miniature_layout(tmp_path):
     assert sorted(run.models) == ["dave2-p10-track1-mcd_5_S32", "dave2-track1-DE_5"]
     th = run.tables["thresholds"]
     assert set(th["protocol"]) == {"icst2024", "corrected"}
-    assert (
-        th.group_by("model", "protocol").len()["len"].to_list() == [4] * 4
-    )  # 2 benchmarks x 2 levels
+    # 2 benchmarks x 2 levels, for both models and the reference always_anomalous
+    assert th.group_by("model", "protocol").len()["len"].to_list() == [4] * 6
     assert {"model", "scorer"} <= set(run.tables["failures"].columns)
-    assert set(run.tables["comparisons"]["method_a"]) == {"dave2-p10-track1-mcd_5_S32"}
+    assert set(run.tables["comparisons"]["method_a"]) == {
+        "always_anomalous",
+        "dave2-p10-track1-mcd_5_S32",
+    }
+    kinds = run.tables["comparisons"].select("method_a", "kind").unique()
+    assert dict(kinds.iter_rows()) == {
+        "always_anomalous": "reference",
+        "dave2-p10-track1-mcd_5_S32": "method",
+    }
+    # the reference detects every detectable failure, whichever model's frames it reads
+    reference = run.tables["failures"].filter(pl.col("model") == "always_anomalous")
+    assert reference.height and set(reference["outcome"]) <= {"detected", "undetectable"}
+    assert set(run.tables["summary"].filter(pl.col("model") == "always_anomalous")["kind"]) == {
+        "reference"
+    }
     assert (tmp_path / "out" / "run.json").is_file()
 
 

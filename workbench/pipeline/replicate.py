@@ -4,11 +4,13 @@ Reads the replication-package layout (``shared/icst2024`` or a full clone of the
 repository), builds one long frame table per model (the score CSV's stem), evaluates each with
 the requested protocols under the paper's calibration groups, and writes the result tables with a
 ``model`` column, plus ``conformance`` against the published ``results/<fps>_fps`` when present.
+The reference ``always_anomalous`` is evaluated beside the models as one more ``model``.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -19,6 +21,9 @@ from workbench import __version__
 from workbench.errors import LogFormatError, UsageError
 from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
+from workbench.evaluation.evaluate import comparison_kind
+from workbench.evaluation.frames import SCORE_PREFIX
+from workbench.evaluation.references import ALWAYS_ANOMALOUS
 from workbench.evaluation.stats import compare_methods
 from workbench.pipeline.evaluate import run_protocols
 from workbench.progress import progress_bar
@@ -136,6 +141,7 @@ def _evaluate_models(
     skipped: list[str] = []
     evaluated: list[str] = []
     seconds = 0.0
+    widest: tuple[pl.DataFrame, EvaluationConfig] | None = None
     with progress_bar(len(models), "replicate icst2024", quiet=quiet) as advance:
         for model in models:
             prepared = icst2024.model_frames(
@@ -152,11 +158,30 @@ def _evaluate_models(
                         df.select(pl.lit(model).alias("model"), pl.all())
                     )
                 evaluated.append(model)
+                if widest is None or prepared.frames.height > widest[0].height:
+                    widest = (prepared.frames, config)
             advance(1)
-    if not evaluated:
+    if not evaluated or widest is None:
         raise LogFormatError(f"{data_dir}: no model could be evaluated ({'; '.join(skipped)})")
+    t0 = time.perf_counter()
+    for name, df in _always_anomalous(*widest, options.protocols).items():
+        collected[name].append(df)
+    seconds += time.perf_counter() - t0
     tables = {name: pl.concat(parts, how="diagonal_relaxed") for name, parts in collected.items()}
     return tables, evaluated, skipped, seconds
+
+
+def _always_anomalous(
+    frames: pl.DataFrame, config: EvaluationConfig, protocols: Sequence[str]
+) -> dict[str, pl.DataFrame]:
+    """The reference ``always_anomalous`` as one more model, on the frames of the model that
+    covers the most simulations (the traces have no other reference channel): its outcome
+    depends on the runs' roles and failures only, alike for every model."""
+    runs = frames.select([c for c in frames.columns if not c.startswith(SCORE_PREFIX)])
+    tables = run_protocols(runs, config, protocols, references=(ALWAYS_ANOMALOUS,))
+    return {
+        n: df.select(pl.lit(ALWAYS_ANOMALOUS).alias("model"), pl.all()) for n, df in tables.items()
+    }
 
 
 def replicate_icst2024(
@@ -198,12 +223,12 @@ def replicate_icst2024(
         data_dir, options, base, onsets, runs, quiet
     )
     t0 = time.perf_counter()
-    tables["comparisons"] = compare_methods(tables["summary"], key="model")
+    tables["comparisons"] = comparison_kind(compare_methods(tables["summary"], key="model"))
     eval_seconds += time.perf_counter() - t0
     faithful = [p for p in options.protocols if get_protocol(p).reproduces_published]
     mine = published.filter(pl.col("model").is_in(evaluated))
     if mine.height and faithful:
-        ours = pl.col("protocol") == faithful[0]
+        ours = (pl.col("protocol") == faithful[0]) & (pl.col("model") != ALWAYS_ANOMALOUS)
         tables["conformance"] = conformance(
             tables["failures"].filter(ours), tables["thresholds"].filter(ours), mine
         )
@@ -217,6 +242,7 @@ def replicate_icst2024(
         "config": {**base.to_dict(), "protocol": list(options.protocols)},
         "off_track": runs.to_dict(options.off_track_mode()[0], options.fps),
         "models": evaluated,
+        "references": [ALWAYS_ANOMALOUS],
         "skipped": skipped,
         "n_simulations": int(tables["simulations"]["simulation"].n_unique()),
         "seconds": round(seconds, 3),

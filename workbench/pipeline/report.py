@@ -11,7 +11,7 @@ from workbench.errors import ConfigError, LogFormatError
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
-OPTIONAL = ("comparisons", "auc", "simulations", "conformance", "windows")
+OPTIONAL = ("comparisons", "auc", "simulations", "conformance", "windows", "alarms")
 FIGURE_DIR = "report_figures"
 
 

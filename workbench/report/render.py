@@ -22,6 +22,7 @@ from workbench.evaluation.protocols import (
     by_protocol,
     ordered,
 )
+from workbench.evaluation.references import REFERENCE_KIND
 from workbench.report import figures, sections
 from workbench.report import tables as rt
 
@@ -291,6 +292,7 @@ def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.D
     report.p(
         "Each method at its best confidence level (highest F3 over all benchmarks, mean over TTF)."
     )
+    _references_note(report, summary)
     report.table(rt.table_one(summary))
     report.h2("F3 against the confidence level (Fig. 5)")
     report.figure(
@@ -332,15 +334,41 @@ def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.D
     if "auc" in tables and tables["auc"].height:
         report.h2("Threshold-free metrics")
         report.p(
-            "Window level: detection windows of detectable failures against nominal windows."
+            "Window level: detection windows of detectable failures against nominal windows;"
+            " *_anomalous: against the eligible windows of the anomalous runs (no off-track"
+            " frame, not within the guard before an onset); *_matched: against those whose"
+            " condition intensity is within 0.05 of the positive window's (matched pairs)."
             " frame_*: mean over simulations of the per-frame variant of the replication"
             " package."
         )
         report.table(rt.auc_table(tables["auc"]))
+    if "alarms" in tables and tables["alarms"].height:
+        report.h2("Failure-free anomalous runs with an alarm")
+        report.p(
+            "Per method at its best confidence level: runs with at least one alarm window, and"
+            " the median share of a run's negative windows that alarm (failing runs: its"
+            " eligible windows; failure-free and nominal runs: every window). A detector of the"
+            " condition alarms in failure-free anomalous runs as often as in failing ones."
+        )
+        report.table(sections.alarmed_runs_table(tables["alarms"], best))
+
+
+def _references_note(report: Report, summary: pl.DataFrame) -> None:
+    """What the reference rows of the tables are (when the summary holds any)."""
+    if "kind" not in summary.columns or not (summary["kind"] == REFERENCE_KIND).any():
+        return
+    report.p(
+        "Rows of kind reference are not methods but what knowing the condition achieves:"
+        " always_anomalous alarms on every window of an anomalous run and never on a nominal"
+        " one; condition_intensity alarms when the logged condition intensity is above 0;"
+        " drift_cte thresholds |CTE|, the distance from the centre line, which is privileged"
+        " (the simulator's ground truth, unknown to the car). A method predicts failures only"
+        " where it beats them."
+    )
 
 
 def _condition_sections(
-    report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame
+    report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame, warmup_s: float = 0.0
 ) -> None:
     """Per condition, and the intensity at failures and first alarms of ramped runs (logs with
     a logged condition only)."""
@@ -354,14 +382,19 @@ def _condition_sections(
     )
     groups = sections.simulation_conditions(frames)
     report.table(sections.grouped_table(tables["summary"], groups, best, "condition"))
-    rows = sections.intensity_rows(frames, tables["windows"], tables["thresholds"], best)
+    rows = sections.intensity_rows(frames, tables["windows"], tables["thresholds"], best, warmup_s)
     if rows.height == 0:
         return
     report.h2("Intensity at the first failure and the first alarm (ramped runs)")
     report.p(
         f"Runs whose condition thickens during the run; protocol {DEFAULT_PROTOCOL}, each method"
         " at its best confidence level. The first alarm is the end of the first window at or"
-        " above the threshold; lead: seconds from it to the first failure (negative: after)."
+        " above the threshold that starts after the warm-up (the first"
+        f" {warmup_s:g} s of a run); lead: seconds from it to the first failure (negative:"
+        " after). The median intensity at the first failure and the lead are over the runs"
+        " with a failure (with_failure); at the first alarm over every run with an alarm"
+        " (with_alarm), and apart over the failing (_failing) and failure-free"
+        " (_failure_free) runs."
     )
     report.table(sections.intensity_table(rows))
     report.figure(
@@ -399,7 +432,8 @@ def build_report(
     best = rt.best_confidence(summary)
     _metric_sections(report, tables, best)
     if "windows" in tables:
-        _condition_sections(report, tables, best)
+        warmup = run.get("warmup_s")
+        _condition_sections(report, tables, best, warmup["seconds"] if warmup else 0.0)
     if failsafe:
         _failsafe_section(report, failsafe)
     if bench_scorers is not None and bench_scorers.height:

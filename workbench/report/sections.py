@@ -105,11 +105,16 @@ def _state_at(rows: pl.DataFrame, level: pl.DataFrame, event: str) -> pl.DataFra
 
 
 def intensity_rows(
-    frames: pl.DataFrame, windows: pl.DataFrame, thresholds: pl.DataFrame, best: pl.DataFrame
+    frames: pl.DataFrame,
+    windows: pl.DataFrame,
+    thresholds: pl.DataFrame,
+    best: pl.DataFrame,
+    warmup_s: float = 0.0,
 ) -> pl.DataFrame:
     """Per ramped anomalous simulation and method: the condition's intensity and time at the
     first failure onset and at the first alarm (the end of the first window at or above the
-    method's threshold, default protocol, best confidence), and the lead (s) of that alarm."""
+    method's threshold, default protocol, best confidence, that starts after the run's first
+    ``warmup_s`` seconds), and the lead (s) of that alarm."""
     protocol = DEFAULT_PROTOCOL
     if "condition_intensity" not in frames.columns or protocol not in windows["protocol"]:
         return pl.DataFrame()
@@ -131,9 +136,12 @@ def intensity_rows(
         .group_by("simulation")
         .agg(pl.col("frame").min().alias("failure_frame"))
     )
+    starts = frames.group_by("simulation").agg(pl.col("t_ns").min().alias("t_first_ns"))
     first_alarm = (
         _alarm_windows(windows, thresholds, best, protocol)
         .join(ramped, on="simulation")
+        .join(starts, on="simulation")
+        .filter(pl.col("start_ns") >= pl.col("t_first_ns") + int(round(warmup_s * 1e9)))
         .group_by("simulation", "method")
         .agg(pl.col("last_frame").min().alias("alarm_frame"))
     )
@@ -162,8 +170,11 @@ def intensity_rows(
 
 def intensity_table(rows: pl.DataFrame) -> pl.DataFrame:
     """Per method, over the ramped runs: runs, runs with a failure, those alarmed before it,
-    and the median intensity at the first failure and at the first alarm, and median lead."""
+    and the median intensity at the first failure and at the first alarm (over every ramped
+    run with an alarm, and apart over those with a failure and those without), and the median
+    lead over the runs with a failure."""
     alarmed_first = pl.col("lead_s") > 0
+    failing = pl.col("failure_intensity").is_not_null()
     return (
         rows.group_by("method")
         .agg(
@@ -173,6 +184,16 @@ def intensity_table(rows: pl.DataFrame) -> pl.DataFrame:
             pl.col("alarm_intensity").is_not_null().sum().alias("with_alarm"),
             pl.col("failure_intensity").median().round(3).alias("intensity_failure_p50"),
             pl.col("alarm_intensity").median().round(3).alias("intensity_alarm_p50"),
+            pl.col("alarm_intensity")
+            .filter(failing)
+            .median()
+            .round(3)
+            .alias("intensity_alarm_p50_failing"),
+            pl.col("alarm_intensity")
+            .filter(~failing)
+            .median()
+            .round(3)
+            .alias("intensity_alarm_p50_failure_free"),
             pl.col("lead_s")
             .filter(pl.col("failure_intensity").is_not_null())
             .median()
@@ -181,6 +202,48 @@ def intensity_table(rows: pl.DataFrame) -> pl.DataFrame:
         )
         .sort("method")
     )
+
+
+def alarmed_runs_table(alarms: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
+    """Per protocol and method (at its best confidence level): the failure-free anomalous runs,
+    how many of them raise an alarm and the median share of their windows that alarm, beside
+    the same for the failing runs and the nominal runs (``alarms`` table)."""
+    chosen = rt.with_method(alarms).join(
+        best.select("protocol", "method", "confidence"), on=["protocol", "method", "confidence"]
+    )
+    group = (
+        pl.when(pl.col("role") == "nominal")
+        .then(pl.lit("nominal"))
+        .when(pl.col("failures") > 0)
+        .then(pl.lit("failing"))
+        .otherwise(pl.lit("failure_free"))
+        .alias("runs")
+    )
+    per_group = (
+        chosen.with_columns(group)
+        .group_by("protocol", "method", "kind", "confidence", "runs")
+        .agg(
+            pl.col("simulation").n_unique().alias("n"),
+            pl.col("simulation").filter(pl.col("alarmed")).n_unique().alias("alarmed"),
+            (pl.col("alarmed_window_share").median() * 100).round(1).alias("share"),
+        )
+    )
+    parts = []
+    for runs in ("failure_free", "failing", "nominal"):
+        part = per_group.filter(pl.col("runs") == runs).select(
+            "protocol",
+            "method",
+            "kind",
+            "confidence",
+            pl.format("{} of {}", "alarmed", "n").alias(f"{runs} alarmed"),
+            pl.col("share").alias(f"{runs} alarm windows %"),
+        )
+        parts.append(part)
+    keys = ["protocol", "method", "kind", "confidence"]
+    table = parts[0]
+    for part in parts[1:]:
+        table = table.join(part, on=keys, how="full", coalesce=True)
+    return table.sort(by_protocol("method"))
 
 
 FAILSAFE_COLUMNS = (

@@ -5,7 +5,9 @@ from __future__ import annotations
 import polars as pl
 
 from workbench.evaluation import headlines
+from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL, MATCHED_LEVEL
 from workbench.evaluation.protocols import CORRECTED, FAITHFUL, by_protocol
+from workbench.evaluation.references import METHOD_KIND
 
 
 def method_column(df: pl.DataFrame) -> pl.Expr:
@@ -61,6 +63,7 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     long = rows.select(
         "protocol",
         "method",
+        _kind(rows),
         "confidence",
         "benchmark",
         "ttf_label",
@@ -70,7 +73,7 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     )
     wide = long.pivot(
         on="ttf_label",
-        index=["protocol", "method", "confidence", "benchmark"],
+        index=["protocol", "method", "kind", "confidence", "benchmark"],
         values=["Pr", "Re", "F3"],
     )
     ordered = []
@@ -81,8 +84,15 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
                 ordered.append(pl.col(name).round(1).alias(f"{m}@{t}"))
     bench_order = pl.when(pl.col("benchmark") == "all").then(1).otherwise(0)
     return wide.sort(by_protocol("method", bench_order, "benchmark")).select(
-        "protocol", "method", "confidence", "benchmark", *ordered
+        "protocol", "method", "kind", "confidence", "benchmark", *ordered
     )
+
+
+def _kind(df: pl.DataFrame) -> pl.Expr:
+    """``kind`` of a table's rows (``method`` for tables written before references existed)."""
+    if "kind" in df.columns:
+        return pl.col("kind")
+    return pl.lit(METHOD_KIND).alias("kind")
 
 
 def f3_by_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
@@ -151,9 +161,18 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
     if auc.height == 0:
         return auc
     a = with_method(auc)
+    keys = ["protocol", "method", "benchmark", "ttf"]
     window = a.filter(pl.col("level") == "window").select(
-        "protocol", "method", "benchmark", "ttf", "auc_roc", "auc_pr", "n_positive", "n_negative"
+        *keys, _kind(a), "auc_roc", "auc_pr", "n_positive", "n_negative"
     )
+    for level, name in ((ANOMALOUS_LEVEL, "anomalous"), (MATCHED_LEVEL, "matched")):
+        harder = a.filter(pl.col("level") == level).select(
+            *keys,
+            pl.col("auc_roc").alias(f"auc_roc_{name}"),
+            pl.col("n_negative").alias(f"n_negative_{name}"),
+        )
+        if harder.height:
+            window = window.join(harder, on=keys, how="left")
     frame = (
         a.filter(pl.col("level") == "frame")
         .group_by("protocol", "method", "benchmark", "ttf")
@@ -164,6 +183,6 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
     )
     return (
         window.join(frame, on=["protocol", "method", "benchmark", "ttf"], how="left")
-        .with_columns(pl.col("auc_roc", "auc_pr", "frame_auc_roc", "frame_auc_pr").round(3))
+        .with_columns(pl.col("^(frame_)?auc_(roc|pr).*$").round(3))
         .sort(by_protocol("method", "benchmark", "ttf"))
     )
