@@ -120,7 +120,10 @@ def exclude_warmup_failures(
     )
     return flagged.with_columns(
         pl.col("detectable") & ~pl.col("_warm"),
-        pl.when(pl.col("_warm")).then(pl.lit(WARMUP_REASON)).otherwise(pl.col("reason")),
+        pl.when(pl.col("_warm"))
+        .then(pl.lit(WARMUP_REASON))
+        .otherwise(pl.col("reason"))
+        .alias("reason"),
     ).select(fw.columns)
 
 
