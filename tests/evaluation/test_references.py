@@ -337,3 +337,22 @@ def test_warmup_must_be_a_finite_non_negative_number():
             EvaluationConfig(warmup_s=bad)
     assert EvaluationConfig(warmup_s=3).to_dict()["warmup_s"] == 3
     assert EvaluationConfig(exclude_warmup=True).to_dict()["exclude_warmup"] is True
+
+
+def test_a_nominal_warmup_spike_is_left_out_of_the_fit_but_counted_apart():
+    # the nominal run's first window holds a spike of 50, far above its other windows
+    spiky = nominal_scores(300, seed=1)
+    spiky[0:10] = 50.0
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=spiky, role="nominal"),
+            make_frames("fail", scores=np.zeros(200), onsets=[100]),
+        ]
+    )
+    config = EvaluationConfig(confidences=(TOP,), ttfs=(1,), exclude_warmup=True)
+    result = evaluate_frames(frames, config)
+    threshold = result.thresholds["threshold"][0]
+    assert result.thresholds["n_windows"][0] == 28 and threshold < 50.0
+    nom = _one(result.alarms, simulation="nom")
+    assert (nom["warmup_alarms"], nom["alarm_windows"], nom["alarmed"]) == (1, 0, False)
+    assert _one(result.summary, level="all", averaging="micro", ttf=1.0)["tn_nominal"] == 28

@@ -104,14 +104,18 @@ def evaluate_frames(
     df, labels = prepare_frames(frames, None if scorers is None else [*scorers, *added])
     sims = simulation_table(df, protocol.frame_rate(config))
     groups = calibration_groups(sims, config.calibration)
-    windows = (
+    every_window = (
         protocol.windows(df, sims, labels, groups, config)
         .with_columns(pl.lit(config.protocol).alias("protocol"))
         .select(WINDOW_COLUMNS)
+        .sort("scorer", "simulation", "window")
     )
+    # the alarms table counts the warm-up's alarms apart even when the counts leave it out
+    windows = every_window
     if config.exclude_warmup:
-        windows = exclude_warmup_windows(windows, sims, config)
-    windows = windows.sort("scorer", "simulation", "window")
+        windows = exclude_warmup_windows(every_window, sims, config).sort(
+            "scorer", "simulation", "window"
+        )
     thresholds = _thresholds(windows, groups, labels, config)
     fw = failure_windows(df, sims, protocol, config)
     if config.exclude_warmup:
@@ -137,7 +141,7 @@ def evaluate_frames(
         auc=refs.with_kind(auc),
         simulations=sims.with_columns(pl.lit(config.protocol).alias("protocol")),
         comparisons=comparison_kind(comparisons),
-        alarms=alarm_table(windows, anomalous, df, thresholds, sims, groups, config),
+        alarms=alarm_table(every_window, anomalous, df, thresholds, sims, groups, config),
         config=config,
         references=added,
         notes=notes,
