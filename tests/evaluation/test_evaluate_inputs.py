@@ -102,7 +102,9 @@ def test_a_ttf_longer_than_a_log_warns(tmp_path):
 
 
 def test_the_summary_table_prints_confidences_with_every_digit(tmp_path):
-    result = _evaluate(_logs(tmp_path), tmp_path / "res", "--confidence", "0.99999")
+    # without the references, whose recall of 1 would print as 1.000 beside the confidence
+    args = ("--confidence", "0.99999", "--no-references")
+    result = _evaluate(_logs(tmp_path), tmp_path / "res", *args)
     assert result.exit_code == 0, result.output
     table = result.output.split("best confidence", 1)[1]
     assert "0.99999" in table and "1.000" not in table, table
