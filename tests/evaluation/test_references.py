@@ -149,7 +149,10 @@ def test_reference_scores_read_the_role_the_intensity_and_the_absolute_cte():
 def test_a_reference_without_its_channel_is_left_out_and_said_once():
     frames, added, notes = add_references(campaign(intensity=False, cte=False))
     assert added == [ALWAYS_ANOMALOUS]
-    assert len(notes) == 2 and "/sim/condition" in notes[0] and "/track/cte" in notes[1]
+    assert notes == [
+        "reference 'condition_intensity' left out: no /sim/condition channel in fail, free",
+        "reference 'drift_cte' left out: no /track/cte channel in fail, free, nom",
+    ]
     # an anomalous run whose intensity is all null lacks the channel too; a nominal one needs
     # none (its intensity reference is 0); drift_cte needs the nominal runs' CTE (its fit)
     partial = campaign().with_columns(
@@ -157,7 +160,14 @@ def test_a_reference_without_its_channel_is_left_out_and_said_once():
         for c in ("condition_intensity", "cte")
     )
     _, added, notes = add_references(partial)
-    assert added == [ALWAYS_ANOMALOUS, CONDITION_INTENSITY] and len(notes) == 1
+    assert added == [ALWAYS_ANOMALOUS, CONDITION_INTENSITY]
+    assert notes == ["reference 'drift_cte' left out: no /track/cte channel in nom"]
+    # many runs without the channel: five named, the others counted
+    many = pl.concat([make_frames(f"r{k}", scores=np.zeros(20)) for k in range(7)])
+    assert add_references(many, [DRIFT_CTE])[2] == [
+        "reference 'drift_cte' left out: no /track/cte channel in r0, r1, r2, r3, r4 and 2 more"
+    ]
+    assert add_references(many.head(100), [DRIFT_CTE])[2][0].endswith("in r0, r1, r2, r3, r4")
     lacking = campaign().with_columns(
         pl.when(pl.col("simulation") == "free")
         .then(None)

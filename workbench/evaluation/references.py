@@ -63,12 +63,12 @@ def with_kind(table: pl.DataFrame, column: str = "scorer") -> pl.DataFrame:
     return base.with_columns(kind_of(column)).select(*names[:at], "kind", *names[at:])
 
 
-def _reference_score(frames: pl.DataFrame, name: str) -> pl.Expr | None:
-    """The score of one reference over the frame table, or None when the table cannot give
-    it for every run that needs it."""
+def _reference_score(frames: pl.DataFrame, name: str) -> tuple[pl.Expr, list[str]]:
+    """The score of one reference over the frame table, and the runs that need its channel
+    but lack it (any: the reference cannot be evaluated)."""
     nominal = pl.col("role") == "nominal"
     if name == ALWAYS_ANOMALOUS:
-        return pl.when(nominal).then(0.0).otherwise(1.0)
+        return pl.when(nominal).then(0.0).otherwise(1.0), []
     if name == CONDITION_INTENSITY:
         column = CONDITION_INTENSITY
         needs = frames.filter(~nominal)
@@ -78,9 +78,9 @@ def _reference_score(frames: pl.DataFrame, name: str) -> pl.Expr | None:
         needs = frames
         score = pl.col(column).cast(pl.Float64).abs()
     if column not in frames.columns:
-        return None
+        return score, sorted(needs["simulation"].unique().to_list())
     logged = needs.group_by("simulation").agg(pl.col(column).is_not_null().any().alias("has"))
-    return score if logged["has"].all() else None
+    return score, sorted(logged.filter(~pl.col("has"))["simulation"].to_list())
 
 
 def add_references(
@@ -110,10 +110,13 @@ def add_references(
                 f"the frame table already has a column '{SCORE_PREFIX}{name}': a scorer may not"
                 f" take the name of the reference '{name}'"
             )
-        score = _reference_score(frames, name)
-        if score is None:
+        score, lacking = _reference_score(frames, name)
+        if lacking:
             channel = "/sim/condition" if name == CONDITION_INTENSITY else "/track/cte"
-            notes.append(f"reference '{name}' left out: a run lacks the {channel} channel")
+            shown = ", ".join(lacking[:5]) + (
+                f" and {len(lacking) - 5} more" if len(lacking) > 5 else ""
+            )
+            notes.append(f"reference '{name}' left out: no {channel} channel in {shown}")
             continue
         added.append(name)
         columns.append(score.alias(SCORE_PREFIX + name))
