@@ -215,6 +215,11 @@ def test_threshold_rows_count_windows_fits_and_levels():
             aggregation="max",
             nominal_simulations=["nom"],
             conformal_threshold=expected,
+            # one nominal run: nothing to hold out of the fit
+            heldout_false_alarm_rate=None,
+            heldout_ci_low=None,
+            heldout_ci_high=None,
+            heldout_windows=None,
         )
 
 

@@ -141,62 +141,85 @@ def _summary(per_sim: dict[str, list], best_f3: dict[tuple[str, float], float]) 
     return pl.concat([rows, overall], how="diagonal_relaxed")
 
 
-def test_mann_whitney_rows_over_per_simulation_f3():
-    summary = _summary(
-        {
-            "scorer": ["a"] * 3 + ["b"] * 3,
-            "confidence": [0.95] * 6,
-            "simulation": ["s1", "s2", "s3"] * 2,
-            "ttf": [None] * 6,
-            "failures": [None] * 6,
-            "f3": [0.9, 0.8, 0.85, 0.1, 0.2, 0.15],
-        },
-        {("a", 0.95): 0.85, ("b", 0.95): 0.15},
-    )
-    out = compare_methods(summary).filter(pl.col("test") == "mann_whitney")
-    assert out["benchmark"].to_list() == ["all", "x"]
-    row = out.row(0, named=True)
-    assert row["mean_f3_a"] == pytest.approx(0.85) and row["mean_f3_b"] == pytest.approx(0.15)
-    assert row["effect_size"] == "large"
-    assert compare_methods(summary.filter(pl.col("scorer") == "a")).height == 0
-    # a simulation without F3 (no detectable failure: null) is left out, not counted as 0
-    undefined = summary.with_columns(
-        pl.when(pl.col("simulation") == "s3").then(None).otherwise(pl.col("f3")).alias("f3")
-    )
-    row = compare_methods(undefined).filter(pl.col("test") == "mann_whitney").row(0, named=True)
-    assert (row["n_a"], row["mean_f3_a"]) == (2, pytest.approx(0.85))
-
-
-def test_wilcoxon_pairs_simulation_and_ttf_rows_at_each_methods_best_level():
-    # a does best at 0.95, b at 0.99 (their `all` rows); s3 has no detectable failure at TTF 2
-    f3 = {
-        ("a", 0.95): [0.9, 0.7, 0.8, 0.6, 0.5, 0.0],
-        ("a", 0.99): [0.1] * 6,
-        ("b", 0.95): [0.9] * 6,
-        ("b", 0.99): [0.2, 0.3, 0.1, 0.35, 0.45, 0.0],
-    }
-    per_sim: dict[str, list] = {k: [] for k in ("scorer", "confidence", "simulation", "ttf")}
-    per_sim.update(failures=[], f3=[])
-    for (scorer, confidence), values in f3.items():
+def _means(f3: dict[str, list[float | None]], confidence: float = 0.95) -> dict[str, list]:
+    """Per-simulation rows (F3 averaged over TTF) of methods over s1, s2, ..."""
+    rows: dict[str, list] = {k: [] for k in ("scorer", "confidence", "simulation", "ttf", "f3")}
+    for scorer, values in f3.items():
         for i, value in enumerate(values):
-            per_sim["scorer"].append(scorer)
-            per_sim["confidence"].append(confidence)
-            per_sim["simulation"].append(f"s{i // 2 + 1}")
-            per_sim["ttf"].append(float(i % 2 + 1))
-            per_sim["failures"].append(0 if i == 5 else 2)
-            per_sim["f3"].append(value)
-    best = {("a", 0.95): 0.6, ("a", 0.99): 0.1, ("b", 0.95): 0.1, ("b", 0.99): 0.3}
-    out = compare_methods(_summary(per_sim, best)).filter(
-        (pl.col("test") == "wilcoxon") & (pl.col("benchmark") == "all")
+            rows["scorer"].append(scorer)
+            rows["confidence"].append(confidence)
+            rows["simulation"].append(f"s{i + 1}")
+            rows["ttf"].append(None)
+            rows["f3"].append(value)
+    return rows
+
+
+def test_paired_tests_over_per_simulation_mean_f3():
+    a, b = [0.9, 0.8, 0.85, 0.7, 0.95, 0.6], [0.1, 0.2, 0.15, 0.3, 0.0, 0.65]
+    summary = _summary(_means({"a": a, "b": b}), {("a", 0.95): 0.8, ("b", 0.95): 0.2})
+    out = compare_methods(summary)
+    # the same simulations on both sides: paired tests only
+    assert set(out["test"].to_list()) == {"wilcoxon", "sign_flip"}
+    assert out["benchmark"].unique().sort().to_list() == ["all", "x"]
+    row = out.filter((pl.col("test") == "wilcoxon") & (pl.col("benchmark") == "all")).row(
+        0, named=True
     )
-    row = out.row(0, named=True)
-    assert (row["confidence_a"], row["confidence_b"]) == (0.95, 0.99)
-    a, b = np.array(f3[("a", 0.95)][:5]), np.array(f3[("b", 0.99)][:5])
     ref = wilcoxon(a, b)
-    assert row["n_a"] == row["n_b"] == 5
+    assert (row["n_a"], row["n_b"], row["unit"]) == (6, 6, "simulation")
     assert row["statistic"] == pytest.approx(ref.statistic)
     assert row["p_value"] == pytest.approx(ref.pvalue)
-    assert row["cohens_d"] == pytest.approx(cohens_d(a, b))
+    assert row["mean_f3_a"] == pytest.approx(np.mean(a))
+    # A12 by hand: a beats b in 35 of the 36 pairs (0.6 < 0.65 is the one loss)
+    assert row["a12"] == pytest.approx(35 / 36) and row["a12_magnitude"] == "large"
+    assert row["effect_size"] == "large" and row["cohens_d"] == pytest.approx(cohens_d(a, b))
+    # without families every simulation is a unit of the sign-flip test: 2 of 2**6 patterns
+    # are as extreme as the observed one (all differences positive but one)
+    flip = out.filter((pl.col("test") == "sign_flip") & (pl.col("benchmark") == "all")).row(
+        0, named=True
+    )
+    d = np.array(a) - np.array(b)
+    assert flip["statistic"] == pytest.approx(d.mean())
+    assert (flip["n_a"], flip["unit"]) == (6, "simulation")
+    assert compare_methods(summary.filter(pl.col("scorer") == "a")).height == 0
+
+
+def test_sign_flip_units_are_families():
+    a, b = [0.9, 0.8, 0.85, 0.7], [0.1, 0.2, 0.15, 0.3]
+    summary = _summary(_means({"a": a, "b": b}), {("a", 0.95): 0.8, ("b", 0.95): 0.2})
+    clusters = pl.DataFrame({"simulation": ["s1", "s2", "s3", "s4"], "cluster": list("ffgg")})
+    out = compare_methods(summary, clusters=clusters, unit="family")
+    flip = out.filter((pl.col("test") == "sign_flip") & (pl.col("benchmark") == "all")).row(
+        0, named=True
+    )
+    # two families, both positive: 2 of the 4 sign patterns are as far from 0
+    assert (flip["n_a"], flip["n_b"], flip["unit"]) == (2, 2, "family")
+    assert flip["p_value"] == pytest.approx(0.5)
+
+
+def test_mann_whitney_only_for_samples_on_different_simulations():
+    # s3 has no F3 for b (null: no detectable failure there): the samples are not paired
+    a, b = [0.9, 0.8, 0.85], [0.1, 0.2, None]
+    summary = _summary(_means({"a": a, "b": b}), {("a", 0.95): 0.85, ("b", 0.95): 0.15})
+    out = compare_methods(summary)
+    assert out["test"].unique().to_list() == ["mann_whitney"]
+    row = out.row(0, named=True)
+    ref = mannwhitneyu(a, b[:2], alternative="two-sided")
+    assert (row["n_a"], row["n_b"]) == (3, 2)
+    assert row["p_value"] == pytest.approx(ref.pvalue)
+    assert (row["mean_f3_a"], row["mean_f3_b"]) == (pytest.approx(0.85), pytest.approx(0.15))
+
+
+def test_holm_within_each_test_and_benchmark():
+    # three methods: three pairs per (test, benchmark) family
+    f3 = {"a": [0.9, 0.8, 0.7, 0.95], "b": [0.1, 0.2, 0.3, 0.0], "c": [0.5, 0.4, 0.6, 0.45]}
+    out = compare_methods(_summary(_means(f3), {("a", 0.95): 0.8}))
+    for _, family in out.group_by("protocol", "test", "benchmark"):
+        p = family.sort("p_value")
+        expected = np.maximum.accumulate(
+            np.minimum(1.0, (p.height - np.arange(p.height)) * p["p_value"].to_numpy())
+        )
+        assert p["p_holm"].to_numpy() == pytest.approx(expected)
+        assert (p["significant"] == (p["p_holm"] < 0.05)).all()
 
 
 def test_wilcoxon_of_identical_pairs_is_not_significant():

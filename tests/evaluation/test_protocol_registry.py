@@ -135,7 +135,10 @@ def test_a_metric_is_one_entry_of_metrics(monkeypatch):
     monkeypatch.setitem(METRICS, "f1", lambda c: (c.tp, c.tp + 0.5 * c.fp + 0.5 * c.fn))
     assert detection_metrics(tp=2, fn=1, fp=1, tn=5)["f1"] == pytest.approx(2 / 3)
     summary = evaluate_frames(_case(), EvaluationConfig(confidences=(0.9,), ttfs=(1,))).summary
-    assert summary.columns[-1] == "f1" and summary["f1"].null_count() == 0
+    # the metric follows the others, and its interval (null: no bootstrap asked for) theirs
+    assert summary.columns[summary.columns.index("fpr") + 1] == "f1"
+    assert summary.columns[-2:] == ["f1_ci_low", "f1_ci_high"]
+    assert summary["f1"].null_count() == 0
     per_sim = summary.filter((pl.col("level") == "simulation") & pl.col("ttf").is_not_null())
     tp, fn, fp = (per_sim[c][0] for c in ("tp", "fn", "fp"))
     assert per_sim["f1"][0] == pytest.approx(tp / (tp + 0.5 * fp + 0.5 * fn) if tp else 0.0)

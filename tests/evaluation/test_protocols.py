@@ -280,11 +280,12 @@ def test_two_scorers_are_compared():
     result = evaluate_frames(pl.concat(parts), EvaluationConfig(ttfs=(1, 2)))
     c = result.comparisons
     assert set(c["benchmark"].to_list()) == {"bench", "all"}
-    mann_whitney = c.filter((pl.col("benchmark") == "all") & (pl.col("test") == "mann_whitney"))
-    assert mann_whitney.height == len(result.config.confidences)
+    # both scorers on the same simulations: paired tests at each confidence level, no
+    # Mann-Whitney; the unit is a simulation (4, not 4 x 2 TTF rows)
+    assert set(c["test"].to_list()) == {"wilcoxon", "sign_flip"}
     wilcoxon = c.filter(pl.col("test") == "wilcoxon")
-    assert wilcoxon["benchmark"].sort().to_list() == ["all", "bench"]
-    assert (wilcoxon["n_a"] == 4 * 2).all()  # 4 simulations x 2 TTF, paired
+    assert wilcoxon.height == 2 * len(result.config.confidences)
+    assert (wilcoxon["n_a"] <= 4).all() and (wilcoxon["n_b"] == wilcoxon["n_a"]).all()
     assert (c["method_a"] == "a").all() and (c["method_b"] == "b").all()
     assert result.auc.filter(pl.col("level") == "window").height == 2 * 2
     assert result.auc.filter(pl.col("level") == "frame").height == 4 * 2 * 2

@@ -10,7 +10,9 @@ import pytest
 
 from tests.evaluation.evaluation_factories import two_benchmark_campaign, where
 from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation.metrics import metric_names
 from workbench.evaluation.summary import summary_columns
+from workbench.evaluation.uncertainty import interval_columns
 
 # (level, benchmark, simulation, averaging, ttf) -> counts and metrics
 # per simulation: x1 TTF 1: TP 1, FN 1, FP 0 + 1, TN 30 + 11; TTF 2: both missed
@@ -133,7 +135,7 @@ def test_summary_row_by_hand(summary, key):
 def test_summary_has_every_row_and_column_once(summary):
     # per simulation: 3 simulations x (2 TTFs + their mean); per benchmark: 2 x 2 averagings x
     # (2 + 1); all: 2 averagings x (2 + 1)
-    assert summary.columns == list(summary_columns())
+    assert summary.columns == [*summary_columns(), *interval_columns(metric_names())]
     assert summary.group_by("level").len().sort("level").rows() == [
         ("all", 6),
         ("benchmark", 12),

@@ -17,10 +17,22 @@ from workbench.evaluation.calibration import calibration_groups, fit_thresholds
 from workbench.evaluation.config import EvaluationConfig
 from workbench.evaluation.detection import failure_windows, score_failures
 from workbench.evaluation.frames import prepare_frames, simulation_table
+from workbench.evaluation.operating import (
+    heldout_false_alarms,
+    operating_points,
+    with_heldout_rates,
+)
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.stats import compare_methods
 from workbench.evaluation.summary import summarise
 from workbench.evaluation.threshold_free import threshold_free
+from workbench.evaluation.uncertainty import (
+    BootstrapConfig,
+    reference_margins,
+    replicate_summary,
+    simulation_clusters,
+    with_intervals,
+)
 from workbench.evaluation.windows import WINDOW_COLUMNS
 
 
@@ -37,6 +49,8 @@ class EvaluationResult:
     simulations: pl.DataFrame
     comparisons: pl.DataFrame
     config: EvaluationConfig
+    margins: pl.DataFrame
+    operating_points: pl.DataFrame
 
     TABLES = (
         "frames",
@@ -47,6 +61,8 @@ class EvaluationResult:
         "auc",
         "simulations",
         "comparisons",
+        "margins",
+        "operating_points",
     )
 
     def tables(self) -> dict[str, pl.DataFrame]:
@@ -60,6 +76,7 @@ def evaluate_frames(
     *,
     scorers: list[str] | None = None,
     compare: bool = True,
+    bootstrap: BootstrapConfig | None = None,
 ) -> EvaluationResult:
     """Evaluate every scorer of a long frame table under one protocol.
 
@@ -68,6 +85,8 @@ def evaluate_frames(
         config: protocol, confidence levels, times to failure, aggregation, calibration groups.
         scorers: restrict to these scorer labels (default: every ``score:<label>`` column).
         compare: compute the pairwise comparisons of the scorers.
+        bootstrap: the cluster bootstrap of the intervals and margins (default: none; the
+            interval columns are then null).
 
     Raises:
         CalibrationError: no nominal simulation for a benchmark, degenerate nominal scores, a
@@ -86,19 +105,30 @@ def evaluate_frames(
         .sort("scorer", "simulation", "window")
     )
     thresholds = fit_thresholds(windows, groups, labels, config)
+    thresholds = with_heldout_rates(thresholds, heldout_false_alarms(windows, groups, config))
     fw = failure_windows(df, sims, protocol, config)
     failures = score_failures(df, fw, labels, thresholds, protocol, config)
     summary = summarise(failures, windows, thresholds, groups, sims, labels, protocol, config)
     auc = threshold_free(df, failures, windows, groups, sims, labels, protocol, config)
-    comparisons = compare_methods(summary if compare else summary.head(0), key="scorer")
+    bootstrap = bootstrap or BootstrapConfig(n=0)
+    clusters = simulation_clusters(df, bootstrap.cluster_by)
+    comparisons = compare_methods(
+        summary if compare else summary.head(0),
+        key="scorer",
+        clusters=clusters,
+        unit=bootstrap.cluster_by,
+    )
+    replicates = replicate_summary(summary, clusters, protocol, bootstrap)
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,
         thresholds=thresholds,
         failures=failures,
-        summary=summary,
+        summary=with_intervals(summary, replicates),
         auc=auc,
         simulations=sims.with_columns(pl.lit(config.protocol).alias("protocol")),
         comparisons=comparisons,
         config=config,
+        margins=reference_margins(summary, replicates),
+        operating_points=operating_points(summary, clusters, protocol),
     )

@@ -1,17 +1,23 @@
-"""Statistical comparison of methods over per-simulation F3.
+"""Statistical comparison of methods over independent units (PROTOCOL.md, "Uncertainty and
+tests").
 
-Two tests, each with Cohen's d (pooled SD) beside it, one row per (protocol, benchmark, pair of
-methods, ...) with a ``test`` column:
+The unit is a simulation: its F3 averaged over the TTFs (per-simulation rows of the summary,
+``ttf`` null), at each confidence level, both methods at the same level. Simulations where F3
+is undefined (no detectable failure, PROTOCOL.md "Aggregation") are left out. One row per
+(protocol, benchmark, test, confidence, pair of methods), ``benchmark == "all"`` pooling every
+simulation:
 
-- ``mann_whitney``: two-sided Mann-Whitney U over per-simulation F3 averaged over the TTFs, at
-  each confidence level, both methods at the same level (the paper's text);
-- ``wilcoxon``: two-sided paired Wilcoxon signed-rank test over (simulation, TTF) rows, each
-  method at its own best confidence level (highest F3 over every benchmark, micro, mean over
-  TTF): what the package's ``statistical_significance.ipynb`` ran (``scipy.stats.wilcoxon``
-  with its defaults on the F3 column of each method's best table).
+- ``wilcoxon``: two-sided paired Wilcoxon signed-rank test over the simulations (when both
+  methods are defined on the same simulations; n = those simulations);
+- ``sign_flip``: a sign-flip permutation test of the mean paired difference over condition
+  families (each family's mean difference is one unit; n = families), for the same samples;
+- ``mann_whitney``: two-sided Mann-Whitney U, only where the two samples are not paired (the
+  methods are defined on different simulations).
 
-Simulations where F3 is undefined (no detectable failure, PROTOCOL.md "Aggregation") are left
-out of both.
+``p_holm``: Holm's step-down adjustment within each (protocol, test, benchmark) family;
+``significant``: ``p_holm < 0.05``. Effect size: Vargha-Delaney ``a12`` of method_a over
+method_b with its magnitude (``a12_magnitude``, also in ``effect_size``); ``cohens_d`` is kept
+beside it (bounded, zero-inflated F3 makes d a poor guide, so it labels nothing).
 """
 
 from __future__ import annotations
@@ -22,12 +28,14 @@ from itertools import combinations
 import numpy as np
 import polars as pl
 
+from workbench.evaluation.inference import a12, a12_magnitude, holm, sign_flip_test
 from workbench.evaluation.protocols import by_protocol
 
 ALPHA = 0.05
 
 MANN_WHITNEY = "mann_whitney"
 WILCOXON = "wilcoxon"
+SIGN_FLIP = "sign_flip"
 
 COMPARISON_SCHEMA: dict[str, pl.DataType] = {
     "protocol": pl.String(),
@@ -47,6 +55,10 @@ COMPARISON_SCHEMA: dict[str, pl.DataType] = {
     "significant": pl.Boolean(),
     "cohens_d": pl.Float64(),
     "effect_size": pl.String(),
+    "unit": pl.String(),
+    "p_holm": pl.Float64(),
+    "a12": pl.Float64(),
+    "a12_magnitude": pl.String(),
 }
 
 
@@ -90,9 +102,13 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 
 def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Two-sided Wilcoxon signed-rank test of the pairs ``(a_i, b_i)``, scipy's defaults (zero
-    differences dropped); (statistic, p-value). p = 1 when every difference is zero, NaN
-    without pairs."""
+    """Two-sided Wilcoxon signed-rank test of the pairs ``(a_i, b_i)``, zero differences
+    dropped; (statistic, p-value). p = 1 when every difference is zero, NaN without pairs.
+
+    scipy's defaults, except that with tied or zero differences the normal approximation
+    (with its tie correction) is asked for: scipy would run a permutation test there, 0.4 s a
+    call, many times per evaluation; the sign-flip test is the permutation test of the table.
+    """
     from scipy.stats import wilcoxon
 
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
@@ -100,25 +116,37 @@ def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         return float("nan"), float("nan")
     if np.all(a == b):
         return 0.0, 1.0
-    result = wilcoxon(a, b)
+    d = a - b
+    nonzero = np.abs(d[d != 0])
+    tied = nonzero.size < d.size or np.unique(nonzero).size < nonzero.size
+    result = wilcoxon(a, b, method="approx" if tied else "auto")
     return float(result.statistic), float(result.pvalue)
 
 
 def _row(
-    keys: dict[str, object], a: np.ndarray, b: np.ndarray, statistic: float, p: float
+    keys: dict[str, object],
+    a: np.ndarray,
+    b: np.ndarray,
+    result: tuple[float, float],
+    units: tuple[str, int],
 ) -> dict[str, object]:
-    d = cohens_d(a, b)
+    """One test row: ``result`` (statistic, p) over ``units`` (name, count); the effect sizes
+    and means over the per-simulation samples ``a`` and ``b``."""
+    effect = a12(a, b)
+    unit, n = units
     return {
         **keys,
-        "n_a": int(a.size),
-        "n_b": int(b.size),
+        "n_a": n if unit != "simulation" else int(a.size),
+        "n_b": n if unit != "simulation" else int(b.size),
         "mean_f3_a": float(a.mean()),
         "mean_f3_b": float(b.mean()),
-        "statistic": statistic,
-        "p_value": p,
-        "significant": bool(p < ALPHA) if not math.isnan(p) else False,
-        "cohens_d": d,
-        "effect_size": effect_size_label(d),
+        "statistic": result[0],
+        "p_value": result[1],
+        "cohens_d": cohens_d(a, b),
+        "effect_size": a12_magnitude(effect),
+        "unit": unit,
+        "a12": effect,
+        "a12_magnitude": a12_magnitude(effect),
     }
 
 
@@ -128,92 +156,115 @@ def _with_all(rows: pl.DataFrame) -> pl.DataFrame:
 
 
 def _per_simulation(summary: pl.DataFrame, key: str) -> pl.DataFrame:
-    keep = ["protocol", key, "benchmark", "confidence", "simulation", "ttf", "failures", "f3"]
-    rows = summary.filter(pl.col("level") == "simulation")
+    """Per-simulation F3 averaged over the TTFs, where defined."""
+    keep = ["protocol", key, "benchmark", "confidence", "simulation", "f3"]
+    rows = summary.filter(
+        (pl.col("level") == "simulation") & pl.col("ttf").is_null() & pl.col("f3").is_not_null()
+    )
     return rows.select([c for c in keep if c in rows.columns])
 
 
-def _mann_whitney_rows(per_sim: pl.DataFrame, key: str) -> list[dict[str, object]]:
-    """At each confidence level: per-simulation F3 averaged over TTF (null when undefined)."""
-    data = _with_all(per_sim.filter(pl.col("ttf").is_null() & pl.col("f3").is_not_null()))
+def _pair_rows(
+    a: pl.DataFrame, b: pl.DataFrame, keys: dict[str, object], clusters: pl.DataFrame, unit: str
+) -> list[dict[str, object]]:
+    """The tests of one pair: paired (Wilcoxon, sign flip) on the same simulations, else
+    Mann-Whitney."""
+    fa, fb = a.sort("simulation")["f3"].to_numpy(), b.sort("simulation")["f3"].to_numpy()
+    if set(a["simulation"].to_list()) != set(b["simulation"].to_list()):
+        result = mann_whitney(fa, fb)
+        return [_row({**keys, "test": MANN_WHITNEY}, fa, fb, result, ("simulation", 0))]
+    pairs = a.join(b, on="simulation", suffix="_b").sort("simulation")
+    x, y = pairs["f3"].to_numpy(), pairs["f3_b"].to_numpy()
+    per_family = (
+        pairs.join(clusters, on="simulation", how="left")
+        .with_columns(pl.coalesce("cluster", "simulation").alias("cluster"))
+        .group_by("cluster")
+        .agg((pl.col("f3") - pl.col("f3_b")).mean().alias("d"))
+        .sort("cluster")
+    )
+    flips = sign_flip_test(per_family["d"].to_numpy())
+    return [
+        _row({**keys, "test": WILCOXON}, x, y, wilcoxon_signed_rank(x, y), ("simulation", 0)),
+        _row({**keys, "test": SIGN_FLIP}, x, y, flips, (unit, per_family.height)),
+    ]
+
+
+def _test_rows(
+    per_sim: pl.DataFrame, key: str, clusters: pl.DataFrame, unit: str
+) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
-    for (protocol, benchmark, confidence), group in data.group_by(
+    for (protocol, benchmark, confidence), group in _with_all(per_sim).group_by(
         ["protocol", "benchmark", "confidence"], maintain_order=True
     ):
-        methods = sorted(group[key].unique().to_list())
-        values = {
-            m: group.filter(pl.col(key) == m).sort("simulation")["f3"].to_numpy() for m in methods
-        }
-        for a, b in combinations(methods, 2):
-            u, p = mann_whitney(values[a], values[b])
+        for a, b in combinations(sorted(group[key].unique().to_list()), 2):
             keys = {
                 "protocol": protocol,
                 "benchmark": benchmark,
-                "test": MANN_WHITNEY,
                 "confidence": confidence,
                 "confidence_a": confidence,
                 "confidence_b": confidence,
                 "method_a": a,
                 "method_b": b,
             }
-            rows.append(_row(keys, values[a], values[b], u, p))
+            sample_a = group.filter(pl.col(key) == a).select("simulation", "f3")
+            sample_b = group.filter(pl.col(key) == b).select("simulation", "f3")
+            rows += _pair_rows(sample_a, sample_b, keys, clusters, unit)
     return rows
 
 
-def _wilcoxon_rows(per_sim: pl.DataFrame, best: pl.DataFrame, key: str) -> list[dict[str, object]]:
-    """Each method at its best confidence: F3 per (simulation, TTF) where a failure is
-    detectable, paired on (simulation, TTF)."""
-    rows_at_best = per_sim.filter(pl.col("ttf").is_not_null() & (pl.col("failures") > 0)).join(
-        best.select("protocol", key, "confidence"), on=["protocol", key, "confidence"]
+def with_holm(table: pl.DataFrame, family: list[str]) -> pl.DataFrame:
+    """``p_holm`` (Holm within each ``family`` of rows) and ``significant`` (``p_holm <
+    ALPHA``) of a table with ``p_value``."""
+    indexed = table.with_row_index("_row")
+    adjusted = [
+        pl.DataFrame(
+            {"_row": part["_row"], "p_holm": holm(part["p_value"].fill_null(np.nan).to_numpy())}
+        )
+        for part in indexed.partition_by(family, maintain_order=True)
+    ]
+    if not adjusted:
+        return table.with_columns(pl.lit(None, dtype=pl.Float64).alias("p_holm"))
+    joined = indexed.drop("p_holm", strict=False).join(pl.concat(adjusted), on="_row")
+    p_holm = pl.col("p_holm").fill_nan(None)
+    return (
+        joined.sort("_row")
+        .drop("_row")
+        .with_columns(p_holm, (p_holm < ALPHA).fill_null(False).alias("significant"))
     )
-    data = _with_all(rows_at_best)
-    rows: list[dict[str, object]] = []
-    for (protocol, benchmark), group in data.group_by(
-        ["protocol", "benchmark"], maintain_order=True
-    ):
-        for a, b in combinations(sorted(group[key].unique().to_list()), 2):
-            pairs = (
-                group.filter(pl.col(key) == a)
-                .join(group.filter(pl.col(key) == b), on=["simulation", "ttf"], suffix="_b")
-                .sort("simulation", "ttf")
-            )
-            if pairs.height == 0:
-                continue
-            fa, fb = pairs["f3"].to_numpy(), pairs["f3_b"].to_numpy()
-            w, p = wilcoxon_signed_rank(fa, fb)
-            keys = {
-                "protocol": protocol,
-                "benchmark": benchmark,
-                "test": WILCOXON,
-                "confidence": None,
-                "confidence_a": pairs["confidence"][0],
-                "confidence_b": pairs["confidence_b"][0],
-                "method_a": a,
-                "method_b": b,
-            }
-            rows.append(_row(keys, fa, fb, w, p))
-    return rows
 
 
-def compare_methods(summary: pl.DataFrame, key: str = "scorer") -> pl.DataFrame:
+def compare_methods(
+    summary: pl.DataFrame,
+    key: str = "scorer",
+    *,
+    clusters: pl.DataFrame | None = None,
+    unit: str = "family",
+) -> pl.DataFrame:
     """Pairwise comparison of methods over per-simulation F3 (the module docstring).
 
     Args:
-        summary: a ``summary`` table (its per-simulation rows, and its ``all`` rows for the
-            best confidence levels), with a ``key`` column.
+        summary: a ``summary`` table (its per-simulation rows), with a ``key`` column.
         key: the column that names a method (``scorer``, or ``model`` for replicated results).
+        clusters: ``simulation``, ``cluster``: the units of the sign-flip test
+            (:func:`workbench.evaluation.uncertainty.simulation_clusters`); each simulation its
+            own unit when absent.
+        unit: what a cluster is (``family``, ``simulation``), written in the ``unit`` column.
 
     Returns:
         One row per (protocol, benchmark, test, confidence, pair of methods); ``benchmark ==
         "all"`` pools every simulation. Columns: :data:`COMPARISON_SCHEMA`.
     """
-    from workbench.evaluation.headlines import best_confidence
-
     per_sim = _per_simulation(summary, key)
     if per_sim.height == 0 or per_sim[key].n_unique() < 2:
         return pl.DataFrame(schema=COMPARISON_SCHEMA)
-    best = best_confidence(summary, ["protocol", key])
-    rows = _mann_whitney_rows(per_sim, key) + _wilcoxon_rows(per_sim, best, key)
-    return pl.DataFrame(rows, schema=COMPARISON_SCHEMA).sort(
-        by_protocol("benchmark", "test", "confidence", "method_a", "method_b"), nulls_last=True
+    if clusters is None:
+        clusters = pl.DataFrame(schema={"simulation": pl.String, "cluster": pl.String})
+        unit = "simulation"
+    rows = _test_rows(per_sim, key, clusters.select("simulation", "cluster"), unit)
+    table = pl.DataFrame(rows, schema={k: v for k, v in COMPARISON_SCHEMA.items() if k in rows[0]})
+    return (
+        with_holm(table, ["protocol", "test", "benchmark"])
+        .select(list(COMPARISON_SCHEMA))
+        .cast(COMPARISON_SCHEMA)
+        .sort(by_protocol("benchmark", "test", "confidence", "method_a", "method_b"))
     )

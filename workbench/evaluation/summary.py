@@ -188,6 +188,10 @@ def _mean_over_ttf(rows: pl.DataFrame, keys: list[str]) -> pl.DataFrame:
     )
 
 
+# the bootstrap (workbench.evaluation.uncertainty) averages its replicated rows by the same rule
+mean_over_ttf = _mean_over_ttf
+
+
 def summarise(
     failures: pl.DataFrame,
     windows: pl.DataFrame,
