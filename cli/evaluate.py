@@ -79,10 +79,22 @@ def evaluate(
         "--drop-nan",
         help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
     ),
+    bootstrap: int = typer.Option(
+        1000,
+        "--bootstrap",
+        help="Cluster-bootstrap replicates of the 95 % intervals (0: no intervals).",
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap draws."),
+    cluster_by: str = typer.Option(
+        "family",
+        "--cluster-by",
+        help="Bootstrap unit: family (runs sharing a condition name) or simulation.",
+    ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
     from workbench.evaluation import EvaluationConfig
+    from workbench.evaluation.uncertainty import BootstrapConfig
     from workbench.pipeline.evaluate import (
         EvaluateOptions,
         evaluate_logs,
@@ -103,6 +115,7 @@ def evaluate(
         nominal=tuple(nominal) if nominal else None,
         scorers=tuple(scorer) if scorer else None,
         drop_nan=drop_nan,
+        bootstrap=_bootstrap(BootstrapConfig, bootstrap, seed, cluster_by),
     )
     run = evaluate_logs(logs, out, config, options, quiet=quiet)
     for warning in run.warnings:
@@ -117,6 +130,16 @@ def evaluate(
 
         result = write_report(out)
         console.print(f"report: {result.html}")
+
+
+def _bootstrap(config_type, n: int, seed: int, cluster_by: str):
+    """The bootstrap options, a bad one a usage error (exit 2)."""
+    from workbench.errors import ConfigError, UsageError
+
+    try:
+        return config_type(n=n, seed=seed, cluster_by=cluster_by)
+    except ConfigError as error:
+        raise UsageError(f"--bootstrap/--cluster-by: {error}") from None
 
 
 def _print_conformance(table, fps: int) -> None:

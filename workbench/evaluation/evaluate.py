@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import polars as pl
 
+from workbench.evaluation.auc_uncertainty import ITEM_BUILDERS, with_auc_intervals
 from workbench.evaluation.calibration import calibration_groups, fit_thresholds
 from workbench.evaluation.config import EvaluationConfig
 from workbench.evaluation.detection import failure_windows, score_failures
@@ -119,6 +120,14 @@ def evaluate_frames(
         unit=bootstrap.cluster_by,
     )
     replicates = replicate_summary(summary, clusters, protocol, bootstrap)
+    if bootstrap.n:
+        items = pl.concat(
+            [build(failures, windows, groups, config) for build in ITEM_BUILDERS.values()]
+        )
+        anomalous = sims.filter(pl.col("role") == "anomalous")["simulation"].sort().to_list()
+        auc = with_auc_intervals(auc, items, anomalous, clusters, bootstrap)
+    else:
+        auc = with_auc_intervals(auc, pl.DataFrame(), [], clusters, bootstrap)
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,

@@ -22,6 +22,7 @@ from workbench.evaluation import (
 from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_labels
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
+from workbench.evaluation.uncertainty import BootstrapConfig
 from workbench.progress import progress_bar
 
 
@@ -51,6 +52,7 @@ class EvaluateOptions:
         scorers: restrict to these scorer labels (default: every /uncertainty/<label> channel).
         drop_nan: evaluate without the frames whose score is NaN (counted in the warnings and
             in ``run.json``) instead of refusing the log.
+        bootstrap: the cluster bootstrap of the intervals (``n = 0``: none), in ``run.json``.
     """
 
     protocols: tuple[str, ...] = (DEFAULT_PROTOCOL,)
@@ -58,6 +60,7 @@ class EvaluateOptions:
     nominal: tuple[str, ...] | None = None
     scorers: tuple[str, ...] | None = None
     drop_nan: bool = False
+    bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
 
 
 @dataclass
@@ -83,16 +86,19 @@ def run_protocols(
     protocols: Sequence[str],
     *,
     scorers: Sequence[str] | None = None,
+    bootstrap: BootstrapConfig | None = None,
 ) -> dict[str, pl.DataFrame]:
     """Evaluate one frame table under each protocol; tables concatenated (``protocol`` column).
 
-    The ``frames`` table is protocol-free and kept once.
+    The ``frames`` table is protocol-free and kept once; ``bootstrap`` (default: none) draws
+    the intervals, the same draws under every protocol.
     """
     results: list[EvaluationResult] = []
     for protocol in protocols:
         # a protocol that does not use a setting (fps: the corrected one measures it) ignores it
         config = replace(base, protocol=protocol)
-        results.append(evaluate_frames(frames, config, scorers=list(scorers) if scorers else None))
+        chosen = list(scorers) if scorers else None
+        results.append(evaluate_frames(frames, config, scorers=chosen, bootstrap=bootstrap))
     tables: dict[str, pl.DataFrame] = {"frames": results[0].frames}
     for name in EvaluationResult.TABLES:
         if name == "frames":
@@ -248,7 +254,9 @@ def evaluate_logs(
     _check_inputs(inputs, options.scorers)
     frames = pl.concat(parts, how="diagonal_relaxed")
     warnings += _ttf_longer_than_logs(frames, config.ttfs)
-    tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
+    tables = run_protocols(
+        frames, config, options.protocols, scorers=options.scorers, bootstrap=options.bootstrap
+    )
     seconds = time.perf_counter() - started
     run = {
         "command": "evaluate",
@@ -260,6 +268,7 @@ def evaluate_logs(
             "benchmark": options.benchmark,
             "nominal": sorted(set(options.nominal)) if options.nominal else None,
         },
+        "bootstrap": options.bootstrap.to_dict(),
         "seconds": round(seconds, 3),
     }
     write_results(out_dir, tables, run)
