@@ -280,22 +280,28 @@ def _pair_of_methods() -> pl.Expr:
 
 
 def _comparison_figures(comparisons: pl.DataFrame, confidence: float) -> list[str]:
-    """Rows: Mann-Whitney U over per-simulation F3 at ``confidence`` and the paired Wilcoxon at
-    each method's best confidence, every run pooled, both protocols, the paper's methods."""
-    rows = comparisons.filter((pl.col("benchmark") == "all") & _pair_of_methods())
-    mann_whitney = rows.filter(
-        (pl.col("test") == "mann_whitney") & (pl.col("confidence") == confidence)
+    """Rows: the paired Wilcoxon over simulations and the sign-flip test over condition
+    families at ``confidence`` (Holm-adjusted p, A12 magnitude), every run pooled, both
+    protocols, the paper's methods."""
+    rows = comparisons.filter(
+        (pl.col("benchmark") == "all") & _pair_of_methods() & (pl.col("confidence") == confidence)
     )
-    wilcoxon = rows.filter(pl.col("test") == "wilcoxon")
     lines = []
-    for test, part in ((f"Mann-Whitney {confidence:g}", mann_whitney), ("Wilcoxon", wilcoxon)):
+    for test, name in (
+        ("wilcoxon", "Wilcoxon"),
+        ("sign_flip", "sign flip"),
+        ("mann_whitney", "Mann-Whitney"),
+    ):
+        part = rows.filter(pl.col("test") == test)
         for r in part.sort(by_protocol("method_a", "method_b")).iter_rows(named=True):
-            p_value = "undefined" if r["p_value"] is None else f"{r['p_value']:.2g}"
+            p = r.get("p_holm", r["p_value"])
+            p_value = "undefined" if p is None else f"{p:.2g}"
             pair = f"{r['method_a']} vs {r['method_b']}"
             f3 = " vs ".join(
                 "-" if v is None else f"{v * 100:.0f}" for v in (r["mean_f3_a"], r["mean_f3_b"])
             )
-            lines.append(_row(test, r["protocol"], pair, f3, p_value, r["effect_size"]))
+            label = f"{name} {confidence:g}"
+            lines.append(_row(label, r["protocol"], pair, f3, p_value, r["effect_size"]))
     return lines
 
 

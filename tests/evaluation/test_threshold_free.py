@@ -16,6 +16,7 @@ from tests.evaluation.evaluation_factories import (
     where,
 )
 from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation.auc_uncertainty import AUC_INTERVALS
 from workbench.evaluation.threshold_free import AUC_SCHEMA, frame_positives
 
 
@@ -74,7 +75,7 @@ def test_frame_aucs_by_hand(auc):
 
 
 def test_auc_table_has_one_row_per_level_benchmark_ttf_and_simulation(auc):
-    assert auc.columns == [*AUC_SCHEMA, "protocol"]
+    assert auc.columns == [*AUC_SCHEMA, "protocol", *AUC_INTERVALS]
     assert auc["protocol"].unique().to_list() == ["corrected"]
     assert auc.filter(pl.col("level") == "window").height == 2 * 2  # benchmarks x TTFs
     assert auc.filter(pl.col("level") == "frame").height == 3 * 2  # anomalous runs x TTFs
@@ -100,7 +101,8 @@ def test_auc_table_keeps_its_schema_without_an_anomalous_run():
     frames = make_frames("nom", scores=nominal_scores(300), role="nominal")
     auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1, 2))).auc
     assert auc.height == 0
-    assert auc.schema == pl.Schema({**AUC_SCHEMA, "protocol": pl.String})
+    intervals = {c: pl.Float64 for c in AUC_INTERVALS}
+    assert auc.schema == pl.Schema({**AUC_SCHEMA, "protocol": pl.String, **intervals})
 
 
 def test_window_rows_are_ordered_by_scorer_benchmark_and_ttf():

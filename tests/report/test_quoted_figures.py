@@ -98,8 +98,9 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     detectable, *found = (int(c) for c in grip.strip("| ").split(" | ")[1:])
     assert detectable == 2 and all(0 <= n <= detectable for n in found)
     assert any(line.startswith("| corrected | de5 | ") and line.count("|") == 5 for line in lines)
-    mann_whitney = [line for line in lines if line.startswith("| Mann-Whitney 0.999 | corrected")]
-    assert mann_whitney and " | de5 vs selforacle | " in mann_whitney[0]
+    wilcoxon = [line for line in lines if line.startswith("| Wilcoxon 0.999 | corrected")]
+    assert wilcoxon and " | de5 vs selforacle | " in wilcoxon[0]
+    assert any(line.startswith("| sign flip 0.999 | corrected") for line in lines)
     failsafe = tmp_path / "failsafe"
     failsafe.mkdir()
     pl.DataFrame(

@@ -112,7 +112,7 @@ def test_documents_embed_and_link_the_figures(results):
     png = base64.b64decode(html.split("data:image/png;base64,")[1].split("'")[0])
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert "(figs/f3_confidence.png)" in md and "Showing 2 of" in md
-    assert "Mann-Whitney" in md and "| protocol | method |" in md
+    assert "sign_flip" in md and "p Holm" in md and "| protocol | method |" in md
 
 
 def _timelines(results, cap):
@@ -167,3 +167,36 @@ def test_report_of_tables_written_before_the_protocol_rename(tmp_path, results):
     md = write_report(tmp_path, ReportOptions(max_timelines=1)).markdown.read_text()
     assert "Corrected against faithful protocol" in md and "| Re corrected |" in md
     assert "| corrected | x |" in md and "workbench" not in md
+
+
+def test_the_forest_plot_comes_first_and_the_headline_has_intervals():
+    from workbench.evaluation.uncertainty import BootstrapConfig
+
+    rng = np.random.default_rng(2)
+    parts = [_frames("nom", {"x": rng.gamma(4, 0.25, 300)}, role="nominal")]
+    for k in range(4):
+        scores = rng.gamma(4, 0.25, 200)
+        scores[40:50] += 4.0 * (k % 2)
+        parts.append(
+            _frames(f"a{k}", {"x": scores}, onsets=[60, 150]).with_columns(
+                pl.lit(f"c{k % 2}").alias("condition")
+            )
+        )
+    frames = pl.concat(parts, how="diagonal_relaxed")
+    result = evaluate_frames(
+        frames, EvaluationConfig(confidences=(0.9, 0.99)), bootstrap=BootstrapConfig(n=200)
+    )
+    tables = {**result.tables(), "frames": result.frames}
+    run = {"command": "evaluate", "bootstrap": {"n": 200, "seed": 0, "cluster_by": "family"}}
+    report = build_report(tables, run, max_timelines=1)
+    assert next(iter(report.figures())) == "forest"
+    points = rt.headline_points(result.summary, result.operating_points)
+    row = points.row(0, named=True)
+    assert row["choice"] == "out_of_sample" and row["f3_ci_low"] <= row["f3"] <= row["f3_ci_high"]
+    headline = rt.headline_table(points, result.margins, result.operating_points)
+    cell = headline["F3 [95 % CI]"][0]
+    assert cell == (
+        f"{round(row['f3'] * 100, 1)} [{round(row['f3_ci_low'] * 100, 1)},"
+        f" {round(row['f3_ci_high'] * 100, 1)}]"
+    )
+    assert "F3 in sample" in headline.columns

@@ -139,3 +139,42 @@ def intensity_figure(rows: pl.DataFrame) -> bytes:
     # outside the axes: the runs without a failure sit at the right edge
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return _png(fig)
+
+
+def forest_figure(points: pl.DataFrame, reference: str = "always_anomalous") -> bytes:
+    """F3 (all benchmarks, micro, mean over TTF) with its 95 % interval per method, one panel
+    per protocol; the reference's F3 as a dashed line, a method without interval as a dot."""
+    plt = _pyplot()
+    protocols = ordered(points["protocol"].unique().to_list())
+    methods = sorted(points["method"].unique().to_list(), key=lambda m: (m == reference, m))
+    fig, axes = plt.subplots(
+        1,
+        len(protocols),
+        figsize=(5.0 * len(protocols), 0.45 * len(methods) + 1.4),
+        squeeze=False,
+        sharey=True,
+    )
+    for ax, protocol in zip(axes[0], protocols, strict=True):
+        sub = {
+            r["method"]: r
+            for r in points.filter(pl.col("protocol") == protocol).iter_rows(named=True)
+        }
+        for y, method in enumerate(methods):
+            row = sub.get(method)
+            if row is None or row["f3"] is None:
+                continue
+            f3 = row["f3"] * 100
+            colour = "#757575" if method == reference else "#1565c0"
+            if row["f3_ci_low"] is not None and row["f3_ci_high"] is not None:
+                err = [[f3 - row["f3_ci_low"] * 100], [row["f3_ci_high"] * 100 - f3]]
+                ax.errorbar(f3, y, xerr=err, fmt="o", color=colour, capsize=3)
+            else:
+                ax.plot(f3, y, "o", color=colour)
+            if method == reference:
+                ax.axvline(f3, color=colour, linestyle="--", linewidth=1)
+        ax.set_yticks(range(len(methods)), methods)
+        ax.set_xlabel("F3 (%) with 95 % interval")
+        ax.set_title(f"protocol {protocol}")
+        ax.grid(alpha=0.3, axis="x")
+    axes[0][0].invert_yaxis()
+    return _png(fig)

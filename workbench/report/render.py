@@ -284,6 +284,31 @@ def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> Non
     )
 
 
+def _headline_section(report: Report, tables: dict[str, pl.DataFrame], run: dict[str, Any]) -> None:
+    """The forest plot (the first figure) and the headline table with every interval."""
+    operating = tables.get("operating_points")
+    points = rt.headline_points(tables["summary"], operating)
+    if points.height == 0:
+        return
+    drawn = run.get("bootstrap") or {}
+    report.h2("Headline: F3 with 95 % intervals")
+    report.p(
+        "Each method over all benchmarks (micro, mean over TTF) at the confidence level chosen"
+        " out of sample (leave one condition family out; the level most folds chose) where the"
+        " evaluation has one, else at its best level in sample (choice). Intervals: 95 %"
+        f" percentile cluster bootstrap ({drawn.get('n', '?')} replicates by"
+        f" {drawn.get('cluster_by', '?')}, seed {drawn.get('seed', '?')}), nominal runs held"
+        " fixed. ΔF3 vs reference: F3 minus always_anomalous's with its paired interval; a"
+        " failure predictor is a method whose interval lies above 0."
+    )
+    report.figure(
+        figures.forest_figure(points),
+        "forest",
+        "F3 with its 95 % cluster-bootstrap interval per method (dashed: always_anomalous)",
+    )
+    report.table(rt.headline_table(points, tables.get("margins"), operating))
+
+
 def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame) -> None:
     """Table I, Fig. 5, the protocol deltas, conformance, comparisons and AUCs."""
     summary = tables["summary"]
@@ -316,13 +341,14 @@ def _metric_sections(report: Report, tables: dict[str, pl.DataFrame], best: pl.D
             " (published as detected or missed; all: undetectable included)."
         )
         report.table(tables["conformance"])
-    report.h2("Comparisons between methods (per-simulation F3, Cohen's d)")
+    report.h2("Comparisons between methods (per-simulation F3, Vargha-Delaney A12)")
     report.p(
-        "mann_whitney: Mann-Whitney U over per-simulation F3 (mean over TTF), both methods at"
-        " the same confidence level; wilcoxon: paired Wilcoxon signed-rank test over"
-        " (simulation, TTF) rows, each method at its best confidence level (what the"
-        " replication package's notebook ran). Simulations without a detectable failure are"
-        " left out."
+        "At the confidence level most methods do best at, over per-simulation F3 (mean over"
+        " TTF): wilcoxon, the paired Wilcoxon signed-rank test (n = simulations); sign_flip, a"
+        " sign-flip permutation test over condition families (n = families); mann_whitney only"
+        " where the two methods are defined on different simulations. p Holm: Holm-adjusted"
+        " within each (protocol, test, benchmark); significant: p Holm < 0.05. Simulations"
+        " without a detectable failure are left out."
     )
     comparisons = rt.comparisons_table(tables.get("comparisons", pl.DataFrame()), best)
     if comparisons.height:
@@ -396,6 +422,7 @@ def build_report(
     summary = tables["summary"]
     report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
     _overview(report, summary, run)
+    _headline_section(report, tables, run)
     best = rt.best_confidence(summary)
     _metric_sections(report, tables, best)
     if "windows" in tables:
@@ -417,8 +444,32 @@ def build_report(
         max_timelines,
     )
     report.h2("Thresholds")
-    th = rt.with_method(tables["thresholds"]).select(
-        "protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale", "n_windows"
+    report.p(
+        "held-out FA: the share of nominal windows above the threshold fitted without their"
+        " run (each nominal run left out in turn), with its 95 % Wilson interval; empty where a"
+        " benchmark is calibrated on a single run."
+    )
+    th = rt.with_method(tables["thresholds"])
+    heldout = (
+        [
+            rt.interval_text(
+                "heldout_false_alarm_rate", "heldout_ci_low", "heldout_ci_high", "held-out FA %"
+            ),
+            "heldout_windows",
+        ]
+        if "heldout_false_alarm_rate" in th.columns
+        else []
+    )
+    th = th.select(
+        "protocol",
+        "method",
+        "benchmark",
+        "confidence",
+        "threshold",
+        "shape",
+        "scale",
+        "n_windows",
+        *heldout,
     )
     report.table(th.sort(by_protocol("method", "benchmark", "confidence")))
     return report

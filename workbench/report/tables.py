@@ -119,15 +119,24 @@ def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
 
 
 def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
-    """Pairwise comparisons over all benchmarks: Mann-Whitney U at the confidence level most
-    methods do best at, and the paired Wilcoxon test with each method at its best level."""
+    """Pairwise comparisons over all benchmarks at the confidence level most methods do best
+    at (every test; a row of a table written before the tests had one level a test row keeps
+    its own)."""
     if comparisons.height == 0:
         return comparisons
     mode = best.group_by("protocol").agg(pl.col("confidence").mode().min().alias("level"))
     overall = comparisons.filter(pl.col("benchmark") == "all").join(mode, on="protocol")
     chosen = overall.filter(
-        (pl.col("test") != "mann_whitney") | (pl.col("confidence") == pl.col("level"))
+        pl.col("confidence").is_null() | (pl.col("confidence") == pl.col("level"))
     )
+    extra = [
+        c
+        for c in (
+            pl.col("p_holm").round(4).alias("p Holm"),
+            pl.col("a12").round(2).alias("A12"),
+        )
+        if c.meta.root_names()[0] in chosen.columns
+    ]
     return chosen.select(
         "protocol",
         "test",
@@ -139,6 +148,7 @@ def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataF
         (pl.col("mean_f3_a") * 100).round(1).alias("F3 a"),
         (pl.col("mean_f3_b") * 100).round(1).alias("F3 b"),
         pl.col("p_value").round(4).alias("p"),
+        *extra,
         "significant",
         pl.col("cohens_d").round(2).alias("d"),
         "effect_size",
@@ -167,3 +177,106 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
         .with_columns(pl.col("auc_roc", "auc_pr", "frame_auc_roc", "frame_auc_pr").round(3))
         .sort(by_protocol("method", "benchmark", "ttf"))
     )
+
+
+REFERENCE = "always_anomalous"
+
+
+def interval_text(value: str, low: str, high: str, name: str) -> pl.Expr:
+    """``value [low, high]`` in percent, one decimal (the value alone without an interval)."""
+
+    def percent(column: str) -> pl.Expr:
+        return (pl.col(column) * 100).round(1).cast(pl.String)
+
+    text = pl.format("{} [{}, {}]", percent(value), percent(low), percent(high))
+    return pl.coalesce(text, percent(value)).alias(name)
+
+
+def operating_levels(summary: pl.DataFrame, operating: pl.DataFrame | None) -> pl.DataFrame:
+    """Per protocol and method: the confidence level of the headline, chosen out of sample
+    (``operating_points``: the level most folds of leave-one-family-out chose) where the table
+    has one, else the in-sample best; ``choice`` says which."""
+    best = best_confidence(summary).select(
+        "protocol", "method", "confidence", pl.lit("in_sample").alias("choice")
+    )
+    if operating is None or operating.height == 0:
+        return best
+    out = (
+        with_method(operating)
+        .filter((pl.col("choice") == "out_of_sample") & pl.col("held_out").is_null())
+        .select("protocol", "method", "confidence", "choice")
+    )
+    return pl.concat([out, best.join(out, on=["protocol", "method"], how="anti")])
+
+
+def headline_points(summary: pl.DataFrame, operating: pl.DataFrame | None) -> pl.DataFrame:
+    """Per protocol and method at its headline level (:func:`operating_levels`): precision,
+    recall, F3 and FPR over all benchmarks (micro, mean over TTF) with their 95 % intervals
+    (null columns when the evaluation drew none)."""
+    s = with_method(summary)
+    metrics = ("precision", "recall", "f3", "fpr")
+    for m in metrics:
+        for side in ("low", "high"):
+            if f"{m}_ci_{side}" not in s.columns:
+                s = s.with_columns(pl.lit(None, dtype=pl.Float64).alias(f"{m}_ci_{side}"))
+    levels = operating_levels(s, operating)
+    return (
+        _overall(s, "micro")
+        .join(levels, on=["protocol", "method", "confidence"])
+        .select(
+            "protocol",
+            "method",
+            "choice",
+            "confidence",
+            *[c for m in metrics for c in (m, f"{m}_ci_low", f"{m}_ci_high")],
+        )
+        .sort(by_protocol("method"))
+    )
+
+
+def headline_table(
+    points: pl.DataFrame, margins: pl.DataFrame | None, operating: pl.DataFrame | None
+) -> pl.DataFrame:
+    """The report's headline: :func:`headline_points` in percent with their intervals, the
+    in-sample best level and F3 beside the out-of-sample ones, and the F3 margin over the
+    ``always_anomalous`` reference with its paired interval (where the evaluation has one)."""
+    table = points.select(
+        "protocol",
+        "method",
+        pl.col("confidence").alias("level"),
+        "choice",
+        interval_text("f3", "f3_ci_low", "f3_ci_high", "F3 [95 % CI]"),
+        interval_text("precision", "precision_ci_low", "precision_ci_high", "Pr [95 % CI]"),
+        interval_text("recall", "recall_ci_low", "recall_ci_high", "Re [95 % CI]"),
+        interval_text("fpr", "fpr_ci_low", "fpr_ci_high", "FPR [95 % CI]"),
+    )
+    if operating is not None and operating.height:
+        pooled = with_method(operating).filter(pl.col("held_out").is_null())
+        wide = pooled.select(
+            "protocol", "method", "choice", "confidence", (pl.col("f3") * 100).round(1)
+        ).pivot(on="choice", index=["protocol", "method"], values=["confidence", "f3"])
+        renamed = {
+            "confidence_in_sample": "level in sample",
+            "f3_in_sample": "F3 in sample",
+            "f3_out_of_sample": "F3 out of sample",
+        }
+        keep = [c for c in renamed if c in wide.columns]
+        table = table.join(
+            wide.select("protocol", "method", *keep).rename({c: renamed[c] for c in keep}),
+            on=["protocol", "method"],
+            how="left",
+        )
+    if margins is not None and margins.height:
+        margin = with_method(margins).filter((pl.col("level") == "all") & pl.col("ttf").is_null())
+        table = table.join(
+            margin.select(
+                "protocol",
+                "method",
+                pl.col("confidence").alias("level"),
+                interval_text("f3_margin", "f3_margin_ci_low", "f3_margin_ci_high", "ΔF3 vs reference"),
+                "failure_predictor",
+            ),
+            on=["protocol", "method", "level"],
+            how="left",
+        )
+    return table
