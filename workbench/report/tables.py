@@ -273,7 +273,9 @@ def headline_table(
                 "protocol",
                 "method",
                 pl.col("confidence").alias("level"),
-                interval_text("f3_margin", "f3_margin_ci_low", "f3_margin_ci_high", "ΔF3 vs reference"),
+                interval_text(
+                    "f3_margin", "f3_margin_ci_low", "f3_margin_ci_high", "ΔF3 vs reference"
+                ),
                 "failure_predictor",
             ),
             on=["protocol", "method", "level"],
