@@ -17,6 +17,15 @@ PROTOCOL_HELP = (
 )
 CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
 TTF_HELP = "Comma-separated times to failure, seconds."
+BOOTSTRAP_OPTION = typer.Option(
+    1000, "--bootstrap", help="Cluster-bootstrap replicates of the 95 % intervals (0: none)."
+)
+SEED_OPTION = typer.Option(0, "--seed", help="Seed of the bootstrap draws.")
+CLUSTER_BY_OPTION = typer.Option(
+    "family",
+    "--cluster-by",
+    help="Bootstrap unit: family (runs sharing a condition name) or simulation.",
+)
 
 
 def _print_table(table, title: str) -> None:
@@ -79,22 +88,13 @@ def evaluate(
         "--drop-nan",
         help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
     ),
-    bootstrap: int = typer.Option(
-        1000,
-        "--bootstrap",
-        help="Cluster-bootstrap replicates of the 95 % intervals (0: no intervals).",
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap draws."),
-    cluster_by: str = typer.Option(
-        "family",
-        "--cluster-by",
-        help="Bootstrap unit: family (runs sharing a condition name) or simulation.",
-    ),
+    bootstrap: int = BOOTSTRAP_OPTION,
+    seed: int = SEED_OPTION,
+    cluster_by: str = CLUSTER_BY_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs."""
     from workbench.evaluation import EvaluationConfig
-    from workbench.evaluation.uncertainty import BootstrapConfig
     from workbench.pipeline.evaluate import (
         EvaluateOptions,
         evaluate_logs,
@@ -115,9 +115,15 @@ def evaluate(
         nominal=tuple(nominal) if nominal else None,
         scorers=tuple(scorer) if scorer else None,
         drop_nan=drop_nan,
-        bootstrap=_bootstrap(BootstrapConfig, bootstrap, seed, cluster_by),
+        bootstrap=_bootstrap(bootstrap, seed, cluster_by),
     )
-    run = evaluate_logs(logs, out, config, options, quiet=quiet)
+    _print_run(evaluate_logs(logs, out, config, options, quiet=quiet))
+    if report:
+        _report_into(out)
+
+
+def _print_run(run) -> None:
+    """The warnings, sizes and headline of an evaluation."""
     for warning in run.warnings:
         console.print(f"warning: {warning}")
     console.print(
@@ -125,19 +131,22 @@ def evaluate(
         f"{run.seconds:.2f} s"
     )
     _print_table(run.headline(), "best confidence per scorer and benchmark (micro, mean over TTF):")
-    if report:
-        from workbench.pipeline.report import write_report
-
-        result = write_report(out)
-        console.print(f"report: {result.html}")
 
 
-def _bootstrap(config_type, n: int, seed: int, cluster_by: str):
+def _report_into(out: Path) -> None:
+    from workbench.pipeline.report import write_report
+
+    result = write_report(out)
+    console.print(f"report: {result.html}")
+
+
+def _bootstrap(n: int, seed: int, cluster_by: str):
     """The bootstrap options, a bad one a usage error (exit 2)."""
     from workbench.errors import ConfigError, UsageError
+    from workbench.evaluation.uncertainty import BootstrapConfig
 
     try:
-        return config_type(n=n, seed=seed, cluster_by=cluster_by)
+        return BootstrapConfig(n=n, seed=seed, cluster_by=cluster_by)
     except ConfigError as error:
         raise UsageError(f"--bootstrap/--cluster-by: {error}") from None
 
@@ -255,10 +264,7 @@ def replicate_icst2024(
     run = run_replication(data_dir, out, options, quiet=quiet)
     _print_replication(run, options)
     if report:
-        from workbench.pipeline.report import write_report
-
-        result = write_report(out)
-        console.print(f"report: {result.html}")
+        _report_into(out)
 
 
 @guarded
