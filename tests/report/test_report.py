@@ -169,7 +169,7 @@ def test_report_of_tables_written_before_the_protocol_rename(tmp_path, results):
     assert "| corrected | x |" in md and "workbench" not in md
 
 
-def test_the_forest_plot_comes_first_and_the_headline_has_intervals():
+def test_the_forest_plot_comes_first_and_the_headline_has_intervals(tmp_path):
     from workbench.evaluation.uncertainty import BootstrapConfig
 
     rng = np.random.default_rng(2)
@@ -200,3 +200,7 @@ def test_the_forest_plot_comes_first_and_the_headline_has_intervals():
         f" {round(row['f3_ci_high'] * 100, 1)}]"
     )
     assert "F3 in sample" in headline.columns
+    # the written report reads the operating points back from the results folder
+    write_results(tmp_path / "r", tables, run)
+    md = (write_report(tmp_path / "r", ReportOptions(max_timelines=1)).markdown).read_text()
+    assert "| out_of_sample |" in md and "F3 out of sample" in md

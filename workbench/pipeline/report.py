@@ -11,7 +11,15 @@ from workbench.errors import ConfigError, LogFormatError
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
-OPTIONAL = ("comparisons", "auc", "simulations", "conformance", "windows")
+OPTIONAL = (
+    "comparisons",
+    "auc",
+    "simulations",
+    "conformance",
+    "windows",
+    "margins",
+    "operating_points",
+)
 FIGURE_DIR = "report_figures"
 
 
