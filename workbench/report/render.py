@@ -460,16 +460,7 @@ def build_report(
         if "heldout_false_alarm_rate" in th.columns
         else []
     )
-    th = th.select(
-        "protocol",
-        "method",
-        "benchmark",
-        "confidence",
-        "threshold",
-        "shape",
-        "scale",
-        "n_windows",
-        *heldout,
-    )
+    shown = ["protocol", "method", "benchmark", "confidence", "threshold", "shape", "scale"]
+    th = th.select(*shown, "n_windows", *heldout)
     report.table(th.sort(by_protocol("method", "benchmark", "confidence")))
     return report
