@@ -111,6 +111,13 @@ def _dense(
     return cells, values
 
 
+def weighted_sums(weights: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``(replicate, cell, column)``: each replicate's weighted sum over the simulations of a
+    ``(simulation, cell, column)`` array (one matrix product)."""
+    s, c, k = values.shape
+    return (weights @ values.reshape(s, c * k)).reshape(weights.shape[0], c, k)
+
+
 def _long(cells: pl.DataFrame, replicated: np.ndarray, columns: list[str]) -> pl.DataFrame:
     """``(replicate, cell, column)`` values as rows: the cell's keys, ``replicate``, columns."""
     n, c = replicated.shape[:2]
@@ -139,7 +146,7 @@ def _micro(
         rows = per_sim if level != "all" else per_sim.with_columns(pl.lit("all").alias("benchmark"))
         keys = ["scorer", "benchmark", "confidence", "ttf"]
         cells, values = _dense(rows, simulations, keys, list(_ANOMALOUS_COUNTS))
-        summed = np.einsum("bs,sck->bck", weights, values)
+        summed = weighted_sums(weights, values)
         nominal = micro.filter(pl.col("level") == level).select(*keys, "fp_nominal", "tn_nominal")
         parts.append(
             _long(cells, summed, list(_ANOMALOUS_COUNTS))
@@ -178,9 +185,7 @@ def _macro(per_sim: pl.DataFrame, simulations: list[str], weights: np.ndarray) -
         )
         metric, mask = values[..., : len(names)], values[..., len(names) :]
         with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.einsum("bs,sck->bck", weights, metric * mask) / np.einsum(
-                "bs,sck->bck", weights, mask
-            )
+            mean = weighted_sums(weights, metric * mask) / weighted_sums(weights, mask)
         parts.append(_long(cells, mean, names).with_columns(pl.lit(level).alias("level")))
     return (
         pl.concat(parts)
