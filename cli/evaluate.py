@@ -17,6 +17,38 @@ PROTOCOL_HELP = (
 )
 CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
 TTF_HELP = "Comma-separated times to failure, seconds."
+BOOTSTRAP_OPTION = typer.Option(
+    1000, "--bootstrap", help="Cluster-bootstrap replicates of the 95 % intervals (0: none)."
+)
+SEED_OPTION = typer.Option(0, "--seed", help="Seed of the bootstrap draws.")
+CLUSTER_BY_OPTION = typer.Option(
+    "family",
+    "--cluster-by",
+    help="Bootstrap unit: family (runs sharing a condition name) or simulation.",
+)
+
+DROP_NAN_OPTION = typer.Option(
+    False,
+    "--drop-nan",
+    help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
+)
+NO_REFERENCES_OPTION = typer.Option(
+    False,
+    "--no-references",
+    help="Leave out the reference methods (always_anomalous, condition_intensity,"
+    " drift_cte) evaluated beside the scorers by default.",
+)
+WARMUP_OPTION = typer.Option(
+    2.0,
+    "--warmup-s",
+    help="Seconds at the start of each run reported apart (the simulator's start"
+    " transient): first alarms are taken after them, their alarms counted apart.",
+)
+EXCLUDE_WARMUP_OPTION = typer.Option(
+    False,
+    "--exclude-warmup",
+    help="Also leave the warm-up out of detection and false-alarm counts.",
+)
 
 
 def _print_table(table, title: str) -> None:
@@ -74,28 +106,13 @@ def evaluate(
     report: bool = typer.Option(
         False, "--report", help="Also write the HTML/Markdown report into OUT."
     ),
-    drop_nan: bool = typer.Option(
-        False,
-        "--drop-nan",
-        help="Evaluate without frames whose score is NaN (counted) instead of refusing the log.",
-    ),
-    no_references: bool = typer.Option(
-        False,
-        "--no-references",
-        help="Leave out the reference methods (always_anomalous, condition_intensity,"
-        " drift_cte) evaluated beside the scorers by default.",
-    ),
-    warmup_s: float = typer.Option(
-        2.0,
-        "--warmup-s",
-        help="Seconds at the start of each run reported apart (the simulator's start"
-        " transient): first alarms are taken after them, their alarms counted apart.",
-    ),
-    exclude_warmup: bool = typer.Option(
-        False,
-        "--exclude-warmup",
-        help="Also leave the warm-up out of detection and false-alarm counts.",
-    ),
+    drop_nan: bool = DROP_NAN_OPTION,
+    no_references: bool = NO_REFERENCES_OPTION,
+    warmup_s: float = WARMUP_OPTION,
+    exclude_warmup: bool = EXCLUDE_WARMUP_OPTION,
+    bootstrap: int = BOOTSTRAP_OPTION,
+    seed: int = SEED_OPTION,
+    cluster_by: str = CLUSTER_BY_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Windows, Gamma thresholds, TTF detection, F3 and AUC for every scorer of the logs, and
@@ -125,8 +142,15 @@ def evaluate(
         scorers=tuple(scorer) if scorer else None,
         drop_nan=drop_nan,
         references=() if no_references else REFERENCE_NAMES,
+        bootstrap=_bootstrap(bootstrap, seed, cluster_by),
     )
-    run = evaluate_logs(logs, out, config, options, quiet=quiet)
+    _print_run(evaluate_logs(logs, out, config, options, quiet=quiet))
+    if report:
+        _report_into(out)
+
+
+def _print_run(run) -> None:
+    """The warnings, sizes and headline of an evaluation."""
     for warning in run.warnings:
         console.print(f"warning: {warning}")
     console.print(
@@ -134,11 +158,24 @@ def evaluate(
         f"{run.seconds:.2f} s"
     )
     _print_table(run.headline(), "best confidence per scorer and benchmark (micro, mean over TTF):")
-    if report:
-        from workbench.pipeline.report import write_report
 
-        result = write_report(out)
-        console.print(f"report: {result.html}")
+
+def _report_into(out: Path) -> None:
+    from workbench.pipeline.report import write_report
+
+    result = write_report(out)
+    console.print(f"report: {result.html}")
+
+
+def _bootstrap(n: int, seed: int, cluster_by: str):
+    """The bootstrap options, a bad one a usage error (exit 2)."""
+    from workbench.errors import ConfigError, UsageError
+    from workbench.evaluation.uncertainty import BootstrapConfig
+
+    try:
+        return BootstrapConfig(n=n, seed=seed, cluster_by=cluster_by)
+    except ConfigError as error:
+        raise UsageError(f"--bootstrap/--cluster-by: {error}") from None
 
 
 def _print_conformance(table, fps: int) -> None:
@@ -254,10 +291,7 @@ def replicate_icst2024(
     run = run_replication(data_dir, out, options, quiet=quiet)
     _print_replication(run, options)
     if report:
-        from workbench.pipeline.report import write_report
-
-        result = write_report(out)
-        console.print(f"report: {result.html}")
+        _report_into(out)
 
 
 @guarded

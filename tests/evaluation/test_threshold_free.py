@@ -16,6 +16,7 @@ from tests.evaluation.evaluation_factories import (
     where,
 )
 from workbench.evaluation import EvaluationConfig, evaluate_frames
+from workbench.evaluation.auc_uncertainty import AUC_INTERVALS
 from workbench.evaluation.threshold_free import AUC_SCHEMA, frame_positives
 
 
@@ -74,12 +75,14 @@ def test_frame_aucs_by_hand(auc):
 
 
 def _auc_schema() -> dict[str, pl.DataType]:
-    """The columns of the auc table: AUC_SCHEMA with ``kind`` after ``scorer``, and the
-    protocol."""
+    """The columns of the auc table: AUC_SCHEMA with ``kind`` after ``scorer``, the protocol
+    and the intervals."""
     names = list(AUC_SCHEMA)
     at = names.index("scorer") + 1
     columns = [*names[:at], "kind", *names[at:]]
-    return {**{c: AUC_SCHEMA.get(c, pl.String) for c in columns}, "protocol": pl.String}
+    intervals = {c: pl.Float64 for c in AUC_INTERVALS}
+    schema = {c: AUC_SCHEMA.get(c, pl.String) for c in columns}
+    return {**schema, "protocol": pl.String, **intervals}
 
 
 def test_auc_table_has_one_row_per_level_benchmark_ttf_and_simulation(auc):

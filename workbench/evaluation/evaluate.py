@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import polars as pl
 
@@ -24,6 +25,7 @@ from workbench.evaluation.alarms import (
     exclude_warmup_failures,
     exclude_warmup_windows,
 )
+from workbench.evaluation.auc_uncertainty import auc_items, with_auc_intervals
 from workbench.evaluation.calibration import (
     THRESHOLD_SCHEMA,
     calibration_groups,
@@ -33,11 +35,26 @@ from workbench.evaluation.config import EvaluationConfig
 from workbench.evaluation.detection import failure_windows, score_failures
 from workbench.evaluation.frames import prepare_frames, simulation_table
 from workbench.evaluation.hard_negatives import anomalous_negative_aucs
+from workbench.evaluation.operating import (
+    heldout_false_alarms,
+    operating_points,
+    with_heldout_rates,
+)
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.stats import compare_methods
 from workbench.evaluation.summary import summarise
 from workbench.evaluation.threshold_free import AUC_SCHEMA, threshold_free
+from workbench.evaluation.uncertainty import (
+    BootstrapConfig,
+    reference_margins,
+    replicate_summary,
+    simulation_clusters,
+    with_intervals,
+)
 from workbench.evaluation.windows import WINDOW_COLUMNS
+
+if TYPE_CHECKING:
+    from workbench.evaluation.protocols import Protocol
 
 
 @dataclass
@@ -54,6 +71,8 @@ class EvaluationResult:
     comparisons: pl.DataFrame
     alarms: pl.DataFrame
     config: EvaluationConfig
+    margins: pl.DataFrame
+    operating_points: pl.DataFrame
     references: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
@@ -67,6 +86,8 @@ class EvaluationResult:
         "simulations",
         "comparisons",
         "alarms",
+        "margins",
+        "operating_points",
     )
 
     def tables(self) -> dict[str, pl.DataFrame]:
@@ -81,6 +102,7 @@ def evaluate_frames(
     scorers: list[str] | None = None,
     compare: bool = True,
     references: Sequence[str] = (),
+    bootstrap: BootstrapConfig | None = None,
 ) -> EvaluationResult:
     """Evaluate every scorer of a long frame table under one protocol.
 
@@ -92,6 +114,7 @@ def evaluate_frames(
         references: reference methods to evaluate beside the scorers
             (:data:`~workbench.evaluation.references.REFERENCE_NAMES`); one the frame table
             cannot give is left out, said in ``notes``.
+        bootstrap: the cluster bootstrap of intervals and margins (default none: null ones).
 
     Raises:
         CalibrationError: no nominal simulation for a benchmark, degenerate nominal scores, a
@@ -123,21 +146,25 @@ def evaluate_frames(
     failures = score_failures(df, fw, labels, thresholds, protocol, config)
     summary = summarise(failures, windows, thresholds, groups, sims, labels, protocol, config)
     anomalous = anomalous_windows(df, sims, labels, config)
-    auc = pl.concat(
-        [
-            threshold_free(df, failures, windows, groups, sims, labels, protocol, config),
-            pl.DataFrame(
-                anomalous_negative_aucs(df, failures, anomalous, config), schema=AUC_SCHEMA
-            ).with_columns(pl.lit(config.protocol).alias("protocol")),
-        ]
+    auc = _auc_table(df, failures, windows, anomalous, groups, sims, labels, protocol, config)
+    bootstrap = bootstrap or BootstrapConfig(n=0)
+    clusters = simulation_clusters(df, bootstrap.cluster_by)
+    comparisons = compare_methods(
+        summary if compare else summary.head(0),
+        key="scorer",
+        clusters=clusters,
+        unit=bootstrap.cluster_by,
     )
-    comparisons = compare_methods(summary if compare else summary.head(0), key="scorer")
+    replicates = replicate_summary(summary, clusters, protocol, bootstrap)
+    items = auc_items(df, failures, windows, anomalous, groups, config) if bootstrap.n else None
+    drawn = sims.filter(pl.col("role") == "anomalous")["simulation"].sort().to_list()
+    auc = with_auc_intervals(auc, items, drawn, clusters, bootstrap)
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,
         thresholds=thresholds,
         failures=failures,
-        summary=summary,
+        summary=with_intervals(summary, replicates),
         auc=refs.with_kind(auc),
         simulations=sims.with_columns(pl.lit(config.protocol).alias("protocol")),
         comparisons=comparison_kind(comparisons),
@@ -145,6 +172,8 @@ def evaluate_frames(
         config=config,
         references=added,
         notes=notes,
+        margins=refs.with_kind(reference_margins(summary, replicates)),
+        operating_points=refs.with_kind(operating_points(summary, clusters, protocol)),
     )
 
 
@@ -152,13 +181,38 @@ def _thresholds(
     windows: pl.DataFrame, groups: pl.DataFrame, labels: list[str], config: EvaluationConfig
 ) -> pl.DataFrame:
     """Gamma fits for the scorers, the rule of each rule reference
-    (:data:`~workbench.evaluation.references.RULE_THRESHOLDS`)."""
+    (:data:`~workbench.evaluation.references.RULE_THRESHOLDS`), each with its held-out
+    nominal false-alarm rate."""
     fitted = [s for s in labels if s not in refs.RULE_THRESHOLDS]
     rules = refs.rule_thresholds(
         groups, windows, labels, config.protocol, config.confidences, config.aggregation
     )
-    return pl.concat(
+    thresholds = pl.concat(
         [fit_thresholds(windows, groups, fitted, config), rules.select(list(THRESHOLD_SCHEMA))]
+    )
+    heldout = heldout_false_alarms(windows, groups, config, rules=refs.RULE_THRESHOLDS)
+    return with_heldout_rates(thresholds, heldout)
+
+
+def _auc_table(
+    df: pl.DataFrame,
+    failures: pl.DataFrame,
+    windows: pl.DataFrame,
+    anomalous: pl.DataFrame,
+    groups: pl.DataFrame,
+    sims: pl.DataFrame,
+    labels: list[str],
+    protocol: Protocol,
+    config: EvaluationConfig,
+) -> pl.DataFrame:
+    """The threshold-free rows: nominal negatives (``threshold_free``), then anomalous and
+    intensity-matched ones (:mod:`workbench.evaluation.hard_negatives`)."""
+    hard = pl.DataFrame(anomalous_negative_aucs(df, failures, anomalous, config), schema=AUC_SCHEMA)
+    return pl.concat(
+        [
+            threshold_free(df, failures, windows, groups, sims, labels, protocol, config),
+            hard.with_columns(pl.lit(config.protocol).alias("protocol")),
+        ]
     )
 
 

@@ -23,6 +23,7 @@ from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
 from workbench.evaluation.references import REFERENCE_NAMES
+from workbench.evaluation.uncertainty import BootstrapConfig
 from workbench.progress import progress_bar
 
 
@@ -55,6 +56,7 @@ class EvaluateOptions:
         references: the reference methods to evaluate beside the scorers (default: all of
             :data:`~workbench.evaluation.references.REFERENCE_NAMES`; ``()``: none, as
             ``--no-references``).
+        bootstrap: the cluster bootstrap of the intervals (``n = 0``: none), in ``run.json``.
     """
 
     protocols: tuple[str, ...] = (DEFAULT_PROTOCOL,)
@@ -63,6 +65,7 @@ class EvaluateOptions:
     scorers: tuple[str, ...] | None = None
     drop_nan: bool = False
     references: tuple[str, ...] = REFERENCE_NAMES
+    bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
 
 
 @dataclass
@@ -90,11 +93,13 @@ def run_protocols(
     scorers: Sequence[str] | None = None,
     references: Sequence[str] = (),
     notes: list[str] | None = None,
+    bootstrap: BootstrapConfig | None = None,
 ) -> dict[str, pl.DataFrame]:
     """Evaluate one frame table under each protocol; tables concatenated (``protocol`` column).
 
     The ``frames`` table is protocol-free and kept once. ``references``: the reference methods
-    to evaluate too; why one was left out is appended to ``notes`` (once).
+    to evaluate too; why one was left out is appended to ``notes`` (once). ``bootstrap``
+    (default: none) draws the intervals, the same draws under every protocol.
     """
     results: list[EvaluationResult] = []
     for protocol in protocols:
@@ -106,6 +111,7 @@ def run_protocols(
                 config,
                 scorers=list(scorers) if scorers else None,
                 references=references,
+                bootstrap=bootstrap,
             )
         )
     if notes is not None:
@@ -273,6 +279,7 @@ def evaluate_logs(
         scorers=options.scorers,
         references=options.references,
         notes=notes,
+        bootstrap=options.bootstrap,
     )
     warnings += notes
     seconds = time.perf_counter() - started
@@ -293,6 +300,7 @@ def evaluate_logs(
             "left_out": notes,
         },
         "warmup_s": {"seconds": config.warmup_s, "excluded": config.exclude_warmup},
+        "bootstrap": options.bootstrap.to_dict(),
         "seconds": round(seconds, 3),
     }
     write_results(out_dir, tables, run)
