@@ -301,12 +301,18 @@ def report(
         None, "--out", "-o", help="Where to write report.html and report.md (default: RESULTS)."
     ),
     max_timelines: int = typer.Option(
-        24, "--max-timelines", help="At most this many simulation timelines."
+        24, "--max-timelines", help="At most this many run timelines in the gallery."
     ),
     failsafe: list[Path] | None = typer.Option(
         None,
         "--failsafe",
         help="JSON output of `workbench study failsafe --json` (repeatable): a fail-safe table.",
+    ),
+    comparisons: str = typer.Option(
+        "paper",
+        "--comparisons",
+        help="Pairs in the comparisons table: 'paper' (the paper's methods and"
+        " always_anomalous) or 'all'; comparisons.parquet always holds every pair.",
     ),
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -315,7 +321,12 @@ def report(
 
     result = write_report(
         results,
-        ReportOptions(out_dir=out, max_timelines=max_timelines, failsafe=tuple(failsafe or ())),
+        ReportOptions(
+            out_dir=out,
+            max_timelines=max_timelines,
+            failsafe=tuple(failsafe or ()),
+            comparisons=comparisons,
+        ),
         quiet=quiet,
     )
     console.print(f"{result.html}\n{result.markdown}")

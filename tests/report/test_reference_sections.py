@@ -95,7 +95,7 @@ def test_report_shows_the_references_and_the_alarm_table(tables):  # noqa: F811
     text = to_markdown(build_report(evaluated, {"command": "test"}), "figs")
     assert "Rows of kind reference" in text and "privileged" in text
     assert "| corrected | always_anomalous | reference |" in text
-    assert "## Failure-free anomalous runs with an alarm" in text
+    assert "<summary>Runs with an alarm: failure-free, failing and nominal</summary>" in text
     assert "auc_roc_anomalous" in text and "auc_roc_matched" in text
     # without references (the fixture's tables), no note
     plain = to_markdown(build_report(tables, {"command": "test"}), "figs")

@@ -70,10 +70,11 @@ def test_table_one_uses_each_methods_best_confidence(results):
     assert best.height == 4  # 2 protocols x 2 scorers
     t1 = rt.table_one(results["summary"])
     assert {"Pr@1", "Re@1", "F3@1", "F3@avg"} <= set(t1.columns)
-    assert t1["benchmark"].to_list()[-1] == "all"
+    # one benchmark: its rows are the pooled ones, shown once (no "all" row repeating them)
+    assert set(t1["benchmark"]) == {"b"}
     x = t1.filter(
         (pl.col("method") == "x")
-        & (pl.col("benchmark") == "all")
+        & (pl.col("benchmark") == "b")
         & (pl.col("protocol") == "corrected")
     )
     summary = results["summary"].filter(
@@ -121,15 +122,68 @@ def _timelines(results, cap):
     return drawn, to_markdown(report, "figs")
 
 
-def test_the_timeline_cap_covers_every_simulation_first_then_every_method(results):
-    # 3 anomalous simulations x 2 methods
-    drawn, md = _timelines(results, 4)
-    assert len(drawn) == 4 and "Showing 4 of 6 timelines" in md
-    assert all(f"a{k}, " in md for k in range(3))
-    drawn, md = _timelines(results, 100)  # raising the cap draws them all, and says nothing
-    assert len(drawn) == 6 and "Showing" not in md
-    for k in range(3):
-        assert f"a{k}, x:" in md and f"a{k}, y:" in md
+def test_the_gallery_draws_each_methods_telling_runs_and_respects_the_cap(results):
+    # 3 failing anomalous simulations x 2 methods; no failure-free run: at most two per method
+    drawn, md = _timelines(results, 100)
+    assert 2 <= len(drawn) <= 4 and "Showing" not in md
+    assert "failing run warned earliest" in md or "failing run warned latest" in md
+    drawn, md = _timelines(results, 1)
+    assert len(drawn) == 1 and "Showing 1 of" in md
+
+
+def _alarm_row(sim, failures, first_alarm_s, alarm_windows, **kw):
+    row = {
+        "protocol": "corrected",
+        "scorer": "m",
+        "kind": "method",
+        "benchmark": "b",
+        "simulation": sim,
+        "role": "anomalous",
+        "confidence": 0.99,
+        "failures": failures,
+        "alarmed": alarm_windows > 0,
+        "alarm_windows": alarm_windows,
+        "first_alarm_s": first_alarm_s,
+    }
+    return {**row, **kw}
+
+
+def test_gallery_picks_by_hand():
+    from workbench.report.timelines import gallery_picks
+
+    alarms = pl.DataFrame(
+        [
+            _alarm_row("s1", 1, 2.0, 3),  # onset 5 s: lead 3 s (the earliest warning)
+            _alarm_row("s2", 1, 7.5, 1),  # onset 8 s: lead 0.5 s
+            _alarm_row("s3", 2, None, 0),  # onset 4 s, no alarm: missed (the latest)
+            _alarm_row("s4", 0, 1.0, 5),  # failure-free, 5 alarm windows
+            _alarm_row("s5", 0, 1.0, 9),  # failure-free, 9: the most
+            _alarm_row("s5", 0, 1.0, 20, confidence=0.9),  # another level: not the headline's
+            _alarm_row("s4", 0, 1.0, 50, scorer="ref", kind="reference"),  # a reference: left out
+        ]
+    )
+    onsets = {"s1": [5.0], "s2": [8.0], "s3": [4.0, 6.0]}
+    failures = pl.DataFrame(
+        [
+            {"protocol": "corrected", "simulation": sim, "onset_t_ns": int((t + 10) * 1e9)}
+            for sim, times in onsets.items()
+            for t in times
+        ]
+    )
+    # every run starts at t = 10 s: leads are taken from each run's first frame
+    frames = pl.DataFrame(
+        {"simulation": ["s1", "s2", "s3", "s4", "s5"], "t_ns": [int(10e9)] * 5}
+    )
+    levels = pl.DataFrame(
+        {"protocol": ["corrected"] * 2, "method": ["m", "ref"], "confidence": [0.99, 0.99]}
+    )
+    picks = gallery_picks(alarms, failures, frames, levels, "corrected")
+    assert [(p["method"], p["pick"], p["simulation"]) for p in picks] == [
+        ("m", "largest_lead", "s1"),
+        ("m", "smallest_lead", "s3"),
+        ("m", "most_alarms", "s5"),
+    ]
+    assert picks[0]["lead_s"] == pytest.approx(3.0) and picks[1]["lead_s"] is None
 
 
 def test_write_report_from_a_results_folder(tmp_path, results):
@@ -140,7 +194,7 @@ def test_write_report_from_a_results_folder(tmp_path, results):
 
 
 def test_table_cells_keep_confidence_levels_apart():
-    from workbench.report.render import _fmt
+    from workbench.report.document import format_cell as _fmt
 
     assert [_fmt(c) for c in (0.95, 0.999, 0.9999, 0.99999)] == [
         "0.95",

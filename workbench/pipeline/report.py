@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import ConfigError, LogFormatError
+from workbench.report import COMPARISONS
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
@@ -33,15 +34,22 @@ class ReportOptions:
             results folder).
         max_timelines: at most this many timelines (one per anomalous simulation and method).
         failsafe: JSON outputs of ``study failsafe --json``, one row each in a fail-safe table.
+        comparisons: ``paper`` (the paper's methods and always_anomalous) or ``all`` pairs in
+            the report's comparisons table.
     """
 
     out_dir: Path | None = None
     max_timelines: int = 24
     failsafe: tuple[Path, ...] = ()
+    comparisons: str = "paper"
 
     def __post_init__(self) -> None:
         if self.max_timelines < 0:
             raise ConfigError(f"max_timelines must be >= 0, got {self.max_timelines}")
+        if self.comparisons not in COMPARISONS:
+            raise ConfigError(
+                f"comparisons must be one of {', '.join(COMPARISONS)}, got {self.comparisons!r}"
+            )
 
 
 @dataclass
@@ -118,6 +126,7 @@ def write_report(
             max_timelines=options.max_timelines,
             bench_scorers=bench,
             failsafe=studies,
+            comparisons=options.comparisons,
         )
         advance(1)
         figure_paths = []

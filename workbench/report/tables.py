@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
+
 import polars as pl
 
 from workbench.evaluation import headlines
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL, MATCHED_LEVEL
 from workbench.evaluation.protocols import CORRECTED, FAITHFUL, by_protocol
-from workbench.evaluation.references import METHOD_KIND
+from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND
 
 
 def method_column(df: pl.DataFrame) -> pl.Expr:
@@ -63,7 +65,7 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
     long = rows.select(
         "protocol",
         "method",
-        _kind(rows),
+        kind_column(rows),
         "confidence",
         "benchmark",
         "ttf_label",
@@ -82,13 +84,15 @@ def table_one(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:
             name = f"{m}_{t}"
             if name in wide.columns:
                 ordered.append(pl.col(name).round(1).alias(f"{m}@{t}"))
+    if wide.filter(pl.col("benchmark") != "all")["benchmark"].n_unique() == 1:
+        wide = wide.filter(pl.col("benchmark") != "all")  # "all" would repeat the one benchmark
     bench_order = pl.when(pl.col("benchmark") == "all").then(1).otherwise(0)
     return wide.sort(by_protocol("method", bench_order, "benchmark")).select(
         "protocol", "method", "kind", "confidence", "benchmark", *ordered
     )
 
 
-def _kind(df: pl.DataFrame) -> pl.Expr:
+def kind_column(df: pl.DataFrame) -> pl.Expr:
     """``kind`` of a table's rows (``method`` for tables written before references existed)."""
     if "kind" in df.columns:
         return pl.col("kind")
@@ -128,10 +132,42 @@ def protocol_deltas(summary: pl.DataFrame) -> pl.DataFrame:
     )
 
 
-def comparisons_table(comparisons: pl.DataFrame, best: pl.DataFrame) -> pl.DataFrame:
+# The paper's methods by their labels: Deep Ensembles (de5, deep_ensemble, DE_5), MC-Dropout
+# (mcd_s32, mc_dropout, MCD_S32), SelfOracle and ThirdEye, with any suffix after "_" or "-".
+PAPER_METHOD = re.compile(
+    r"^(de_?\d*|deep_?ensemble|mcd(_?s\d+)?|mc_?dropout|self_?oracle|third_?eye)([_-].*)?$",
+    re.IGNORECASE,
+)
+
+
+def is_paper_method(label: str) -> bool:
+    """Whether a method label names one of the paper's methods (:data:`PAPER_METHOD`)."""
+    return PAPER_METHOD.match(label) is not None
+
+
+def shown_pairs(comparisons: pl.DataFrame, which: str = "paper") -> pl.DataFrame:
+    """The comparison rows a report shows: ``all`` of them, or (``paper``) the pairs of the
+    paper's methods and each of them against always_anomalous, the reference its margin is
+    taken over (the full table stays in comparisons.parquet)."""
+    if which == "all" or comparisons.height == 0:
+        return comparisons
+    labels = set(comparisons["method_a"].to_list()) | set(comparisons["method_b"].to_list())
+    paper = [m for m in labels if is_paper_method(m)]
+    a, b = pl.col("method_a"), pl.col("method_b")
+    both = a.is_in(paper) & b.is_in(paper)
+    reference = (a.is_in(paper) & (b == ALWAYS_ANOMALOUS)) | (
+        b.is_in(paper) & (a == ALWAYS_ANOMALOUS)
+    )
+    return comparisons.filter(both | reference)
+
+
+def comparisons_table(
+    comparisons: pl.DataFrame, best: pl.DataFrame, which: str = "paper"
+) -> pl.DataFrame:
     """Pairwise comparisons over all benchmarks at the confidence level most methods do best
     at (every test; a row of a table written before the tests had one level a test row keeps
-    its own)."""
+    its own), of the pairs :func:`shown_pairs` keeps."""
+    comparisons = shown_pairs(comparisons, which)
     if comparisons.height == 0:
         return comparisons
     mode = best.group_by("protocol").agg(pl.col("confidence").mode().min().alias("level"))
@@ -173,7 +209,7 @@ def auc_table(auc: pl.DataFrame) -> pl.DataFrame:
     a = with_method(auc)
     keys = ["protocol", "method", "benchmark", "ttf"]
     window = a.filter(pl.col("level") == "window").select(
-        *keys, _kind(a), "auc_roc", "auc_pr", "n_positive", "n_negative"
+        *keys, kind_column(a), "auc_roc", "auc_pr", "n_positive", "n_negative"
     )
     for level, name in ((ANOMALOUS_LEVEL, "anomalous"), (MATCHED_LEVEL, "matched")):
         harder = a.filter(pl.col("level") == level).select(
@@ -245,7 +281,7 @@ def headline_points(summary: pl.DataFrame, operating: pl.DataFrame | None) -> pl
         .select(
             "protocol",
             "method",
-            _kind(s),
+            kind_column(s),
             "choice",
             "confidence",
             *[c for m in metrics for c in (m, f"{m}_ci_low", f"{m}_ci_high")],
@@ -263,7 +299,7 @@ def headline_table(
     table = points.select(
         "protocol",
         "method",
-        _kind(points),
+        kind_column(points),
         pl.col("confidence").alias("level"),
         "choice",
         interval_text("f3", "f3_ci_low", "f3_ci_high", "F3 [95 % CI]"),

@@ -1,0 +1,251 @@
+"""The report's first section: which method predicts failures, against which reference, with
+what uncertainty and at what cost — one paragraph and one table, both generated from the data.
+
+The answer is given under the default (corrected) protocol: it counts false alarms in anomalous
+runs too, so detecting the condition alone does not score as prediction (under the faithful
+protocol ``always_anomalous`` scores F3 = 100 %). Each method stands at its out-of-sample
+operating point (:func:`workbench.report.tables.operating_levels`); a method is called a
+predictor only when its F3 margin over ``always_anomalous`` has a 95 % interval above zero.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import polars as pl
+
+from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
+from workbench.evaluation.protocols import DEFAULT_PROTOCOL
+from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND, REFERENCE_KIND
+from workbench.report import tables as rt
+
+if TYPE_CHECKING:
+    from workbench.report.document import Report
+
+# the bench row of a method is its label's or the longest bench case its label starts with
+# (thirdeye_avg -> thirdeye); batch 1 is the online setting: one frame at a time
+COST_BATCH = 1
+
+
+def _interval(value: float | None, low: float | None, high: float | None, scale: float) -> str:
+    if value is None:
+        return "n/a"
+    digits = 1 if scale == 100 else 2
+    text = f"{value * scale:.{digits}f}"
+    if low is None or high is None:
+        return text
+    return f"{text} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
+
+
+def answer_protocol(summary: pl.DataFrame) -> str:
+    """The protocol the answer is given under: the default one when the tables hold it."""
+    present = summary["protocol"].unique().to_list()
+    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else present[0]
+
+
+def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
+    """method -> the window AUC-ROC against anomalous negatives per TTF, as text."""
+    if auc is None or auc.height == 0:
+        return {}
+    rows = rt.with_method(auc).filter(
+        (pl.col("level") == ANOMALOUS_LEVEL) & (pl.col("protocol") == protocol)
+    )
+    if "auc_roc_ci_low" not in rows.columns:
+        rows = rows.with_columns(pl.lit(None, pl.Float64).alias(c) for c in _AUC_CI)
+    out: dict[str, str] = {}
+    benchmarks = rows["benchmark"].n_unique()
+    for method in rows["method"].unique().to_list():
+        mine = rows.filter(pl.col("method") == method).sort("ttf", "benchmark")
+        if benchmarks == 1:
+            cells = [
+                f"{r['ttf']:g} s: " + _interval(r["auc_roc"], *(r[c] for c in _AUC_CI), 1)
+                for r in mine.iter_rows(named=True)
+            ]
+        else:  # per-benchmark AUCs do not pool: their range, without an interval
+            per_ttf = mine.group_by("ttf", maintain_order=True).agg(
+                pl.col("auc_roc").min().alias("lo"), pl.col("auc_roc").max().alias("hi")
+            )
+            cells = [
+                f"{r['ttf']:g} s: {r['lo']:.2f}–{r['hi']:.2f} over {benchmarks} benchmarks"
+                for r in per_ttf.iter_rows(named=True)
+            ]
+        out[method] = "; ".join(cells)
+    return out
+
+
+_AUC_CI = ("auc_roc_ci_low", "auc_roc_ci_high")
+
+
+def _failure_free_alarms(
+    alarms: pl.DataFrame | None, levels: pl.DataFrame, protocol: str
+) -> dict[str, str]:
+    """method -> "k of n" failure-free anomalous runs with an alarm at the method's level."""
+    if alarms is None or alarms.height == 0:
+        return {}
+    rows = (
+        rt.with_method(alarms)
+        .filter(
+            (pl.col("protocol") == protocol)
+            & (pl.col("role") == "anomalous")
+            & (pl.col("failures") == 0)
+        )
+        .join(levels.select("method", "confidence"), on=["method", "confidence"])
+        .group_by("method")
+        .agg(
+            pl.col("simulation").filter(pl.col("alarmed")).n_unique().alias("k"),
+            pl.col("simulation").n_unique().alias("n"),
+        )
+    )
+    return {r["method"]: f"{r['k']} of {r['n']}" for r in rows.iter_rows(named=True)}
+
+
+def _costs(bench: pl.DataFrame | None, methods: list[str]) -> dict[str, str]:
+    """method -> ms per frame at batch 1 from ``bench_scorers`` (the label's bench case)."""
+    if bench is None or bench.height == 0 or "case" not in bench.columns:
+        return {}
+    rows = bench.filter(pl.col("batch") == COST_BATCH)
+    ms = dict(zip(rows["case"].to_list(), rows["ms_per_frame"].to_list(), strict=True))
+    out = {}
+    for method in methods:
+        cases = [c for c in ms if method == c or method.startswith(f"{c}_")]
+        if cases:
+            out[method] = f"{ms[max(cases, key=len)]:.1f}"
+    return out
+
+
+def _margins(margins: pl.DataFrame | None, levels: pl.DataFrame, protocol: str) -> pl.DataFrame:
+    """Per method at its level: the F3 margin over always_anomalous (all benchmarks, mean over
+    TTF) with its interval and the verdict."""
+    keys = ["method", "f3_margin", "f3_margin_ci_low", "f3_margin_ci_high", "failure_predictor"]
+    if margins is None or margins.height == 0:
+        floats = {k: pl.Float64 for k in keys[1:-1]}
+        return pl.DataFrame(schema={"method": pl.String, **floats, keys[-1]: pl.Boolean})
+    return (
+        rt.with_method(margins)
+        .filter(
+            (pl.col("protocol") == protocol) & (pl.col("level") == "all") & pl.col("ttf").is_null()
+        )
+        .join(levels.select("method", "confidence"), on=["method", "confidence"])
+        .select(*keys)
+    )
+
+
+def answer_rows(
+    tables: dict[str, pl.DataFrame], bench: pl.DataFrame | None = None
+) -> tuple[str, pl.DataFrame]:
+    """(protocol, one row per method and reference at its headline level): F3, recall and the
+    margin over always_anomalous with their intervals, the verdict, the AUC against anomalous
+    negatives, the failure-free anomalous runs with an alarm and the cost per frame."""
+    summary = tables["summary"]
+    protocol = answer_protocol(summary)
+    operating = tables.get("operating_points")
+    points = rt.headline_points(summary, operating).filter(pl.col("protocol") == protocol)
+    levels = points.select("protocol", "method", "confidence")
+    rows = points.join(
+        _margins(tables.get("margins"), levels, protocol), on="method", how="left"
+    ).sort(pl.col("kind") == REFERENCE_KIND, pl.col("f3"), descending=[False, True])
+    return protocol, rows.with_columns(
+        pl.col("method")
+        .replace_strict(_anomalous_aucs(tables.get("auc"), protocol), default=None)
+        .alias("auc_anomalous"),
+        pl.col("method")
+        .replace_strict(_failure_free_alarms(tables.get("alarms"), levels, protocol), default=None)
+        .alias("failure_free_alarmed"),
+        pl.col("method")
+        .replace_strict(_costs(bench, rows["method"].to_list()), default=None)
+        .alias("ms_per_frame"),
+    )
+
+
+def answer_table(rows: pl.DataFrame) -> pl.DataFrame:
+    """:func:`answer_rows` as the report shows it (percent, intervals in brackets)."""
+    cells: list[dict[str, Any]] = []
+    for r in rows.iter_rows(named=True):
+        reference = r["method"] == ALWAYS_ANOMALOUS
+        cells.append(
+            {
+                "method": r["method"],
+                "kind": r["kind"],
+                "level": r["confidence"],
+                "chosen": r["choice"].replace("_", " "),
+                "F3 % [95 % CI]": _interval(r["f3"], r["f3_ci_low"], r["f3_ci_high"], 100),
+                "recall % [95 % CI]": _interval(
+                    r["recall"], r["recall_ci_low"], r["recall_ci_high"], 100
+                ),
+                "ΔF3 vs always_anomalous, pp [95 % CI]": "(the reference)"
+                if reference
+                else _interval(r["f3_margin"], r["f3_margin_ci_low"], r["f3_margin_ci_high"], 100),
+                "AUC vs anomalous negatives [95 % CI]": r["auc_anomalous"] or "n/a",
+                "failure-free anomalous runs alarmed": r["failure_free_alarmed"] or "n/a",
+                "ms/frame (batch 1)": r["ms_per_frame"] or "not measured",
+            }
+        )
+    return pl.DataFrame(cells)
+
+
+def _verdict(r: dict[str, Any]) -> str:
+    margin = _interval(r["f3_margin"], r["f3_margin_ci_low"], r["f3_margin_ci_high"], 100)
+    if r["f3_margin"] is None:
+        return f"{r['method']}: no margin over always_anomalous (no reference rows)"
+    if r["failure_predictor"]:
+        return f"{r['method']} beats always_anomalous (ΔF3 {margin} pp): a failure predictor"
+    if r["f3_margin_ci_high"] is not None and r["f3_margin_ci_high"] < 0:
+        return f"{r['method']} does worse than always_anomalous (ΔF3 {margin} pp)"
+    return f"{r['method']} does not beat always_anomalous (ΔF3 {margin} pp, the interval holds 0)"
+
+
+def answer_paragraph(protocol: str, rows: pl.DataFrame, run: dict[str, Any]) -> str:
+    """The answer in words, generated from :func:`answer_rows`."""
+    methods = rows.filter(pl.col("kind") == METHOD_KIND)
+    reference = rows.filter(pl.col("method") == ALWAYS_ANOMALOUS)
+    drawn = run.get("bootstrap") or {}
+    parts = [
+        f"Under the {protocol} protocol (false alarms counted in anomalous runs too), each"
+        " method at the confidence level chosen out of sample (leave one condition family"
+        " out) where the evaluation has one:"
+    ]
+    if methods.height == 0:
+        parts.append("no method was evaluated, only references.")
+    else:
+        parts.append("; ".join(_verdict(r) for r in methods.iter_rows(named=True)) + ".")
+    if reference.height:
+        ref = reference.row(0, named=True)
+        parts.append(
+            "always_anomalous, which alarms on every window of every anomalous run, scores F3"
+            f" {_interval(ref['f3'], ref['f3_ci_low'], ref['f3_ci_high'], 100)} %: a method"
+            " below it detects the condition, not the coming failure."
+        )
+    if drawn:
+        parts.append(
+            f"Intervals: 95 % cluster bootstrap, {drawn.get('n', '?')} replicates by"
+            f" {drawn.get('cluster_by', '?')}."
+        )
+    else:
+        parts.append(
+            "No interval was drawn (evaluate --bootstrap 0): no method can be called a predictor."
+        )
+    return " ".join(parts)
+
+
+def answer_section(
+    report: Report,
+    tables: dict[str, pl.DataFrame],
+    run: dict[str, Any],
+    bench: pl.DataFrame | None = None,
+) -> None:
+    """Append the "Answer" section: the paragraph, then the table."""
+    protocol, rows = answer_rows(tables, bench)
+    report.h2("Answer")
+    if rows.height == 0:
+        report.p("The results hold no summary row to answer from.")
+        return
+    report.p(answer_paragraph(protocol, rows, run))
+    report.table(answer_table(rows))
+    report.p(
+        "ΔF3: F3 minus always_anomalous's F3 on the same bootstrap draws, in percentage points;"
+        " AUC: window AUC-ROC of the pre-failure windows against the eligible windows of the"
+        " anomalous runs, per time to failure; failure-free anomalous runs alarmed: runs of an"
+        " anomalous condition without a failure that raised at least one alarm (each an"
+        " unneeded fail-safe); cost: median ms per frame of `bench scorers` at batch"
+        " 1 when the results folder holds bench_scorers.parquet."
+    )
