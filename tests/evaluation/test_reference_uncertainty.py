@@ -18,7 +18,7 @@ from workbench.evaluation.references import REFERENCE_NAMES
 from workbench.evaluation.uncertainty import BootstrapConfig
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture  # function scope: mutation testing reruns each test alone (docs/testing.md)
 def result():
     config = EvaluationConfig(confidences=(TOP, 0.99), ttfs=(1,))
     # by simulation: the two anomalous runs (fail, free) are the two clusters
