@@ -82,21 +82,21 @@ def _failure_free_alarms(
     """method -> "k of n" failure-free anomalous runs with an alarm at the method's level."""
     if alarms is None or alarms.height == 0:
         return {}
+    free = pl.col("failures") == 0
     rows = (
         rt.with_method(alarms)
-        .filter(
-            (pl.col("protocol") == protocol)
-            & (pl.col("role") == "anomalous")
-            & (pl.col("failures") == 0)
-        )
+        .filter((pl.col("protocol") == protocol) & (pl.col("role") == "anomalous"))
         .join(levels.select("method", "confidence"), on=["method", "confidence"])
         .group_by("method")
         .agg(
-            pl.col("simulation").filter(pl.col("alarmed")).n_unique().alias("k"),
-            pl.col("simulation").n_unique().alias("n"),
+            pl.col("simulation").filter(free & pl.col("alarmed")).n_unique().alias("k"),
+            pl.col("simulation").filter(free).n_unique().alias("n"),
         )
     )
-    return {r["method"]: f"{r['k']} of {r['n']}" for r in rows.iter_rows(named=True)}
+    return {
+        r["method"]: f"{r['k']} of {r['n']}" if r["n"] else "none evaluated"
+        for r in rows.iter_rows(named=True)
+    }
 
 
 def _costs(bench: pl.DataFrame | None, methods: list[str]) -> dict[str, str]:
