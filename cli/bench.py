@@ -38,7 +38,12 @@ def scorers(
 
     from rich.table import Table
 
-    from workbench.pipeline.bench import BenchScorersConfig, bench_scorers, fused_speedups
+    from workbench.pipeline.bench import (
+        BenchScorersConfig,
+        bench_scorers,
+        fused_speedups,
+        unit_ratios,
+    )
 
     config = BenchScorersConfig.quick_config() if quick else BenchScorersConfig()
     if threads is not None:
@@ -48,11 +53,15 @@ def scorers(
     if case:
         config = replace(config, cases=config.only_cases(case))
     result = bench_scorers(config, out, quiet=quiet)
+    ratios = unit_ratios(result)  # ms/frame over one DAVE-2 forward pass's, same run and batch
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)
     columns = {
         "batch": lambda r: str(r["batch"]),
         "ms/frame": lambda r: f"{r['ms_per_frame']:.2f}",
+        "x dave2": lambda r: (
+            f"{ratios[r['case'], r['batch']]:.2f}" if (r["case"], r["batch"]) in ratios else "-"
+        ),
         "FLOP bound ms": lambda r: f"{r['flop_bound_ms_per_frame']:.2f}",
         "memory bound ms": lambda r: f"{r['memory_bound_ms_per_frame']:.2f}",
         "binds": lambda r: r["binding"],

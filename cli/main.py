@@ -47,6 +47,7 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         view,
     )
 
@@ -57,6 +58,7 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         score,
         evaluate,
         view,

@@ -28,6 +28,11 @@ SAMPLE_SCHEME = "sample:"
 # `selforacle` scorer looks there by default.
 TRAINED_MODELS = "models"
 SELFORACLE_MODEL = f"{TRAINED_MODELS}/selforacle.safetensors"
+# the single-pass predictors' files (`workbench train laplace|feature-knn`), and the driving
+# model they approximate by default: the shipped DE5's first member, to compare with DE5
+LAPLACE_MODEL = f"{TRAINED_MODELS}/laplace.safetensors"
+FEATURE_KNN_MODEL = f"{TRAINED_MODELS}/feature_knn.safetensors"
+SINGLE_PASS_DRIVER = "sample_logs/models/dave2-de5/member_00.safetensors"
 _MODELS = "models"
 _WEIGHTS = ".safetensors"
 

@@ -19,7 +19,11 @@ def test_quick_bench_writes_the_table(tmp_path):
     result = CliRunner().invoke(app, ["bench", "scorers", "--quick", "--out", str(tmp_path), "-q"])
     assert result.exit_code == 0, result.output
     table = pl.read_parquet(tmp_path / "bench_scorers.parquet")
-    assert table["case"].unique(maintain_order=True).to_list() == [c.name for c in QUICK_CASES]
+    # the unit of cost (one DAVE-2 pass, not a scorer) first, then the registered scorers' cases
+    assert table["case"].unique(maintain_order=True).to_list() == [
+        "dave2",
+        *(c.name for c in QUICK_CASES),
+    ]
     assert sorted(table["batch"].unique().to_list()) == [1, 8]
     assert (table["ms_per_frame"] > 0).all() and (table["matmul_peak_gflops"] > 0).all()
     de5 = table.filter(pl.col("case") == "de5").row(0, named=True)

@@ -80,10 +80,11 @@ class BenchScorersConfig:
         )
 
     def selected_cases(self) -> tuple[BenchCase, ...]:
-        """``cases``, or every registered scorer's quick or full cases."""
+        """``cases``, or the unit of cost (``dave2``) and every registered scorer's quick or full
+        cases."""
         from workbench.scoring.registry import registered_bench_cases
 
-        return self.cases or registered_bench_cases(quick=self.quick)
+        return self.cases or (unit_case(), *registered_bench_cases(quick=self.quick))
 
     def only_cases(self, names: list[str]) -> tuple[BenchCase, ...]:
         """The selected cases named ``names`` (a name of no case is a :class:`ConfigError`)."""
@@ -164,13 +165,28 @@ def layer_output_bytes(scorer: Any, frames: np.ndarray) -> int:
     return total
 
 
+UNIT_CASE = "dave2"  # one DAVE-2 forward pass: what the single-pass cost targets are stated in
+
+
+def unit_case() -> BenchCase:
+    """The ``dave2`` row: one forward pass of one DAVE-2, preprocessing included (in full and
+    quick sets); not a scorer, so not in the registry."""
+    from workbench.scoring.base import BenchCase
+    from workbench.scoring.single_pass import Dave2ForwardConfig
+
+    return BenchCase(UNIT_CASE, Dave2ForwardConfig(), size=1, quick=True)
+
+
 def build_case(case: BenchCase, seed: int) -> Any:
     """A scorer of ``case`` with randomly initialised models (seeded with ``seed``)."""
     import torch
 
     from workbench.scoring.registry import scorer_for_config
+    from workbench.scoring.single_pass import Dave2Forward, Dave2ForwardConfig
 
     torch.manual_seed(seed)
+    if isinstance(case.config, Dave2ForwardConfig):
+        return Dave2Forward.with_random_weights(case.config)
     return scorer_for_config(case.config).random_scorer(case.config)
 
 
@@ -305,6 +321,20 @@ def fused_speedups(table: pl.DataFrame) -> list[tuple[str, int, float]]:
         if not case.endswith("_loop") and loop in ms and value > 0:
             speedups.append((case, batch, ms[loop] / value))
     return speedups
+
+
+def unit_ratios(table: pl.DataFrame) -> dict[tuple[str, int], float]:
+    """(case, batch) -> its ms/frame over the ``dave2`` row's at the same batch (same run)."""
+    unit = {
+        r["batch"]: r["ms_per_frame"]
+        for r in table.iter_rows(named=True)
+        if r["case"] == UNIT_CASE and r["ms_per_frame"] > 0
+    }
+    return {
+        (r["case"], r["batch"]): r["ms_per_frame"] / unit[r["batch"]]
+        for r in table.iter_rows(named=True)
+        if r["batch"] in unit
+    }
 
 
 def _main() -> None:

@@ -90,6 +90,10 @@ REGISTRY: dict[str, ScorerEntry] = {
         ScorerEntry("mc_dropout", "variance of S MC-Dropout passes"),
         ScorerEntry("selforacle", "VAE reconstruction error, a baseline"),
         ScorerEntry("thirdeye", "SmoothGrad attention-map scores, a baseline"),
+        ScorerEntry("laplace", "last-layer Laplace predictive variance, one pass"),
+        ScorerEntry("feature_knn", "k-th nearest nominal frame in feature space, one pass"),
+        ScorerEntry("feature_mahalanobis", "Mahalanobis distance in feature space, one pass"),
+        ScorerEntry("metamorphic", "disagreement on mirrored and darkened copies"),
     )
 }
 
