@@ -53,7 +53,7 @@ def scorers(
     if case:
         config = replace(config, cases=config.only_cases(case))
     result = bench_scorers(config, out, quiet=quiet)
-    ratios = unit_ratios(result)  # ms/frame over one DAVE-2 forward pass's, same run and batch
+    ratios = unit_ratios(result)  # cost over one DAVE-2 pass (same run, batch, machine speed)
     table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)
     columns = {

@@ -367,3 +367,22 @@ def test_a_missing_fitted_file_says_which_command_makes_it(tmp_path):
 
     with pytest.raises(ModelError, match="workbench train laplace"):
         parse_scorer_spec("laplace", root=tmp_path).build(tmp_path)
+
+
+def test_unit_ratios_compare_costs_at_one_machine_speed():
+    # dave2 ran while the machine was twice as fast as for `x`: ratio to bound 2 for both,
+    # bounds at the run's median rates 10 and 30 ms -> x costs 3 dave2 whatever the drift
+    import polars as pl
+
+    from workbench.pipeline.bench import unit_ratios
+
+    rows = [
+        # case, batch, ratio_to_bound, FLOPs, bytes, matmul GFLOP/s, copy GB/s
+        ("dave2", 64, 2.0, 1e9, 1e6, 200.0, 10.0),
+        ("x", 64, 2.0, 3e9, 1e6, 100.0, 10.0),
+        ("x", 1, 1.0, 3e9, 1e6, 100.0, 10.0),  # no dave2 row at batch 1: no ratio
+    ]
+    columns = ["case", "batch", "ratio_to_bound", "flop_per_frame", "bytes_per_frame"]
+    columns += ["matmul_peak_gflops", "memory_bandwidth_gbs"]
+    table = pl.DataFrame(rows, schema=columns, orient="row")
+    assert unit_ratios(table) == {("dave2", 64): 1.0, ("x", 64): pytest.approx(3.0)}

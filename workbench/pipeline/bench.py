@@ -324,16 +324,24 @@ def fused_speedups(table: pl.DataFrame) -> list[tuple[str, int, float]]:
 
 
 def unit_ratios(table: pl.DataFrame) -> dict[tuple[str, int], float]:
-    """(case, batch) -> its ms/frame over the ``dave2`` row's at the same batch (same run)."""
-    unit = {
-        r["batch"]: r["ms_per_frame"]
+    """(case, batch) -> its cost over the ``dave2`` row's at the same batch (same run).
+
+    The machine's speed drifts between cases, so a cost is not the raw ms/frame but the case's
+    ratio to its bound (each call against rates probed right after it) times its bound at the
+    run's median rates: what the case would take on one machine speed."""
+    if table.is_empty():
+        return {}
+    flop_rate = float(table["matmul_peak_gflops"].median()) * 1e9
+    byte_rate = float(table["memory_bandwidth_gbs"].median()) * 1e9
+    cost = {
+        (r["case"], r["batch"]): r["ratio_to_bound"]
+        * max(r["flop_per_frame"] / flop_rate, r["bytes_per_frame"] / byte_rate)
         for r in table.iter_rows(named=True)
-        if r["case"] == UNIT_CASE and r["ms_per_frame"] > 0
     }
     return {
-        (r["case"], r["batch"]): r["ms_per_frame"] / unit[r["batch"]]
-        for r in table.iter_rows(named=True)
-        if r["batch"] in unit
+        (case, batch): value / cost[UNIT_CASE, batch]
+        for (case, batch), value in cost.items()
+        if cost.get((UNIT_CASE, batch), 0) > 0
     }
 
 
