@@ -114,46 +114,53 @@ def reference_features(head: dict[str, torch.Tensor], where: str) -> torch.Tenso
     return reference
 
 
-class FeatureKnnScorer(FittedHeadScorer):
-    """Distance to the ``k``-th nearest nominal frame in the driving network's feature space."""
+class ReferenceFeatureScorer(FittedHeadScorer):
+    """What ``feature_knn`` and ``feature_mahalanobis`` share: the file of ``train feature-knn``
+    (the driving model and its reference features); subclasses fit what they need of the
+    reference in :meth:`use_reference`."""
 
     architecture = "feature_knn"
     head_tensors = (FEATURES,)
-    model_description = "feature-space reference (kNN)"
+    model_description = "feature-space reference"
     train_hint = TRAIN_HINT
 
-    name = "feature_knn"
-    outputs = (MAIN_OUTPUT,)
-
     def __init__(
-        self,
-        config: FeatureKnnConfig,
-        driver: nn.Module,
-        head: dict[str, torch.Tensor],
-        card: dict[str, Any],
+        self, config: Any, driver: nn.Module, head: dict[str, torch.Tensor], card: dict[str, Any]
     ) -> None:
         from workbench.models.features import PENULTIMATE
 
         self.config = config
         self.card = card
         self._set_driver(driver, card.get("layer", PENULTIMATE))
-        reference = reference_features(head, self.name)
+        reference = reference_features(head, self.name)  # type: ignore[attr-defined]
         self.head = {FEATURES: reference}
-        self.normalise = FeatureNormaliser(reference, config.normalisation)
-        self.reference = self.normalise(reference).contiguous()
-        if config.k > len(reference):
-            raise ConfigError(
-                f"feature_knn: k={config.k} but the reference holds {len(reference)} frames"
-            )
+        self.use_reference(reference)
+
+    def use_reference(self, reference: torch.Tensor) -> None:
+        raise NotImplementedError
 
     @classmethod
-    def with_random_weights(cls, config: FeatureKnnConfig, frames: int = 0) -> FeatureKnnScorer:
-        """A random DAVE-2 with ``frames`` (default: the case's) random reference features."""
+    def with_random_weights(cls, config: Any) -> Any:
+        """A random DAVE-2 with random reference features (benchmarks): ReLU features, >= 0."""
         from workbench.models.dave2 import Dave2
 
-        size = frames or BENCH_REFERENCE_FRAMES
-        reference = torch.rand(size, 10)  # ReLU features are >= 0
+        reference = torch.rand(BENCH_REFERENCE_FRAMES, 10)
         return cls(config, Dave2(), {FEATURES: reference}, {})
+
+
+class FeatureKnnScorer(ReferenceFeatureScorer):
+    """Distance to the ``k``-th nearest nominal frame in the driving network's feature space."""
+
+    name = "feature_knn"
+    outputs = (MAIN_OUTPUT,)
+
+    def use_reference(self, reference: torch.Tensor) -> None:
+        if self.config.k > len(reference):
+            raise ConfigError(
+                f"feature_knn: k={self.config.k} but the reference holds {len(reference)} frames"
+            )
+        self.normalise = FeatureNormaliser(reference, self.config.normalisation)
+        self.reference = self.normalise(reference).contiguous()
 
     def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
         """Per frame: the distance to the ``k``-th nearest reference frame; mean = steering."""

@@ -13,22 +13,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from workbench.errors import ConfigError
 from workbench.scoring.base import MAIN_OUTPUT, BenchCase, FrameScores
-from workbench.scoring.feature_knn import (
-    BENCH_REFERENCE_FRAMES,
-    DEFAULT_MODEL,
-    FEATURES,
-    TRAIN_HINT,
-    reference_features,
-)
-from workbench.scoring.single_pass import FittedHeadScorer
+from workbench.scoring.feature_knn import DEFAULT_MODEL, ReferenceFeatureScorer
 
 
 @dataclass(frozen=True)
@@ -71,42 +62,16 @@ def ledoit_wolf(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, covariance
 
 
-class FeatureMahalanobisScorer(FittedHeadScorer):
+class FeatureMahalanobisScorer(ReferenceFeatureScorer):
     """Mahalanobis distance to the nominal feature Gaussian."""
-
-    architecture = "feature_knn"
-    head_tensors = (FEATURES,)
-    model_description = "feature-space reference (kNN)"
-    train_hint = TRAIN_HINT
 
     name = "feature_mahalanobis"
     outputs = (MAIN_OUTPUT,)
 
-    def __init__(
-        self,
-        config: FeatureMahalanobisConfig,
-        driver: nn.Module,
-        head: dict[str, torch.Tensor],
-        card: dict[str, Any],
-    ) -> None:
-        from workbench.models.features import PENULTIMATE
-
-        self.config = config
-        self.card = card
-        self._set_driver(driver, card.get("layer", PENULTIMATE))
-        reference = reference_features(head, self.name)
-        self.head = {FEATURES: reference}
+    def use_reference(self, reference: torch.Tensor) -> None:
         mean, covariance = ledoit_wolf(reference.double().numpy())
         self.mean = mean
         self.precision = np.linalg.inv(covariance)
-
-    @classmethod
-    def with_random_weights(cls, config: FeatureMahalanobisConfig) -> FeatureMahalanobisScorer:
-        """A random DAVE-2 with random reference features (benchmarks)."""
-        from workbench.models.dave2 import Dave2
-
-        reference = torch.rand(BENCH_REFERENCE_FRAMES, 10)
-        return cls(config, Dave2(), {FEATURES: reference}, {})
 
     def score(self, frames: np.ndarray) -> Mapping[str, FrameScores]:
         """Per frame: the Mahalanobis distance; mean = steering."""

@@ -1,0 +1,127 @@
+"""The single-pass predictors beside DE5 on evaluated logs (docs/scoring.md, issue 28).
+
+Usage: .venv/bin/python scripts/single_pass_tables.py RESULTS_DIR [--scored SCORED_DIR]
+
+``RESULTS_DIR`` is a ``workbench evaluate`` output (corrected protocol). Printed per scorer: the
+confidence with the best F3 (micro over all simulations, mean over TTF, as ``evaluate``'s
+summary), the window AUC against the nominal windows (``auc.parquet``, mean over TTF) and against
+anomalous negatives (the eligible windows of anomalous runs: those that can be false alarms),
+per TTF with a bootstrap 95% interval (2,000 resamples of positives and negatives, seed 0).
+Then the ``always_anomalous`` reference, by hand from the same counts: it alarms on every window
+of an anomalous run and never on a nominal one, so it detects every detectable failure and
+raises a false alarm on every eligible window of an anomalous run.
+
+``--scored SCORED_DIR`` (the derived logs) adds per scorer and anomalous simulation at TTF 1 s:
+the median of its eligible windows over the nominal windows' median ("level"), its detection
+windows' AUC against the nominal windows and within their own log, and Spearman's rho between
+the score and |cte| over its on-track frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+TTFS = (1.0, 2.0, 3.0)
+
+
+def auc_roc(positives: np.ndarray, negatives: np.ndarray) -> float:
+    """P(positive > negative) + 0.5 P(tie): the Mann-Whitney AUC."""
+    pos, neg = np.asarray(positives)[:, None], np.asarray(negatives)[None, :]
+    return float(np.mean((pos > neg) + 0.5 * (pos == neg)))
+
+
+def detection_scores(failures: pl.DataFrame, scorer: str, ttf: float, sim: str | None = None):
+    rows = failures.filter(
+        (pl.col("scorer") == scorer)
+        & (pl.col("ttf") == ttf)
+        & (pl.col("outcome") != "undetectable")
+    )
+    if sim is not None:
+        rows = rows.filter(pl.col("simulation") == sim)
+    return rows.unique(["simulation", "failure"])["window_score"].to_numpy()
+
+
+def scorer_rows(results: Path) -> None:
+    summary = pl.read_parquet(results / "summary.parquet")
+    failures = pl.read_parquet(results / "failures.parquet")
+    windows = pl.read_parquet(results / "windows.parquet")
+    auc = pl.read_parquet(results / "auc.parquet").filter(pl.col("level") == "window")
+    micro = summary.filter(
+        (pl.col("level") == "all") & (pl.col("averaging") == "micro") & pl.col("ttf").is_not_null()
+    )
+    rng = np.random.default_rng(0)
+    print("scorer       best conf   F3     AUC vs nominal   AUC vs anomalous negatives [95% CI]")
+    scorers = sorted(micro["scorer"].unique())
+    for scorer in scorers:
+        mean_f3 = (
+            micro.filter(pl.col("scorer") == scorer).group_by("confidence").agg(pl.col("f3").mean())
+        )
+        best = mean_f3.sort(["f3", "confidence"], descending=[True, False]).row(0, named=True)
+        negatives = windows.filter(
+            (pl.col("scorer") == scorer) & (pl.col("role") == "anomalous") & pl.col("eligible")
+        )["value"].to_numpy()
+        cells = []
+        for ttf in TTFS:
+            pos = detection_scores(failures, scorer, ttf)
+            boot = [
+                auc_roc(rng.choice(pos, len(pos)), rng.choice(negatives, len(negatives)))
+                for _ in range(2000)
+            ]
+            low, high = np.percentile(boot, [2.5, 97.5])
+            cells.append(f"{auc_roc(pos, negatives):.2f} [{low:.2f}, {high:.2f}]")
+        nominal = auc.filter(pl.col("scorer") == scorer)["auc_roc"].mean()
+        print(
+            f"{scorer:12s} {best['confidence']:<10} {best['f3']:.3f}  {nominal:.2f}"
+            f"             {' / '.join(cells)}"
+        )
+    counts = micro.filter(pl.col("scorer") == scorers[0]).unique("ttf").sort("ttf")
+    f3s = []
+    for row in counts.iter_rows(named=True):
+        tp, fp = row["tp"] + row["fn"], row["fp_anomalous"] + row["tn_anomalous"]
+        precision = tp / (tp + fp)
+        f3s.append(10 * precision / (9 * precision + 1))
+        print(f"always_anomalous TTF {row['ttf']:g} s: TP {tp}, FP {fp}, F3 {f3s[-1]:.3f}")
+    print(f"always_anomalous F3 mean over TTF {np.mean(f3s):.3f}")
+
+
+def per_log_rows(results: Path, scored: Path) -> None:
+    from scipy.stats import spearmanr
+
+    from workbench.io.frame_table import read_frame_table
+
+    failures = pl.read_parquet(results / "failures.parquet")
+    windows = pl.read_parquet(results / "windows.parquet")
+    anomalous = sorted(windows.filter(pl.col("role") == "anomalous")["simulation"].unique())
+    tables = {p.stem: read_frame_table(p).df for p in sorted(scored.glob("*.mcap"))}
+    for scorer in sorted(windows["scorer"].unique()):
+        mine = windows.filter(pl.col("scorer") == scorer)
+        nominal = mine.filter(pl.col("role") == "nominal")["value"]
+        for sim in anomalous:
+            own = mine.filter((pl.col("simulation") == sim) & pl.col("eligible"))["value"]
+            pos = detection_scores(failures, scorer, 1.0, sim)
+            on_track = tables[sim].filter(~pl.col("off_track"))
+            rho = spearmanr(on_track[f"score:{scorer}"], on_track["cte"].abs()).statistic
+            print(
+                f"{scorer:12s} {sim:9s} level {own.median() / nominal.median():6.2f}  "
+                f"AUC vs nominal {auc_roc(pos, nominal.to_numpy()):.2f}  "
+                f"within-log {auc_roc(pos, own.to_numpy()):.2f}  rho(|cte|) {rho:+.2f}  "
+                f"({len(pos)} failures)"
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", type=Path)
+    parser.add_argument("--scored", type=Path, default=None)
+    args = parser.parse_args()
+    scorer_rows(args.results)
+    if args.scored is not None:
+        per_log_rows(args.results, args.scored)
+
+
+if __name__ == "__main__":
+    main()
