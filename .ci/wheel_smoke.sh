@@ -62,7 +62,18 @@ import json, sys
 [summary] = json.load(sys.stdin)
 assert (summary["frames"], summary["failures"]) == (20, 1), summary
 '
-wb score sim.mcap --scorer deep_ensemble --out scored --quiet
+# the single-pass predictors fitted on the nominal run (into ./models, where they look), scored
+# in the same call as DE5 and evaluated with it (the bag is the anomalous run; one benchmark)
+wb train laplace sim.mcap --quiet
+wb train feature-knn sim.mcap --quiet
+wb score sim.mcap bag.mcap --scorer deep_ensemble --scorer laplace --scorer feature_knn \
+    --scorer feature_mahalanobis --scorer metamorphic --out scored --quiet
+wb evaluate scored/sim.mcap scored/bag.mcap --benchmark smoke --out results --quiet
+"$py" -c '
+import polars as pl
+found = sorted(pl.read_parquet("results/summary.parquet")["scorer"].unique())
+assert found == ["de5", "knn20", "laplace", "mahalanobis", "metamorphic"], found
+'
 workbench info scored/sim.mcap --json | "$py" -c '
 import json, sys
 [summary] = json.load(sys.stdin)
