@@ -271,6 +271,34 @@ def test_metamorphic_relations_hold_exactly_for_a_model_that_obeys_them():
     torch.testing.assert_close(violations(y, config), torch.zeros(1, 3), atol=1e-5, rtol=0)
 
 
+def test_the_scorer_finds_no_violation_on_a_dave2_with_both_symmetries():
+    # a DAVE-2 made to obey both relations exactly: odd under mirroring (f(x) - f(mirrored x))
+    # and blind to the per-channel affine change of its input that darkening is (each channel
+    # standardised per image first); its plain self, the same weights, violates both
+    from workbench.models.dave2 import Dave2
+    from workbench.scoring.metamorphic import MetamorphicConfig, MetamorphicScorer
+
+    class SymmetricDave2(Dave2):
+        def forward(self, x):
+            mean, std = x.mean(dim=(2, 3), keepdim=True), x.std(dim=(2, 3), keepdim=True)
+            x = (x - mean) / std
+            return super().forward(x) - super().forward(torch.flip(x, dims=(3,)))
+
+    torch.manual_seed(3)
+    symmetric = SymmetricDave2()
+    plain = Dave2()
+    plain.load_state_dict(symmetric.state_dict())
+    frames = random_frames(6, seed=5)
+    config = MetamorphicConfig(mirror=True, darken=0.3, max_rows=4)
+    obeyed = MetamorphicScorer(config, symmetric).score(frames)[""]
+    violated = MetamorphicScorer(config, plain).score(frames)[""]
+    assert np.all(obeyed.score < 1e-10)
+    assert np.all(violated.score > 1e-6)
+    with torch.no_grad():
+        expected = symmetric(preprocess_batch(frames))[:, 0].double().numpy()
+    np.testing.assert_allclose(obeyed.mean, expected, rtol=1e-5, atol=1e-7)
+
+
 def test_darkened_network_input_is_the_darkened_frame_s_input_and_mirroring_commutes():
     from workbench.scoring.metamorphic import darken_network_input
 
