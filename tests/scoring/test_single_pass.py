@@ -402,7 +402,7 @@ def test_unit_ratios_compare_costs_at_one_machine_speed():
     # bounds at the run's median rates 10 and 30 ms -> x costs 3 dave2 whatever the drift
     import polars as pl
 
-    from workbench.pipeline.bench import unit_ratios
+    from workbench.pipeline.bench import unit_ratios, with_unit_costs
 
     rows = [
         # case, batch, ratio_to_bound, FLOPs, bytes, matmul GFLOP/s, copy GB/s
@@ -414,3 +414,7 @@ def test_unit_ratios_compare_costs_at_one_machine_speed():
     columns += ["matmul_peak_gflops", "memory_bandwidth_gbs"]
     table = pl.DataFrame(rows, schema=columns, orient="row")
     assert unit_ratios(table) == {("dave2", 64): 1.0, ("x", 64): pytest.approx(3.0)}
+    # the report's cost table gets them as a column, null where no dave2 row shares the batch
+    assert with_unit_costs(table)["x_dave2"].to_list() == [1.0, pytest.approx(3.0), None]
+    timings = pl.DataFrame({"scorer": ["a"], "ms_per_frame": [1.5]})  # no rates: left as it was
+    assert with_unit_costs(timings).equals(timings)

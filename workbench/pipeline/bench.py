@@ -345,6 +345,22 @@ def unit_ratios(table: pl.DataFrame) -> dict[tuple[str, int], float]:
     }
 
 
+UNIT_COST_COLUMNS = (
+    "case", "batch", "ratio_to_bound", "flop_per_frame", "bytes_per_frame",
+    "matmul_peak_gflops", "memory_bandwidth_gbs",
+)  # fmt: skip
+
+
+def with_unit_costs(table: pl.DataFrame) -> pl.DataFrame:
+    """``table`` with an ``x_dave2`` column (:func:`unit_ratios`; null where its batch has no
+    ``dave2`` row), for the report; a table without those columns comes back as it was."""
+    if not set(UNIT_COST_COLUMNS) <= set(table.columns):
+        return table
+    ratios = unit_ratios(table)
+    values = [ratios.get((r["case"], r["batch"])) for r in table.iter_rows(named=True)]
+    return table.with_columns(pl.Series("x_dave2", values, dtype=pl.Float64))
+
+
 def _main() -> None:
     """Child side of :func:`_isolated`: a pickled (case, config) on stdin, rows as JSON."""
     import json

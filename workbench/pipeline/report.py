@@ -76,6 +76,7 @@ def write_report(
     from workbench.evaluation.protocols import canonical_protocols
     from workbench.io.atomic import atomic_output
     from workbench.io.tables import has_table, read_run, read_table
+    from workbench.pipeline.bench import with_unit_costs
     from workbench.progress import progress_bar
     from workbench.report.render import build_report, to_html, to_markdown
 
@@ -97,7 +98,7 @@ def write_report(
         # tables written before a protocol was renamed read as today's names
         tables = {name: canonical_protocols(table) for name, table in tables.items()}
         bench = (
-            read_table(results_dir, BENCH_SCORERS)
+            with_unit_costs(read_table(results_dir, BENCH_SCORERS))
             if has_table(results_dir, BENCH_SCORERS)
             else None
         )

@@ -404,7 +404,10 @@ def build_report(
         _failsafe_section(report, failsafe)
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
-        report.p("From bench_scorers.parquet (workbench bench scorers).")
+        report.p(
+            "From bench_scorers.parquet (workbench bench scorers); x_dave2: the cost over one "
+            "DAVE-2 pass at the same batch, at one machine speed."
+        )
         report.table(bench_scorers)
     report.h2("Timelines of the anomalous simulations")
     _timelines(
