@@ -4,9 +4,12 @@ Usage: .venv/bin/python scripts/single_pass_tables.py RESULTS_DIR [--scored SCOR
 
 ``RESULTS_DIR`` is a ``workbench evaluate`` output (corrected protocol). Printed per scorer: the
 confidence with the best F3 (micro over all simulations, mean over TTF, as ``evaluate``'s
-summary), the window AUC against the nominal windows (``auc.parquet``, mean over TTF) and against
-anomalous negatives (the eligible windows of anomalous runs: those that can be false alarms),
-per TTF with a bootstrap 95% interval (2,000 resamples of positives and negatives, seed 0).
+summary), its F3 minus always_anomalous's at that confidence with a bootstrap 95% interval
+(failures and windows resampled, thresholds fixed; the confidence is picked on the same logs,
+which favours the scorer), the window AUC against the nominal windows (``auc.parquet``, mean
+over TTF) and against anomalous negatives (the eligible windows of anomalous runs: those that
+can be false alarms), per TTF with a bootstrap 95% interval (2,000 resamples of positives and
+negatives, seed 0).
 Then the ``always_anomalous`` reference, by hand from the same counts: it alarms on every window
 of an anomalous run and never on a nominal one, so it detects every detectable failure and
 raises a false alarm on every eligible window of an anomalous run.
@@ -42,7 +45,63 @@ def detection_scores(failures: pl.DataFrame, scorer: str, ttf: float, sim: str |
     )
     if sim is not None:
         rows = rows.filter(pl.col("simulation") == sim)
-    return rows.unique(["simulation", "failure"])["window_score"].to_numpy()
+    # in a fixed order: the bootstrap draws by position
+    rows = rows.unique(["simulation", "failure"]).sort(["simulation", "failure"])
+    return rows["window_score"].to_numpy()
+
+
+def f3_of(detected: np.ndarray, false_alarms: int, anomalous_windows: int) -> tuple[float, float]:
+    """Mean over TTF of F3 and of always_anomalous's F3: ``detected`` is (failures, TTF), 1
+    detected, 0 missed, NaN undetectable; ``false_alarms`` the windows alarmed."""
+    scores, reference = [], []
+    for column in detected.T:
+        valid = column[~np.isnan(column)]
+        tp, positives = float(valid.sum()), len(valid)
+        precision = tp / (tp + false_alarms) if tp + false_alarms else 0.0
+        recall = tp / positives if positives else 0.0
+        scores.append(10 * precision * recall / (9 * precision + recall) if tp else 0.0)
+        always = positives / (positives + anomalous_windows) if positives else 0.0
+        reference.append(10 * always / (9 * always + 1) if positives else 0.0)
+    return float(np.mean(scores)), float(np.mean(reference))
+
+
+def f3_gain(results: Path, scorer: str, confidence: float, f3: float) -> str:
+    """F3 minus always_anomalous's (mean over TTF) at ``confidence``, with a bootstrap 95%
+    interval: failures, nominal and eligible anomalous windows resampled (2,000 times, seed 0),
+    the thresholds fixed (calibrated once on the nominal run)."""
+    failures = pl.read_parquet(results / "failures.parquet").filter(
+        (pl.col("scorer") == scorer) & (pl.col("confidence") == confidence)
+    )
+    windows = pl.read_parquet(results / "windows.parquet").filter(pl.col("scorer") == scorer)
+    [threshold] = (
+        pl.read_parquet(results / "thresholds.parquet")
+        .filter((pl.col("scorer") == scorer) & (pl.col("confidence") == confidence))["threshold"]
+        .to_list()
+    )
+    outcome = {"detected": 1.0, "missed": 0.0, "undetectable": np.nan}
+    table = failures.with_columns(pl.col("outcome").replace_strict(outcome, default=None))
+    detected = (
+        table.pivot("ttf", index=["simulation", "failure"], values="outcome")
+        .sort(["simulation", "failure"])
+        .select([str(t) for t in TTFS])
+        .to_numpy()
+        .astype(np.float64)
+    )
+    nominal = windows.filter(pl.col("role") == "nominal")["value"].to_numpy() > threshold
+    anomalous = windows.filter((pl.col("role") == "anomalous") & pl.col("eligible"))
+    anomalous = anomalous["value"].to_numpy() > threshold
+    mine, always = f3_of(detected, int(nominal.sum() + anomalous.sum()), len(anomalous))
+    assert abs(mine - f3) < 1e-9, (scorer, mine, f3)  # the same counts as evaluate's
+    rng = np.random.default_rng(0)
+    gains = []
+    for _ in range(2000):
+        d = detected[rng.integers(0, len(detected), len(detected))]
+        n = nominal[rng.integers(0, len(nominal), len(nominal))]
+        a = anomalous[rng.integers(0, len(anomalous), len(anomalous))]
+        mine_b, always_b = f3_of(d, int(n.sum() + a.sum()), len(a))
+        gains.append(mine_b - always_b)
+    low, high = np.percentile(gains, [2.5, 97.5])
+    return f"{mine - always:+.3f} [{low:+.3f}, {high:+.3f}]"
 
 
 def scorer_rows(results: Path) -> None:
@@ -53,8 +112,10 @@ def scorer_rows(results: Path) -> None:
     micro = summary.filter(
         (pl.col("level") == "all") & (pl.col("averaging") == "micro") & pl.col("ttf").is_not_null()
     )
-    rng = np.random.default_rng(0)
-    print("scorer       best conf   F3     AUC vs nominal   AUC vs anomalous negatives [95% CI]")
+    print(
+        "scorer       best conf   F3     F3 - always_anomalous [95% CI]   AUC vs nominal   "
+        "AUC vs anomalous negatives [95% CI]"
+    )
     scorers = sorted(micro["scorer"].unique())
     for scorer in scorers:
         mean_f3 = (
@@ -64,6 +125,7 @@ def scorer_rows(results: Path) -> None:
         negatives = windows.filter(
             (pl.col("scorer") == scorer) & (pl.col("role") == "anomalous") & pl.col("eligible")
         )["value"].to_numpy()
+        rng = np.random.default_rng(0)  # per scorer: its interval does not depend on the others
         cells = []
         for ttf in TTFS:
             pos = detection_scores(failures, scorer, ttf)
@@ -75,7 +137,8 @@ def scorer_rows(results: Path) -> None:
             cells.append(f"{auc_roc(pos, negatives):.2f} [{low:.2f}, {high:.2f}]")
         nominal = auc.filter(pl.col("scorer") == scorer)["auc_roc"].mean()
         print(
-            f"{scorer:12s} {best['confidence']:<10} {best['f3']:.3f}  {nominal:.2f}"
+            f"{scorer:12s} {best['confidence']:<10} {best['f3']:.3f}  "
+            f"{f3_gain(results, scorer, best['confidence'], best['f3']):31s}  {nominal:.2f}"
             f"             {' / '.join(cells)}"
         )
     counts = micro.filter(pl.col("scorer") == scorers[0]).unique("ttf").sort("ttf")
