@@ -122,9 +122,7 @@ def scorer_rows(results: Path) -> None:
             micro.filter(pl.col("scorer") == scorer).group_by("confidence").agg(pl.col("f3").mean())
         )
         best = mean_f3.sort(["f3", "confidence"], descending=[True, False]).row(0, named=True)
-        negatives = windows.filter(
-            (pl.col("scorer") == scorer) & (pl.col("role") == "anomalous") & pl.col("eligible")
-        )["value"].to_numpy()
+        negatives = anomalous_negatives(windows, scorer)["value"].to_numpy()
         rng = np.random.default_rng(0)  # per scorer: its interval does not depend on the others
         cells = []
         for ttf in TTFS:
@@ -149,6 +147,47 @@ def scorer_rows(results: Path) -> None:
         f3s.append(10 * precision / (9 * precision + 1))
         print(f"always_anomalous TTF {row['ttf']:g} s: TP {tp}, FP {fp}, F3 {f3s[-1]:.3f}")
     print(f"always_anomalous F3 mean over TTF {np.mean(f3s):.3f}")
+
+
+def anomalous_negatives(windows: pl.DataFrame, scorer: str) -> pl.DataFrame:
+    """The eligible windows of the anomalous runs, in a fixed order (simulation, window)."""
+    rows = windows.filter(
+        (pl.col("scorer") == scorer) & (pl.col("role") == "anomalous") & pl.col("eligible")
+    )
+    return rows.sort(["simulation", "window"])
+
+
+def paired_auc_rows(results: Path, baseline: str = "de5") -> None:
+    """Per scorer and TTF: its AUC against anomalous negatives minus the baseline's, with a
+    paired bootstrap 95% interval (the same failures and windows drawn for both)."""
+    failures = pl.read_parquet(results / "failures.parquet")
+    windows = pl.read_parquet(results / "windows.parquet")
+    if baseline not in set(windows["scorer"]):
+        return
+    print(f"AUC vs anomalous negatives minus {baseline}'s, paired bootstrap [95% CI], TTF 1/2/3 s")
+    base_windows = anomalous_negatives(windows, baseline)
+    for scorer in sorted(set(windows["scorer"]) - {baseline}):
+        mine_windows = anomalous_negatives(windows, scorer)
+        keys = ["simulation", "window"]
+        assert mine_windows.select(keys).equals(base_windows.select(keys)), scorer
+        neg = (mine_windows["value"].to_numpy(), base_windows["value"].to_numpy())
+        rng = np.random.default_rng(0)
+        cells = []
+        for ttf in TTFS:
+            pos = (
+                detection_scores(failures, scorer, ttf),
+                detection_scores(failures, baseline, ttf),
+            )
+            assert len(pos[0]) == len(pos[1]), scorer  # detectability is the run's, not a score's
+            diffs = []
+            for _ in range(2000):
+                i = rng.integers(0, len(pos[0]), len(pos[0]))
+                j = rng.integers(0, len(neg[0]), len(neg[0]))
+                diffs.append(auc_roc(pos[0][i], neg[0][j]) - auc_roc(pos[1][i], neg[1][j]))
+            low, high = np.percentile(diffs, [2.5, 97.5])
+            point = auc_roc(pos[0], neg[0]) - auc_roc(pos[1], neg[1])
+            cells.append(f"{point:+.2f} [{low:+.2f}, {high:+.2f}]")
+        print(f"{scorer:12s} {' / '.join(cells)}")
 
 
 def per_log_rows(results: Path, scored: Path) -> None:
@@ -182,6 +221,7 @@ def main() -> None:
     parser.add_argument("--scored", type=Path, default=None)
     args = parser.parse_args()
     scorer_rows(args.results)
+    paired_auc_rows(args.results)
     if args.scored is not None:
         per_log_rows(args.results, args.scored)
 
