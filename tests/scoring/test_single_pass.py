@@ -294,6 +294,9 @@ def test_the_scorer_finds_no_violation_on_a_dave2_with_both_symmetries():
     violated = MetamorphicScorer(config, plain).score(frames)[""]
     assert np.all(obeyed.score < 1e-10)
     assert np.all(violated.score > 1e-6)
+    # max_rows counts network rows (4: one frame and its 2 copies per pass); it bounds memory only
+    whole = MetamorphicScorer(MetamorphicConfig(mirror=True, darken=0.3), plain).score(frames)[""]
+    np.testing.assert_allclose(violated.score, whole.score, rtol=1e-4, atol=1e-12)
     with torch.no_grad():
         expected = symmetric(preprocess_batch(frames))[:, 0].double().numpy()
     np.testing.assert_allclose(obeyed.mean, expected, rtol=1e-5, atol=1e-7)

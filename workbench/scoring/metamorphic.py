@@ -50,14 +50,17 @@ class MetamorphicConfig:
         mirror: use the mirror relation.
         darken: scale the frame's RGB by ``1 - darken`` for the brightness relation (0 = off;
             0.2, a cloud over the sun, by default).
-        max_rows: frames computed at once, each with its copies (bounds memory; does not
-            change results).
+        max_rows: network rows computed at once, frames x (1 + relations), as deep_ensemble
+            counts frames x members (bounds memory; does not change results). 48 rows (16
+            frames with both relations): at 96 rows the pass took 4.3x a DAVE-2 pass of 64
+            frames in CPU time, at 48 rows 2.4x (1 thread, batch 64; bench_single_pass.py),
+            its activations no longer fitting the caches.
     """
 
     model: str = DEFAULT_DRIVER
     mirror: bool = True
     darken: float = 0.2
-    max_rows: int = 32
+    max_rows: int = 48
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.darken < 1.0:
@@ -137,12 +140,13 @@ class MetamorphicScorer(SingleCheckpointScorer):
 
         frames = check_frames(frames)
         copies = 1 + self.config.relations
+        per_chunk = max(1, self.config.max_rows // copies)
         score = np.empty(len(frames), dtype=np.float64)
         steering = np.empty(len(frames), dtype=np.float64)
         with torch.inference_mode():
             x = preprocess_batch(frames)
-            for start in range(0, len(frames), self.config.max_rows):
-                chunk = transformed_batch(x[start : start + self.config.max_rows], self.config)
+            for start in range(0, len(frames), per_chunk):
+                chunk = transformed_batch(x[start : start + per_chunk], self.config)
                 y = self.model(chunk.contiguous(memory_format=torch.channels_last))
                 y = y[:, 0].double().reshape(copies, -1)
                 end = start + y.shape[1]
