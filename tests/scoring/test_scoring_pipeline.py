@@ -239,10 +239,10 @@ def test_cli_unknown_scorer_lists_the_known_ones(tiny_log, tmp_path):
         app, ["score", str(tiny_log), "--scorer", "magic", "--out", str(tmp_path)]
     )
     assert result.exit_code == 2  # a usage error: the name was typed wrong
-    assert (
-        "unknown scorer 'magic'" in result.output
-        and "deep_ensemble, mc_dropout, selforacle, thirdeye" in result.output
-    )
+    # every registered scorer, in name order (the single-pass ones among the paper's)
+    known = "deep_ensemble, feature_knn, feature_mahalanobis, laplace, mc_dropout, metamorphic"
+    assert "unknown scorer 'magic'" in result.output
+    assert f"{known}, selforacle, thirdeye" in result.output
 
 
 def test_two_inputs_one_output_each(specs, tmp_path):
