@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import ast
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,12 +33,34 @@ RESULTS_DIR = Path("results")
 FAILURES_FILE = "failures.csv"
 SCORE_CSV_COLUMN = "0"
 
-# The calibration groups of the paper (README of shared/icst2024).
+# The calibration groups of the paper (README of shared/icst2024) and of the package's 35 fps
+# run: its evaluate_models_v2.py / evaluate_models_dynamic_fps.py calibrate condition "icse20"
+# on icse20/DAVE2-Track1-Normal and every other on gauss-journal-track1-nominal.
 CALIBRATION: dict[str, tuple[str, ...]] = {
     "icse20": ("icse20/DAVE2-Track1-Normal",),
     "ood": ("gauss-journal-track1-nominal",),
     "mutants": ("gauss-journal-track1-nominal",),
 }
+# The package's 15 fps run (results/15_fps): evaluate_models.py evaluates every simulation with
+# condition "icse20" against DAVE2-Track1-Normal, and the compute_fp_and_tn / compute_tp_and_fn
+# it imports (scripts/evaluate_failure_prediction_heatmaps_scores.py) fix 15 fps for that
+# condition; its tables hold one threshold per model and level for all three benchmarks.
+CALIBRATION_15_FPS: dict[str, tuple[str, ...]] = {
+    benchmark: ("icse20/DAVE2-Track1-Normal",) for benchmark in CALIBRATION
+}
+# fixed frame rate of a published run of the package -> its calibration groups
+PACKAGE_CALIBRATION: dict[int, dict[str, tuple[str, ...]]] = {
+    35: CALIBRATION,
+    15: CALIBRATION_15_FPS,
+}
+
+
+def calibration_for(fps: float) -> dict[str, tuple[str, ...]]:
+    """The calibration groups of the package's run at ``fps`` (:data:`PACKAGE_CALIBRATION`);
+    the paper's (:data:`CALIBRATION`) at a rate the package published nothing for."""
+    return PACKAGE_CALIBRATION.get(int(fps), CALIBRATION) if fps == int(fps) else CALIBRATION
+
+
 NOMINAL_SIMULATIONS = ("icse20/DAVE2-Track1-Normal", "gauss-journal-track1-nominal")
 
 
@@ -96,6 +118,25 @@ def _parse_id_list(text: str | None, where: str) -> list[int]:
 
 def _simulation_name(text: str) -> str:
     return text.replace("\\", "/").strip("/")
+
+
+def qualified_names(names: Iterable[str], known: Iterable[str]) -> dict[str, str]:
+    """Bare published name -> the simulation of ``known`` it stands for.
+
+    The package's 15 fps tables of the uncertainty models name a simulation without its
+    benchmark folder (``DAVE2-Track1-DayNight``, ``xai-track1-fog-10``) where its other tables
+    write ``icse20\\DAVE2-Track1-DayNight``; a bare name stands for the one simulation of
+    ``known`` whose last path part it is. Names with a folder, and bare names that match no
+    simulation or several, are left out (kept as they are).
+    """
+    by_stem: dict[str, list[str]] = {}
+    for name in set(known):
+        by_stem.setdefault(name.rsplit("/", 1)[-1], []).append(name)
+    return {
+        name: by_stem[name][0]
+        for name in set(names)
+        if "/" not in name and len(by_stem.get(name, ())) == 1 and by_stem[name][0] != name
+    }
 
 
 def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, list[int]]:
@@ -248,7 +289,7 @@ class ModelFrames:
     Attributes:
         model: the model (score CSV stem).
         frames: its long frame table (:func:`frame_table`); None when nothing is evaluable.
-        calibration: the groups of :data:`CALIBRATION` whose nominal run the model has, for
+        calibration: the calibration groups whose nominal run the model has, for
             the benchmarks it has failure onsets of.
         notes: why the model is skipped (``frames`` None), or which benchmarks are left out.
     """
@@ -266,20 +307,23 @@ def model_frames(
     *,
     fps: float,
     off_track: OffTrackOf | None = None,
+    calibration: dict[str, tuple[str, ...]] | None = None,
 ) -> ModelFrames:
     """The frame table of one model, restricted to the benchmarks it can be calibrated for.
 
-    Each benchmark needs its calibration run (:data:`CALIBRATION`): a benchmark whose nominal
+    Each benchmark needs its calibration run (``calibration``, default
+    :func:`calibration_for` ``fps``): a benchmark whose nominal
     run the model lacks is left out (and said so in ``notes``); a model without any, without a
     readable CSV (a full clone holds CSVs of other shapes) or without an anomalous simulation
     with known onsets is skipped, with the reason in ``notes``.
     """
+    calibration = calibration or calibration_for(fps)
     mine = files.filter(pl.col("model") == model)
     present = set(mine["simulation"].to_list())
     evaluable = {
         b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets
     }
-    usable = {b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable}
+    usable = {b: sims for b, sims in calibration.items() if set(sims) <= present and b in evaluable}
     if not usable:
         nominal = ", ".join(NOMINAL_SIMULATIONS)
         return ModelFrames(model, None, notes=[f"{model}: no nominal run ({nominal})"])
@@ -295,7 +339,7 @@ def model_frames(
         return ModelFrames(
             model, None, notes=[f"{model}: no anomalous simulation with known failure onsets"]
         )
-    lacking = sorted((set(CALIBRATION) & evaluable) - set(usable))
+    lacking = sorted((set(calibration) & evaluable) - set(usable))
     notes = [f"{model}: benchmark(s) {', '.join(lacking)} left out (no calibration run)"]
     return ModelFrames(model, frames, usable, notes if lacking else [])
 

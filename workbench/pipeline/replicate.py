@@ -116,6 +116,7 @@ def rebuilt_off_track(
 
 def _evaluate_models(
     data_dir: Path,
+    files: pl.DataFrame,
     options: ReplicateOptions,
     base: EvaluationConfig,
     onsets: dict[str, list[int]],
@@ -126,7 +127,6 @@ def _evaluate_models(
     evaluated, notes on models or benchmarks skipped, seconds spent evaluating)."""
     from workbench.io import icst2024
 
-    files = icst2024.find_score_files(data_dir)
     models = _models_to_evaluate(files, options, data_dir)
 
     def off_track(name: str, n_frames: int) -> np.ndarray:
@@ -139,7 +139,12 @@ def _evaluate_models(
     with progress_bar(len(models), "replicate icst2024", quiet=quiet) as advance:
         for model in models:
             prepared = icst2024.model_frames(
-                files, onsets, model, fps=options.fps, off_track=off_track
+                files,
+                onsets,
+                model,
+                fps=options.fps,
+                off_track=off_track,
+                calibration=base.calibration,
             )
             skipped.extend(prepared.notes)
             if prepared.frames is not None:
@@ -157,6 +162,21 @@ def _evaluate_models(
         raise LogFormatError(f"{data_dir}: no model could be evaluated ({'; '.join(skipped)})")
     tables = {name: pl.concat(parts, how="diagonal_relaxed") for name, parts in collected.items()}
     return tables, evaluated, skipped, seconds
+
+
+def _qualified(
+    files: pl.DataFrame, onsets: dict[str, list[int]], published: pl.DataFrame
+) -> tuple[dict[str, list[int]], pl.DataFrame]:
+    """Onsets and published rows under the simulation names of the score files (the package's
+    15 fps tables write bare names: ``workbench.io.icst2024.qualified_names``)."""
+    from workbench.io import icst2024
+
+    known = files["simulation"].unique().to_list()
+    names = icst2024.qualified_names([*onsets, *published["simulation"].to_list()], known)
+    if not names:
+        return onsets, published
+    qualified = {names.get(n, n): v for n, v in onsets.items()}
+    return qualified, published.with_columns(pl.col("simulation").replace(names))
 
 
 def replicate_icst2024(
@@ -183,7 +203,7 @@ def replicate_icst2024(
         ttfs=options.ttfs,
         aggregation=options.aggregation,
         fps=options.fps,
-        calibration=icst2024.CALIBRATION,
+        calibration=icst2024.calibration_for(options.fps),
     )
     folder = icst2024.published_folder(options.published or data_dir, options.fps)
     published = icst2024.read_published_results(folder)
@@ -192,10 +212,13 @@ def replicate_icst2024(
             f"--published {options.published}: no published table (t<conf>/<model>.csv, or"
             f" results/{options.fps}_fps/t<conf>/<model>.csv) in it"
         )
-    onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
+    files = icst2024.find_score_files(data_dir)
+    onsets, published = _qualified(
+        files, icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps"), published
+    )
     runs = rebuilt_off_track(onsets, published, options)
     tables, evaluated, skipped, eval_seconds = _evaluate_models(
-        data_dir, options, base, onsets, runs, quiet
+        data_dir, files, options, base, onsets, runs, quiet
     )
     t0 = time.perf_counter()
     tables["comparisons"] = compare_methods(tables["summary"], key="model")
