@@ -33,7 +33,6 @@ import numpy as np
 import polars as pl
 
 from workbench.errors import ConfigError, LogFormatError
-from workbench.evaluation.protocols.icst2024 import faithful_detection_windows
 
 MODES = ("published", "fitted", "fixed")
 # (simulation, ttf) -> onsets published as undetectable
@@ -73,14 +72,50 @@ def faithful_undetectable(
 ) -> np.ndarray:
     """``(len(ttfs), k)`` bool: which failures the faithful rule finds undetectable at each
     TTF when the off-track runs have the given lengths (``onsets`` sorted and distinct)."""
-    if onsets.size == 0:
-        return np.zeros((len(ttfs), 0), dtype=bool)
-    off = off_track_series(int(onsets[-1]) + 1, onsets, runs)
-    rows = []
-    for ttf in ttfs:
-        _, _, reason = faithful_detection_windows(off, onsets, fps, ttf)
-        rows.append([r is not None for r in reason])
-    return np.array(rows, dtype=bool)
+    runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), onsets.shape)
+    return undetectable_many(onsets, runs[None, :], fps, ttfs)[0]
+
+
+def undetectable_many(
+    onsets: np.ndarray, runs: np.ndarray, fps: int, ttfs: Sequence[float]
+) -> np.ndarray:
+    """:func:`faithful_undetectable` for ``m`` choices of run lengths at once: ``runs`` is
+    ``(m, k)``, the result ``(m, len(ttfs), k)`` bool.
+
+    The rule of :func:`~workbench.evaluation.protocols.icst2024.faithful_detection_windows`
+    (its sequential reference), each step done for every row of ``runs`` together: the rows are
+    the candidates a fit compares, so one pass over the failures decides all of them.
+
+    Raises:
+        LogFormatError: an onset before frame 1.
+    """
+    m, k = runs.shape
+    out = np.zeros((m, len(ttfs), k), dtype=bool)
+    if k == 0:
+        return out
+    if onsets[0] < 1:
+        raise LogFormatError(f"failure onset {onsets[0]} outside the simulation's frames [1, ...)")
+    n = int(onsets[-1]) + 1
+    # off_track_series for every row: each run from its onset, cut before the next onset
+    limits = np.append(onsets[1:] - 1, n)
+    ends = np.minimum(onsets + np.maximum(runs, 1), limits)
+    off = np.zeros((m, n), dtype=np.int8)
+    for i, (start, longest) in enumerate(
+        zip(onsets.tolist(), ends.max(axis=0).tolist(), strict=True)
+    ):
+        off[:, start:longest] = np.arange(start, longest)[None, :] < ends[:, i : i + 1]
+    for t, ttf in enumerate(ttfs):
+        a, b = int(int(fps) * ttf), int(int(fps) * (ttf - 1))
+        work = off.copy()
+        for j, f in enumerate(onsets.tolist()):
+            if f - a < 0:
+                out[:, t, j] = True
+                continue
+            window = work[:, f - a : f - b + 1]  # a view: accepted windows are written through
+            blocked = window.sum(axis=1) > 2
+            out[:, t, j] = blocked
+            window[~blocked] = 1
+    return out
 
 
 def published_undetectable(published: pl.DataFrame) -> dict[tuple[str, float], frozenset[int]]:
@@ -134,31 +169,27 @@ class PublishedSets:
     ) -> np.ndarray:
         """``(k,)`` int (the first ``upto`` failures): per failure, at how many TTFs the
         faithful rule with these runs and the published sets disagree on its undetectability."""
-        k = self.onsets.size if upto is None else upto
-        runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), self.onsets.shape)[:k]
-        mine = faithful_undetectable(self.onsets[:k], runs, fps, self.ttfs)
-        return (mine != self.undetectable[:, :k]).sum(axis=0)
+        runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), self.onsets.shape)
+        return self.disagreements_many(runs[None, :], fps, upto)[0]
 
     def costs(self, lengths: np.ndarray, fps: int) -> np.ndarray:
         """Total disagreements with each constant run length (lengths that decide alike are
         computed once)."""
-        seen: dict[tuple, int] = {}
-        out = np.zeros(lengths.size, dtype=np.int64)
-        for i, length in enumerate(lengths):
-            runs = clipped_runs(self.onsets, int(length))
-            key = _relevant(self.onsets, runs, fps, self.ttfs)
-            if key not in seen:
-                seen[key] = int(self.disagreements(runs, fps).sum())
-            out[i] = seen[key]
-        return out
+        gaps = np.maximum(np.append(np.diff(self.onsets) - 1, np.iinfo(np.int64).max), 1)
+        runs = np.minimum(np.asarray(lengths, dtype=np.int64)[:, None], gaps[None, :])
+        # a run that reaches no detection window of a later failure decides as one frame does
+        reach = int(fps * max(self.ttfs, default=1.0))
+        window_starts = np.append(self.onsets[1:] - reach, np.iinfo(np.int64).max)
+        relevant = np.where(self.onsets + runs > window_starts, runs, 1)
+        unique, inverse = np.unique(relevant, axis=0, return_inverse=True)
+        return self.disagreements_many(unique, fps).sum(axis=1)[inverse.ravel()]
 
-
-def _relevant(onsets: np.ndarray, runs: np.ndarray, fps: int, ttfs: Sequence[float]) -> tuple:
-    """``runs`` with every run that reaches no detection window of a later failure set to one
-    frame (the faithful rule gives the same decisions): a key for runs that decide alike."""
-    reach = int(fps * max(ttfs, default=1.0))
-    starts_of_windows = np.append(onsets[1:] - reach, np.iinfo(np.int64).max)
-    return tuple(np.where(onsets + runs > starts_of_windows, runs, 1).tolist())
+    def disagreements_many(self, runs: np.ndarray, fps: int, upto: int | None = None) -> np.ndarray:
+        """:meth:`disagreements` for each row of ``runs`` (``(m, k)``): ``(m, k)`` int (the
+        first ``upto`` failures)."""
+        k = self.onsets.size if upto is None else upto
+        mine = undetectable_many(self.onsets[:k], runs[:, :k], fps, self.ttfs)
+        return (mine != self.undetectable[None, :, :k]).sum(axis=1)
 
 
 def clipped_runs(onsets: np.ndarray, length: int) -> np.ndarray:
@@ -172,29 +203,67 @@ def runs_matching(published: PublishedSets, length: int, fps: int) -> np.ndarray
     to ``length`` as they allow.
 
     Failures are taken in order; when failure ``j`` disagrees with its published sets, the run
-    of failure ``j - 1`` (the only run that reaches the frames between the two onsets) gets the
+    of failure ``j - 1`` (the run that reaches the frames between the two onsets) gets the
     length with the fewest disagreements for ``j``, the nearest to ``length`` among those.
-    Earlier failures never depend on that run, so each change keeps what came before.
+    Earlier failures never depend on that run, so each change keeps what came before. Where
+    onsets lie closer together than a detection window, an earlier run also reaches the windows
+    of ``j``: when no length of run ``j - 1`` removes the disagreement, the earlier run whose
+    change leaves the fewest disagreements among failures ``0..j`` (the nearest to ``length``)
+    takes it, if that is fewer than before.
     """
     onsets = published.onsets
     runs = clipped_runs(onsets, length)
     reach = int(fps * max(published.ttfs, default=1.0)) + 1
-    for j in range(1, onsets.size):
-        if published.disagreements(runs, fps, upto=j + 1)[j] == 0:
-            continue
-        gap = int(max(onsets[j] - onsets[j - 1] - 1, 1))
-        # a run shorter than gap + 1 - reach reaches no window of failure j: those are all alike
-        near = np.arange(max(1, gap + 1 - reach), gap + 1)
-        candidates = np.unique(np.concatenate([[1, min(length, gap)], near]))
-
-        def cost(candidate: int, j: int = j) -> tuple[int, int, int]:
-            trial = runs.copy()
-            trial[j - 1] = candidate
-            missed = int(published.disagreements(trial, fps, upto=j + 1)[j])
-            return missed, abs(candidate - length), candidate
-
-        runs[j - 1] = min(candidates.tolist(), key=cost)
+    j = 1
+    while j < onsets.size:
+        wrong = np.flatnonzero(published.disagreements(runs, fps)[j:])
+        if wrong.size == 0:
+            break
+        j += int(wrong[0])
+        candidates = _run_candidates(onsets, j - 1, j, length, reach)
+        missed = published.disagreements_many(_trials(runs, j - 1, candidates), fps, j + 1)[:, j]
+        # fewest disagreements for j, then the nearest to length, then the shortest
+        runs[j - 1] = candidates[np.lexsort((candidates, np.abs(candidates - length), missed))[0]]
+        if missed.min() > 0:
+            _change_an_earlier_run(published, runs, j, length, fps, reach)
+        j += 1
     return runs
+
+
+def _run_candidates(onsets: np.ndarray, i: int, j: int, length: int, reach: int) -> np.ndarray:
+    """Lengths of run ``i`` that decide differently for failure ``j`` (shorter runs reach no
+    window of ``j`` and are all alike; runs end before the next onset)."""
+    gap = int(max(onsets[i + 1] - onsets[i] - 1, 1))
+    near = np.arange(max(1, int(onsets[j] - onsets[i]) - reach), gap + 1)
+    return np.unique(np.concatenate([[1, min(length, gap)], near]))
+
+
+def _trials(runs: np.ndarray, i: int, candidates: np.ndarray) -> np.ndarray:
+    """``runs`` once per candidate length of run ``i``."""
+    trials = np.repeat(runs[None, :], candidates.size, axis=0)
+    trials[:, i] = candidates
+    return trials
+
+
+def _change_an_earlier_run(
+    published: PublishedSets, runs: np.ndarray, j: int, length: int, fps: int, reach: int
+) -> None:
+    """Give the run before ``j - 1`` that best removes the disagreement of ``j`` its length
+    (in place), when one lowers the disagreements among failures ``0..j``."""
+    onsets = published.onsets
+    best = (int(published.disagreements(runs, fps, upto=j + 1).sum()), 0, 0)
+    choice = None
+    for i in range(j - 2, -1, -1):
+        if onsets[i + 1] - 1 < onsets[j] - reach:
+            break  # this run and every earlier one end before the windows of j
+        candidates = _run_candidates(onsets, i, j, length, reach)
+        totals = published.disagreements_many(_trials(runs, i, candidates), fps, j + 1).sum(1)
+        for total, candidate in zip(totals.tolist(), candidates.tolist(), strict=True):
+            key = (total, abs(candidate - length), candidate)
+            if key < best:
+                best, choice = key, (i, candidate)
+    if choice is not None:
+        runs[choice[0]] = choice[1]
 
 
 @dataclass
