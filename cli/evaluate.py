@@ -141,7 +141,10 @@ def _print_conformance(table, fps: int) -> None:
 
 
 def _print_replication(run, options) -> None:
-    """What `replicate icst2024` did: sizes, skipped models, conformance, protocol deltas."""
+    """What `replicate icst2024` did: sizes, skipped models, conformance, the package's costs,
+    protocol deltas."""
+    import polars as pl
+
     from workbench.evaluation.headlines import protocol_deltas
 
     n_sims = run.tables["simulations"]["simulation"].n_unique()
@@ -154,6 +157,17 @@ def _print_replication(run, options) -> None:
         console.print(f"  skipped: {note}")
     if "conformance" in run.tables and run.tables["conformance"].height:
         _print_conformance(run.tables["conformance"], options.fps)
+    if "package_costs" in run.tables:
+        costs = run.tables["package_costs"]
+        _print_table(
+            costs.drop("method", "size", "variant", "script").with_columns(
+                pl.col("seconds").round(1), pl.col("peak_mib").round(0)
+            ),
+            "the package's timing files (performance testing/, mprof: wall s, peak MiB)"
+            + (
+                " beside bench scorers (ms/frame):" if "bench_peak_rss_mb" in costs.columns else ":"
+            ),
+        )
     deltas = protocol_deltas(run.tables["summary"], "model")
     if deltas.height:
         _print_table(
@@ -204,6 +218,14 @@ def replicate_icst2024(
     model: list[str] = typer.Option(
         [], "--model", help="Only these models (score CSV stems; repeatable)."
     ),
+    bench: Path | None = typer.Option(
+        None,
+        "--bench",
+        help=(
+            "bench_scorers.parquet of `workbench bench scorers` (or its folder): this machine's"
+            " costs beside the package's timing files (DATA_DIR/performance testing)."
+        ),
+    ),
     confidence: str = typer.Option(
         "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
     ),
@@ -225,6 +247,7 @@ def replicate_icst2024(
         off_track=off_track,
         published=published,
         models=tuple(model) if model else None,
+        bench=bench,
         confidences=tuple(parse_float_list(confidence, "--confidence")),
         ttfs=tuple(parse_float_list(ttf, "--ttf")),
         aggregation=aggregation,

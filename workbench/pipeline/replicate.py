@@ -23,6 +23,8 @@ from workbench.evaluation.stats import compare_methods
 from workbench.pipeline.evaluate import run_protocols
 from workbench.progress import progress_bar
 
+BENCH_TABLE = "bench_scorers"  # written by `workbench bench scorers`
+
 
 @dataclass(frozen=True)
 class ReplicateOptions:
@@ -40,6 +42,8 @@ class ReplicateOptions:
         published: folder of the published results (``t<conf>/<model>.csv``, or a package
             folder holding ``results/<fps>_fps``); default ``DATA_DIR/results/<fps>_fps``.
         models: restrict to these models (CSV stems); default every model found.
+        bench: ``bench_scorers.parquet`` (or a folder holding it) whose figures are put beside
+            the package's timing files in the ``package_costs`` table.
         confidences, ttfs, aggregation: as for `evaluate`.
     """
 
@@ -48,6 +52,7 @@ class ReplicateOptions:
     off_track: str = "published"
     published: Path | None = None
     models: tuple[str, ...] | None = None
+    bench: Path | None = None
     confidences: tuple[float, ...] = EvaluationConfig().confidences
     ttfs: tuple[float, ...] = EvaluationConfig().ttfs
     aggregation: str = "max"
@@ -164,6 +169,48 @@ def _evaluate_models(
     return tables, evaluated, skipped, seconds
 
 
+def package_costs_beside(costs: pl.DataFrame, bench: pl.DataFrame | None) -> pl.DataFrame:
+    """The package's timing runs (``workbench.io.package_costs``) with the ``bench scorers``
+    figures of the same scorer and size beside them: ``case`` (``de5``, ``mcd_s32``, ...),
+    ``bench_ms_batch<B>`` (median ms per frame at each batch size) and ``bench_peak_rss_mb``;
+    null where the benchmark has no such case."""
+    size = pl.col("size").cast(pl.String)
+    case = (
+        pl.when(pl.col("method") == "deep_ensemble")
+        .then(pl.lit("de") + size)
+        .when(pl.col("method") == "mc_dropout")
+        .then(pl.lit("mcd_s") + size)
+        .otherwise(pl.col("method"))
+    )
+    costs = costs.with_columns(case.alias("case"))
+    if bench is None or bench.height == 0:
+        return costs
+    per_batch = [
+        bench.filter(pl.col("batch") == batch).select(
+            "case", pl.col("ms_per_frame").alias(f"bench_ms_batch{batch}")
+        )
+        for batch in sorted(bench["batch"].unique().to_list())
+    ]
+    peak = bench.group_by("case").agg(pl.col("peak_rss_mb").max().alias("bench_peak_rss_mb"))
+    for part in [*per_batch, peak]:
+        costs = costs.join(part, on="case", how="left")
+    return costs
+
+
+def _package_costs(data_dir: Path, bench: Path | None) -> pl.DataFrame:
+    """``package_costs`` of the package folder (empty without its timing files)."""
+    from workbench.io.package_costs import read_package_costs
+    from workbench.io.tables import has_table, read_table
+
+    costs = read_package_costs(data_dir)
+    if bench is None or costs.height == 0:
+        return package_costs_beside(costs, None)
+    folder, name = (bench, BENCH_TABLE) if bench.is_dir() else (bench.parent, bench.stem)
+    if not has_table(folder, name):
+        raise UsageError(f"--bench {bench}: no {BENCH_TABLE}.parquet (workbench bench scorers)")
+    return package_costs_beside(costs, read_table(folder, name))
+
+
 def _qualified(
     files: pl.DataFrame, onsets: dict[str, list[int]], published: pl.DataFrame
 ) -> tuple[dict[str, list[int]], pl.DataFrame]:
@@ -245,5 +292,8 @@ def replicate_icst2024(
         "seconds": round(seconds, 3),
         "evaluate_seconds": round(eval_seconds, 3),
     }
+    costs = _package_costs(data_dir, options.bench)
+    if costs.height:
+        tables["package_costs"] = costs
     write_results(out_dir, tables, run)
     return ReplicationRun(Path(out_dir), tables, seconds, eval_seconds, evaluated, skipped, runs)
