@@ -159,3 +159,35 @@ def auc_pr(positives: np.ndarray, negatives: np.ndarray) -> float:
     precision = np.concatenate([[1.0], precision[:stop]])
     recall = np.concatenate([[0.0], recall[:stop]])
     return float(np.trapezoid(precision, recall))
+
+
+def ranked_aucs(scores: np.ndarray, positives: np.ndarray) -> list[tuple[float, float]]:
+    """(AUC-ROC, AUC-PR) of one set of scores under each labelling in ``positives`` (``(m, n)``
+    bool, a row per labelling), the scores sorted once: the same values as :func:`auc_roc` and
+    :func:`auc_pr` of each row's positives against its negatives (the per-frame AUCs label the
+    frames of a run once per TTF). NaN scores are left out; NaN where a row has no positive or
+    no negative among the rest.
+    """
+    values = np.asarray(scores, dtype=np.float64)
+    scored = ~np.isnan(values)
+    values = values[scored]
+    rows = np.asarray(positives, dtype=bool)[:, scored]
+    order = np.argsort(-values, kind="mergesort")
+    last_of_value = np.flatnonzero(np.append(np.diff(values[order]) != 0, True))
+    out = []
+    for labels in rows[:, order]:
+        p = int(labels.sum())
+        q = labels.size - p
+        if p == 0 or q == 0:
+            out.append((float("nan"), float("nan")))
+            continue
+        tp = np.cumsum(labels, dtype=np.int64)[last_of_value]
+        fp = (last_of_value + 1) - tp
+        tp_tied, fp_tied = np.diff(tp, prepend=0), np.diff(fp, prepend=0)
+        # each negative beats no positive above its value and ties with those of its value
+        u = float(np.sum(fp_tied * ((tp - tp_tied) + tp_tied / 2.0)))
+        stop = int(np.searchsorted(tp, p)) + 1
+        precision = np.concatenate([[1.0], (tp / (tp + fp))[:stop]])
+        recall = np.concatenate([[0.0], (tp / p)[:stop]])
+        out.append((u / (p * q), float(np.trapezoid(precision, recall))))
+    return out

@@ -8,7 +8,7 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation.frames import per_simulation, score_values
-from workbench.evaluation.metrics import auc_pr, auc_roc
+from workbench.evaluation.metrics import auc_pr, auc_roc, ranked_aucs
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -38,6 +38,20 @@ def _auc_row(
     n_positive: int,
     n_negative: int,
 ) -> dict[str, Any]:
+    aucs = (auc_roc(pos, neg), auc_pr(pos, neg))
+    return _row(level, scorer, benchmark, simulation, ttf, n_positive, n_negative, aucs)
+
+
+def _row(
+    level: str,
+    scorer: str,
+    benchmark: str,
+    simulation: str | None,
+    ttf: float,
+    n_positive: int,
+    n_negative: int,
+    aucs: tuple[float, float],
+) -> dict[str, Any]:
     return {
         "level": level,
         "scorer": scorer,
@@ -46,8 +60,8 @@ def _auc_row(
         "ttf": ttf,
         "n_positive": n_positive,
         "n_negative": n_negative,
-        "auc_roc": auc_roc(pos, neg),
-        "auc_pr": auc_pr(pos, neg),
+        "auc_roc": aucs[0],
+        "auc_pr": aucs[1],
     }
 
 
@@ -130,21 +144,25 @@ def frame_aucs(
     begin = 0
     for name, benchmark, n in runs.iter_rows():
         off = off_all[begin : begin + n]
-        for ttf in config.ttfs:
-            label = frame_positives(off, protocol.frame_label_span(fps_of[name], ttf))
+        spans = [protocol.frame_label_span(fps_of[name], ttf) for ttf in config.ttfs]
+        positives = np.array([frame_positives(off, s) for s in spans], dtype=bool).reshape(
+            len(spans), n
+        )
+        # one sort of each scorer's scores serves every TTF's labelling
+        aucs = {s: ranked_aucs(score_all[s][begin : begin + n], positives) for s in labels}
+        for t, (ttf, label) in enumerate(zip(config.ttfs, positives, strict=True)):
+            n_positive = int(label.sum())
             for scorer in labels:
-                s = score_all[scorer][begin : begin + n]
                 rows.append(
-                    _auc_row(
+                    _row(
                         "frame",
                         scorer,
                         benchmark,
                         name,
                         ttf,
-                        s[label],
-                        s[~label],
-                        int(label.sum()),
-                        int((~label).sum()),
+                        n_positive,
+                        n - n_positive,
+                        aucs[scorer][t],
                     )
                 )
         begin += n
