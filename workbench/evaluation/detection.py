@@ -115,39 +115,50 @@ def failure_windows(
         )
     )
     # any group order gives the same table: groups are keyed by name, failures sorted later
-    by_simulation = list(onsets.group_by(["simulation"], maintain_order=True))  # pragma: no mutate
-    out = []
+    by_simulation = [
+        (
+            group["_row"].to_numpy(),
+            int(sim_start[name]),
+            int(group["n_frames"][0]),
+            group["pos"].to_numpy(),
+            group["onset_t_ns"].to_numpy(),
+            float(group["fps"][0]),
+        )
+        for (name,), group in onsets.with_row_index("_row").group_by(
+            ["simulation"],
+            maintain_order=True,  # pragma: no mutate
+        )
+    ]
+    rows, ttfs, los, his, detectables, reasons = [], [], [], [], [], []
+    # one table at the end, not one per (simulation, ttf): the windows are numpy arrays
     for ttf in config.ttfs:
-        for (name,), group in by_simulation:
-            start, n = int(sim_start[name]), int(group["n_frames"][0])
+        for row, start, n, pos, onset_t_ns, fps in by_simulation:
             lo, hi, reason = protocol.detection_windows(
-                off[start : start + n],
-                t[start : start + n],
-                group["pos"].to_numpy(),
-                group["onset_t_ns"].to_numpy(),
-                float(group["fps"][0]),
-                ttf,
-                config,
+                off[start : start + n], t[start : start + n], pos, onset_t_ns, fps, ttf, config
             )
-            detectable = np.array([r is None for r in reason])
+            detectable = np.array([r is None for r in reason], dtype=bool)
             # rows 0 for an undetectable failure (any row would do: _with_window_bounds nulls it)
-            lo_rows, hi_rows = (lo + start) * detectable, (hi + start) * detectable
-            out.append(
-                group.select(
-                    "simulation", "benchmark", "failure", "onset_frame", "onset_t_ns"
-                ).with_columns(
-                    pl.lit(ttf).alias("ttf"),
-                    # the dtypes numpy gives: int64 rows, bool
-                    pl.Series("lo", lo_rows, dtype=pl.Int64),  # pragma: no mutate
-                    pl.Series("hi", hi_rows, dtype=pl.Int64),  # pragma: no mutate
-                    pl.Series("detectable", detectable, dtype=pl.Boolean),  # pragma: no mutate
-                    pl.Series("reason", list(reason), dtype=pl.String),
-                )
-            )
-    if not out:
+            los.append((lo + start) * detectable)
+            his.append((hi + start) * detectable)
+            rows.append(row)
+            ttfs.append(np.full(row.size, ttf, dtype=np.float64))
+            detectables.append(detectable)
+            reasons.extend(reason)
+    if not rows:
         return pl.DataFrame(schema=FAILURE_WINDOW_SCHEMA)
-    # int_range numbers failures as Int64 already; the cast states the schema
-    result = pl.concat(out).with_columns(pl.col("failure").cast(pl.Int64))  # pragma: no mutate
+    result = (
+        onsets[np.concatenate(rows)]
+        .select("simulation", "benchmark", "failure", "onset_frame", "onset_t_ns")
+        .with_columns(
+            pl.Series("ttf", np.concatenate(ttfs), dtype=pl.Float64),
+            pl.Series("lo", np.concatenate(los), dtype=pl.Int64),
+            pl.Series("hi", np.concatenate(his), dtype=pl.Int64),
+            pl.Series("detectable", np.concatenate(detectables), dtype=pl.Boolean),
+            pl.Series("reason", reasons, dtype=pl.String),
+            # int_range numbers failures as Int64 already; the cast states the schema
+            pl.col("failure").cast(pl.Int64),  # pragma: no mutate
+        )
+    )
     return _with_window_bounds(result, df)
 
 
