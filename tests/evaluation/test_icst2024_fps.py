@@ -153,3 +153,23 @@ def test_the_15_fps_thresholds_of_the_shared_traces(tmp_path):
     # the package's results/15_fps/t99/dave2-track1-DE_5.csv: one threshold for all 159 rows
     published = 0.0013066064768753672
     assert (abs(th["threshold"] - published) <= 1e-9 * published).all()
+
+
+def test_published_cells_the_one_pass_typing_cannot_read_are_read_row_by_row(tmp_path):
+    from workbench.errors import LogFormatError
+
+    folder = _published_15_fps(tmp_path / "published", 0.5)
+    path = folder / "t95" / "dave2-track1-DE_5.csv"
+    fast = icst2024.read_published_results(folder)
+    assert fast["failure_ids"].to_list() == [[80], [80]]
+    assert fast["simulation"].to_list() == ["DAVE2-Track1-Fog", "xai-rain-10"]
+    table = pl.read_csv(path, infer_schema=False)
+    # a bare number for a one-failure list (the row path reads it as [80]); an empty cell
+    table.with_columns(
+        pl.Series("FailureIDs", ["80", "[80]"]), pl.Series("undetected_failure_ids", [None, "[]"])
+    ).write_csv(path)
+    slow = icst2024.read_published_results(folder)
+    assert slow.equals(fast)
+    table.with_columns(pl.Series("detected", ["one", "1"])).write_csv(path)
+    with pytest.raises(LogFormatError, match=r"dave2-track1-DE_5\.csv: row 2: expected numbers"):
+        icst2024.read_published_results(folder)

@@ -381,6 +381,60 @@ def _published_row(r: dict, model: str, confidence: float, where: str) -> dict:
         raise LogFormatError(f"{where}: expected numbers in the count columns ({error})") from None
 
 
+PUBLISHED_SCHEMA = {
+    "model": pl.String,
+    "simulation": pl.String,
+    "confidence": pl.Float64,
+    "ttf": pl.Float64,
+    "threshold": pl.Float64,
+    "failures": pl.Int64,
+    "detected": pl.Int64,
+    "undetected": pl.Int64,
+    "undetectable": pl.Int64,
+    "failure_ids": pl.List(pl.Int64),
+    "detected_ids": pl.List(pl.Int64),
+    "undetected_ids": pl.List(pl.Int64),
+    "undetectable_ids": pl.List(pl.Int64),
+}
+_ID_COLUMNS = {
+    "FailureIDs": "failure_ids",
+    "detected_failure_ids": "detected_ids",
+    "undetected_failure_ids": "undetected_ids",
+    "undetectable_failure_ids": "undetectable_ids",
+}
+
+
+def _typed_rows(table: pl.DataFrame, model: str, confidence: float) -> pl.DataFrame | None:
+    """The rows of one published table as :func:`_published_row` types them, in one pass
+    (lists decoded as JSON); None when a cell does not read that way (a bare number for a
+    list, a word for a count)."""
+
+    def id_list(column: str) -> pl.Expr:
+        text = pl.col(column).str.strip_chars()
+        empty = text.is_null() | (text == "")
+        return pl.when(empty).then(pl.lit("[]")).otherwise(text).str.json_decode(pl.List(pl.Int64))
+
+    try:
+        typed = table.select(
+            pl.lit(model).alias("model"),
+            pl.col("simulation_name")
+            .str.replace_all("\\", "/", literal=True)
+            .str.strip_chars("/")
+            .alias("simulation"),
+            pl.lit(confidence).alias("confidence"),
+            pl.col("ttm").cast(pl.Float64).alias("ttf"),
+            pl.col("threshold").cast(pl.Float64),
+            *[
+                pl.col(c).cast(pl.Int64)
+                for c in ("failures", "detected", "undetected", "undetectable")
+            ],
+            *[id_list(column).alias(name) for column, name in _ID_COLUMNS.items()],
+        )
+    except pl.exceptions.PolarsError:
+        return None
+    return typed.cast(PUBLISHED_SCHEMA)
+
+
 def published_folder(path: str | Path, fps: int = 35) -> Path:
     """The folder of published results of a replication-package folder (its
     ``results/<fps>_fps``), or ``path`` itself when it holds no such folder (a folder of
@@ -403,7 +457,7 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
         the folder is absent.
     """
     root = Path(folder)
-    rows = []
+    parts = []
     for path in sorted(root.glob("t*/*.csv")):
         match = re.fullmatch(r"t(\d+)", path.parent.name)
         if not match:
@@ -416,22 +470,13 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
                 f"{path}: expected the published columns {', '.join(_PUBLISHED_COLUMNS)};"
                 f" missing {', '.join(missing)}"
             )
-        for i, r in enumerate(table.iter_rows(named=True)):
-            where = f"{path}: row {i + 2}"
-            rows.append(_published_row(r, path.stem, confidence, where))
-    schema = {
-        "model": pl.String,
-        "simulation": pl.String,
-        "confidence": pl.Float64,
-        "ttf": pl.Float64,
-        "threshold": pl.Float64,
-        "failures": pl.Int64,
-        "detected": pl.Int64,
-        "undetected": pl.Int64,
-        "undetectable": pl.Int64,
-        "failure_ids": pl.List(pl.Int64),
-        "detected_ids": pl.List(pl.Int64),
-        "undetected_ids": pl.List(pl.Int64),
-        "undetectable_ids": pl.List(pl.Int64),
-    }
-    return pl.DataFrame(rows, schema=schema)
+        typed = _typed_rows(table, path.stem, confidence)
+        if typed is None:
+            # a cell the one-pass typing cannot read: row by row, naming the row if it is bad
+            rows = [
+                _published_row(r, path.stem, confidence, f"{path}: row {i + 2}")
+                for i, r in enumerate(table.iter_rows(named=True))
+            ]
+            typed = pl.DataFrame(rows, schema=PUBLISHED_SCHEMA)
+        parts.append(typed)
+    return pl.concat(parts) if parts else pl.DataFrame(schema=PUBLISHED_SCHEMA)
