@@ -1,0 +1,189 @@
+"""Time `replicate icst2024 --protocol icst2024` at 35 fps against a plain-loop reference.
+
+Usage: .venv/bin/python bench/bench_replicate.py [DATA_DIR] [--repeat N] [--fps 35]
+
+The reference is the faithful protocol written as the replication package writes it
+(``evaluate_models_fixed_fps.py``: ``compute_fp_and_tn`` and ``compute_tp_and_fn``), in plain
+Python loops over windows and failures, one Gamma fit per model and calibration run: it reads the
+score CSVs and returns the thresholds and the detected / missed / undetectable counts of every
+(model, simulation, confidence, TTF). It is given the off-track runs that `replicate` rebuilds
+(rebuilt once, outside its timing), while `replicate` rebuilds them itself and also writes every
+table (windows, failures, summary, AUCs, comparisons, conformance) as Parquet, without the
+report. Both run in this process after one warm-up each (imports, scipy), alternating, and the
+counts and thresholds of the two are checked to be equal before anything is printed. Wall time
+and the process's CPU time are printed: on a shared machine the CPU time drifts less.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from workbench.evaluation import offtrack
+from workbench.io import icst2024
+from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track, replicate_icst2024
+
+DEFAULT = Path(__file__).resolve().parents[1] / ".." / "shared" / "icst2024"
+
+
+def package_threshold(scores: np.ndarray, fps: int, confidences: tuple[float, ...]) -> list:
+    """``compute_fp_and_tn``: trim, rolling mean over ``fps`` frames, window maxima, Gamma."""
+    from scipy.stats import gamma
+
+    n = scores.size
+    windows = n // fps
+    if n % fps:
+        scores = scores[: windows * fps + 1]
+    cumsum = np.concatenate([[0.0], np.cumsum(scores)])
+    smoothed = np.empty(scores.size)
+    for i in range(scores.size):
+        lo = max(0, i - fps + 1)
+        smoothed[i] = (cumsum[i + 1] - cumsum[lo]) / (i + 1 - lo)
+    maxima = []
+    for i in range(scores.size):
+        if (i > 0 and i % fps == 0) or i == scores.size - 1:
+            maxima.append(smoothed[max(0, i - fps) : i].max())
+    values = np.asarray(maxima)
+    shape, loc, scale = gamma.fit(values[values != 0], floc=0)
+    return [float(gamma.ppf(c, shape, loc=loc, scale=scale)) for c in confidences]
+
+
+def package_failures(
+    off_track: np.ndarray, onsets: list[int], scores: np.ndarray, fps: int, ttf: int
+) -> tuple[list[int], list[float]]:
+    """``compute_tp_and_fn`` for one TTF: per failure, undetectable (None) or the maximum over
+    its window and the windows of every earlier detectable failure."""
+    work = off_track.astype(np.int64)
+    a, b = fps * ttf, fps * (ttf - 1)
+    window_frames: list[int] = []
+    undetectable, compared = [], []
+    for onset in onsets:
+        if onset - a < 0 or work[onset - a : onset - b + 1].sum() > 2:
+            undetectable.append(onset)
+            compared.append(None)
+            continue
+        work[onset - a : onset - b + 1] = 1
+        window_frames.extend(range(onset - a, onset - b))
+        compared.append(float(scores[window_frames].max()))
+    return undetectable, compared
+
+
+def reference(data_dir: Path, onsets: dict, runs: offtrack.RebuiltRuns, fps: int) -> dict:
+    """(model, simulation, confidence, ttf) -> (detected, missed, undetectable), and
+    (model, benchmark, confidence) -> threshold."""
+    files = icst2024.find_score_files(data_dir)
+    options = ReplicateOptions()
+    counts, thresholds = {}, {}
+    for model in sorted(files["model"].unique().to_list()):
+        mine = {r["simulation"]: r for r in files.filter(pl.col("model") == model).to_dicts()}
+        fitted = {}
+        for benchmark, nominal in icst2024.calibration_for(fps).items():
+            if nominal[0] not in mine:
+                continue
+            key = nominal[0]
+            if key not in fitted:
+                scores = icst2024.read_scores(mine[key]["path"])
+                fitted[key] = package_threshold(scores, fps, options.confidences)
+            for c, t in zip(options.confidences, fitted[key], strict=True):
+                thresholds[(model, benchmark, c)] = t
+        for name, row in mine.items():
+            if name not in onsets or (model, row["benchmark"], options.confidences[0]) not in (
+                thresholds
+            ):
+                continue
+            scores = icst2024.read_scores(row["path"])
+            off = offtrack.off_track_series(scores.size, onsets[name], runs.runs[name])
+            for ttf in options.ttfs:
+                undetectable, compared = package_failures(off, onsets[name], scores, fps, int(ttf))
+                for c in options.confidences:
+                    t = thresholds[(model, row["benchmark"], c)]
+                    detected = sum(1 for s in compared if s is not None and s >= t)
+                    missed = sum(1 for s in compared if s is not None and s < t)
+                    counts[(model, name, c, ttf)] = (detected, missed, len(undetectable))
+    return {"counts": counts, "thresholds": thresholds}
+
+
+def replicated(out: dict[str, pl.DataFrame]) -> dict:
+    """The same two mappings from `replicate`'s tables."""
+    counts = {}
+    failures = (
+        out["failures"]
+        .group_by("model", "simulation", "confidence", "ttf")
+        .agg(
+            (pl.col("outcome") == o).sum().alias(o) for o in ("detected", "missed", "undetectable")
+        )
+    )
+    for r in failures.iter_rows(named=True):
+        key = (r["model"], r["simulation"], r["confidence"], r["ttf"])
+        counts[key] = (r["detected"], r["missed"], r["undetectable"])
+    thresholds = {
+        (r["model"], r["benchmark"], r["confidence"]): r["threshold"]
+        for r in out["thresholds"].iter_rows(named=True)
+    }
+    return {"counts": counts, "thresholds": thresholds}
+
+
+def check_equal(mine: dict, theirs: dict) -> None:
+    """Raise unless the counts agree exactly and the thresholds to 1e-12 (relative)."""
+    if mine["counts"] != theirs["counts"]:
+        differ = [k for k in theirs["counts"] if mine["counts"].get(k) != theirs["counts"][k]]
+        raise SystemExit(f"counts differ in {len(differ)} rows, e.g. {differ[:3]}")
+    for key, t in theirs["thresholds"].items():
+        if abs(mine["thresholds"][key] - t) > 1e-12 * abs(t):
+            raise SystemExit(f"threshold {key}: replicate {mine['thresholds'][key]}, loop {t}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("data_dir", nargs="?", default=str(DEFAULT))
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--fps", type=int, default=35)
+    args = parser.parse_args()
+    data_dir = Path(args.data_dir)
+    options = ReplicateOptions(protocols=("icst2024",), fps=args.fps)
+
+    onsets = icst2024.read_failures(data_dir, prefer=f"{args.fps}_fps")
+    published = icst2024.read_published_results(icst2024.published_folder(data_dir, args.fps))
+    runs = rebuilt_off_track(onsets, published, options)
+
+    times: dict[str, list[float]] = {"replicate": [], "loop": []}
+    cpu: dict[str, list[float]] = {"replicate": [], "loop": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for repeat in range(args.repeat + 1):  # the first round is the warm-up
+            t, c = time.perf_counter(), time.process_time()
+            run = replicate_icst2024(data_dir, Path(tmp) / f"r{repeat}", options)
+            replicate_s, replicate_cpu = time.perf_counter() - t, time.process_time() - c
+            t, c = time.perf_counter(), time.process_time()
+            loop = reference(data_dir, onsets, runs, args.fps)
+            loop_s, loop_cpu = time.perf_counter() - t, time.process_time() - c
+            if repeat == 0:
+                check_equal(replicated(run.tables), loop)
+                continue
+            times["replicate"].append(replicate_s)
+            times["loop"].append(loop_s)
+            cpu["replicate"].append(replicate_cpu)
+            cpu["loop"].append(loop_cpu)
+    n_rows = len(loop["counts"])
+    print(
+        f"{len(run.models)} models, {n_rows} (model, simulation, confidence, TTF) rows at"
+        f" {args.fps} fps; replicate and the loop agree on every count and threshold"
+    )
+    for kind, table in (("wall", times), ("cpu", cpu)):
+        for name, values in table.items():
+            print(
+                f"{name} ({kind}): best {min(values):.2f} s, median {np.median(values):.2f} s"
+                f" of {args.repeat}"
+            )
+        print(
+            f"replicate / loop ({kind}): {min(table['replicate']) / min(table['loop']):.2f}"
+            f" (best), {np.median(table['replicate']) / np.median(table['loop']):.2f} (median)"
+        )
+
+
+if __name__ == "__main__":
+    main()
