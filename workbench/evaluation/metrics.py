@@ -174,14 +174,17 @@ def ranked_aucs(scores: np.ndarray, positives: np.ndarray) -> list[tuple[float, 
     rows = np.asarray(positives, dtype=bool)[:, scored]
     order = np.argsort(-values, kind="mergesort")
     last_of_value = np.flatnonzero(np.append(np.diff(values[order]) != 0, True))
+    if values.size == 0:
+        return [(float("nan"), float("nan"))] * rows.shape[0]
+    # true positives above each distinct score, every labelling at once
+    tps = np.cumsum(rows[:, order], axis=1, dtype=np.int64)[:, last_of_value]
     out = []
-    for labels in rows[:, order]:
-        p = int(labels.sum())
-        q = labels.size - p
+    for tp in tps:
+        p = int(tp[-1])
+        q = values.size - p
         if p == 0 or q == 0:
             out.append((float("nan"), float("nan")))
             continue
-        tp = np.cumsum(labels, dtype=np.int64)[last_of_value]
         fp = (last_of_value + 1) - tp
         tp_tied, fp_tied = np.diff(tp, prepend=0), np.diff(fp, prepend=0)
         # each negative beats no positive above its value and ties with those of its value

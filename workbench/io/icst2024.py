@@ -267,9 +267,9 @@ def frame_table(
         parts.append(
             pl.DataFrame(
                 {
-                    "simulation": pl.Series([name] * n, dtype=pl.String),
-                    "benchmark": pl.Series([row["benchmark"]] * n, dtype=pl.String),
-                    "role": pl.Series([role] * n, dtype=pl.String),
+                    "simulation": pl.repeat(name, n, dtype=pl.String, eager=True),
+                    "benchmark": pl.repeat(row["benchmark"], n, dtype=pl.String, eager=True),
+                    "role": pl.repeat(role, n, dtype=pl.String, eager=True),
                     "frame": frame,
                     "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
                     "off_track": off,
