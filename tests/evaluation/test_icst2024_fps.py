@@ -173,3 +173,21 @@ def test_published_cells_the_one_pass_typing_cannot_read_are_read_row_by_row(tmp
     table.with_columns(pl.Series("detected", ["one", "1"])).write_csv(path)
     with pytest.raises(LogFormatError, match=r"dave2-track1-DE_5\.csv: row 2: expected numbers"):
         icst2024.read_published_results(folder)
+
+
+def test_conformance_counts_only_the_published_rows_of_the_levels_evaluated(tmp_path):
+    from workbench.pipeline.replicate import ReplicateOptions, replicate_icst2024
+
+    root = _miniature(tmp_path / "pkg")
+    published = _published_15_fps(tmp_path / "published", 0.5)
+    other = published / "t99"
+    other.mkdir()
+    (published / "t95" / "dave2-track1-DE_5.csv").rename(other / "dave2-track1-DE_5.csv")
+    _published_15_fps(tmp_path / "again", 0.5)
+    (tmp_path / "again" / "t95").rename(published / "t95")
+    options = ReplicateOptions(
+        fps=15, protocols=("icst2024",), confidences=(0.95,), ttfs=(1.0,), published=published
+    )
+    run = replicate_icst2024(root, tmp_path / "out", options)
+    # the t99 rows are published, not evaluated here: they are not rows that disagree
+    assert run.tables["conformance"]["n_rows"].to_list() == [2, 2]

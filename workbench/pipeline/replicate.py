@@ -271,7 +271,12 @@ def replicate_icst2024(
     tables["comparisons"] = compare_methods(tables["summary"], key="model")
     eval_seconds += time.perf_counter() - t0
     faithful = [p for p in options.protocols if get_protocol(p).reproduces_published]
-    mine = published.filter(pl.col("model").is_in(evaluated))
+    # the published rows of what was evaluated: a level left out is no disagreement
+    mine = published.filter(
+        pl.col("model").is_in(evaluated)
+        & pl.col("confidence").is_in(list(options.confidences))
+        & pl.col("ttf").is_in(list(options.ttfs))
+    )
     if mine.height and faithful:
         ours = pl.col("protocol") == faithful[0]
         tables["conformance"] = conformance(
