@@ -251,7 +251,7 @@ def frame_table(
         ``score:<label>``.
     """
     off_track = off_track or onsets_only(onsets)
-    parts = []
+    parts, identity = [], []
     for row in files.iter_rows(named=True):
         name = row["simulation"]
         if name not in nominal and name not in onsets:
@@ -264,12 +264,10 @@ def frame_table(
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
         frame = np.arange(n, dtype=np.int64)
+        identity.append((name, row["benchmark"], role, n))
         parts.append(
             pl.DataFrame(
                 {
-                    "simulation": pl.repeat(name, n, dtype=pl.String, eager=True),
-                    "benchmark": pl.repeat(row["benchmark"], n, dtype=pl.String, eager=True),
-                    "role": pl.repeat(role, n, dtype=pl.String, eager=True),
                     "frame": frame,
                     "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
                     "off_track": off,
@@ -279,7 +277,16 @@ def frame_table(
         )
     if not parts:
         return pl.DataFrame()
-    return pl.concat(parts)
+    # the constant columns repeated once for every simulation (polars, not Python lists)
+    names = pl.DataFrame(
+        identity,
+        schema={"simulation": pl.String, "benchmark": pl.String, "role": pl.String, "n": pl.Int64},
+        orient="row",
+    ).filter(pl.col("n") > 0)
+    repeated = names.select(
+        pl.col(c).repeat_by("n").explode() for c in ("simulation", "benchmark", "role")
+    )
+    return pl.concat([repeated, pl.concat(parts)], how="horizontal")
 
 
 @dataclass
