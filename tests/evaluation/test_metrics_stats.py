@@ -17,7 +17,7 @@ from workbench.evaluation import (
     mann_whitney,
 )
 from workbench.evaluation.metrics import package_ratio
-from workbench.evaluation.stats import effect_size_label, wilcoxon_signed_rank
+from workbench.evaluation.stats import effect_size_label, mann_whitney_many, wilcoxon_signed_rank
 
 
 def test_auc_roc_by_hand():
@@ -113,6 +113,20 @@ def test_mann_whitney_matches_scipy_and_handles_constants():
     ref = mannwhitneyu(a, b, alternative="two-sided")
     assert (u, p) == (pytest.approx(ref.statistic), pytest.approx(ref.pvalue))
     assert mann_whitney(np.ones(3), np.ones(3))[1] == 1.0
+
+
+def test_mann_whitney_many_gives_each_pair_its_own_answer():
+    rng = np.random.default_rng(5)
+    # F3-like samples with ties, sizes on both sides of scipy's exact/asymptotic switch (8)
+    sizes = [(12, 12), (12, 12), (12, 9), (5, 12), (4, 3), (30, 30), (12, 12)]
+    pairs = [(rng.integers(0, 6, n) / 5.0, rng.integers(0, 6, m) / 5.0) for n, m in sizes]
+    pairs.append((rng.random(6), rng.random(7)))  # no ties, small: the exact test
+    pairs.append((np.full(10, 0.5), np.full(11, 0.5)))  # all equal: p = 1, not scipy's NaN
+    pairs.append((rng.random(10), rng.random(10) + 0.5))
+    many = mann_whitney_many(pairs)
+    assert many == [mann_whitney(a, b) for a, b in pairs]
+    assert many[-2] == (55.0, 1.0)
+    assert mann_whitney_many([]) == []
 
 
 def _summary(per_sim: dict[str, list], best_f3: dict[tuple[str, float], float]) -> pl.DataFrame:

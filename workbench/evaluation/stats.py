@@ -89,6 +89,31 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(result.statistic), float(result.pvalue)
 
 
+def mann_whitney_many(pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[float, float]]:
+    """:func:`mann_whitney` of each pair, the pairs whose samples both hold more than 8 values
+    tested in one scipy call per pair of sizes: there scipy's ``auto`` method is the asymptotic
+    test whatever the ties, and each row of a batch gets the value of its own call (scipy's
+    per-call overhead was most of the 300 comparisons' time)."""
+    from scipy.stats import mannwhitneyu
+
+    out: list[tuple[float, float] | None] = [None] * len(pairs)
+    batches: dict[tuple[int, int], list[int]] = {}
+    arrays = [(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)) for a, b in pairs]
+    for i, (a, b) in enumerate(arrays):
+        # the all-equal pairs keep mann_whitney's answer (scipy's would be NaN)
+        if a.size > 8 and b.size > 8 and np.unique(np.concatenate([a, b])).size > 1:
+            batches.setdefault((a.size, b.size), []).append(i)
+        else:
+            out[i] = mann_whitney(a, b)
+    for rows in batches.values():
+        x = np.stack([arrays[i][0] for i in rows])
+        y = np.stack([arrays[i][1] for i in rows])
+        result = mannwhitneyu(x, y, alternative="two-sided", axis=1)
+        for i, u, p in zip(rows, result.statistic, result.pvalue, strict=True):
+            out[i] = (float(u), float(p))
+    return out  # type: ignore[return-value]
+
+
 def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Two-sided Wilcoxon signed-rank test of the pairs ``(a_i, b_i)``, scipy's defaults (zero
     differences dropped); (statistic, p-value). p = 1 when every difference is zero, NaN
@@ -136,16 +161,16 @@ def _per_simulation(summary: pl.DataFrame, key: str) -> pl.DataFrame:
 def _mann_whitney_rows(per_sim: pl.DataFrame, key: str) -> list[dict[str, object]]:
     """At each confidence level: per-simulation F3 averaged over TTF (null when undefined)."""
     data = _with_all(per_sim.filter(pl.col("ttf").is_null() & pl.col("f3").is_not_null()))
-    rows: list[dict[str, object]] = []
-    for (protocol, benchmark, confidence), group in data.group_by(
-        ["protocol", "benchmark", "confidence"], maintain_order=True
-    ):
-        methods = sorted(group[key].unique().to_list())
-        values = {
-            m: group.filter(pl.col(key) == m).sort("simulation")["f3"].to_numpy() for m in methods
-        }
-        for a, b in combinations(methods, 2):
-            u, p = mann_whitney(values[a], values[b])
+    tests: list[tuple[dict[str, object], np.ndarray, np.ndarray]] = []
+    # one sort and one split of the table, not a filter and a sort per method and group
+    data = data.sort("protocol", "benchmark", "confidence", key, "simulation", maintain_order=True)
+    values: dict[tuple, dict[str, np.ndarray]] = {}
+    for (protocol, benchmark, confidence, method), part in data.partition_by(
+        ["protocol", "benchmark", "confidence", key], maintain_order=True, as_dict=True
+    ).items():
+        values.setdefault((protocol, benchmark, confidence), {})[method] = part["f3"].to_numpy()
+    for (protocol, benchmark, confidence), of_method in values.items():
+        for a, b in combinations(sorted(of_method), 2):
             keys = {
                 "protocol": protocol,
                 "benchmark": benchmark,
@@ -156,8 +181,9 @@ def _mann_whitney_rows(per_sim: pl.DataFrame, key: str) -> list[dict[str, object
                 "method_a": a,
                 "method_b": b,
             }
-            rows.append(_row(keys, values[a], values[b], u, p))
-    return rows
+            tests.append((keys, of_method[a], of_method[b]))
+    results = mann_whitney_many([(a, b) for _, a, b in tests])
+    return [_row(keys, a, b, u, p) for (keys, a, b), (u, p) in zip(tests, results, strict=True)]
 
 
 def _wilcoxon_rows(per_sim: pl.DataFrame, best: pl.DataFrame, key: str) -> list[dict[str, object]]:
