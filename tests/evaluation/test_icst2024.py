@@ -66,6 +66,24 @@ def test_layout_reader(tmp_path):
     assert frames["t_ns"][35] == 1_000_000_000
 
 
+def test_score_files_read_together_as_one_by_one_and_a_bad_one_named(tmp_path):
+    root = write_layout(tmp_path, n=120)
+    files = icst2024.find_score_files(root)
+    paths = files["path"].to_list()
+    together = icst2024.read_scores_many(paths)
+    assert [a.tolist() for a in together] == [icst2024.read_scores(p).tolist() for p in paths]
+    assert [a.size for a in together] == [120] * len(paths)
+    bad = Path(paths[3])
+    good = bad.read_text()
+    bad.write_text("0\n0.5\nnot a number\n")
+    with pytest.raises(LogFormatError, match=rf"{bad.name}: expected a CSV with a numeric"):
+        icst2024.read_scores_many(paths)
+    bad.write_text(good)
+    # the files of two methods do not make one frame table (one score column)
+    with pytest.raises(LogFormatError, match="score files of several methods"):
+        icst2024.frame_table(files, icst2024.read_failures(root), fps=35)
+
+
 def test_failures_from_the_results_csvs_when_failures_csv_is_absent(tmp_path):
     root = write_layout(tmp_path, failures_csv=False)
     assert icst2024.read_failures(root) == {

@@ -205,6 +205,31 @@ def read_scores(path: str | Path) -> np.ndarray:
     return table[SCORE_CSV_COLUMN].to_numpy()
 
 
+def read_scores_many(paths: list[str]) -> list[np.ndarray]:
+    """:func:`read_scores` of each path, the files read in one polars scan (one plan for all,
+    not one per file); file by file, so that an error names its file, when that scan fails."""
+    if not paths:
+        return []
+    try:
+        table = (
+            pl.scan_csv(
+                paths,
+                schema_overrides={SCORE_CSV_COLUMN: pl.Float64},
+                include_file_paths="__path",
+            )
+            .select(SCORE_CSV_COLUMN, "__path")
+            .collect()
+        )
+    except Exception:  # noqa: BLE001 - any failure is named by the file-by-file reading
+        return [read_scores(path) for path in paths]
+    sizes = dict(table.group_by("__path").len().iter_rows())
+    values = table[SCORE_CSV_COLUMN].to_numpy()
+    ends = np.cumsum([sizes.get(str(path), 0) for path in paths])
+    if ends[-1] != values.size:  # a path polars names differently: read file by file
+        return [read_scores(path) for path in paths]
+    return np.split(values, ends[:-1])
+
+
 # simulation name, number of frames -> its off-track series, (n,) bool
 OffTrackOf = Callable[[str, int], np.ndarray]
 
@@ -251,32 +276,40 @@ def frame_table(
         ``score:<label>``.
     """
     off_track = off_track or onsets_only(onsets)
-    parts, identity = [], []
-    for row in files.iter_rows(named=True):
+    parts, identity, columns = [], [], set()
+    rows = [
+        row
+        for row in files.iter_rows(named=True)
+        if row["simulation"] in nominal or row["simulation"] in onsets
+    ]
+    for row, scores in zip(rows, read_scores_many([r["path"] for r in rows]), strict=True):
         name = row["simulation"]
-        if name not in nominal and name not in onsets:
-            continue
-        scores = read_scores(row["path"])
         n = scores.size
         role = "nominal" if name in nominal else "anomalous"
         try:
             off = off_track(name, n) if role == "anomalous" else np.zeros(n, dtype=bool)
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
-        frame = np.arange(n, dtype=np.int64)
         identity.append((name, row["benchmark"], role, n))
-        parts.append(
-            pl.DataFrame(
-                {
-                    "frame": frame,
-                    "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
-                    "off_track": off,
-                    f"score:{label or row['method']}": scores,
-                }
-            )
-        )
+        parts.append((off, scores))
+        columns.add(f"score:{label or row['method']}")
     if not parts:
         return pl.DataFrame()
+    if len(columns) > 1:
+        raise LogFormatError(
+            f"score files of several methods ({', '.join(sorted(columns))}) for one frame table:"
+            " expected the files of one model"
+        )
+    # one table from the concatenated arrays, not a small polars table per simulation
+    frame = np.concatenate([np.arange(off.size, dtype=np.int64) for off, _ in parts])
+    body = pl.DataFrame(
+        {
+            "frame": frame,
+            "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
+            "off_track": np.concatenate([off for off, _ in parts]),
+            columns.pop(): np.concatenate([scores for _, scores in parts]),
+        }
+    )
     # the constant columns repeated once for every simulation (polars, not Python lists)
     names = pl.DataFrame(
         identity,
@@ -286,7 +319,7 @@ def frame_table(
     repeated = names.select(
         pl.col(c).repeat_by("n").explode() for c in ("simulation", "benchmark", "role")
     )
-    return pl.concat([repeated, pl.concat(parts)], how="horizontal")
+    return pl.concat([repeated, body], how="horizontal")
 
 
 @dataclass
