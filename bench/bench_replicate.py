@@ -1,6 +1,7 @@
 """Time `replicate icst2024 --protocol icst2024` at 35 fps against a plain-loop reference.
 
 Usage: .venv/bin/python bench/bench_replicate.py [DATA_DIR] [--repeat N] [--fps 35]
+[--before CHECKOUT]
 
 The reference is the faithful protocol written as the replication package writes it
 (``evaluate_models_fixed_fps.py``: ``compute_fp_and_tn`` and ``compute_tp_and_fn``), in plain
@@ -12,11 +13,19 @@ table (windows, failures, summary, AUCs, comparisons, conformance) as Parquet, w
 report. Both run in this process after one warm-up each (imports, scipy), alternating, and the
 counts and thresholds of the two are checked to be equal before anything is printed. Wall time
 and the process's CPU time are printed: on a shared machine the CPU time drifts less.
+
+``--before CHECKOUT`` (a worktree of another commit, e.g. ``git worktree add --detach
+/tmp/before COMMIT``) also times that commit's ``replicate`` with the same options, in a child
+process that imports the package from CHECKOUT (one warm-up run there, then one timed run per
+round), in the same rounds as the two above, so that all three ratios come from one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -108,6 +117,41 @@ def reference(data_dir: Path, onsets: dict, runs: offtrack.RebuiltRuns, fps: int
     return {"counts": counts, "thresholds": thresholds}
 
 
+# The child process: the editable install's finder removed so that CHECKOUT's package is
+# imported; prints the wall and CPU seconds of each run after the first (its warm-up).
+_CHILD = """
+import json, sys, tempfile, time
+from pathlib import Path
+checkout, data_dir, fps, runs = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__
+                    and "editable" not in getattr(f, "__name__", "")]
+sys.path.insert(0, checkout)
+import workbench.pipeline.replicate as replicate
+assert replicate.__file__.startswith(checkout), replicate.__file__
+options = replicate.ReplicateOptions(protocols=("icst2024",), fps=fps)
+times = []
+with tempfile.TemporaryDirectory() as tmp:
+    for i in range(runs):
+        t, c = time.perf_counter(), time.process_time()
+        replicate.replicate_icst2024(data_dir, Path(tmp) / str(i), options)
+        times.append((time.perf_counter() - t, time.process_time() - c))
+print(json.dumps(times[1:]))
+"""
+
+
+def time_before(checkout: Path, data_dir: Path, fps: int) -> tuple[float, float]:
+    """(wall, CPU) seconds of one run of CHECKOUT's ``replicate``, after a warm-up run."""
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(checkout.resolve()), str(data_dir), str(fps), "2"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"{checkout}: replicate failed:\n{done.stderr[-2000:]}")
+    return tuple(json.loads(done.stdout.strip().splitlines()[-1])[0])
+
+
 def replicated(out: dict[str, pl.DataFrame]) -> dict:
     """The same two mappings from `replicate`'s tables."""
     counts = {}
@@ -143,6 +187,7 @@ def main() -> None:
     parser.add_argument("data_dir", nargs="?", default=str(DEFAULT))
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--fps", type=int, default=35)
+    parser.add_argument("--before", type=Path, default=None)
     args = parser.parse_args()
     data_dir = Path(args.data_dir)
     options = ReplicateOptions(protocols=("icst2024",), fps=args.fps)
@@ -151,10 +196,15 @@ def main() -> None:
     published = icst2024.read_published_results(icst2024.published_folder(data_dir, args.fps))
     runs = rebuilt_off_track(onsets, published, options)
 
-    times: dict[str, list[float]] = {"replicate": [], "loop": []}
-    cpu: dict[str, list[float]] = {"replicate": [], "loop": []}
+    names = ["replicate", "loop"] + (["before"] if args.before else [])
+    times: dict[str, list[float]] = {name: [] for name in names}
+    cpu: dict[str, list[float]] = {name: [] for name in names}
     with tempfile.TemporaryDirectory() as tmp:
         for repeat in range(args.repeat + 1):  # the first round is the warm-up
+            if args.before and repeat > 0:
+                before_s, before_cpu = time_before(args.before, data_dir, args.fps)
+                times["before"].append(before_s)
+                cpu["before"].append(before_cpu)
             t, c = time.perf_counter(), time.process_time()
             run = replicate_icst2024(data_dir, Path(tmp) / f"r{repeat}", options)
             replicate_s, replicate_cpu = time.perf_counter() - t, time.process_time() - c
@@ -179,10 +229,13 @@ def main() -> None:
                 f"{name} ({kind}): best {min(values):.2f} s, median {np.median(values):.2f} s"
                 f" of {args.repeat}"
             )
-        print(
-            f"replicate / loop ({kind}): {min(table['replicate']) / min(table['loop']):.2f}"
-            f" (best), {np.median(table['replicate']) / np.median(table['loop']):.2f} (median)"
-        )
+        for name in names:
+            if name == "loop":
+                continue
+            print(
+                f"{name} / loop ({kind}): {min(table[name]) / min(table['loop']):.2f} (best),"
+                f" {np.median(table[name]) / np.median(table['loop']):.2f} (median)"
+            )
 
 
 if __name__ == "__main__":
