@@ -153,6 +153,18 @@ def test_the_15_fps_thresholds_of_the_shared_traces(tmp_path):
     # the package's results/15_fps/t99/dave2-track1-DE_5.csv: one threshold for all 159 rows
     published = 0.0013066064768753672
     assert (abs(th["threshold"] - published) <= 1e-9 * published).all()
+    # The faithful undetectable rule with 15-frame windows, one-frame off-track runs (no 15 fps
+    # sets to rebuild them from here): the sets of two mutants that table publishes at every
+    # TTF (35 fps windows give others: 2250 or 2270, 4050, 4300 and more for sigmoid_4_3)
+    failures = run.tables["failures"].filter(pl.col("outcome") == "undetectable")
+    for mutant, published_set in (
+        ("udacity_add_weights_regularisation_mutated0_MP_l1_l2_3_2", [4050]),
+        ("udacity_change_activation_function_mutated0_MP_sigmoid_4_3", [3207, 4310]),
+    ):
+        of_mutant = failures.filter(pl.col("simulation") == f"mutants/{mutant}")
+        for ttf in (1.0, 2.0, 3.0):
+            frames = of_mutant.filter(pl.col("ttf") == ttf)["onset_frame"].sort().to_list()
+            assert frames == published_set, (mutant, ttf)
 
 
 def test_published_cells_the_one_pass_typing_cannot_read_are_read_row_by_row(tmp_path):
