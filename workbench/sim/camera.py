@@ -41,6 +41,8 @@ class CameraParams:
         focal: focal length in pixels (160: 90 degrees horizontal field of view).
         height_m: height of the camera above the ground, metres.
         pitch_deg: downward tilt, degrees (puts the horizon near row 45, inside the sky crop).
+        roll_deg: rotation about the optical axis, degrees, clockwise as the camera sees (0:
+            level; the ``camera_tilt`` fault sets it).
         max_distance: ground farther than this is not drawn (sky), metres.
         hood_rows: rows at the bottom covered by the car's bonnet (inside DAVE-2's bottom crop).
         texel: texture resolution, metres per texel.
@@ -51,6 +53,7 @@ class CameraParams:
     focal: float = 160.0
     height_m: float = 1.5
     pitch_deg: float = 12.0
+    roll_deg: float = 0.0
     max_distance: float = 150.0
     hood_rows: int = 18
     texel: float = 0.05
@@ -86,6 +89,11 @@ def ground_lookup(camera: CameraParams, levels: int) -> GroundLookup:
     u = (np.arange(w) + 0.5 - w / 2) / f
     v = (np.arange(h) + 0.5 - h / 2) / f
     du, dv = np.meshgrid(u, v)
+    if camera.roll_deg:
+        # a camera rolled clockwise sees the world turned anticlockwise: rotate each pixel's
+        # image-plane direction by the roll before the pitch
+        c, s = math.cos(math.radians(camera.roll_deg)), math.sin(math.radians(camera.roll_deg))
+        du, dv = du * c - dv * s, du * s + dv * c
     pitch = math.radians(camera.pitch_deg)
     # ray = forward_axis + dv * down_axis + du * right_axis, with the camera pitched down
     down = math.sin(pitch) + dv * math.cos(pitch)
@@ -221,6 +229,64 @@ def _build_texture(
     return pyramid, (x0, y1)
 
 
+_DETAILS: dict[tuple, list[np.ndarray]] = {}
+
+
+def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float) -> np.ndarray:
+    """Gaussian noise of unit standard deviation, smooth over ``cell`` texels."""
+    rows, cols = shape
+    grid = rng.normal(0, 1, (max(2, int(rows / cell) + 2), max(2, int(cols / cell) + 2)))
+    field = cv2.resize(grid.astype(np.float32), (cols, rows), interpolation=cv2.INTER_CUBIC)
+    return (field - field.mean()) / max(float(field.std()), 1e-6)
+
+
+def _uniform(z: np.ndarray) -> np.ndarray:
+    """Standard normal values to their probabilities (tanh approximation of the normal CDF,
+    within 2e-4), so a threshold at ``p`` selects a share ``p`` of the texels."""
+    return 0.5 * (1.0 + np.tanh(0.7978845608 * (z + 0.044715 * z**3)))
+
+
+def detail_texture(track: Track, texel: float, margin: float) -> list[np.ndarray]:
+    """The world-fixed detail of the road faults, a 2-channel uint8 pyramid over the extent of
+    the road texture at twice its texel (level ``d`` matches the road pyramid's level
+    ``d + 1``); kept for the last few roads.
+
+    Channel 0, the paint's wear: uniform in [0, 255] over the texels, smooth over about 1.5 m
+    (pieces of line worn away) with 10 cm grain (flaking paint), so that thresholding it at
+    ``p * 255`` wears away a share ``p`` of the paint. Channel 1, shadow cover: 255 under the
+    canopy of roadside trees (blobs of 3-5 m with ragged edges, a third of the ground), soft
+    15 cm penumbrae.
+    """
+    xmin, ymin, xmax, ymax = track.bounds
+    key = (round(xmin, 6), round(ymin, 6), round(xmax, 6), round(ymax, 6), texel, margin)
+    if key in _DETAILS:
+        return _DETAILS[key]
+    if len(_DETAILS) >= 4:
+        _DETAILS.pop(next(iter(_DETAILS)))
+    big = 2.0 * texel
+    cols = int(math.ceil(math.ceil((xmax - xmin + 2 * margin) / texel) / 2))
+    rows = int(math.ceil(math.ceil((ymax - ymin + 2 * margin) / texel) / 2))
+    rng = np.random.default_rng(2929)
+    wear = (
+        0.85 * _smooth_noise(rng, (rows, cols), 1.5 / big)
+        + 0.5
+        * cv2.GaussianBlur(rng.normal(0, 1, (rows, cols)).astype(np.float32), (0, 0), 0.7)
+        / 0.4
+    )
+    wear = _uniform(wear / max(float(wear.std()), 1e-6))
+    canopy = _smooth_noise(rng, (rows, cols), 4.0 / big) + 0.35 * _smooth_noise(
+        rng, (rows, cols), 1.0 / big
+    )
+    canopy /= max(float(canopy.std()), 1e-6)
+    shadow = cv2.GaussianBlur(np.clip((canopy - 0.45) / 0.25, 0.0, 1.0), (0, 0), 1.5)
+    base = np.dstack([wear, shadow]) * 255.0 + 0.5
+    pyramid = [np.clip(base, 0, 255).astype(np.uint8)]
+    while min(pyramid[-1].shape[:2]) > 64 and len(pyramid) < 7:
+        pyramid.append(cv2.pyrDown(pyramid[-1]))
+    _DETAILS[key] = pyramid
+    return pyramid
+
+
 class GroundRenderer:
     """Renders the RGBA view (A = material) of a track from a car pose.
 
@@ -235,6 +301,8 @@ class GroundRenderer:
         self.track = track
         self.camera = camera or CameraParams()
         self.pyramid, (self._x0, self._y1) = _texture(track, self.camera.texel, margin)
+        self._margin = margin
+        self._detail: list[np.ndarray] | None = None  # built on first use (road faults)
         self.lookup = ground_lookup(self.camera, len(self.pyramid))
         lk = self.lookup
         h, w = self.camera.height, self.camera.width
@@ -271,26 +339,59 @@ class GroundRenderer:
         self._base = base.reshape(-1).view(np.uint32)
         self._border = (*GRASS, M_GROUND)
 
-    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
-        """``(H, W, 4)`` uint8: RGB of the view from pose ``(x, y, yaw)`` and the material code."""
+    def _band_maps(self, x: float, y: float, yaw: float):  # noqa: ANN202
+        """Per mipmap band: its level and the texture coordinates of its pixels at the pose."""
         c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
         col0 = (x - self._x0) / self.camera.texel
         row0 = (self._y1 - y) / self.camera.texel
-        gathered = []
         for level, k, fwd, left in self._bands:
             # world = pose + R(yaw) @ (fwd, left); texture row axis points south
             mx = (fwd * c - left * s) + np.float32((col0 + 0.5) / k - 0.5)
             my = np.float32((row0 + 0.5) / k - 0.5) - (fwd * s + left * c)
+            yield level, mx, my
+
+    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """``(H, W, 4)`` uint8: RGB of the view from pose ``(x, y, yaw)`` and the material code."""
+        gathered = [
+            cv2.remap(
+                self.pyramid[level],
+                mx,
+                my,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=self._border,
+            )[0]
+            for level, mx, my in self._band_maps(x, y, yaw)
+        ]
+        out = self._base.copy()
+        out[self._order] = np.concatenate(gathered).view(np.uint32).ravel()
+        return out.view(np.uint8).reshape(self.camera.height, self.camera.width, 4)
+
+    def render_detail(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """``(H, W, 2)`` uint8: the world-fixed road detail seen from the pose (channel 0 the
+        paint's wear, 1 the shadow cover; 0 on sky and bonnet), for the road faults."""
+        if self._detail is None:
+            self._detail = detail_texture(self.track, self.camera.texel, self._margin)
+        pyramid = self._detail
+        gathered = []
+        half = np.float32(0.5)
+        for level, mx, my in self._band_maps(x, y, yaw):
+            # detail level d has texels of 2 ** (d + 1) base texels: rescale the coordinates
+            d = min(max(level - 1, 0), len(pyramid) - 1)
+            if d != level - 1:
+                ratio = np.float32(2.0 ** (level - d - 1))
+                mx, my = (mx + half) * ratio - half, (my + half) * ratio - half
             gathered.append(
                 cv2.remap(
-                    self.pyramid[level],
+                    pyramid[d],
                     mx,
                     my,
                     cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT,
-                    borderValue=self._border,
+                    borderValue=(0, 0, 0, 0),
                 )[0]
             )
-        out = self._base.copy()
-        out[self._order] = np.concatenate(gathered).view(np.uint32).ravel()
-        return out.view(np.uint8).reshape(self.camera.height, self.camera.width, 4)
+        h, w = self.camera.height, self.camera.width
+        out = np.zeros(h * w, np.uint16)  # the two channels of a pixel as one 16-bit word
+        out[self._order] = np.concatenate(gathered).view(np.uint16).ravel()
+        return out.view(np.uint8).reshape(h, w, 2)

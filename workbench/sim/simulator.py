@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -21,7 +22,18 @@ from workbench.sim.conditions import Condition
 from workbench.sim.observation import Observation
 from workbench.sim.track import Track
 from workbench.sim.vehicle import VehicleParams, VehicleState, cruise_throttle, step_vehicle
-from workbench.sim.weather import apply_weather, road_grip, weather_maps
+from workbench.sim.weather import (
+    EFFECTS,
+    WeatherMaps,
+    apply_weather,
+    camera_mount,
+    extra_latency_s,
+    frame_drop_share,
+    road_grip,
+    weather_maps,
+)
+
+MOUNT_STEP_DEG = 0.2  # a tilted camera is rebuilt per this much pitch or roll (0.56 px)
 
 
 @runtime_checkable
@@ -41,6 +53,33 @@ class Simulator(Protocol):
 
 def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
+
+
+class _DelayLine:
+    """The commands on their way to the actuators when the delay is not a whole number of
+    frames or changes over the run (the ``latency`` fault): the command in force at physics
+    tick ``j`` is the latest one computed from a frame at least ``delay`` seconds before the
+    tick's start; before the first, the hold command the run starts with."""
+
+    def __init__(self, hold: tuple[float, float], dt: float, physics_step: float) -> None:
+        self.hold, self.dt, self.physics_step = hold, dt, physics_step
+        self.commands: list[tuple[float, float]] = []  # index: the frame computed from
+
+    def push(self, command: tuple[float, float]) -> None:
+        self.commands.append(command)
+
+    def segments(self, first: int, end: int, delay: float) -> list[tuple[int, float, float]]:
+        """Runs of ticks ``first .. end - 1`` under one command: ``(ticks, steering,
+        throttle)``."""
+        runs: list[tuple[int, float, float]] = []
+        for tick in range(first, end):
+            k = int(math.floor((tick * self.physics_step - delay) / self.dt + 1e-6))
+            command = self.commands[min(k, len(self.commands) - 1)] if k >= 0 else self.hold
+            if runs and (runs[-1][1], runs[-1][2]) == command:
+                runs[-1] = (runs[-1][0] + 1, *command)
+            else:
+                runs.append((1, *command))
+        return runs
 
 
 class LaneKeepingSimulator:
@@ -105,6 +144,9 @@ class LaneKeepingSimulator:
         self.start_s = float(start_s)
         self.renderer = GroundRenderer(track, camera) if render else None
         self._maps = weather_maps(self.renderer.lookup) if self.renderer else None
+        # cameras of a tilted mount, by pitch and roll in MOUNT_STEP_DEG (the camera_tilt fault)
+        self._tilted: dict[tuple[int, int], tuple[GroundRenderer, WeatherMaps]] = {}
+        self._delayed = any(EFFECTS[t.name].latency_at_full_s > 0 for t in self.condition.terms)
         self._seed = 0
         self.reset(0)
 
@@ -128,6 +170,8 @@ class LaneKeepingSimulator:
         self._fail_progress = 0.0
         self._steering = 0.0
         self._throttle = 0.0
+        self._delay_line = _DelayLine((0.0, hold), self.dt, self.vehicle.physics_step)
+        self._last_image: np.ndarray | None = None
         return self._observe(respawned=False)
 
     def step(self, steering: float, throttle: float) -> Observation:
@@ -136,16 +180,23 @@ class LaneKeepingSimulator:
                 f"simulator frame {self.frame}: steering {steering} and throttle {throttle} "
                 "must be finite"
             )
-        self._in_flight.append(
-            (min(1.0, max(-1.0, float(steering))), min(1.0, max(-1.0, float(throttle))))
-        )
-        self._steering, self._throttle = self._in_flight.popleft()
+        command = (min(1.0, max(-1.0, float(steering))), min(1.0, max(-1.0, float(throttle))))
         # the physics clock runs at its own fixed step: the ticks up to the next frame's time
         ticks = int(math.floor((self.frame + 1) * self.dt / self.vehicle.physics_step + 1e-6))
-        grip = road_grip(self.condition.intensities(self.ramp_fraction()))
-        self.state = step_vehicle(
-            self.state, self._steering, self._throttle, ticks - self._ticks, self.vehicle, grip
-        )
+        intensities = self.condition.intensities(self.ramp_fraction())
+        grip = road_grip(intensities)
+        if self._delayed:
+            self._delay_line.push(command)
+            delay = self.vehicle.latency_periods * self.dt + extra_latency_s(intensities)
+            for n, steer, throttle_ in self._delay_line.segments(self._ticks, ticks, delay):
+                self.state = step_vehicle(self.state, steer, throttle_, n, self.vehicle, grip)
+                self._steering, self._throttle = steer, throttle_
+        else:
+            self._in_flight.append(command)
+            self._steering, self._throttle = self._in_flight.popleft()
+            self.state = step_vehicle(
+                self.state, self._steering, self._throttle, ticks - self._ticks, self.vehicle, grip
+            )
         self._ticks = ticks
         self.frame += 1
         self._advance_progress()
@@ -204,17 +255,61 @@ class LaneKeepingSimulator:
             return min(1.0, self.frame / (self.ramp_frames - 1))
         return 0.0
 
+    def _camera(self, pitch_up: float, roll: float) -> tuple[GroundRenderer, WeatherMaps]:
+        """The renderer and weather maps of the camera pitched up and rolled by so many
+        degrees (the nominal one when level; tilted ones built once per MOUNT_STEP_DEG)."""
+        assert self.renderer is not None and self._maps is not None
+        key = (round(pitch_up / MOUNT_STEP_DEG), round(roll / MOUNT_STEP_DEG))
+        if key == (0, 0):
+            return self.renderer, self._maps
+        if key not in self._tilted:
+            if len(self._tilted) >= 64:
+                self._tilted.pop(next(iter(self._tilted)))
+            nominal = self.renderer.camera
+            camera = replace(
+                nominal,
+                pitch_deg=nominal.pitch_deg - key[0] * MOUNT_STEP_DEG,
+                roll_deg=nominal.roll_deg + key[1] * MOUNT_STEP_DEG,
+            )
+            renderer = GroundRenderer(self.track, camera)
+            self._tilted[key] = (renderer, weather_maps(renderer.lookup))
+        return self._tilted[key]
+
+    def _camera_frame(self, intensities: dict[str, float]) -> np.ndarray:
+        """The frame the camera hands the driver: the view through the camera as mounted,
+        under the condition; or, on a dropped frame, the previous one again."""
+        share = frame_drop_share(intensities)
+        dropped = share > 0 and np.random.default_rng([self._seed, self.frame, 79]).random() < share
+        if dropped and self._last_image is not None:
+            return self._last_image
+        lateral, pitch_up, roll = camera_mount(intensities)
+        renderer, maps = self._camera(pitch_up, roll)
+        state = self.state
+        # the camera sits `lateral` metres right of the reference point, facing the car's way
+        x = state.x + lateral * math.sin(state.yaw)
+        y = state.y - lateral * math.cos(state.yaw)
+        view = renderer.render(x, y, state.yaw)
+        detailed = any(EFFECTS[n].needs_detail for n, i in intensities.items() if i > 0)
+        image = apply_weather(
+            view,
+            maps,
+            intensities,
+            np.random.default_rng([self._seed, self.frame, 77]),
+            seed=self._seed,
+            speed=state.speed,
+            yaw_rate=state.yaw_rate,
+            detail=renderer.render_detail(x, y, state.yaw) if detailed else None,
+        )
+        self._last_image = image
+        return image
+
     def _observe(self, respawned: bool) -> Observation:
         if self.frame == 0:
             self._projection = self.track.project(self.state.x, self.state.y)
         proj = self._projection
         fraction = self.ramp_fraction()
         intensities = self.condition.intensities(fraction)
-        image = None
-        if self.renderer is not None and self._maps is not None:
-            view = self.renderer.render(self.state.x, self.state.y, self.state.yaw)
-            rng = np.random.default_rng([self._seed, self.frame, 77])
-            image = apply_weather(view, self._maps, intensities, rng)
+        image = self._camera_frame(intensities) if self.renderer is not None else None
         return Observation(
             frame=self.frame,
             t_ns=int(round(self.frame * 1e9 / self.fps)),

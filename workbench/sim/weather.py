@@ -53,6 +53,31 @@ class WeatherMaps:
     headlight: np.ndarray  # illumination of the asphalt by the headlights
     retro: np.ndarray  # extra light sent back by retro-reflective markings
     sheen: np.ndarray  # wet-road reflectance (grows with distance: grazing angles)
+    # image motion of each ground pixel, (2, H, W) px (column, row): per metre the car drives
+    # forward and per radian it turns left (0 on sky and bonnet, which do not move)
+    flow_forward: np.ndarray | None = None
+    flow_yaw: np.ndarray | None = None
+
+
+def _ground_flow(lookup: GroundLookup, ground: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel motion of the ground under a small forward move and turn of the car, from the
+    lookup's own Jacobian (ground metres per pixel): ``J^-1 @ (dforward, dleft)``."""
+    d_fwd_row, d_fwd_col = np.gradient(lookup.forward)
+    d_left_row, d_left_col = np.gradient(lookup.left)
+    det = d_fwd_col * d_left_row - d_fwd_row * d_left_col
+    ok = ground.astype(bool) & (np.abs(det) > 1e-9)
+    safe = np.where(ok, det, 1.0)
+
+    def pixels(d_fwd: np.ndarray, d_left: np.ndarray) -> np.ndarray:
+        d_col = (d_left_row * d_fwd - d_fwd_row * d_left) / safe
+        d_row = (d_fwd_col * d_left - d_left_col * d_fwd) / safe
+        return np.where(ok, np.stack([d_col, d_row]), 0.0).astype(np.float32)
+
+    # a ground point seen from a car that drives 1 m forward comes 1 m closer; one that turns
+    # by a small angle psi to the left sees the point rotated by -psi about the camera
+    forward = pixels(-np.ones_like(lookup.forward), np.zeros_like(lookup.left))
+    yaw = pixels(lookup.left, -lookup.forward)
+    return np.clip(forward, -60, 60), np.clip(yaw, -400, 400)
 
 
 def weather_maps(lookup: GroundLookup) -> WeatherMaps:
@@ -64,6 +89,7 @@ def weather_maps(lookup: GroundLookup) -> WeatherMaps:
     headlight = ground * cone * 1.25 / (1.0 + (d / 11.0) ** 2)
     retro = ground * wide * 2.2 / (1.0 + (d / 28.0) ** 2)
     sheen = ground * (d / (d + 9.0))
+    flow_forward, flow_yaw = _ground_flow(lookup, ground)
     return WeatherMaps(
         distance=d,
         sky=lookup.sky.astype(np.float32),
@@ -71,14 +97,37 @@ def weather_maps(lookup: GroundLookup) -> WeatherMaps:
         headlight=headlight.astype(np.float32),
         retro=retro.astype(np.float32),
         sheen=sheen.astype(np.float32),
+        flow_forward=flow_forward,
+        flow_yaw=flow_yaw,
     )
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """What the lens and sensor stages know of a frame besides its pixels.
+
+    Attributes:
+        rng: the frame's seeded generator (draw from it, never from a global one).
+        seed: the run's seed, for what persists over a run (dirt on the lens).
+        speed: forward speed of the car, m/s (motion blur).
+        yaw_rate: turn rate of the car, rad/s, counter-clockwise (motion blur).
+        maps: the camera's :class:`WeatherMaps`.
+    """
+
+    rng: np.random.Generator
+    maps: WeatherMaps
+    seed: int = 0
+    speed: float = 0.0
+    yaw_rate: float = 0.0
 
 
 class WeatherFrame:
     """One frame being composed: planar ``(3, H, W)`` float32 RGB, what each pixel shows, and
     the light level that the later stages (haze, particles) are lit by."""
 
-    def __init__(self, view: np.ndarray, maps: WeatherMaps) -> None:
+    def __init__(
+        self, view: np.ndarray, maps: WeatherMaps, detail: np.ndarray | None = None
+    ) -> None:
         # planar (3, H, W) float32: per-pixel weights broadcast over whole contiguous planes,
         # several times faster than over the last axis of an interleaved image
         r, g, b, code_u8 = cv2.split(view)
@@ -92,6 +141,9 @@ class WeatherFrame:
         self.ambient = 1.0  # light level of the scene (set by a light effect)
         self.haze_light = 1.0  # brightness of the haze colour
         self.particle_light = 1.0  # brightness of falling particles
+        # world-fixed road detail, (2, H, W) in [0, 1]: paint wear and shadow cover (from
+        # GroundRenderer.render_detail, for effects with needs_detail), else None
+        self.detail = None if detail is None else detail.transpose(2, 0, 1) * np.float32(1 / 255)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -120,11 +172,21 @@ class WeatherEffect:
     extinction: ClassVar[float] = 0.0  # 1/m at intensity 1
     haze: ClassVar[np.ndarray | None] = None  # colour of the haze it adds, if any
     grip_at_full: ClassVar[float] = 1.0  # road grip at intensity 1, as a fraction of dry
+    needs_detail: ClassVar[bool] = False  # reads frame.detail (world-fixed wear and shadow)
+    # the camera's mounting error at intensity 1: metres to the right, degrees of pitch up and
+    # of roll clockwise (the renderer's camera model, linear in intensity)
+    mount_at_full: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.0)
+    latency_at_full_s: ClassVar[float] = 0.0  # extra frame-to-actuation delay at intensity 1
+    drop_at_full: ClassVar[float] = 0.0  # share of frames the camera repeats at intensity 1
 
     def grip(self, intensity: float) -> float:
         """Road grip at ``intensity`` as a fraction of dry asphalt's: linear from 1 (none of
         the condition) to :attr:`grip_at_full` (the fully developed condition)."""
         return 1.0 + (self.grip_at_full - 1.0) * min(1.0, max(0.0, intensity))
+
+    def surface(self, frame: WeatherFrame, intensity: float) -> None:
+        """Stage 0: the road surface itself (its paint and pavement), before anything lies on
+        it."""
 
     def cover(self, frame: WeatherFrame, intensity: float) -> None:
         """Stage 1: what lies on the ground and the colour of the sky."""
@@ -143,8 +205,13 @@ class WeatherEffect:
     ) -> None:
         """Stage 4b: falling particles drawn over the translucent ones (flakes)."""
 
-    def lens(self, image: np.ndarray, intensity: float) -> np.ndarray:
+    def lens(self, image: np.ndarray, intensity: float, context: FrameContext) -> np.ndarray:
         """Stage 5: the lens, on the finished ``(H, W, 3)`` uint8 image."""
+        return image
+
+    def sensor(self, image: np.ndarray, intensity: float, context: FrameContext) -> np.ndarray:
+        """Stage 6: the sensor and the encoder (exposure, noise, compression), ``(H, W, 3)``
+        uint8 in and out."""
         return image
 
 
@@ -210,7 +277,7 @@ class Rain(WeatherEffect):
         streak = np.float32(210.0 * frame.particle_light)
         frame.rgb += (streak - frame.rgb) * (layer * np.float32(0.45 / 255.0))
 
-    def lens(self, image: np.ndarray, intensity: float) -> np.ndarray:
+    def lens(self, image: np.ndarray, intensity: float, context: FrameContext) -> np.ndarray:
         # water on the glass blurs the whole frame
         return cv2.GaussianBlur(image, (0, 0), 0.5 + 1.3 * intensity)
 
@@ -252,6 +319,30 @@ def road_grip(intensities: dict[str, float]) -> float:
     return min((EFFECTS[name].grip(i) for name, i in intensities.items() if i > 0), default=1.0)
 
 
+def camera_mount(intensities: dict[str, float]) -> tuple[float, float, float]:
+    """The camera's mounting error under a condition: (metres to the right, degrees of pitch
+    up, degrees of roll clockwise), the sum of the effects' (each linear in its intensity)."""
+    total = np.zeros(3)
+    for name, i in intensities.items():
+        if i > 0:
+            total += np.asarray(EFFECTS[name].mount_at_full) * min(1.0, i)
+    return float(total[0]), float(total[1]), float(total[2])
+
+
+def extra_latency_s(intensities: dict[str, float]) -> float:
+    """Delay added between a frame and the actuation of its command, seconds."""
+    return sum(EFFECTS[name].latency_at_full_s * min(1.0, i) for name, i in intensities.items())
+
+
+def frame_drop_share(intensities: dict[str, float]) -> float:
+    """Share of frames on which the camera repeats its previous frame (independent faults
+    combine as independent drops)."""
+    kept = 1.0
+    for name, i in intensities.items():
+        kept *= 1.0 - EFFECTS[name].drop_at_full * min(1.0, max(0.0, i))
+    return 1.0 - kept
+
+
 def _atmosphere(frame: WeatherFrame, active: list[tuple[WeatherEffect, float]]) -> None:
     """Stage 3: one extinction and one haze colour from every effect that adds haze."""
     hazy = [(effect, i) for effect, i in active if effect.haze is not None]
@@ -269,11 +360,26 @@ def _atmosphere(frame: WeatherFrame, active: list[tuple[WeatherEffect, float]]) 
     frame.blend(colour / max(weight, 1e-6) * frame.haze_light, 1.0 - transmission)
 
 
+_WORLD_STAGES = ("surface", "cover", "light", "translucent_particles", "opaque_particles")
+
+
+def _in_the_world(effect: WeatherEffect) -> bool:
+    """Whether ``effect`` acts before the lens (any of stages 0-4)."""
+    kind = type(effect)
+    overridden = (getattr(kind, s) is not getattr(WeatherEffect, s) for s in _WORLD_STAGES)
+    return effect.haze is not None or any(overridden)
+
+
 def apply_weather(
     view: np.ndarray,
     maps: WeatherMaps,
     intensities: dict[str, float],
     rng: np.random.Generator,
+    *,
+    seed: int = 0,
+    speed: float = 0.0,
+    yaw_rate: float = 0.0,
+    detail: np.ndarray | None = None,
 ) -> np.ndarray:
     """Compose the condition into a frame.
 
@@ -283,14 +389,28 @@ def apply_weather(
         maps: the camera's :class:`WeatherMaps`.
         intensities: effect name -> intensity in [0, 1]; effects at 0 are skipped.
         rng: source of the frame's particles (seed it per frame for reproducible runs).
+        seed, speed, yaw_rate: the run's seed and the car's motion (:class:`FrameContext`).
+        detail: ``(H, W, 2)`` uint8 from :meth:`GroundRenderer.render_detail`, needed when an
+            active effect has ``needs_detail``.
 
     Returns:
         ``(H, W, 3)`` RGB uint8.
     """
     active = [(e, i) for name, e in EFFECTS.items() if (i := intensities.get(name, 0.0)) > 0]
-    if not active:
-        return cv2.cvtColor(view, cv2.COLOR_RGBA2RGB)
-    frame = WeatherFrame(view, maps)
+    context = FrameContext(rng, maps, int(seed), float(speed), float(yaw_rate))
+    if not any(_in_the_world(effect) for effect, _ in active):
+        # nothing acts before the lens: the rendered view is the frame the lens sees
+        image = cv2.cvtColor(view, cv2.COLOR_RGBA2RGB)
+        for effect, i in active:
+            image = effect.lens(image, i, context)
+        for effect, i in active:
+            image = effect.sensor(image, i, context)
+        return image
+    if detail is None and any(effect.needs_detail for effect, _ in active):
+        raise ValueError("apply_weather: a road-detail effect is active but detail is None")
+    frame = WeatherFrame(view, maps, detail)
+    for effect, i in active:
+        effect.surface(frame, i)
     for effect, i in active:
         effect.cover(frame, i)
     for effect, i in active:
@@ -302,5 +422,12 @@ def apply_weather(
         effect.opaque_particles(frame, i, rng)
     image = frame.to_image()
     for effect, i in active:
-        image = effect.lens(image, i)
+        image = effect.lens(image, i, context)
+    for effect, i in active:
+        image = effect.sensor(image, i, context)
     return image
+
+
+# the camera, lens, road and timing faults register after the weather (their own modules, so
+# that this one stays the registry and the weather)
+from workbench.sim import image_faults, world_faults  # noqa: E402,F401
