@@ -1,6 +1,6 @@
 """Simulator throughput on one core: rendering per condition, and a full closed-loop step.
 
-    .venv/bin/python bench/bench_sim.py [--frames 400] [--track lake]
+    .venv/bin/python bench/bench_sim.py [--frames 400] [--track lake] [--faults]
 
 Figures (median of 5 repeats, frames per CPU-second of this process, one thread, so that a
 machine shared with other work still gives the one-core figure; the wall-clock rate of the
@@ -9,9 +9,13 @@ closed loop is printed beside it):
 - frame: render + the condition's weather effects (what the driver sees);
 - closed loop: expert act + physics + render + weather + JPEG encode + MCAP write of every
   channel, i.e. ``simulate`` end to end without the CLI start-up;
-- physics only: the loop without rendering (what the expert-lap tests use).
+- physics only: the loop without rendering (what the expert-lap tests use);
+- with ``--faults``, per camera/lens/road/mounting/timing fault at intensity 1: the simulator's
+  step (physics + camera + the fault) against the nominal step measured in the same run, and
+  the closed loop under that fault alone (one run of ``--frames`` frames each).
 Target: >= 300 frames/s for the closed-loop step in nominal weather (20 Hz is real time) and
->= 100 frames/s under the heaviest condition.
+>= 100 frames/s under the heaviest condition; a fault adds <= 2 ms to a frame and keeps the
+closed loop >= 300 frames/s.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from workbench.sim.drivers import ExpertDriver  # noqa: E402
 from workbench.sim.episode import EpisodeSpec, build_simulator, run_episode  # noqa: E402
 from workbench.sim.simulator import LaneKeepingSimulator  # noqa: E402
 from workbench.sim.track import make_track  # noqa: E402
-from workbench.sim.weather import apply_weather  # noqa: E402
+from workbench.sim.weather import EFFECTS, apply_weather  # noqa: E402
 
 CONDITIONS = ("nominal", "fog:0.6", "rain:0.8", "snow:0.8", "night:1", "night:1+fog:0.5+rain:0.5")
 
@@ -57,6 +61,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400)
     parser.add_argument("--track", default="lake")
+    parser.add_argument("--faults", action="store_true", help="time every fault too")
     args = parser.parse_args()
     track = make_track(args.track)
     n = args.frames
@@ -113,6 +118,8 @@ def main() -> None:
                 f"{statistics.median(walls):.0f} frames/s)"
             )
 
+    if args.faults:
+        _faults(args.track, n)
     spec = EpisodeSpec(track=args.track, laps=3)
     physics = build_simulator(spec, render=False)
     started = time.process_time()
@@ -126,6 +133,42 @@ def main() -> None:
         "real time at 20 Hz: the closed loop under the heaviest condition runs "
         f"{statistics.median(rates) / 20:.0f}x faster than real time"
     )
+
+
+def _closed_loop_rate(track: str, condition: str, frames: int, folder: Path) -> float:
+    """Frames per CPU-second of one recorded run (expert, JPEG, MCAP) under ``condition``."""
+    spec = EpisodeSpec(track=track, condition=condition, duration_s=frames / 20.0)
+    started = time.process_time()
+    result = simulate(RunSpec("bench", "bench", "nominal", "expert", spec), folder / "f.mcap")
+    return result.episode.frames / (time.process_time() - started)
+
+
+def _faults(track: str, n: int) -> None:
+    """Per fault at intensity 1: the simulator step's cost over the nominal one's, measured
+    in the same run, and the closed loop's rate."""
+    names = [name for name in EFFECTS if name not in ("fog", "rain", "snow", "night")]
+
+    def stepping(condition: str):  # noqa: ANN202
+        sim = LaneKeepingSimulator(make_track(track), parse_condition(condition))
+        sim.reset(0)
+        sim.step(0.0, 0.0)  # builds what a fault builds once (tilted camera, dirt, tables)
+
+        def run(k: int) -> None:
+            for _ in range(k):
+                sim.step(0.02, 0.05)
+
+        return run
+
+    nominal = 1000 / _median_rate(stepping("nominal"), n, repeats=3)
+    print(f"step   nominal (physics + camera)  {nominal:8.2f} ms")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            cost = 1000 / _median_rate(stepping(f"{name}:1"), n, repeats=3)
+            loop = _closed_loop_rate(track, f"{name}:1", n, Path(tmp))
+            print(
+                f"step   {name + ':1':28s} {cost:8.2f} ms  (+{cost - nominal:5.2f} ms over "
+                f"nominal)  closed loop {loop:6.0f} frames/s"
+            )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,10 @@ DRIVER = typer.Option(
 TRACK = typer.Option(None, help="lake (default), twisty, oval, or seed:<n>.")
 CONDITION = typer.Option(
     None,
-    help="nominal (default), fog, rain, snow, night, combined with '+', each with :0.4 or "
-    ":ramp(0,1).",
+    help="nominal (default), fog, rain, snow, night, or a camera fault (noise, overexposure, "
+    "underexposure, jpeg, pixelate, motion_blur, defocus, glare, lens_dirt, camera_shift, "
+    "camera_tilt, faded_markings, low_contrast, shadow, frame_drop, latency), combined with "
+    "'+', each with :0.4 or :ramp(0,1).",
 )
 LAPS = typer.Option(None, help="Run length in laps (default 1).")
 DURATION = typer.Option(None, "--duration", help="Run length in seconds, instead of laps.")

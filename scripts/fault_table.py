@@ -82,8 +82,10 @@ def _path(out: Path, driver: str, condition: str) -> Path:
 
 
 def cells(intensities: list[float]) -> list[str]:
-    """The conditions of the table: nominal, then each fault at each intensity."""
-    return ["nominal"] + [f"{name}:{i:g}" for name in faults() for i in intensities]
+    """The conditions of the table: nominal, then each fault at the highest intensity, each at
+    the next, ... (so that a run cut short has the strongest column of every fault)."""
+    ordered = sorted(intensities, reverse=True)
+    return ["nominal"] + [f"{name}:{i:g}" for i in ordered for name in faults()]
 
 
 def table(out: Path, drivers: list[str], intensities: list[float]) -> str:

@@ -15,14 +15,18 @@ masks), so it acts where it would in the world:
 - ``night``: ambient light falls to a few percent; headlights light a cone ahead that fades with
   distance; retro-reflective lane markings stay visible farther than the asphalt around them.
 
-Effects compose in a fixed order of stages (ground cover, light, atmosphere, translucent
-particles, opaque particles, lens), and within a stage in registration order, so ``night+fog``
-is a dark fog and ``snow+night`` shows flakes in the headlights. A new condition is one
-subclass that overrides the stages it acts in, plus one :func:`register_effect` call; anything
-else a condition changes belongs on its class too: the grip of the road (:attr:`WeatherEffect.
-grip_at_full`, read by the vehicle model through :func:`road_grip`) falls with rain (to 0.6 of
-dry at intensity 1: a wet road in heavy rain) and snow (to 0.3: packed snow); fog and night
-leave it alone (sources in ``docs/sim.md``).
+Effects compose in a fixed order of stages (road surface, ground cover, light, atmosphere,
+translucent particles, opaque particles, lens, sensor), and within a stage in registration
+order, so ``night+fog`` is a dark fog and ``snow+night`` shows flakes in the headlights. A new
+condition is one subclass that overrides the stages it acts in, plus one
+:func:`register_effect` call; anything else a condition changes belongs on its class too: the
+grip of the road (:attr:`WeatherEffect.grip_at_full`, read by the vehicle model through
+:func:`road_grip`) falls with rain (to 0.6 of dry at intensity 1: a wet road in heavy rain)
+and snow (to 0.3: packed snow); fog and night leave it alone (sources in ``docs/sim.md``). The
+camera's mounting, the delay of the commands and dropped frames are class attributes the same
+way (:func:`camera_mount`, :func:`extra_latency_s`, :func:`frame_drop_share`), used by the
+sixteen camera, lens, road, mounting and timing faults of :mod:`workbench.sim.image_faults`
+and :mod:`workbench.sim.world_faults`.
 """
 
 from __future__ import annotations
