@@ -12,9 +12,10 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
+from tests.sim.sim_factories import START, frame, oval_scene
 from workbench.io import LogReader, channels, read_frame_table
 from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode
-from workbench.sim.camera import M_ASPHALT, M_MARKING
+from workbench.sim.camera import M_MARKING
 from workbench.sim.conditions import parse_condition
 from workbench.sim.drivers import ConstantDriver
 from workbench.sim.simulator import LaneKeepingSimulator
@@ -26,21 +27,16 @@ WEATHER = ("fog", "rain", "snow", "night")
 FAULTS = [name for name in EFFECTS if name not in WEATHER]
 TIMING = ("frame_drop", "latency")
 PICTURE_FAULTS = [name for name in FAULTS if name not in TIMING]
-START = 8.0  # metres along the oval's first straight
 
 
 def test_there_are_sixteen_faults() -> None:
     assert sorted(FAULTS) == sorted(
-        "noise overexposure underexposure jpeg pixelate motion_blur defocus glare lens_dirt "
-        "camera_shift camera_tilt faded_markings low_contrast shadow frame_drop latency".split()
+        ["noise", "overexposure", "underexposure", "jpeg", "pixelate"]  # sensor
+        + ["motion_blur", "defocus", "glare", "lens_dirt"]  # optics
+        + ["camera_shift", "camera_tilt"]  # mounting
+        + ["faded_markings", "low_contrast", "shadow"]  # road
+        + ["frame_drop", "latency"]  # timing
     )
-
-
-def frame(condition: str, seed: int = 0, start_s: float = START) -> np.ndarray:
-    sim = LaneKeepingSimulator(make_track("oval"), parse_condition(condition), start_s=start_s)
-    image = sim.reset(seed).image
-    assert image is not None
-    return image.astype(np.float64)
 
 
 def _luma(image: np.ndarray) -> np.ndarray:
@@ -49,18 +45,12 @@ def _luma(image: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def scene() -> dict[str, np.ndarray]:
-    sim = LaneKeepingSimulator(make_track("oval"), start_s=START)
-    view = sim.renderer.render(sim.state.x, sim.state.y, sim.state.yaw)
-    lookup = sim.renderer.lookup
-    ground = ~lookup.sky & ~lookup.hood
-    code = view[..., 3]
-    return {
-        "nominal": frame("nominal"),
-        "ground": ground,
-        "asphalt": ground & (np.abs(code.astype(int) - M_ASPHALT) < 10) & (lookup.distance < 25),
-        "marking": ground & (code > M_MARKING - 20) & (lookup.distance < 25),
-        "sky": lookup.sky,
-    }
+    """The oval's nominal scene, with only clear-cut road pixels within 25 m."""
+    scene = oval_scene()
+    near = scene["ground"] & (scene["distance"] < 25)
+    scene["asphalt"] = scene["asphalt"] & near
+    scene["marking"] = near & (scene["code"] > M_MARKING - 20)
+    return scene
 
 
 @pytest.mark.parametrize("name", FAULTS)
@@ -70,9 +60,7 @@ def test_simulate_runs_every_fault_from_the_cli_and_logs_it(tmp_path: Path, name
     result = runner.invoke(app, [*args, "--out", str(out), "--quiet"])
     assert result.exit_code == 0, result.output
     with LogReader(out) as reader:
-        assert list(reader.iter_json(channels.CONDITION)) == [
-            (0, {"name": name, "intensity": 0.8})
-        ]
+        assert list(reader.iter_json(channels.CONDITION)) == [(0, {"name": name, "intensity": 0.8})]
     assert read_frame_table(out).df.height == 6
 
 
@@ -222,7 +210,8 @@ def test_shadows_darken_parts_of_the_ground_by_the_stated_depth(scene: dict) -> 
     assert (lit < 0.5).mean() > 0.05  # shadows
     assert lit.min() > 0.25 - 0.03  # a quarter of the light is left in full shadow
     ground = scene["ground"]
-    day = frame("shadow:1", start_s=60.0)[ground].sum() / frame("nominal", start_s=60.0)[ground].sum()
+    day = frame("shadow:1", start_s=60.0)[ground].sum()
+    day /= frame("nominal", start_s=60.0)[ground].sum()
     night = frame("shadow:1+night:1", start_s=60.0)[ground].sum()
     night /= frame("night:1", start_s=60.0)[ground].sum()
     assert day < 0.85 and night > 0.97  # no sun at night, no shadow
@@ -269,14 +258,8 @@ def test_frame_drop_repeats_the_stated_share_of_frames() -> None:
     assert first == repeats(1) and first != repeats(2)
 
 
-def _steering_onset(condition: str) -> int:
-    """The first frame whose applied steering shows a command given from frame 10 on."""
-
-    class StepAtTen(ConstantDriver):
-        def act(self, obs) -> float:  # noqa: ANN001
-            return 0.5 if obs.frame >= 10 else 0.0
-
-    spec = EpisodeSpec(track="oval", condition=condition, duration_s=2.0)
+def _trace(spec: EpisodeSpec, driver, what) -> np.ndarray:  # noqa: ANN001
+    """``what(obs)`` at every frame of a physics-only run of ``spec``."""
     sim = build_simulator(spec, render=False)
     seen = []
 
@@ -285,13 +268,25 @@ def _steering_onset(condition: str) -> int:
             pass
 
         def on_step(self, obs, steering: float) -> None:  # noqa: ANN001
-            seen.append(obs.steering)
+            seen.append(what(obs))
 
         def finish(self) -> None:
             pass
 
-    run_episode(spec, StepAtTen(0.0), simulator=sim, monitors=[Watch()])
-    return int(np.flatnonzero(np.array(seen) > 0)[0])
+    run_episode(spec, driver, simulator=sim, monitors=[Watch()])
+    return np.array(seen)
+
+
+def _steering_onset(condition: str) -> int:
+    """The first frame whose applied steering shows a command given from frame 10 on."""
+
+    class StepAtTen(ConstantDriver):
+        def act(self, obs) -> float:  # noqa: ANN001
+            return 0.5 if obs.frame >= 10 else 0.0
+
+    spec = EpisodeSpec(track="oval", condition=condition, duration_s=2.0)
+    seen = _trace(spec, StepAtTen(0.0), lambda obs: obs.steering)
+    return int(np.flatnonzero(seen > 0)[0])
 
 
 def test_latency_delays_the_actuation_by_the_stated_time() -> None:
@@ -305,21 +300,7 @@ def test_latency_delays_the_actuation_by_the_stated_time() -> None:
 def test_latency_changes_the_trajectory_even_below_one_frame() -> None:
     def path(condition: str) -> np.ndarray:
         spec = EpisodeSpec(track="lake", condition=condition, duration_s=10.0)
-        sim = build_simulator(spec, render=False)
-        xs = []
-
-        class Watch:
-            def start(self, spec, recorder) -> None:  # noqa: ANN001
-                pass
-
-            def on_step(self, obs, steering: float) -> None:  # noqa: ANN001
-                xs.append((obs.x, obs.y))
-
-            def finish(self) -> None:
-                pass
-
-        run_episode(spec, ExpertDriver(sim.track), simulator=sim, monitors=[Watch()])
-        return np.array(xs)
+        return _trace(spec, ExpertDriver(make_track("lake")), lambda obs: (obs.x, obs.y))
 
     nominal = path("nominal")
     assert np.array_equal(nominal, path("latency:0"))

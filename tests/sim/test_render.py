@@ -6,38 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
-from workbench.sim.camera import M_ASPHALT, M_MARKING
+from tests.sim.sim_factories import frame, oval_scene
+from workbench.sim.camera import M_ASPHALT
 from workbench.sim.conditions import parse_condition
-from workbench.sim.simulator import LaneKeepingSimulator
 from workbench.sim.track import make_track
-
-START = 8.0  # metres along the oval's first straight
-
-
-def frame(condition: str, seed: int = 0) -> np.ndarray:
-    sim = LaneKeepingSimulator(make_track("oval"), parse_condition(condition), start_s=START)
-    return sim.reset(seed).image.astype(np.float64)
 
 
 @pytest.fixture(scope="module")
 def scene() -> dict[str, np.ndarray]:
-    sim = LaneKeepingSimulator(make_track("oval"), start_s=START)
-    view = sim.renderer.render(sim.state.x, sim.state.y, sim.state.yaw)
-    lookup = sim.renderer.lookup
-    ground = ~lookup.sky & ~lookup.hood
-    code = view[..., 3]
-    return {
-        "nominal": frame("nominal"),
-        "distance": lookup.distance,
-        "ground": ground,
-        # the car sits on the centre of a straight: beyond road and shoulder is grass
-        "grass": ground & (code == 0) & (np.abs(lookup.left) > 5.0) & (lookup.distance < 20),
-        # material codes blend at edges and in the mipmaps: keep clear-cut pixels
-        "asphalt": ground & (np.abs(code.astype(int) - M_ASPHALT) < 10),
-        "marking": ground & (code > M_MARKING - 70),
-        "sky": lookup.sky,
-        "code": code,
-    }
+    return oval_scene()
 
 
 def _luma(image: np.ndarray) -> np.ndarray:
