@@ -46,26 +46,35 @@ class MotionBlur(WeatherEffect):
 
     def __init__(self) -> None:
         self._grid: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._rows: dict[int, tuple[WeatherMaps, tuple[int, int]]] = {}
+
+    def _moving_rows(self, maps: WeatherMaps) -> tuple[int, int]:
+        """The first and one past the last row with ground flow (kept per camera)."""
+        cached = self._rows.get(id(maps))
+        if cached is None or cached[0] is not maps:
+            assert maps.flow_forward is not None
+            moving = np.flatnonzero(np.abs(maps.flow_forward).max(axis=(0, 2)) > 0)
+            cached = (maps, (int(moving.min()), int(moving.max()) + 1))
+            self._rows[id(maps)] = cached
+        return cached[1]
 
     def lens(self, image: np.ndarray, intensity: float, context: FrameContext) -> np.ndarray:
         maps = context.maps
         if maps.flow_forward is None or maps.flow_yaw is None:
-            return image
-        exposure = self.exposure_at_full_s * intensity
-        flow = maps.flow_forward * np.float32(context.speed * exposure)
-        flow += maps.flow_yaw * np.float32(context.yaw_rate * exposure)
-        longest = float(np.abs(flow).max())
-        if longest < 0.25:
             return image
         h, w = image.shape[:2]
         if (h, w) not in self._grid:
             cols, rows = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             self._grid[(h, w)] = (cols, rows)
         # only the rows that move (the ground: sky and bonnet have no flow)
-        moving = np.flatnonzero(np.abs(maps.flow_forward).max(axis=(0, 2)) > 0)
-        top, bottom = int(moving.min()), int(moving.max()) + 1
+        top, bottom = self._moving_rows(maps)
+        exposure = self.exposure_at_full_s * intensity
+        flow = maps.flow_forward[:, top:bottom] * np.float32(context.speed * exposure)
+        flow += maps.flow_yaw[:, top:bottom] * np.float32(context.yaw_rate * exposure)
+        longest = float(np.abs(flow).max())
+        if longest < 0.25:
+            return image
         cols, rows = (grid[top:bottom] for grid in self._grid[(h, w)])
-        flow = flow[:, top:bottom]
         # the frame integrates the light of the exposure that ends at its timestamp: each pixel
         # averages what the pixels along its ground point's motion show now (the point came
         # from there). A box blur along that motion, by doubling: each pass averages the image
