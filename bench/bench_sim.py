@@ -166,7 +166,7 @@ def _faults(track: str, n: int) -> None:
             cost = 1000 / _median_rate(stepping(f"{name}:1"), n, repeats=3)
             loop = _closed_loop_rate(track, f"{name}:1", n, Path(tmp))
             print(
-                f"step   {name + ':1':28s} {cost:8.2f} ms  (+{cost - nominal:5.2f} ms over "
+                f"step   {name + ':1':28s} {cost:8.2f} ms  ({cost - nominal:+5.2f} ms over "
                 f"nominal)  closed loop {loop:6.0f} frames/s"
             )
 
