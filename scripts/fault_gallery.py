@@ -19,6 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from workbench.io.atomic import atomic_output  # noqa: E402
 from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator  # noqa: E402
 from workbench.sim.weather import EFFECTS  # noqa: E402
 
@@ -40,9 +41,12 @@ def fault_frame(condition: str, start_s: float = 40.0, settle_s: float = 1.5) ->
 
 
 def _label(image: np.ndarray, text: str) -> np.ndarray:
+    # white on a dark box: an outline drawn thicker would advance wider than the text itself
     tile = image.copy()
-    for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-        cv2.putText(tile, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, width, cv2.LINE_AA)
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+    (width, height), base = cv2.getTextSize(text, font, scale, 1)
+    cv2.rectangle(tile, (2, 2), (10 + width, 8 + height + base), (0, 0, 0), -1)
+    cv2.putText(tile, text, (6, 6 + height), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return tile
 
 
@@ -68,7 +72,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     grid = fault_grid()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.out), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+    # the frames at their own pixels (no rescaling: the pixelate blocks, the noise); zlib 9
+    ok, png = cv2.imencode(
+        ".png", cv2.cvtColor(grid, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]
+    )
+    assert ok
+    with atomic_output(args.out) as handle:
+        handle.write(png.tobytes())
     print(f"{args.out}: {grid.shape[1]}x{grid.shape[0]}")
     return 0
 
