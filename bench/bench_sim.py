@@ -11,8 +11,9 @@ closed loop is printed beside it):
   channel, i.e. ``simulate`` end to end without the CLI start-up;
 - physics only: the loop without rendering (what the expert-lap tests use);
 - with ``--faults``, per camera/lens/road/mounting/timing fault at intensity 1: the simulator's
-  step (physics + camera + the fault) against the nominal step measured in the same run, and
-  the closed loop under that fault alone (one run of ``--frames`` frames each).
+  step (physics + camera + the fault) over the nominal step, and the closed loop under that
+  fault alone and as a ratio to a nominal run; each measurement paired with a nominal one
+  right before it, median of 3 pairs of ``--frames`` frames.
 Target: >= 300 frames/s for the closed-loop step in nominal weather (20 Hz is real time) and
 >= 100 frames/s under the heaviest condition; a fault adds <= 2 ms to a frame and keeps the
 closed loop >= 300 frames/s.
@@ -143,9 +144,17 @@ def _closed_loop_rate(track: str, condition: str, frames: int, folder: Path) -> 
     return result.episode.frames / (time.process_time() - started)
 
 
-def _faults(track: str, n: int) -> None:
-    """Per fault at intensity 1: the simulator step's cost over the nominal one's, measured
-    in the same run, and the closed loop's rate."""
+def _cpu_ms(fn, frames: int) -> float:  # noqa: ANN001
+    """CPU milliseconds per frame of one ``fn(frames)`` call."""
+    started = time.process_time()
+    fn(frames)
+    return 1000 * (time.process_time() - started) / frames
+
+
+def _faults(track: str, n: int, repeats: int = 3) -> None:
+    """Per fault at intensity 1: the simulator step's cost over the nominal step's and the
+    closed loop's rate, each fault run paired with a nominal run right before it (a machine
+    shared with other work drifts between minutes; medians over ``repeats`` pairs)."""
     names = [name for name in EFFECTS if name not in ("fog", "rain", "snow", "night")]
 
     def stepping(condition: str):  # noqa: ANN202
@@ -159,15 +168,23 @@ def _faults(track: str, n: int) -> None:
 
         return run
 
-    nominal = 1000 / _median_rate(stepping("nominal"), n, repeats=3)
-    print(f"step   nominal (physics + camera)  {nominal:8.2f} ms")
+    nominal = stepping("nominal")
+    print(f"step   nominal (physics + camera)  {_cpu_ms(nominal, n):8.2f} ms")
     with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
         for name in names:
-            cost = 1000 / _median_rate(stepping(f"{name}:1"), n, repeats=3)
-            loop = _closed_loop_rate(track, f"{name}:1", n, Path(tmp))
+            faulty, condition = stepping(f"{name}:1"), f"{name}:1"
+            extra, loops, ratios = [], [], []
+            for _ in range(repeats):
+                base = _cpu_ms(nominal, n)
+                extra.append(_cpu_ms(faulty, n) - base)
+                base_loop = _closed_loop_rate(track, "nominal", n, folder)
+                loops.append(_closed_loop_rate(track, condition, n, folder))
+                ratios.append(loops[-1] / base_loop)
             print(
-                f"step   {name + ':1':28s} {cost:8.2f} ms  ({cost - nominal:+5.2f} ms over "
-                f"nominal)  closed loop {loop:6.0f} frames/s"
+                f"step   {condition:28s} {statistics.median(extra):+8.2f} ms over nominal  "
+                f"closed loop {statistics.median(loops):6.0f} frames/s "
+                f"({statistics.median(ratios):.2f} x the nominal run beside it)"
             )
 
 
