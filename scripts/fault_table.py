@@ -2,7 +2,7 @@
 camera, lens, road, mounting and timing fault at intensities 0.5 and 1.0 (and nominal).
 
     .venv/bin/python scripts/fault_table.py --out out/fault_table [--drivers expert,lanekeeper,de5]
-        [--intensities 0.5,1] [--table]
+        [--intensities 0.5,1] [--table] [--reverse]
 
 One lap per cell, seed 0. The expert (pure pursuit on the true centreline, the campaigns'
 recording driver) and the DE5 ensemble (sample_logs/models/dave2-de5, the system under test of
@@ -11,8 +11,10 @@ at the fail-safe's 3 m/s safe speed, where it takes over. The expert does not lo
 image: it drives without rendering, so only the timing faults reach it (a control).
 
 Each cell is written as soon as it is driven (``OUT/<driver>__<condition>.json``) and skipped
-when present, so an interrupted run resumes. ``--table`` prints the Markdown table of the cells
-found (failures per lap; ``-`` for a cell not driven yet) without driving any.
+when present, so an interrupted run resumes, and a second process started with ``--reverse``
+on the same folder shares the work (the two meet in the middle). ``--table`` prints the
+Markdown table of the cells found (failures per lap; ``-`` for a cell not driven yet) without
+driving any.
 """
 
 from __future__ import annotations
@@ -111,13 +113,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--drivers", default="expert,lanekeeper,de5")
     parser.add_argument("--intensities", default="0.5,1")
     parser.add_argument("--table", action="store_true", help="print the table, drive nothing")
+    parser.add_argument(
+        "--reverse", action="store_true", help="drive the cells last first (a second process)"
+    )
     args = parser.parse_args(argv)
     drivers = args.drivers.split(",")
     intensities = [float(v) for v in args.intensities.split(",")]
     if not args.table:
         args.out.mkdir(parents=True, exist_ok=True)
         for driver in drivers:
-            for condition in cells(intensities):
+            order = cells(intensities)
+            for condition in reversed(order) if args.reverse else order:
                 path = _path(args.out, driver, condition)
                 if path.exists():
                     continue
