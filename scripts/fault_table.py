@@ -13,8 +13,8 @@ image: it drives without rendering, so only the timing faults reach it (a contro
 Each cell is written as soon as it is driven (``OUT/<driver>__<condition>.json``) and skipped
 when present, so an interrupted run resumes, and a second process started with ``--reverse``
 on the same folder shares the work (the two meet in the middle). ``--table`` prints the
-Markdown table of the cells found (failures per lap; ``-`` for a cell not driven yet) without
-driving any.
+Markdown table of the cells found (failures in the lap, and in brackets the mean |CTE| in m;
+``-`` for a cell not driven yet) without driving any.
 """
 
 from __future__ import annotations
@@ -95,7 +95,10 @@ def table(out: Path, drivers: list[str], intensities: list[float]) -> str:
 
     def cell(driver: str, condition: str) -> str:
         path = _path(out, driver, condition)
-        return str(json.loads(path.read_text())["failures"]) if path.exists() else "-"
+        if not path.exists():
+            return "-"
+        figures = json.loads(path.read_text())
+        return f"{figures['failures']} ({figures['mean_abs_cte']:.2f})"
 
     head = [f"{d} {i:g}" for d in drivers for i in intensities]
     lines = ["| fault | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
