@@ -23,6 +23,8 @@ from workbench.evaluation.stats import compare_methods
 from workbench.pipeline.evaluate import run_protocols
 from workbench.progress import progress_bar
 
+BENCH_TABLE = "bench_scorers"  # written by `workbench bench scorers`
+
 
 @dataclass(frozen=True)
 class ReplicateOptions:
@@ -40,6 +42,8 @@ class ReplicateOptions:
         published: folder of the published results (``t<conf>/<model>.csv``, or a package
             folder holding ``results/<fps>_fps``); default ``DATA_DIR/results/<fps>_fps``.
         models: restrict to these models (CSV stems); default every model found.
+        bench: ``bench_scorers.parquet`` (or a folder holding it) whose figures are put beside
+            the package's timing files in the ``package_costs`` table.
         confidences, ttfs, aggregation: as for `evaluate`.
     """
 
@@ -48,6 +52,7 @@ class ReplicateOptions:
     off_track: str = "published"
     published: Path | None = None
     models: tuple[str, ...] | None = None
+    bench: Path | None = None
     confidences: tuple[float, ...] = EvaluationConfig().confidences
     ttfs: tuple[float, ...] = EvaluationConfig().ttfs
     aggregation: str = "max"
@@ -116,6 +121,7 @@ def rebuilt_off_track(
 
 def _evaluate_models(
     data_dir: Path,
+    files: pl.DataFrame,
     options: ReplicateOptions,
     base: EvaluationConfig,
     onsets: dict[str, list[int]],
@@ -126,7 +132,6 @@ def _evaluate_models(
     evaluated, notes on models or benchmarks skipped, seconds spent evaluating)."""
     from workbench.io import icst2024
 
-    files = icst2024.find_score_files(data_dir)
     models = _models_to_evaluate(files, options, data_dir)
 
     def off_track(name: str, n_frames: int) -> np.ndarray:
@@ -139,7 +144,12 @@ def _evaluate_models(
     with progress_bar(len(models), "replicate icst2024", quiet=quiet) as advance:
         for model in models:
             prepared = icst2024.model_frames(
-                files, onsets, model, fps=options.fps, off_track=off_track
+                files,
+                onsets,
+                model,
+                fps=options.fps,
+                off_track=off_track,
+                calibration=base.calibration,
             )
             skipped.extend(prepared.notes)
             if prepared.frames is not None:
@@ -157,6 +167,63 @@ def _evaluate_models(
         raise LogFormatError(f"{data_dir}: no model could be evaluated ({'; '.join(skipped)})")
     tables = {name: pl.concat(parts, how="diagonal_relaxed") for name, parts in collected.items()}
     return tables, evaluated, skipped, seconds
+
+
+def package_costs_beside(costs: pl.DataFrame, bench: pl.DataFrame | None) -> pl.DataFrame:
+    """The package's timing runs (``workbench.io.package_costs``) with the ``bench scorers``
+    figures of the same scorer and size beside them: ``case`` (``de5``, ``mcd_s32``, ...),
+    ``bench_ms_batch<B>`` (median ms per frame at each batch size) and ``bench_peak_rss_mb``;
+    null where the benchmark has no such case."""
+    size = pl.col("size").cast(pl.String)
+    case = (
+        pl.when(pl.col("method") == "deep_ensemble")
+        .then(pl.lit("de") + size)
+        .when(pl.col("method") == "mc_dropout")
+        .then(pl.lit("mcd_s") + size)
+        .otherwise(pl.col("method"))
+    )
+    costs = costs.with_columns(case.alias("case"))
+    if bench is None or bench.height == 0:
+        return costs
+    per_batch = [
+        bench.filter(pl.col("batch") == batch).select(
+            "case", pl.col("ms_per_frame").alias(f"bench_ms_batch{batch}")
+        )
+        for batch in sorted(bench["batch"].unique().to_list())
+    ]
+    peak = bench.group_by("case").agg(pl.col("peak_rss_mb").max().alias("bench_peak_rss_mb"))
+    for part in [*per_batch, peak]:
+        costs = costs.join(part, on="case", how="left")
+    return costs
+
+
+def _package_costs(data_dir: Path, bench: Path | None) -> pl.DataFrame:
+    """``package_costs`` of the package folder (empty without its timing files)."""
+    from workbench.io.package_costs import read_package_costs
+    from workbench.io.tables import has_table, read_table
+
+    costs = read_package_costs(data_dir)
+    if bench is None or costs.height == 0:
+        return package_costs_beside(costs, None)
+    folder, name = (bench, BENCH_TABLE) if bench.is_dir() else (bench.parent, bench.stem)
+    if not has_table(folder, name):
+        raise UsageError(f"--bench {bench}: no {BENCH_TABLE}.parquet (workbench bench scorers)")
+    return package_costs_beside(costs, read_table(folder, name))
+
+
+def _qualified(
+    files: pl.DataFrame, onsets: dict[str, list[int]], published: pl.DataFrame
+) -> tuple[dict[str, list[int]], pl.DataFrame]:
+    """Onsets and published rows under the simulation names of the score files (the package's
+    15 fps tables write bare names: ``workbench.io.icst2024.qualified_names``)."""
+    from workbench.io import icst2024
+
+    known = files["simulation"].unique().to_list()
+    names = icst2024.qualified_names([*onsets, *published["simulation"].to_list()], known)
+    if not names:
+        return onsets, published
+    qualified = {names.get(n, n): v for n, v in onsets.items()}
+    return qualified, published.with_columns(pl.col("simulation").replace(names))
 
 
 def replicate_icst2024(
@@ -183,7 +250,7 @@ def replicate_icst2024(
         ttfs=options.ttfs,
         aggregation=options.aggregation,
         fps=options.fps,
-        calibration=icst2024.CALIBRATION,
+        calibration=icst2024.calibration_for(options.fps),
     )
     folder = icst2024.published_folder(options.published or data_dir, options.fps)
     published = icst2024.read_published_results(folder)
@@ -192,16 +259,24 @@ def replicate_icst2024(
             f"--published {options.published}: no published table (t<conf>/<model>.csv, or"
             f" results/{options.fps}_fps/t<conf>/<model>.csv) in it"
         )
-    onsets = icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps")
+    files = icst2024.find_score_files(data_dir)
+    onsets, published = _qualified(
+        files, icst2024.read_failures(data_dir, prefer=f"{options.fps}_fps"), published
+    )
     runs = rebuilt_off_track(onsets, published, options)
     tables, evaluated, skipped, eval_seconds = _evaluate_models(
-        data_dir, options, base, onsets, runs, quiet
+        data_dir, files, options, base, onsets, runs, quiet
     )
     t0 = time.perf_counter()
     tables["comparisons"] = compare_methods(tables["summary"], key="model")
     eval_seconds += time.perf_counter() - t0
     faithful = [p for p in options.protocols if get_protocol(p).reproduces_published]
-    mine = published.filter(pl.col("model").is_in(evaluated))
+    # the published rows of what was evaluated: a level left out is no disagreement
+    mine = published.filter(
+        pl.col("model").is_in(evaluated)
+        & pl.col("confidence").is_in(list(options.confidences))
+        & pl.col("ttf").is_in(list(options.ttfs))
+    )
     if mine.height and faithful:
         ours = pl.col("protocol") == faithful[0]
         tables["conformance"] = conformance(
@@ -222,5 +297,8 @@ def replicate_icst2024(
         "seconds": round(seconds, 3),
         "evaluate_seconds": round(eval_seconds, 3),
     }
+    costs = _package_costs(data_dir, options.bench)
+    if costs.height:
+        tables["package_costs"] = costs
     write_results(out_dir, tables, run)
     return ReplicationRun(Path(out_dir), tables, seconds, eval_seconds, evaluated, skipped, runs)
