@@ -237,3 +237,35 @@ def test_a_frames_scalars_in_one_call_are_one_message_per_topic(tmp_path):
     with LogWriter(tmp_path / "bad.mcap", _info()) as log, pytest.raises(SchemaError) as error:
         log.scalars(50_000_000, {ch.STEERING: 0.0, ch.SPEED: float("nan")})
     assert ch.SPEED in str(error.value) and "t=50000000" in str(error.value)
+
+
+def _log_embedding_condition_schema(path, properties, monkeypatch):
+    """A log whose /sim/condition channel embeds a Condition schema with ``properties``."""
+    from workbench.io import schemas
+
+    embedded = {**json.loads(schema_bytes("workbench.Condition")), "properties": properties}
+    real = schemas.schema_bytes
+
+    def patched(name):
+        return json.dumps(embedded).encode() if name == "workbench.Condition" else real(name)
+
+    monkeypatch.setattr(schemas, "schema_bytes", patched)
+    with LogWriter(path, _info()) as log:
+        log.camera(0, make_jpeg(0))
+        log.condition(0, "fog", 0.5)
+    monkeypatch.setattr(schemas, "schema_bytes", real)
+
+
+def test_logs_of_an_earlier_compatible_condition_schema_stay_readable(tmp_path, monkeypatch):
+    # logs recorded before the fault names (with underscores) widened the name pattern
+    from workbench.io.schemas import EARLIER_PROPERTIES
+
+    path = tmp_path / "old.mcap"
+    (earlier,) = EARLIER_PROPERTIES["workbench.Condition"]
+    assert earlier["name"]["pattern"] == "^[a-z]+(\\+[a-z]+)*$"
+    _log_embedding_condition_schema(path, earlier, monkeypatch)
+    assert read_frame_table(path).df["condition"].to_list() == ["fog"]
+    other = {**earlier, "name": {"type": "string"}}
+    _log_embedding_condition_schema(tmp_path / "other.mcap", other, monkeypatch)
+    with pytest.raises(SchemaError, match="differs from schemas/workbench.Condition.json"):
+        read_frame_table(tmp_path / "other.mcap")

@@ -79,13 +79,30 @@ def validate(name: str, obj: Any, where: str) -> None:
         raise SchemaError(f"{where}: does not match {name} at {at}: {first.message}")
 
 
+# Earlier versions of a schema's properties whose logs stay readable: the contract only widened
+# since, so every message valid under them is valid under the current file.
+EARLIER_PROPERTIES: dict[str, tuple[dict[str, Any], ...]] = {
+    # before the camera, lens, road and timing faults: condition names without underscores
+    "workbench.Condition": (
+        {
+            "name": {"type": "string", "pattern": "^[a-z]+(\\+[a-z]+)*$"},
+            "intensity": {"type": "number", "minimum": 0, "maximum": 1},
+        },
+    ),
+}
+
+
 def check_embedded(name: str, data: bytes, where: str) -> None:
-    """A log's embedded schema must be the one in ``schemas/`` (modulo formatting)."""
+    """A log's embedded schema must be the one in ``schemas/`` (modulo formatting), or an
+    earlier version of it that the current one only widens (:data:`EARLIER_PROPERTIES`)."""
     try:
         embedded = json.loads(data)
     except ValueError:
         raise SchemaError(f"{where}: embedded schema '{name}' is not valid JSON") from None
-    if embedded.get("properties") != schema(name).get("properties"):
+    properties = embedded.get("properties")
+    if properties in EARLIER_PROPERTIES.get(name, ()):
+        return
+    if properties != schema(name).get("properties"):
         raise SchemaError(
             f"{where}: embedded schema '{name}' differs from schemas/{name}.json "
             "(a log written by another tool or an incompatible workbench version)"
