@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from workbench.io.atomic import atomic_output
+from workbench.io.atomic import atomic_output, sha256_file
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
@@ -41,6 +41,7 @@ from workbench.pipeline.campaign import RunSpec
 from workbench.pipeline.failsafe_metrics import false_alarm_windows, lead_times, summarise
 from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulate
 from workbench.progress import progress_bar
+from workbench.scoring.registry import parse_scorer_spec
 from workbench.sim.drivers import Driver
 from workbench.sim.episode import SIMULATOR_VERSION
 from workbench.threads import ONLINE_THREADS as DEFAULT_THREADS
@@ -125,8 +126,26 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def _model_hashes(run: RunSpec, scorer: str | None) -> dict[str, str]:
+    """sha256 of the driver's checkpoint(s) and of the monitor's model files: a model replaced
+    at the same path must not reuse the old model's records (as ``score`` keys its outputs)."""
+    hashes = {}
+    if not run.is_expert and run.driver_path is not None:
+        from workbench.models.driving import driver_sha256
+
+        try:
+            hashes["driver"] = driver_sha256(run.driver_path)
+        except OSError:
+            pass  # no such model: driving it fails with the loader's clear error
+    if scorer:
+        for path in parse_scorer_spec(scorer).model_paths():
+            hashes[str(path)] = sha256_file(path)
+    return hashes
+
+
 def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
-    """What a run's record depends on: spec, driver, simulator, scorer and, with a fail-safe
+    """What a run's record depends on: spec, driver, simulator, scorer, the sha256 of every
+    model behind them and, with a fail-safe
     acting, the thresholds and the fail-safe (a watching monitor's trace does not depend on
     its threshold: the baseline arm serves every threshold and mode)."""
     config = monitor.config
@@ -134,6 +153,7 @@ def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
         "episode": run.episode.to_dict(),
         "driver": run.driver,
         "driver_path": str(run.driver_path),
+        "models": _model_hashes(run, config.calibration.get("scorer")),
         "simulator": SIMULATOR_VERSION,
         "label": monitor.label,
         "scorer": config.calibration.get("scorer", getattr(monitor.scorer, "name", "")),
