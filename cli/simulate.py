@@ -72,9 +72,8 @@ CALIBRATION = typer.Option(
 FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
-def _force_option(hidden: bool = False) -> bool:
-    help_ = "Record again runs that are already recorded."
-    return typer.Option(False, "--force", help=help_, hidden=hidden)
+def _force_option(help_: str = "Record again runs that are already recorded.") -> bool:
+    return typer.Option(False, "--force", help=help_)
 
 
 def _executor_option(hidden: bool = False) -> str:
@@ -176,7 +175,7 @@ def simulate(
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
     campaign: Path | None = CAMPAIGN_ALIAS,
-    force: bool = _force_option(hidden=True),
+    force: bool = _force_option("Replace an existing --out file."),
     executor: str = _executor_option(hidden=True),
     address: str | None = _address_option(hidden=True),
     monitor: str | None = MONITOR,
@@ -199,6 +198,7 @@ def simulate(
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.monitor import MonitorOptions
+    from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
 
     per_run = {
@@ -228,6 +228,8 @@ def simulate(
         raise UsageError(
             f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
+    if out is not None:
+        guard_run_output(out, force=force)
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed,
         quiet_period, release_confidence if failsafe else None, min_hold, max_stop, fallback,

@@ -16,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import LogFormatError
+from workbench.io.atomic import guard_overwrite
 from workbench.io.episode_log import McapRecorder
+from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import SimulationInfo
 from workbench.pipeline.campaign import EXPERT, RunSpec
@@ -191,6 +193,16 @@ def _driver_for(run: RunSpec, sim: Any, cache: _DriverCache) -> Driver:
         )
     assert run.driver_path is not None
     return cache.model(run.driver_path)
+
+
+def guard_run_output(out: Path, *, force: bool) -> None:
+    """Refuse to replace an existing file at ``out`` without ``force``, saying what it is (a
+    scored log, a foreign file): one run's ``--out`` is named by hand, unlike a campaign's.
+
+    Raises:
+        UsageError: ``out`` is a folder, or exists without ``force``.
+    """
+    guard_overwrite(out, [], force=force, describe=describe_log)
 
 
 def simulate(
