@@ -36,3 +36,27 @@ def test_replacing_the_monitor_model_at_the_same_path_changes_the_record_key(tmp
     assert _key(run, _monitor(text)) == before  # the same models: the record is reused
     model.write_bytes(b"new weights")
     assert _key(run, _monitor(text)) != before
+
+
+def test_a_study_drives_again_a_run_whose_log_has_a_damaged_chunk(tmp_path):
+    """N3: the study's resume checks the log's chunks, not only that the record matches."""
+    from tests.sim.test_simulate_round3 import _damage_a_chunk_crc
+    from workbench.monitoring.failsafe import FailSafeConfig
+    from workbench.pipeline.failsafe_study import failsafe_study
+
+    runs = parse_campaign({"duration_s": 0.3, "runs": [{"name": "r", "track": "oval"}]}, tmp_path)
+
+    def monitor(failsafe):
+        return OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(1e9, failsafe=failsafe))
+
+    def study():
+        return failsafe_study(runs, monitor, FailSafeConfig("slow"), tmp_path / "s", quiet=True)
+
+    from workbench.io import LogReader
+
+    study()
+    log = tmp_path / "s" / "baseline" / "r.mcap"
+    _damage_a_chunk_crc(log)
+    study()
+    with LogReader(log) as reader:
+        reader.check_chunks()  # recorded again (the monitor's latencies make other bytes)

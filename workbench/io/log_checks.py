@@ -15,6 +15,15 @@ def damage_error(path: Path, stream: IO[bytes], summary: Any, error: Exception) 
 
     Every chunk is read again with its CRC checked, which only happens after a failure.
     """
+    found = first_damaged_chunk(path, stream, summary)
+    if found is not None:
+        return found
+    return LogFormatError(f"{path}: corrupt MCAP data ({type(error).__name__}: {error})")
+
+
+def first_damaged_chunk(path: Path, stream: IO[bytes], summary: Any) -> LogFormatError | None:
+    """The error naming the first chunk of ``path`` whose data does not decompress or whose
+    CRC does not match, or None when every chunk is intact."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Chunk
     from mcap.stream_reader import breakup_chunk
@@ -31,7 +40,7 @@ def damage_error(path: Path, stream: IO[bytes], summary: Any, error: Exception) 
                 f"{_what_is_wrong(damage)}; the file is corrupt (restore it from a copy or "
                 "record it again)"
             )
-    return LogFormatError(f"{path}: corrupt MCAP data ({type(error).__name__}: {error})")
+    return None
 
 
 def _what_is_wrong(error: Exception) -> str:

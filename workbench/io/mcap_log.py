@@ -292,6 +292,19 @@ class LogReader:
     def close(self) -> None:
         self._stream.close()
 
+    def check_chunks(self) -> None:
+        """Read every chunk with its CRC checked (a summary alone does not show a damaged
+        chunk: what a resume must do before it keeps a log).
+
+        Raises:
+            LogFormatError: naming the first damaged chunk.
+        """
+        from workbench.io.log_checks import first_damaged_chunk
+
+        damage = first_damaged_chunk(self.path, self._stream, self._summary)
+        if damage is not None:
+            raise damage
+
     def __enter__(self) -> LogReader:
         return self
 

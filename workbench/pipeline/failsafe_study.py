@@ -39,7 +39,7 @@ from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.campaign import RunSpec
 from workbench.pipeline.failsafe_metrics import false_alarm_windows, lead_times, summarise
-from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulate
+from workbench.pipeline.simulate import _DriverCache, campaign_log_path, recorded_as, simulate
 from workbench.progress import progress_bar
 from workbench.scoring.registry import parse_scorer_spec
 from workbench.sim.drivers import Driver
@@ -225,7 +225,7 @@ def _record(
     """The run's record in ``folder``: read back when it matches, else driven and written."""
     key = _key(run, monitor)
     log, saved = campaign_log_path(folder, run.name), folder / f"{run.name}.json"
-    if driver is None and log.exists() and saved.exists():
+    if driver is None and saved.exists() and recorded_as(log, run) == "same":
         record = json.loads(saved.read_text())
         if record.get("key") == key:
             return record

@@ -44,9 +44,9 @@ CHUNK_SIZE = 1 << 20  # fixed MCAP chunking: the same run gives the same bytes
 @dataclass(frozen=True)
 class RunResult:
     """What recording one run did: ``status`` is ``recorded``, ``replaced`` (a log with another
-    spec was there), ``repaired`` (an unreadable log was there: truncated, corrupt, foreign),
-    ``skipped`` (the same spec was already recorded) or ``driven`` (driven without a log; ``out``
-    is None)."""
+    spec, role or benchmark was there), ``repaired`` (an unreadable log was there: truncated,
+    a damaged chunk, foreign), ``skipped`` (the same spec was already recorded) or ``driven``
+    (driven without a log; ``out`` is None)."""
 
     name: str
     out: Path | None
@@ -128,16 +128,29 @@ def recorded_spec_hash(path: Path) -> str | None:
     return _recorded(path)[1]
 
 
-def _recorded(path: Path) -> tuple[str, str | None]:
-    """What is at a campaign run's log: ``("missing"|"unreadable"|"log", spec hash or None)``."""
+def _recorded(path: Path) -> tuple[str, str | None, tuple[str, str] | None]:
+    """What is at a campaign run's log: ``("missing"|"unreadable"|"log", spec hash or None,
+    (role, benchmark) or None)``; a log with a damaged chunk is unreadable."""
     if not path.exists():
-        return "missing", None
+        return "missing", None, None
     try:
         with LogReader(path) as reader:
-            value = reader.simulation().extra.get("spec_hash")
+            info = reader.simulation()
+            reader.check_chunks()
     except LogFormatError:
-        return "unreadable", None
-    return "log", value if isinstance(value, str) else None
+        return "unreadable", None, None
+    value = info.extra.get("spec_hash")
+    return "log", value if isinstance(value, str) else None, (info.role, info.benchmark)
+
+
+def recorded_as(path: Path, run: RunSpec) -> str:
+    """``"missing"``, ``"unreadable"`` (truncated, foreign, a damaged chunk), ``"log"`` (a
+    readable log of another spec, driver, role or benchmark) or ``"same"`` (``run`` as it
+    is, already recorded there: a resume keeps it)."""
+    there, spec_hash, labels = _recorded(path)
+    name, sha = _PROCESS_DRIVERS.identity(run)
+    same = spec_hash == _digest(run, name, sha) and labels == (run.role, run.benchmark)
+    return "same" if there == "log" and same else there
 
 
 def expected_frames(spec: EpisodeSpec) -> int:
@@ -339,11 +352,11 @@ def simulate_campaign(
     order: list[int] = []
     for i, run in enumerate(runs):
         out = campaign_log_path(out_dir, run.name)
-        name, sha = _PROCESS_DRIVERS.identity(run)
-        there, spec_hash = _recorded(out)
-        if not force and there == "log" and spec_hash == _digest(run, name, sha):
+        there = recorded_as(out, run)
+        if not force and there == "same":
             results[i] = RunResult(run.name, out, "skipped")
             continue
+        there = "log" if there == "same" else there
         status = {"missing": "recorded", "unreadable": "repaired", "log": "replaced"}[there]
         tasks.append((run, out, status, threads))
         weights.append(expected_frames(run.episode))
