@@ -74,6 +74,8 @@ def udacity(
     else:
         results = [ingest_udacity(sources[0], out, config, quiet=quiet)]
     for result in results:
+        for warning in result.warnings:
+            console.print(f"warning: {warning}")
         skipped = (
             f", skipped {result.skipped_images} frames with missing images"
             if result.skipped_images

@@ -23,6 +23,7 @@ import csv
 import math
 import os
 import re
+import statistics
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
@@ -98,13 +99,16 @@ class UdacityLog:
 
     def session(self, start: int, end: int) -> UdacityLog:
         """The rows ``start:end`` as a log of their own (one recording session), with the
-        skipped images of its lines."""
+        skipped images of its lines: those from its first row (the first session: from the
+        start of the file) up to the next session's first row (the last: to the end), so that
+        every skipped line is counted in exactly one session."""
         rows = self.rows[start:end]
-        first, last = rows[0].line, rows[-1].line
+        first = rows[0].line if start > 0 else 0
+        last = self.rows[end].line if end < len(self.rows) else math.inf
         skipped = [
             (name, line)
             for name, line in zip(self.skipped_images, self.skipped_lines, strict=True)
-            if first <= line <= last
+            if first <= line < last
         ]
         return replace(
             self,
@@ -337,14 +341,56 @@ def session_starts(
     Raises:
         LogFormatError: two consecutive frames with the same timestamp (names both lines).
     """
+    period = _frame_period_ns(absolute)
     starts = [0]
     for i in range(1, len(absolute)):
         step = absolute[i] - absolute[i - 1]
         if step == 0:
             raise _order_error(log, i, source, "does not increase after")
+        if step < 0 and -step < period:
+            raise _order_error(
+                log,
+                i,
+                source,
+                "does not increase after",
+                f", {-step / 1e9:.3f} s earlier: less than a frame period "
+                f"({period / 1e9:.3f} s), so a frame out of order, not a new recording session",
+            )
         if step < 0 or step > gap_s * 1e9:
             starts.append(i)
     return starts
+
+
+def _frame_period_ns(absolute: list[int]) -> float:
+    """The median forward step between consecutive frames (0 without one): a step back
+    shorter than this is a frame out of order, not a second recording session."""
+    steps = [b - a for a, b in zip(absolute, absolute[1:], strict=False) if b > a]
+    return float(statistics.median(steps)) if steps else 0.0
+
+
+def vanished_sessions(
+    log: UdacityLog, gap_s: float = DEFAULT_SESSION_GAP_S
+) -> list[tuple[int, int]]:
+    """(first, last) CSV lines of each recording session whose images are all missing (skipped
+    with ``--skip-missing-images``), found from the timestamps of the image names of every
+    line, kept or skipped; empty when the names carry no timestamps."""
+    named = [(row.line, timestamp_from_name(row.image_name), True) for row in log.rows]
+    named += [
+        (line, timestamp_from_name(name), False)
+        for name, line in zip(log.skipped_images, log.skipped_lines, strict=True)
+    ]
+    if not log.skipped_lines or any(t is None for _, t, _ in named):
+        return []
+    named.sort()
+    times = [int(t) for _, t, _ in named if t is not None]
+    period = _frame_period_ns(times)
+    groups: list[list[tuple[int, bool]]] = [[]]
+    for i, (line, _t, kept) in enumerate(named):
+        step = times[i] - times[i - 1] if i else 0
+        if i and ((step < 0 and -step >= period) or step > gap_s * 1e9):
+            groups.append([])
+        groups[-1].append((line, kept))
+    return [(g[0][0], g[-1][0]) for g in groups if not any(kept for _, kept in g)]
 
 
 def _order_error(

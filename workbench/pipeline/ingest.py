@@ -79,6 +79,7 @@ class IngestResult:
     seconds: float
     replaced: bool = False
     first_line: int = 0  # the CSV line of the log's first frame (sessions start mid-file)
+    warnings: tuple[str, ...] = ()  # e.g. a recording session whose images are all missing
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,7 @@ class _Planned:
     info: SimulationInfo
     out: Path
     replaced: bool = False
+    warnings: tuple[str, ...] = ()
 
 
 def _simulation_info(
@@ -166,6 +168,7 @@ def _write(plan: _Planned, quiet: bool) -> IngestResult:
         seconds=time.perf_counter() - started,
         replaced=plan.replaced,
         first_line=log.rows[0].line,
+        warnings=plan.warnings,
     )
 
 
@@ -217,7 +220,23 @@ def _sessions(
         session_name = f"{name}-{k + 1}"
         info = _with_measured_fps(_simulation_info(part, config, source, session_name), t_ns)
         plans.append(_Planned(part, t_ns, info, out_dir / f"{session_name}.mcap"))
+    for first, last in udacity.vanished_sessions(log, config.session_gap_s):
+        k = max([0, *(k for k, p in enumerate(plans) if p.log.rows[0].line <= first)])
+        warning = (
+            f"{log.csv_path}: lines {first}-{last}: a recording session whose images are all "
+            f"missing (--skip-missing-images); no log for it, its lines are counted in the "
+            f"skipped images of {plans[k].info.name}"
+        )
+        plans[k] = replace(plans[k], warnings=(*plans[k].warnings, warning))
     return plans
+
+
+def _check_images(plan: _Planned) -> None:
+    """Read and check every image of a plan, as writing it will (for several logs: a bad image
+    in a later one must stop the command before the first is written)."""
+    check_size = udacity.FrameSizeCheck(plan.log)
+    for row in plan.log.rows:
+        check_size(row, udacity.read_image(plan.log, row))
 
 
 def ingest_recordings(
@@ -266,4 +285,7 @@ def ingest_recordings(
             "(ingest them into separate --out folders)"
         )
     plans = [_guard(plan, inputs, config.force) for plan in plans]
+    if len(plans) > 1:
+        for plan in plans:
+            _check_images(plan)
     return [_write(plan, quiet) for plan in plans]
