@@ -20,6 +20,7 @@ the fail-safe either (it would never engage: the same run; :func:`_never_alarms`
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -133,10 +134,8 @@ def _model_hashes(run: RunSpec, scorer: str | None) -> dict[str, str]:
     if not run.is_expert and run.driver_path is not None:
         from workbench.models.driving import driver_sha256
 
-        try:
+        with contextlib.suppress(OSError):  # no such model: driving it fails clearly
             hashes["driver"] = driver_sha256(run.driver_path)
-        except OSError:
-            pass  # no such model: driving it fails with the loader's clear error
     if scorer:
         for path in parse_scorer_spec(scorer).model_paths():
             hashes[str(path)] = sha256_file(path)
