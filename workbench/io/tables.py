@@ -120,11 +120,20 @@ def _run_id_of(path: Path) -> str | None:
 
 
 def _check_same_run(results_dir: Path, path: Path) -> None:
-    """A table of a run must belong to the run that ``run.json`` commits."""
+    """A table of a run must belong to the run that ``run.json`` commits; a table without a
+    run id is trusted only where ``run.json`` has no id or lists no table of its name (older
+    results, or a stand-alone table such as ``bench_scorers``)."""
     table_id = _run_id_of(path)
-    if table_id is None:
-        return
     run_path = results_dir / RUN_FILE
+    if table_id is None:
+        run = read_run(results_dir) if run_path.is_file() else {}
+        if run.get(RUN_ID) is not None and path.stem in run.get("tables", ()):
+            raise LogFormatError(
+                f"{path}: {path.name} carries no run id, while run.json commits run "
+                f"{run[RUN_ID]} with a table of that name: the table was written by an older "
+                "workbench or copied in, not by this run; evaluate again"
+            )
+        return
     if not run_path.is_file():
         raise LogFormatError(
             f"{results_dir}: no run.json beside {path.name}: the run that wrote this folder "

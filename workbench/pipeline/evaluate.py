@@ -216,6 +216,19 @@ def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None)
             )
 
 
+def _check_nominal(inputs: list[dict[str, Any]], nominal: tuple[str, ...] | None) -> None:
+    """Every ``--nominal`` name must name an input (simulation or file stem): a typo would
+    silently evaluate that log as anomalous."""
+    known = [name for i in inputs for name in (i["simulation"], Path(i["path"]).stem)]
+    unknown = [name for name in nominal or () if name not in known]
+    if unknown:
+        simulations = ", ".join(i["simulation"] for i in inputs)
+        raise UsageError(
+            f"--nominal {', '.join(unknown)} matches no input (simulation names or file "
+            f"stems; the inputs are the simulations {simulations})"
+        )
+
+
 def evaluate_logs(
     logs: Sequence[str | Path],
     out_dir: str | Path,
@@ -231,6 +244,7 @@ def evaluate_logs(
         CalibrationError: see :func:`workbench.evaluation.evaluate_frames`.
     """
     from workbench.io.tables import write_results
+    from workbench.pipeline.report import remove_report
 
     config = config or EvaluationConfig()
     options = options or EvaluateOptions()
@@ -246,6 +260,7 @@ def evaluate_logs(
             warnings += notes
             advance(1)
     _check_inputs(inputs, options.scorers)
+    _check_nominal(inputs, options.nominal)
     frames = pl.concat(parts, how="diagonal_relaxed")
     warnings += _ttf_longer_than_logs(frames, config.ttfs)
     tables = run_protocols(frames, config, options.protocols, scorers=options.scorers)
@@ -263,6 +278,7 @@ def evaluate_logs(
         "seconds": round(seconds, 3),
     }
     write_results(out_dir, tables, run)
+    remove_report(out_dir)  # it described the run before (a new one: `report`, `--report`)
     scorers = sorted(tables["thresholds"]["scorer"].unique().to_list())
     return EvaluationRun(Path(out_dir), tables, seconds, len(inputs), scorers, warnings)
 

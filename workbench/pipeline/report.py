@@ -65,6 +65,22 @@ def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
     return summary
 
 
+def remove_report(folder: str | Path) -> list[Path]:
+    """Remove the report in ``folder`` (``report.html``, ``report.md``, ``report_figures/``),
+    which an evaluation writing new results there makes stale: it describes the run before.
+    Returns what was removed."""
+    folder = Path(folder)
+    gone = [p for p in (folder / "report.html", folder / "report.md") if p.is_file()]
+    figures = folder / FIGURE_DIR
+    if figures.is_dir():
+        gone += sorted(figures.glob("*.png"))
+    for path in gone:
+        path.unlink()
+    if figures.is_dir() and not any(figures.iterdir()):
+        figures.rmdir()
+    return gone
+
+
 def write_report(
     results_dir: str | Path, options: ReportOptions | None = None, *, quiet: bool = True
 ) -> ReportResult:

@@ -281,6 +281,7 @@ def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> Non
         f"{confidences}; times to failure (s): {ttfs};"
         f" window aggregate: {config.get('aggregation', '?')}. "
         "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
+        + (f" Run {run['run_id']} (run.json)." if run.get("run_id") else "")
     )
 
 
