@@ -152,7 +152,16 @@ def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, lis
 
 
 def read_scores(path: str | Path) -> np.ndarray:
-    """The per-frame scores of one score CSV, ``(n,)`` float64."""
+    """The per-frame scores of one score CSV, ``(n,)`` float64.
+
+    Raises:
+        LogFormatError: an empty or unreadable file, or a score that is NaN or missing (named
+            by its row; evaluate refuses NaN scores too, and a NaN would bias the fit).
+    """
+    if Path(path).is_file() and Path(path).stat().st_size == 0:
+        raise LogFormatError(
+            f"{path}: empty file, expected a CSV with a column '{SCORE_CSV_COLUMN}'"
+        )
     try:
         table = pl.read_csv(
             path, columns=[SCORE_CSV_COLUMN], schema_overrides={SCORE_CSV_COLUMN: pl.Float64}
@@ -161,7 +170,14 @@ def read_scores(path: str | Path) -> np.ndarray:
         raise LogFormatError(
             f"{path}: expected a CSV with a numeric column '{SCORE_CSV_COLUMN}': {error}"
         ) from None
-    return table[SCORE_CSV_COLUMN].to_numpy()
+    scores = table[SCORE_CSV_COLUMN].to_numpy()
+    bad = np.flatnonzero(np.isnan(scores))
+    if bad.size:
+        raise LogFormatError(
+            f"{path}: row {bad[0] + 2}: the score is NaN or missing ({bad.size} row(s) in all); "
+            "expected a number for every frame"
+        )
+    return scores
 
 
 # simulation name, number of frames -> its off-track series, (n,) bool
@@ -365,7 +381,12 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
         if not match:
             continue
         confidence = float("0." + match.group(1))
-        table = pl.read_csv(path, infer_schema=False)
+        try:
+            table = pl.read_csv(path, infer_schema=False)
+        except Exception as error:  # noqa: BLE001 - polars raises several types for bad CSVs
+            raise LogFormatError(
+                f"{path}: not a readable published table (empty or cut?): {error}"
+            ) from None
         missing = [c for c in _PUBLISHED_COLUMNS if c not in table.columns]
         if missing:
             raise LogFormatError(

@@ -159,6 +159,19 @@ def _evaluate_models(
     return tables, evaluated, skipped, seconds
 
 
+def _check_folders(data_dir: Path, out_dir: Path) -> None:
+    """The package must be a folder, and the results must go outside it (inputs are never
+    modified: ``--out`` inside it would mix our tables into the published ones)."""
+    if not data_dir.is_dir():
+        what = "is a file" if data_dir.exists() else "no such folder"
+        raise LogFormatError(f"{data_dir}: {what}; expected a replication-package folder")
+    if out_dir.resolve().is_relative_to(data_dir.resolve()):
+        raise UsageError(
+            f"--out {out_dir}: inside the replication package {data_dir}, an input that is "
+            "never modified; choose a folder outside it"
+        )
+
+
 def replicate_icst2024(
     data_dir: str | Path,
     out_dir: str | Path,
@@ -178,6 +191,7 @@ def replicate_icst2024(
     options = options or ReplicateOptions()
     started = time.perf_counter()
     data_dir = Path(data_dir)
+    _check_folders(data_dir, Path(out_dir))
     base = EvaluationConfig(
         confidences=options.confidences,
         ttfs=options.ttfs,
