@@ -141,7 +141,8 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
         report = online.report
         console.print(
             f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
-            f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
+            f"{confidence}), {report.alarms} alarms ({report.alarm_frames} of {report.frames} "
+            "monitored frames in alarm), "
             f"{report.interventions} fail-safe interventions"
             f"{' (stranded: the run ended in a stop)' if report.stranded else ''}; latency p50 "
             f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
@@ -237,6 +238,7 @@ def simulate(
     )  # fmt: skip
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
+    options.check_cruise(runs[0].episode.speed)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)

@@ -109,6 +109,8 @@ def failsafe(
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
+    for run in runs:
+        options.check_cruise(run.episode.speed)
     config = options.failsafe_config()
     assert config is not None
     study = failsafe_study(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from cli.main import app
@@ -84,3 +85,80 @@ def test_a_resumed_campaign_re_records_a_log_with_a_damaged_chunk(tmp_path: Path
     assert again.exit_code == 0, again.output
     assert "1 re-recorded (unreadable)" in again.output and "0 already there" in again.output
     assert log.read_bytes() == good and read_frame_table(log).n_frames > 0
+
+
+def _campaign_file(tmp_path: Path, body: str) -> list[str]:
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('duration_s = 0.2\ntrack = "oval"\n' + body)
+    return ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "logs"), "-q"]
+
+
+def test_a_frame_rate_below_one_fps_is_refused(tmp_path: Path) -> None:
+    """N11: --fps 1e-9 would run 10^12 physics steps at full CPU."""
+    single = _simulate("--fps", "1e-9", "--out", str(tmp_path / "x.mcap"))
+    assert single.exit_code == 2 and "fps must be a finite number >= 1" in single.output
+    many = runner.invoke(app, _campaign_file(tmp_path, "[[runs]]\nfps = 0.5\n"))
+    assert many.exit_code == 2 and "fps must be a finite number >= 1, got 0.5" in many.output
+    assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "logs").exists()
+
+
+@pytest.mark.parametrize(
+    ("body", "says"),
+    [
+        ("[[runs]]\nseed = -1\n", "seed must be an integer >= 0, got -1"),
+        ('[[runs]]\nexpert_noise = "abc"\n', "expert_noise must be a number, got 'abc'"),
+        ("[[runs]]\nname = 5\n", "name must be a text template, got 5"),
+        ('[[runs]]\nlaps = "two"\n', "laps must be a number, got 'two'"),
+        ("[[runs]]\nduration_s = false\n", "duration_s must be a number, got False"),
+        ("[[runs]]\nlaps = true\n", "laps must be a number, got True"),
+        ("[[runs]]\njpeg_quality = 50.5\n", "jpeg_quality must be an integer in [1, 100]"),
+        ("[[runs]]\nspeed = 1e6\n", "speed must be at most 60 m/s"),
+        ('[[runs]]\nname = ".."\n', "run name '..' would be a hidden file"),
+        ('[[runs]]\nname = ""\n', "name template is empty"),
+        ('[[runs]]\nname = "{seed.__class__}"\n', "bad name template '{seed.__class__}'"),
+        (f'[[runs]]\nname = "{"r" * 256}"\n', "run name of 256 bytes is too long"),
+    ],
+)
+def test_campaign_values_are_checked_before_any_run_is_driven(tmp_path: Path, body, says):
+    """N17, N28, N29: each bad value is a usage error naming the key, before driving."""
+    result = runner.invoke(app, _campaign_file(tmp_path, body))
+    assert result.exit_code == 2, result.output
+    assert says in " ".join(result.output.split()), result.output
+    assert "Traceback" not in result.output and not (tmp_path / "logs").exists()
+
+
+def test_a_campaign_file_that_is_not_text_or_is_a_folder_is_named(tmp_path: Path) -> None:
+    """N17: a non-UTF-8 TOML and a folder given as the file."""
+    binary = tmp_path / "c.toml"
+    binary.write_bytes(b'[[runs]]\nname = "\xff\xfe"\n')
+    result = runner.invoke(app, ["simulate", "campaign", str(binary), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2 and f"{binary}: not a UTF-8 text file" in result.output
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    result = runner.invoke(app, ["simulate", "campaign", str(folder), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2 and f"{folder}: is a folder" in result.output
+
+
+def test_a_safe_speed_not_below_the_cruise_speed_is_refused(tmp_path: Path) -> None:
+    """N28: a fail-safe that 'slows down' to the cruise speed or above does nothing."""
+    result = _simulate(
+        "--speed", "5", "--monitor", "mc_dropout", "--calibration", str(tmp_path),
+        "--failsafe", "slow", "--safe-speed", "6", "--out", str(tmp_path / "x.mcap"),
+    )  # fmt: skip
+    assert result.exit_code == 2, result.output
+    assert "--safe-speed 6 must be below the cruise speed 5 m/s" in result.output
+
+
+def test_the_monitor_line_says_how_many_frames_were_monitored(capsys) -> None:
+    """N30: '0 alarms over 0 frames' read as if no frame had been monitored."""
+    from types import SimpleNamespace
+
+    from cli.simulate import _print_run
+    from workbench.monitoring.online import MonitorConfig, MonitorReport
+
+    report = MonitorReport(label="mcd", frames=120, alarms=0, alarm_frames=0)
+    online = SimpleNamespace(label="mcd", report=report, config=MonitorConfig(0.5))
+    episode = SimpleNamespace(frames=120, laps=1.0, failures=0, mean_abs_cte=0.1, truncated=False)
+    _print_run(None, SimpleNamespace(episode=episode, seconds=1.0, fps=120.0), [online], 0.99)
+    printed = " ".join(capsys.readouterr().out.split())
+    assert "0 alarms (0 of 120 monitored frames in alarm)" in printed

@@ -4,6 +4,7 @@ into many (:func:`load_campaign`; the format is documented in ``campaigns/README
 from __future__ import annotations
 
 import itertools
+import string
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
@@ -17,6 +18,7 @@ from workbench.resources import shipped_model
 from workbench.sim.episode import EpisodeSpec
 
 EXPERT = "expert"
+MAX_NAME_BYTES = 255 - len(".mcap")  # NAME_MAX of the log's file name
 DEFAULT_NAME = "{driver}-{track}-{condition}-{direction}-s{seed}"
 
 
@@ -44,6 +46,13 @@ class RunSpec:
 
     def __post_init__(self) -> None:
         validate_name(self.name, "run name")
+        if self.name.startswith("."):
+            raise ConfigError(f"run name '{self.name}' would be a hidden file ({self.name}.mcap)")
+        if len(self.name.encode()) > MAX_NAME_BYTES:
+            raise ConfigError(
+                f"run name of {len(self.name.encode())} bytes is too long: its log "
+                f"'<name>.mcap' must fit a file name (at most {MAX_NAME_BYTES} bytes)"
+            )
         if self.role not in ROLES:
             raise ConfigError(
                 f"run '{self.name}': role must be one of {', '.join(ROLES)}, got '{self.role}'"
@@ -124,8 +133,17 @@ def _number(value: Any, key: str, where: str) -> float:
     return float(value)
 
 
-def _run_name(template: str, where: str, **values: Any) -> str:
+def _run_name(template: Any, where: str, **values: Any) -> str:
+    if not isinstance(template, str):
+        raise ConfigError(f"{where}: name must be a text template, got {template!r}")
+    if not template.strip():
+        raise ConfigError(f"{where}: the name template is empty; give each run a name")
     try:
+        # only the placeholders themselves: '{seed.__class__}' would name runs after internals
+        fields_used = [f for _, f, _, _ in string.Formatter().parse(template) if f is not None]
+        unknown = [f for f in fields_used if f not in _PLACEHOLDERS]
+        if unknown:
+            raise KeyError(unknown[0])
         return to_name(template.format(**values))
     except (KeyError, IndexError, ValueError) as error:
         raise ConfigError(
@@ -165,7 +183,7 @@ def _group_runs(merged: dict[str, Any], base: Path, cwd: Path, where: str) -> It
             speed=f"{float(speed):g}", start_s=f"{float(start_s):g}", benchmark=benchmark,
             role=role,
         )  # fmt: skip
-        noise = float(merged.get("expert_noise", 0.02))
+        noise = _number(merged.get("expert_noise", 0.02), "expert_noise", where)
         try:
             run = RunSpec(
                 name, benchmark, role, driver, episode, driver_path=driver_path, expert_noise=noise
@@ -226,9 +244,16 @@ def load_campaign(path: Path) -> list[RunSpec]:
     """Read and expand a campaign TOML file (format: ``campaigns/README.md``)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such campaign file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, expected a campaign TOML file") from None
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            f"{path}: not a UTF-8 text file ({error.reason} at byte "
+            f"{error.start}); expected a campaign TOML file"
+        ) from None
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: not valid TOML ({error})") from None
     return parse_campaign(data, path.resolve().parent, where=str(path))

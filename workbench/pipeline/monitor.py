@@ -127,6 +127,19 @@ class MonitorOptions:
     def enabled(self) -> bool:
         return self.scorer is not None
 
+    def check_cruise(self, speed: float) -> None:
+        """A fail-safe that slows the car (``slow``, ``handover``) needs a safe speed below the
+        run's cruise speed: at or above it, engaging would change nothing.
+
+        Raises:
+            UsageError: ``safe_speed`` at or above ``speed``.
+        """
+        if self.failsafe in ("slow", "handover") and self.safe_speed >= speed:
+            raise UsageError(
+                f"--safe-speed {self.safe_speed:g} must be below the cruise speed {speed:g} m/s "
+                f"of the run (the {self.failsafe} fail-safe would not slow the car down)"
+            )
+
     def failsafe_config(self) -> FailSafeConfig | None:
         """The fail-safe these options describe (None: only monitor)."""
         if self.failsafe is None:

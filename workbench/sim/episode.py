@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -70,8 +71,10 @@ class EpisodeSpec:
     jpeg_quality: int = 90
 
     def __post_init__(self) -> None:
-        if not 0 < self.fps < float("inf"):
-            raise ConfigError(f"episode: fps must be a finite number > 0, got {self.fps}")
+        self._check_types()
+        if not 1 <= self.fps < float("inf"):
+            # the physics steps a fixed time per frame period: 1e-9 fps is 10^12 steps a frame
+            raise ConfigError(f"episode: fps must be a finite number >= 1, got {self.fps:g}")
         if self.duration_s is None and not self.laps > 0:
             raise ConfigError(f"episode: laps must be > 0, got {self.laps}")
         if self.duration_s is not None and not self.duration_s > 0:
@@ -82,12 +85,40 @@ class EpisodeSpec:
             )
         if not self.speed > 0:
             raise ConfigError(f"episode: speed must be > 0 m/s, got {self.speed}")
+        top = VehicleParams().max_accel / VehicleParams().drag  # full throttle against drag
+        if self.speed > top:
+            raise ConfigError(
+                f"episode: speed must be at most {top:g} m/s (the car's top speed: full "
+                f"throttle against drag), got {self.speed:g}"
+            )
         if self.recovery_every_s < 0 or self.recovery_offset < 0:
             raise ConfigError("episode: recovery_every_s and recovery_offset must be >= 0")
         if not 1 <= self.jpeg_quality <= 100:
-            raise ConfigError(f"episode: jpeg_quality must be in [1, 100], got {self.jpeg_quality}")
+            raise ConfigError(
+                f"episode: jpeg_quality must be an integer in [1, 100], got {self.jpeg_quality}"
+            )
         make_track(self.track)  # validates the name (cheap for presets after the first call)
         object.__setattr__(self, "condition", parse_condition(self.condition).spec())
+
+    def _check_types(self) -> None:
+        """Numbers must be numbers (a campaign's ``laps = true`` is not one lap), the seed and
+        the JPEG quality integers, the seed not negative (numpy's generators refuse one)."""
+        real = ("fps", "laps", "speed", "recovery_every_s", "recovery_offset", "start_s")
+        for name in (*real, *(("duration_s",) if self.duration_s is not None else ())):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ConfigError(f"episode: {name} must be a number, got {value!r}")
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, numbers.Integral)
+            or self.seed < 0
+        ):
+            raise ConfigError(f"episode: seed must be an integer >= 0, got {self.seed!r}")
+        quality = self.jpeg_quality
+        if isinstance(quality, bool) or not isinstance(quality, numbers.Integral):
+            raise ConfigError(
+                f"episode: jpeg_quality must be an integer in [1, 100], got {quality!r}"
+            )
 
     @property
     def parsed_condition(self) -> Condition:
