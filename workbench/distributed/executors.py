@@ -18,8 +18,14 @@ order; nothing else in the library knows which one ran it.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
 import pickle
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
@@ -97,15 +103,87 @@ class ProcessExecutor:
             return []
         workers = min(self.jobs, len(tasks))
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_one_thread) as pool:
-            futures = {pool.submit(_call_in_worker, fn, args): i for i, args in enumerate(tasks)}
-            finished = ((futures[f], f.result()) for f in as_completed(futures))
-            return _in_task_order(finished, weights, advance, on_result)
+        pool = ProcessPoolExecutor(
+            workers, mp_context=context, initializer=_worker_start, initargs=(os.getpid(),)
+        )
+        try:
+            with _sigterm_raises():
+                futures = {
+                    pool.submit(_call_in_worker, fn, args): i for i, args in enumerate(tasks)
+                }
+                finished = ((futures[f], f.result()) for f in as_completed(futures))
+                results = _in_task_order(finished, weights, advance, on_result)
+        except BaseException:
+            _stop(pool)  # SIGTERM, Ctrl-C or a failed task: no worker goes on without us
+            raise
+        pool.shutdown()
+        return results
+
+
+class Terminated(SystemExit):
+    """SIGTERM arrived while the pool ran: the pool is stopped, then the process exits as a
+    process killed by SIGTERM reports it (128 + 15)."""
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While the pool runs, SIGTERM raises :class:`Terminated` in the main thread (so that the
+    pool is shut down and the outputs' temporaries removed) instead of ending the process."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise Terminated(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _stop(pool: Any) -> None:
+    """Cancel what has not started and end the workers now (a running task is abandoned)."""
+    processes = list(getattr(pool, "_processes", None) or {})
+    pool.shutdown(wait=False, cancel_futures=True)
+    for pid in processes:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _worker_start(parent: int) -> None:
+    """Worker start: die with the parent (:func:`_die_with`), then one torch thread each."""
+    _die_with(parent)
+    _one_thread()
+
+
+def _die_with(parent: int) -> None:
+    """End this worker when ``parent`` dies, even by SIGKILL (which no handler sees): Linux's
+    parent-death signal, and elsewhere (or should the parent already be gone) a daemon thread
+    that checks the parent's pid once a second. A worker left behind would hold the caller's
+    stdout open (a pipeline waiting for its end hangs) and hundreds of MB of memory."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 def _one_thread() -> None:
-    """Worker start: one torch thread, OpenMP threads that sleep when they wait (the policy must
-    be set before torch loads, which this runs before)."""
+    """One torch thread, OpenMP threads that sleep when they wait (the policy must be set
+    before torch loads, which this runs before)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import torch
