@@ -109,6 +109,35 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
         raise OutputError(f"{target}: cannot write into this folder (permission denied)")
 
 
+_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)  # no room: the disk, the quota, the file
+
+
+def write_failure(target: Path, error: BaseException) -> OutputError | None:
+    """The :class:`OutputError` naming ``target`` when ``error`` says that there is no room
+    for it: an ``OSError`` of a full disk or quota, a library's own error quoting one ("No
+    space left on device (os error 28)", as polars reports it), or any error of a library
+    writer once the folder has no free byte left (rerun's "File-writer thread shut down");
+    None for any other error (it propagates as it is)."""
+    if isinstance(error, OutputError | UsageError) or not isinstance(error, Exception):
+        return None
+    code = error.errno if isinstance(error, OSError) else None
+    if code is None:
+        quoted = re.search(r"(?:os error|Errno) (\d+)", str(error))
+        code = int(quoted.group(1)) if quoted else None
+    if code is None and _no_free_space(target.parent):
+        code = errno.ENOSPC
+    if code not in _FULL:
+        return None
+    return write_error(target, OSError(code, os.strerror(code)))
+
+
+def _no_free_space(folder: Path) -> bool:
+    try:
+        return shutil.disk_usage(folder)[2] == 0
+    except OSError:
+        return False
+
+
 def write_error(target: Path, error: OSError) -> OutputError:
     """The :class:`OutputError` of an ``OSError`` met writing ``target`` (names the target and
     the reason, never a temporary's name)."""
@@ -140,9 +169,13 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
         os.fsync(handle.fileno())
         handle.close()
         _replace(tmp, target)
-    except BaseException:
-        handle.close()
+    except BaseException as error:
+        with contextlib.suppress(OSError):  # closing flushes: on a full disk it fails again
+            handle.close()
         tmp.unlink(missing_ok=True)
+        failure = write_failure(target, error)
+        if failure is not None:
+            raise failure from None
         raise
 
 
@@ -157,8 +190,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         _replace(tmp, target)
-    except BaseException:
+    except BaseException as error:
         tmp.unlink(missing_ok=True)
+        failure = write_failure(target, error)
+        if failure is not None:
+            raise failure from None
         raise
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
-from workbench.io.atomic import atomic_output
+from workbench.io.atomic import atomic_output, write_failure
 from workbench.io.images import CameraBatch, compressed_image, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
@@ -205,7 +205,11 @@ class LogWriter:
         if self._closed:
             return
         self._closed = True
-        self._writer.finish()
+        try:
+            self._writer.finish()
+        except BaseException as error:  # the summary did not fit (a full disk): no file left
+            self._atomic.__exit__(type(error), error, error.__traceback__)
+            raise
         self._atomic.__exit__(None, None, None)
 
     def abort(self) -> None:
@@ -226,9 +230,13 @@ class LogWriter:
             self.close()
         else:
             self._closed = True
-            # The temporary file is removed; the caller's exception propagates unchanged.
+            # The temporary file is removed; the caller's exception propagates unchanged,
+            # unless it is a full disk: then the error names the log, not a bare OSError.
             with contextlib.suppress(BaseException):
                 self._atomic.__exit__(exc_type, exc, tb)
+            failure = write_failure(self.path, exc) if exc is not None else None
+            if failure is not None:
+                raise failure from None
 
 
 # ---------------------------------------------------------------------------------------------

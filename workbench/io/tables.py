@@ -31,6 +31,7 @@ from workbench.io.atomic import (
     remove_orphans,
     temporary_path,
     write_error,
+    write_failure,
 )
 
 RUN_FILE = "run.json"
@@ -77,6 +78,11 @@ def write_results(
         _write_set(out, staging, tables, run)
     except OSError as error:
         raise write_error(out, error) from None
+    except Exception as error:  # a library's own words for a full disk (polars: ComputeError)
+        failure = write_failure(out, error)
+        if failure is None:
+            raise
+        raise failure from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return [out / f"{name}.parquet" for name in tables] + [out / RUN_FILE]

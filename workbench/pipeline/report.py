@@ -90,10 +90,9 @@ def write_report(
         LogFormatError: a required table is missing or unreadable.
     """
     from workbench.evaluation.protocols import canonical_protocols
-    from workbench.io.atomic import atomic_output
     from workbench.io.tables import has_table, read_run, read_table
     from workbench.progress import progress_bar
-    from workbench.report.render import build_report, to_html, to_markdown
+    from workbench.report.render import build_report
 
     options = options or ReportOptions()
     results_dir = Path(results_dir)
@@ -127,20 +126,34 @@ def write_report(
             failsafe=studies,
         )
         advance(1)
-        figure_paths = []
-        for name, png in report.figures().items():
-            path = out / FIGURE_DIR / f"{name}.png"
-            with atomic_output(path) as handle:
-                handle.write(png)
-            figure_paths.append(path)
-        # the figures folder is the report's own: a figure of an earlier report that this one
-        # does not draw (fewer timelines, another study) would be linked by nothing and mislead
-        for stale in sorted(set((out / FIGURE_DIR).glob("*.png")) - set(figure_paths)):
-            stale.unlink()
         html_path, md_path = out / "report.html", out / "report.md"
-        with atomic_output(html_path, "w") as handle:
-            handle.write(to_html(report))
-        with atomic_output(md_path, "w") as handle:
-            handle.write(to_markdown(report, FIGURE_DIR))
+        try:
+            figure_paths = _write_files(out, report, html_path, md_path)
+        except BaseException:
+            # half a report (figures without the page linking them) misleads: none at all
+            remove_report(out)
+            raise
         advance(1)
     return ReportResult(html_path, md_path, figure_paths, report.notes)
+
+
+def _write_files(out: Path, report: Any, html_path: Path, md_path: Path) -> list[Path]:
+    """The figures, then the two pages; returns the figures' paths."""
+    from workbench.io.atomic import atomic_output
+    from workbench.report.render import to_html, to_markdown
+
+    figure_paths = []
+    for name, png in report.figures().items():
+        path = out / FIGURE_DIR / f"{name}.png"
+        with atomic_output(path) as handle:
+            handle.write(png)
+        figure_paths.append(path)
+    # the figures folder is the report's own: a figure of an earlier report that this one
+    # does not draw (fewer timelines, another study) would be linked by nothing and mislead
+    for stale in sorted(set((out / FIGURE_DIR).glob("*.png")) - set(figure_paths)):
+        stale.unlink()
+    with atomic_output(html_path, "w") as handle:
+        handle.write(to_html(report))
+    with atomic_output(md_path, "w") as handle:
+        handle.write(to_markdown(report, FIGURE_DIR))
+    return figure_paths
