@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import traceback
 from dataclasses import dataclass
+from pathlib import PurePath
 from typing import Any
 
 import typer
@@ -87,11 +88,36 @@ def guarded(func: Any) -> Any:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
+            _check_path_names([*args, *kwargs.values()])
             return func(*args, **kwargs)
         except WorkbenchError as error:
             fail(error)
 
     return wrapper
+
+
+def _check_path_names(values: list[Any]) -> None:
+    """Refuse a path argument whose name is not valid UTF-8: logs, tables and reports record
+    paths as UTF-8 text, so it would fail later, mid-run, with an encoding error.
+
+    Raises:
+        UsageError: naming the path with its odd bytes escaped (``run\\xff``).
+    """
+    from workbench.errors import UsageError
+
+    for value in values:
+        for item in value if isinstance(value, list | tuple) else [value]:
+            if not isinstance(item, PurePath):
+                continue
+            text = str(item)
+            try:
+                text.encode("utf-8")
+            except UnicodeEncodeError:
+                shown = text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+                raise UsageError(
+                    f"{shown}: the name is not valid UTF-8 (logs, tables and reports record "
+                    "paths as text); rename it"
+                ) from None
 
 
 def parse_float_list(text: str, option: str) -> list[float]:
