@@ -229,8 +229,6 @@ def simulate(
         raise UsageError(
             f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
-    if out is not None:
-        guard_run_output(out, force=force)
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed,
         quiet_period, release_confidence if failsafe else None, min_hold, max_stop, fallback,
@@ -239,6 +237,8 @@ def simulate(
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     options.check_cruise(runs[0].episode.speed)
+    if out is not None:
+        guard_run_output(out, force=force)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)

@@ -55,8 +55,29 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
     )
 
 
+def _json_errors(func):  # noqa: ANN001, ANN202 - a decorator keeping the command's signature
+    """With ``--json``, an error is also one JSON object on stdout, ``{"error": {type,
+    message, exit_code}}``: a pipeline reading stdout gets it, not nothing."""
+    import functools
+
+    from workbench.errors import WorkbenchError
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        try:
+            return func(*args, **kwargs)
+        except WorkbenchError as error:
+            if kwargs.get("as_json"):
+                payload = {"type": type(error).__name__, "message": str(error)}
+                typer.echo(json.dumps({"error": {**payload, "exit_code": error.exit_code}}))
+            raise
+
+    return wrapper
+
+
 @study_app.command("failsafe")
 @guarded
+@_json_errors
 def failsafe(
     campaign: Path = typer.Option(..., "--campaign", help="Campaign TOML (campaigns/README.md)."),
     monitor: str = typer.Option(

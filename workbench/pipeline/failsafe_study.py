@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from workbench.io.atomic import atomic_output, sha256_file
+from workbench.io.atomic import atomic_output, prepare_target, sha256_file
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
@@ -329,6 +329,8 @@ def failsafe_study(
     check_threads(threads)
     out_dir = Path(out_dir)
     base_dir = Path(baseline_dir) if baseline_dir is not None else arm_dir(out_dir, BASELINE)
+    for folder in (out_dir, base_dir):  # before the first run, not when it is saved
+        prepare_target(folder, folder=True)
     started, cache = time.perf_counter(), _DriverCache()
     rows, monitor = [], make_monitor(failsafe)
     with progress_bar(2 * len(runs), "fail-safe study runs", quiet=quiet) as advance:

@@ -104,6 +104,12 @@ class MonitorOptions:
     method: str = "gamma"
 
     def __post_init__(self) -> None:
+        for option, level in (
+            ("--confidence", self.confidence),
+            ("--release-confidence", self.release_confidence),
+        ):
+            if level is not None and not 0 < level < 1:
+                raise UsageError(f"{option} must be between 0 and 1 (exclusive), got {level:g}")
         if self.scorer is None:
             if self.calibration is not None or self.failsafe is not None:
                 raise UsageError("--calibration and --failsafe go with --monitor SCORER")
