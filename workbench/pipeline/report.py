@@ -47,7 +47,8 @@ def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
     """The ``summary`` of a ``study failsafe --json`` output.
 
     Raises:
-        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode``.
+        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode`` and
+            every key the report reads.
     """
     path = Path(path)
     try:
@@ -62,6 +63,14 @@ def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
         ) from None
     if not isinstance(summary, dict) or "mode" not in summary:
         raise LogFormatError(f"{path}: its 'summary' has no 'mode' (not a fail-safe study)")
+    from workbench.report.sections import missing_failsafe_keys
+
+    missing = missing_failsafe_keys(summary)
+    if missing:
+        raise LogFormatError(
+            f"{path}: its 'summary' lacks {', '.join(missing)} (written by an older "
+            "`study failsafe`, or edited); run the study again with --json"
+        )
     return summary
 
 

@@ -205,6 +205,28 @@ def _f(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+FAILSAFE_KEYS = (
+    "mode", "calibration_method", "confidence", "failures_without", "failures_with",
+    "prevented", "prevented_fraction", "caused", "nominal_km", "nominal_interventions",
+    "nominal_interventions_per_km", "autonomy_ratio_anomalous", "autonomy_ratio_nominal",
+    "stranded", "lead_time_s.p10", "lead_time_s.p50", "lead_time_s.p90", "lead_time_s.unwarned",
+    "time_to_safe_s.p50", "time_to_safe_s.max", "nominal_false_alarm_rate",
+    "held_out_nominal_windows",
+)  # fmt: skip
+"""What :func:`failsafe_cells` reads from a summary (``a.b``: key ``b`` of the record ``a``)."""
+
+
+def missing_failsafe_keys(summary: dict[str, Any]) -> list[str]:
+    """The :data:`FAILSAFE_KEYS` that ``summary`` lacks (an older or hand-edited one)."""
+    missing = []
+    for key in FAILSAFE_KEYS:
+        record, _, inner = key.partition(".")
+        value = summary.get(record)
+        if record not in summary or (inner and not (isinstance(value, dict) and inner in value)):
+            missing.append(key)
+    return missing
+
+
 def failsafe_cells(summary: dict[str, Any]) -> list[str]:
     """One fail-safe study's row (the ``summary`` of ``study failsafe --json``), as text in the
     order of :data:`FAILSAFE_COLUMNS`."""
