@@ -56,3 +56,18 @@ def test_a_nominal_name_that_matches_no_input_is_an_error_naming_it(tmp_path):
     assert "--nominal nmo matches no input" in result.output
     assert "nom, anom0, anom1" in result.output
     assert not (tmp_path / "res").exists()
+
+
+def test_a_scores_only_sidecar_is_refused_saying_what_it_is(tmp_path):
+    """N27: a sidecar has scores but no off-track flags: say it is a sidecar, as view does."""
+    from workbench.io import LogWriter, SimulationInfo, channels
+
+    sidecar = tmp_path / "x.scores.mcap"
+    info = SimulationInfo(name="x", benchmark="bench", role="anomalous", origin="test")
+    with LogWriter(sidecar, info) as log:
+        log.metadata(channels.SOURCE_METADATA, {"path": "runs/x.mcap", "sha256": "0" * 64})
+        log.score("a", 0, 0.1)
+    result = _evaluate([*_logs(tmp_path), sidecar], tmp_path / "res")
+    assert result.exit_code == 2, result.output
+    assert f"{sidecar} is a scores-only sidecar of runs/x.mcap" in result.output
+    assert "without --scores-only" in result.output

@@ -180,3 +180,18 @@ def _score_writer(label: str, t: int, value: float, fields: dict[str, Any]) -> _
 
 def _image_writer(label: str, t: int, png: bytes) -> _WriteMessage:
     return lambda writer: writer.image(channels.attention_topic(label), t, png, fmt="png")
+
+
+def sidecar_source(path: str | Path) -> str | None:
+    """The source log that ``path`` is a scores-only sidecar of (its ``source`` record), or
+    None when ``path`` has camera frames (a simulation or derived log).
+
+    Raises:
+        LogFormatError: ``path`` is not a readable log.
+    """
+    from workbench.io.mcap_log import LogReader
+
+    with LogReader(path) as log:
+        if channels.CAMERA in log.topics():
+            return None
+        return log.metadata().get(channels.SOURCE_METADATA, {}).get("path")

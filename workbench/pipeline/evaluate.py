@@ -120,7 +120,15 @@ def _read_log(
         CalibrationError: no ``/uncertainty/<scorer>`` channel.
     """
     from workbench.io import read_frame_table
+    from workbench.io.derived import sidecar_source
 
+    source = sidecar_source(path)
+    if source:
+        raise UsageError(
+            f"{path} is a scores-only sidecar of {source}: it holds the scores, not the frames "
+            "and off-track flags that evaluation needs; evaluate a full derived log "
+            "(`workbench score` without --scores-only)"
+        )
     table = read_frame_table(path)
     info = table.simulation
     changes: dict[str, Any] = {}

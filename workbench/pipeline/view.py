@@ -26,6 +26,7 @@ import polars as pl
 from workbench.errors import UsageError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
+from workbench.io.derived import sidecar_source
 from workbench.io.frame_table import FrameTable, read_frame_table
 from workbench.io.mcap_log import LogReader
 from workbench.progress import progress_bar
@@ -242,10 +243,7 @@ def resolve_thresholds(
 
 def _check_viewable(path: Path) -> None:
     """A scores-only sidecar has no camera: say so, and what to view instead."""
-    with LogReader(path) as log:
-        if channels.CAMERA in log.topics():
-            return
-        source = log.metadata().get(channels.SOURCE_METADATA, {}).get("path")
+    source = sidecar_source(path)
     if source:
         raise UsageError(
             f"view: {path} has no camera frames: it is a scores-only sidecar of {source}; "
