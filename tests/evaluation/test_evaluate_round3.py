@@ -71,3 +71,18 @@ def test_a_scores_only_sidecar_is_refused_saying_what_it_is(tmp_path):
     assert result.exit_code == 2, result.output
     assert f"{sidecar} is a scores-only sidecar of runs/x.mcap" in result.output
     assert "without --scores-only" in result.output
+
+
+def test_a_log_too_short_for_a_frame_rate_is_named_with_what_to_do(tmp_path):
+    """N19: the message named no log's size and advised --fps, which the corrected protocol
+    does not use."""
+    from tests.factories import make_simulation, write_log
+
+    short = write_log(
+        tmp_path / "short.mcap",
+        make_simulation(name="short", n_frames=1, fps=10, scores={"a": [0.2]}, image_shape=(4, 4)),
+    )
+    result = _evaluate([*_logs(tmp_path, with_b=False), short], tmp_path / "res")
+    assert result.exit_code == 1, result.output
+    text = " ".join(result.output.split())
+    assert "'short' (1 frame(s) over 0 s)" in text and "leave such a log out" in text

@@ -150,12 +150,17 @@ def simulation_table(df: pl.DataFrame, frame_rate: pl.Expr) -> pl.DataFrame:
         ((pl.col("t_last_ns") - pl.col("t_first_ns")) / NS_PER_S).alias("duration_s"),
         frame_rate.alias("fps"),
     ).drop("max_frame")
-    bad = sims.filter(pl.col("fps").is_null() | (pl.col("fps") < 1))["simulation"].to_list()
-    if bad:
+    bad = sims.filter(pl.col("fps").is_null() | (pl.col("fps") < 1))
+    if bad.height:
+        named = ", ".join(
+            f"'{row['simulation']}' ({row['n_frames']} frame(s) over {row['duration_s']:.3g} s)"
+            for row in bad.head(10).iter_rows(named=True)
+        )
         raise CalibrationError(
-            "cannot determine a frame rate of at least 1 fps for simulation(s)"
-            f" {', '.join(bad[:10])} (fewer than two frames, a constant timestamp, or under a"
-            " second of data); pass a fixed fps"
+            f"cannot determine a frame rate of at least 1 fps for simulation(s) {named}: the "
+            "corrected protocol measures it from two or more frames at most a second apart, "
+            "the icst2024 protocol from a second of data unless --fps fixes it; leave such a "
+            "log out of the inputs"
         )
     return sims
 
