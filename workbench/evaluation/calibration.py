@@ -275,11 +275,19 @@ def threshold_for(
     if protocol is not None:
         rows = canonical_protocols(rows).filter(pl.col("protocol") == canonical_name(protocol))
     if rows.height == 0:
-        have = table.select("scorer", "benchmark", "confidence").unique().sort(pl.all())
-        listed = ", ".join(f"{r[0]}/{r[1]}@{r[2]}" for r in have.iter_rows())
+        # with a protocol asked for, each available threshold says its protocol: a row of
+        # another protocol is not the one asked for, though scorer, benchmark and level match
+        by_protocol = protocol is not None and "protocol" in table.columns
+        keys = ["scorer", "benchmark", "confidence", *(["protocol"] if by_protocol else [])]
+        have = canonical_protocols(table).select(keys).unique().sort(pl.all())
+        listed = ", ".join(
+            f"{r[0]}/{r[1]}@{r[2]}" + (f" ({r[3]})" if by_protocol else "")
+            for r in have.iter_rows()
+        )
+        under = f", protocol {canonical_name(protocol)}" if by_protocol else ""
         raise CalibrationError(
             f"no threshold for scorer '{scorer}', benchmark '{benchmark}', confidence {confidence}"
-            f" (available: {listed or 'none'})"
+            f"{under} (available: {listed or 'none'})"
         )
     if rows.height > 1:
         extra = [
@@ -333,6 +341,13 @@ def _preferred(table: pl.DataFrame, column: str, value: str) -> pl.DataFrame:
 def _only_benchmark(table: pl.DataFrame, scorer: str, where: str) -> str:
     rows = table.filter(pl.col("scorer") == scorer)
     benchmarks = sorted(rows["benchmark"].unique().to_list())
+    if not benchmarks:
+        scorers = sorted(table["scorer"].unique().to_list())
+        raise CalibrationError(
+            f"{where}: no thresholds of scorer '{scorer}'; the folder calibrates the scorer(s) "
+            f"{', '.join(scorers) or 'none'} (evaluate logs scored with '{scorer}', or monitor "
+            "with one of those)"
+        )
     if len(benchmarks) != 1:
         raise CalibrationError(
             f"{where}: scorer '{scorer}' is calibrated for benchmarks {benchmarks or 'none'}; "
