@@ -49,10 +49,18 @@ HALF_WIDTH = typer.Option(
     help="Road half-width (m) for logs whose metadata has none (default 3).",
 )
 PORT = typer.Option(
-    None, "--port", help="gRPC port of the viewer (--spawn/--serve; default: a free one)."
+    None,
+    "--port",
+    min=1,
+    max=65535,
+    help="gRPC port of the viewer (--spawn/--serve; default: a free one).",
 )
 WEB_PORT = typer.Option(
-    None, "--web-port", help="HTTP port of the web viewer (--serve; default: a free one)."
+    None,
+    "--web-port",
+    min=1,
+    max=65535,
+    help="HTTP port of the web viewer (--serve; default: a free one).",
 )
 
 
