@@ -128,3 +128,21 @@ def test_a_report_that_cannot_be_written_leaves_no_figure_behind(tmp_path, monke
     assert f"{out / 'report.md'}: cannot write it (no space left" in result.output
     assert not (out / "report.html").exists() and not list(out.glob("report_figures/*.png"))
     assert _leftovers(tmp_path) == []
+
+
+def test_names_near_name_max_get_hashed_temporary_and_lock_names(tmp_path):
+    """N23: a 250-byte name is a valid file name, but '.NAME.PID.tmp' and '.NAME.lock' are not."""
+    target = tmp_path / ("r" * 245 + ".mcap")
+    with atomic.locked(target), atomic.atomic_output(target) as handle:
+        handle.write(b"data")
+    assert target.read_bytes() == b"data"
+    with atomic.atomic_path(target) as tmp:
+        assert len(tmp.name.encode()) <= 255
+        tmp.write_bytes(b"more")
+    assert target.read_bytes() == b"more"
+    orphan = atomic.temporary_path(target).with_name(
+        atomic.temporary_path(target).name.replace(f".{os.getpid()}.", ".999999999.")
+    )
+    orphan.write_bytes(b"left by a killed writer")
+    assert atomic.remove_orphans(target) == [orphan]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [target.name]

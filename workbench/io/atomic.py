@@ -4,7 +4,8 @@ commands that must not replace an input or a file they did not make, advisory lo
 read-modify-write outputs, and the removal of temporaries that a killed process left behind.
 
 Temporaries are named ``.NAME.PID.tmp`` (``.NAME.PID.tmp.SUFFIX`` for libraries that look at
-the suffix); a later write of ``NAME`` removes those whose process is gone.
+the suffix; ``NAME`` is replaced by a hash of it where the result would exceed NAME_MAX); a
+later write of ``NAME`` removes those whose process is gone.
 """
 
 from __future__ import annotations
@@ -24,9 +25,25 @@ from workbench.errors import OutputError, UsageError
 _TEMPORARY = re.compile(r"\.(?P<pid>\d+)\.tmp(\..*)?")
 
 
+NAME_MAX = 255  # bytes of one file name on the usual file systems
+
+
+def _hashed(name: str) -> str:
+    return "long-" + hashlib.sha256(os.fsencode(name)).hexdigest()[:32]
+
+
+def _sibling_stem(target: Path, tail: str) -> str:
+    """``target``'s name for a hidden sibling ``.STEM<tail>``: the name itself, or a hash of it
+    when the sibling's name would exceed NAME_MAX (a target of 240-255 bytes is valid, its
+    ``.NAME.PID.tmp`` is not)."""
+    name = target.name
+    return name if len(os.fsencode(f".{name}{tail}")) <= NAME_MAX else _hashed(name)
+
+
 def temporary_path(target: Path, suffix: str = "") -> Path:
     """The temporary sibling this process writes ``target`` through."""
-    return target.with_name(f".{target.name}.{os.getpid()}.tmp{suffix}")
+    tail = f".{os.getpid()}.tmp{suffix}"
+    return target.with_name(f".{_sibling_stem(target, tail)}{tail}")
 
 
 def _process_alive(pid: int) -> bool:
@@ -47,14 +64,15 @@ def remove_orphans(target: Path) -> list[Path]:
     Only ``.NAME.PID.tmp*`` of this target's name are considered, and only those whose PID no
     longer runs on this machine (a live process, or one of another user, keeps its file).
     """
-    prefix = f".{target.name}"
+    prefixes = (f".{target.name}", f".{_hashed(target.name)}")
     removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:
         return removed
     for entry in entries:
-        if not entry.name.startswith(prefix):
+        prefix = next((p for p in prefixes if entry.name.startswith(p)), None)
+        if prefix is None:
             continue
         match = _TEMPORARY.fullmatch(entry.name[len(prefix) :])
         if match is None or _process_alive(int(match["pid"])):
@@ -267,7 +285,7 @@ def locked(path: str | Path) -> Iterator[None]:
 
     target = Path(path)
     prepare_target(target)
-    lock = target.with_name(f".{target.name}.lock")
+    lock = target.with_name(f".{_sibling_stem(target, '.lock')}.lock")
     while True:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
