@@ -190,6 +190,29 @@ def test_a_corrupt_jpeg_names_its_frame_and_leaves_no_output(specs, tmp_path):
     assert not out.exists() or not list(out.iterdir())  # no output, not even a temporary file
 
 
+@pytest.mark.parametrize("batch_size", [64, 1])
+def test_a_frame_of_another_size_is_named_with_its_size_at_any_batch_size(
+    models, tmp_path, batch_size
+):
+    path = tmp_path / "two sizes.mcap"
+    with LogWriter(
+        path, SimulationInfo(name="t", benchmark="b", role="nominal", origin="test")
+    ) as log:
+        for i in range(6):
+            log.camera(i * 50_000_000, make_jpeg(i, 32, 64) if i == 4 else make_jpeg(i, 40, 80))
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        app,
+        ["score", str(path), "--scorer", f"deep_ensemble:model={models['ensemble']}"]
+        + ["--out", str(out), "--batch-size", str(batch_size), "--quiet"],
+    )
+    assert result.exit_code == 1, result.output
+    message = " ".join(result.output.split())
+    assert "frame 4: image is 64x32 pixels, but frame 0 is 80x40" in message
+    assert "ValueError" not in result.output
+    assert not out.exists() or not list(out.iterdir())
+
+
 def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, tmp_path):
     bad = tmp_path / "in" / "zz-corrupt.mcap"
     with LogWriter(

@@ -80,14 +80,34 @@ class CameraBatch:
     t_ns: np.ndarray  # (B,) int64
     jpeg: list[bytes]
 
-    def decode(self, where: str = "") -> np.ndarray:
-        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index."""
-        return np.stack(
-            [
-                decode_jpeg(data, f"{where} frame {int(i)}")
-                for i, data in zip(self.frame, self.jpeg, strict=True)
-            ]
-        )
+    def decode(
+        self, where: str = "", like: tuple[int, tuple[int, ...]] | None = None
+    ) -> np.ndarray:
+        """Decode to ``(B, H, W, 3)`` RGB uint8; a corrupt frame raises naming its index.
+
+        Every frame must have the size of ``like`` (the index and shape of an earlier frame of
+        the log; by default the batch's first): a log holds frames of one size, as ingest
+        enforces, so a stray frame of another size is named here rather than left to a bare
+        ``np.stack`` error that a batch of one would not even raise.
+        """
+        images = [
+            decode_jpeg(data, f"{where} frame {int(i)}")
+            for i, data in zip(self.frame, self.jpeg, strict=True)
+        ]
+        if not images:
+            return np.zeros((0, 0, 0, 3), np.uint8)
+        first, shape = like if like is not None else (int(self.frame[0]), images[0].shape)
+        for i, image in zip(self.frame, images, strict=True):
+            if image.shape != shape:
+                raise LogFormatError(
+                    f"{where} frame {int(i)}: image is {_size(image.shape)} pixels, but frame "
+                    f"{first} is {_size(shape)}; every frame of a log must have the same size"
+                )
+        return np.stack(images)
+
+
+def _size(shape: tuple[int, ...]) -> str:
+    return f"{shape[1]}x{shape[0]}"  # width x height, as image tools print it
 
 
 def decode_jpeg(data: bytes, where: str) -> np.ndarray:

@@ -145,9 +145,11 @@ def run_scorer(
     times: list[np.ndarray] = []
     parts: dict[str, list[Any]] = {o: [] for o in spec.outputs}
     images: dict[str, list[bytes]] = {}
+    like: tuple[int, tuple[int, ...]] | None = None  # the log's first frame, for its size
     with LogReader(log_path) as log:
         for batch in log.iter_camera(batch_size=batch_size):
-            frames = batch.decode(f"{log_path}: {channels.CAMERA}")
+            frames = batch.decode(f"{log_path}: {channels.CAMERA}", like)
+            like = like or (int(batch.frame[0]), frames.shape[1:])
             results = scorer.score(frames)
             for output in spec.outputs:
                 result = results[output]
