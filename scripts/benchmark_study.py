@@ -374,7 +374,7 @@ def failsafe_rows(layout: Layout) -> list[dict[str, Any]]:
     for arm in FAILSAFE_ARMS:
         path = layout.failsafe_json(arm)
         if path.exists():
-            summary = read_failsafe_summary(path)
+            summary = read_failsafe_summary(path, complete=False)  # recorded, not rendered
             rows.append({"arm": arm.name, "mode": arm.mode, **summary})
     return rows
 

@@ -3,6 +3,7 @@ a number out of range, an unknown scorer), 1 when the data is; never a traceback
 
 from __future__ import annotations
 
+import re
 import socket
 
 import pytest
@@ -77,4 +78,5 @@ def test_fps_nan_and_inf_are_usage_errors_everywhere(scored_log, tmp_path, args,
     argv = [a.format(log=scored_log, tmp=tmp_path) for a in args] + ["--fps", value]
     result = runner.invoke(app, argv)
     assert result.exit_code == 2, result.output
-    assert "fps must be a finite number > 0" in result.output
+    # simulate's floor is 1 fps (N11 of issue #33), evaluate takes any positive rate
+    assert re.search(r"fps must be a finite number (> 0|>= 1), got (nan|inf)", result.output)

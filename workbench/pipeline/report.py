@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import ConfigError, LogFormatError
+from workbench.errors import ConfigError, LogFormatError, link_loop, no_such
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
@@ -43,20 +43,21 @@ class ReportResult:
     notes: list[str] = field(default_factory=list)
 
 
-def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
-    """The ``summary`` of a ``study failsafe --json`` output.
+def read_failsafe_summary(path: str | Path, *, complete: bool = True) -> dict[str, Any]:
+    """The ``summary`` of a ``study failsafe --json`` output; ``complete=False`` for a reader
+    that only passes it on (the benchmark study's record), not one that renders it.
 
     Raises:
-        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode`` and
-            every key the report reads.
+        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode`` (and,
+            when ``complete``, every key the report reads).
     """
     path = Path(path)
     try:
         summary = json.loads(path.read_text())["summary"]
-    except FileNotFoundError:
-        raise LogFormatError(
-            f"{path}: no such file (expected `study failsafe --json` output)"
-        ) from None
+    except OSError as error:
+        if not isinstance(error, FileNotFoundError) and link_loop(path) is None:
+            raise LogFormatError(f"{path}: cannot read it ({error.strerror})") from None
+        raise LogFormatError(f"{no_such(path)} (expected `study failsafe --json` output)") from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise LogFormatError(
             f"{path}: not the JSON of `study failsafe --json` ({{summary, runs}}): {exc}"
@@ -65,7 +66,7 @@ def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
         raise LogFormatError(f"{path}: its 'summary' has no 'mode' (not a fail-safe study)")
     from workbench.report.sections import missing_failsafe_keys
 
-    missing = missing_failsafe_keys(summary)
+    missing = missing_failsafe_keys(summary) if complete else []
     if missing:
         raise LogFormatError(
             f"{path}: its 'summary' lacks {', '.join(missing)} (written by an older "
