@@ -94,3 +94,39 @@ class ConfigError(WorkbenchError):
 
 class PackageDataError(WorkbenchError):
     """The data that ships with the tool (schemas, sample logs) is not where it should be."""
+
+
+def link_loop(path: object) -> str | None:
+    """The symbolic link on the way to ``path`` that leads back to itself (directly or through
+    other links), or None when there is none; ``Path.exists`` says False for such a path, as
+    for a missing one, and ``Path.resolve`` raises a bare ``RuntimeError``."""
+    import errno
+    import os
+    from pathlib import Path
+
+    def loops(candidate: Path) -> bool:
+        try:
+            os.stat(candidate)
+        except OSError as error:
+            return error.errno == errno.ELOOP
+        except ValueError:  # an embedded NUL byte: not a path at all
+            return False
+        return False
+
+    target = Path(str(path))
+    if not loops(target):
+        return None
+    return str(next((p for p in [*reversed(target.parents), target] if loops(p)), target))
+
+
+def no_such(path: object, what: str = "file") -> str:
+    """``PATH: no such WHAT`` for an error message, or ``PATH: symbolic link loop ...`` when a
+    link on the way to it leads back to itself (that, not a missing file, is what to fix)."""
+    loop = link_loop(path)
+    if loop is None:
+        return f"{path}: no such {what}"
+    at = "" if loop == str(path) else f" at {loop}"
+    return (
+        f"{path}: symbolic link loop{at} (the link leads back to itself; expected a {what}); "
+        "fix or remove the link"
+    )

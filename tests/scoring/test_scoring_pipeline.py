@@ -213,6 +213,20 @@ def test_a_frame_of_another_size_is_named_with_its_size_at_any_batch_size(
     assert not out.exists() or not list(out.iterdir())
 
 
+def test_a_link_loop_as_input_or_output_folder_is_named(specs, tiny_log, tmp_path):
+    """N25: not the bare RuntimeError of Path.resolve."""
+    import os
+
+    from workbench.errors import OutputError
+
+    os.symlink("loop.mcap", tmp_path / "loop.mcap")
+    os.symlink("self", tmp_path / "self")
+    with pytest.raises(LogFormatError, match="loop.mcap: symbolic link loop"):
+        score_logs([tmp_path / "loop.mcap"], [specs["deep_ensemble"]], ScoreOptions(tmp_path))
+    with pytest.raises(OutputError, match=f"symbolic link loop at {tmp_path / 'self'}"):
+        score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(tmp_path / "self" / "o"))
+
+
 def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, tmp_path):
     bad = tmp_path / "in" / "zz-corrupt.mcap"
     with LogWriter(

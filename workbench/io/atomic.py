@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
-from workbench.errors import OutputError, UsageError
+from workbench.errors import OutputError, UsageError, link_loop, no_such
 
 _TEMPORARY = re.compile(r"\.(?P<pid>\d+)\.tmp(\..*)?")
 
@@ -103,8 +103,11 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
     Raises:
         UsageError: ``target`` is an existing folder where a file is expected (or a file where a
             folder is expected), or its parent is a file.
-        OutputError: the parent folder cannot be created or written.
+        OutputError: the parent folder cannot be created or written, or a symbolic link on the
+            way leads back to itself.
     """
+    if link_loop(target) is not None:
+        raise OutputError(no_such(target, "folder to write into" if folder else "file to write"))
     if not folder and target.is_dir():
         raise UsageError(f"{target}: is a folder, expected the path of a file to write")
     if folder and target.exists() and not target.is_dir():

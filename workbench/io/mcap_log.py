@@ -16,7 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from workbench.errors import LogFormatError, MissingChannelError, SchemaError
+from workbench.errors import LogFormatError, MissingChannelError, SchemaError, no_such
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output, write_failure
 from workbench.io.images import CameraBatch, compressed_image, image_descriptor
@@ -264,7 +264,7 @@ class LogReader:
 
         self.path = Path(path)
         if not self.path.exists():
-            raise LogFormatError(f"{self.path}: no such file")
+            raise LogFormatError(no_such(self.path))
         if self.path.is_dir():
             raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
         try:

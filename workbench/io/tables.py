@@ -24,7 +24,7 @@ from typing import Any
 
 import polars as pl
 
-from workbench.errors import LogFormatError
+from workbench.errors import LogFormatError, link_loop, no_such
 from workbench.io.atomic import (
     atomic_path,
     prepare_target,
@@ -161,6 +161,8 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
             to another run than the folder's ``run.json``.
     """
     path = Path(results_dir) / f"{name}.parquet"
+    if link_loop(path) is not None:
+        raise LogFormatError(no_such(path, "Parquet table"))
     if not path.is_file():
         present = (
             sorted(p.stem for p in Path(results_dir).glob("*.parquet"))

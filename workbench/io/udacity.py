@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
-from workbench.errors import LogFormatError, UsageError
+from workbench.errors import LogFormatError, UsageError, no_such
 from workbench.io import channels
 
 ORIGINAL = ("center", "left", "right", "steering", "throttle", "brake", "speed")
@@ -134,7 +134,7 @@ def find_csv(source: str | Path) -> Path:
             f"{source}: expected a driving_log.csv in this folder (CSV files found: {found})"
         )
     if not source.exists():
-        raise LogFormatError(f"{source}: no such file or folder")
+        raise LogFormatError(no_such(source, "file or folder"))
     return source
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from torch import nn
 
-from workbench.errors import ModelError
+from workbench.errors import ModelError, no_such
 from workbench.io.atomic import atomic_path, sha256_file
 
 CARD_SUFFIX = ".json"
@@ -82,7 +82,7 @@ def load_checkpoint(
     if path.suffix != WEIGHTS_SUFFIX:
         path = path.with_suffix(WEIGHTS_SUFFIX)
     if not path.exists():
-        raise ModelError(f"{path}: no such checkpoint")
+        raise ModelError(no_such(path, "checkpoint"))
     card = read_card(path)
     if expect is not None and card.get("architecture") != expect:
         raise ModelError(

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from workbench.errors import ModelError
+from workbench.errors import ModelError, no_such
 from workbench.models.checkpoints import checkpoint_sha256, ensemble_members, load_checkpoint
 from workbench.models.dave2 import Dave2
 from workbench.models.onnx_models import OnnxDriver, is_onnx, onnx_sha256
@@ -121,7 +121,7 @@ def load_driver(path: str | Path, *, mc_samples: int = 0) -> Dave2Driver | OnnxD
         return OnnxDriver(path)
     if not path.exists() and not path.with_suffix(".safetensors").exists():
         raise ModelError(
-            f"{path}: no such model (expected a .safetensors checkpoint or an ensemble folder)"
+            f"{no_such(path, 'model')} (expected a .safetensors checkpoint or an ensemble folder)"
         )
     models: list[Dave2] = []
     for member in ensemble_members(path):

@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, link_loop, no_such
 from workbench.io.metadata import ROLES, default_role
 from workbench.names import to_name, validate_name
 from workbench.resources import shipped_model
@@ -97,8 +97,11 @@ def _resolve_driver(ref: str, base: Path, cwd: Path, where: str) -> Path | None:
     if shipped is not None:
         return shipped.resolve()
     path = Path(ref).expanduser()
-    candidates = [path] if path.is_absolute() else [base / path, cwd / path]
+    # the campaign's folder, then the working one: the same folder when run from there
+    candidates = list(dict.fromkeys([path] if path.is_absolute() else [base / path, cwd / path]))
     for candidate in candidates:
+        if link_loop(candidate) is not None:
+            raise ConfigError(f"{where}: driver '{ref}': {no_such(candidate, 'model')}")
         if candidate.exists() or candidate.with_suffix(".safetensors").exists():
             return candidate.resolve()
     looked = ", ".join(str(c) for c in candidates)
@@ -246,7 +249,11 @@ def load_campaign(path: Path) -> list[RunSpec]:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ConfigError(f"{path}: no such campaign file") from None
+        raise ConfigError(no_such(path, "campaign file")) from None
+    except OSError as error:  # a symbolic link loop, an unreadable file
+        if link_loop(path) is not None:
+            raise ConfigError(no_such(path, "campaign file")) from None
+        raise ConfigError(f"{path}: cannot read the campaign file ({error.strerror})") from None
     except IsADirectoryError:
         raise ConfigError(f"{path}: is a folder, expected a campaign TOML file") from None
     except UnicodeDecodeError as error:

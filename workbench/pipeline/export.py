@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.errors import ModelError, UsageError
+from workbench.errors import ModelError, UsageError, no_such
 from workbench.io.atomic import guard_overwrite, prepare_target, sha256_file
 from workbench.progress import progress_bar
 
@@ -39,7 +39,7 @@ def export_onnx(
 
     source = resolve_model(model)
     if not source.exists() and not source.with_suffix(".safetensors").exists():
-        raise ModelError(f"{source}: no such DAVE-2 checkpoint or ensemble folder")
+        raise ModelError(no_such(source, "DAVE-2 checkpoint or ensemble folder"))
     members = ensemble_members(source)
     target = Path(out_dir)
     prepare_target(target, folder=True)

@@ -16,7 +16,7 @@ import numpy as np
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import LogFormatError, UsageError
+from workbench.errors import LogFormatError, UsageError, link_loop, no_such
 from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
 from workbench.evaluation.stats import compare_methods
@@ -163,6 +163,8 @@ def _check_folders(data_dir: Path, out_dir: Path) -> None:
     """The package must be a folder, and the results must go outside it (inputs are never
     modified: ``--out`` inside it would mix our tables into the published ones)."""
     if not data_dir.is_dir():
+        if link_loop(data_dir) is not None:
+            raise LogFormatError(no_such(data_dir, "replication-package folder"))
         what = "is a file" if data_dir.exists() else "no such folder"
         raise LogFormatError(f"{data_dir}: {what}; expected a replication-package folder")
     if out_dir.resolve().is_relative_to(data_dir.resolve()):

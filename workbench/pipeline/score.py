@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import UsageError, WorkbenchError
+from workbench.errors import (
+    LogFormatError,
+    OutputError,
+    UsageError,
+    WorkbenchError,
+    link_loop,
+    no_such,
+)
 from workbench.io import channels
 from workbench.io.atomic import locked, sha256_file
 from workbench.io.derived import ScoreChannel, read_scorer_records, write_derived_log
@@ -218,6 +225,11 @@ def _plan(
 ) -> _Plan:
     from workbench.io.mcap_log import LogReader
 
+    # resolve() of a path through a symbolic link loop raises a bare RuntimeError
+    if link_loop(source) is not None:
+        raise LogFormatError(no_such(source))
+    if link_loop(output_path(source, options)) is not None:
+        raise OutputError(no_such(output_path(source, options), "file to write"))
     source = source.resolve()
     output = output_path(source, options).resolve()
     if output == source:

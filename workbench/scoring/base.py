@@ -238,10 +238,12 @@ def model_file(
     :func:`workbench.resources.resolve_model`); a missing one is a
     :class:`~workbench.errors.ModelError` that says which command makes it (``how``), or
     ``hint`` when given."""
-    from workbench.errors import ModelError
+    from workbench.errors import ModelError, link_loop, no_such
     from workbench.resources import resolve_model
 
     resolved = resolve_model(path, root)
+    if link_loop(resolved) is not None:
+        raise ModelError(no_such(resolved, what))
     if not resolved.exists() and not resolved.with_suffix(".safetensors").exists():
         advice = hint or f"make it with `{how}` or pass model=PATH"
         raise ModelError(f"{resolved}: no {what} there; {advice}")
