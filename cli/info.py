@@ -43,6 +43,7 @@ def _print_summary(summary) -> None:  # noqa: ANN001 - a workbench.pipeline.info
     if summary.source is not None:
         sha = str(summary.source.get("sha256", ""))[:12]
         console.print(f"  source {summary.source.get('path')}  (sha256 {sha}...)")
+        _print_source_check(summary.source_check)
     details = (
         f"  benchmark {sim['benchmark']}  role {sim['role']}  origin {sim['origin']}  "
         f"track {sim['track'] or '-'}  condition {sim['condition'] or '-'}  "
@@ -74,6 +75,20 @@ def _print_summary(summary) -> None:  # noqa: ANN001 - a workbench.pipeline.info
             f"  scorer [magenta]{plain(label)}[/]: {plain(record.get('scorer'))} {plain(config)}",
             markup=True,
         )
+
+
+def _print_source_check(check: dict | None) -> None:
+    """A sidecar whose source log is gone or changed: its scores describe frames no longer there."""
+    if check is None or check["state"] == "same":
+        return
+    if check["state"] == "missing":
+        problem = "the source log is not there any more (moved or deleted)"
+    else:
+        problem = (
+            f"the source log has changed since it was scored (sha256 now {check['sha256'][:12]}"
+            "...): these scores describe the frames of the file it was"
+        )
+    console.print(f"  warning: {problem}; score the source log again")
 
 
 def show_installation(as_json: bool) -> None:

@@ -154,6 +154,35 @@ def test_info_describes_a_sidecar_and_its_source(specs, tiny_log, tmp_path):
     assert summary["failures"] is None and set(summary["scorers"]) == {"de3"}
 
 
+def test_info_on_a_sidecar_notices_that_its_source_changed_or_went(specs, tiny_log, tmp_path):
+    """N31: a sidecar's scores describe the frames of the file it was scored from."""
+    import json
+
+    [sidecar] = score_logs(
+        [tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "o", scores_only=True)
+    )
+
+    def info():
+        shown = CliRunner().invoke(app, ["info", str(sidecar.output)])
+        as_json = CliRunner().invoke(app, ["info", "--json", str(sidecar.output)])
+        assert shown.exit_code == 0 and as_json.exit_code == 0, shown.output
+        return " ".join(shown.output.split()), json.loads(as_json.output)[0]["source_check"]
+
+    text, check = info()
+    assert "warning" not in text and check == {"state": "same", "sha256": sha256_file(tiny_log)}
+    write_log(tiny_log, make_simulation(n_frames=10, image_shape=(40, 80), name="sim", seed=5))
+    text, check = info()
+    assert check == {"state": "changed", "sha256": sha256_file(tiny_log)}
+    assert "warning: the source log has changed since it was scored" in text
+    assert (
+        f"sha256 now {sha256_file(tiny_log)[:12]}" in text and "score the source log again" in text
+    )
+    tiny_log.unlink()
+    text, check = info()
+    assert check == {"state": "missing", "sha256": None}
+    assert "warning: the source log is not there any more" in text
+
+
 def test_thirdeye_attention_maps_as_an_image_channel(models, tiny_log, tmp_path):
     spec = parse_scorer_spec(f"thirdeye:model={models['member']},smooth_samples=2,maps=1,label=te")
     [result] = score_logs([tiny_log], [spec], ScoreOptions(out_dir=tmp_path / "out"))

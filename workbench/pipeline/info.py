@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from workbench.evaluation.events import onset_frames
-from workbench.io import channels
+from workbench.io import channels, sha256_file
 from workbench.io.frame_table import measured_fps, read_frame_table
 from workbench.io.mcap_log import LogReader
 from workbench.io.metadata import scorer_records
@@ -49,6 +49,8 @@ class LogSummary:
     other_metadata: dict[str, Any] = field(default_factory=dict)
     kind: str = SIMULATION_LOG  # or DERIVED_LOG, SIDECAR
     source: dict[str, Any] | None = None  # the ``source`` record (path, sha256) of score outputs
+    # a sidecar's source as it is now: {"state": "same" | "changed" | "missing", "sha256": ...}
+    source_check: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -122,4 +124,17 @@ def _sidecar_info(path: Path, log: LogReader) -> LogSummary:
         other_metadata=_other_metadata(metadata),
         kind=SIDECAR,
         source=metadata[channels.SOURCE_METADATA],
+        source_check=check_source(metadata[channels.SOURCE_METADATA]),
     )
+
+
+def check_source(record: dict[str, Any]) -> dict[str, Any]:
+    """Whether the log a sidecar scores is still the file it was scored from: a sidecar holds
+    only scores, by frame, so once its source changes (re-recorded, re-ingested, replaced) they
+    describe other frames; a derived log is not checked, it carries its source's frames."""
+    path = Path(str(record.get("path", "")))
+    try:
+        now = sha256_file(path)
+    except OSError:
+        return {"state": "missing", "sha256": None}
+    return {"state": "same" if now == record.get("sha256") else "changed", "sha256": now}
