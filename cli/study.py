@@ -29,6 +29,8 @@ study_app = typer.Typer(
 def _print_totals(study, out) -> None:  # noqa: ANN001
     from rich.table import Table
 
+    from workbench.report.sections import seconds_text
+
     table = Table(
         "role", "runs", "failures without", "failures with", "prevented", "caused",
         "interventions", "engaged s", "km", "stranded", "latency p50 ms", "p99 ms", "frame ms",
@@ -48,9 +50,9 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
         f"{s['mode']}{' (' + s['fallback'] + ')' if s['fallback'] else ''}: prevented "
         f"{s['prevented']} of {s['failures_without']} failures, caused {s['caused']}; "
         f"{s['nominal_interventions']} interventions over {s['nominal_km']:.2f} nominal km; "
-        f"lead time p50 {lead['p50']} s ({lead['unwarned']} unwarned); false-alarm rate "
-        f"{rate} on {s['held_out_nominal_windows']} held-out nominal windows (alpha "
-        f"{s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
+        f"lead time p50 {seconds_text(lead['p50'])} s ({lead['unwarned']} unwarned); "
+        f"false-alarm rate {rate} on {s['held_out_nominal_windows']} held-out nominal windows "
+        f"(alpha {s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
         f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
     )
 

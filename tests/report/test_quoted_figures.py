@@ -128,13 +128,13 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
         "nominal_interventions_per_km": 0.5, "stranded": 0, "autonomy_ratio_anomalous": 0.25,
         "autonomy_ratio_nominal": 0.99, "alpha": 0.001, "held_out_nominal_windows": 100,
         "nominal_false_alarm_rate": 0.01,
-        "lead_time_s": {"p10": 1.0, "p50": 2.0, "p90": 3.0, "unwarned": 0},
-        "time_to_safe_s": {"p50": 1.0, "max": 2.0},
+        "lead_time_s": {"p10": 1.0, "p50": 2.05, "p90": 3.0, "unwarned": 0},
+        "time_to_safe_s": {"p50": 1.025, "max": 2.0},
     }  # fmt: skip
     study_json.write_text(json.dumps({"summary": summary, "runs": []}))
     assert script.failsafe_json_figures(study_json) == [
         "| handover expert | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 2.00 | 1 (0.50) | 0.25 | 0.99"
-        " | 0 | 1.0/2.0/3.0 (0) | 1.0/2.0 | 0.0100 (100) vs 0.001 |"
+        " | 0 | 1.00/2.05/3.00 (0) | 1.03/2.00 | 0.0100 (100) vs 0.001 |"  # N32: 2.05 was "2.0"
     ]
     text = tmp_path / "text.md"
     text.write_text(

@@ -205,6 +205,18 @@ def _f(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def seconds_text(value: float | None) -> str:
+    """Seconds of a lead time or a time to safe, to 0.01 s: a frame period (0.05 s at 20 fps)
+    must show, and a value is rounded as written, half up (2.05 is "2.05", 1.025 is "1.03"),
+    not as its binary float (1.02499...)."""
+    import decimal
+
+    if value is None:
+        return "-"
+    exact = decimal.Decimal(repr(float(value)))
+    return str(exact.quantize(decimal.Decimal("0.01"), rounding=decimal.ROUND_HALF_UP))
+
+
 FAILSAFE_KEYS = (
     "mode", "calibration_method", "confidence", "failures_without", "failures_with",
     "prevented", "prevented_fraction", "caused", "nominal_km", "nominal_interventions",
@@ -247,8 +259,8 @@ def failsafe_cells(summary: dict[str, Any]) -> list[str]:
         _f(s["autonomy_ratio_anomalous"]),
         _f(s["autonomy_ratio_nominal"]),
         str(s["stranded"]),
-        f"{_f(lead['p10'], 1)}/{_f(lead['p50'], 1)}/{_f(lead['p90'], 1)} ({lead['unwarned']})",
-        f"{_f(safe['p50'], 1)}/{_f(safe['max'], 1)}",
+        "/".join(seconds_text(lead[q]) for q in ("p10", "p50", "p90")) + f" ({lead['unwarned']})",
+        f"{seconds_text(safe['p50'])}/{seconds_text(safe['max'])}",
         f"{_f(s['nominal_false_alarm_rate'], 4)} ({s['held_out_nominal_windows']}) vs {alpha}",
     ]
 
