@@ -88,3 +88,35 @@ def test_zero_byte_log_says_empty_file(tmp_path):
 def test_an_undamaged_log_reads_as_before(tmp_path):
     path = write_log(tmp_path / "ok.mcap", make_simulation(n_frames=30))
     assert read_frame_table(path).n_frames == 30
+
+
+INTERNALS = ("opcode", "RecordLengthLimitExceeded", "EndOfFile", "Errno", "exceeds limit")
+
+
+@pytest.mark.parametrize("keep", ["half", "all but 10", "all but 100", 30, 9])
+def test_a_truncated_log_says_so_without_the_mcap_records_internals(tmp_path, keep):
+    """N32 (issue #33): a cut log printed "RecordLengthLimitExceeded: unknown (opcode 0) record
+    has length 7198... that exceeds limit" or "EndOfFile: "."""
+    data = write_log(tmp_path / "whole.mcap", make_simulation(n_frames=40)).read_bytes()
+    size = {"half": len(data) // 2, "all but 10": len(data) - 10, "all but 100": len(data) - 100}
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: size.get(keep, keep)])
+    result = runner.invoke(app, ["info", str(cut)])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 1, result.output
+    assert f"{cut}: truncated MCAP log: its {cut.stat().st_size} bytes end without" in said
+    assert "mcap recover" in said and not any(word in said for word in INTERNALS)
+
+
+def test_a_damaged_summary_behind_an_intact_footer_is_named_without_internals(tmp_path):
+    log = write_log(tmp_path / "log.mcap", make_simulation(n_frames=40))
+    data = bytearray(log.read_bytes())
+    # the footer record (opcode, length, summary start, ...) sits before the closing magic
+    footer = len(data) - 8 - (1 + 8 + 8 + 8 + 4)
+    data[footer + 9 : footer + 17] = (len(data) - 40).to_bytes(8, "little")  # summary start
+    log.write_bytes(bytes(data))
+    with pytest.raises(LogFormatError) as caught:
+        read_frame_table(log)
+    message = str(caught.value)
+    assert f"{log}: corrupt MCAP log" in message and "summary section cannot be read" in message
+    assert not any(word in message for word in INTERNALS)

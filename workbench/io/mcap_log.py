@@ -16,7 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from workbench.errors import LogFormatError, MissingChannelError, SchemaError, no_such
+from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
 from workbench.io.atomic import atomic_output, write_failure
 from workbench.io.images import CameraBatch, compressed_image, image_descriptor
@@ -259,43 +259,11 @@ class LogReader:
     a :class:`LogFormatError`."""
 
     def __init__(self, path: str | Path) -> None:
-        from mcap.exceptions import McapError
-        from mcap.reader import make_reader
+        from workbench.io.log_checks import open_log
 
         self.path = Path(path)
-        if not self.path.exists():
-            raise LogFormatError(no_such(self.path))
-        if self.path.is_dir():
-            raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
-        try:
-            self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
-        except OSError as error:
-            raise LogFormatError(f"{self.path}: cannot read ({error.strerror})") from None
-        try:
-            head = self._stream.read(8)
-            if not head:
-                raise LogFormatError(f"{self.path}: empty file (0 bytes), expected an MCAP log")
-            if head != b"\x89MCAP0\r\n":
-                raise LogFormatError(f"{self.path}: not an MCAP file (bad magic {head!r})")
-            self._stream.seek(0)
-            # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
-            self._reader = make_reader(self._stream, validate_crcs=True)
-            self._summary = self._reader.get_summary()
-        except LogFormatError:
-            self._stream.close()
-            raise
-        except (McapError, EOFError, ValueError, OSError, KeyError) as error:
-            self._stream.close()
-            raise LogFormatError(
-                f"{self.path}: truncated or corrupt MCAP ({type(error).__name__}: {error}); "
-                "re-record it, or recover the messages before the cut with `mcap recover`"
-            ) from None
-        if self._summary is None:
-            self._stream.close()
-            raise LogFormatError(
-                f"{self.path}: MCAP without a summary section (truncated or written without "
-                "indexes); expected a finished log"
-            )
+        # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
+        self._stream, self._reader, self._summary = open_log(self.path)
 
     def close(self) -> None:
         self._stream.close()
