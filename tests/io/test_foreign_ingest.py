@@ -44,6 +44,25 @@ def _strictly_increasing(table) -> bool:
 # -- Donkey Car tub ------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize(
+    ("kind", "fixture", "image"),
+    [
+        ("donkey", "donkey-tub", "images/1_cam_image_array_.jpg"),
+        ("udacity-gym", "udacity-gym", "image/image_00000001734000000000.jpg"),
+    ],
+)
+def test_a_folder_named_like_an_image_is_named_a_folder(tmp_path, kind, fixture, image):
+    """N32 (issue #33): it read "image ... not found"."""
+    copy = tmp_path / fixture
+    shutil.copytree(FIXTURES / fixture, copy)
+    (copy / image).unlink()
+    (copy / image).mkdir()
+    result = _ingest(kind, copy, "--out", tmp_path / "o", "--split-sessions")
+    assert result.exit_code == 1, result.output
+    assert f"{copy / image} is a folder, expected an image file" in _said(result)
+    assert "not found" not in _said(result)
+
+
 def test_donkey_two_sessions_need_the_flag(tmp_path):
     result = _ingest("donkey", FIXTURES / "donkey-tub", "--out", tmp_path / "t.mcap")
     assert result.exit_code == 1

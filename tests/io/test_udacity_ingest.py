@@ -210,7 +210,7 @@ def test_image_checks_accept_jpeg_and_png_and_name_what_is_wrong():
     import cv2
     import numpy as np
 
-    from workbench.io.udacity import check_image_bytes, image_format
+    from workbench.io.images import check_image_bytes, image_format
 
     jpeg = make_jpeg(1)
     png = cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))[1].tobytes()

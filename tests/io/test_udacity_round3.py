@@ -64,3 +64,16 @@ def test_a_bad_image_in_a_later_session_is_found_before_any_log_is_written(tmp_p
     assert result.exit_code == 1, result.output
     assert "line 11" in result.output and "not a JPEG or PNG image" in result.output
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_folder_named_like_an_image_is_named_a_folder_not_missing(tmp_path):
+    """N32: a folder IMG/NAME.jpg (an unpacked archive, a mistaken copy) read "not found"."""
+    run = write_udacity_log(tmp_path / "run", "original", 6)
+    name = image_name(3, "timestamped")
+    (run / "IMG" / name).unlink()
+    (run / "IMG" / name).mkdir()
+    result = _ingest(run, "--out", tmp_path / "r.mcap")
+    said = " ".join(result.output.split())
+    assert result.exit_code == 1, result.output
+    assert f"image '{name}': {run / 'IMG' / name} is a folder, expected an image file" in said
+    assert "not found" not in said

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import LogFormatError
+from workbench.io.images import missing_image
 from workbench.io.recording import RecordedFrame, Recording, finite
 
 MANIFEST = "manifest.json"
@@ -109,7 +110,7 @@ def _frame(record: Any, where: str, camera: str, images: Path) -> RecordedFrame:
     name = str(record[camera])
     image = images / name
     if not image.is_file():
-        raise LogFormatError(f"{where}: image '{name}' not found in {images}")
+        raise LogFormatError(missing_image(where, name, images))
     return RecordedFrame(
         where=f"{where} (record {record['_index']})",
         t_ns=int(record["_timestamp_ms"]) * 1_000_000,

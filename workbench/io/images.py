@@ -1,4 +1,5 @@
-"""Camera images of a log: the protobuf schema of the image channel and decoded frame batches.
+"""Camera images of a log: the protobuf schema of the image channel, decoded frame batches,
+and the cheap checks of image files (format, size, completeness) that ingest makes.
 
 :mod:`workbench.io.mcap_log` writes and reads the channel; this module knows the message type
 (foxglove ``CompressedImage``) and turns its JPEG bytes into RGB arrays.
@@ -8,11 +9,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from workbench.errors import LogFormatError
+from workbench.errors import LogFormatError, link_loop, no_such
 
 
 def image_descriptor() -> tuple[type, bytes]:
@@ -124,3 +126,56 @@ def decode_jpeg(data: bytes, where: str) -> np.ndarray:
             f"{where}: corrupt or empty image ({len(data)} bytes), expected a JPEG"
         )
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def image_format(data: bytes) -> str:
+    """``png`` or ``jpeg`` from the magic bytes (of an image :func:`check_image_bytes` passed)."""
+    return "png" if data[:4] == b"\x89PNG" else "jpeg"
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None when
+    the header cannot be found (the decoder will then say what is wrong)."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte before a marker
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length field
+            i += 2
+            continue
+        # SOF0..SOF15 carry the size; C4 (DHT), C8 (JPG) and CC (DAC) share the range
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            height = int.from_bytes(data[i + 5 : i + 7], "big")
+            return int.from_bytes(data[i + 7 : i + 9], "big"), height
+        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+    return None
+
+
+def check_image_bytes(data: bytes, where: str) -> None:
+    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
+    if data[:3] == b"\xff\xd8\xff":
+        if b"\xff\xd9" not in data[-64:]:
+            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
+        return
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return
+    kind = "empty file" if not data else f"starts with {data[:4]!r}"
+    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")
+
+
+def missing_image(where: str, name: str, folder: Path, *elsewhere: Path) -> str:
+    """The error message for an image ``name`` that a recording lists but that is no file in
+    ``folder`` (nor at ``elsewhere``): a folder of that name, or a link loop, is named as what
+    it is, since "not found" would send the user looking for a file that is there."""
+    for path in (folder / name, *elsewhere):
+        if path.is_dir():
+            return f"{where}: image '{name}': {path} is a folder, expected an image file"
+        if link_loop(path) is not None:
+            return f"{where}: image '{name}': {no_such(path, 'image file')}"
+    return f"{where}: image '{name}' not found in {folder}"

@@ -14,7 +14,7 @@ from typing import Any
 
 from workbench.errors import LogFormatError
 from workbench.io import channels
-from workbench.io.udacity import check_image_bytes, image_size
+from workbench.io.images import check_image_bytes, image_size
 
 SCALAR_TOPICS = {
     "steering": channels.STEERING,

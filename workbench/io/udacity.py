@@ -30,6 +30,7 @@ from pathlib import Path
 
 from workbench.errors import LogFormatError, UsageError, no_such
 from workbench.io import channels
+from workbench.io.images import check_image_bytes, image_size, missing_image
 
 ORIGINAL = ("center", "left", "right", "steering", "throttle", "brake", "speed")
 ICSE20 = (
@@ -283,8 +284,8 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
         if image is None:
             if not skip_missing_images:
                 raise LogFormatError(
-                    f"{where}: image '{name}' not found in {folder / 'IMG'} "
-                    "(use --skip-missing-images to ingest the frames that exist)"
+                    missing_image(where, name, folder / "IMG", folder / name)
+                    + " (use --skip-missing-images to ingest the frames that exist)"
                 )
             log.skipped_images.append(name)
             log.skipped_lines.append(line)
@@ -458,35 +459,6 @@ def read_image(log: UdacityLog, row: UdacityRow) -> bytes:
     return data
 
 
-def image_format(data: bytes) -> str:
-    """``png`` or ``jpeg`` from the magic bytes (of an image :func:`check_image_bytes` passed)."""
-    return "png" if data[:4] == b"\x89PNG" else "jpeg"
-
-
-def image_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None when
-    the header cannot be found (the decoder will then say what is wrong)."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    i = 2
-    while i + 9 < len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker == 0xFF:  # fill byte before a marker
-            i += 1
-            continue
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length field
-            i += 2
-            continue
-        # SOF0..SOF15 carry the size; C4 (DHT), C8 (JPG) and CC (DAC) share the range
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            height = int.from_bytes(data[i + 5 : i + 7], "big")
-            return int.from_bytes(data[i + 7 : i + 9], "big"), height
-        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
-    return None
-
-
 class FrameSizeCheck:
     """Every frame of a log must have the size of the first: a smaller image in a recording
     (a stray thumbnail) would otherwise fail much later, in ``score``, naming no frame."""
@@ -511,15 +483,3 @@ class FrameSizeCheck:
                 f"{self.size[0]}x{self.size[1]} (line {self.first.line}, "
                 f"{self.first.image_name}); every frame of a log must have the same size"
             )
-
-
-def check_image_bytes(data: bytes, where: str) -> None:
-    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
-    if data[:3] == b"\xff\xd8\xff":
-        if b"\xff\xd9" not in data[-64:]:
-            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
-        return
-    if data[:8] == b"\x89PNG\r\n\x1a\n":
-        return
-    kind = "empty file" if not data else f"starts with {data[:4]!r}"
-    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import LogFormatError
+from workbench.io.images import missing_image
 from workbench.io.recording import RecordedFrame, Recording, finite
 from workbench.io.udacity import session_starts
 
@@ -89,7 +90,7 @@ def _frame(row: dict[str, str], line: int, csv_path: Path, images: Path) -> Reco
     name = row["image_filename"].strip()
     image = images / name
     if not image.is_file():
-        raise LogFormatError(f"{where}: image '{name}' not found in {images}")
+        raise LogFormatError(missing_image(where, name, images))
     return RecordedFrame(
         where=where,
         t_ns=millis * 1_000_000,

@@ -20,6 +20,7 @@ from workbench.errors import ConfigError, UsageError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
+from workbench.io.images import image_format
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo, default_role
@@ -151,7 +152,7 @@ def _write(plan: _Planned, quiet: bool) -> IngestResult:
         for row, t in zip(log.rows, plan.t_ns, strict=True):
             image = udacity.read_image(log, row)
             check_size(row, image)
-            writer.image(channels.CAMERA, t, image, fmt=udacity.image_format(image))
+            writer.image(channels.CAMERA, t, image, fmt=image_format(image))
             values = row.values  # a frame's scalar channels in one call
             writer.scalars(t, {topic: values[key] for key, topic in scalar_topics if key in values})
             if row.crashed is not None:

@@ -22,6 +22,7 @@ from workbench.errors import ConfigError, LogFormatError, UsageError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
+from workbench.io.images import image_format
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo, default_role
@@ -32,7 +33,7 @@ from workbench.io.recording import (
     Recording,
     check_increasing,
 )
-from workbench.io.udacity import DEFAULT_SESSION_GAP_S, image_format
+from workbench.io.udacity import DEFAULT_SESSION_GAP_S
 from workbench.progress import progress_bar
 
 if TYPE_CHECKING:
