@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import ast
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,12 +33,34 @@ RESULTS_DIR = Path("results")
 FAILURES_FILE = "failures.csv"
 SCORE_CSV_COLUMN = "0"
 
-# The calibration groups of the paper (README of shared/icst2024).
+# The calibration groups of the paper (README of shared/icst2024) and of the package's 35 fps
+# run: its evaluate_models_v2.py / evaluate_models_dynamic_fps.py calibrate condition "icse20"
+# on icse20/DAVE2-Track1-Normal and every other on gauss-journal-track1-nominal.
 CALIBRATION: dict[str, tuple[str, ...]] = {
     "icse20": ("icse20/DAVE2-Track1-Normal",),
     "ood": ("gauss-journal-track1-nominal",),
     "mutants": ("gauss-journal-track1-nominal",),
 }
+# The package's 15 fps run (results/15_fps): evaluate_models.py evaluates every simulation with
+# condition "icse20" against DAVE2-Track1-Normal, and the compute_fp_and_tn / compute_tp_and_fn
+# it imports (scripts/evaluate_failure_prediction_heatmaps_scores.py) fix 15 fps for that
+# condition; its tables hold one threshold per model and level for all three benchmarks.
+CALIBRATION_15_FPS: dict[str, tuple[str, ...]] = {
+    benchmark: ("icse20/DAVE2-Track1-Normal",) for benchmark in CALIBRATION
+}
+# fixed frame rate of a published run of the package -> its calibration groups
+PACKAGE_CALIBRATION: dict[int, dict[str, tuple[str, ...]]] = {
+    35: CALIBRATION,
+    15: CALIBRATION_15_FPS,
+}
+
+
+def calibration_for(fps: float) -> dict[str, tuple[str, ...]]:
+    """The calibration groups of the package's run at ``fps`` (:data:`PACKAGE_CALIBRATION`);
+    the paper's (:data:`CALIBRATION`) at a rate the package published nothing for."""
+    return PACKAGE_CALIBRATION.get(int(fps), CALIBRATION) if fps == int(fps) else CALIBRATION
+
+
 NOMINAL_SIMULATIONS = ("icse20/DAVE2-Track1-Normal", "gauss-journal-track1-nominal")
 
 
@@ -96,6 +118,25 @@ def _parse_id_list(text: str | None, where: str) -> list[int]:
 
 def _simulation_name(text: str) -> str:
     return text.replace("\\", "/").strip("/")
+
+
+def qualified_names(names: Iterable[str], known: Iterable[str]) -> dict[str, str]:
+    """Bare published name -> the simulation of ``known`` it stands for.
+
+    The package's 15 fps tables of the uncertainty models name a simulation without its
+    benchmark folder (``DAVE2-Track1-DayNight``, ``xai-track1-fog-10``) where its other tables
+    write ``icse20\\DAVE2-Track1-DayNight``; a bare name stands for the one simulation of
+    ``known`` whose last path part it is. Names with a folder, and bare names that match no
+    simulation or several, are left out (kept as they are).
+    """
+    by_stem: dict[str, list[str]] = {}
+    for name in set(known):
+        by_stem.setdefault(name.rsplit("/", 1)[-1], []).append(name)
+    return {
+        name: by_stem[name][0]
+        for name in set(names)
+        if "/" not in name and len(by_stem.get(name, ())) == 1 and by_stem[name][0] != name
+    }
 
 
 def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, list[int]]:
@@ -180,6 +221,32 @@ def read_scores(path: str | Path) -> np.ndarray:
     return scores
 
 
+def read_scores_many(paths: list[str]) -> list[np.ndarray]:
+    """:func:`read_scores` of each path, the files read in one polars scan (one plan for all,
+    not one per file); file by file, so that an error names its file, when that scan fails."""
+    if not paths:
+        return []
+    try:
+        table = (
+            pl.scan_csv(
+                paths,
+                schema_overrides={SCORE_CSV_COLUMN: pl.Float64},
+                include_file_paths="__path",
+            )
+            .select(SCORE_CSV_COLUMN, "__path")
+            .collect()
+        )
+    except Exception:  # noqa: BLE001 - any failure is named by the file-by-file reading
+        return [read_scores(path) for path in paths]
+    sizes = dict(table.group_by("__path").len().iter_rows())
+    values = table[SCORE_CSV_COLUMN].to_numpy()
+    ends = np.cumsum([sizes.get(str(path), 0) for path in paths])
+    # a path polars names differently, or a NaN or missing score: file by file, which names it
+    if ends[-1] != values.size or np.isnan(values).any():
+        return [read_scores(path) for path in paths]
+    return np.split(values, ends[:-1])
+
+
 # simulation name, number of frames -> its off-track series, (n,) bool
 OffTrackOf = Callable[[str, int], np.ndarray]
 
@@ -226,35 +293,50 @@ def frame_table(
         ``score:<label>``.
     """
     off_track = off_track or onsets_only(onsets)
-    parts = []
-    for row in files.iter_rows(named=True):
+    parts, identity, columns = [], [], set()
+    rows = [
+        row
+        for row in files.iter_rows(named=True)
+        if row["simulation"] in nominal or row["simulation"] in onsets
+    ]
+    for row, scores in zip(rows, read_scores_many([r["path"] for r in rows]), strict=True):
         name = row["simulation"]
-        if name not in nominal and name not in onsets:
-            continue
-        scores = read_scores(row["path"])
         n = scores.size
         role = "nominal" if name in nominal else "anomalous"
         try:
             off = off_track(name, n) if role == "anomalous" else np.zeros(n, dtype=bool)
         except LogFormatError as error:
             raise LogFormatError(f"{row['path']}: {error}") from None
-        frame = np.arange(n, dtype=np.int64)
-        parts.append(
-            pl.DataFrame(
-                {
-                    "simulation": pl.Series([name] * n, dtype=pl.String),
-                    "benchmark": pl.Series([row["benchmark"]] * n, dtype=pl.String),
-                    "role": pl.Series([role] * n, dtype=pl.String),
-                    "frame": frame,
-                    "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
-                    "off_track": off,
-                    f"score:{label or row['method']}": scores,
-                }
-            )
-        )
+        identity.append((name, row["benchmark"], role, n))
+        parts.append((off, scores))
+        columns.add(f"score:{label or row['method']}")
     if not parts:
         return pl.DataFrame()
-    return pl.concat(parts)
+    if len(columns) > 1:
+        raise LogFormatError(
+            f"score files of several methods ({', '.join(sorted(columns))}) for one frame table:"
+            " expected the files of one model"
+        )
+    # one table from the concatenated arrays, not a small polars table per simulation
+    frame = np.concatenate([np.arange(off.size, dtype=np.int64) for off, _ in parts])
+    body = pl.DataFrame(
+        {
+            "frame": frame,
+            "t_ns": np.round(frame * (1e9 / fps)).astype(np.int64),
+            "off_track": np.concatenate([off for off, _ in parts]),
+            columns.pop(): np.concatenate([scores for _, scores in parts]),
+        }
+    )
+    # the constant columns repeated once for every simulation (polars, not Python lists)
+    names = pl.DataFrame(
+        identity,
+        schema={"simulation": pl.String, "benchmark": pl.String, "role": pl.String, "n": pl.Int64},
+        orient="row",
+    ).filter(pl.col("n") > 0)
+    repeated = names.select(
+        pl.col(c).repeat_by("n").explode() for c in ("simulation", "benchmark", "role")
+    )
+    return pl.concat([repeated, body], how="horizontal")
 
 
 @dataclass
@@ -264,7 +346,7 @@ class ModelFrames:
     Attributes:
         model: the model (score CSV stem).
         frames: its long frame table (:func:`frame_table`); None when nothing is evaluable.
-        calibration: the groups of :data:`CALIBRATION` whose nominal run the model has, for
+        calibration: the calibration groups whose nominal run the model has, for
             the benchmarks it has failure onsets of.
         notes: why the model is skipped (``frames`` None), or which benchmarks are left out.
     """
@@ -282,20 +364,23 @@ def model_frames(
     *,
     fps: float,
     off_track: OffTrackOf | None = None,
+    calibration: dict[str, tuple[str, ...]] | None = None,
 ) -> ModelFrames:
     """The frame table of one model, restricted to the benchmarks it can be calibrated for.
 
-    Each benchmark needs its calibration run (:data:`CALIBRATION`): a benchmark whose nominal
+    Each benchmark needs its calibration run (``calibration``, default
+    :func:`calibration_for` ``fps``): a benchmark whose nominal
     run the model lacks is left out (and said so in ``notes``); a model without any, without a
     readable CSV (a full clone holds CSVs of other shapes) or without an anomalous simulation
     with known onsets is skipped, with the reason in ``notes``.
     """
+    calibration = calibration or calibration_for(fps)
     mine = files.filter(pl.col("model") == model)
     present = set(mine["simulation"].to_list())
     evaluable = {
         b for b, name in zip(mine["benchmark"], mine["simulation"], strict=True) if name in onsets
     }
-    usable = {b: sims for b, sims in CALIBRATION.items() if set(sims) <= present and b in evaluable}
+    usable = {b: sims for b, sims in calibration.items() if set(sims) <= present and b in evaluable}
     if not usable:
         nominal = ", ".join(NOMINAL_SIMULATIONS)
         return ModelFrames(model, None, notes=[f"{model}: no nominal run ({nominal})"])
@@ -311,7 +396,7 @@ def model_frames(
         return ModelFrames(
             model, None, notes=[f"{model}: no anomalous simulation with known failure onsets"]
         )
-    lacking = sorted((set(CALIBRATION) & evaluable) - set(usable))
+    lacking = sorted((set(calibration) & evaluable) - set(usable))
     notes = [f"{model}: benchmark(s) {', '.join(lacking)} left out (no calibration run)"]
     return ModelFrames(model, frames, usable, notes if lacking else [])
 
@@ -353,6 +438,60 @@ def _published_row(r: dict, model: str, confidence: float, where: str) -> dict:
         raise LogFormatError(f"{where}: expected numbers in the count columns ({error})") from None
 
 
+PUBLISHED_SCHEMA = {
+    "model": pl.String,
+    "simulation": pl.String,
+    "confidence": pl.Float64,
+    "ttf": pl.Float64,
+    "threshold": pl.Float64,
+    "failures": pl.Int64,
+    "detected": pl.Int64,
+    "undetected": pl.Int64,
+    "undetectable": pl.Int64,
+    "failure_ids": pl.List(pl.Int64),
+    "detected_ids": pl.List(pl.Int64),
+    "undetected_ids": pl.List(pl.Int64),
+    "undetectable_ids": pl.List(pl.Int64),
+}
+_ID_COLUMNS = {
+    "FailureIDs": "failure_ids",
+    "detected_failure_ids": "detected_ids",
+    "undetected_failure_ids": "undetected_ids",
+    "undetectable_failure_ids": "undetectable_ids",
+}
+
+
+def _typed_rows(table: pl.DataFrame, model: str, confidence: float) -> pl.DataFrame | None:
+    """The rows of one published table as :func:`_published_row` types them, in one pass
+    (lists decoded as JSON); None when a cell does not read that way (a bare number for a
+    list, a word for a count)."""
+
+    def id_list(column: str) -> pl.Expr:
+        text = pl.col(column).str.strip_chars()
+        empty = text.is_null() | (text == "")
+        return pl.when(empty).then(pl.lit("[]")).otherwise(text).str.json_decode(pl.List(pl.Int64))
+
+    try:
+        typed = table.select(
+            pl.lit(model).alias("model"),
+            pl.col("simulation_name")
+            .str.replace_all("\\", "/", literal=True)
+            .str.strip_chars("/")
+            .alias("simulation"),
+            pl.lit(confidence).alias("confidence"),
+            pl.col("ttm").cast(pl.Float64).alias("ttf"),
+            pl.col("threshold").cast(pl.Float64),
+            *[
+                pl.col(c).cast(pl.Int64)
+                for c in ("failures", "detected", "undetected", "undetectable")
+            ],
+            *[id_list(column).alias(name) for column, name in _ID_COLUMNS.items()],
+        )
+    except pl.exceptions.PolarsError:
+        return None
+    return typed.cast(PUBLISHED_SCHEMA)
+
+
 def published_folder(path: str | Path, fps: int = 35) -> Path:
     """The folder of published results of a replication-package folder (its
     ``results/<fps>_fps``), or ``path`` itself when it holds no such folder (a folder of
@@ -375,7 +514,7 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
         the folder is absent.
     """
     root = Path(folder)
-    rows = []
+    parts = []
     for path in sorted(root.glob("t*/*.csv")):
         match = re.fullmatch(r"t(\d+)", path.parent.name)
         if not match:
@@ -393,22 +532,13 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
                 f"{path}: expected the published columns {', '.join(_PUBLISHED_COLUMNS)};"
                 f" missing {', '.join(missing)}"
             )
-        for i, r in enumerate(table.iter_rows(named=True)):
-            where = f"{path}: row {i + 2}"
-            rows.append(_published_row(r, path.stem, confidence, where))
-    schema = {
-        "model": pl.String,
-        "simulation": pl.String,
-        "confidence": pl.Float64,
-        "ttf": pl.Float64,
-        "threshold": pl.Float64,
-        "failures": pl.Int64,
-        "detected": pl.Int64,
-        "undetected": pl.Int64,
-        "undetectable": pl.Int64,
-        "failure_ids": pl.List(pl.Int64),
-        "detected_ids": pl.List(pl.Int64),
-        "undetected_ids": pl.List(pl.Int64),
-        "undetectable_ids": pl.List(pl.Int64),
-    }
-    return pl.DataFrame(rows, schema=schema)
+        typed = _typed_rows(table, path.stem, confidence)
+        if typed is None:
+            # a cell the one-pass typing cannot read: row by row, naming the row if it is bad
+            rows = [
+                _published_row(r, path.stem, confidence, f"{path}: row {i + 2}")
+                for i, r in enumerate(table.iter_rows(named=True))
+            ]
+            typed = pl.DataFrame(rows, schema=PUBLISHED_SCHEMA)
+        parts.append(typed)
+    return pl.concat(parts) if parts else pl.DataFrame(schema=PUBLISHED_SCHEMA)
