@@ -250,12 +250,12 @@ def load_campaign(path: Path) -> list[RunSpec]:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(no_such(path, "campaign file")) from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, expected a campaign TOML file") from None
     except OSError as error:  # a symbolic link loop, an unreadable file
         if link_loop(path) is not None:
             raise ConfigError(no_such(path, "campaign file")) from None
         raise ConfigError(f"{path}: cannot read the campaign file ({error.strerror})") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a folder, expected a campaign TOML file") from None
     except UnicodeDecodeError as error:
         raise ConfigError(
             f"{path}: not a UTF-8 text file ({error.reason} at byte "
