@@ -74,9 +74,8 @@ CALIBRATION = typer.Option(
 FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
-def _force_option(hidden: bool = False) -> bool:
-    help_ = "Record again runs that are already recorded."
-    return typer.Option(False, "--force", help=help_, hidden=hidden)
+def _force_option(help_: str = "Record again runs that are already recorded.") -> bool:
+    return typer.Option(False, "--force", help=help_)
 
 
 def _executor_option(hidden: bool = False) -> str:
@@ -144,7 +143,8 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
         report = online.report
         console.print(
             f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
-            f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
+            f"{confidence}), {report.alarms} alarms ({report.alarm_frames} of {report.frames} "
+            "monitored frames in alarm), "
             f"{report.interventions} fail-safe interventions"
             f"{' (stranded: the run ended in a stop)' if report.stranded else ''}; latency p50 "
             f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
@@ -178,7 +178,7 @@ def simulate(
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
     campaign: Path | None = CAMPAIGN_ALIAS,
-    force: bool = _force_option(hidden=True),
+    force: bool = _force_option("Replace an existing --out file."),
     executor: str = _executor_option(hidden=True),
     address: str | None = _address_option(hidden=True),
     monitor: str | None = MONITOR,
@@ -201,6 +201,7 @@ def simulate(
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.monitor import MonitorOptions
+    from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
 
     per_run = {
@@ -237,6 +238,9 @@ def simulate(
     )  # fmt: skip
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
+    options.check_cruise(runs[0].episode.speed)
+    if out is not None:
+        guard_run_output(out, force=force)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)

@@ -154,6 +154,35 @@ def test_info_describes_a_sidecar_and_its_source(specs, tiny_log, tmp_path):
     assert summary["failures"] is None and set(summary["scorers"]) == {"de3"}
 
 
+def test_info_on_a_sidecar_notices_that_its_source_changed_or_went(specs, tiny_log, tmp_path):
+    """N31: a sidecar's scores describe the frames of the file it was scored from."""
+    import json
+
+    [sidecar] = score_logs(
+        [tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=tmp_path / "o", scores_only=True)
+    )
+
+    def info():
+        shown = CliRunner().invoke(app, ["info", str(sidecar.output)])
+        as_json = CliRunner().invoke(app, ["info", "--json", str(sidecar.output)])
+        assert shown.exit_code == 0 and as_json.exit_code == 0, shown.output
+        return " ".join(shown.output.split()), json.loads(as_json.output)[0]["source_check"]
+
+    text, check = info()
+    assert "warning" not in text and check == {"state": "same", "sha256": sha256_file(tiny_log)}
+    write_log(tiny_log, make_simulation(n_frames=10, image_shape=(40, 80), name="sim", seed=5))
+    text, check = info()
+    assert check == {"state": "changed", "sha256": sha256_file(tiny_log)}
+    assert "warning: the source log has changed since it was scored" in text
+    assert (
+        f"sha256 now {sha256_file(tiny_log)[:12]}" in text and "score the source log again" in text
+    )
+    tiny_log.unlink()
+    text, check = info()
+    assert check == {"state": "missing", "sha256": None}
+    assert "warning: the source log is not there any more" in text
+
+
 def test_thirdeye_attention_maps_as_an_image_channel(models, tiny_log, tmp_path):
     spec = parse_scorer_spec(f"thirdeye:model={models['member']},smooth_samples=2,maps=1,label=te")
     [result] = score_logs([tiny_log], [spec], ScoreOptions(out_dir=tmp_path / "out"))
@@ -188,6 +217,43 @@ def test_a_corrupt_jpeg_names_its_frame_and_leaves_no_output(specs, tmp_path):
         )
     out = tmp_path / "out"
     assert not out.exists() or not list(out.iterdir())  # no output, not even a temporary file
+
+
+@pytest.mark.parametrize("batch_size", [64, 1])
+def test_a_frame_of_another_size_is_named_with_its_size_at_any_batch_size(
+    models, tmp_path, batch_size
+):
+    path = tmp_path / "two sizes.mcap"
+    with LogWriter(
+        path, SimulationInfo(name="t", benchmark="b", role="nominal", origin="test")
+    ) as log:
+        for i in range(6):
+            log.camera(i * 50_000_000, make_jpeg(i, 32, 64) if i == 4 else make_jpeg(i, 40, 80))
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        app,
+        ["score", str(path), "--scorer", f"deep_ensemble:model={models['ensemble']}"]
+        + ["--out", str(out), "--batch-size", str(batch_size), "--quiet"],
+    )
+    assert result.exit_code == 1, result.output
+    message = " ".join(result.output.split())
+    assert "frame 4: image is 64x32 pixels, but frame 0 is 80x40" in message
+    assert "ValueError" not in result.output
+    assert not out.exists() or not list(out.iterdir())
+
+
+def test_a_link_loop_as_input_or_output_folder_is_named(specs, tiny_log, tmp_path):
+    """N25: not the bare RuntimeError of Path.resolve."""
+    import os
+
+    from workbench.errors import OutputError
+
+    os.symlink("loop.mcap", tmp_path / "loop.mcap")
+    os.symlink("self", tmp_path / "self")
+    with pytest.raises(LogFormatError, match="loop.mcap: symbolic link loop"):
+        score_logs([tmp_path / "loop.mcap"], [specs["deep_ensemble"]], ScoreOptions(tmp_path))
+    with pytest.raises(OutputError, match=f"symbolic link loop at {tmp_path / 'self'}"):
+        score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(tmp_path / "self" / "o"))
 
 
 def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, tmp_path):

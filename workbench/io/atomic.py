@@ -4,7 +4,8 @@ commands that must not replace an input or a file they did not make, advisory lo
 read-modify-write outputs, and the removal of temporaries that a killed process left behind.
 
 Temporaries are named ``.NAME.PID.tmp`` (``.NAME.PID.tmp.SUFFIX`` for libraries that look at
-the suffix); a later write of ``NAME`` removes those whose process is gone.
+the suffix; ``NAME`` is replaced by a hash of it where the result would exceed NAME_MAX); a
+later write of ``NAME`` removes those whose process is gone.
 """
 
 from __future__ import annotations
@@ -19,14 +20,30 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
-from workbench.errors import OutputError, UsageError
+from workbench.errors import OutputError, UsageError, link_loop, no_such
 
 _TEMPORARY = re.compile(r"\.(?P<pid>\d+)\.tmp(\..*)?")
 
 
+NAME_MAX = 255  # bytes of one file name on the usual file systems
+
+
+def _hashed(name: str) -> str:
+    return "long-" + hashlib.sha256(os.fsencode(name)).hexdigest()[:32]
+
+
+def _sibling_stem(target: Path, tail: str) -> str:
+    """``target``'s name for a hidden sibling ``.STEM<tail>``: the name itself, or a hash of it
+    when the sibling's name would exceed NAME_MAX (a target of 240-255 bytes is valid, its
+    ``.NAME.PID.tmp`` is not)."""
+    name = target.name
+    return name if len(os.fsencode(f".{name}{tail}")) <= NAME_MAX else _hashed(name)
+
+
 def temporary_path(target: Path, suffix: str = "") -> Path:
     """The temporary sibling this process writes ``target`` through."""
-    return target.with_name(f".{target.name}.{os.getpid()}.tmp{suffix}")
+    tail = f".{os.getpid()}.tmp{suffix}"
+    return target.with_name(f".{_sibling_stem(target, tail)}{tail}")
 
 
 def _process_alive(pid: int) -> bool:
@@ -47,14 +64,15 @@ def remove_orphans(target: Path) -> list[Path]:
     Only ``.NAME.PID.tmp*`` of this target's name are considered, and only those whose PID no
     longer runs on this machine (a live process, or one of another user, keeps its file).
     """
-    prefix = f".{target.name}"
+    prefixes = (f".{target.name}", f".{_hashed(target.name)}")
     removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:
         return removed
     for entry in entries:
-        if not entry.name.startswith(prefix):
+        prefix = next((p for p in prefixes if entry.name.startswith(p)), None)
+        if prefix is None:
             continue
         match = _TEMPORARY.fullmatch(entry.name[len(prefix) :])
         if match is None or _process_alive(int(match["pid"])):
@@ -85,8 +103,11 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
     Raises:
         UsageError: ``target`` is an existing folder where a file is expected (or a file where a
             folder is expected), or its parent is a file.
-        OutputError: the parent folder cannot be created or written.
+        OutputError: the parent folder cannot be created or written, or a symbolic link on the
+            way leads back to itself.
     """
+    if link_loop(target) is not None:
+        raise OutputError(no_such(target, "folder to write into" if folder else "file to write"))
     if not folder and target.is_dir():
         raise UsageError(f"{target}: is a folder, expected the path of a file to write")
     if folder and target.exists() and not target.is_dir():
@@ -107,6 +128,35 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
         raise OutputError(f"{target}: cannot write into {parent} (permission denied)")
     if folder and target.is_dir() and not os.access(target, os.W_OK | os.X_OK):
         raise OutputError(f"{target}: cannot write into this folder (permission denied)")
+
+
+_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)  # no room: the disk, the quota, the file
+
+
+def write_failure(target: Path, error: BaseException) -> OutputError | None:
+    """The :class:`OutputError` naming ``target`` when ``error`` says that there is no room
+    for it: an ``OSError`` of a full disk or quota, a library's own error quoting one ("No
+    space left on device (os error 28)", as polars reports it), or any error of a library
+    writer once the folder has no free byte left (rerun's "File-writer thread shut down");
+    None for any other error (it propagates as it is)."""
+    if isinstance(error, OutputError | UsageError) or not isinstance(error, Exception):
+        return None
+    code = error.errno if isinstance(error, OSError) else None
+    if code is None:
+        quoted = re.search(r"(?:os error|Errno) (\d+)", str(error))
+        code = int(quoted.group(1)) if quoted else None
+    if code is None and _no_free_space(target.parent):
+        code = errno.ENOSPC
+    if code not in _FULL:
+        return None
+    return write_error(target, OSError(code, os.strerror(code)))
+
+
+def _no_free_space(folder: Path) -> bool:
+    try:
+        return shutil.disk_usage(folder)[2] == 0
+    except OSError:
+        return False
 
 
 def write_error(target: Path, error: OSError) -> OutputError:
@@ -140,9 +190,13 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
         os.fsync(handle.fileno())
         handle.close()
         _replace(tmp, target)
-    except BaseException:
-        handle.close()
+    except BaseException as error:
+        with contextlib.suppress(OSError):  # closing flushes: on a full disk it fails again
+            handle.close()
         tmp.unlink(missing_ok=True)
+        failure = write_failure(target, error)
+        if failure is not None:
+            raise failure from None
         raise
 
 
@@ -157,8 +211,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         _replace(tmp, target)
-    except BaseException:
+    except BaseException as error:
         tmp.unlink(missing_ok=True)
+        failure = write_failure(target, error)
+        if failure is not None:
+            raise failure from None
         raise
 
 
@@ -231,7 +288,7 @@ def locked(path: str | Path) -> Iterator[None]:
 
     target = Path(path)
     prepare_target(target)
-    lock = target.with_name(f".{target.name}.lock")
+    lock = target.with_name(f".{_sibling_stem(target, '.lock')}.lock")
     while True:
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)

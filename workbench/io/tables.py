@@ -24,13 +24,14 @@ from typing import Any
 
 import polars as pl
 
-from workbench.errors import LogFormatError
+from workbench.errors import LogFormatError, link_loop, no_such
 from workbench.io.atomic import (
     atomic_path,
     prepare_target,
     remove_orphans,
     temporary_path,
     write_error,
+    write_failure,
 )
 
 RUN_FILE = "run.json"
@@ -77,6 +78,11 @@ def write_results(
         _write_set(out, staging, tables, run)
     except OSError as error:
         raise write_error(out, error) from None
+    except Exception as error:  # a library's own words for a full disk (polars: ComputeError)
+        failure = write_failure(out, error)
+        if failure is None:
+            raise
+        raise failure from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return [out / f"{name}.parquet" for name in tables] + [out / RUN_FILE]
@@ -120,11 +126,20 @@ def _run_id_of(path: Path) -> str | None:
 
 
 def _check_same_run(results_dir: Path, path: Path) -> None:
-    """A table of a run must belong to the run that ``run.json`` commits."""
+    """A table of a run must belong to the run that ``run.json`` commits; a table without a
+    run id is trusted only where ``run.json`` has no id or lists no table of its name (older
+    results, or a stand-alone table such as ``bench_scorers``)."""
     table_id = _run_id_of(path)
-    if table_id is None:
-        return
     run_path = results_dir / RUN_FILE
+    if table_id is None:
+        run = read_run(results_dir) if run_path.is_file() else {}
+        if run.get(RUN_ID) is not None and path.stem in run.get("tables", ()):
+            raise LogFormatError(
+                f"{path}: {path.name} carries no run id, while run.json commits run "
+                f"{run[RUN_ID]} with a table of that name: the table was written by an older "
+                "workbench or copied in, not by this run; evaluate again"
+            )
+        return
     if not run_path.is_file():
         raise LogFormatError(
             f"{results_dir}: no run.json beside {path.name}: the run that wrote this folder "
@@ -146,6 +161,8 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
             to another run than the folder's ``run.json``.
     """
     path = Path(results_dir) / f"{name}.parquet"
+    if link_loop(path) is not None:
+        raise LogFormatError(no_such(path, "Parquet table"))
     if not path.is_file():
         present = (
             sorted(p.stem for p in Path(results_dir).glob("*.parquet"))

@@ -104,6 +104,12 @@ class MonitorOptions:
     method: str = "gamma"
 
     def __post_init__(self) -> None:
+        for option, level in (
+            ("--confidence", self.confidence),
+            ("--release-confidence", self.release_confidence),
+        ):
+            if level is not None and not 0 < level < 1:
+                raise UsageError(f"{option} must be between 0 and 1 (exclusive), got {level:g}")
         if self.scorer is None:
             if self.calibration is not None or self.failsafe is not None:
                 raise UsageError("--calibration and --failsafe go with --monitor SCORER")
@@ -126,6 +132,19 @@ class MonitorOptions:
     @property
     def enabled(self) -> bool:
         return self.scorer is not None
+
+    def check_cruise(self, speed: float) -> None:
+        """A fail-safe that slows the car (``slow``, ``handover``) needs a safe speed below the
+        run's cruise speed: at or above it, engaging would change nothing.
+
+        Raises:
+            UsageError: ``safe_speed`` at or above ``speed``.
+        """
+        if self.failsafe in ("slow", "handover") and self.safe_speed >= speed:
+            raise UsageError(
+                f"--safe-speed {self.safe_speed:g} must be below the cruise speed {speed:g} m/s "
+                f"of the run (the {self.failsafe} fail-safe would not slow the car down)"
+            )
 
     def failsafe_config(self) -> FailSafeConfig | None:
         """The fail-safe these options describe (None: only monitor)."""

@@ -16,7 +16,7 @@ import numpy as np
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import LogFormatError, UsageError
+from workbench.errors import LogFormatError, UsageError, link_loop, no_such
 from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
 from workbench.evaluation.stats import compare_methods
@@ -169,6 +169,21 @@ def _evaluate_models(
     return tables, evaluated, skipped, seconds
 
 
+def _check_folders(data_dir: Path, out_dir: Path) -> None:
+    """The package must be a folder, and the results must go outside it (inputs are never
+    modified: ``--out`` inside it would mix our tables into the published ones)."""
+    if not data_dir.is_dir():
+        if link_loop(data_dir) is not None:
+            raise LogFormatError(no_such(data_dir, "replication-package folder"))
+        what = "is a file" if data_dir.exists() else "no such folder"
+        raise LogFormatError(f"{data_dir}: {what}; expected a replication-package folder")
+    if out_dir.resolve().is_relative_to(data_dir.resolve()):
+        raise UsageError(
+            f"--out {out_dir}: inside the replication package {data_dir}, an input that is "
+            "never modified; choose a folder outside it"
+        )
+
+
 def package_costs_beside(costs: pl.DataFrame, bench: pl.DataFrame | None) -> pl.DataFrame:
     """The package's timing runs (``workbench.io.package_costs``) with the ``bench scorers``
     figures of the same scorer and size beside them: ``case`` (``de5``, ``mcd_s32``, ...),
@@ -245,6 +260,7 @@ def replicate_icst2024(
     options = options or ReplicateOptions()
     started = time.perf_counter()
     data_dir = Path(data_dir)
+    _check_folders(data_dir, Path(out_dir))
     base = EvaluationConfig(
         confidences=options.confidences,
         ttfs=options.ttfs,
