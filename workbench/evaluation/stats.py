@@ -101,6 +101,31 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(result.statistic), float(result.pvalue)
 
 
+def mann_whitney_many(pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[float, float]]:
+    """:func:`mann_whitney` of each pair, the pairs whose samples both hold more than 8 values
+    tested in one scipy call per pair of sizes: there scipy's ``auto`` method is the asymptotic
+    test whatever the ties, and each row of a batch gets the value of its own call (scipy's
+    per-call overhead was most of the 300 comparisons' time)."""
+    from scipy.stats import mannwhitneyu
+
+    out: list[tuple[float, float] | None] = [None] * len(pairs)
+    batches: dict[tuple[int, int], list[int]] = {}
+    arrays = [(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)) for a, b in pairs]
+    for i, (a, b) in enumerate(arrays):
+        # the all-equal pairs keep mann_whitney's answer (scipy's would be NaN)
+        if a.size > 8 and b.size > 8 and np.unique(np.concatenate([a, b])).size > 1:
+            batches.setdefault((a.size, b.size), []).append(i)
+        else:
+            out[i] = mann_whitney(a, b)
+    for rows in batches.values():
+        x = np.stack([arrays[i][0] for i in rows])
+        y = np.stack([arrays[i][1] for i in rows])
+        result = mannwhitneyu(x, y, alternative="two-sided", axis=1)
+        for i, u, p in zip(rows, result.statistic, result.pvalue, strict=True):
+            out[i] = (float(u), float(p))
+    return out  # type: ignore[return-value]
+
+
 def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Two-sided Wilcoxon signed-rank test of the pairs ``(a_i, b_i)``, zero differences
     dropped; (statistic, p-value). p = 1 when every difference is zero, NaN without pairs.
