@@ -5,6 +5,7 @@ on a small campaign of a nominal run, a failing anomalous run and a failure-free
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import polars as pl
@@ -339,6 +340,13 @@ def test_a_failure_judged_in_the_warmup_is_undetectable_only_when_excluded():
         config = EvaluationConfig(confidences=(TOP,), ttfs=(1,), exclude_warmup=exclude)
         row = evaluate_frames(frames, config).failures.row(0, named=True)
         assert (row["outcome"], row["reason"]) == (outcome, reason)
+    # a failure undetectable for another reason keeps it: its window would start before the
+    # log (TTF 3 s before an onset at 2.5 s), not in the warm-up
+    config = EvaluationConfig(confidences=(TOP,), ttfs=(3,))
+    kept = evaluate_frames(frames, config).failures.row(0, named=True)
+    excluded = evaluate_frames(frames, replace(config, exclude_warmup=True)).failures
+    assert kept["outcome"] == "undetectable" and kept["reason"] not in (None, "warmup")
+    assert excluded.row(0, named=True)["reason"] == kept["reason"]
 
 
 def test_warmup_must_be_a_finite_non_negative_number():

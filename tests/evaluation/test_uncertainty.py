@@ -198,6 +198,22 @@ def test_margins_over_the_reference_are_paired():
     assert plain.margins.height == 0 and plain.margins.columns == margins.columns
 
 
+def test_a_run_whose_complement_cannot_be_fitted_is_left_out_of_the_heldout_rate():
+    # nom0 varied, nom1 and nom2 all zero: leaving nom0 out leaves no non-zero window to fit,
+    # so only nom1 and nom2 are judged (by fits on nom0 and a zero run), 60 windows, no alarm
+    zero = np.zeros(300)
+    noms = [
+        make_frames("nom0", scores={"a": nominal_scores(300, seed=1)}, role="nominal"),
+        make_frames("nom1", scores={"a": zero}, role="nominal"),
+        make_frames("nom2", scores={"a": zero}, role="nominal"),
+    ]
+    # one confidence level: the held-out fit needs no second one
+    config = EvaluationConfig(confidences=(0.99,), ttfs=(1.0,))
+    result = evaluate_frames(_campaign([*noms, _anomalous("s0", [], "fog")]), config)
+    row = result.thresholds.row(0, named=True)
+    assert (row["heldout_windows"], row["heldout_false_alarm_rate"]) == (60, 0.0)
+
+
 def test_heldout_false_alarm_rate_leaves_each_nominal_run_out():
     from workbench.evaluation.calibration import is_false_alarm
     from workbench.evaluation.thresholds import fit_gamma_threshold
