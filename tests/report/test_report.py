@@ -184,7 +184,10 @@ def test_the_forest_plot_comes_first_and_the_headline_has_intervals(tmp_path):
         )
     frames = pl.concat(parts, how="diagonal_relaxed")
     result = evaluate_frames(
-        frames, EvaluationConfig(confidences=(0.9, 0.99)), bootstrap=BootstrapConfig(n=200)
+        frames,
+        EvaluationConfig(confidences=(0.9, 0.99)),
+        bootstrap=BootstrapConfig(n=200),
+        references=("always_anomalous",),
     )
     tables = {**result.tables(), "frames": result.frames}
     run = {"command": "evaluate", "bootstrap": {"n": 200, "seed": 0, "cluster_by": "family"}}
@@ -200,6 +203,11 @@ def test_the_forest_plot_comes_first_and_the_headline_has_intervals(tmp_path):
         f" {round(row['f3_ci_high'] * 100, 1)}]"
     )
     assert "F3 in sample" in headline.columns
+    # the reference sits beside the method, told apart by kind; the method has its margin
+    kinds = dict(zip(headline["method"], headline["kind"], strict=True))
+    assert kinds == {"always_anomalous": "reference", "x": "method"}
+    margin = headline.filter(pl.col("method") == "x")["ΔF3 vs reference"][0]
+    assert margin is not None and "[" in margin
     # the written report reads the operating points back from the results folder
     write_results(tmp_path / "r", tables, run)
     md = (write_report(tmp_path / "r", ReportOptions(max_timelines=1)).markdown).read_text()
