@@ -150,7 +150,8 @@ def _pooled_at_choice(rows: pl.DataFrame, protocol: Protocol) -> pl.DataFrame:
         n_simulations=pl.lit(0),  # pragma: no mutate
     )
     rows = counts.with_columns(*metric_exprs(convention=protocol.metric_value), *defined_exprs())
-    return mean_over_ttf(rows.sort("scorer", "ttf"), ["scorer"])
+    # means are order-free and operating_points sorts its rows: no sort here
+    return mean_over_ttf(rows, ["scorer"])
 
 
 def operating_points(
