@@ -4,6 +4,8 @@ intensity-matched negatives, on the small campaign of ``test_references``."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import polars as pl
 import pytest
@@ -115,3 +117,14 @@ def test_weighted_matched_auc_is_the_matched_auc_of_repeated_items():
         s, p, i = scores[keep], positive[keep], intensity[keep]
         expected = matched_auc(s[p], i[p], s[~p], i[~p])[0]
         assert (np.isnan(value) and np.isnan(expected)) or value == pytest.approx(expected)
+
+
+def test_weighted_matched_auc_keeps_the_tolerance_edge_and_warns_for_no_pair():
+    # |0.55 - 0.5| is 0.05 in exact arithmetic: a match, as in matched_auc
+    scores, positive = np.array([2.0, 1.0]), np.array([True, False])
+    intensity = np.array([0.5, 0.55])
+    weights = np.array([[1.0, 1.0], [1.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a replicate without a pair is NaN, not a warning
+        got = matched_aucs(scores, positive, intensity, weights)
+    assert got[0] == 1.0 and np.isnan(got[1])

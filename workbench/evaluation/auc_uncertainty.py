@@ -130,7 +130,8 @@ def matched_aucs(
     a replicate keeps no matched pair."""
     pos, neg = scores[positive], scores[~positive]
     match = np.abs(intensity[positive][:, None] - intensity[~positive][None, :])
-    match = (match <= MATCH_TOLERANCE + 1e-12).astype(np.float64)
+    close = match <= MATCH_TOLERANCE + 1e-12
+    match = close.astype(np.float64)  # pragma: no mutate (float64 is astype(None)'s type too)
     won = ((pos[:, None] > neg[None, :]) + 0.5 * (pos[:, None] == neg[None, :])) * match
     wp, wn = weights[:, positive], weights[:, ~positive]
     pairs = np.sum((wp @ match) * wn, axis=1)
