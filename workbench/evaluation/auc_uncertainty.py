@@ -135,7 +135,8 @@ def matched_aucs(
     won = ((pos[:, None] > neg[None, :]) + 0.5 * (pos[:, None] == neg[None, :])) * match
     wp, wn = weights[:, positive], weights[:, ~positive]
     pairs = np.sum((wp @ match) * wn, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # a replicate without a pair divides 0 by 0 (invalid); no other division by 0 can occur
+    with np.errstate(invalid="ignore"):
         return np.where(pairs > 0, np.sum((wp @ won) * wn, axis=1) / pairs, np.nan)
 
 
