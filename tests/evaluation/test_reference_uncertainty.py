@@ -128,3 +128,24 @@ def test_weighted_matched_auc_keeps_the_tolerance_edge_and_warns_for_no_pair():
         warnings.simplefilter("error")  # a replicate without a pair is NaN, not a warning
         got = matched_aucs(scores, positive, intensity, weights)
     assert got[0] == 1.0 and np.isnan(got[1])
+
+
+def test_window_auc_intervals_by_enumeration(result):
+    # nominal negatives are held fixed and all lie below the positive's 500: every replicate
+    # holding 'fail' (the one positive) has AUC 1, the others none
+    row = _one(result.auc, level="window", scorer="s", ttf=1.0)
+    assert row["auc_roc"] == 1.0
+    assert (row["auc_roc_ci_low"], row["auc_roc_ci_high"]) == (1.0, 1.0)
+    assert (row["auc_pr_ci_low"], row["auc_pr_ci_high"]) == (1.0, 1.0)
+
+
+def test_anomalous_auc_intervals_leave_the_warmup_out_when_excluded():
+    # without the warm-up windows: fail keeps 14 eligible windows (window 12 at ALARM), free 8
+    # (window 5 at ALARM): 20 / 22 for both runs, 13 / 14 for fail alone
+    config = EvaluationConfig(confidences=(TOP,), ttfs=(1,), exclude_warmup=True)
+    bootstrap = BootstrapConfig(n=200, seed=3, cluster_by="simulation")
+    auc = evaluate_frames(campaign(), config, bootstrap=bootstrap).auc
+    row = _one(auc, level="window_anomalous", scorer="s", ttf=1.0)
+    assert row["auc_roc"] == pytest.approx(20 / 22)
+    assert row["auc_roc_ci_low"] == pytest.approx(20 / 22)
+    assert row["auc_roc_ci_high"] == pytest.approx(13 / 14)
