@@ -120,12 +120,14 @@ def test_replicate_at_15_fps_calibrates_every_benchmark_on_the_icse20_nominal_ru
     root = _miniature(tmp_path / "pkg")
     options = ReplicateOptions(fps=15, protocols=("icst2024",), confidences=(0.95,), ttfs=(1.0,))
     first = replicate_icst2024(root, tmp_path / "a", options)
-    th = first.tables["thresholds"].sort("benchmark")
+    # the always_anomalous reference (one more model) has a rule threshold, not a fit
+    models = pl.col("model") != "always_anomalous"
+    th = first.tables["thresholds"].filter(models).sort("benchmark")
     assert th["benchmark"].to_list() == ["icse20", "ood"]
     assert th["nominal_simulations"].to_list() == [[NORMAL], [NORMAL]]
     assert th["threshold"].n_unique() == 1
     at_35 = replicate_icst2024(root, tmp_path / "b", ReplicateOptions(confidences=(0.95,)))
-    ood_35 = at_35.tables["thresholds"].filter(pl.col("benchmark") == "ood")
+    ood_35 = at_35.tables["thresholds"].filter(models & (pl.col("benchmark") == "ood"))
     assert ood_35["nominal_simulations"][0].to_list() == ["gauss-journal-track1-nominal"]
 
     # the bare names of a published 15 fps table are matched to the simulations
@@ -148,7 +150,9 @@ def test_the_15_fps_thresholds_of_the_shared_traces(tmp_path):
         fps=15, protocols=("icst2024",), models=("dave2-track1-DE_5",), confidences=(0.99,)
     )
     run = replicate_icst2024(SHARED, tmp_path / "r", options)
-    th = run.tables["thresholds"]
+    # the always_anomalous reference is one more model: its rule threshold and its failures
+    model = pl.col("model") == "dave2-track1-DE_5"
+    th = run.tables["thresholds"].filter(model)
     assert sorted(th["benchmark"]) == ["icse20", "mutants", "ood"]
     # the package's results/15_fps/t99/dave2-track1-DE_5.csv: one threshold for all 159 rows
     published = 0.0013066064768753672
@@ -156,7 +160,7 @@ def test_the_15_fps_thresholds_of_the_shared_traces(tmp_path):
     # The faithful undetectable rule with 15-frame windows, one-frame off-track runs (no 15 fps
     # sets to rebuild them from here): the sets of two mutants that table publishes at every
     # TTF (35 fps windows give others: 2250 or 2270, 4050, 4300 and more for sigmoid_4_3)
-    failures = run.tables["failures"].filter(pl.col("outcome") == "undetectable")
+    failures = run.tables["failures"].filter(model & (pl.col("outcome") == "undetectable"))
     for mutant, published_set in (
         ("udacity_add_weights_regularisation_mutated0_MP_l1_l2_3_2", [4050]),
         ("udacity_change_activation_function_mutated0_MP_sigmoid_4_3", [3207, 4310]),
