@@ -48,6 +48,7 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         view,
     )
 
@@ -58,6 +59,7 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         score,
         evaluate,
         view,

@@ -130,11 +130,13 @@ def matched_aucs(
     a replicate keeps no matched pair."""
     pos, neg = scores[positive], scores[~positive]
     match = np.abs(intensity[positive][:, None] - intensity[~positive][None, :])
-    match = (match <= MATCH_TOLERANCE + 1e-12).astype(np.float64)
+    close = match <= MATCH_TOLERANCE + 1e-12
+    match = close.astype(np.float64)  # pragma: no mutate (float64 is astype(None)'s type too)
     won = ((pos[:, None] > neg[None, :]) + 0.5 * (pos[:, None] == neg[None, :])) * match
     wp, wn = weights[:, positive], weights[:, ~positive]
     pairs = np.sum((wp @ match) * wn, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # a replicate without a pair divides 0 by 0 (invalid); no other division by 0 can occur
+    with np.errstate(invalid="ignore"):
         return np.where(pairs > 0, np.sum((wp @ won) * wn, axis=1) / pairs, np.nan)
 
 

@@ -20,6 +20,7 @@ the fail-safe either (it would never engage: the same run; :func:`_never_alarms`
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -32,15 +33,16 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from workbench.io.atomic import atomic_output
+from workbench.io.atomic import atomic_output, prepare_target, sha256_file
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.campaign import RunSpec
 from workbench.pipeline.failsafe_metrics import false_alarm_windows, lead_times, summarise
-from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulate
+from workbench.pipeline.simulate import _DriverCache, campaign_log_path, recorded_as, simulate
 from workbench.progress import progress_bar
+from workbench.scoring.registry import parse_scorer_spec
 from workbench.sim.drivers import Driver
 from workbench.sim.episode import SIMULATOR_VERSION
 from workbench.threads import ONLINE_THREADS as DEFAULT_THREADS
@@ -125,8 +127,24 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def _model_hashes(run: RunSpec, scorer: str | None) -> dict[str, str]:
+    """sha256 of the driver's checkpoint(s) and of the monitor's model files: a model replaced
+    at the same path must not reuse the old model's records (as ``score`` keys its outputs)."""
+    hashes = {}
+    if not run.is_expert and run.driver_path is not None:
+        from workbench.models.driving import driver_sha256
+
+        with contextlib.suppress(OSError):  # no such model: driving it fails clearly
+            hashes["driver"] = driver_sha256(run.driver_path)
+    if scorer:
+        for path in parse_scorer_spec(scorer).model_paths():
+            hashes[str(path)] = sha256_file(path)
+    return hashes
+
+
 def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
-    """What a run's record depends on: spec, driver, simulator, scorer and, with a fail-safe
+    """What a run's record depends on: spec, driver, simulator, scorer, the sha256 of every
+    model behind them and, with a fail-safe
     acting, the thresholds and the fail-safe (a watching monitor's trace does not depend on
     its threshold: the baseline arm serves every threshold and mode)."""
     config = monitor.config
@@ -134,6 +152,7 @@ def _key(run: RunSpec, monitor: OnlineMonitor) -> str:
         "episode": run.episode.to_dict(),
         "driver": run.driver,
         "driver_path": str(run.driver_path),
+        "models": _model_hashes(run, config.calibration.get("scorer")),
         "simulator": SIMULATOR_VERSION,
         "label": monitor.label,
         "scorer": config.calibration.get("scorer", getattr(monitor.scorer, "name", "")),
@@ -205,7 +224,7 @@ def _record(
     """The run's record in ``folder``: read back when it matches, else driven and written."""
     key = _key(run, monitor)
     log, saved = campaign_log_path(folder, run.name), folder / f"{run.name}.json"
-    if driver is None and log.exists() and saved.exists():
+    if driver is None and saved.exists() and recorded_as(log, run) == "same":
         record = json.loads(saved.read_text())
         if record.get("key") == key:
             return record
@@ -310,6 +329,8 @@ def failsafe_study(
     check_threads(threads)
     out_dir = Path(out_dir)
     base_dir = Path(baseline_dir) if baseline_dir is not None else arm_dir(out_dir, BASELINE)
+    for folder in (out_dir, base_dir):  # before the first run, not when it is saved
+        prepare_target(folder, folder=True)
     started, cache = time.perf_counter(), _DriverCache()
     rows, monitor = [], make_monitor(failsafe)
     with progress_bar(2 * len(runs), "fail-safe study runs", quiet=quiet) as advance:

@@ -40,6 +40,7 @@ def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> Non
         f" Confidence levels: {confidences}; times to failure (s): {ttfs};"
         f" window aggregate: {config.get('aggregation', '?')}. "
         "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
+        + (f" Run {run['run_id']} (run.json)." if run.get("run_id") else "")
     )
 
 
@@ -150,7 +151,10 @@ def _full_tables(
         _thresholds(report, tables["thresholds"])
     if bench_scorers is not None and bench_scorers.height:
         with report.details("Scorer cost (workbench bench scorers)"):
-            report.p("From bench_scorers.parquet; ms per frame by batch size.")
+            report.p(
+                "From bench_scorers.parquet; ms per frame by batch size; x_dave2: the cost over"
+                " one DAVE-2 pass at the same batch, at one machine speed."
+            )
             report.table(bench_scorers)
 
 
