@@ -21,10 +21,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer  # noqa: E402
+from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer
 
 
 def variants(members: int) -> dict[str, DeepEnsembleScorer]:

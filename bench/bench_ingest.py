@@ -22,11 +22,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from tests.factories import write_udacity_log  # noqa: E402
-from workbench.pipeline.ingest import UdacityIngestConfig, ingest_udacity  # noqa: E402
+from tests.factories import write_udacity_log
+from workbench.pipeline.ingest import UdacityIngestConfig, ingest_udacity
 
 
 def camera_like_jpeg(i: int) -> bytes:

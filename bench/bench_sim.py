@@ -32,7 +32,7 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
+import cv2
 
 cv2.setNumThreads(1)
 
@@ -48,7 +48,7 @@ from workbench.sim.weather import EFFECTS, apply_weather  # noqa: E402
 CONDITIONS = ("nominal", "fog:0.6", "rain:0.8", "snow:0.8", "night:1", "night:1+fog:0.5+rain:0.5")
 
 
-def _median_rate(fn, frames: int, repeats: int = 5) -> float:  # noqa: ANN001
+def _median_rate(fn, frames: int, repeats: int = 5) -> float:
     """Frames per CPU-second of ``fn(frames)``, the median of ``repeats`` calls."""
     rates = []
     for _ in range(repeats):
@@ -91,7 +91,7 @@ def main() -> None:
         intensities = parse_condition(text).intensities(0.0)
         maps = sim._maps
 
-        def frame(k: int, intensities: dict = intensities, maps=maps) -> None:  # noqa: ANN001
+        def frame(k: int, intensities: dict = intensities, maps=maps) -> None:
             for i, (x, y, yaw) in enumerate(poses[:k]):
                 apply_weather(
                     renderer.render(x, y, yaw), maps, intensities, np.random.default_rng([0, i])
@@ -144,7 +144,7 @@ def _closed_loop_rate(track: str, condition: str, frames: int, folder: Path) -> 
     return result.episode.frames / (time.process_time() - started)
 
 
-def _cpu_ms(fn, frames: int) -> float:  # noqa: ANN001
+def _cpu_ms(fn, frames: int) -> float:
     """CPU milliseconds per frame of one ``fn(frames)`` call."""
     started = time.process_time()
     fn(frames)
@@ -157,7 +157,7 @@ def _faults(track: str, n: int, repeats: int = 3) -> None:
     shared with other work drifts between minutes; medians over ``repeats`` pairs)."""
     names = [name for name in EFFECTS if name not in ("fog", "rain", "snow", "night")]
 
-    def stepping(condition: str):  # noqa: ANN202
+    def stepping(condition: str):
         sim = LaneKeepingSimulator(make_track(track), parse_condition(condition))
         sim.reset(0)
         sim.step(0.0, 0.0)  # builds what a fault builds once (tilted camera, dirt, tables)

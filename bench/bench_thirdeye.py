@@ -26,11 +26,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from workbench.models.dave2 import Dave2  # noqa: E402
-from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer  # noqa: E402
+from workbench.models.dave2 import Dave2
+from workbench.scoring.thirdeye import ThirdEyeConfig, ThirdEyeScorer
 
 DEFAULT = f"max_rows={ThirdEyeConfig().max_rows} (default)"
 

@@ -20,15 +20,15 @@ from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from tests.models.road_logs import road_frame  # noqa: E402
-from workbench.models.augmentation import AugmentConfig, augment_batch  # noqa: E402
-from workbench.models.dave2 import Dave2, Dave2Config  # noqa: E402
-from workbench.models.driving import Dave2Driver  # noqa: E402
-from workbench.models.preprocessing import crop_resize, small_batch_to_tensor  # noqa: E402
-from workbench.models.training import regularisation  # noqa: E402
+from tests.models.road_logs import road_frame
+from workbench.models.augmentation import AugmentConfig, augment_batch
+from workbench.models.dave2 import Dave2, Dave2Config
+from workbench.models.driving import Dave2Driver
+from workbench.models.preprocessing import crop_resize, small_batch_to_tensor
+from workbench.models.training import regularisation
 
 
 def median_ms(fn, repeats: int) -> float:

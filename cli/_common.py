@@ -65,7 +65,7 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("aborted")
         return 130
-    except Exception as error:  # noqa: BLE001 - the CLI's promise: a message, exit 1
+    except Exception as error:
         # click's usage errors carry their own exit code (2)
         code = getattr(error, "exit_code", None)
         if code is not None and hasattr(error, "show"):

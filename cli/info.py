@@ -32,7 +32,7 @@ def info(
         _print_summary(summary)
 
 
-def _print_summary(summary) -> None:  # noqa: ANN001 - a workbench.pipeline.info.LogSummary
+def _print_summary(summary) -> None:
     from rich.table import Table
 
     from workbench.pipeline.info import SIDECAR

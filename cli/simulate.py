@@ -138,7 +138,7 @@ def _alias_out(out: Path | None, given: dict[str, object], *, monitored: bool) -
     return out
 
 
-def _print_run(out: Path | None, result, monitors: list, confidence: float) -> None:  # noqa: ANN001
+def _print_run(out: Path | None, result, monitors: list, confidence: float) -> None:
     for online in monitors:
         report = online.report
         console.print(

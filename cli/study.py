@@ -26,7 +26,7 @@ study_app = typer.Typer(
 )
 
 
-def _print_totals(study, out) -> None:  # noqa: ANN001
+def _print_totals(study, out) -> None:
     from rich.table import Table
 
     from workbench.report.sections import seconds_text
@@ -57,7 +57,7 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
     )
 
 
-def _json_errors(func):  # noqa: ANN001, ANN202 - a decorator keeping the command's signature
+def _json_errors(func):
     """With ``--json``, an error is also one JSON object on stdout, ``{"error": {type,
     message, exit_code}}``: a pipeline reading stdout gets it, not nothing."""
     import functools
@@ -65,7 +65,7 @@ def _json_errors(func):  # noqa: ANN001, ANN202 - a decorator keeping the comman
     from workbench.errors import WorkbenchError
 
     @functools.wraps(func)
-    def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
         except WorkbenchError as error:

@@ -21,9 +21,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.evaluation.events import onset_frames  # noqa: E402
-from workbench.io import LogReader, read_frame_table  # noqa: E402
-from workbench.sim.conditions import parse_condition  # noqa: E402
+from workbench.evaluation.events import onset_frames
+from workbench.io import LogReader, read_frame_table
+from workbench.sim.conditions import parse_condition
 
 
 @dataclass(frozen=True)

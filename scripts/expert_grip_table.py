@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode  # noqa: E402
+from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode
 
 
 def expert_failures(

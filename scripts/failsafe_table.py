@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.pipeline.report import read_failsafe_summary  # noqa: E402
-from workbench.report.sections import FAILSAFE_COLUMNS, failsafe_cells  # noqa: E402
+from workbench.pipeline.report import read_failsafe_summary
+from workbench.report.sections import FAILSAFE_COLUMNS, failsafe_cells
 
 
 def row(summary: dict) -> str:

@@ -19,11 +19,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from workbench.evaluation.calibration import METHODS  # noqa: E402
-from workbench.io.tables import load_thresholds  # noqa: E402
-from workbench.pipeline.failsafe_metrics import false_alarm_windows  # noqa: E402
+from workbench.evaluation.calibration import METHODS
+from workbench.io.tables import load_thresholds
+from workbench.pipeline.failsafe_metrics import false_alarm_windows
 
 
 def main(argv: list[str] | None = None) -> int:

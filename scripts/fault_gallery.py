@@ -19,9 +19,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.io.atomic import atomic_output  # noqa: E402
-from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator  # noqa: E402
-from workbench.sim.weather import EFFECTS  # noqa: E402
+from workbench.io.atomic import atomic_output
+from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator
+from workbench.sim.weather import EFFECTS
 
 INTENSITIES = (0.3, 0.6, 1.0)
 TIMING = {name for name, e in EFFECTS.items() if e.latency_at_full_s or e.drop_at_full}

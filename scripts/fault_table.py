@@ -27,9 +27,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.io.atomic import atomic_output  # noqa: E402
-from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode  # noqa: E402
-from workbench.sim.weather import EFFECTS  # noqa: E402
+from workbench.io.atomic import atomic_output
+from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode
+from workbench.sim.weather import EFFECTS
 
 WEATHER = ("fog", "rain", "snow", "night")
 SPEEDS = {"expert": 8.0, "lanekeeper": 3.0, "de5": 8.0}
@@ -41,7 +41,7 @@ def faults() -> list[str]:
     return [name for name in EFFECTS if name not in WEATHER]
 
 
-def _driver(name: str, sim):  # noqa: ANN001, ANN202
+def _driver(name: str, sim):
     if name == "expert":
         return ExpertDriver(sim.track, vehicle=sim.vehicle, fps=sim.fps)
     if name == "lanekeeper":

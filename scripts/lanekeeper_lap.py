@@ -17,8 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.monitoring.fallback import LaneKeeper  # noqa: E402
-from workbench.sim.episode import EpisodeSpec, run_episode  # noqa: E402
+from workbench.monitoring.fallback import LaneKeeper
+from workbench.sim.episode import EpisodeSpec, run_episode
 
 DEFAULT_CONDITIONS = ("nominal", "fog:0.6", "fog:1", "snow:0.6", "snow:1", "night:0.8", "rain:1")
 
@@ -30,7 +30,7 @@ class _Counting(LaneKeeper):
         super().reset(seed)
         self.blind = self.frames = 0
 
-    def act(self, obs) -> float:  # noqa: ANN001
+    def act(self, obs) -> float:
         steering = super().act(obs)
         self.frames += 1
         self.blind += int(self.found < 12)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.io import LogReader, read_frame_table  # noqa: E402
+from workbench.io import LogReader, read_frame_table
 
 HEADER = [
     "frameId", "model", "anomaly_detector", "threshold", "sim_name", "lap", "waypoint", "loss",

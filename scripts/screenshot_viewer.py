@@ -166,7 +166,7 @@ def main() -> int:
                 client.set_location(target.location)
                 client.set_time(**cursor, play_state="paused", recording=target.store_id)
                 break
-            except Exception as error:  # noqa: BLE001 - the recording may still be loading
+            except Exception as error:
                 problem = error
                 time.sleep(1.0)
         else:
@@ -178,7 +178,7 @@ def main() -> int:
             try:
                 client.save_screenshot(str(shot))
                 break
-            except Exception as error:  # noqa: BLE001 - a slow software frame can miss the 15 s
+            except Exception as error:
                 print(f"screenshot attempt failed: {error}")
         if not shot.exists():
             print((work / "viewer.log").read_text()[-2000:])

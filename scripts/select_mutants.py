@@ -17,9 +17,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import torch  # noqa: E402
+import torch
 
-from workbench.pipeline.train import drive_check  # noqa: E402
+from workbench.pipeline.train import drive_check
 
 
 def main() -> None:

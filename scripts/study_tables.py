@@ -26,11 +26,11 @@ import polars as pl
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from quoted_figures import study_rows  # noqa: E402
+from quoted_figures import study_rows
 
-from workbench.io.tables import read_table  # noqa: E402
-from workbench.report import sections  # noqa: E402
-from workbench.report import tables as rt  # noqa: E402
+from workbench.io.tables import read_table
+from workbench.report import sections
+from workbench.report import tables as rt
 
 
 def run_set(simulation: str) -> str:

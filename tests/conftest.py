@@ -7,7 +7,7 @@ import os
 # Tests run on a 2-core machine beside other work: keep torch to one thread.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import pytest  # noqa: E402
+import pytest
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -9,9 +9,9 @@ import socket
 import pytest
 from typer.testing import CliRunner
 
-from cli import _common
-from cli.main import app
 from tests.factories import make_simulation, write_log
+from workbench.cli import _common
+from workbench.cli.main import app
 
 runner = CliRunner()
 

@@ -6,9 +6,9 @@ import json
 
 from typer.testing import CliRunner
 
-from cli import _common
-from cli.main import app
 from tests.factories import write_udacity_log
+from workbench.cli import _common
+from workbench.cli.main import app
 
 runner = CliRunner()
 

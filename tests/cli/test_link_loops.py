@@ -8,8 +8,8 @@ import os
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_evaluate_cli import _logs
+from workbench.cli.main import app
 
 runner = CliRunner()
 

@@ -8,8 +8,8 @@ import os
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log, write_udacity_log
+from workbench.cli.main import app
 
 runner = CliRunner()
 

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 
-def park(folder: str, progress=None) -> None:  # noqa: ANN001 - the executors' calling convention
+def park(folder: str, progress=None) -> None:
     """Write ``<folder>/<pid>.pid``, then wait far longer than any test runs."""
     del progress
     Path(folder, f"{os.getpid()}.pid").write_text("")

@@ -56,7 +56,7 @@ def test_an_error_in_a_worker_keeps_its_message(tmp_path):
         score_logs([log], [missing], options)
 
 
-def _fails_like_a_log_without_camera(path: str, progress=None):  # noqa: ANN001, ARG001
+def _fails_like_a_log_without_camera(path: str, progress=None):
     from workbench.errors import MissingChannelError
 
     raise MissingChannelError(path, "/camera/front", ["/vehicle/cte"])
@@ -80,7 +80,7 @@ class _InterruptedExecutor:
     def __init__(self, tasks: int) -> None:
         self.tasks = tasks
 
-    def map(self, fn, tasks, weights, advance=None, on_result=None):  # noqa: ANN001
+    def map(self, fn, tasks, weights, advance=None, on_result=None):
         for i, args in enumerate(tasks[: self.tasks]):
             on_result(i, fn(*args, progress=None))
         raise KeyboardInterrupt

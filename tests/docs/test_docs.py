@@ -28,7 +28,6 @@ import pytest
 import typer.main
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.docs.doc_blocks import (
     KNOWN_LANGUAGES,
     KNOWN_TAGS,
@@ -42,6 +41,7 @@ from tests.docs.doc_blocks import (
     transcript,
 )
 from tests.docs.small_samples import write_small_samples
+from workbench.cli.main import app
 
 DOCS = documentation_files()
 BLOCK_TIMEOUT_S = 300

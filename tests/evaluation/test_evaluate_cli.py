@@ -9,9 +9,9 @@ import numpy as np
 import polars as pl
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_icst2024 import write_layout
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 from workbench.evaluation import threshold_for
 from workbench.evaluation.references import REFERENCE_NAMES
 from workbench.io.tables import load_thresholds

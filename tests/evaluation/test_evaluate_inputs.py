@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_evaluate_cli import _logs
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 
 runner = CliRunner()
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_evaluate_cli import _logs
+from workbench.cli.main import app
 from workbench.errors import LogFormatError
 from workbench.io.tables import read_run, read_table
 

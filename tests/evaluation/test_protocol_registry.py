@@ -8,9 +8,9 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 from workbench.errors import ConfigError
 from workbench.evaluation import (
     METRICS,
@@ -64,7 +64,7 @@ def test_old_result_tables_read_with_todays_names():
 
 
 def test_cli_help_names_every_protocol():
-    from cli.evaluate import DEFAULT_PROTOCOL, PROTOCOL_HELP
+    from workbench.cli.evaluate import DEFAULT_PROTOCOL, PROTOCOL_HELP
 
     assert DEFAULT_PROTOCOL == registry.DEFAULT_PROTOCOL
     for name in protocol_names():

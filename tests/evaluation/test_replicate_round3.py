@@ -6,8 +6,8 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_icst2024 import write_layout
+from workbench.cli.main import app
 
 runner = CliRunner()
 DE_FOG = Path("plots/uncertainty/DE/icse20/DAVE2-Track1-Fog/dave2-track1-DE_5.csv")

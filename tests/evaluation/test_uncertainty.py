@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores
 from tests.evaluation.test_evaluate_cli import _logs
+from workbench.cli.main import app
 from workbench.errors import ConfigError
 from workbench.evaluation import EvaluationConfig, auc_pr, auc_roc, evaluate_frames
 from workbench.evaluation.auc_uncertainty import weighted_aucs

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import REPO, write_udacity_log
+from workbench.cli.main import app
 from workbench.errors import UsageError, WorkbenchError
 from workbench.io.atomic import atomic_output
 
@@ -112,7 +112,7 @@ def _write_in(folder: str, queue, what: str = "file") -> None:
         queue.put("written")
     except WorkbenchError as error:
         queue.put(f"{type(error).__name__}: {error}")
-    except Exception as error:  # noqa: BLE001 - what main raised: report it as it is
+    except Exception as error:
         queue.put(f"raw {type(error).__name__}: {error}")
 
 

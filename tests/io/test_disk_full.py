@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.errors import OutputError
 from workbench.io import atomic
 
@@ -31,7 +31,7 @@ class FullDisk(io.RawIOBase):
     def writable(self) -> bool:
         return True
 
-    def write(self, data) -> int:  # noqa: ANN001
+    def write(self, data) -> int:
         if len(data) > self.room:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         self.room -= len(data)
@@ -53,7 +53,7 @@ class FullDisk(io.RawIOBase):
 def _full_disk(monkeypatch, room: int = 1000, only: str = "") -> None:
     real_open = open
 
-    def fake_open(path, mode="r", *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+    def fake_open(path, mode="r", *args, **kwargs):
         if "w" in mode and only in str(path):
             return FullDisk(path, mode, room)
         return real_open(path, mode, *args, **kwargs)
@@ -93,7 +93,7 @@ def test_a_parquet_writer_on_a_full_disk_names_the_results_folder(tmp_path, monk
     """polars reports a full disk as its own ComputeError, not as an OSError."""
     from workbench.io.tables import write_results
 
-    def no_space(self, path, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+    def no_space(self, path, *args, **kwargs):
         Path(path).write_bytes(b"PAR1")  # a part written before the disk filled up
         raise pl.exceptions.ComputeError("No space left on device (os error 28)")
 

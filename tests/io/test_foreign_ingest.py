@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import REPO
 from tests.foreign_factories import CAMERA, OFF_TRACK, SPEED, STEERING, steering_rad, write_ros2_bag
+from workbench.cli.main import app
 from workbench.io import read_frame_table
 
 FIXTURES = REPO / "sample_logs" / "foreign"

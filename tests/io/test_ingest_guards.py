@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import image_name, write_udacity_log
+from workbench.cli.main import app
 from workbench.io import LogReader
 
 runner = CliRunner()

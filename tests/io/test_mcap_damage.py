@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 from workbench.errors import LogFormatError
 from workbench.io import LogReader, read_frame_table
 

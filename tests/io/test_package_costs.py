@@ -8,8 +8,8 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.test_icst2024 import write_layout
+from workbench.cli.main import app
 from workbench.errors import LogFormatError
 from workbench.io.package_costs import COSTS_DIR, read_package_costs, read_profile
 from workbench.pipeline.replicate import package_costs_beside

@@ -9,7 +9,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.errors import LogFormatError
 from workbench.io.tables import read_run, read_table, write_results
 

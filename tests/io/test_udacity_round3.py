@@ -6,8 +6,8 @@ import csv
 
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import image_name, write_udacity_log
+from workbench.cli.main import app
 from workbench.io import read_frame_table
 
 runner = CliRunner()

@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import write_udacity_log
+from workbench.cli.main import app
 from workbench.io import read_frame_table
 
 runner = CliRunner()

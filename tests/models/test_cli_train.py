@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.models.road_logs import write_road_log
+from workbench.cli.main import app
 from workbench.models.checkpoints import load_checkpoint
 
 runner = CliRunner()

@@ -13,7 +13,7 @@ import torch
 from onnx import TensorProto, helper
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.errors import ModelError
 from workbench.io import read_frame_table
 from workbench.models.checkpoints import save_checkpoint

@@ -122,7 +122,7 @@ def test_ambiguous_or_missing_calibration_is_a_clear_error(tmp_path, mcd_model):
 def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mcd_model):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
     from workbench.io import read_frame_table
 
     results = _zero_thresholds(tmp_path)
@@ -150,7 +150,7 @@ def test_simulate_cli_with_monitor_writes_score_threshold_and_alarm(tmp_path, mc
 def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
 
     results = _zero_thresholds(tmp_path)
     campaign = tmp_path / "c.toml"
@@ -220,7 +220,7 @@ def test_study_failsafe_json_prints_one_object_with_summary_and_runs(tmp_path, m
 
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
 
     results = _zero_thresholds(tmp_path)
     campaign = tmp_path / "c.toml"

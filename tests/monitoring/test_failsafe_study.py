@@ -84,7 +84,7 @@ class ThreadCountingExpert(LateExpert):
         super().__init__(track_name)
         self.seen = seen
 
-    def act(self, obs) -> float:  # noqa: ANN001
+    def act(self, obs) -> float:
         import torch
 
         self.seen.add(torch.get_num_threads())

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 from workbench.resources import shipped_models_dir
 
 MODELS = shipped_models_dir()

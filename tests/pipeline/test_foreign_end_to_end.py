@@ -7,8 +7,8 @@ from __future__ import annotations
 import polars as pl
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.foreign_factories import CAMERA, OFF_TRACK, STEERING, write_ros2_bag
+from workbench.cli.main import app
 from workbench.io import read_frame_table
 
 runner = CliRunner()

@@ -15,8 +15,8 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores
+from workbench.cli.main import app
 from workbench.evaluation import EvaluationConfig
 from workbench.io.tables import write_results
 from workbench.pipeline.evaluate import run_protocols

@@ -171,9 +171,7 @@ def test_gallery_picks_by_hand():
         ]
     )
     # every run starts at t = 10 s: leads are taken from each run's first frame
-    frames = pl.DataFrame(
-        {"simulation": ["s1", "s2", "s3", "s4", "s5"], "t_ns": [int(10e9)] * 5}
-    )
+    frames = pl.DataFrame({"simulation": ["s1", "s2", "s3", "s4", "s5"], "t_ns": [int(10e9)] * 5})
     levels = pl.DataFrame(
         {"protocol": ["corrected"] * 2, "method": ["m", "ref"], "confidence": [0.99, 0.99]}
     )

@@ -237,5 +237,5 @@ def test_a_broken_page_fails_the_check(tmp_path):
     path = tmp_path / "bad.html"
     path.write_text("<!DOCTYPE html><html lang='en'><head><title>x</title></head><body>"
                     "<table><p>no</p></table></h3></body></html>")  # fmt: skip
-    with pytest.raises(Exception):  # noqa: B017, PT011 - either checker's own failure type
+    with pytest.raises(Exception):  # noqa: B017 - either checker's own failure type
         _validate_html(path)

@@ -6,8 +6,8 @@ import json
 
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.report.test_report_sections import _study, tables  # noqa: F401 - the fixture
+from workbench.cli.main import app
 from workbench.io.tables import write_results
 
 runner = CliRunner()

@@ -9,8 +9,8 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.report.test_report import _frames as plain_frames
+from workbench.cli.main import app
 from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.summary import micro_by

@@ -13,9 +13,9 @@ import torch
 from torch import nn
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
 from tests.scoring.scoring_factories import dave2
+from workbench.cli.main import app
 from workbench.errors import ConfigError
 from workbench.models.selforacle import (
     INPUT_HEIGHT,

@@ -12,8 +12,8 @@ import threading
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import REPO, make_jpeg, make_simulation, write_log
+from workbench.cli.main import app
 from workbench.io import LogWriter, SimulationInfo, read_frame_table
 from workbench.io import channels as ch
 from workbench.pipeline import score as score_pipeline
@@ -48,7 +48,7 @@ def test_a_run_that_finishes_second_keeps_the_scorer_the_other_wrote_meanwhile(
     def run(spec, done=None):
         try:
             score_logs([log], [spec], ScoreOptions(out_dir=out))
-        except Exception as error:  # noqa: BLE001 - reported by the assertion below
+        except Exception as error:
             errors.append(error)
         if done is not None:
             done.set()

@@ -7,7 +7,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.scoring import registered_bench_cases
 from workbench.scoring.cost import dave2_flops
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_jpeg, make_simulation, rerun_mcap_check, write_log
+from workbench.cli.main import app
 from workbench.errors import LogFormatError, MissingChannelError
 from workbench.io import LogReader, LogWriter, SimulationInfo, read_frame_table, sha256_file
 from workbench.io import channels as ch

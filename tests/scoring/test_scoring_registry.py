@@ -57,27 +57,29 @@ def test_a_registered_scorer_has_bench_cases_and_runs_in_the_bench(registered, t
 
 
 def test_a_registered_scorer_is_listed_in_the_score_help(registered):
-    import cli.score
+    import workbench.cli.score
 
     assert "brightness (mean brightness, a test scorer)" in scorer_help()
     try:
-        reloaded = importlib.reload(cli.score)  # the help is read from the registry at import
+        reloaded = importlib.reload(
+            workbench.cli.score
+        )  # the help is read from the registry at import
         app = typer.Typer()
         app.callback()(lambda: None)
         reloaded.register(app)
         result = CliRunner().invoke(app, ["score", "--help"], terminal_width=200)
     finally:
         REGISTRY.pop(DUMMY.name)
-        importlib.reload(cli.score)
+        importlib.reload(workbench.cli.score)
         REGISTRY[DUMMY.name] = DUMMY
     assert result.exit_code == 0, result.output
     assert "brightness" in result.output and "mean brightness" in result.output
 
 
 def test_the_score_help_lists_every_registered_scorer():
-    import cli.score
+    import workbench.cli.score
 
-    assert scorer_help() == cli.score.SCORER_HELP
+    assert scorer_help() == workbench.cli.score.SCORER_HELP
     for name in scorer_names():
         assert f"{name} (" in scorer_help()
 
@@ -97,7 +99,7 @@ def test_a_registered_scorer_runs_through_the_shared_tests_and_workbench_score(
 
 
 def test_listing_the_scorers_does_not_import_torch():
-    code = "import sys, cli.score, workbench.scoring; print('torch' in sys.modules)"
+    code = "import sys, workbench.cli.score, workbench.scoring; print('torch' in sys.modules)"
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
     )

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 from workbench.io import read_frame_table
 from workbench.models.checkpoints import load_checkpoint
 from workbench.models.selforacle import SelfOracleVAE

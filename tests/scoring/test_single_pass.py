@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
 from tests.scoring.scoring_factories import dave2
+from workbench.cli.main import app
 from workbench.errors import ConfigError, InputError
 from workbench.models.features import forward_with_features
 from workbench.models.laplace import (

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.sim.sim_factories import START, frame, oval_scene
+from workbench.cli.main import app
 from workbench.io import LogReader, channels, read_frame_table
 from workbench.sim import EpisodeSpec, ExpertDriver, build_simulator, run_episode
 from workbench.sim.camera import M_MARKING
@@ -258,16 +258,16 @@ def test_frame_drop_repeats_the_stated_share_of_frames() -> None:
     assert first == repeats(1) and first != repeats(2)
 
 
-def _trace(spec: EpisodeSpec, driver, what) -> np.ndarray:  # noqa: ANN001
+def _trace(spec: EpisodeSpec, driver, what) -> np.ndarray:
     """``what(obs)`` at every frame of a physics-only run of ``spec``."""
     sim = build_simulator(spec, render=False)
     seen = []
 
     class Watch:
-        def start(self, spec, recorder) -> None:  # noqa: ANN001
+        def start(self, spec, recorder) -> None:
             pass
 
-        def on_step(self, obs, steering: float) -> None:  # noqa: ANN001
+        def on_step(self, obs, steering: float) -> None:
             seen.append(what(obs))
 
         def finish(self) -> None:
@@ -281,7 +281,7 @@ def _steering_onset(condition: str) -> int:
     """The first frame whose applied steering shows a command given from frame 10 on."""
 
     class StepAtTen(ConstantDriver):
-        def act(self, obs) -> float:  # noqa: ANN001
+        def act(self, obs) -> float:
             return 0.5 if obs.frame >= 10 else 0.0
 
     spec = EpisodeSpec(track="oval", condition=condition, duration_s=2.0)

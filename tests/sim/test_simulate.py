@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.io import LogReader, channels, read_frame_table
 from workbench.pipeline.campaign import RunSpec, load_campaign
 from workbench.pipeline.simulate import simulate, simulate_campaign
@@ -102,7 +102,7 @@ def test_failures_are_logged_as_off_track_edges(tmp_path: Path) -> None:
 
 def test_monitor_logs_into_the_run(tmp_path: Path) -> None:
     class Scorer:
-        def start(self, spec, log) -> None:  # noqa: ANN001
+        def start(self, spec, log) -> None:
             self.log = log
 
         def on_step(self, obs: Observation, steering: float) -> None:

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from tests.factories import make_simulation, write_log
+from workbench.cli.main import app
 
 runner = CliRunner()
 
@@ -153,7 +153,7 @@ def test_the_monitor_line_says_how_many_frames_were_monitored(capsys) -> None:
     """N30: '0 alarms over 0 frames' read as if no frame had been monitored."""
     from types import SimpleNamespace
 
-    from cli.simulate import _print_run
+    from workbench.cli.simulate import _print_run
     from workbench.monitoring.online import MonitorConfig, MonitorReport
 
     report = MonitorReport(label="mcd", frames=120, alarms=0, alarm_frames=0)

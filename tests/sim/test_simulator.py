@@ -77,7 +77,7 @@ def test_speed_and_grip_decide_whether_the_expert_keeps_the_lake_road(
 def test_the_three_lake_runs_from_the_cli() -> None:
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
 
     runner = CliRunner()
     failures = []
@@ -104,7 +104,7 @@ def test_recovery_segments_displace_the_car_and_the_expert_steers_back() -> None
     ctes: list[float] = []
 
     class Recorder:
-        def start(self, spec, log) -> None:  # noqa: ANN001
+        def start(self, spec, log) -> None:
             pass
 
         def on_step(self, obs: Observation, steering: float) -> None:
@@ -127,7 +127,7 @@ def test_stop_command_from_a_monitor_brings_the_car_to_a_halt() -> None:
     from workbench.sim.observation import Command
 
     class Stop:
-        def start(self, spec, log) -> None:  # noqa: ANN001
+        def start(self, spec, log) -> None:
             pass
 
         def on_step(self, obs: Observation, steering: float) -> Command | None:
@@ -160,7 +160,7 @@ def test_a_monitor_can_steer_instead_of_the_driver() -> None:
     fallback = ExpertDriver(sim.track, vehicle=sim.vehicle)
 
     class Handover:
-        def start(self, spec, log) -> None:  # noqa: ANN001
+        def start(self, spec, log) -> None:
             fallback.reset(0)
 
         def on_step(self, obs: Observation, steering: float) -> Command:

@@ -16,7 +16,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.evaluation import fit_gamma_threshold, window_aggregates
 from workbench.io import LogReader, channels, read_frame_table
 from workbench.pipeline.view import ViewRequest, view

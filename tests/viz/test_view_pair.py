@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 from workbench.errors import ConfigError
 from workbench.io import read_frame_table
 from workbench.io.frame_table import read_monitor_states

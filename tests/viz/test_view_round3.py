@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
+from workbench.cli.main import app
 
 
 @pytest.mark.parametrize("option", ["--port", "--web-port"])

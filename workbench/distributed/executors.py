@@ -208,7 +208,7 @@ def _picklable(error: WorkbenchError) -> WorkbenchError:
         candidate = error if cls is type(error) else cls(str(error))
         try:
             pickle.loads(pickle.dumps(candidate))
-        except Exception:  # noqa: BLE001 - any failure to round-trip means: try the base class
+        except Exception:
             continue
         return candidate
     return WorkbenchError(str(error))

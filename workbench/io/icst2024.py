@@ -176,7 +176,7 @@ def read_failures(data_dir: str | Path, prefer: str = "35_fps") -> dict[str, lis
     for path in results:
         try:
             table = pl.read_csv(path, infer_schema=False)
-        except Exception:  # noqa: BLE001 - other CSVs under results/ are not ours to judge
+        except Exception:
             continue
         if "FailureIDs" not in table.columns or "simulation_name" not in table.columns:
             continue
@@ -207,7 +207,7 @@ def read_scores(path: str | Path) -> np.ndarray:
         table = pl.read_csv(
             path, columns=[SCORE_CSV_COLUMN], schema_overrides={SCORE_CSV_COLUMN: pl.Float64}
         )
-    except Exception as error:  # noqa: BLE001 - polars raises several types for bad CSVs
+    except Exception as error:
         raise LogFormatError(
             f"{path}: expected a CSV with a numeric column '{SCORE_CSV_COLUMN}': {error}"
         ) from None
@@ -236,7 +236,7 @@ def read_scores_many(paths: list[str]) -> list[np.ndarray]:
             .select(SCORE_CSV_COLUMN, "__path")
             .collect()
         )
-    except Exception:  # noqa: BLE001 - any failure is named by the file-by-file reading
+    except Exception:
         return [read_scores(path) for path in paths]
     sizes = dict(table.group_by("__path").len().iter_rows())
     values = table[SCORE_CSV_COLUMN].to_numpy()
@@ -522,7 +522,7 @@ def read_published_results(folder: str | Path) -> pl.DataFrame:
         confidence = float("0." + match.group(1))
         try:
             table = pl.read_csv(path, infer_schema=False)
-        except Exception as error:  # noqa: BLE001 - polars raises several types for bad CSVs
+        except Exception as error:
             raise LogFormatError(
                 f"{path}: not a readable published table (empty or cut?): {error}"
             ) from None

@@ -45,7 +45,7 @@ def open_log(path: Path) -> tuple[IO[bytes], Any, Any]:
     except LogFormatError:
         stream.close()
         raise
-    except Exception:  # noqa: BLE001 - mcap, struct and zstandard raise their own
+    except Exception:
         stream.close()
         raise LogFormatError(
             f"{path}: corrupt MCAP log: it ends as a finished log does, but its summary "
@@ -95,7 +95,7 @@ def first_damaged_chunk(path: Path, stream: IO[bytes], summary: Any) -> LogForma
         try:
             stream.seek(index.chunk_start_offset + 1 + 8)  # past the opcode and record length
             breakup_chunk(Chunk.read(ReadDataStream(stream)), validate_crc=True)
-        except Exception as damage:  # noqa: BLE001 - zstandard, mcap and struct raise their own
+        except Exception as damage:
             start, end = index.message_start_time, index.message_end_time
             return LogFormatError(
                 f"{path}: damaged chunk at byte {index.chunk_start_offset} holding the messages "

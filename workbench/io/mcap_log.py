@@ -349,7 +349,7 @@ class LogReader:
             yield from self._reader.iter_messages(
                 topics=topics, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             )
-        except Exception as error:  # noqa: BLE001 - zstandard, mcap, struct raise their own
+        except Exception as error:
             raise self._damage(error) from None
 
     def _damage(self, error: Exception) -> LogFormatError:
@@ -468,7 +468,7 @@ class LogReader:
             image = message_cls()
             try:
                 image.ParseFromString(message.data)
-            except Exception:  # noqa: BLE001 - protobuf raises its own DecodeError
+            except Exception:
                 raise LogFormatError(
                     f"{self.path}: {topic} frame {index}: not a valid CompressedImage"
                 ) from None

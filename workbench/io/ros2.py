@@ -188,7 +188,7 @@ def _read_topics(bag: Path, topics: TopicMap) -> tuple[list[tuple[int, Any]], li
                 target.values.append(_field(message, split_spec(target.spec)[1], where))
     except LogFormatError:
         raise
-    except Exception as error:  # noqa: BLE001 - rosbags raises a family of its own errors
+    except Exception as error:
         raise LogFormatError(
             f"{bag}: cannot read the bag ({type(error).__name__}: {error})"
         ) from None

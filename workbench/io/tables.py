@@ -121,7 +121,7 @@ def _run_id_of(path: Path) -> str | None:
     """The run id a table carries (None: a stand-alone table, or one written before run ids)."""
     try:
         return pl.read_parquet_metadata(path).get(RUN_ID_KEY)
-    except Exception:  # noqa: BLE001 - not a readable Parquet file: read_table says so
+    except Exception:
         return None
 
 
@@ -176,7 +176,7 @@ def read_table(results_dir: str | Path, name: str) -> pl.DataFrame:
     _check_same_run(Path(results_dir), path)
     try:
         return pl.read_parquet(path)
-    except Exception as error:  # noqa: BLE001 - pyarrow/polars raise several types
+    except Exception as error:
         raise LogFormatError(f"{path}: not a readable Parquet table: {error}") from None
 
 

@@ -91,7 +91,7 @@ def load_checkpoint(
     model = build_model(card, str(path))
     try:
         state = load_file(str(path))
-    except Exception as error:  # noqa: BLE001 - safetensors raises several types
+    except Exception as error:
         raise ModelError(f"{path}: unreadable safetensors file ({error})") from None
     try:
         model.load_state_dict(state, strict=True)

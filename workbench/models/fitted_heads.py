@@ -66,7 +66,7 @@ def load_fitted_head(
         )
     try:
         state = load_file(str(path))
-    except Exception as error:  # noqa: BLE001 - safetensors raises several types
+    except Exception as error:
         raise ModelError(f"{path}: unreadable safetensors file ({error})") from None
     head = {k[len(HEAD_PREFIX) :]: v for k, v in state.items() if k.startswith(HEAD_PREFIX)}
     missing = [name for name in tensors if name not in head]

@@ -210,7 +210,7 @@ class OnnxSteeringModel:
                     str(self.path), sess_options=session_options(),
                     providers=["CPUExecutionProvider"],
                 )  # fmt: skip
-            except Exception as error:  # noqa: BLE001 - onnxruntime raises its own types
+            except Exception as error:
                 raise ModelError(f"{self.path}: onnxruntime cannot load it ({error})") from None
             self._threads = torch.get_num_threads()
             inputs = self._session.get_inputs()
@@ -239,7 +239,7 @@ class OnnxSteeringModel:
         for chunk in chunks:
             try:
                 (y,) = session.run([self._output], {self._input.name: chunk})
-            except Exception as error:  # noqa: BLE001
+            except Exception as error:
                 raise ModelError(
                     f"{self.path}: onnxruntime failed on an input of shape {chunk.shape} "
                     f"(the sidecar's input: {self.sidecar.input}): {error}"

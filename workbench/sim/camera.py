@@ -339,7 +339,7 @@ class GroundRenderer:
         self._base = base.reshape(-1).view(np.uint32)
         self._border = (*GRASS, M_GROUND)
 
-    def _band_maps(self, x: float, y: float, yaw: float):  # noqa: ANN202
+    def _band_maps(self, x: float, y: float, yaw: float):
         """Per mipmap band: its level and the texture coordinates of its pixels at the pose."""
         c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
         col0 = (x - self._x0) / self.camera.texel

@@ -103,7 +103,7 @@ class Track:
         return turn / (0.5 * (lengths + np.roll(lengths, 1)))
 
     @cached_property
-    def _tree(self):  # noqa: ANN202 - scipy type
+    def _tree(self):
         from scipy.spatial import cKDTree
 
         return cKDTree(self.points)

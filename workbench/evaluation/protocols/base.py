@@ -35,7 +35,7 @@ class Protocol(ABC):
     description: ClassVar[str]
     reproduces_published: ClassVar[bool] = False
 
-    def check_config(self, config: EvaluationConfig) -> None:  # noqa: B027 - optional hook
+    def check_config(self, config: EvaluationConfig) -> None:
         """Raise ``ConfigError`` when ``config`` cannot be evaluated with this protocol (every
         configuration can, unless a protocol says otherwise)."""
         return None
