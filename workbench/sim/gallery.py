@@ -1,11 +1,10 @@
 """Render the documentation frames: one nominal frame and one per condition, as PNG files.
 
-Run ``python -m workbench.sim.gallery docs/images`` to regenerate ``docs/images/sim_*.png``.
+``scripts/sim_gallery.py docs/images`` regenerates ``docs/images/sim_*.png``.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import cv2
@@ -102,9 +101,3 @@ def track_maps(size: int = 240) -> np.ndarray:
         )
         tiles.append(tile)
     return np.hstack(tiles)
-
-
-if __name__ == "__main__":
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")
-    for written in write_gallery(out):
-        print(written)
