@@ -25,6 +25,7 @@ import numpy as np
 from workbench.errors import ConfigError
 
 MODES = ("slow", "stop", "handover")
+TRIGGERS = ("monitor", "condition", "random")  # what engages it (workbench.monitoring.trigger)
 STOPPED_SPEED = 0.1  # m/s: a car slower than this counts as halted (the "safe" state of stop)
 
 
@@ -42,7 +43,13 @@ class FailSafeConfig:
             taken effect, with a margin for the car to settle.
         max_stop_s: in ``stop`` mode, the run ends stranded after this long engaged (None: it
             may wait forever, up to the run's frame cap).
-        fallback: in ``handover`` mode, who steers: ``expert`` or ``lanekeeper``.
+        fallback: in ``handover`` mode, who steers: ``lanekeeper`` (the default: it sees only
+            the camera frame) or ``expert`` (privileged: the true lane geometry).
+        trigger: what engages it (:data:`TRIGGERS`): the ``monitor``'s alarm, or a reference
+            trigger (:mod:`workbench.monitoring.trigger`).
+        condition_level: with the ``condition`` trigger, the intensity at which it engages
+            (None: not set yet; the study sets its default from the baseline runs).
+        handover_share: with the ``random`` trigger, the share of the time it is to be engaged.
     """
 
     mode: str = "slow"
@@ -50,7 +57,10 @@ class FailSafeConfig:
     quiet_s: float = 2.0
     min_hold_s: float = 3.0
     max_stop_s: float | None = 30.0
-    fallback: str = "expert"
+    fallback: str = "lanekeeper"
+    trigger: str = "monitor"
+    condition_level: float | None = None
+    handover_share: float | None = None
 
     def __post_init__(self) -> None:
         from workbench.monitoring.fallback import FALLBACKS
@@ -68,6 +78,25 @@ class FailSafeConfig:
             )
         if self.max_stop_s is not None and not self.max_stop_s > 0:
             raise ConfigError(f"fail-safe max_stop_s must be > 0 s, got {self.max_stop_s}")
+        self._check_trigger()
+
+    def _check_trigger(self) -> None:
+        if self.trigger not in TRIGGERS:
+            raise ConfigError(
+                f"--trigger must be one of {', '.join(TRIGGERS)}, got '{self.trigger}'"
+            )
+        level, share = self.condition_level, self.handover_share
+        if level is not None and not (self.trigger == "condition" and 0.0 < level <= 1.0):
+            raise ConfigError(
+                "--condition-level goes with --trigger condition and must be in (0, 1], "
+                f"got {level}"
+            )
+        if share is not None and not (self.trigger == "random" and 0.0 < share < 1.0):
+            raise ConfigError(
+                f"--handover-share goes with --trigger random and must be in (0, 1), got {share}"
+            )
+        if self.trigger == "random" and share is None:
+            raise ConfigError("--trigger random needs --handover-share S")
 
     @property
     def target_speed(self) -> float:

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import ConfigError
-from workbench.evaluation.calibration import raises_alarm
 from workbench.monitoring.alarm import WindowMaxAlarm
 from workbench.monitoring.failsafe import FailSafe, FailSafeConfig
 
@@ -108,8 +107,13 @@ class _Trace:
         self.window_max: list[float] = []
         self.alarm: list[bool] = []
         self.engaged: list[bool] = []
+        self.intensity: list[float] = []  # the condition intensity in force (/sim/condition)
 
-    def add(self, t_ns: int, score: float, window_max: float, alarm: bool, engaged: bool) -> None:
+    def add(
+        self, t_ns: int, score: float, window_max: float, alarm: bool, engaged: bool,
+        intensity: float = 0.0,
+    ) -> None:  # fmt: skip
+        self.intensity.append(intensity)
         self.t_ns.append(t_ns)
         self.score.append(score)
         self.window_max.append(window_max)
@@ -123,6 +127,7 @@ class _Trace:
             "window_max": np.asarray(self.window_max, dtype=float),
             "alarm": np.asarray(self.alarm, dtype=bool),
             "engaged": np.asarray(self.engaged, dtype=bool),
+            "intensity": np.asarray(self.intensity, dtype=float),
         }
 
 
@@ -142,6 +147,7 @@ class OnlineMonitor:
         self._output = scorer.outputs[0]
         self._alarm = WindowMaxAlarm(config.threshold, config.window_s)
         self._failsafe = FailSafe(config.failsafe) if config.failsafe else None
+        self._trigger: Any = None
         self._fallback: Any = None
         self._log: Any = None
         self._latencies: list[float] = []
@@ -152,18 +158,23 @@ class OnlineMonitor:
 
     @property
     def trace(self) -> dict[str, np.ndarray]:
-        """The last run's per-frame ``t_ns``, ``score``, ``window_max``, ``alarm``, ``engaged``."""
+        """The last run's per-frame ``t_ns``, ``score``, ``window_max``, ``alarm``, ``engaged``
+        and the condition ``intensity``."""
         return self._trace.arrays()
 
     # -- StepMonitor --------------------------------------------------------------------------
 
     def start(self, spec: Any, recorder: Any) -> None:
         from workbench.monitoring.fallback import make_fallback
+        from workbench.monitoring.trigger import make_trigger
 
         self.scorer.reset()
         self._alarm.reset()
         failsafe = self.config.failsafe
         self._failsafe = FailSafe(failsafe) if failsafe else None
+        self._trigger = make_trigger(failsafe, self.config.release) if failsafe else None
+        if self._trigger is not None:
+            self._trigger.reset(spec)
         self._fallback = None
         if failsafe is not None and failsafe.mode == "handover":
             self._fallback = make_fallback(failsafe.fallback, spec)
@@ -186,8 +197,8 @@ class OnlineMonitor:
         state = self._alarm.update(obs.t_ns, score)
         action = None
         if self._failsafe is not None:
-            quiet = not raises_alarm(state.window_max, self.config.release)
-            action = self._failsafe.update(obs.t_ns, state.alarm, quiet)
+            engage, quiet = self._trigger.signals(obs, state, self._failsafe.engaged)
+            action = self._failsafe.update(obs.t_ns, engage, quiet)
         self._latencies.append((time.perf_counter() - started) * 1000.0)
         self._tally(obs, score, state, action)
         self._record(obs, score, state, action, result)
@@ -202,7 +213,8 @@ class OnlineMonitor:
         step = float(obs.speed) * self._dt
         report.distance_m += step
         report.autonomous_m += 0.0 if engaged else step
-        self._trace.add(obs.t_ns, score, float(state.window_max), state.alarm, engaged)
+        intensity = float(getattr(obs, "intensity", 0.0))
+        self._trace.add(obs.t_ns, score, float(state.window_max), state.alarm, engaged, intensity)
         if action is None:
             return
         if action.engaged_now:
