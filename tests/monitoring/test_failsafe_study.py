@@ -115,3 +115,77 @@ def test_study_runs_on_the_threads_asked_for(tmp_path):
     assert seen == {2} and torch.get_num_threads() == before  # restored after each run
     with pytest.raises(UsageError, match="--threads must be at least 1"):
         failsafe_study(runs, monitor, FailSafeConfig("slow"), tmp_path / "x", threads=0)
+
+
+def _sky_monitor(failsafe):
+    return OnlineMonitor(BrightnessScorer(), "sky", MonitorConfig(0.1, failsafe=failsafe))
+
+
+@pytest.mark.slow
+def test_random_trigger_hands_over_the_share_asked_for_and_the_groups_add_up(tmp_path):
+    runs = parse_campaign(
+        {
+            "duration_s": 60,
+            "fps": 5,
+            "runs": [
+                {"name": "fog-{seed}", "condition": "fog:0.3", "seed": [1, 2, 3]},
+                {"name": "calm", "role": "nominal", "seed": 1},
+            ],
+        },
+        tmp_path,
+    )
+    study = failsafe_study(
+        runs,
+        _sky_monitor,
+        # a 1 s hold: about 70 engagements in the three runs' 180 s
+        FailSafeConfig(
+            "handover", min_hold_s=1.0, quiet_s=0.5, trigger="random", handover_share=0.3
+        ),
+        tmp_path / "study",
+        driver_for=lambda run: LateExpert("lake"),
+        quiet=True,
+    )
+    anomalous = [row for row in study.runs if row["role"] == "anomalous"]
+    engaged = sum(row["intervention_s"] for row in anomalous)
+    driven = sum(row["duration_s"] for row in anomalous)
+    assert engaged / driven == pytest.approx(0.3, abs=0.05)
+    assert all(row["failsafe_driven"] and row["trigger"] == "random" for row in study.runs)
+    summary = study.summary
+    assert summary["trigger"] == "random" and summary["handover_share_target"] == 0.3
+    for key, group in (("anomalous_failing", True), ("anomalous_failure_free", False)):
+        rows = [row for row in anomalous if (row["failures_without"] > 0) == group]
+        seconds = sum(row["duration_s"] for row in rows)
+        expected = sum(row["intervention_s"] for row in rows) / seconds if rows else None
+        assert summary[key]["runs"] == len(rows)
+        assert summary[key]["handover_share"] == pytest.approx(expected)
+    assert all(row["duration_s"] == pytest.approx(60.0, abs=0.2) for row in study.runs)
+
+
+@pytest.mark.slow
+def test_condition_trigger_defaults_to_the_median_intensity_at_the_first_alarm(tmp_path):
+    runs = parse_campaign(
+        {
+            "duration_s": 3,
+            "runs": [
+                {"name": "calm", "role": "nominal"},
+                {"name": "fog-{condition}", "condition": ["fog:0.3", "fog:0.6"]},
+                {"name": "mutant", "role": "anomalous"},  # no condition: no intensity to read
+            ],
+        },
+        tmp_path,
+    )
+    study = failsafe_study(
+        runs,
+        _sky_monitor,  # the bright sky alarms at the first frame of every run
+        FailSafeConfig("handover", trigger="condition"),
+        tmp_path / "study",
+        driver_for=lambda run: LateExpert("lake"),
+        quiet=True,
+    )
+    assert study.summary["condition_level"] == pytest.approx(0.45)  # median of 0.3 and 0.6
+    rows = {row["simulation"]: row for row in study.runs}
+    assert rows["fog-fog-0.3"]["first_alarm_intensity"] == pytest.approx(0.3)
+    # below the level the fail-safe never engages, so those runs are not driven again
+    assert [name for name, row in rows.items() if row["failsafe_driven"]] == ["fog-fog-0.6"]
+    assert rows["fog-fog-0.6"]["interventions"] == 1
+    assert rows["fog-fog-0.6"]["intervention_s"] == pytest.approx(3.0, abs=0.06)

@@ -2,11 +2,16 @@
 
 - *lead time* of a failure of a baseline run: from the first frame in alarm within the last
   :data:`LEAD_WINDOW_S` seconds before its onset, to the onset (None: no alarm in that time);
+- *alarm to failure* of a failure of a baseline run: from the start of the alarm that was on at
+  its onset to the onset, uncapped (None: no alarm on at the onset; :func:`alarm_to_failure`),
+  with whether that alarm had been on since the run's first frame;
 - *false alarms* of a nominal run: its one-second window maxima (the windows the thresholds
   are calibrated on) above the engage threshold (:func:`is_false_alarm`);
 - the study's summary: failures without and with the fail-safe, prevented and caused, nominal
-  interventions per km, autonomy ratios, stranded runs, lead-time and time-to-safe percentiles,
-  and the measured nominal false-alarm rate next to ``alpha``.
+  interventions per km, autonomy ratios, stranded runs, lead-time, alarm-to-failure and
+  time-to-safe percentiles, the measured nominal false-alarm rate next to ``alpha``, and the cost
+  of the anomalous runs split by the baseline's outcome (:func:`outcome_group`: failing runs
+  and failure-free ones, where every intervention is a cost with nothing to prevent).
 """
 
 from __future__ import annotations
@@ -41,6 +46,26 @@ def lead_times(
         first = int(t_ns[np.argmax(inside)])
         leads.append((onset - first) / 1e9)
     return leads
+
+
+def alarm_to_failure(
+    t_ns: np.ndarray, alarm: np.ndarray, failure_ns: Sequence[int]
+) -> list[tuple[float | None, bool]]:
+    """Per failure onset, (seconds from the start of the alarm on at the onset to the onset,
+    whether that alarm was on from the run's first frame); (None, False) where no alarm was on
+    at the onset. Unlike :func:`lead_times` nothing is capped: an alarm on for 40 s counts 40.
+    """
+    t_ns, alarm = np.asarray(t_ns, dtype=np.int64), np.asarray(alarm, dtype=bool)
+    out: list[tuple[float | None, bool]] = []
+    for onset in failure_ns:
+        at = int(np.searchsorted(t_ns, onset, side="right")) - 1  # the onset's frame
+        if at < 0 or not alarm[at]:
+            out.append((None, False))
+            continue
+        off_before = np.flatnonzero(~alarm[:at])
+        start = int(off_before[-1]) + 1 if off_before.size else 0
+        out.append(((onset - int(t_ns[start])) / 1e9, start == 0))
+    return out
 
 
 def false_alarm_windows(
@@ -112,9 +137,47 @@ def summarise(rows: list[dict[str, Any]], setting: dict[str, Any]) -> dict[str, 
             **percentiles(leads),
             "unwarned": sum(lead is None for lead in leads),
         },
+        "alarm_to_failure_s": _alarm_to_failure_summary(rows),
         "time_to_safe_s": percentiles([t for row in rows for t in row["time_to_safe_s"]]),
         "alpha": None if confidence is None else 1.0 - confidence,
         "held_out_nominal_runs": len(held_out),
         "held_out_nominal_windows": int(windows),
         "nominal_false_alarm_rate": _ratio(_total(held_out, "false_alarms"), windows),
+        "anomalous_failing": outcome_group([r for r in anomalous if r["failures_without"] > 0]),
+        "anomalous_failure_free": outcome_group(
+            [r for r in anomalous if r["failures_without"] == 0]
+        ),
+    }
+
+
+def _alarm_to_failure_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Percentiles of the uncapped alarm-to-failure times, with how many failures had an alarm
+    on from the run's start and how many had none on at their onset."""
+    seconds = [s for row in rows for s in row.get("alarm_to_failure_s", [])]
+    from_start = [f for row in rows for f in row.get("alarm_on_from_start", [])]
+    return {
+        **percentiles(seconds),
+        "alarm_on_from_start": int(sum(from_start)),
+        "no_alarm_at_onset": sum(s is None for s in seconds),
+    }
+
+
+def outcome_group(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The cost of the fail-safe over a group of runs (arm with the fail-safe, against the
+    baseline): runs, km, interventions (per km), handover seconds (engaged: handed over, slowed
+    or stopped by the mode), their share of the driven seconds, the time added to the trips
+    (driven seconds with / without - 1) and the autonomy ratio."""
+    km = _total(rows, "distance_m") / 1000.0
+    seconds, interventions = _total(rows, "duration_s"), _total(rows, "interventions")
+    handover = _total(rows, "intervention_s")
+    added = _ratio(seconds, _total(rows, "baseline_duration_s"))
+    return {
+        "runs": len(rows),
+        "km": km,
+        "interventions": int(interventions),
+        "interventions_per_km": _ratio(interventions, km),
+        "handover_s": handover,
+        "handover_share": _ratio(handover, seconds),
+        "added_time_share": None if added is None else added - 1.0,
+        "autonomy_ratio": _ratio(_total(rows, "autonomous_m"), _total(rows, "distance_m")),
     }

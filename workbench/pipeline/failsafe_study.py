@@ -16,6 +16,12 @@ The baseline arm may live elsewhere (``baseline_dir``), so that studies of sever
 campaign share it. An interrupted study resumes: a run whose record matches its spec, driver,
 monitor and fail-safe is not driven again. A run whose baseline never alarms is not driven with
 the fail-safe either (it would never engage: the same run; :func:`_never_alarms`).
+
+The fail-safe's trigger (``FailSafeConfig.trigger``, :mod:`workbench.monitoring.trigger`) is the
+monitor's alarm or a reference: ``condition`` (the logged intensity reaches a level: by default
+the median intensity at the monitor's first alarm in the anomalous baseline runs,
+:func:`default_condition_level`) or ``random`` (a given share of the time). Every baseline is
+recorded before the first fail-safe run, so the condition level is known when they start.
 """
 
 from __future__ import annotations
@@ -25,20 +31,26 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import polars as pl
 
+from workbench.errors import ConfigError
 from workbench.io.atomic import atomic_output
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.campaign import RunSpec
-from workbench.pipeline.failsafe_metrics import false_alarm_windows, lead_times, summarise
+from workbench.pipeline.failsafe_metrics import (
+    alarm_to_failure,
+    false_alarm_windows,
+    lead_times,
+    summarise,
+)
 from workbench.pipeline.simulate import _DriverCache, campaign_log_path, simulate
 from workbench.progress import progress_bar
 from workbench.sim.drivers import Driver
@@ -172,6 +184,7 @@ def _measure(
         "failure_ns": [int(trace["t_ns"][min(frame, last)]) for frame in episode.failure_frames],
         "t_ns": trace["t_ns"].tolist(),
         "score": trace["score"].tolist(),
+        "intensity": trace["intensity"].tolist(),
         **{k: v for k, v in report.to_dict().items() if k != "label"},
     }
 
@@ -185,6 +198,50 @@ def _never_alarms(record: dict[str, Any], config: Any) -> bool:
     return not alarm_series(t_ns, scores, config.threshold, config.window_s).any()
 
 
+def _never_engages(record: dict[str, Any], config: Any) -> bool:
+    """Whether the fail-safe of ``config`` would never engage on the watched run ``record``:
+    the monitor never alarms, the condition never reaches the level; the random trigger always
+    engages."""
+    trigger = config.failsafe.trigger
+    if trigger == "condition":
+        return max(record["intensity"], default=0.0) < config.failsafe.condition_level
+    return trigger == "monitor" and _never_alarms(record, config)
+
+
+def _first_alarm_intensity(record: dict[str, Any], config: Any) -> float | None:
+    """The condition intensity at the watched run's first alarm against ``config`` (None: it
+    never alarms)."""
+    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
+    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    return float(record["intensity"][int(np.argmax(alarm))]) if alarm.any() else None
+
+
+def default_condition_level(
+    runs: Sequence[RunSpec], bases: Sequence[dict[str, Any]], config: Any
+) -> tuple[float, int]:
+    """(level, runs it came from): the median condition intensity at the monitor's first alarm
+    over the anomalous baseline runs with a condition (runs in nominal weather, such as
+    mutants, have no intensity to read) that alarm. The level a condition-reading trigger
+    would need to engage where the monitor first did, typically.
+
+    Raises:
+        ConfigError: no such run, or a median of 0 (a level that engages on every frame).
+    """
+    levels = [
+        level
+        for run, base in zip(runs, bases, strict=True)
+        if run.role == "anomalous" and run.episode.condition != "nominal"
+        if (level := _first_alarm_intensity(base, config)) is not None
+    ]
+    if not levels or float(np.median(levels)) <= 0.0:
+        raise ConfigError(
+            f"--trigger condition: the median intensity at the monitor's first alarm over the "
+            f"{len(levels)} anomalous baseline runs with a condition that alarm is "
+            f"{float(np.median(levels)) if levels else 'undefined'}; give --condition-level"
+        )
+    return float(np.median(levels)), len(levels)
+
+
 def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], int, int]:
     """(lead time per failure, nominal windows, false alarms) of a record under ``config``'s
     threshold and window (:mod:`workbench.pipeline.failsafe_metrics`)."""
@@ -192,6 +249,23 @@ def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], 
     alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
     windows, false_alarms = false_alarm_windows(t_ns, scores, config.threshold, config.window_s)
     return lead_times(t_ns, alarm, record["failure_ns"]), windows, false_alarms
+
+
+def _alarm_to_failure(record: dict[str, Any], config: Any) -> dict[str, list[Any]]:
+    """Per failure of a watched run, the uncapped time from the start of the alarm on at its
+    onset (``alarm_to_failure_s``) and whether that alarm was on from the start."""
+    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
+    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    pairs = alarm_to_failure(t_ns, alarm, record["failure_ns"])
+    return {
+        "alarm_to_failure_s": [seconds for seconds, _ in pairs],
+        "alarm_on_from_start": [from_start for _, from_start in pairs],
+    }
+
+
+def _seconds(record: dict[str, Any]) -> float:
+    """How long the run of ``record`` drove: frames times the frame period."""
+    return record["frames"] * record["frame_period_ms"] / 1000.0
 
 
 def _record(
@@ -207,7 +281,7 @@ def _record(
     log, saved = campaign_log_path(folder, run.name), folder / f"{run.name}.json"
     if driver is None and log.exists() and saved.exists():
         record = json.loads(saved.read_text())
-        if record.get("key") == key:
+        if record.get("key") == key and "intensity" in record:  # older records lack it
             return record
     record = {"key": key, **_measure(run, log, monitor, driver, cache, threads)}
     with atomic_output(saved, "w") as handle:
@@ -242,6 +316,9 @@ def _row(
         "interventions": acted["interventions"],
         "alarms": acted["alarms"],
         "intervention_s": acted["intervention_s"],
+        "duration_s": _seconds(acted),
+        "baseline_duration_s": _seconds(base),
+        "trigger": failsafe.trigger,
         "stranded": bool(acted["stranded"]),
         "distance_m": distance,
         "autonomous_m": acted["autonomous_m"],
@@ -251,6 +328,8 @@ def _row(
         "frames_without": base["frames"],
         "frames_with": acted["frames"],
         "lead_time_s": leads,
+        **_alarm_to_failure(base, config),
+        "first_alarm_intensity": _first_alarm_intensity(base, config),
         "time_to_safe_s": acted["time_to_safe_s"],
         "held_out": run.role == "nominal" and run.name not in calibrated_on,
         "nominal_windows": windows if run.role == "nominal" else 0,
@@ -277,7 +356,25 @@ def _setting(monitor: OnlineMonitor) -> dict[str, Any]:
         "release_confidence": config.release_confidence,
         "release_threshold": config.release,
         "failsafe": asdict(failsafe),
+        "trigger": failsafe.trigger,
+        "condition_level": failsafe.condition_level,
+        "handover_share_target": failsafe.handover_share,
+        # the expert steers from the true lane geometry: no camera, no uncertainty
+        "privileged_fallback": failsafe.mode == "handover" and failsafe.fallback == "expert",
     }
+
+
+def _with_condition_level(
+    failsafe: FailSafeConfig,
+    runs: Sequence[RunSpec],
+    bases: Sequence[dict[str, Any]],
+    make_monitor: MakeMonitor,
+) -> FailSafeConfig:
+    """``failsafe`` with the condition trigger's level set to its default when it has none."""
+    if failsafe.trigger != "condition" or failsafe.condition_level is not None:
+        return failsafe
+    level, _ = default_condition_level(runs, bases, make_monitor(None).config)
+    return replace(failsafe, condition_level=level)
 
 
 def failsafe_study(
@@ -311,20 +408,27 @@ def failsafe_study(
     out_dir = Path(out_dir)
     base_dir = Path(baseline_dir) if baseline_dir is not None else arm_dir(out_dir, BASELINE)
     started, cache = time.perf_counter(), _DriverCache()
-    rows, monitor = [], make_monitor(failsafe)
+
+    def drive(run: RunSpec, folder: Path, monitor: OnlineMonitor) -> dict[str, Any]:
+        driver = driver_for(run) if driver_for is not None else None  # a fresh one per run
+        return _record(run, folder, monitor, driver, cache, threads)
+
+    rows: list[dict[str, Any]] = []
     with progress_bar(2 * len(runs), "fail-safe study runs", quiet=quiet) as advance:
+        bases = []
         for run in runs:
-            driver = driver_for(run) if driver_for is not None else None
-            base = _record(run, base_dir, make_monitor(None), driver, cache, threads)
+            bases.append(drive(run, base_dir, make_monitor(None)))
             advance(1)
+        failsafe = _with_condition_level(failsafe, runs, bases, make_monitor)
+        for run, base in zip(runs, bases, strict=True):
             monitor = make_monitor(failsafe)
-            if _never_alarms(base, monitor.config):
+            if _never_engages(base, monitor.config):
                 acted = base  # the fail-safe never engages: the same run, frame for frame
             else:
-                driver = driver_for(run) if driver_for is not None else None  # a fresh one
-                acted = _record(run, arm_dir(out_dir, FAILSAFE), monitor, driver, cache, threads)
+                acted = drive(run, arm_dir(out_dir, FAILSAFE), monitor)
             rows.append({**_row(run, base, acted, monitor), "failsafe_driven": acted is not base})
             advance(1)
+    monitor = make_monitor(failsafe)
     table = pl.DataFrame(rows)
     write_table(table, study_table_path(out_dir))
     return FailSafeStudy(
