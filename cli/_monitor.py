@@ -41,10 +41,11 @@ MAX_STOP_OPTION = typer.Option(
     help="With --failsafe stop: seconds engaged after which the run ends 'stranded'.",
 )
 FALLBACK_OPTION = typer.Option(
-    "expert",
+    "lanekeeper",
     "--fallback",
-    help="With --failsafe handover: 'expert' (privileged lane geometry, the stand-in for a "
-    "safety driver) or 'lanekeeper' (OpenCV lane markings in the camera frame).",
+    help="With --failsafe handover: 'lanekeeper' (OpenCV lane markings in the camera frame, "
+    "what the car itself can see) or 'expert' (privileged: the true lane geometry, the "
+    "stand-in for a safety driver).",
 )
 CALIBRATION_METHOD_OPTION = typer.Option(
     "gamma",

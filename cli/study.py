@@ -53,6 +53,7 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
         f"{s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
         f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
     )
+    _print_cost(study, out)
 
 
 @study_app.command("failsafe")
@@ -80,6 +81,24 @@ def failsafe(
     release_confidence: float = RELEASE_CONFIDENCE_OPTION,
     min_hold: float = MIN_HOLD_OPTION,
     max_stop: float = MAX_STOP_OPTION,
+    trigger: str = typer.Option(
+        "monitor",
+        "--trigger",
+        help="What engages the fail-safe: 'monitor' (its alarm), or a reference a monitor must "
+        "beat: 'condition' (the logged condition intensity reaches --condition-level) or "
+        "'random' (seeded random times, --handover-share of the time).",
+    ),
+    condition_level: float | None = typer.Option(
+        None,
+        "--condition-level",
+        help="With --trigger condition: the intensity it engages at (default: the median "
+        "intensity at the monitor's first alarm in the anomalous baseline runs, printed).",
+    ),
+    handover_share: float | None = typer.Option(
+        None,
+        "--handover-share",
+        help="With --trigger random: the share of the driving time the fail-safe is engaged.",
+    ),
     baseline: Path | None = typer.Option(
         None,
         "--baseline",
@@ -104,7 +123,8 @@ def failsafe(
 
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period,
-        release_confidence, min_hold, max_stop, fallback, calibration_method,
+        release_confidence, min_hold, max_stop, fallback, calibration_method, trigger,
+        condition_level, handover_share,
     )  # fmt: skip
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
@@ -120,6 +140,24 @@ def failsafe(
         typer.echo(json.dumps(study.to_json(), indent=1, allow_nan=False))
         return
     _print_totals(study, console)
+
+
+def _print_cost(study, out) -> None:  # noqa: ANN001
+    """The trigger's setting and the cost of the anomalous runs by the baseline's outcome."""
+    s = study.summary
+    if s.get("trigger") == "condition":
+        out.print(f"condition trigger: engages at intensity {s['condition_level']:.3f}")
+    elif s.get("trigger") == "random":
+        out.print(f"random trigger: engaged {s['handover_share_target']:.3f} of the time asked")
+    for group in ("anomalous_failing", "anomalous_failure_free"):
+        g = s[group]
+        share, added = g["handover_share"], g["added_time_share"]
+        out.print(
+            f"{group.replace('_', ' ')}: {g['runs']} runs, {g['km']:.2f} km, "
+            f"{g['interventions']} interventions, {g['handover_s']:.0f} s handed over"
+            + ("" if share is None else f" ({100 * share:.0f} % of the time driven)")
+            + ("" if added is None else f", trips {100 * added:+.0f} % longer")
+        )
 
 
 def register(app: typer.Typer) -> None:

@@ -258,3 +258,73 @@ def test_study_failsafe_json_prints_one_object_with_summary_and_runs(tmp_path, m
     assert all(run_keys <= set(r) and r["mode"] == "handover" for r in payload["runs"])
     # the threshold 0 alarms at once: the lanekeeper drove all of both runs
     assert summary["nominal_interventions"] == 1 and summary["autonomy_ratio_nominal"] == 0.0
+
+
+def test_study_failsafe_json_has_the_cost_keys_for_every_trigger(tmp_path, mcd_model):
+    import json
+
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    results = _zero_thresholds(tmp_path)
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        'duration_s = 1.5\n[[runs]]\nname = "a-{condition}"\n'
+        'condition = ["nominal", "fog:0.5", "fog:0.8"]\n'
+    )
+    base = [
+        "study", "failsafe", "--campaign", str(campaign), "--calibration", str(results),
+        "--monitor", f"mc_dropout:model={mcd_model},samples=2,label=mon", "--failsafe",
+        "handover", "--baseline", str(tmp_path / "baseline"), "--json", "--quiet",
+    ]  # fmt: skip
+    group_keys = {
+        "runs", "km", "interventions", "interventions_per_km", "handover_s", "handover_share",
+        "added_time_share", "autonomy_ratio",
+    }  # fmt: skip
+    runner = CliRunner()
+    for trigger, extra in (
+        ("monitor", []),
+        ("condition", []),
+        ("random", ["--handover-share", "0.5"]),
+    ):
+        out = ["--out", str(tmp_path / trigger), "--trigger", trigger, *extra]
+        result = runner.invoke(app, [*base, *out])
+        assert result.exit_code == 0, result.output
+        payload = json.loads(result.stdout)
+        summary, runs = payload["summary"], payload["runs"]
+        assert summary["trigger"] == trigger and summary["fallback"] == "lanekeeper"
+        for group in ("anomalous_failing", "anomalous_failure_free"):
+            assert set(summary[group]) == group_keys
+        assert {"alarm_on_from_start", "no_alarm_at_onset"} <= set(summary["alarm_to_failure_s"])
+        assert summary["nominal_km"] > 0 and "lead_time_s" in summary  # the nominal keys stay
+        free = [r for r in runs if r["role"] == "anomalous" and r["failures_without"] == 0]
+        share = sum(r["intervention_s"] for r in free) / sum(r["duration_s"] for r in free)
+        assert summary["anomalous_failure_free"]["handover_share"] == pytest.approx(share)
+        assert all(
+            {"duration_s", "baseline_duration_s", "alarm_to_failure_s"} <= set(r) for r in runs
+        )
+        if trigger == "condition":
+            # threshold 0 alarms at the first frame: the median of 0.5 and 0.8
+            assert summary["condition_level"] == pytest.approx(0.65)
+            assert [r["failsafe_driven"] for r in runs] == [False, False, True]
+
+
+def test_study_failsafe_rejects_trigger_settings_that_do_not_go_together(tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('duration_s = 1\n[[runs]]\nname = "a"\n')
+    base = [
+        "study", "failsafe", "--campaign", str(campaign), "--calibration", str(tmp_path),
+        "--monitor", "deep_ensemble", "--out", str(tmp_path / "s"), "--failsafe", "handover",
+    ]  # fmt: skip
+    runner = CliRunner()
+    lonely = runner.invoke(app, [*base, "--trigger", "random"])
+    assert lonely.exit_code == 2 and "--trigger random needs --handover-share" in lonely.output
+    wrong = runner.invoke(app, [*base, "--condition-level", "0.5"])
+    assert (
+        wrong.exit_code == 2 and "--condition-level goes with --trigger condition" in wrong.output
+    )

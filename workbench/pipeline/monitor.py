@@ -82,8 +82,13 @@ class MonitorOptions:
             ``confidence``: hysteresis); None: the engage threshold releases too.
         min_hold_s: shortest intervention, seconds.
         max_stop_s: ``stop`` mode: seconds engaged after which the run ends stranded.
-        fallback: ``handover`` mode: ``expert`` or ``lanekeeper``.
+        fallback: ``handover`` mode: ``lanekeeper`` (camera only) or ``expert`` (privileged).
         method: calibration method, ``gamma`` or ``conformal``.
+        trigger: what engages the fail-safe: ``monitor``, ``condition`` or ``random``
+            (:mod:`workbench.monitoring.trigger`).
+        condition_level: ``condition`` trigger: the intensity it engages at (None: the study's
+            default).
+        handover_share: ``random`` trigger: the share of the time it is to be engaged.
 
     Raises:
         UsageError: a scorer without a calibration folder, calibration or fail-safe options
@@ -100,8 +105,11 @@ class MonitorOptions:
     release_confidence: float | None = None
     min_hold_s: float = 3.0
     max_stop_s: float | None = 30.0
-    fallback: str = "expert"
+    fallback: str = "lanekeeper"
     method: str = "gamma"
+    trigger: str = "monitor"
+    condition_level: float | None = None
+    handover_share: float | None = None
 
     def __post_init__(self) -> None:
         if self.scorer is None:
@@ -138,6 +146,9 @@ class MonitorOptions:
             min_hold_s=self.min_hold_s,
             max_stop_s=self.max_stop_s,
             fallback=self.fallback,
+            trigger=self.trigger,
+            condition_level=self.condition_level,
+            handover_share=self.handover_share,
         )
 
     def build(self) -> OnlineMonitor:
