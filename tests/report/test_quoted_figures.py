@@ -133,7 +133,8 @@ def test_the_study_and_failsafe_figures_come_from_their_tables(tmp_path, capsys)
     }  # fmt: skip
     study_json.write_text(json.dumps({"summary": summary, "runs": []}))
     assert script.failsafe_json_figures(study_json) == [
-        "| handover expert | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 2.00 | 1 (0.50) | 0.25 | 0.99"
+        "| handover expert, privileged (ground truth) | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 2.00"
+        " | 1 (0.50) | 0.25 | 0.99"
         " | 0 | 1.0/2.0/3.0 (0) | 1.0/2.0 | 0.0100 (100) vs 0.001 |"
     ]
     text = tmp_path / "text.md"

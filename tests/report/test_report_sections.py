@@ -138,7 +138,17 @@ def test_report_has_the_sections(tables):
     assert "## Results per condition" in text
     assert "## Intensity at the first failure and the first alarm (ramped runs)" in text
     assert "intensity" in report.figures()
-    assert "| handover expert | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 1.50 | 1 (0.67) |" in text
+    assert (
+        "| handover expert, privileged (ground truth) | gamma 0.999 | 4 | 1 | 3 (75 %) | 0 | 1.50"
+        " | 1 (0.67) |" in text
+    )
+    # the cost table reads a summary from before the outcome split, with dashes where it has
+    # no figure
+    assert (
+        "| handover expert, privileged (ground truth), monitor gamma 0.999 | 3 of 4 (75 %) |"
+        in text
+    )
+    assert "failsafe_cost" in report.figures()
 
 
 def test_report_without_condition_columns_leaves_the_sections_out(tables):

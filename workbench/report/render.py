@@ -380,6 +380,28 @@ def _failsafe_section(report: Report, failsafe: list[dict[str, Any]]) -> None:
         " to safe and the false-alarm rate on held-out nominal windows."
     )
     report.table(sections.failsafe_table(failsafe))
+    _failsafe_cost(report, failsafe)
+
+
+def _failsafe_cost(report: Report, failsafe: list[dict[str, Any]]) -> None:
+    from workbench.report import failsafe_cost
+
+    report.p(
+        "What each study's fail-safe cost: the handover share of the failing and the"
+        " failure-free anomalous runs (by the baseline's outcome), interventions and added trip"
+        " time where there was nothing to prevent, and the uncapped time from the start of the"
+        " alarm on at each failure's onset. A monitor is worth its cost only if it beats the"
+        " condition and random triggers at equal handover share:"
+    )
+    report.table(failsafe_cost.cost_table(failsafe))
+    for line in failsafe_cost.verdicts(failsafe) or ["no reference trigger among these studies"]:
+        report.p(f"- {line}")
+    report.figure(
+        failsafe_cost.cost_figure(failsafe),
+        "failsafe_cost",
+        "Failures prevented against the handover share of failure-free anomalous driving, one"
+        " point per study (trigger and confidence level); shaded: the goal",
+    )
 
 
 def build_report(

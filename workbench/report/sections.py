@@ -16,6 +16,7 @@ from workbench.evaluation.calibration import raises_alarm
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL, by_protocol, get_protocol
 from workbench.evaluation.summary import micro_by
 from workbench.report import tables as rt
+from workbench.report.failsafe_cost import mode_label
 
 # a run whose intensity changes by more than this is ramped (intensities are logged as floats)
 RAMPED_SPAN = 1e-6
@@ -209,7 +210,8 @@ def failsafe_cells(summary: dict[str, Any]) -> list[str]:
     """One fail-safe study's row (the ``summary`` of ``study failsafe --json``), as text in the
     order of :data:`FAILSAFE_COLUMNS`."""
     s = summary
-    mode = s["mode"] + (f" {s['fallback']}" if s.get("fallback") else "")
+    trigger = s.get("trigger", "monitor")
+    mode = mode_label(s) + ("" if trigger == "monitor" else f", {trigger} trigger")
     lead, safe = s["lead_time_s"], s["time_to_safe_s"]
     fraction = s["prevented_fraction"]
     alpha = "-" if s.get("alpha") is None else f"{s['alpha']:.3g}"
