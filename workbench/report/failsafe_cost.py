@@ -189,5 +189,6 @@ def cost_figure(summaries: list[dict[str, Any]]) -> bytes:
     ax.set_ylabel("failures prevented (%)")
     ax.set_title("What the fail-safe prevents for what it hands over (goal: shaded)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="lower right")
     return _png(fig)
