@@ -21,6 +21,25 @@ from ._monitor import (
     SAFE_SPEED_OPTION,
 )
 
+TRIGGER_OPTION = typer.Option(
+    "monitor",
+    "--trigger",
+    help="What engages the fail-safe: 'monitor' (its alarm), or a reference a monitor must "
+    "beat: 'condition' (the logged condition intensity reaches --condition-level) or "
+    "'random' (seeded random times, --handover-share of the time).",
+)
+CONDITION_LEVEL_OPTION = typer.Option(
+    None,
+    "--condition-level",
+    help="With --trigger condition: the intensity it engages at (default: the median "
+    "intensity at the monitor's first alarm in the anomalous baseline runs, printed).",
+)
+HANDOVER_SHARE_OPTION = typer.Option(
+    None,
+    "--handover-share",
+    help="With --trigger random: the share of the driving time the fail-safe is engaged.",
+)
+
 study_app = typer.Typer(
     help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True
 )
@@ -81,24 +100,9 @@ def failsafe(
     release_confidence: float = RELEASE_CONFIDENCE_OPTION,
     min_hold: float = MIN_HOLD_OPTION,
     max_stop: float = MAX_STOP_OPTION,
-    trigger: str = typer.Option(
-        "monitor",
-        "--trigger",
-        help="What engages the fail-safe: 'monitor' (its alarm), or a reference a monitor must "
-        "beat: 'condition' (the logged condition intensity reaches --condition-level) or "
-        "'random' (seeded random times, --handover-share of the time).",
-    ),
-    condition_level: float | None = typer.Option(
-        None,
-        "--condition-level",
-        help="With --trigger condition: the intensity it engages at (default: the median "
-        "intensity at the monitor's first alarm in the anomalous baseline runs, printed).",
-    ),
-    handover_share: float | None = typer.Option(
-        None,
-        "--handover-share",
-        help="With --trigger random: the share of the driving time the fail-safe is engaged.",
-    ),
+    trigger: str = TRIGGER_OPTION,
+    condition_level: float | None = CONDITION_LEVEL_OPTION,
+    handover_share: float | None = HANDOVER_SHARE_OPTION,
     baseline: Path | None = typer.Option(
         None,
         "--baseline",
