@@ -48,6 +48,8 @@ study_app = typer.Typer(
 def _print_totals(study, out) -> None:  # noqa: ANN001
     from rich.table import Table
 
+    from workbench.report.failsafe_cost import mode_label
+
     table = Table(
         "role", "runs", "failures without", "failures with", "prevented", "caused",
         "interventions", "engaged s", "km", "stranded", "latency p50 ms", "p99 ms", "frame ms",
@@ -64,7 +66,7 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
     s = study.summary
     lead, rate = s["lead_time_s"], s["nominal_false_alarm_rate"]
     out.print(
-        f"{s['mode']}{' (' + s['fallback'] + ')' if s['fallback'] else ''}: prevented "
+        f"{mode_label(s)}: prevented "
         f"{s['prevented']} of {s['failures_without']} failures, caused {s['caused']}; "
         f"{s['nominal_interventions']} interventions over {s['nominal_km']:.2f} nominal km; "
         f"lead time p50 {lead['p50']} s ({lead['unwarned']} unwarned); false-alarm rate "
