@@ -188,4 +188,6 @@ def test_condition_trigger_defaults_to_the_median_intensity_at_the_first_alarm(t
     # below the level the fail-safe never engages, so those runs are not driven again
     assert [name for name, row in rows.items() if row["failsafe_driven"]] == ["fog-fog-0.6"]
     assert rows["fog-fog-0.6"]["interventions"] == 1
+    # a run taken from its baseline counts its alarms against the study's threshold
+    assert rows["fog-fog-0.3"]["alarms"] == rows["calm"]["alarms"] == 1
     assert rows["fog-fog-0.6"]["intervention_s"] == pytest.approx(3.0, abs=0.06)

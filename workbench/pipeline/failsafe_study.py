@@ -189,13 +189,18 @@ def _measure(
     }
 
 
+def _alarm(record: dict[str, Any], config: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(frame times, alarm per frame) of a watched run against ``config``'s threshold."""
+    t_ns = np.asarray(record["t_ns"], dtype=np.int64)
+    return t_ns, alarm_series(t_ns, np.asarray(record["score"]), config.threshold, config.window_s)
+
+
 def _never_alarms(record: dict[str, Any], config: Any) -> bool:
     """Whether the watched run never raised an alarm against ``config``'s engage threshold.
     Then the fail-safe would never engage and, runs being deterministic for their spec, the
     run with it is the baseline run itself: the study takes the baseline's record for it
     instead of driving it again (its row says ``failsafe_driven: false``; no log is written)."""
-    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
-    return not alarm_series(t_ns, scores, config.threshold, config.window_s).any()
+    return not _alarm(record, config)[1].any()
 
 
 def _never_engages(record: dict[str, Any], config: Any) -> bool:
@@ -211,8 +216,7 @@ def _never_engages(record: dict[str, Any], config: Any) -> bool:
 def _first_alarm_intensity(record: dict[str, Any], config: Any) -> float | None:
     """The condition intensity at the watched run's first alarm against ``config`` (None: it
     never alarms)."""
-    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
-    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    _, alarm = _alarm(record, config)
     return float(record["intensity"][int(np.argmax(alarm))]) if alarm.any() else None
 
 
@@ -245,8 +249,8 @@ def default_condition_level(
 def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], int, int]:
     """(lead time per failure, nominal windows, false alarms) of a record under ``config``'s
     threshold and window (:mod:`workbench.pipeline.failsafe_metrics`)."""
-    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
-    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    t_ns, alarm = _alarm(record, config)
+    scores = np.asarray(record["score"])
     windows, false_alarms = false_alarm_windows(t_ns, scores, config.threshold, config.window_s)
     return lead_times(t_ns, alarm, record["failure_ns"]), windows, false_alarms
 
@@ -254,13 +258,18 @@ def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], 
 def _alarm_to_failure(record: dict[str, Any], config: Any) -> dict[str, list[Any]]:
     """Per failure of a watched run, the uncapped time from the start of the alarm on at its
     onset (``alarm_to_failure_s``) and whether that alarm was on from the start."""
-    t_ns, scores = np.asarray(record["t_ns"], dtype=np.int64), np.asarray(record["score"])
-    alarm = alarm_series(t_ns, scores, config.threshold, config.window_s)
+    t_ns, alarm = _alarm(record, config)
     pairs = alarm_to_failure(t_ns, alarm, record["failure_ns"])
     return {
         "alarm_to_failure_s": [seconds for seconds, _ in pairs],
         "alarm_on_from_start": [from_start for _, from_start in pairs],
     }
+
+
+def _alarm_onsets(record: dict[str, Any], config: Any) -> int:
+    """Alarm onsets of a watched run against ``config``'s threshold."""
+    _, alarm = _alarm(record, config)
+    return int(np.sum(alarm[1:] & ~alarm[:-1]) + (alarm[0] if alarm.size else 0))
 
 
 def _seconds(record: dict[str, Any]) -> float:
@@ -314,7 +323,8 @@ def _row(
         "prevented": max(0, base["failures"] - acted["failures"]),
         "caused": max(0, acted["failures"] - base["failures"]),
         "interventions": acted["interventions"],
-        "alarms": acted["alarms"],
+        # a watched run's own count is against the threshold it was recorded with
+        "alarms": acted["alarms"] if acted is not base else _alarm_onsets(base, config),
         "intervention_s": acted["intervention_s"],
         "duration_s": _seconds(acted),
         "baseline_duration_s": _seconds(base),
