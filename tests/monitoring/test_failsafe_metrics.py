@@ -10,6 +10,7 @@ from workbench.pipeline.failsafe_metrics import (
     false_alarm_windows,
     lead_times,
     percentiles,
+    poisson_rate_interval,
     summarise,
 )
 
@@ -139,3 +140,13 @@ def test_an_empty_group_has_no_ratios():
         "handover_s": 0, "handover_share": None, "added_time_share": None,
         "autonomy_ratio": None,
     }  # fmt: skip
+
+
+def test_interventions_per_km_have_an_exact_poisson_interval():
+    # Garwood's 95 % limits for 0, 2 and 10 events (tables: 0-3.689, 0.242-7.225, 4.795-18.39)
+    assert poisson_rate_interval(0, 1.0) == pytest.approx([0.0, 3.689], abs=1e-3)
+    assert poisson_rate_interval(2, 10.0) == pytest.approx([0.0242, 0.7225], abs=1e-4)
+    assert poisson_rate_interval(10, 2.0) == pytest.approx([2.398, 9.196], abs=1e-3)
+    assert poisson_rate_interval(3, 0.0) is None
+    summary = summarise([_run("nominal", 0, 0, interventions=2, distance_m=5000.0)], {})
+    assert summary["nominal_interventions_per_km_ci95"] == pytest.approx([0.0484, 1.445], abs=1e-3)

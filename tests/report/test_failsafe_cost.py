@@ -19,7 +19,8 @@ def _summary(trigger="monitor", prevented=0.9, share=0.1, per_km=0.1, fallback="
         "confidence": 0.999, "trigger": trigger, "condition_level": 0.7,
         "handover_share_target": 0.3, "prevented": round(20 * prevented),
         "failures_without": 20, "prevented_fraction": prevented, "nominal_interventions": 1,
-        "nominal_interventions_per_km": per_km,
+        "nominal_interventions_per_km": per_km, "nominal_km": 10.0,
+        "nominal_interventions_per_km_ci95": [0.0025, 0.557],
         "anomalous_failing": {"handover_share": 0.5},
         "anomalous_failure_free": {
             "runs": 10, "km": 4.0, "interventions": 8, "interventions_per_km": 2.0,
@@ -47,6 +48,8 @@ def test_cost_cells_read_the_outcome_groups():
     assert cells["failure-free runs (km)"] == "10 (4.00)"
     assert cells["failure-free interventions (/km)"] == "8 (2.00)"
     assert cells["failure-free added time"] == "+25 %"
+    nominal = cells["nominal interventions in km (/km; 95 % interval)"]
+    assert nominal == "1 in 10.0 (0.10; 0.00-0.56)"
     assert cells["alarm to failure s p50/p90/max (on from start; none at onset)"] == (
         "12.0/30.0/41.5 (2; 1)"
     )

@@ -26,6 +26,7 @@ from workbench.evaluation.windows import window_aggregates
 
 LEAD_WINDOW_S = 10.0
 PERCENTILES = (10, 50, 90)
+RATE_LEVEL = 0.95  # of the interval of interventions per km (poisson_rate_interval)
 
 
 def lead_times(
@@ -94,6 +95,23 @@ def _ratio(numerator: float, denominator: float) -> float | None:
     return numerator / denominator if denominator > 0 else None
 
 
+def poisson_rate_interval(
+    count: float, exposure: float, level: float = RATE_LEVEL
+) -> list[float] | None:
+    """The exact (Garwood) two-sided ``level`` interval of a Poisson rate: ``count`` events in
+    ``exposure`` (km), as [low, high] per unit; None without exposure. Exact rather than
+    normal-approximate because the counts here are small (a few interventions), where the
+    normal interval goes negative; it is conservative (covers at least ``level``)."""
+    from scipy.stats import chi2
+
+    if exposure <= 0:
+        return None
+    tail = (1.0 - level) / 2.0
+    low = 0.0 if count == 0 else float(chi2.ppf(tail, 2 * count)) / 2.0
+    high = float(chi2.ppf(1.0 - tail, 2 * count + 2)) / 2.0
+    return [low / exposure, high / exposure]
+
+
 def _of_role(rows: list[dict[str, Any]], role: str) -> list[dict[str, Any]]:
     return [row for row in rows if row["role"] == role]
 
@@ -126,6 +144,7 @@ def summarise(rows: list[dict[str, Any]], setting: dict[str, Any]) -> dict[str, 
         "nominal_km": nominal_km,
         "nominal_interventions": int(interventions),
         "nominal_interventions_per_km": _ratio(interventions, nominal_km),
+        "nominal_interventions_per_km_ci95": poisson_rate_interval(interventions, nominal_km),
         "autonomy_ratio_anomalous": _ratio(
             _total(anomalous, "autonomous_m"), _total(anomalous, "distance_m")
         ),

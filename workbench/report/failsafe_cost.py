@@ -31,7 +31,7 @@ COST_COLUMNS = (
     "failure-free handover share",
     "failure-free added time",
     "failure-free autonomy",
-    "nominal interventions (/km)",
+    "nominal interventions in km (/km; 95 % interval)",
     "alarm to failure s p50/p90/max (on from start; none at onset)",
     "goal",
 )
@@ -87,6 +87,16 @@ def goal_verdict(summary: dict[str, Any]) -> str:
     return "met" if not misses else "missed: " + ", ".join(misses)
 
 
+def _nominal_cell(summary: dict[str, Any]) -> str:
+    """Nominal interventions, the km they were counted in, the rate and its exact Poisson
+    interval (``nominal_interventions_per_km_ci95``; absent from older summaries)."""
+    s, interval = summary, summary.get("nominal_interventions_per_km_ci95")
+    rate = _num(s.get("nominal_interventions_per_km"))
+    if interval is not None:
+        rate += f"; {_num(interval[0])}-{_num(interval[1])}"
+    return f"{s.get('nominal_interventions', '-')} in {_num(s.get('nominal_km'), 1)} ({rate})"
+
+
 def cost_cells(summary: dict[str, Any]) -> list[str]:
     """One study's row of the cost table, as text in the order of :data:`COST_COLUMNS`."""
     s = summary
@@ -103,7 +113,7 @@ def cost_cells(summary: dict[str, Any]) -> list[str]:
         _pct(free.get("handover_share")),
         "-" if added is None else f"{100 * added:+.0f} %",
         _num(free.get("autonomy_ratio")),
-        f"{s.get('nominal_interventions', '-')} ({_num(s.get('nominal_interventions_per_km'))})",
+        _nominal_cell(s),
         f"{_num(timing.get('p50'), 1)}/{_num(timing.get('p90'), 1)}/{_num(timing.get('max'), 1)}"
         f" ({timing.get('alarm_on_from_start', '-')}; {timing.get('no_alarm_at_onset', '-')})",
         goal_verdict(s),
