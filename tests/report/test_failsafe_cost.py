@@ -63,6 +63,8 @@ def test_the_goal_needs_every_part_and_the_lanekeeper():
     assert goal_verdict(_summary(per_km=0.3, fallback="expert")) == (
         "missed: nominal /km, not the lanekeeper"
     )
+    # no nominal driving: that part is unknown, not met
+    assert goal_verdict(_summary(per_km=None)) == "missed: nominal /km not measured"
 
 
 def test_a_monitor_beats_a_reference_only_at_equal_or_lower_cost():

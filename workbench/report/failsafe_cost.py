@@ -80,7 +80,9 @@ def goal_verdict(summary: dict[str, Any]) -> str:
     if share is None or share > GOAL["failure_free_share"]:
         misses.append("handover share")
     per_km = s.get("nominal_interventions_per_km")
-    if per_km is None or per_km > GOAL["nominal_per_km"]:
+    if per_km is None:
+        misses.append("nominal /km not measured")  # no nominal run: the part is unknown
+    elif per_km > GOAL["nominal_per_km"]:
         misses.append("nominal /km")
     if s.get("mode") != "handover" or s.get("fallback") != "lanekeeper":
         misses.append("not the lanekeeper")
