@@ -1,4 +1,5 @@
-"""`workbench ingest udacity DIR_OR_CSV... --out LOG.mcap|DIR`."""
+"""`workbench ingest udacity DIR_OR_CSV... --out LOG.mcap|DIR` (the other formats:
+:mod:`.ingest_sources`)."""
 
 from __future__ import annotations
 
@@ -74,6 +75,8 @@ def udacity(
     else:
         results = [ingest_udacity(sources[0], out, config, quiet=quiet)]
     for result in results:
+        for warning in result.warnings:
+            console.print(f"warning: {warning}")
         skipped = (
             f", skipped {result.skipped_images} frames with missing images"
             if result.skipped_images
@@ -90,4 +93,6 @@ def udacity(
 
 def register(app: typer.Typer) -> None:
     """Add the `ingest` group to the app."""
+    from . import ingest_sources  # noqa: F401 - adds udacity-gym, donkey and ros2 to the group
+
     app.add_typer(ingest_app, name="ingest")

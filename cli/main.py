@@ -39,6 +39,7 @@ def _register_all() -> None:
         bench,
         demo,
         evaluate,
+        export,
         info,
         ingest,
         samples,
@@ -47,6 +48,7 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         view,
     )
 
@@ -57,12 +59,14 @@ def _register_all() -> None:
         study,
         train,
         train_selforacle,
+        train_single_pass,
         score,
         evaluate,
         view,
         bench,
         demo,
         samples,
+        export,
     ):
         module.register(app)
 

@@ -36,8 +36,10 @@ DRIVER = typer.Option(
 TRACK = typer.Option(None, help="lake (default), twisty, oval, or seed:<n>.")
 CONDITION = typer.Option(
     None,
-    help="nominal (default), fog, rain, snow, night, combined with '+', each with :0.4 or "
-    ":ramp(0,1).",
+    help="nominal (default), fog, rain, snow, night, or a camera fault (noise, overexposure, "
+    "underexposure, jpeg, pixelate, motion_blur, defocus, glare, lens_dirt, camera_shift, "
+    "camera_tilt, faded_markings, low_contrast, shadow, frame_drop, latency), combined with "
+    "'+', each with :0.4 or :ramp(0,1).",
 )
 LAPS = typer.Option(None, help="Run length in laps (default 1).")
 DURATION = typer.Option(None, "--duration", help="Run length in seconds, instead of laps.")
@@ -72,9 +74,8 @@ CALIBRATION = typer.Option(
 FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
-def _force_option(hidden: bool = False) -> bool:
-    help_ = "Record again runs that are already recorded."
-    return typer.Option(False, "--force", help=help_, hidden=hidden)
+def _force_option(help_: str = "Record again runs that are already recorded.") -> bool:
+    return typer.Option(False, "--force", help=help_)
 
 
 def _executor_option(hidden: bool = False) -> str:
@@ -142,7 +143,8 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
         report = online.report
         console.print(
             f"monitor {online.label}: threshold {online.config.threshold:.4g} (confidence "
-            f"{confidence}), {report.alarms} alarms over {report.alarm_frames} frames, "
+            f"{confidence}), {report.alarms} alarms ({report.alarm_frames} of {report.frames} "
+            "monitored frames in alarm), "
             f"{report.interventions} fail-safe interventions"
             f"{' (stranded: the run ended in a stop)' if report.stranded else ''}; latency p50 "
             f"{report.latency_ms_p50:.1f} ms, p99 {report.latency_ms_p99:.1f} ms per frame "
@@ -176,7 +178,7 @@ def simulate(
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
     campaign: Path | None = CAMPAIGN_ALIAS,
-    force: bool = _force_option(hidden=True),
+    force: bool = _force_option("Replace an existing --out file."),
     executor: str = _executor_option(hidden=True),
     address: str | None = _address_option(hidden=True),
     monitor: str | None = MONITOR,
@@ -199,6 +201,7 @@ def simulate(
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.monitor import MonitorOptions
+    from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
 
     per_run = {
@@ -235,6 +238,9 @@ def simulate(
     )  # fmt: skip
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
+    options.check_cruise(runs[0].episode.speed)
+    if out is not None:
+        guard_run_output(out, force=force)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
     _print_run(out, result, monitors, confidence)

@@ -49,6 +49,7 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
     from rich.table import Table
 
     from workbench.report.failsafe_cost import mode_label
+    from workbench.report.sections import seconds_text
 
     table = Table(
         "role", "runs", "failures without", "failures with", "prevented", "caused",
@@ -69,16 +70,37 @@ def _print_totals(study, out) -> None:  # noqa: ANN001
         f"{mode_label(s)}: prevented "
         f"{s['prevented']} of {s['failures_without']} failures, caused {s['caused']}; "
         f"{s['nominal_interventions']} interventions over {s['nominal_km']:.2f} nominal km; "
-        f"lead time p50 {lead['p50']} s ({lead['unwarned']} unwarned); false-alarm rate "
-        f"{rate} on {s['held_out_nominal_windows']} held-out nominal windows (alpha "
-        f"{s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
+        f"lead time p50 {seconds_text(lead['p50'])} s ({lead['unwarned']} unwarned); "
+        f"false-alarm rate {rate} on {s['held_out_nominal_windows']} held-out nominal windows "
+        f"(alpha {s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
         f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
     )
     _print_cost(study, out)
 
 
+def _json_errors(func):  # noqa: ANN001, ANN202 - a decorator keeping the command's signature
+    """With ``--json``, an error is also one JSON object on stdout, ``{"error": {type,
+    message, exit_code}}``: a pipeline reading stdout gets it, not nothing."""
+    import functools
+
+    from workbench.errors import WorkbenchError
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        try:
+            return func(*args, **kwargs)
+        except WorkbenchError as error:
+            if kwargs.get("as_json"):
+                payload = {"type": type(error).__name__, "message": str(error)}
+                typer.echo(json.dumps({"error": {**payload, "exit_code": error.exit_code}}))
+            raise
+
+    return wrapper
+
+
 @study_app.command("failsafe")
 @guarded
+@_json_errors
 def failsafe(
     campaign: Path = typer.Option(..., "--campaign", help="Campaign TOML (campaigns/README.md)."),
     monitor: str = typer.Option(
@@ -135,6 +157,8 @@ def failsafe(
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
+    for run in runs:
+        options.check_cruise(run.episode.speed)
     config = options.failsafe_config()
     assert config is not None
     study = failsafe_study(

@@ -18,7 +18,7 @@ import numpy as np
 
 from workbench.errors import LogFormatError, MissingChannelError, SchemaError
 from workbench.io import channels, schemas
-from workbench.io.atomic import atomic_output
+from workbench.io.atomic import atomic_output, write_failure
 from workbench.io.images import CameraBatch, compressed_image, image_descriptor
 from workbench.io.metadata import SimulationInfo, encode_record
 
@@ -205,7 +205,11 @@ class LogWriter:
         if self._closed:
             return
         self._closed = True
-        self._writer.finish()
+        try:
+            self._writer.finish()
+        except BaseException as error:  # the summary did not fit (a full disk): no file left
+            self._atomic.__exit__(type(error), error, error.__traceback__)
+            raise
         self._atomic.__exit__(None, None, None)
 
     def abort(self) -> None:
@@ -226,9 +230,13 @@ class LogWriter:
             self.close()
         else:
             self._closed = True
-            # The temporary file is removed; the caller's exception propagates unchanged.
+            # The temporary file is removed; the caller's exception propagates unchanged,
+            # unless it is a full disk: then the error names the log, not a bare OSError.
             with contextlib.suppress(BaseException):
                 self._atomic.__exit__(exc_type, exc, tb)
+            failure = write_failure(self.path, exc) if exc is not None else None
+            if failure is not None:
+                raise failure from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,46 +259,27 @@ class LogReader:
     a :class:`LogFormatError`."""
 
     def __init__(self, path: str | Path) -> None:
-        from mcap.exceptions import McapError
-        from mcap.reader import make_reader
+        from workbench.io.log_checks import open_log
 
         self.path = Path(path)
-        if not self.path.exists():
-            raise LogFormatError(f"{self.path}: no such file")
-        if self.path.is_dir():
-            raise LogFormatError(f"{self.path}: is a folder, expected an .mcap file")
-        try:
-            self._stream = open(self.path, "rb")  # noqa: SIM115 - closed in close()
-        except OSError as error:
-            raise LogFormatError(f"{self.path}: cannot read ({error.strerror})") from None
-        try:
-            head = self._stream.read(8)
-            if not head:
-                raise LogFormatError(f"{self.path}: empty file (0 bytes), expected an MCAP log")
-            if head != b"\x89MCAP0\r\n":
-                raise LogFormatError(f"{self.path}: not an MCAP file (bad magic {head!r})")
-            self._stream.seek(0)
-            # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
-            self._reader = make_reader(self._stream, validate_crcs=True)
-            self._summary = self._reader.get_summary()
-        except LogFormatError:
-            self._stream.close()
-            raise
-        except (McapError, EOFError, ValueError, OSError, KeyError) as error:
-            self._stream.close()
-            raise LogFormatError(
-                f"{self.path}: truncated or corrupt MCAP ({type(error).__name__}: {error}); "
-                "re-record it, or recover the messages before the cut with `mcap recover`"
-            ) from None
-        if self._summary is None:
-            self._stream.close()
-            raise LogFormatError(
-                f"{self.path}: MCAP without a summary section (truncated or written without "
-                "indexes); expected a finished log"
-            )
+        # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
+        self._stream, self._reader, self._summary = open_log(self.path)
 
     def close(self) -> None:
         self._stream.close()
+
+    def check_chunks(self) -> None:
+        """Read every chunk with its CRC checked (a summary alone does not show a damaged
+        chunk: what a resume must do before it keeps a log).
+
+        Raises:
+            LogFormatError: naming the first damaged chunk.
+        """
+        from workbench.io.log_checks import first_damaged_chunk
+
+        damage = first_damaged_chunk(self.path, self._stream, self._summary)
+        if damage is not None:
+            raise damage
 
     def __enter__(self) -> LogReader:
         return self

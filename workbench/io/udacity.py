@@ -23,12 +23,14 @@ import csv
 import math
 import os
 import re
+import statistics
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
-from workbench.errors import LogFormatError, UsageError
+from workbench.errors import LogFormatError, UsageError, no_such
 from workbench.io import channels
+from workbench.io.images import check_image_bytes, image_size, missing_image
 
 ORIGINAL = ("center", "left", "right", "steering", "throttle", "brake", "speed")
 ICSE20 = (
@@ -98,13 +100,16 @@ class UdacityLog:
 
     def session(self, start: int, end: int) -> UdacityLog:
         """The rows ``start:end`` as a log of their own (one recording session), with the
-        skipped images of its lines."""
+        skipped images of its lines: those from its first row (the first session: from the
+        start of the file) up to the next session's first row (the last: to the end), so that
+        every skipped line is counted in exactly one session."""
         rows = self.rows[start:end]
-        first, last = rows[0].line, rows[-1].line
+        first = rows[0].line if start > 0 else 0
+        last = self.rows[end].line if end < len(self.rows) else math.inf
         skipped = [
             (name, line)
             for name, line in zip(self.skipped_images, self.skipped_lines, strict=True)
-            if first <= line <= last
+            if first <= line < last
         ]
         return replace(
             self,
@@ -130,7 +135,7 @@ def find_csv(source: str | Path) -> Path:
             f"{source}: expected a driving_log.csv in this folder (CSV files found: {found})"
         )
     if not source.exists():
-        raise LogFormatError(f"{source}: no such file or folder")
+        raise LogFormatError(no_such(source, "file or folder"))
     return source
 
 
@@ -279,8 +284,8 @@ def read_udacity_log(source: str | Path, *, skip_missing_images: bool = False) -
         if image is None:
             if not skip_missing_images:
                 raise LogFormatError(
-                    f"{where}: image '{name}' not found in {folder / 'IMG'} "
-                    "(use --skip-missing-images to ingest the frames that exist)"
+                    missing_image(where, name, folder / "IMG", folder / name)
+                    + " (use --skip-missing-images to ingest the frames that exist)"
                 )
             log.skipped_images.append(name)
             log.skipped_lines.append(line)
@@ -337,14 +342,56 @@ def session_starts(
     Raises:
         LogFormatError: two consecutive frames with the same timestamp (names both lines).
     """
+    period = _frame_period_ns(absolute)
     starts = [0]
     for i in range(1, len(absolute)):
         step = absolute[i] - absolute[i - 1]
         if step == 0:
             raise _order_error(log, i, source, "does not increase after")
+        if step < 0 and -step < period:
+            raise _order_error(
+                log,
+                i,
+                source,
+                "does not increase after",
+                f", {-step / 1e9:.3f} s earlier: less than a frame period "
+                f"({period / 1e9:.3f} s), so a frame out of order, not a new recording session",
+            )
         if step < 0 or step > gap_s * 1e9:
             starts.append(i)
     return starts
+
+
+def _frame_period_ns(absolute: list[int]) -> float:
+    """The median forward step between consecutive frames (0 without one): a step back
+    shorter than this is a frame out of order, not a second recording session."""
+    steps = [b - a for a, b in zip(absolute, absolute[1:], strict=False) if b > a]
+    return float(statistics.median(steps)) if steps else 0.0
+
+
+def vanished_sessions(
+    log: UdacityLog, gap_s: float = DEFAULT_SESSION_GAP_S
+) -> list[tuple[int, int]]:
+    """(first, last) CSV lines of each recording session whose images are all missing (skipped
+    with ``--skip-missing-images``), found from the timestamps of the image names of every
+    line, kept or skipped; empty when the names carry no timestamps."""
+    named = [(row.line, timestamp_from_name(row.image_name), True) for row in log.rows]
+    named += [
+        (line, timestamp_from_name(name), False)
+        for name, line in zip(log.skipped_images, log.skipped_lines, strict=True)
+    ]
+    if not log.skipped_lines or any(t is None for _, t, _ in named):
+        return []
+    named.sort()
+    times = [int(t) for _, t, _ in named if t is not None]
+    period = _frame_period_ns(times)
+    groups: list[list[tuple[int, bool]]] = [[]]
+    for i, (line, _t, kept) in enumerate(named):
+        step = times[i] - times[i - 1] if i else 0
+        if i and ((step < 0 and -step >= period) or step > gap_s * 1e9):
+            groups.append([])
+        groups[-1].append((line, kept))
+    return [(g[0][0], g[-1][0]) for g in groups if not any(kept for _, kept in g)]
 
 
 def _order_error(
@@ -412,35 +459,6 @@ def read_image(log: UdacityLog, row: UdacityRow) -> bytes:
     return data
 
 
-def image_format(data: bytes) -> str:
-    """``png`` or ``jpeg`` from the magic bytes (of an image :func:`check_image_bytes` passed)."""
-    return "png" if data[:4] == b"\x89PNG" else "jpeg"
-
-
-def image_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None when
-    the header cannot be found (the decoder will then say what is wrong)."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    i = 2
-    while i + 9 < len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker == 0xFF:  # fill byte before a marker
-            i += 1
-            continue
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length field
-            i += 2
-            continue
-        # SOF0..SOF15 carry the size; C4 (DHT), C8 (JPG) and CC (DAC) share the range
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-            height = int.from_bytes(data[i + 5 : i + 7], "big")
-            return int.from_bytes(data[i + 7 : i + 9], "big"), height
-        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
-    return None
-
-
 class FrameSizeCheck:
     """Every frame of a log must have the size of the first: a smaller image in a recording
     (a stray thumbnail) would otherwise fail much later, in ``score``, naming no frame."""
@@ -465,15 +483,3 @@ class FrameSizeCheck:
                 f"{self.size[0]}x{self.size[1]} (line {self.first.line}, "
                 f"{self.first.image_name}); every frame of a log must have the same size"
             )
-
-
-def check_image_bytes(data: bytes, where: str) -> None:
-    """Cheap check that a file is a JPEG or PNG (decoding every frame would halve throughput)."""
-    if data[:3] == b"\xff\xd8\xff":
-        if b"\xff\xd9" not in data[-64:]:
-            raise LogFormatError(f"{where}: truncated JPEG (no end-of-image marker)")
-        return
-    if data[:8] == b"\x89PNG\r\n\x1a\n":
-        return
-    kind = "empty file" if not data else f"starts with {data[:4]!r}"
-    raise LogFormatError(f"{where}: not a JPEG or PNG image ({kind})")

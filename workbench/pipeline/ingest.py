@@ -20,6 +20,7 @@ from workbench.errors import ConfigError, UsageError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
+from workbench.io.images import image_format
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogWriter
 from workbench.io.metadata import ROLES, SimulationInfo, default_role
@@ -79,6 +80,7 @@ class IngestResult:
     seconds: float
     replaced: bool = False
     first_line: int = 0  # the CSV line of the log's first frame (sessions start mid-file)
+    warnings: tuple[str, ...] = ()  # e.g. a recording session whose images are all missing
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,7 @@ class _Planned:
     info: SimulationInfo
     out: Path
     replaced: bool = False
+    warnings: tuple[str, ...] = ()
 
 
 def _simulation_info(
@@ -149,7 +152,7 @@ def _write(plan: _Planned, quiet: bool) -> IngestResult:
         for row, t in zip(log.rows, plan.t_ns, strict=True):
             image = udacity.read_image(log, row)
             check_size(row, image)
-            writer.image(channels.CAMERA, t, image, fmt=udacity.image_format(image))
+            writer.image(channels.CAMERA, t, image, fmt=image_format(image))
             values = row.values  # a frame's scalar channels in one call
             writer.scalars(t, {topic: values[key] for key, topic in scalar_topics if key in values})
             if row.crashed is not None:
@@ -166,6 +169,7 @@ def _write(plan: _Planned, quiet: bool) -> IngestResult:
         seconds=time.perf_counter() - started,
         replaced=plan.replaced,
         first_line=log.rows[0].line,
+        warnings=plan.warnings,
     )
 
 
@@ -217,7 +221,23 @@ def _sessions(
         session_name = f"{name}-{k + 1}"
         info = _with_measured_fps(_simulation_info(part, config, source, session_name), t_ns)
         plans.append(_Planned(part, t_ns, info, out_dir / f"{session_name}.mcap"))
+    for first, last in udacity.vanished_sessions(log, config.session_gap_s):
+        k = max([0, *(k for k, p in enumerate(plans) if p.log.rows[0].line <= first)])
+        warning = (
+            f"{log.csv_path}: lines {first}-{last}: a recording session whose images are all "
+            f"missing (--skip-missing-images); no log for it, its lines are counted in the "
+            f"skipped images of {plans[k].info.name}"
+        )
+        plans[k] = replace(plans[k], warnings=(*plans[k].warnings, warning))
     return plans
+
+
+def _check_images(plan: _Planned) -> None:
+    """Read and check every image of a plan, as writing it will (for several logs: a bad image
+    in a later one must stop the command before the first is written)."""
+    check_size = udacity.FrameSizeCheck(plan.log)
+    for row in plan.log.rows:
+        check_size(row, udacity.read_image(plan.log, row))
 
 
 def ingest_recordings(
@@ -266,4 +286,7 @@ def ingest_recordings(
             "(ingest them into separate --out folders)"
         )
     plans = [_guard(plan, inputs, config.force) for plan in plans]
+    if len(plans) > 1:
+        for plan in plans:
+            _check_images(plan)
     return [_write(plan, quiet) for plan in plans]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import ConfigError, LogFormatError
+from workbench.errors import ConfigError, LogFormatError, link_loop, no_such
 
 BENCH_SCORERS = "bench_scorers"
 REQUIRED = ("summary", "thresholds", "failures", "frames")
@@ -43,26 +43,52 @@ class ReportResult:
     notes: list[str] = field(default_factory=list)
 
 
-def read_failsafe_summary(path: str | Path) -> dict[str, Any]:
-    """The ``summary`` of a ``study failsafe --json`` output.
+def read_failsafe_summary(path: str | Path, *, complete: bool = True) -> dict[str, Any]:
+    """The ``summary`` of a ``study failsafe --json`` output; ``complete=False`` for a reader
+    that only passes it on (the benchmark study's record), not one that renders it.
 
     Raises:
-        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode``.
+        LogFormatError: the file is missing, not JSON, or has no summary with a ``mode`` (and,
+            when ``complete``, every key the report reads).
     """
     path = Path(path)
     try:
         summary = json.loads(path.read_text())["summary"]
-    except FileNotFoundError:
-        raise LogFormatError(
-            f"{path}: no such file (expected `study failsafe --json` output)"
-        ) from None
+    except OSError as error:
+        if not isinstance(error, FileNotFoundError) and link_loop(path) is None:
+            raise LogFormatError(f"{path}: cannot read it ({error.strerror})") from None
+        raise LogFormatError(f"{no_such(path)} (expected `study failsafe --json` output)") from None
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise LogFormatError(
             f"{path}: not the JSON of `study failsafe --json` ({{summary, runs}}): {exc}"
         ) from None
     if not isinstance(summary, dict) or "mode" not in summary:
         raise LogFormatError(f"{path}: its 'summary' has no 'mode' (not a fail-safe study)")
+    from workbench.report.sections import missing_failsafe_keys
+
+    missing = missing_failsafe_keys(summary) if complete else []
+    if missing:
+        raise LogFormatError(
+            f"{path}: its 'summary' lacks {', '.join(missing)} (written by an older "
+            "`study failsafe`, or edited); run the study again with --json"
+        )
     return summary
+
+
+def remove_report(folder: str | Path) -> list[Path]:
+    """Remove the report in ``folder`` (``report.html``, ``report.md``, ``report_figures/``),
+    which an evaluation writing new results there makes stale: it describes the run before.
+    Returns what was removed."""
+    folder = Path(folder)
+    gone = [p for p in (folder / "report.html", folder / "report.md") if p.is_file()]
+    figures = folder / FIGURE_DIR
+    if figures.is_dir():
+        gone += sorted(figures.glob("*.png"))
+    for path in gone:
+        path.unlink()
+    if figures.is_dir() and not any(figures.iterdir()):
+        figures.rmdir()
+    return gone
 
 
 def write_report(
@@ -74,10 +100,10 @@ def write_report(
         LogFormatError: a required table is missing or unreadable.
     """
     from workbench.evaluation.protocols import canonical_protocols
-    from workbench.io.atomic import atomic_output
     from workbench.io.tables import has_table, read_run, read_table
+    from workbench.pipeline.bench import with_unit_costs
     from workbench.progress import progress_bar
-    from workbench.report.render import build_report, to_html, to_markdown
+    from workbench.report.render import build_report
 
     options = options or ReportOptions()
     results_dir = Path(results_dir)
@@ -97,7 +123,7 @@ def write_report(
         # tables written before a protocol was renamed read as today's names
         tables = {name: canonical_protocols(table) for name, table in tables.items()}
         bench = (
-            read_table(results_dir, BENCH_SCORERS)
+            with_unit_costs(read_table(results_dir, BENCH_SCORERS))
             if has_table(results_dir, BENCH_SCORERS)
             else None
         )
@@ -111,20 +137,34 @@ def write_report(
             failsafe=studies,
         )
         advance(1)
-        figure_paths = []
-        for name, png in report.figures().items():
-            path = out / FIGURE_DIR / f"{name}.png"
-            with atomic_output(path) as handle:
-                handle.write(png)
-            figure_paths.append(path)
-        # the figures folder is the report's own: a figure of an earlier report that this one
-        # does not draw (fewer timelines, another study) would be linked by nothing and mislead
-        for stale in sorted(set((out / FIGURE_DIR).glob("*.png")) - set(figure_paths)):
-            stale.unlink()
         html_path, md_path = out / "report.html", out / "report.md"
-        with atomic_output(html_path, "w") as handle:
-            handle.write(to_html(report))
-        with atomic_output(md_path, "w") as handle:
-            handle.write(to_markdown(report, FIGURE_DIR))
+        try:
+            figure_paths = _write_files(out, report, html_path, md_path)
+        except BaseException:
+            # half a report (figures without the page linking them) misleads: none at all
+            remove_report(out)
+            raise
         advance(1)
     return ReportResult(html_path, md_path, figure_paths, report.notes)
+
+
+def _write_files(out: Path, report: Any, html_path: Path, md_path: Path) -> list[Path]:
+    """The figures, then the two pages; returns the figures' paths."""
+    from workbench.io.atomic import atomic_output
+    from workbench.report.render import to_html, to_markdown
+
+    figure_paths = []
+    for name, png in report.figures().items():
+        path = out / FIGURE_DIR / f"{name}.png"
+        with atomic_output(path) as handle:
+            handle.write(png)
+        figure_paths.append(path)
+    # the figures folder is the report's own: a figure of an earlier report that this one
+    # does not draw (fewer timelines, another study) would be linked by nothing and mislead
+    for stale in sorted(set((out / FIGURE_DIR).glob("*.png")) - set(figure_paths)):
+        stale.unlink()
+    with atomic_output(html_path, "w") as handle:
+        handle.write(to_html(report))
+    with atomic_output(md_path, "w") as handle:
+        handle.write(to_markdown(report, FIGURE_DIR))
+    return figure_paths

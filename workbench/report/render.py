@@ -281,6 +281,7 @@ def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> Non
         f"{confidences}; times to failure (s): {ttfs};"
         f" window aggregate: {config.get('aggregation', '?')}. "
         "Metrics in percent; benchmark rows pool the counts of their simulations (micro)."
+        + (f" Run {run['run_id']} (run.json)." if run.get("run_id") else "")
     )
 
 
@@ -426,7 +427,10 @@ def build_report(
         _failsafe_section(report, failsafe)
     if bench_scorers is not None and bench_scorers.height:
         report.h2("Scorer cost")
-        report.p("From bench_scorers.parquet (workbench bench scorers).")
+        report.p(
+            "From bench_scorers.parquet (workbench bench scorers); x_dave2: the cost over one "
+            "DAVE-2 pass at the same batch, at one machine speed."
+        )
         report.table(bench_scorers)
     report.h2("Timelines of the anomalous simulations")
     _timelines(
