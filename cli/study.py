@@ -21,6 +21,25 @@ from ._monitor import (
     SAFE_SPEED_OPTION,
 )
 
+TRIGGER_OPTION = typer.Option(
+    "monitor",
+    "--trigger",
+    help="What engages the fail-safe: 'monitor' (its alarm), or a reference a monitor must "
+    "beat: 'condition' (the logged condition intensity reaches --condition-level) or "
+    "'random' (seeded random times, --handover-share of the time).",
+)
+CONDITION_LEVEL_OPTION = typer.Option(
+    None,
+    "--condition-level",
+    help="With --trigger condition: the intensity it engages at (default: the median "
+    "intensity at the monitor's first alarm in the anomalous baseline runs, printed).",
+)
+HANDOVER_SHARE_OPTION = typer.Option(
+    None,
+    "--handover-share",
+    help="With --trigger random: the share of the driving time the fail-safe is engaged.",
+)
+
 study_app = typer.Typer(
     help="Studies over campaigns (the fail-safe in the loop).", no_args_is_help=True
 )
@@ -29,6 +48,7 @@ study_app = typer.Typer(
 def _print_totals(study, out) -> None:
     from rich.table import Table
 
+    from workbench.report.failsafe_cost import mode_label
     from workbench.report.sections import seconds_text
 
     table = Table(
@@ -47,7 +67,7 @@ def _print_totals(study, out) -> None:
     s = study.summary
     lead, rate = s["lead_time_s"], s["nominal_false_alarm_rate"]
     out.print(
-        f"{s['mode']}{' (' + s['fallback'] + ')' if s['fallback'] else ''}: prevented "
+        f"{mode_label(s)}: prevented "
         f"{s['prevented']} of {s['failures_without']} failures, caused {s['caused']}; "
         f"{s['nominal_interventions']} interventions over {s['nominal_km']:.2f} nominal km; "
         f"lead time p50 {seconds_text(lead['p50'])} s ({lead['unwarned']} unwarned); "
@@ -55,6 +75,7 @@ def _print_totals(study, out) -> None:
         f"(alpha {s['alpha']:.4g}); threshold {s['threshold']:.4g} ({s['monitor']}, "
         f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
     )
+    _print_cost(study, out)
 
 
 def _json_errors(func):
@@ -103,6 +124,9 @@ def failsafe(
     release_confidence: float = RELEASE_CONFIDENCE_OPTION,
     min_hold: float = MIN_HOLD_OPTION,
     max_stop: float = MAX_STOP_OPTION,
+    trigger: str = TRIGGER_OPTION,
+    condition_level: float | None = CONDITION_LEVEL_OPTION,
+    handover_share: float | None = HANDOVER_SHARE_OPTION,
     baseline: Path | None = typer.Option(
         None,
         "--baseline",
@@ -127,7 +151,8 @@ def failsafe(
 
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period,
-        release_confidence, min_hold, max_stop, fallback, calibration_method,
+        release_confidence, min_hold, max_stop, fallback, calibration_method, trigger,
+        condition_level, handover_share,
     )  # fmt: skip
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
@@ -145,6 +170,24 @@ def failsafe(
         typer.echo(json.dumps(study.to_json(), indent=1, allow_nan=False))
         return
     _print_totals(study, console)
+
+
+def _print_cost(study, out) -> None:  # noqa: ANN001
+    """The trigger's setting and the cost of the anomalous runs by the baseline's outcome."""
+    s = study.summary
+    if s.get("trigger") == "condition":
+        out.print(f"condition trigger: engages at intensity {s['condition_level']:.3f}")
+    elif s.get("trigger") == "random":
+        out.print(f"random trigger: engaged {s['handover_share_target']:.3f} of the time asked")
+    for group in ("anomalous_failing", "anomalous_failure_free"):
+        g = s[group]
+        share, added = g["handover_share"], g["added_time_share"]
+        out.print(
+            f"{group.replace('_', ' ')}: {g['runs']} runs, {g['km']:.2f} km, "
+            f"{g['interventions']} interventions, {g['handover_s']:.0f} s handed over"
+            + ("" if share is None else f" ({100 * share:.0f} % of the time driven)")
+            + ("" if added is None else f", trips {100 * added:+.0f} % longer")
+        )
 
 
 def register(app: typer.Typer) -> None:
