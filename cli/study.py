@@ -172,7 +172,7 @@ def failsafe(
     _print_totals(study, console)
 
 
-def _print_cost(study, out) -> None:  # noqa: ANN001
+def _print_cost(study, out) -> None:
     """The trigger's setting and the cost of the anomalous runs by the baseline's outcome."""
     s = study.summary
     if s.get("trigger") == "condition":

@@ -14,9 +14,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.io.atomic import atomic_output  # noqa: E402
-from workbench.pipeline.report import read_failsafe_summary  # noqa: E402
-from workbench.report.failsafe_cost import (  # noqa: E402
+from workbench.io.atomic import atomic_output
+from workbench.pipeline.report import read_failsafe_summary
+from workbench.report.failsafe_cost import (
     COST_COLUMNS,
     cost_cells,
     cost_figure,

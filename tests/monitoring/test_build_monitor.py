@@ -265,7 +265,7 @@ def test_study_failsafe_json_has_the_cost_keys_for_every_trigger(tmp_path, mcd_m
 
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
 
     results = _zero_thresholds(tmp_path)
     campaign = tmp_path / "c.toml"
@@ -313,7 +313,7 @@ def test_study_failsafe_json_has_the_cost_keys_for_every_trigger(tmp_path, mcd_m
 def test_study_failsafe_rejects_trigger_settings_that_do_not_go_together(tmp_path):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from workbench.cli.main import app
 
     campaign = tmp_path / "c.toml"
     campaign.write_text('duration_s = 1\n[[runs]]\nname = "a"\n')
