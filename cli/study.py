@@ -76,6 +76,20 @@ def _print_totals(study, out) -> None:
         f"{s['calibration_method']}); table {study.table_path}; {study.seconds:.0f} s"
     )
     _print_cost(study, out)
+    _print_worst(study, out)
+
+
+def _print_worst(study, out) -> None:
+    """The `view --pair` command of the run the fail-safe did worst on."""
+    worst = study.worst_run()
+    if worst is None:
+        return
+    row, base, acted = worst
+    out.print(
+        f"worst run: {row['simulation']} ({row['failures_with']} failures with the fail-safe,"
+        f" {row['intervention_s']:.1f} s handed over); side by side:"
+    )
+    out.print(f"  workbench view {base} {acted} --pair", soft_wrap=True, highlight=False)
 
 
 def _json_errors(func):

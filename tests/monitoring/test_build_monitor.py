@@ -175,6 +175,11 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
         "a-fog-0.5.json",
         "a-fog-0.5.mcap",
     ]
+    # the worst run's pair of logs, as a command to look at them side by side
+    base, acted = out / "baseline" / "a-fog-0.5.mcap", out / "failsafe" / "a-fog-0.5.mcap"
+    assert "worst run: a-fog-0.5" in result.output
+    assert f"workbench view {base} {acted} --pair" in result.output.replace("\n", "")
+    assert base.is_file() and acted.is_file()
     none = CliRunner().invoke(
         app, args + ["--calibration", str(results), "--out", str(out), "--only", "snow"]
     )
@@ -328,3 +333,29 @@ def test_study_failsafe_rejects_trigger_settings_that_do_not_go_together(tmp_pat
     assert (
         wrong.exit_code == 2 and "--condition-level goes with --trigger condition" in wrong.output
     )
+
+
+def test_the_worst_run_has_the_most_failures_left_then_the_longest_handover(tmp_path):
+    from workbench.pipeline.failsafe_study import FailSafeStudy
+
+    def row(name, failures_with, seconds, driven=True):
+        return {
+            "simulation": name,
+            "failures_with": failures_with,
+            "intervention_s": seconds,
+            "failsafe_driven": driven,
+        }
+
+    def worst(rows, **kw):
+        study = FailSafeStudy(rows, {}, tmp_path, 0.0, pl.DataFrame(), **kw)
+        found = study.worst_run()
+        return None if found is None else (found[0]["simulation"], found[1], found[2])
+
+    rows = [row("a", 0, 90.0), row("b", 1, 5.0), row("c", 1, 7.0), row("d", 3, 1.0, False)]
+    name, base, acted = worst(rows)
+    # d keeps 3 failures but was never driven with the fail-safe (it is its baseline)
+    assert name == "c"
+    assert (base, acted) == (tmp_path / "baseline" / "c.mcap", tmp_path / "failsafe" / "c.mcap")
+    assert worst([row("a", 0, 9.0), row("b", 0, 12.0)])[0] == "b"
+    assert worst(rows, baseline_dir=tmp_path / "shared")[1] == tmp_path / "shared" / "c.mcap"
+    assert worst([row("d", 3, 1.0, False)]) is None

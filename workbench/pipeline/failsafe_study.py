@@ -95,6 +95,19 @@ class FailSafeStudy:
     out_dir: Path
     seconds: float
     table: pl.DataFrame = field(repr=False)
+    baseline_dir: Path | None = None
+
+    def worst_run(self) -> tuple[dict[str, Any], Path, Path] | None:
+        """(row, baseline log, fail-safe log) of the run the fail-safe did worst on: the most
+        failures left with it, then the most seconds handed over (its cost); only runs it was
+        driven in (the others are their baseline). None when it was driven in no run."""
+        driven = [row for row in self.runs if row.get("failsafe_driven")]
+        if not driven:
+            return None
+        row = max(driven, key=lambda r: (r["failures_with"], r["intervention_s"]))
+        base_dir = self.baseline_dir or arm_dir(self.out_dir, BASELINE)
+        acted = study_log_path(self.out_dir, FAILSAFE, row["simulation"])
+        return row, campaign_log_path(base_dir, row["simulation"]), acted
 
     @property
     def table_path(self) -> Path:
@@ -468,4 +481,5 @@ def failsafe_study(
         out_dir=out_dir,
         seconds=time.perf_counter() - started,
         table=table,
+        baseline_dir=base_dir,
     )
