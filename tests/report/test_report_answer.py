@@ -11,6 +11,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
+from tests.report.test_report import _frames as plain_frames
 from workbench.cli.main import app
 from workbench.errors import ConfigError
 from workbench.evaluation import EvaluationConfig, evaluate_frames
@@ -23,21 +24,10 @@ from workbench.report.render import build_report, to_html, to_markdown
 
 
 def _run(name, scores, role, onsets, condition, fps=10.0):
-    n = len(next(iter(scores.values())))
-    off = np.zeros(n, dtype=bool)
-    off[list(onsets)] = True
-    return pl.DataFrame(
-        {
-            "simulation": [name] * n,
-            "benchmark": ["b"] * n,
-            "role": [role] * n,
-            "frame": np.arange(n),
-            "t_ns": (np.arange(n) * 1e9 / fps).astype(np.int64),
-            "off_track": off,
-            "condition": [condition] * n,
-            "condition_intensity": [0.0 if role == "nominal" else 0.5] * n,
-            **{f"score:{k}": v for k, v in scores.items()},
-        }
+    """test_report's frames with a condition and a constant intensity (0 on nominal runs)."""
+    return plain_frames(name, scores, role=role, onsets=onsets, fps=fps).with_columns(
+        pl.lit(condition).alias("condition"),
+        pl.lit(0.0 if role == "nominal" else 0.5).alias("condition_intensity"),
     )
 
 

@@ -21,10 +21,9 @@ from typing import TYPE_CHECKING
 import polars as pl
 
 from workbench.evaluation.calibration import raises_alarm
-from workbench.evaluation.frames import NS_PER_S, long_scores
-from workbench.evaluation.protocols.corrected import mark_eligible
+from workbench.evaluation.frames import NS_PER_S
+from workbench.evaluation.protocols.corrected import corrected_windows, mark_eligible
 from workbench.evaluation.references import with_kind
-from workbench.evaluation.windows import aggregate_windows
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
@@ -68,19 +67,7 @@ def anomalous_windows(
     ``intensity`` (the mean condition intensity of their frames, null without the column),
     ``t_first_ns`` of the run and ``in_warmup``."""
     runs = df.filter(pl.col("role") == "anomalous")
-    windows = aggregate_windows(
-        long_scores(runs, labels),
-        ("scorer", "simulation"),
-        window_s=config.window_s,
-        aggregation=config.aggregation,
-        carry=(
-            pl.col("benchmark").first(),
-            pl.col("role").first(),
-            pl.col("frame").first().alias("first_frame"),
-            pl.col("frame").last().alias("last_frame"),
-            pl.col("off_track").any().alias("off_track"),
-        ),
-    )
+    windows = corrected_windows(runs, labels, config)  # the corrected protocol's own windows
     windows = mark_eligible(windows, runs, config.guard_s)
     if "condition_intensity" in df.columns:
         window_ns = config.window_s * NS_PER_S
