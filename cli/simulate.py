@@ -1,7 +1,8 @@
 """`workbench simulate`: record closed-loop runs of the built-in lane-keeping simulator.
 
 ``simulate --out RUN.mcap ...`` records one run; ``simulate campaign FILE --out DIR`` records
-the runs of a campaign (``simulate --campaign FILE --out DIR`` still works, as an alias).
+the runs of a campaign (the hidden alias ``simulate --campaign FILE`` was dropped: one spelling
+per command).
 """
 
 from __future__ import annotations
@@ -57,9 +58,6 @@ BENCHMARK = typer.Option(None, help="Benchmark of the run (default 'workbench').
 ROLE = typer.Option(
     None, help="nominal or anomalous (default: nominal for the nominal condition, else anomalous)."
 )
-CAMPAIGN_ALIAS = typer.Option(
-    None, "--campaign", help="Same as `simulate campaign FILE` (with --out DIR).", hidden=True
-)
 MONITOR = typer.Option(
     None,
     "--monitor",
@@ -78,14 +76,10 @@ def _force_option(help_: str = "Record again runs that are already recorded.") -
     return typer.Option(False, "--force", help=help_)
 
 
-def _executor_option(hidden: bool = False) -> str:
-    help_ = "local (in-process) or ray (one task per run)."
-    return typer.Option("local", "--executor", help=help_, hidden=hidden)
-
-
-def _address_option(hidden: bool = False) -> str | None:
-    help_ = "With --executor ray: the cluster address (default: a local Ray)."
-    return typer.Option(None, "--address", help=help_, hidden=hidden)
+EXECUTOR = typer.Option("local", "--executor", help="local (in-process) or ray (one task per run).")
+ADDRESS = typer.Option(
+    None, "--address", help="With --executor ray: the cluster address (default: a local Ray)."
+)
 
 
 def _record_campaign(
@@ -120,22 +114,6 @@ def _refuse_run_options(given: dict[str, object], why: str) -> None:
     if given:
         flags = ", ".join("--" + k.removesuffix("_s").replace("_", "-") for k in given)
         raise UsageError(f"{why}; drop {flags}")
-
-
-def _alias_out(out: Path | None, given: dict[str, object], *, monitored: bool) -> Path:
-    """The --out DIR of `simulate --campaign FILE` (the old spelling of `simulate campaign`),
-    refusing what a campaign cannot take."""
-    from workbench.errors import UsageError
-
-    if monitored:
-        raise UsageError(
-            "--monitor runs one simulation; for a campaign with and without the fail-safe "
-            "use `workbench study failsafe`"
-        )
-    _refuse_run_options(given, "--campaign takes the runs from the file")
-    if out is None:
-        raise UsageError("--campaign FILE needs --out DIR")
-    return out
 
 
 def _print_run(out: Path | None, result, monitors: list, confidence: float) -> None:
@@ -177,10 +155,7 @@ def simulate(
     name: str | None = NAME,
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
-    campaign: Path | None = CAMPAIGN_ALIAS,
     force: bool = _force_option("Replace an existing --out file."),
-    executor: str = _executor_option(hidden=True),
-    address: str | None = _address_option(hidden=True),
     monitor: str | None = MONITOR,
     calibration: Path | None = CALIBRATION,
     confidence: float = CONFIDENCE_OPTION,
@@ -213,20 +188,6 @@ def simulate(
     if ctx.invoked_subcommand is not None:  # `simulate campaign ...` has options of its own
         _refuse_run_options(given, f"`simulate {ctx.invoked_subcommand}` reads the runs of a file")
         return
-    if campaign is not None:  # the alias of `simulate campaign FILE`
-        folder = _alias_out(out, given, monitored=monitor is not None)
-        _record_campaign(
-            campaign,
-            folder,
-            quiet=quiet,
-            force=force,
-            executor=executor,
-            address=address,
-            threads=threads,
-        )
-        return
-    if executor != "local" or address is not None:
-        raise UsageError("--executor and --address apply to campaigns only")
     if out is not None and out.suffix != ".mcap":
         raise UsageError(
             f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
@@ -252,8 +213,8 @@ def campaign(
     file: Path = typer.Argument(..., help="A campaign TOML (see campaigns/README.md)."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder of the runs' logs."),
     force: bool = _force_option(),
-    executor: str = _executor_option(),
-    address: str | None = _address_option(),
+    executor: str = EXECUTOR,
+    address: str | None = ADDRESS,
     threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:

@@ -204,7 +204,7 @@ def test_cli_rejects_bad_input(tmp_path: Path) -> None:
     )
     assert bad.exit_code == 2 and "unknown track 'monza'" in bad.output  # a bad option value
     mixed = runner.invoke(
-        app, ["simulate", "--campaign", "c.toml", "--track", "lake", "--out", str(tmp_path)]
+        app, ["simulate", "--track", "lake", "campaign", "c.toml", "--out", str(tmp_path)]
     )
     assert mixed.exit_code == 2 and "--track" in mixed.output
 
@@ -283,7 +283,7 @@ def test_campaign_records_then_resumes(tmp_path: Path, fake_models: list[Path]) 
         CAMPAIGN.replace('condition = ["fog:0.5", "night"]', 'condition = ["fog:0.6", "night"]')
     )
     result = runner.invoke(
-        app, ["simulate", "--campaign", str(campaign), "--out", str(out), "--quiet"]
+        app, ["simulate", "campaign", str(campaign), "--out", str(out), "--quiet"]
     )
     assert result.exit_code == 0, result.output
     assert "2 recorded" in result.output and "2 already there" in result.output
@@ -372,12 +372,12 @@ def test_campaign_command_and_its_alias_record_the_same_bytes(tmp_path: Path) ->
     )
     assert new.exit_code == 0, new.output
     assert "2 runs into" in new.output and "2 recorded" in new.output
+    # the old spelling `simulate --campaign FILE` is gone: one spelling per command
     alias = runner.invoke(
         app, ["simulate", "--campaign", str(campaign), "--out", str(tmp_path / "alias"), "-q"]
     )
-    assert alias.exit_code == 0, alias.output
-    for name in ("c-nominal.mcap", "c-rain-0.6.mcap"):
-        assert (tmp_path / "new" / name).read_bytes() == (tmp_path / "alias" / name).read_bytes()
+    assert alias.exit_code == 2 and "--campaign" in alias.output
+    assert not (tmp_path / "alias").exists()
     again = runner.invoke(
         app, ["simulate", "campaign", str(campaign), "--out", str(tmp_path / "new"), "-q"]
     )
@@ -398,7 +398,8 @@ def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
     remote = runner.invoke(
         app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--executor", "ray"]
     )
-    assert remote.exit_code == 2 and "apply to campaigns only" in remote.output
+    # --executor is an option of `simulate campaign` only
+    assert remote.exit_code == 2 and "No such option" in remote.output
     lonely = runner.invoke(
         app, ["simulate", "--out", str(tmp_path / "x.mcap"), "--failsafe", "slow"]
     )
