@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from workbench.io import channels
@@ -59,8 +60,6 @@ def log_series_styles(
     """
     import rerun as rr
 
-    labels = view.table.score_labels
-
     def line(path: str, name: str, colour: tuple[int, ...], width: float = 1.5) -> None:
         rec.log(
             path,
@@ -88,8 +87,37 @@ def log_series_styles(
             static=True,
         )
     line("driving/steering/applied", "steering applied", BLUE)
+    _log_score_styles(rec, view, config, line, points)
+    line("driving/cte/cte", "CTE (m)", GREEN)
+    edge = f"road edge ±{half_width:g} m ({half_width_source})"
+    line("driving/cte/left_edge", edge, GREY, 1.0)
+    line("driving/cte/right_edge", edge, GREY, 1.0)
+    points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
+    line("driving/cte/lateral_speed", "lateral speed (m/s; a slide)", ORANGE, 1.0)
+    rec.log(
+        "timeline/off_track",
+        rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]),
+        static=True,
+    )
+    rec.log(
+        "timeline/detection_window",
+        rr.StateConfiguration(values=[window_state(config)], colors=[YELLOW]),
+        static=True,
+    )
+
+
+def _log_score_styles(
+    rec: rr.RecordingStream,
+    view: SimulationView,
+    config: ViewConfig,
+    line: Callable[..., None],
+    points: Callable[..., None],
+) -> None:
+    """Per scorer: its predicted steering, score, threshold, alarms and failure markers."""
+    import rerun as rr
+
     columns = view.table.df.columns
-    for i, label in enumerate(labels):
+    for i, label in enumerate(view.table.score_labels):
         colour = SCORE_COLOURS[i % len(SCORE_COLOURS)]
         if channels.score_column(label, "mean") in columns:
             line(f"driving/steering/{label}", f"steering predicted ({label} mean)", colour, 1.0)
@@ -111,22 +139,6 @@ def log_series_styles(
                 static=True,
             )
         points(f"scores/{label}/failures", "failure onset", RED, "Cross", 6.0)
-    line("driving/cte/cte", "CTE (m)", GREEN)
-    edge = f"road edge ±{half_width:g} m ({half_width_source})"
-    line("driving/cte/left_edge", edge, GREY, 1.0)
-    line("driving/cte/right_edge", edge, GREY, 1.0)
-    points("driving/cte/off_track", "off track", RED, "Circle", 2.0)
-    line("driving/cte/lateral_speed", "lateral speed (m/s; a slide)", ORANGE, 1.0)
-    rec.log(
-        "timeline/off_track",
-        rr.StateConfiguration(values=[OFF_TRACK_STATE], colors=[RED]),
-        static=True,
-    )
-    rec.log(
-        "timeline/detection_window",
-        rr.StateConfiguration(values=[window_state(config)], colors=[YELLOW]),
-        static=True,
-    )
 
 
 def log_info_document(
