@@ -23,7 +23,7 @@ from workbench.evaluation import EvaluationConfig, evaluate_frames, offtrack, pr
 from workbench.evaluation.headlines import protocol_deltas
 from workbench.evaluation.metrics import metric_exprs
 from workbench.evaluation.protocols import CORRECTED, FAITHFUL
-from workbench.io import icst2024
+from workbench.io import icst2024, icst2024_published
 from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track
 
 DEFAULT = Path(__file__).resolve().parents[1] / ".." / "shared" / "icst2024"
@@ -38,7 +38,9 @@ def main() -> None:
     t0 = time.perf_counter()
     files = icst2024.find_score_files(args.data_dir)
     onsets = icst2024.read_failures(args.data_dir)
-    published = icst2024.read_published_results(icst2024.published_folder(args.data_dir))
+    published = icst2024_published.read_published_results(
+        icst2024_published.published_folder(args.data_dir)
+    )
     runs = rebuilt_off_track(onsets, published, ReplicateOptions())  # as `replicate` does
     rebuild_s = time.perf_counter() - t0
 

@@ -34,7 +34,7 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation import offtrack
-from workbench.io import icst2024
+from workbench.io import icst2024, icst2024_published
 from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track, replicate_icst2024
 
 DEFAULT = Path(__file__).resolve().parents[1] / ".." / "shared" / "icst2024"
@@ -193,7 +193,9 @@ def main() -> None:
     options = ReplicateOptions(protocols=("icst2024",), fps=args.fps)
 
     onsets = icst2024.read_failures(data_dir, prefer=f"{args.fps}_fps")
-    published = icst2024.read_published_results(icst2024.published_folder(data_dir, args.fps))
+    published = icst2024_published.read_published_results(
+        icst2024_published.published_folder(data_dir, args.fps)
+    )
     runs = rebuilt_off_track(onsets, published, options)
 
     names = ["replicate", "loop"] + (["before"] if args.before else [])

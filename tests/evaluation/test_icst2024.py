@@ -12,7 +12,7 @@ import pytest
 from workbench.errors import LogFormatError
 from workbench.evaluation import EvaluationConfig, evaluate_frames, offtrack
 from workbench.evaluation.conformance import conformance
-from workbench.io import icst2024
+from workbench.io import icst2024, icst2024_published
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "icst2024"
 PUBLISHED_MODELS = ("dave2-track1-DE_5", "dave2-p10-track1-mcd_5_S32")
@@ -131,7 +131,9 @@ def test_conformance_with_the_published_35_fps_results():
 
     files = icst2024.find_score_files(SHARED)
     onsets = icst2024.read_failures(SHARED)
-    published = icst2024.read_published_results(icst2024.published_folder(SHARED))
+    published = icst2024_published.read_published_results(
+        icst2024_published.published_folder(SHARED)
+    )
     runs = rebuilt_off_track(onsets, published, ReplicateOptions())
     assert all(v["unmatched"] == 0 for v in runs.simulations.values())
 
@@ -197,8 +199,8 @@ def test_a_published_table_without_the_package_columns_is_named(tmp_path):
     folder.mkdir()
     pl.DataFrame({"simulation_name": ["a\\b"], "ttm": [1]}).write_csv(folder / "m.csv")
     with pytest.raises(LogFormatError, match=r"m\.csv: expected the published columns"):
-        icst2024.read_published_results(tmp_path)
-    assert icst2024.read_published_results(tmp_path / "absent").height == 0
+        icst2024_published.read_published_results(tmp_path)
+    assert icst2024_published.read_published_results(tmp_path / "absent").height == 0
 
 
 def test_replicate_says_when_the_published_folder_holds_no_table(tmp_path):

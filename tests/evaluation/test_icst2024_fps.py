@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from workbench.evaluation import offtrack
 from workbench.evaluation.protocols.icst2024 import faithful_detection_windows
-from workbench.io import icst2024
+from workbench.io import icst2024, icst2024_published
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "icst2024"
 NORMAL = "icse20/DAVE2-Track1-Normal"
@@ -176,7 +176,7 @@ def test_published_cells_the_one_pass_typing_cannot_read_are_read_row_by_row(tmp
 
     folder = _published_15_fps(tmp_path / "published", 0.5)
     path = folder / "t95" / "dave2-track1-DE_5.csv"
-    fast = icst2024.read_published_results(folder)
+    fast = icst2024_published.read_published_results(folder)
     assert fast["failure_ids"].to_list() == [[80], [80]]
     assert fast["simulation"].to_list() == ["DAVE2-Track1-Fog", "xai-rain-10"]
     table = pl.read_csv(path, infer_schema=False)
@@ -184,11 +184,11 @@ def test_published_cells_the_one_pass_typing_cannot_read_are_read_row_by_row(tmp
     table.with_columns(
         pl.Series("FailureIDs", ["80", "[80]"]), pl.Series("undetected_failure_ids", [None, "[]"])
     ).write_csv(path)
-    slow = icst2024.read_published_results(folder)
+    slow = icst2024_published.read_published_results(folder)
     assert slow.equals(fast)
     table.with_columns(pl.Series("detected", ["one", "1"])).write_csv(path)
     with pytest.raises(LogFormatError, match=r"dave2-track1-DE_5\.csv: row 2: expected numbers"):
-        icst2024.read_published_results(folder)
+        icst2024_published.read_published_results(folder)
 
 
 def test_conformance_counts_only_the_published_rows_of_the_levels_evaluated(tmp_path):

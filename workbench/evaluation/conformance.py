@@ -43,7 +43,7 @@ def conformance_rows(failures: pl.DataFrame, published: pl.DataFrame) -> pl.Data
 
     Args:
         failures: ``failures`` table of an ``icst2024`` evaluation with a ``model`` column.
-        published: ``workbench.io.icst2024.read_published_results``.
+        published: ``workbench.io.icst2024_published.read_published_results``.
     """
     theirs = published.select(
         *_ROW_KEYS,
@@ -144,7 +144,7 @@ def conformance(
     Args:
         failures: ``failures`` table of an ``icst2024`` evaluation with a ``model`` column.
         thresholds: its ``thresholds`` table (``model`` column).
-        published: ``workbench.io.icst2024.read_published_results``.
+        published: ``workbench.io.icst2024_published.read_published_results``.
 
     Returns:
         Columns ``model``, ``confidence``, ``max_threshold_rel_error``, ``n_thresholds``,

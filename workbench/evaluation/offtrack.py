@@ -123,7 +123,7 @@ def published_undetectable(published: pl.DataFrame) -> dict[tuple[str, float], f
     confidence levels) publish as undetectable; a tie counts as detectable.
 
     Args:
-        published: ``workbench.io.icst2024.read_published_results``.
+        published: ``workbench.io.icst2024_published.read_published_results``.
     """
     if published.height == 0:
         return {}

@@ -279,7 +279,7 @@ def replicate_icst2024(
         LogFormatError: not a replication-package layout, no failure onsets, no model with the
             nominal runs of the calibration.
     """
-    from workbench.io import icst2024
+    from workbench.io import icst2024, icst2024_published
     from workbench.io.tables import write_results
 
     options = options or ReplicateOptions()
@@ -293,8 +293,8 @@ def replicate_icst2024(
         fps=options.fps,
         calibration=icst2024.calibration_for(options.fps),
     )
-    folder = icst2024.published_folder(options.published or data_dir, options.fps)
-    published = icst2024.read_published_results(folder)
+    folder = icst2024_published.published_folder(options.published or data_dir, options.fps)
+    published = icst2024_published.read_published_results(folder)
     if options.published is not None and published.height == 0:
         raise UsageError(
             f"--published {options.published}: no published table (t<conf>/<model>.csv, or"
