@@ -133,6 +133,11 @@ def test_the_answer_says_which_method_beats_always_anomalous(evaluated):
     assert verdicts["mcd_s32"] is not True
     assert "mcd_s32 does not beat always_anomalous" in text or "mcd_s32 does worse" in text
     assert "200 replicates by family" in text
+    # four condition families of anomalous runs: few distinct resamples, said in words
+    assert answer.anomalous_clusters(tables["frames"], "family") == 4
+    coarse = answer.answer_paragraph(protocol, rows, run, clusters=4)
+    assert "only 4 such clusters" in coarse and "coarse" in coarse
+    assert "coarse" not in answer.answer_paragraph(protocol, rows, run, clusters=12)
 
 
 def test_verdict_words_follow_the_interval():

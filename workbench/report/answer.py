@@ -194,8 +194,26 @@ def _verdict(r: dict[str, Any]) -> str:
     return f"{r['method']} does not beat always_anomalous (ΔF3 {margin} pp, the interval holds 0)"
 
 
-def answer_paragraph(protocol: str, rows: pl.DataFrame, run: dict[str, Any]) -> str:
-    """The answer in words, generated from :func:`answer_rows`."""
+# Below this many clusters of anomalous runs a cluster bootstrap has few distinct resamples
+# (3 clusters: 10 multisets), so its intervals are coarse whatever the data: the answer says so.
+FEW_CLUSTERS = 10
+
+
+def anomalous_clusters(frames: pl.DataFrame, cluster_by: str) -> int:
+    """How many bootstrap clusters the anomalous runs of a frame table form."""
+    from workbench.evaluation.uncertainty import simulation_clusters
+
+    anomalous = frames.filter(pl.col("role") == "anomalous")
+    if anomalous.height == 0:
+        return 0
+    return simulation_clusters(anomalous, cluster_by)["cluster"].n_unique()
+
+
+def answer_paragraph(
+    protocol: str, rows: pl.DataFrame, run: dict[str, Any], clusters: int | None = None
+) -> str:
+    """The answer in words, generated from :func:`answer_rows`; ``clusters``: the number of
+    bootstrap clusters of anomalous runs (a caveat below :data:`FEW_CLUSTERS`)."""
     methods = rows.filter(pl.col("kind") == METHOD_KIND)
     reference = rows.filter(pl.col("method") == ALWAYS_ANOMALOUS)
     drawn = run.get("bootstrap") or {}
@@ -220,6 +238,12 @@ def answer_paragraph(protocol: str, rows: pl.DataFrame, run: dict[str, Any]) -> 
             f"Intervals: 95 % cluster bootstrap, {drawn.get('n', '?')} replicates by"
             f" {drawn.get('cluster_by', '?')}."
         )
+        if clusters is not None and clusters < FEW_CLUSTERS:
+            parts.append(
+                f"The anomalous runs form only {clusters} such clusters: the bootstrap has few"
+                " distinct resamples, so these intervals are coarse, and no verdict on so few"
+                " runs holds beyond them."
+            )
     else:
         parts.append(
             "No interval was drawn (evaluate --bootstrap 0): no method can be called a predictor."
@@ -239,7 +263,11 @@ def answer_section(
     if rows.height == 0:
         report.p("The results hold no summary row to answer from.")
         return
-    report.p(answer_paragraph(protocol, rows, run))
+    drawn = run.get("bootstrap") or {}
+    clusters = (
+        anomalous_clusters(tables["frames"], drawn.get("cluster_by", "family")) if drawn else None
+    )
+    report.p(answer_paragraph(protocol, rows, run, clusters))
     report.table(answer_table(rows))
     report.p(
         "ΔF3: F3 minus always_anomalous's F3 on the same bootstrap draws, in percentage points;"
