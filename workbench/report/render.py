@@ -126,6 +126,22 @@ def _full_tables(
             )
             report.table(tables["conformance"])
     _comparisons(report, tables, best, comparisons)
+    _threshold_free_and_alarms(report, tables, best)
+    with report.details("Thresholds and their held-out false-alarm rates"):
+        _thresholds(report, tables["thresholds"])
+    if bench_scorers is not None and bench_scorers.height:
+        with report.details("Scorer cost (workbench bench scorers)"):
+            report.p(
+                "From bench_scorers.parquet; ms per frame by batch size; x_dave2: the cost over"
+                " one DAVE-2 pass at the same batch, at one machine speed."
+            )
+            report.table(bench_scorers)
+
+
+def _threshold_free_and_alarms(
+    report: Report, tables: dict[str, pl.DataFrame], best: pl.DataFrame
+) -> None:
+    """The AUC table and the runs-with-an-alarm table, each collapsed (when present)."""
     if "auc" in tables and tables["auc"].height:
         with report.details("Threshold-free metrics (window and frame AUCs)"):
             report.p(
@@ -147,15 +163,6 @@ def _full_tables(
                 " in failing ones."
             )
             report.table(sections.alarmed_runs_table(tables["alarms"], best))
-    with report.details("Thresholds and their held-out false-alarm rates"):
-        _thresholds(report, tables["thresholds"])
-    if bench_scorers is not None and bench_scorers.height:
-        with report.details("Scorer cost (workbench bench scorers)"):
-            report.p(
-                "From bench_scorers.parquet; ms per frame by batch size; x_dave2: the cost over"
-                " one DAVE-2 pass at the same batch, at one machine speed."
-            )
-            report.table(bench_scorers)
 
 
 def _comparisons(
