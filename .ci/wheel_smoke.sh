@@ -71,8 +71,10 @@ wb score sim.mcap bag.mcap --scorer deep_ensemble --scorer laplace --scorer feat
 wb evaluate scored/sim.mcap scored/bag.mcap --benchmark smoke --out results --quiet
 "$py" -c '
 import polars as pl
-found = sorted(pl.read_parquet("results/summary.parquet")["scorer"].unique())
+summary = pl.read_parquet("results/summary.parquet")
+found = sorted(summary.filter(pl.col("kind") == "method")["scorer"].unique())
 assert found == ["de5", "knn20", "laplace", "mahalanobis", "metamorphic"], found
+assert "always_anomalous" in summary["scorer"].to_list()  # the reference beside them
 '
 workbench info scored/sim.mcap --json | "$py" -c '
 import json, sys
