@@ -14,7 +14,7 @@ import pytest
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores, where
 from workbench.errors import ConfigError, SchemaError
 from workbench.evaluation import EvaluationConfig, evaluate_frames
-from workbench.evaluation.hard_negatives import matched_auc
+from workbench.evaluation.hard_negatives import matched_auc, positive_windows
 from workbench.evaluation.references import (
     ALWAYS_ANOMALOUS,
     CONDITION_INTENSITY,
@@ -374,3 +374,41 @@ def test_a_nominal_warmup_spike_is_left_out_of_the_fit_but_counted_apart():
     nom = _one(result.alarms, simulation="nom")
     assert (nom["warmup_alarms"], nom["alarm_windows"], nom["alarmed"]) == (1, 0, False)
     assert _one(result.summary, level="all", averaging="micro", ttf=1.0)["tn_nominal"] == 28
+
+
+def test_a_positive_windows_intensity_is_the_mean_over_its_own_frames_by_hand():
+    # run a ramps 0.00, 0.01, ... per frame; run b holds 0.5; rows keep the failures' order
+    df = pl.DataFrame(
+        {
+            "simulation": ["a"] * 30 + ["b"] * 10,
+            "frame": list(range(30)) + list(range(10)),
+            "condition_intensity": [f / 100 for f in range(30)] + [0.5] * 10,
+        }
+    )
+
+    def failure(sim, first, last, confidence=0.99, outcome="detected", score=1.0):
+        return {
+            "simulation": sim,
+            "confidence": confidence,
+            "outcome": outcome,
+            "window_score": score,
+            "window_first_frame": first,
+            "window_last_frame": last,
+        }
+
+    failures = pl.DataFrame(
+        [
+            failure("b", 2, 5),
+            failure("a", 10, 19),
+            failure("a", 0, 3, outcome="undetectable"),  # left out: no window to score
+            failure("a", 0, 3, confidence=0.999),  # another level: the same windows again
+            failure("a", 0, 3, score=None),  # no window score
+        ]
+    )
+    config = EvaluationConfig(confidences=(0.99, 0.999))
+    rows = positive_windows(df, failures, config)
+    assert rows["simulation"].to_list() == ["b", "a"]
+    # frames 10..19 of a: (0.10 + ... + 0.19) / 10 = 0.145, not 0.15 (one frame more)
+    assert rows["intensity"].to_list() == pytest.approx([0.5, 0.145])
+    plain = positive_windows(df.drop("condition_intensity"), failures, config)
+    assert plain.height == 2 and plain["intensity"].is_null().all()  # no channel: no level
