@@ -131,15 +131,19 @@ def _margins(margins: pl.DataFrame | None, levels: pl.DataFrame, protocol: str) 
 
 
 def answer_rows(
-    tables: dict[str, pl.DataFrame], bench: pl.DataFrame | None = None
+    tables: dict[str, pl.DataFrame],
+    bench: pl.DataFrame | None = None,
+    points: pl.DataFrame | None = None,
 ) -> tuple[str, pl.DataFrame]:
     """(protocol, one row per method and reference at its headline level): F3, recall and the
     margin over always_anomalous with their intervals, the verdict, the AUC against anomalous
-    negatives, the failure-free anomalous runs with an alarm and the cost per frame."""
+    negatives, the failure-free anomalous runs with an alarm and the cost per frame.
+    ``points``: :func:`~workbench.report.tables.headline_points` when the caller has them."""
     summary = tables["summary"]
     protocol = answer_protocol(summary)
-    operating = tables.get("operating_points")
-    points = rt.headline_points(summary, operating).filter(pl.col("protocol") == protocol)
+    if points is None:
+        points = rt.headline_points(summary, tables.get("operating_points"))
+    points = points.filter(pl.col("protocol") == protocol)
     levels = points.select("protocol", "method", "confidence")
     rows = points.join(
         _margins(tables.get("margins"), levels, protocol), on="method", how="left"
@@ -256,9 +260,10 @@ def answer_section(
     tables: dict[str, pl.DataFrame],
     run: dict[str, Any],
     bench: pl.DataFrame | None = None,
+    points: pl.DataFrame | None = None,
 ) -> None:
     """Append the "Answer" section: the paragraph, then the table."""
-    protocol, rows = answer_rows(tables, bench)
+    protocol, rows = answer_rows(tables, bench, points)
     report.h2("Answer")
     if rows.height == 0:
         report.p("The results hold no summary row to answer from.")

@@ -44,10 +44,11 @@ def _overview(report: Report, summary: pl.DataFrame, run: dict[str, Any]) -> Non
     )
 
 
-def _evidence_figures(report: Report, tables: dict[str, pl.DataFrame], run: dict[str, Any]) -> None:
-    """The forest plot of F3 with intervals, then F3 against the confidence level."""
-    summary = tables["summary"]
-    points = rt.headline_points(summary, tables.get("operating_points"))
+def _evidence_figures(
+    report: Report, summary: pl.DataFrame, points: pl.DataFrame, run: dict[str, Any]
+) -> None:
+    """The forest plot of F3 with intervals (``points``: the headline points), then F3 against
+    the confidence level."""
     drawn = run.get("bootstrap") or {}
     report.h2("F3 with 95 % intervals, and against the confidence level")
     if points.height:
@@ -78,17 +79,17 @@ def _full_tables(
     report: Report,
     tables: dict[str, pl.DataFrame],
     best: pl.DataFrame,
+    points: pl.DataFrame,
     comparisons: str,
     bench_scorers: pl.DataFrame | None,
 ) -> None:
-    """Every table, each collapsed under its title."""
+    """Every table, each collapsed under its title (``points``: the headline points)."""
     summary = tables["summary"]
     report.h2("Full tables")
     report.p(
         "Each table collapsed under its title; every table of the evaluation is also in its"
         " results folder as Parquet. Metrics in percent, times in seconds."
     )
-    points = rt.headline_points(summary, tables.get("operating_points"))
     if points.height:
         with report.details("Headline per protocol: F3, precision, recall, FPR with intervals"):
             report.p(
@@ -314,9 +315,12 @@ def build_report(
     always_anomalous) or ``all`` pairs in the comparisons table."""
     summary = tables["summary"]
     report = Report(title=f"Failure prediction: {run.get('command', 'evaluation')}")
-    answer_section(report, tables, run, bench_scorers)
+    # each method's headline level and figures, shared by the answer, the forest plot, the
+    # gallery and the full tables
+    points = rt.headline_points(summary, tables.get("operating_points"))
+    answer_section(report, tables, run, bench_scorers, points)
     _overview(report, summary, run)
-    _evidence_figures(report, tables, run)
+    _evidence_figures(report, summary, points, run)
     best = rt.best_confidence(summary)
     if "windows" in tables:
         warmup = run.get("warmup_s")
@@ -326,9 +330,8 @@ def build_report(
         "Per method at its headline level: the failing run it warned earliest of, the one it"
         " warned latest of or missed, and the failure-free anomalous run where it alarmed most."
     )
-    levels = rt.headline_points(summary, tables.get("operating_points"))
-    timeline_gallery(report, tables, levels, max_timelines)
+    timeline_gallery(report, tables, points, max_timelines)
     if failsafe:
         _failsafe_section(report, failsafe)
-    _full_tables(report, tables, best, comparisons, bench_scorers)
+    _full_tables(report, tables, best, points, comparisons, bench_scorers)
     return report
