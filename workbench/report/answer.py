@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 import polars as pl
 
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
-from workbench.evaluation.protocols import DEFAULT_PROTOCOL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND, REFERENCE_KIND
 from workbench.report import tables as rt
 
@@ -35,12 +34,6 @@ def _interval(value: float | None, low: float | None, high: float | None, scale:
     if low is None or high is None:
         return text
     return f"{text} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
-
-
-def answer_protocol(summary: pl.DataFrame) -> str:
-    """The protocol the answer is given under: the default one when the tables hold it."""
-    present = summary["protocol"].unique().to_list()
-    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else present[0]
 
 
 def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
@@ -140,7 +133,7 @@ def answer_rows(
     negatives, the failure-free anomalous runs with an alarm and the cost per frame.
     ``points``: :func:`~workbench.report.tables.headline_points` when the caller has them."""
     summary = tables["summary"]
-    protocol = answer_protocol(summary)
+    protocol = rt.shown_protocol(summary)
     if points is None:
         points = rt.headline_points(summary, tables.get("operating_points"))
     points = points.filter(pl.col("protocol") == protocol)

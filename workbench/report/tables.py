@@ -8,7 +8,7 @@ import polars as pl
 
 from workbench.evaluation import headlines
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL, MATCHED_LEVEL
-from workbench.evaluation.protocols import CORRECTED, FAITHFUL, by_protocol
+from workbench.evaluation.protocols import CORRECTED, DEFAULT_PROTOCOL, FAITHFUL, by_protocol
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND
 
 
@@ -29,6 +29,13 @@ def _overall(summary: pl.DataFrame, averaging: str) -> pl.DataFrame:
     return summary.filter(
         (pl.col("level") == "all") & (pl.col("averaging") == averaging) & pl.col("ttf").is_null()
     )
+
+
+def shown_protocol(table: pl.DataFrame) -> str:
+    """The protocol a section shows: the default one when the table holds it, else the
+    protocol of its first row."""
+    present = table["protocol"].unique().to_list()
+    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else table["protocol"][0]
 
 
 def best_confidence(summary: pl.DataFrame, averaging: str = "micro") -> pl.DataFrame:

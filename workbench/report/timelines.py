@@ -15,7 +15,6 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation.frames import NS_PER_S
-from workbench.evaluation.protocols import DEFAULT_PROTOCOL
 from workbench.evaluation.references import REFERENCE_KIND
 from workbench.report import figures
 from workbench.report import tables as rt
@@ -28,12 +27,6 @@ PICKS = (
     ("smallest_lead", "failing run warned latest or missed"),
     ("most_alarms", "failure-free anomalous run with the most alarms"),
 )
-
-
-def timeline_protocol(failures: pl.DataFrame) -> str:
-    """The protocol the timelines show: the default one when the tables hold it."""
-    present = failures["protocol"].unique().to_list()
-    return DEFAULT_PROTOCOL if DEFAULT_PROTOCOL in present else failures["protocol"][0]
 
 
 def run_leads(alarms: pl.DataFrame, failures: pl.DataFrame, frames: pl.DataFrame) -> pl.DataFrame:
@@ -186,7 +179,7 @@ def timeline_gallery(
     frames = tables["frames"]
     frames = rt.with_method(frames) if "model" in frames.columns else frames
     thresholds = rt.with_method(tables["thresholds"])
-    protocol = timeline_protocol(failures)
+    protocol = rt.shown_protocol(failures)
     picks = gallery_picks(alarms, failures, frames, levels, protocol)
     if len(picks) > max_timelines:
         message = (
