@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.evaluation.events import onset_frames
+from workbench.contract import onset_frames
 from workbench.io import LogReader, read_frame_table
 from workbench.sim.conditions import parse_condition
 

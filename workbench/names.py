@@ -20,8 +20,3 @@ def validate_name(name: str, what: str = "scorer label") -> str:
 def to_name(text: str) -> str:
     """Turn any text into a valid name: runs of other characters become ``-``."""
     return re.sub(r"[^A-Za-z0-9_.\-]+", "-", text).strip("-") or "x"
-
-
-def repeated(values: list[str]) -> list[str]:
-    """The values that occur more than once, sorted (names that would clash)."""
-    return sorted({v for v in values if values.count(v) > 1})

@@ -13,7 +13,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from workbench.evaluation.events import onset_frames
+from workbench.contract import onset_frames
 from workbench.io import channels
 from workbench.io.copy import same_channel
 from workbench.io.frame_table import read_frame_table

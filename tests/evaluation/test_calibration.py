@@ -23,7 +23,7 @@ from workbench.evaluation import (
     window_aggregates,
 )
 from workbench.evaluation.calibration import THRESHOLD_SCHEMA, calibration_groups, fit_thresholds
-from workbench.evaluation.events import onset_mask
+from workbench.contract import onset_mask
 from workbench.monitoring import WindowMaxAlarm, alarm_series
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from workbench.evaluation.events import onset_frames, onset_mask, rising_edges
+from workbench.contract import onset_frames, onset_mask, rising_edges
 
 
 def test_rising_edges_by_hand():

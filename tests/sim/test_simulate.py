@@ -422,6 +422,6 @@ def test_cli_says_which_options_do_not_go_together(tmp_path: Path) -> None:
     ],
 )
 def test_default_role_one_rule(given: dict[str, str], role: str) -> None:
-    from workbench.io.metadata import default_role
+    from workbench.contract import default_role
 
     assert default_role(**given) == role

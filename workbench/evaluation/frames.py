@@ -11,29 +11,18 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+# the frame table's columns, roles and onset rule are the contract's, which the reader
+# (workbench.io.frame_table) writes by: evaluation does not import io
+from workbench.contract import (
+    NS_PER_S,
+    OPTIONAL,
+    REQUIRED,
+    ROLES,
+    SCORE_PREFIX,
+    onset_mask,
+    score_labels,
+)
 from workbench.errors import CalibrationError, SchemaError
-from workbench.evaluation.events import onset_mask
-
-# The frame-table column prefix of scores. Spelled again here (workbench.io.channels holds the
-# same rule) because evaluation does not import io.
-SCORE_PREFIX = "score:"
-IDENTITY = ("simulation", "benchmark", "role")
-REQUIRED = (*IDENTITY, "frame", "t_ns", "off_track")
-# kept when present (simulator logs): the weather and its intensity, for per-condition and
-# per-intensity views of the results, and the cross-track error; no rule of the evaluation
-# reads them, the reference methods (workbench.evaluation.references) score with them
-OPTIONAL = ("condition", "condition_intensity", "cte")
-ROLES = ("nominal", "anomalous")
-NS_PER_S = 1_000_000_000
-
-
-def score_labels(columns: list[str] | tuple[str, ...]) -> list[str]:
-    """Scorer labels of the ``score:<label>`` columns (not ``score:<label>:<field>``)."""
-    return [
-        c[len(SCORE_PREFIX) :]
-        for c in columns
-        if c.startswith(SCORE_PREFIX) and ":" not in c[len(SCORE_PREFIX) :]
-    ]
 
 
 def _scorers_to_evaluate(frames: pl.DataFrame, scorers: list[str] | None) -> list[str]:

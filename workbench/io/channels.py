@@ -1,6 +1,19 @@
-"""Topic names, schema names and frame-table column names: the one place they are spelled."""
+"""Topic names, schema names and the frame-table columns of the channels: the one place they are
+spelled (the frame table's own columns are the contract's, :mod:`workbench.contract`)."""
 
 from __future__ import annotations
+
+# the frame table's own columns and score-column rule (workbench.contract: the evaluation knows
+# them without importing io), used here as channels.<name>
+from workbench.contract import CONDITION_INTENSITY as CONDITION_INTENSITY
+from workbench.contract import CONDITION_NAME as CONDITION_NAME
+from workbench.contract import CTE_COLUMN as CTE_COLUMN
+from workbench.contract import FRAME as FRAME
+from workbench.contract import OFF_TRACK_COLUMN as OFF_TRACK_COLUMN
+from workbench.contract import SCORE_PREFIX as SCORE_PREFIX
+from workbench.contract import T_NS as T_NS
+from workbench.contract import score_column as score_column
+from workbench.contract import score_labels as score_labels
 
 CAMERA = "/camera/front"
 STEERING = "/vehicle/steering"
@@ -30,14 +43,12 @@ SCORER_METADATA_PREFIX = "scorer:"  # one record per scorer in a derived log: "s
 SOURCE_METADATA = "source"  # derived logs: the source log's sha256 and path
 EPISODE_METADATA = "episode"  # simulated logs: the run's summary (frames, failures, |cte|)
 
-# Frame-table columns of the scalar and flag channels.
+# Frame-table columns of the scalar and flag channels (off_track and cte are the contract's).
 STEERING_COLUMN = "steering"
 THROTTLE_COLUMN = "throttle"
 SPEED_COLUMN = "speed"
 BRAKE_COLUMN = "brake"
-CTE_COLUMN = "cte"
 LATERAL_SPEED_COLUMN = "lateral_speed"
-OFF_TRACK_COLUMN = "off_track"
 
 # Scalar topics and the frame-table column each one becomes.
 SCALAR_COLUMNS: dict[str, str] = {
@@ -50,14 +61,6 @@ SCALAR_COLUMNS: dict[str, str] = {
 }
 FLAG_COLUMNS: dict[str, str] = {OFF_TRACK: OFF_TRACK_COLUMN}
 
-# Frame-table columns that are always present.
-FRAME = "frame"
-T_NS = "t_ns"
-CONDITION_NAME = "condition"
-CONDITION_INTENSITY = "condition_intensity"
-
-SCORE_COLUMN_PREFIX = "score:"
-
 
 def uncertainty_topic(label: str) -> str:
     """Topic of the uncertainty channel of one scorer, e.g. ``/uncertainty/de5``."""
@@ -69,25 +72,6 @@ def attention_topic(label: str) -> str:
     """Topic of the attention-map image channel of one (ThirdEye) scorer."""
     validate_label(label)
     return ATTENTION_PREFIX + label
-
-
-def score_column(label: str, field: str | None = None) -> str:
-    """Frame-table column of a scorer's score (``score:de5``) or of another field of its
-    messages (``score:de5:mean``)."""
-    return (
-        f"{SCORE_COLUMN_PREFIX}{label}"
-        if field is None
-        else f"{SCORE_COLUMN_PREFIX}{label}:{field}"
-    )
-
-
-def score_labels(columns: list[str] | tuple[str, ...]) -> list[str]:
-    """The scorer labels whose score columns appear in ``columns``, in column order."""
-    return [
-        c[len(SCORE_COLUMN_PREFIX) :]
-        for c in columns
-        if c.startswith(SCORE_COLUMN_PREFIX) and ":" not in c[len(SCORE_COLUMN_PREFIX) :]
-    ]
 
 
 def validate_label(label: str) -> str:

@@ -8,29 +8,14 @@ which.
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from workbench import __version__
+from workbench.contract import ROLES
 from workbench.errors import ConfigError, SchemaError
 from workbench.io import schemas
 from workbench.io.channels import SCORER_METADATA_PREFIX
-
-ROLES = ("nominal", "anomalous")
-NOMINAL_CONDITIONS = ("", "nominal")
-
-
-def default_role(*, condition: str | None = None, name: str = "") -> str:
-    """The role of a run whose role is not given.
-
-    A run driven in a known condition is ``nominal`` in the nominal condition and
-    ``anomalous`` in any other. Where the condition is not known (a log recorded elsewhere, such
-    as a Udacity CSV), the name decides: ``nominal`` when it says nominal or normal.
-    """
-    if condition is not None:
-        return "nominal" if condition.strip().lower() in NOMINAL_CONDITIONS else "anomalous"
-    return "nominal" if re.search(r"nominal|normal", name, re.IGNORECASE) else "anomalous"
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from workbench.contract import ROLES, default_role
 from workbench.errors import ConfigError, link_loop, no_such
-from workbench.io.metadata import ROLES, default_role
 from workbench.names import to_name, validate_name
 from workbench.resources import shipped_model
 from workbench.sim.episode import EpisodeSpec
@@ -207,7 +207,7 @@ def parse_campaign(
     """Expand a parsed campaign (the TOML as a dict) into runs, in file order.
 
     A run without a role is ``nominal`` in the nominal condition and ``anomalous`` in any other
-    (:func:`workbench.io.metadata.default_role`).
+    (:func:`workbench.contract.default_role`).
 
     Args:
         data: top-level defaults and a ``runs`` list of groups.

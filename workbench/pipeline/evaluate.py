@@ -11,6 +11,7 @@ from typing import Any
 import polars as pl
 
 from workbench import __version__
+from workbench.contract import repeated
 from workbench.errors import CalibrationError, ConfigError, UsageError
 from workbench.evaluation import (
     DEFAULT_PROTOCOL,
@@ -235,7 +236,7 @@ def _nan_scores(
 
 def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None) -> None:
     names = [i["simulation"] for i in inputs]
-    dupes = sorted({n for n in names if names.count(n) > 1})
+    dupes = repeated(names)
     if dupes:
         raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
     if scorers:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.evaluation.events import onset_frames
+from workbench.contract import onset_frames
 from workbench.io import channels, sha256_file
 from workbench.io.frame_table import measured_fps, read_frame_table
 from workbench.io.mcap_log import LogReader

@@ -16,14 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.contract import ROLES, default_role, onset_frames, repeated
 from workbench.errors import ConfigError, UsageError
-from workbench.evaluation.events import onset_frames
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
 from workbench.io.images import image_format
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogWriter
-from workbench.io.metadata import ROLES, SimulationInfo, default_role
+from workbench.io.metadata import SimulationInfo
 from workbench.io.udacity import (
     DEFAULT_SESSION_GAP_S,
     UdacityLog,
@@ -32,7 +32,6 @@ from workbench.io.udacity import (
     read_udacity_log,
     session_starts,
 )
-from workbench.names import repeated
 from workbench.progress import progress_bar
 
 

@@ -18,14 +18,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from workbench.contract import ROLES, default_role, onset_frames
 from workbench.errors import ConfigError, LogFormatError, UsageError
-from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
 from workbench.io.images import image_format
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogWriter
-from workbench.io.metadata import ROLES, SimulationInfo, default_role
+from workbench.io.metadata import SimulationInfo
 from workbench.io.recording import (
     SCALAR_TOPICS,
     FrameSizes,

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
+from workbench.contract import repeated
 from workbench.errors import (
     LogFormatError,
     OutputError,
@@ -325,7 +326,7 @@ def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> l
     if not specs:
         raise UsageError("no --scorer given")
     labels = [label for spec in specs for label in spec.output_labels().values()]
-    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    duplicates = repeated(labels)
     if duplicates:
         raise UsageError(
             f"two scorers write the same channel label(s) {', '.join(duplicates)}; "
@@ -333,7 +334,7 @@ def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> l
         )
     sources = [Path(p) for p in logs]
     names = [p.name for p in sources]
-    clashes = sorted({n for n in names if names.count(n) > 1})
+    clashes = repeated(names)
     if clashes:
         raise UsageError(
             f"inputs with the same file name would write the same output: {', '.join(clashes)}"

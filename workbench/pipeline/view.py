@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
+from workbench.contract import repeated
 from workbench.errors import ConfigError, UsageError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
@@ -386,7 +387,7 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     if request.scorers is not None:
         tables = _select_scorers(tables, request.scorers)
     names = [t.simulation.name for t in tables]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
+    duplicates = repeated(names)
     if duplicates and not request.pair:
         raise UsageError(
             f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "

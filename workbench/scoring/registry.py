@@ -24,6 +24,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from workbench.contract import repeated
 from workbench.errors import ConfigError, UnknownScorerError
 from workbench.names import validate_name
 from workbench.scoring.base import MAIN_OUTPUT, BenchCase, Scorer
@@ -128,9 +129,9 @@ def registered_bench_cases(quick: bool = False) -> tuple[BenchCase, ...]:
         if (case.quick if quick else case.full)
     )
     names = [case.name for case in cases]
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise ConfigError(f"bench cases with the same row name: {', '.join(repeated)}")
+    clashes = repeated(names)
+    if clashes:
+        raise ConfigError(f"bench cases with the same row name: {', '.join(clashes)}")
     return cases
 
 

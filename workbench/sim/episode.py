@@ -20,8 +20,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from workbench.contract import onset_frames
 from workbench.errors import ConfigError, ModelError
-from workbench.evaluation.events import onset_frames
 from workbench.sim.conditions import Condition, parse_condition
 from workbench.sim.drivers import Driver
 from workbench.sim.observation import Command, Observation
@@ -283,7 +283,7 @@ class _Recovery:
 
 class _Tally:
     """What the result says about the frames: off-track flags (failures are their onsets, the
-    one rule of :func:`workbench.evaluation.events.onset_frames`) and |cte|."""
+    one rule of :func:`workbench.contract.onset_frames`) and |cte|."""
 
     def __init__(self) -> None:
         self.frame_ids: list[int] = []

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import polars as pl
 
+from workbench.contract import onset_frames, rising_edges
 from workbench.errors import ConfigError
 from workbench.evaluation.calibration import raises_alarm
-from workbench.evaluation.events import onset_frames, rising_edges
 from workbench.io import channels
 from workbench.io.frame_table import FrameTable
 
