@@ -132,7 +132,7 @@ def _print_cte_correlation(folder: Path, scorer: str, title: str) -> None:
 
 
 def _plot_maps(out: Path, cases: list[str]) -> None:
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
     from workbench.scoring import parse_scorer_spec
 
     fig, axes = plt.subplots(len(cases), 3, figsize=(9, 1.9 * len(cases)), squeeze=False)

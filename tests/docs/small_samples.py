@@ -17,7 +17,8 @@ from workbench.contract import onset_frames
 from workbench.io import channels
 from workbench.io.copy import same_channel
 from workbench.io.frame_table import read_frame_table
-from workbench.io.mcap_log import LogReader, LogWriter
+from workbench.io.log_reader import LogReader
+from workbench.io.log_writer import LogWriter
 from workbench.resources import sample_logs_dir
 
 FRAMES_BEFORE_ONSET = 25  # 1.25 s at 20 fps: the 1 s detection window holds frames

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.evaluation.evaluation_factories import make_frames, nominal_scores
+from workbench.contract import onset_mask
 from workbench.errors import CalibrationError
 from workbench.evaluation import (
     EvaluationConfig,
@@ -23,7 +24,6 @@ from workbench.evaluation import (
     window_aggregates,
 )
 from workbench.evaluation.calibration import THRESHOLD_SCHEMA, calibration_groups, fit_thresholds
-from workbench.contract import onset_mask
 from workbench.monitoring import WindowMaxAlarm, alarm_series
 
 

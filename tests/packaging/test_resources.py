@@ -188,7 +188,7 @@ def test_samples_copies_once_and_never_overwrites(tmp_path):
 @needs_models
 def test_simulate_drives_with_a_shipped_model_from_any_folder(tmp_path, monkeypatch):
     from workbench.cli.main import app
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
 
     monkeypatch.chdir(tmp_path)
     for i, driver in enumerate(("sample:dave2-de5", "sample_logs/models/dave2-de5")):

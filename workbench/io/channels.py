@@ -36,6 +36,8 @@ FLAG_SCHEMA = "workbench.Flag"
 CONDITION_SCHEMA = "workbench.Condition"
 SCORE_SCHEMA = "workbench.Score"
 IMAGE_SCHEMA = "foxglove.CompressedImage"
+# the JSON schemas a log embeds (the writer) and the only ones it may hold (the reader)
+JSON_SCHEMAS = (SCALAR_SCHEMA, FLAG_SCHEMA, CONDITION_SCHEMA, SCORE_SCHEMA)
 
 # Metadata record names.
 SIMULATION_METADATA = "simulation"

@@ -9,7 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from workbench.io.mcap_log import LogReader, LogWriter
+from workbench.io.log_reader import LogReader
+from workbench.io.log_writer import LogWriter
 
 
 def copy_messages(

@@ -64,7 +64,7 @@ def encode_attention_map(attention: np.ndarray) -> bytes:
 
 def read_scorer_records(path: str | Path) -> dict[str, dict[str, Any]]:
     """``label -> scorer record`` of an existing derived log (empty if it is unreadable)."""
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
     from workbench.io.metadata import decode_record
 
     prefix = channels.SCORER_METADATA_PREFIX
@@ -102,7 +102,8 @@ def write_derived_log(
     """
     from workbench.io import schemas
     from workbench.io.copy import copy_messages, copy_metadata
-    from workbench.io.mcap_log import LogReader, LogWriter
+    from workbench.io.log_reader import LogReader
+    from workbench.io.log_writer import LogWriter
 
     replaced = {c.label for c in new} | set(kept)
     pending = _pending_messages(new)
@@ -189,7 +190,7 @@ def sidecar_source(path: str | Path) -> str | None:
     Raises:
         LogFormatError: ``path`` is not a readable log.
     """
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
 
     with LogReader(path) as log:
         if channels.CAMERA in log.topics():

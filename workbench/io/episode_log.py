@@ -15,7 +15,7 @@ import cv2
 
 from workbench.errors import OutputError
 from workbench.io import channels
-from workbench.io.mcap_log import LogWriter
+from workbench.io.log_writer import LogWriter
 
 if TYPE_CHECKING:
     from workbench.sim.episode import EpisodeResult

@@ -25,7 +25,7 @@ import polars as pl
 from workbench.errors import LogFormatError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 from workbench.io.metadata import SimulationInfo, scorer_records
 
 BASE_SCHEMA: dict[str, Any] = {

@@ -1,8 +1,9 @@
 """Camera images of a log: the protobuf schema of the image channel, decoded frame batches,
 and the cheap checks of image files (format, size, completeness) that ingest makes.
 
-:mod:`workbench.io.mcap_log` writes and reads the channel; this module knows the message type
-(foxglove ``CompressedImage``) and turns its JPEG bytes into RGB arrays.
+:mod:`workbench.io.log_writer` writes and :mod:`workbench.io.log_reader` reads the channel; this
+module knows the message type (foxglove ``CompressedImage``) and turns its JPEG bytes into RGB
+arrays.
 """
 
 from __future__ import annotations

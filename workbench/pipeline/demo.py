@@ -20,7 +20,7 @@ from pathlib import Path
 import polars as pl
 
 from workbench.errors import UsageError
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 from workbench.resources import sample_logs_dir
 
 DEMO_SCORERS = (

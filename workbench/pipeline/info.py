@@ -17,7 +17,7 @@ import numpy as np
 from workbench.contract import onset_frames
 from workbench.io import channels, sha256_file
 from workbench.io.frame_table import measured_fps, read_frame_table
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 from workbench.io.metadata import scorer_records
 
 SIMULATION_LOG = "simulation log"

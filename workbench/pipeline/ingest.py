@@ -21,8 +21,8 @@ from workbench.errors import ConfigError, UsageError
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
 from workbench.io.images import image_format
-from workbench.io.log_checks import describe_log
-from workbench.io.mcap_log import LogWriter
+from workbench.io.log_reader import describe_log
+from workbench.io.log_writer import LogWriter
 from workbench.io.metadata import SimulationInfo
 from workbench.io.udacity import (
     DEFAULT_SESSION_GAP_S,

@@ -23,8 +23,8 @@ from workbench.errors import ConfigError, LogFormatError, UsageError
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
 from workbench.io.images import image_format
-from workbench.io.log_checks import describe_log
-from workbench.io.mcap_log import LogWriter
+from workbench.io.log_reader import describe_log
+from workbench.io.log_writer import LogWriter
 from workbench.io.metadata import SimulationInfo
 from workbench.io.recording import (
     SCALAR_TOPICS,

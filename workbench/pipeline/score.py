@@ -143,7 +143,7 @@ def run_scorer(
         ModelError: a model file is missing or of the wrong architecture.
     """
     from workbench.io.derived import encode_attention_map
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
 
     started = time.perf_counter()
     root_path = None if root is None else Path(root)
@@ -224,7 +224,7 @@ def _plan(
     hashes: dict[str, dict[str, str]],
     options: ScoreOptions,
 ) -> _Plan:
-    from workbench.io.mcap_log import LogReader
+    from workbench.io.log_reader import LogReader
 
     # resolve() of a path through a symbolic link loop raises a bare RuntimeError
     if link_loop(source) is not None:

@@ -18,8 +18,8 @@ from typing import Any
 from workbench.errors import LogFormatError
 from workbench.io.atomic import guard_overwrite
 from workbench.io.episode_log import McapRecorder
-from workbench.io.log_checks import describe_log
-from workbench.io.mcap_log import LogReader, LogWriter
+from workbench.io.log_reader import LogReader, describe_log
+from workbench.io.log_writer import LogWriter
 from workbench.io.metadata import SimulationInfo
 from workbench.pipeline.campaign import EXPERT, RunSpec
 from workbench.progress import progress_bar

@@ -25,7 +25,7 @@ from workbench.errors import ConfigError, LogFormatError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
 from workbench.io.frame_table import read_frame_table
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 
 if TYPE_CHECKING:  # keeps torch out of importing this module
     from workbench.models.training import EpochRecord, TrainResult

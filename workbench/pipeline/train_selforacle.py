@@ -14,7 +14,7 @@ from workbench import __version__
 from workbench.errors import ConfigError, InputError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 from workbench.progress import progress_bar
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from workbench import __version__
 from workbench.errors import ConfigError, InputError
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 
 
 @dataclass

@@ -30,7 +30,7 @@ from workbench.io import channels
 from workbench.io.atomic import atomic_path
 from workbench.io.derived import sidecar_source
 from workbench.io.frame_table import FrameTable, read_frame_table, read_monitor_states
-from workbench.io.mcap_log import LogReader
+from workbench.io.log_reader import LogReader
 from workbench.progress import progress_bar
 from workbench.viz.timeline import Threshold, ViewConfig, recorded_thresholds
 

@@ -1,242 +1,135 @@
-"""Simulation logs as MCAP files: the writer (embeds the schemas) and the reader (validates).
+"""Reading simulation logs as MCAP files: the reader (validates against the schemas) and the
+diagnosis of a file that is not a finished log (missing, cut short, damaged: which chunk).
 
-This is the only module that opens MCAP files. Everything downstream gets a polars frame table
-(:mod:`workbench.io.frame_table`) or batches of camera frames from here.
+With :mod:`workbench.io.log_writer` the only code that opens MCAP files. Everything downstream
+gets a polars frame table (:mod:`workbench.io.frame_table`) or batches of camera frames from
+here.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
-from collections.abc import Iterator, Mapping
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
-from workbench.errors import LogFormatError, MissingChannelError, SchemaError
+from workbench.errors import LogFormatError, MissingChannelError, SchemaError, no_such
 from workbench.io import channels, schemas
-from workbench.io.atomic import atomic_output, write_failure
-from workbench.io.images import CameraBatch, compressed_image, image_descriptor
-from workbench.io.metadata import SimulationInfo, encode_record
+from workbench.io.images import CameraBatch
+from workbench.io.metadata import SimulationInfo
 
-PROFILE = "workbench"
-LIBRARY = "misbehaviour-workbench"
-_JSON_SCHEMAS = (
-    channels.SCALAR_SCHEMA,
-    channels.FLAG_SCHEMA,
-    channels.CONDITION_SCHEMA,
-    channels.SCORE_SCHEMA,
-)
+# ---------------------------------------------------------------------------------------------
+# Is it a finished log, and where is it damaged
 
 
-class LogWriter:
-    """Write one simulation log, atomically (temporary file renamed on a clean ``close``).
+MAGIC = b"\x89MCAP0\r\n"  # an MCAP file starts and ends with it
 
-    Use as a context manager; an exception inside the block leaves no file behind.
 
-    Example:
-        >>> with LogWriter(path, info) as log:          # doctest: +SKIP
-        ...     log.camera(t_ns, jpeg_bytes)
-        ...     log.scalar(channels.STEERING, t_ns, 0.1)
+def open_log(path: Path) -> tuple[IO[bytes], Any, Any]:
+    """Open ``path`` as a finished MCAP log: ``(stream, seeking reader, summary)``.
+
+    Raises:
+        LogFormatError: missing (or a symbolic link loop), a folder, unreadable, empty, not
+            MCAP, cut short (no footer: a recording or a copy that did not finish), with a
+            damaged summary, or without one; the message says which, never the MCAP
+            library's record internals.
     """
+    from mcap.reader import make_reader
 
-    def __init__(
-        self,
-        path: str | Path,
-        simulation: SimulationInfo | None,
-        *,
-        chunk_size: int = 4 * 1024 * 1024,
-    ) -> None:
-        from mcap.writer import CompressionType, IndexType, Writer
-
-        self.path = Path(path)
-        self._atomic = atomic_output(self.path)
-        self._stream: IO[bytes] = self._atomic.__enter__()
-        self._writer = Writer(
-            self._stream,
-            chunk_size=chunk_size,
-            compression=CompressionType.ZSTD,
-            index_types=IndexType.ALL,
+    if not path.exists():
+        raise LogFormatError(no_such(path))
+    if path.is_dir():
+        raise LogFormatError(f"{path}: is a folder, expected an .mcap file")
+    try:
+        stream = open(path, "rb")  # noqa: SIM115 - the caller closes it
+    except OSError as error:
+        raise LogFormatError(f"{path}: cannot read ({error.strerror})") from None
+    try:
+        head = stream.read(8)
+        if not head:
+            raise LogFormatError(f"{path}: empty file (0 bytes), expected an MCAP log")
+        if head != MAGIC:
+            raise LogFormatError(f"{path}: not an MCAP file (bad magic {head!r})")
+        _check_end(path, stream)
+        stream.seek(0)
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+    except LogFormatError:
+        stream.close()
+        raise
+    except Exception:
+        stream.close()
+        raise LogFormatError(
+            f"{path}: corrupt MCAP log: it ends as a finished log does, but its summary "
+            "section cannot be read; restore it from a copy or record it again"
+        ) from None
+    if summary is None:
+        stream.close()
+        raise LogFormatError(
+            f"{path}: MCAP without a summary section (truncated or written without "
+            "indexes); expected a finished log"
         )
-        self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._schema_ids: dict[tuple[str, str, bytes], int] = {}
-        self._channel_ids: dict[str, int] = {}
-        self._sequence: dict[int, int] = {}
-        self._closed = False
-        if simulation is not None:
-            self.metadata(channels.SIMULATION_METADATA, simulation.to_record())
+    return stream, reader, summary
 
-    # -- registration ---------------------------------------------------------------------
 
-    def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
-        key = (name, encoding, data)
-        if key not in self._schema_ids:
-            self._schema_ids[key] = self._writer.register_schema(name, encoding, data)
-        return self._schema_ids[key]
-
-    def channel(
-        self,
-        topic: str,
-        schema_name: str,
-        schema_encoding: str,
-        schema_data: bytes,
-        message_encoding: str,
-        metadata: dict[str, str] | None = None,
-    ) -> int:
-        """Register (once) and return the channel id of ``topic`` with any schema."""
-        if topic not in self._channel_ids:
-            schema_id = (
-                self._schema_id(schema_name, schema_encoding, schema_data) if schema_name else 0
-            )
-            self._channel_ids[topic] = self._writer.register_channel(
-                topic, message_encoding, schema_id, metadata or {}
-            )
-        return self._channel_ids[topic]
-
-    def _json_channel(self, topic: str, schema_name: str) -> int:
-        if topic in self._channel_ids:
-            return self._channel_ids[topic]
-        return self.channel(
-            topic, schema_name, "jsonschema", schemas.schema_bytes(schema_name), "json"
+def _check_end(path: Path, stream: IO[bytes]) -> None:
+    """A finished MCAP file ends with the magic bytes after its footer; a cut one does not."""
+    size = os.fstat(stream.fileno()).st_size
+    stream.seek(max(0, size - len(MAGIC)))
+    if size < 2 * len(MAGIC) or stream.read(len(MAGIC)) != MAGIC:
+        raise LogFormatError(
+            f"{path}: truncated MCAP log: its {size} bytes end without the MCAP footer (the "
+            "recording or a copy of it was cut short); record it again, or recover the "
+            "messages before the cut with `mcap recover`"
         )
 
-    def _image_channel(self, topic: str) -> int:
-        if topic in self._channel_ids:
-            return self._channel_ids[topic]
-        _cls, descriptor = image_descriptor()
-        return self.channel(topic, channels.IMAGE_SCHEMA, "protobuf", descriptor, "protobuf")
 
-    # -- messages -------------------------------------------------------------------------
+def damage_error(path: Path, stream: IO[bytes], summary: Any, error: Exception) -> LogFormatError:
+    """The error of a failed read of ``path``, naming its first damaged chunk (byte offset and
+    the time range of its messages) and what is wrong with it.
 
-    def raw(self, channel_id: int, t_ns: int, data: bytes, publish_time: int | None = None) -> None:
-        """Append an already-encoded message (used to copy source messages byte for byte)."""
-        if t_ns < 0:
-            raise LogFormatError(f"{self.path}: negative timestamp {t_ns} ns")
-        seq = self._sequence.get(channel_id, 0)
-        self._sequence[channel_id] = seq + 1
-        self._writer.add_message(
-            channel_id=channel_id,
-            log_time=int(t_ns),
-            publish_time=int(t_ns if publish_time is None else publish_time),
-            data=data,
-            sequence=seq,
-        )
+    Every chunk is read again with its CRC checked, which only happens after a failure.
+    """
+    found = first_damaged_chunk(path, stream, summary)
+    if found is not None:
+        return found
+    return LogFormatError(f"{path}: corrupt MCAP data ({type(error).__name__}: {error})")
 
-    def json(self, topic: str, schema_name: str, t_ns: int, payload: dict[str, Any]) -> None:
-        """A JSON message on ``topic`` with one of the workbench schemas (validated)."""
-        schemas.validate(schema_name, payload, f"{self.path}: {topic} at t={t_ns} ns")
-        self.raw(self._json_channel(topic, schema_name), t_ns, json.dumps(payload).encode())
 
-    def image(
-        self, topic: str, t_ns: int, jpeg: bytes, frame_id: str = "camera_front", fmt: str = "jpeg"
-    ) -> None:
-        """A ``foxglove.CompressedImage`` holding ``jpeg`` as it is (never re-encoded)."""
-        self.raw(self._image_channel(topic), t_ns, compressed_image(t_ns, jpeg, fmt, frame_id))
+def first_damaged_chunk(path: Path, stream: IO[bytes], summary: Any) -> LogFormatError | None:
+    """The error naming the first chunk of ``path`` whose data does not decompress or whose
+    CRC does not match, or None when every chunk is intact."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
 
-    def camera(self, t_ns: int, jpeg: bytes) -> None:
-        """One front-camera frame."""
-        self.image(channels.CAMERA, t_ns, jpeg)
-
-    def scalar(self, topic: str, t_ns: int, value: float) -> None:
-        """One ``workbench.Scalar`` sample (steering, throttle, speed, cte, ...)."""
-        self.scalars(t_ns, {topic: value})
-
-    def scalars(self, t_ns: int, values: Mapping[str, float]) -> None:
-        """One ``workbench.Scalar`` sample on each topic of ``values``, all at ``t_ns``.
-
-        A frame's scalar channels in one call: they are most of a log's messages, so the
-        timestamp is checked once and each message goes straight to the MCAP writer.
-        """
-        if t_ns < 0:
-            raise LogFormatError(f"{self.path}: negative timestamp {t_ns} ns")
-        t = int(t_ns)
-        for topic, raw_value in values.items():
-            value = float(raw_value)
-            if not math.isfinite(value):
-                raise SchemaError(f"{self.path}: {topic} at t={t} ns: value {value} is not finite")
-            channel_id = self._channel_ids.get(topic)
-            if channel_id is None:
-                channel_id = self._json_channel(topic, channels.SCALAR_SCHEMA)
-            sequence = self._sequence.get(channel_id, 0)
-            self._sequence[channel_id] = sequence + 1
-            # Built by hand: the payload is valid by construction.
-            self._writer.add_message(
-                channel_id=channel_id,
-                log_time=t,
-                publish_time=t,
-                data=b'{"value": %s}' % repr(value).encode(),
-                sequence=sequence,
-            )
-
-    def flag(self, topic: str, t_ns: int, value: bool) -> None:
-        """One ``workbench.Flag`` sample (off-track)."""
-        payload = b'{"value": true}' if value else b'{"value": false}'
-        self.raw(self._json_channel(topic, channels.FLAG_SCHEMA), t_ns, payload)
-
-    def condition(self, t_ns: int, name: str, intensity: float) -> None:
-        """The driving condition in force from ``t_ns`` on."""
-        self.json(
-            channels.CONDITION,
-            channels.CONDITION_SCHEMA,
-            t_ns,
-            {"name": name, "intensity": float(intensity)},
-        )
-
-    def score(
-        self, label: str, t_ns: int, value: float, **fields: float | int | bool | str
-    ) -> None:
-        """One frame's score of scorer ``label`` on ``/uncertainty/<label>``."""
-        payload: dict[str, Any] = {"value": float(value)}
-        for key, item in fields.items():
-            payload[key] = item if isinstance(item, (bool, str, int)) else float(item)
-        self.json(channels.uncertainty_topic(label), channels.SCORE_SCHEMA, t_ns, payload)
-
-    def metadata(self, name: str, record: dict[str, Any]) -> None:
-        """A metadata record (non-string values are stored as JSON text)."""
-        self._writer.add_metadata(name, encode_record(record))
-
-    # -- lifecycle ------------------------------------------------------------------------
-
-    def close(self) -> None:
-        """Finish the file (summary, indexes) and rename it into place."""
-        if self._closed:
-            return
-        self._closed = True
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
         try:
-            self._writer.finish()
-        except BaseException as error:  # the summary did not fit (a full disk): no file left
-            self._atomic.__exit__(type(error), error, error.__traceback__)
-            raise
-        self._atomic.__exit__(None, None, None)
+            stream.seek(index.chunk_start_offset + 1 + 8)  # past the opcode and record length
+            breakup_chunk(Chunk.read(ReadDataStream(stream)), validate_crc=True)
+        except Exception as damage:
+            start, end = index.message_start_time, index.message_end_time
+            return LogFormatError(
+                f"{path}: damaged chunk at byte {index.chunk_start_offset} holding the messages "
+                f"from t={start} ns to t={end} ns ({start / 1e9:.3f} s to {end / 1e9:.3f} s): "
+                f"{_what_is_wrong(damage)}; the file is corrupt (restore it from a copy or "
+                "record it again)"
+            )
+    return None
 
-    def abort(self) -> None:
-        """Discard everything written (no file is left)."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            raise LogFormatError("aborted")
-        except LogFormatError as error:
-            self._atomic.__exit__(type(error), error, error.__traceback__)
 
-    def __enter__(self) -> LogWriter:
-        return self
+def _what_is_wrong(error: Exception) -> str:
+    from mcap.stream_reader import CRCValidationError
 
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self._closed = True
-            # The temporary file is removed; the caller's exception propagates unchanged,
-            # unless it is a full disk: then the error names the log, not a bare OSError.
-            with contextlib.suppress(BaseException):
-                self._atomic.__exit__(exc_type, exc, tb)
-            failure = write_failure(self.path, exc) if exc is not None else None
-            if failure is not None:
-                raise failure from None
+    if isinstance(error, CRCValidationError):
+        return "its CRC does not match its contents"
+    if type(error).__name__ == "ZstdError":
+        return f"its zstd data cannot be decompressed ({error})"
+    return f"{type(error).__name__}: {error}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -259,8 +152,6 @@ class LogReader:
     a :class:`LogFormatError`."""
 
     def __init__(self, path: str | Path) -> None:
-        from workbench.io.log_checks import open_log
-
         self.path = Path(path)
         # Chunk CRCs are checked on every read: damage is reported, never copied onwards.
         self._stream, self._reader, self._summary = open_log(self.path)
@@ -275,8 +166,6 @@ class LogReader:
         Raises:
             LogFormatError: naming the first damaged chunk.
         """
-        from workbench.io.log_checks import first_damaged_chunk
-
         damage = first_damaged_chunk(self.path, self._stream, self._summary)
         if damage is not None:
             raise damage
@@ -353,8 +242,6 @@ class LogReader:
             raise self._damage(error) from None
 
     def _damage(self, error: Exception) -> LogFormatError:
-        from workbench.io.log_checks import damage_error
-
         return damage_error(self.path, self._stream, self._summary, error)
 
     def iter_json(
@@ -411,10 +298,10 @@ class LogReader:
                 or channel.message_encoding != "json"
             ):
                 raise SchemaError(f"{where}: expected a JSON channel with a jsonschema schema")
-            if schema.name not in _JSON_SCHEMAS:
+            if schema.name not in channels.JSON_SCHEMAS:
                 raise SchemaError(
                     f"{where}: unknown schema '{schema.name}' "
-                    f"(expected one of {', '.join(_JSON_SCHEMAS)})"
+                    f"(expected one of {', '.join(channels.JSON_SCHEMAS)})"
                 )
             schemas.check_embedded(schema.name, schema.data, where)
 
@@ -481,3 +368,13 @@ class LogReader:
                 frames, times, jpegs = [], [], []
         if jpegs:
             yield CameraBatch(np.asarray(frames, np.int64), np.asarray(times, np.int64), jpegs)
+
+
+def describe_log(path: str | Path) -> str | None:
+    """``"a workbench log of simulation 'x'"`` when ``path`` is one, else None (what the
+    overwrite guard, :func:`workbench.io.atomic.guard_overwrite`, tells the user)."""
+    try:
+        with LogReader(path) as log:
+            return f"a workbench log of simulation '{log.simulation().name}'"
+    except (LogFormatError, OSError):
+        return None
