@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, guarded
 
 
@@ -22,7 +24,9 @@ def demo(
         None, help="Simulation logs (default: sample_logs/*.mcap)."
     ),
     confidence: float = typer.Option(
-        0.999, "--confidence", help="Confidence level of the printed summary."
+        defaults.OPERATING_CONFIDENCE,
+        "--confidence",
+        help="Confidence level of the printed summary.",
     ),
     selforacle_epochs: int = typer.Option(
         8, "--selforacle-epochs", help="Training epochs of the SelfOracle VAE."

@@ -6,23 +6,34 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, guarded, parse_float_list
 
 # The names of workbench.evaluation.protocols (not imported here: the CLI starts without polars;
 # a test checks that this text names every registered protocol).
-DEFAULT_PROTOCOL = "corrected"
+DEFAULT_PROTOCOL = defaults.DEFAULT_PROTOCOL
 PROTOCOL_HELP = (
     "corrected (default), icst2024 (faithful to the paper's package) or both;"
     " 'workbench' is still accepted for corrected."
 )
 CONFIDENCE_HELP = "Comma-separated Gamma confidence levels."
 TTF_HELP = "Comma-separated times to failure, seconds."
-BOOTSTRAP_OPTION = typer.Option(
-    1000, "--bootstrap", help="Cluster-bootstrap replicates of the 95 % intervals (0: none)."
+CONFIDENCE_OPTION = typer.Option(
+    defaults.csv(defaults.DEFAULT_CONFIDENCES), "--confidence", help=CONFIDENCE_HELP
 )
-SEED_OPTION = typer.Option(0, "--seed", help="Seed of the bootstrap draws.")
+TTF_OPTION = typer.Option(defaults.csv(defaults.DEFAULT_TTFS), "--ttf", help=TTF_HELP)
+AGGREGATION_OPTION = typer.Option(
+    defaults.DEFAULT_AGGREGATION, "--aggregation", help="Window aggregate: max or mean."
+)
+BOOTSTRAP_OPTION = typer.Option(
+    defaults.BOOTSTRAP_REPLICATES,
+    "--bootstrap",
+    help="Cluster-bootstrap replicates of the 95 % intervals (0: none).",
+)
+SEED_OPTION = typer.Option(defaults.BOOTSTRAP_SEED, "--seed", help="Seed of the bootstrap draws.")
 CLUSTER_BY_OPTION = typer.Option(
-    "family",
+    defaults.BOOTSTRAP_CLUSTER_BY,
     "--cluster-by",
     help="Bootstrap unit: family (runs sharing a condition name) or simulation.",
 )
@@ -39,7 +50,7 @@ NO_REFERENCES_OPTION = typer.Option(
     " drift_cte) evaluated beside the scorers by default.",
 )
 WARMUP_OPTION = typer.Option(
-    2.0,
+    defaults.WARMUP_S,
     "--warmup-s",
     help="Seconds at the start of each run reported apart (the simulator's start"
     " transient): first alarms are taken after them, their alarms counted apart.",
@@ -77,11 +88,9 @@ def evaluate(
         ..., "--out", "-o", help="Results folder (Parquet tables + run.json)."
     ),
     protocol: str = typer.Option(DEFAULT_PROTOCOL, "--protocol", help=PROTOCOL_HELP),
-    confidence: str = typer.Option(
-        "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
-    ),
-    ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
-    aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
+    confidence: str = CONFIDENCE_OPTION,
+    ttf: str = TTF_OPTION,
+    aggregation: str = AGGREGATION_OPTION,
     fps: float | None = typer.Option(
         None, "--fps", help="icst2024 only: fixed frame rate (default: max(frame) // max(time))."
     ),
@@ -285,11 +294,9 @@ def replicate_icst2024(
             " costs beside the package's timing files (DATA_DIR/performance testing)."
         ),
     ),
-    confidence: str = typer.Option(
-        "0.95,0.99,0.999,0.9999,0.99999", "--confidence", help=CONFIDENCE_HELP
-    ),
-    ttf: str = typer.Option("1,2,3", "--ttf", help=TTF_HELP),
-    aggregation: str = typer.Option("max", "--aggregation", help="Window aggregate: max or mean."),
+    confidence: str = CONFIDENCE_OPTION,
+    ttf: str = TTF_OPTION,
+    aggregation: str = AGGREGATION_OPTION,
     report: bool = typer.Option(
         True, "--report/--no-report", help="Write the HTML/Markdown report into OUT."
     ),

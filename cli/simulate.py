@@ -8,22 +8,12 @@ per command).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
 from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
-from ._monitor import (
-    CALIBRATION_BENCHMARK_OPTION,
-    CALIBRATION_METHOD_OPTION,
-    CONFIDENCE_OPTION,
-    FAILSAFE_HELP,
-    FALLBACK_OPTION,
-    MAX_STOP_OPTION,
-    MIN_HOLD_OPTION,
-    QUIET_PERIOD_OPTION,
-    RELEASE_CONFIDENCE_OPTION,
-    SAFE_SPEED_OPTION,
-)
+from ._monitor import monitor_options, with_monitor_flags
 
 simulate_app = typer.Typer(no_args_is_help=False)
 
@@ -58,18 +48,6 @@ BENCHMARK = typer.Option(None, help="Benchmark of the run (default 'workbench').
 ROLE = typer.Option(
     None, help="nominal or anomalous (default: nominal for the nominal condition, else anomalous)."
 )
-MONITOR = typer.Option(
-    None,
-    "--monitor",
-    help="Score every frame online with this scorer (NAME[:k=v,...], as in `workbench score`) "
-    "and raise alarms.",
-)
-CALIBRATION = typer.Option(
-    None,
-    "--calibration",
-    help="With --monitor: a `workbench evaluate` results folder holding the scorer's thresholds.",
-)
-FAILSAFE = typer.Option(None, "--failsafe", help=FAILSAFE_HELP)
 
 
 def _force_option(help_: str = "Record again runs that are already recorded.") -> bool:
@@ -139,6 +117,7 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
 
 @simulate_app.callback(invoke_without_command=True)
 @guarded
+@with_monitor_flags
 def simulate(
     ctx: typer.Context,
     out: Path | None = OUT,
@@ -156,18 +135,7 @@ def simulate(
     benchmark: str | None = BENCHMARK,
     role: str | None = ROLE,
     force: bool = _force_option("Replace an existing --out file."),
-    monitor: str | None = MONITOR,
-    calibration: Path | None = CALIBRATION,
-    confidence: float = CONFIDENCE_OPTION,
-    calibration_benchmark: str | None = CALIBRATION_BENCHMARK_OPTION,
-    failsafe: str | None = FAILSAFE,
-    safe_speed: float = SAFE_SPEED_OPTION,
-    quiet_period: float = QUIET_PERIOD_OPTION,
-    release_confidence: float = RELEASE_CONFIDENCE_OPTION,
-    min_hold: float = MIN_HOLD_OPTION,
-    max_stop: float = MAX_STOP_OPTION,
-    fallback: str = FALLBACK_OPTION,
-    calibration_method: str = CALIBRATION_METHOD_OPTION,
+    monitor_flags: dict[str, Any] | None = None,  # the flags of SIMULATE_FLAGS, as one dict
     threads: int = ONLINE_THREADS_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
@@ -175,7 +143,6 @@ def simulate(
     (`simulate campaign FILE` records the runs of a campaign)."""
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import parse_campaign
-    from workbench.pipeline.monitor import MonitorOptions
     from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
 
@@ -192,11 +159,10 @@ def simulate(
         raise UsageError(
             f"--out {out}: expected a .mcap file (or use `simulate campaign FILE --out DIR`)"
         )
-    options = MonitorOptions(
-        monitor, calibration, confidence, calibration_benchmark, failsafe, safe_speed,
-        quiet_period, release_confidence if failsafe else None, min_hold, max_stop, fallback,
-        calibration_method,
-    )  # fmt: skip
+    assert monitor_flags is not None  # with_monitor_flags passes them
+    # a release threshold only with a fail-safe to release
+    release = monitor_flags["release_confidence"] if monitor_flags["failsafe"] else None
+    options = monitor_options(**{**monitor_flags, "release_confidence": release})
     data = {"name": out.stem if out is not None else "run", **given}
     runs = parse_campaign({"runs": [data]}, Path.cwd(), where="simulate", name_groups=False)
     options.check_cruise(runs[0].episode.speed)
@@ -204,7 +170,7 @@ def simulate(
         guard_run_output(out, force=force)
     monitors = [options.build()] if options.enabled else []
     result = record(runs[0], out, quiet=quiet, monitors=monitors, threads=threads)
-    _print_run(out, result, monitors, confidence)
+    _print_run(out, result, monitors, options.confidence)
 
 
 @simulate_app.command("campaign")

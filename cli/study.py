@@ -19,6 +19,7 @@ from ._monitor import (
     QUIET_PERIOD_OPTION,
     RELEASE_CONFIDENCE_OPTION,
     SAFE_SPEED_OPTION,
+    monitor_options,
 )
 
 TRIGGER_OPTION = typer.Option(
@@ -161,13 +162,24 @@ def failsafe(
     from workbench.errors import UsageError
     from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.failsafe_study import failsafe_study
-    from workbench.pipeline.monitor import MonitorOptions
 
-    options = MonitorOptions(
-        monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period,
-        release_confidence, min_hold, max_stop, fallback, calibration_method, trigger,
-        condition_level, handover_share,
-    )  # fmt: skip
+    options = monitor_options(
+        monitor=monitor,
+        calibration=calibration,
+        confidence=confidence,
+        calibration_benchmark=calibration_benchmark,
+        failsafe=mode,
+        safe_speed=safe_speed,
+        quiet_period=quiet_period,
+        release_confidence=release_confidence,
+        min_hold=min_hold,
+        max_stop=max_stop,
+        fallback=fallback,
+        calibration_method=calibration_method,
+        trigger=trigger,
+        condition_level=condition_level,
+        handover_share=handover_share,
+    )
     runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")

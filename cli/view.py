@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, failure_count, guarded, plain
 
 if TYPE_CHECKING:
@@ -31,7 +33,9 @@ RESULTS = typer.Option(
     help="Evaluation results folder (thresholds.parquet); default: fit thresholds on the nominal "
     "logs given.",
 )
-CONFIDENCE = typer.Option(0.999, "--confidence", help="Confidence level of the thresholds drawn.")
+CONFIDENCE = typer.Option(
+    defaults.OPERATING_CONFIDENCE, "--confidence", help="Confidence level of the thresholds drawn."
+)
 PROTOCOL = typer.Option(
     None,
     "--protocol",

@@ -277,7 +277,7 @@ def test_no_calibration_group_fits_no_threshold_and_keeps_the_schema():
 
 
 def test_conformal_threshold_is_the_hand_computed_order_statistic():
-    from workbench.evaluation.calibration import conformal_rank, conformal_threshold
+    from workbench.evaluation.thresholds import conformal_rank, conformal_threshold
 
     values = np.array([0.5, 0.1, 0.9, 0.3, 0.7, 0.2, 0.8, 0.4, 0.6])  # n = 9, sorted 0.1..0.9
     # alpha 0.2: ceil(10 * 0.8) = 8 -> the 8th smallest, 0.8
@@ -294,7 +294,7 @@ def test_conformal_threshold_is_the_hand_computed_order_statistic():
 
 
 def test_conformal_rank_is_exact_where_the_product_is_an_integer():
-    from workbench.evaluation.calibration import conformal_rank, windows_needed
+    from workbench.evaluation.thresholds import conformal_rank, windows_needed
 
     assert conformal_rank(999, 0.999) == 999  # 1000 * 0.999 = 999 exactly
     assert conformal_rank(998, 0.999) == 999  # > n: undefined
@@ -311,7 +311,7 @@ def test_conformal_rank_is_exact_where_the_product_is_an_integer():
 def test_conformal_threshold_keeps_the_false_alarm_bound_on_its_own_sample(values, confidence):
     # on the calibration sample itself at most floor(alpha (n + 1)) values lie above the
     # threshold: the finite-sample form of the guarantee
-    from workbench.evaluation.calibration import conformal_threshold
+    from workbench.evaluation.thresholds import conformal_threshold
 
     threshold = conformal_threshold(np.array(values), confidence)
     above = int(np.sum(np.array(values) > threshold))
@@ -324,7 +324,7 @@ def test_conformal_threshold_keeps_the_false_alarm_bound_on_its_own_sample(value
 
 
 def test_evaluation_writes_both_thresholds_and_the_lookup_picks_by_method():
-    from workbench.evaluation.calibration import conformal_threshold
+    from workbench.evaluation.thresholds import conformal_threshold
 
     frames = pl.concat(
         [
@@ -351,7 +351,7 @@ def test_evaluation_writes_both_thresholds_and_the_lookup_picks_by_method():
 
 
 def test_conformal_edges_by_hand():
-    from workbench.evaluation.calibration import conformal_rank, conformal_threshold, windows_needed
+    from workbench.evaluation.thresholds import conformal_rank, conformal_threshold, windows_needed
 
     # confidence 0 is no level (its quantile would be the smallest value: every window alarms)
     with pytest.raises(CalibrationError, match="strictly between 0 and 1, got 0.0"):

@@ -10,7 +10,6 @@ from __future__ import annotations
 from workbench.evaluation.calibration import (
     CalibratedThreshold,
     calibrated_threshold,
-    conformal_threshold,
     fit_nominal_threshold,
     is_false_alarm,
     raises_alarm,
@@ -39,7 +38,7 @@ from workbench.evaluation.stats import (
     mann_whitney,
     wilcoxon_signed_rank,
 )
-from workbench.evaluation.thresholds import GammaThreshold, fit_gamma_threshold
+from workbench.evaluation.thresholds import GammaThreshold, conformal_threshold, fit_gamma_threshold
 from workbench.evaluation.windows import WindowAggregates, window_aggregates
 
 __all__ = [

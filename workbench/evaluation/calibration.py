@@ -6,8 +6,8 @@ One home for each rule, used by the evaluation, the viewer (``workbench.pipeline
 
 - windows: :mod:`workbench.evaluation.windows` (:func:`fit_nominal_threshold` fits on them);
 - the two threshold methods (:data:`METHODS`): the paper's Gamma fit
-  (:mod:`workbench.evaluation.thresholds`) and the distribution-free split-conformal quantile
-  (:func:`conformal_threshold`), both on the same nominal windows;
+  and the distribution-free split-conformal quantile, both in
+  :mod:`workbench.evaluation.thresholds`, both on the same nominal windows;
 - the alarm comparison: :func:`raises_alarm` (a score at or above the threshold: an alarm, a
   detection) and :func:`is_false_alarm` (a window aggregate above it: a false positive), as
   PROTOCOL.md and the replication package have it;
@@ -25,7 +25,7 @@ import polars as pl
 
 from workbench.errors import CalibrationError
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL, canonical_name, canonical_protocols
-from workbench.evaluation.thresholds import GammaThreshold, fit_gamma_threshold
+from workbench.evaluation.thresholds import GammaThreshold, conformal_threshold, fit_gamma_threshold
 from workbench.evaluation.windows import window_aggregates
 
 if TYPE_CHECKING:
@@ -64,52 +64,6 @@ def is_false_alarm(value: Any, threshold: Any) -> Any:
     """A window without a failure counts as a false positive when its aggregate is above the
     threshold (and as a true negative otherwise)."""
     return value > threshold
-
-
-def conformal_rank(n: int, confidence: float) -> int:
-    """The rank ``ceil((n + 1) * confidence)`` of the split-conformal quantile among ``n``
-    calibration values (``confidence = 1 - alpha``); it may exceed ``n``."""
-    if not 0.0 < confidence < 1.0:
-        raise CalibrationError(f"confidence must lie strictly between 0 and 1, got {confidence}")
-    # the tolerance keeps a product that is an integer in exact arithmetic (1000 * 0.999) from
-    # being rounded up by the floating-point error
-    return int(np.ceil((n + 1) * confidence - 1e-9))
-
-
-def conformal_threshold(values: np.ndarray, confidence: float) -> float:
-    """The split-conformal threshold: the ``ceil((n + 1)(1 - alpha))``-th smallest of ``n``
-    nominal window aggregates, ``alpha = 1 - confidence``.
-
-    Under exchangeability of the calibration windows and a new nominal window ``V``,
-    ``P(V > threshold) <= alpha`` whatever their distribution (Vovk et al. 2005; Lei et al.
-    2018, split conformal). When the rank exceeds ``n`` (fewer than ``confidence / (1 -
-    confidence)`` windows) no calibration value is high enough to carry the guarantee: the
-    threshold is ``+inf`` (never alarms), which is the only threshold that keeps it; the online
-    monitor refuses such a threshold with an error that says how many windows it needs.
-
-    Args:
-        values: nominal window aggregates; NaN (windows without score) are left out.
-        confidence: ``1 - alpha``, in (0, 1).
-
-    Raises:
-        CalibrationError: a confidence outside (0, 1), or no finite value.
-    """
-    # window aggregates are float arrays already: the dtype only states it
-    values = np.asarray(values, dtype=float)  # pragma: no mutate
-    values = np.sort(values[np.isfinite(values)])
-    if values.size == 0:
-        raise CalibrationError("conformal threshold: no finite nominal window aggregate")
-    rank = conformal_rank(values.size, confidence)
-    return float("inf") if rank > values.size else float(values[rank - 1])
-
-
-def windows_needed(confidence: float) -> int:
-    """The fewest calibration windows with a finite conformal threshold at ``confidence``."""
-    # an estimate from below: a lower start only costs steps of the loop, which finds the same n
-    n = max(1, int(np.ceil(confidence / (1 - confidence) - 1e-6)))  # pragma: no mutate
-    while conformal_rank(n, confidence) > n:
-        n += 1
-    return n
 
 
 # --------------------------------------------------------------------------------------------

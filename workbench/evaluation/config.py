@@ -8,12 +8,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from workbench.defaults import DEFAULT_AGGREGATION, DEFAULT_CONFIDENCES, DEFAULT_TTFS, WARMUP_S
 from workbench.errors import ConfigError
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL, canonical_name, get_protocol
 from workbench.evaluation.windows import AGGREGATIONS
-
-DEFAULT_CONFIDENCES = (0.95, 0.99, 0.999, 0.9999, 0.99999)
-DEFAULT_TTFS = (1.0, 2.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -44,12 +42,12 @@ class EvaluationConfig:
     protocol: str = DEFAULT_PROTOCOL
     confidences: tuple[float, ...] = DEFAULT_CONFIDENCES
     ttfs: tuple[float, ...] = DEFAULT_TTFS
-    aggregation: str = "max"
+    aggregation: str = DEFAULT_AGGREGATION
     fps: float | None = None
     calibration: Mapping[str, tuple[str, ...]] | None = field(default=None, hash=False)
     window_s: float = 1.0
     guard_s: float = 3.0
-    warmup_s: float = 2.0
+    warmup_s: float = WARMUP_S
     exclude_warmup: bool = False
 
     def __post_init__(self) -> None:

@@ -35,6 +35,7 @@ from workbench.evaluation.config import EvaluationConfig
 from workbench.evaluation.detection import failure_windows, score_failures
 from workbench.evaluation.frames import prepare_frames, simulation_table
 from workbench.evaluation.hard_negatives import anomalous_negative_aucs
+from workbench.evaluation.inputs import EvaluationInputs
 from workbench.evaluation.operating import (
     heldout_false_alarms,
     operating_points,
@@ -54,7 +55,7 @@ from workbench.evaluation.uncertainty import (
 from workbench.evaluation.windows import WINDOW_COLUMNS
 
 if TYPE_CHECKING:
-    from workbench.evaluation.protocols import Protocol
+    pass
 
 
 @dataclass
@@ -144,9 +145,10 @@ def evaluate_frames(
     if config.exclude_warmup:
         fw = exclude_warmup_failures(fw, sims, config)
     failures = score_failures(df, fw, labels, thresholds, protocol, config)
-    summary = summarise(failures, windows, thresholds, groups, sims, labels, protocol, config)
+    inputs = EvaluationInputs(df, sims, groups, labels, protocol, config)
+    summary = summarise(inputs, failures=failures, windows=windows, thresholds=thresholds)
     anomalous = anomalous_windows(df, sims, labels, config)
-    auc = _auc_table(df, failures, windows, anomalous, groups, sims, labels, protocol, config)
+    auc = _auc_table(inputs, failures, windows, anomalous)
     bootstrap = bootstrap or BootstrapConfig(n=0)
     clusters = simulation_clusters(df, bootstrap.cluster_by)
     comparisons = compare_methods(
@@ -195,22 +197,20 @@ def _thresholds(
 
 
 def _auc_table(
-    df: pl.DataFrame,
+    inputs: EvaluationInputs,
     failures: pl.DataFrame,
     windows: pl.DataFrame,
     anomalous: pl.DataFrame,
-    groups: pl.DataFrame,
-    sims: pl.DataFrame,
-    labels: list[str],
-    protocol: Protocol,
-    config: EvaluationConfig,
 ) -> pl.DataFrame:
     """The threshold-free rows: nominal negatives (``threshold_free``), then anomalous and
     intensity-matched ones (:mod:`workbench.evaluation.hard_negatives`)."""
-    hard = pl.DataFrame(anomalous_negative_aucs(df, failures, anomalous, config), schema=AUC_SCHEMA)
+    config = inputs.config
+    hard = pl.DataFrame(
+        anomalous_negative_aucs(inputs.frames, failures, anomalous, config), schema=AUC_SCHEMA
+    )
     return pl.concat(
         [
-            threshold_free(df, failures, windows, groups, sims, labels, protocol, config),
+            threshold_free(inputs, failures=failures, windows=windows),
             hard.with_columns(pl.lit(config.protocol).alias("protocol")),
         ]
     )

@@ -23,6 +23,7 @@ from workbench.evaluation.references import kind_of
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
+    from workbench.evaluation.inputs import EvaluationInputs
     from workbench.evaluation.protocols import Protocol
 
 COUNT_COLUMNS = (
@@ -195,19 +196,17 @@ mean_over_ttf = _mean_over_ttf
 
 
 def summarise(
+    inputs: EvaluationInputs,
+    *,
     failures: pl.DataFrame,
     windows: pl.DataFrame,
     thresholds: pl.DataFrame,
-    groups: pl.DataFrame,
-    sims: pl.DataFrame,
-    labels: list[str],
-    protocol: Protocol,
-    config: EvaluationConfig,
 ) -> pl.DataFrame:
     """Per simulation, per benchmark (micro: pooled counts; macro: mean of per-simulation
     metrics where defined) and over all benchmarks, for each ttf and averaged over them (``ttf``
     null). PROTOCOL.md, "Aggregation"."""
-    nominal_fp, anomalous_fp = false_alarms(windows, thresholds, groups)
+    sims, labels, protocol, config = inputs.sims, inputs.labels, inputs.protocol, inputs.config
+    nominal_fp, anomalous_fp = false_alarms(windows, thresholds, inputs.groups)
     counts = _per_simulation(failures, anomalous_fp, nominal_fp, sims, labels, config)
     per_sim = _with_metrics(protocol.false_alarms(counts), protocol).with_columns(
         pl.lit(1, dtype=pl.Int64).alias("n_simulations")  # pragma: no mutate (cast below)

@@ -12,6 +12,7 @@ from workbench.evaluation.metrics import auc_pr, auc_roc, ranked_aucs
 
 if TYPE_CHECKING:
     from workbench.evaluation.config import EvaluationConfig
+    from workbench.evaluation.inputs import EvaluationInputs
     from workbench.evaluation.protocols import Protocol
 
 AUC_SCHEMA = {
@@ -170,19 +171,13 @@ def frame_aucs(
 
 
 def threshold_free(
-    df: pl.DataFrame,
-    failures: pl.DataFrame,
-    windows: pl.DataFrame,
-    groups: pl.DataFrame,
-    sims: pl.DataFrame,
-    labels: list[str],
-    protocol: Protocol,
-    config: EvaluationConfig,
+    inputs: EvaluationInputs, *, failures: pl.DataFrame, windows: pl.DataFrame
 ) -> pl.DataFrame:
     """AUC-ROC and AUC-PR: the ``window`` level (:func:`window_aucs`) and the ``frame`` level
     (:func:`frame_aucs`, the replication package's variant)."""
-    rows = window_aucs(failures, windows, groups, config)
-    rows += frame_aucs(df, sims, labels, protocol, config)
+    config = inputs.config
+    rows = window_aucs(failures, windows, inputs.groups, config)
+    rows += frame_aucs(inputs.frames, inputs.sims, inputs.labels, inputs.protocol, config)
     return pl.DataFrame(rows, schema=AUC_SCHEMA).with_columns(
         pl.lit(config.protocol).alias("protocol")
     )

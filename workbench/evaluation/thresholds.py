@@ -1,4 +1,6 @@
-"""The Gamma-fitted threshold of a set of nominal window aggregates.
+"""The thresholds of a set of nominal window aggregates: the paper's Gamma fit and the
+distribution-free split-conformal quantile (the two methods of
+:data:`workbench.evaluation.calibration.METHODS`).
 
 Both protocols (``shared/design/PROTOCOL.md``) fit the same thing: a Gamma distribution with the
 location fixed at 0 to the non-zero window aggregates of the nominal simulations of a benchmark;
@@ -119,3 +121,52 @@ def fit_gamma_threshold(
         int(nonzero.size),
         confidence,
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# the split-conformal threshold
+
+
+def conformal_rank(n: int, confidence: float) -> int:
+    """The rank ``ceil((n + 1) * confidence)`` of the split-conformal quantile among ``n``
+    calibration values (``confidence = 1 - alpha``); it may exceed ``n``."""
+    _check_confidence(confidence)
+    # the tolerance keeps a product that is an integer in exact arithmetic (1000 * 0.999) from
+    # being rounded up by the floating-point error
+    return int(np.ceil((n + 1) * confidence - 1e-9))
+
+
+def conformal_threshold(values: np.ndarray, confidence: float) -> float:
+    """The split-conformal threshold: the ``ceil((n + 1)(1 - alpha))``-th smallest of ``n``
+    nominal window aggregates, ``alpha = 1 - confidence``.
+
+    Under exchangeability of the calibration windows and a new nominal window ``V``,
+    ``P(V > threshold) <= alpha`` whatever their distribution (Vovk et al. 2005; Lei et al.
+    2018, split conformal). When the rank exceeds ``n`` (fewer than ``confidence / (1 -
+    confidence)`` windows) no calibration value is high enough to carry the guarantee: the
+    threshold is ``+inf`` (never alarms), which is the only threshold that keeps it; the online
+    monitor refuses such a threshold with an error that says how many windows it needs.
+
+    Args:
+        values: nominal window aggregates; NaN (windows without score) are left out.
+        confidence: ``1 - alpha``, in (0, 1).
+
+    Raises:
+        CalibrationError: a confidence outside (0, 1), or no finite value.
+    """
+    # window aggregates are float arrays already: the dtype only states it
+    values = np.asarray(values, dtype=float)  # pragma: no mutate
+    values = np.sort(values[np.isfinite(values)])
+    if values.size == 0:
+        raise CalibrationError("conformal threshold: no finite nominal window aggregate")
+    rank = conformal_rank(values.size, confidence)
+    return float("inf") if rank > values.size else float(values[rank - 1])
+
+
+def windows_needed(confidence: float) -> int:
+    """The fewest calibration windows with a finite conformal threshold at ``confidence``."""
+    # an estimate from below: a lower start only costs steps of the loop, which finds the same n
+    n = max(1, int(np.ceil(confidence / (1 - confidence) - 1e-6)))  # pragma: no mutate
+    while conformal_rank(n, confidence) > n:
+        n += 1
+    return n

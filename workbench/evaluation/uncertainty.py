@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
+from workbench.defaults import BOOTSTRAP_CLUSTER_BY, BOOTSTRAP_REPLICATES, BOOTSTRAP_SEED
 from workbench.errors import ConfigError
 from workbench.evaluation.metrics import defined_exprs, metric_exprs, metric_names
 from workbench.evaluation.summary import mean_over_ttf
@@ -43,9 +44,9 @@ class BootstrapConfig:
     generator, and the cluster (``family``: runs sharing the condition name, intensity and ramp
     aside; ``simulation``: each run alone)."""
 
-    n: int = 1000
-    seed: int = 0
-    cluster_by: str = "family"
+    n: int = BOOTSTRAP_REPLICATES
+    seed: int = BOOTSTRAP_SEED
+    cluster_by: str = BOOTSTRAP_CLUSTER_BY
 
     def __post_init__(self) -> None:
         if self.n < 0:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench import defaults
 from workbench.errors import ConfigError
 
 MODES = ("slow", "stop", "handover")
@@ -53,11 +54,11 @@ class FailSafeConfig:
     """
 
     mode: str = "slow"
-    safe_speed: float = 3.0
-    quiet_s: float = 2.0
-    min_hold_s: float = 3.0
-    max_stop_s: float | None = 30.0
-    fallback: str = "lanekeeper"
+    safe_speed: float = defaults.SAFE_SPEED
+    quiet_s: float = defaults.QUIET_S
+    min_hold_s: float = defaults.MIN_HOLD_S
+    max_stop_s: float | None = defaults.MAX_STOP_S
+    fallback: str = defaults.FALLBACK
     trigger: str = "monitor"
     condition_level: float | None = None
     handover_share: float | None = None

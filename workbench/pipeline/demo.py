@@ -19,6 +19,7 @@ from pathlib import Path
 
 import polars as pl
 
+from workbench.defaults import OPERATING_CONFIDENCE
 from workbench.errors import UsageError
 from workbench.io.log_reader import LogReader
 from workbench.resources import sample_logs_dir
@@ -50,7 +51,7 @@ class DemoConfig:
     logs: tuple[Path, ...] = ()
     scorers: tuple[str, ...] = DEMO_SCORERS
     selforacle_epochs: int = 8
-    confidence: float = 0.999
+    confidence: float = OPERATING_CONFIDENCE
     force: bool = False
     executor: str = "processes"
 

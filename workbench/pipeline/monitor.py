@@ -6,10 +6,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from workbench import defaults
 from workbench.errors import CalibrationError, UsageError
-from workbench.evaluation.calibration import METHODS, windows_needed
+from workbench.evaluation.calibration import METHODS
 from workbench.evaluation.calibration import calibrated_threshold as lookup_threshold
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL
+from workbench.evaluation.thresholds import windows_needed
 from workbench.io.tables import load_thresholds
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
@@ -97,16 +99,16 @@ class MonitorOptions:
 
     scorer: str | None = None
     calibration: Path | None = None
-    confidence: float = 0.999
+    confidence: float = defaults.OPERATING_CONFIDENCE
     benchmark: str | None = None
     failsafe: str | None = None
-    safe_speed: float = 3.0
-    quiet_s: float = 2.0
+    safe_speed: float = defaults.SAFE_SPEED
+    quiet_s: float = defaults.QUIET_S
     release_confidence: float | None = None
-    min_hold_s: float = 3.0
-    max_stop_s: float | None = 30.0
-    fallback: str = "lanekeeper"
-    method: str = "gamma"
+    min_hold_s: float = defaults.MIN_HOLD_S
+    max_stop_s: float | None = defaults.MAX_STOP_S
+    fallback: str = defaults.FALLBACK
+    method: str = defaults.CALIBRATION_METHOD
     trigger: str = "monitor"
     condition_level: float | None = None
     handover_share: float | None = None
@@ -211,13 +213,13 @@ class MonitorOptions:
 def build_monitor(
     scorer: str,
     calibration: str | Path,
-    confidence: float = 0.999,
+    confidence: float = defaults.OPERATING_CONFIDENCE,
     *,
     benchmark: str | None = None,
     failsafe: str | None = None,
-    safe_speed: float = 3.0,
-    quiet_s: float = 2.0,
-    method: str = "gamma",
+    safe_speed: float = defaults.SAFE_SPEED,
+    quiet_s: float = defaults.QUIET_S,
+    method: str = defaults.CALIBRATION_METHOD,
 ) -> OnlineMonitor:
     """An :class:`OnlineMonitor` for ``scorer`` (``NAME[:k=v,...]``) with the threshold that
     ``calibration`` (a results folder of ``workbench evaluate``) holds for its label."""

@@ -18,6 +18,7 @@ import numpy as np
 import polars as pl
 
 from workbench import __version__
+from workbench.defaults import DEFAULT_AGGREGATION
 from workbench.errors import LogFormatError, UsageError, link_loop, no_such
 from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
@@ -60,7 +61,7 @@ class ReplicateOptions:
     bench: Path | None = None
     confidences: tuple[float, ...] = EvaluationConfig().confidences
     ttfs: tuple[float, ...] = EvaluationConfig().ttfs
-    aggregation: str = "max"
+    aggregation: str = DEFAULT_AGGREGATION
 
     def off_track_mode(self) -> tuple[str, int]:
         """(mode of ``workbench.evaluation.offtrack.rebuild_runs``, frames of a fixed run).

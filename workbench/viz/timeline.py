@@ -26,6 +26,7 @@ import numpy as np
 import polars as pl
 
 from workbench.contract import onset_frames, rising_edges
+from workbench.defaults import OPERATING_CONFIDENCE
 from workbench.errors import ConfigError
 from workbench.evaluation.calibration import raises_alarm
 from workbench.io import channels
@@ -58,7 +59,7 @@ class ViewConfig:
         batch_frames: camera frames sent per ``send_columns`` call (bounds memory, not speed).
     """
 
-    confidence: float = 0.999
+    confidence: float = OPERATING_CONFIDENCE
     ttf_min_s: float = 1.0
     ttf_max_s: float = 3.0
     default_half_width_m: float = DEFAULT_ROAD_HALF_WIDTH_M

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import polars as pl
 
+from workbench import defaults
 from workbench.errors import ConfigError
 from workbench.evaluation.protocols.base import Protocol
 from workbench.evaluation.protocols.corrected import CorrectedProtocol
@@ -36,8 +37,9 @@ def register(protocol: Protocol) -> Protocol:
 FAITHFUL = register(Icst2024Protocol()).name
 CORRECTED = register(CorrectedProtocol()).name
 # The default of evaluations, and the protocol whose thresholds the viewer and the online monitor
-# take: its one-second window maximum of raw scores is what an online alarm computes.
-DEFAULT_PROTOCOL = CORRECTED
+# take: its one-second window maximum of raw scores is what an online alarm computes (named in
+# workbench.defaults; a KeyError at import unless it is registered).
+DEFAULT_PROTOCOL = _PROTOCOLS[defaults.DEFAULT_PROTOCOL].name
 
 
 def protocol_names() -> tuple[str, ...]:
