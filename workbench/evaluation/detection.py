@@ -126,6 +126,8 @@ def failure_windows(
         )
         for (name,), group in onsets.with_row_index("_row").group_by(
             ["simulation"],
+            # which simulation comes first is not read: _scored_by and score_failures sort the
+            # rows by simulation, ttf and failure
             maintain_order=True,  # pragma: no mutate
         )
     ]
