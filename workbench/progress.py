@@ -16,7 +16,11 @@ def progress_bar(
 ) -> Iterator[Callable[[int], None]]:
     """Yield ``advance(n)``; shows a rich bar on stderr unless ``quiet``."""
     if quiet:
-        yield lambda n=1: None
+
+        def nothing(n: int = 1) -> None:
+            pass
+
+        yield nothing
         return
     from rich.console import Console
     from rich.markup import escape
@@ -39,4 +43,8 @@ def progress_bar(
     with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
         # the description names the user's files: text, not markup (`runs/[a].mcap`)
         task = progress.add_task(escape(description), total=total)
-        yield lambda n=1: progress.advance(task, n)
+
+        def advance(n: int = 1) -> None:
+            progress.advance(task, n)
+
+        yield advance

@@ -131,7 +131,8 @@ def failure_windows(
             maintain_order=True,  # pragma: no mutate
         )
     ]
-    rows, ttfs, los, his, detectables, reasons = [], [], [], [], [], []
+    rows, ttfs, los, his, detectables = [], [], [], [], []
+    reasons: list[str | None] = []
     # one table at the end, not one per (simulation, ttf): the windows are numpy arrays
     for ttf in config.ttfs:
         for row, start, n, pos, onset_t_ns, fps in by_simulation:

@@ -58,8 +58,9 @@ class ScorerEntry:
         return self.implementation.CONFIG
 
     @property
-    def scorer_cls(self) -> type:
-        """The scorer class."""
+    def scorer_cls(self) -> Any:
+        """The scorer class (a :class:`Scorer` with the class methods ``from_files``,
+        ``model_paths`` and ``with_random_weights``, which the protocol cannot declare)."""
         return self.implementation.SCORER
 
     @property
