@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from workbench import contract
 from workbench.errors import LogFormatError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
@@ -72,9 +73,9 @@ class FrameTable:
         concatenated with other simulations (what :mod:`workbench.evaluation` takes)."""
         info = self.simulation
         return self.df.select(
-            pl.lit(info.name).alias("simulation"),
-            pl.lit(info.benchmark).alias("benchmark"),
-            pl.lit(info.role).alias("role"),
+            pl.lit(info.name).alias(contract.SIMULATION),
+            pl.lit(info.benchmark).alias(contract.BENCHMARK),
+            pl.lit(info.role).alias(contract.ROLE),
             pl.all(),
         )
 
