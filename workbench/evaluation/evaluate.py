@@ -158,9 +158,7 @@ def evaluate_frames(
         unit=bootstrap.cluster_by,
     )
     replicates = replicate_summary(summary, clusters, protocol, bootstrap)
-    items = auc_items(df, failures, windows, anomalous, groups, config) if bootstrap.n else None
-    drawn = sims.filter(pl.col("role") == "anomalous")["simulation"].sort().to_list()
-    auc = with_auc_intervals(auc, items, drawn, clusters, bootstrap)
+    auc = _with_auc_intervals(inputs, auc, failures, windows, anomalous, clusters, bootstrap)
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,
@@ -214,6 +212,25 @@ def _auc_table(
             hard.with_columns(pl.lit(config.protocol).alias("protocol")),
         ]
     )
+
+
+def _with_auc_intervals(
+    inputs: EvaluationInputs,
+    auc: pl.DataFrame,
+    failures: pl.DataFrame,
+    windows: pl.DataFrame,
+    anomalous: pl.DataFrame,
+    clusters: pl.DataFrame,
+    bootstrap: BootstrapConfig,
+) -> pl.DataFrame:
+    """``auc`` with the cluster-bootstrap intervals of its pooled rows
+    (:func:`~workbench.evaluation.auc_uncertainty.with_auc_intervals`)."""
+    df, sims, config = inputs.frames, inputs.sims, inputs.config
+    items = (
+        auc_items(df, failures, windows, anomalous, inputs.groups, config) if bootstrap.n else None
+    )
+    drawn = sims.filter(pl.col("role") == "anomalous")["simulation"].sort().to_list()
+    return with_auc_intervals(auc, items, drawn, clusters, bootstrap)
 
 
 def comparison_kind(comparisons: pl.DataFrame) -> pl.DataFrame:
