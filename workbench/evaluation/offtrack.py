@@ -68,12 +68,12 @@ def off_track_series(n_frames: int, onsets: Sequence[int], runs: int | Sequence[
 
 
 def faithful_undetectable(
-    onsets: np.ndarray, runs: int | Sequence[int], fps: int, ttfs: Sequence[float]
+    onsets: np.ndarray, runs: int | Sequence[int] | np.ndarray, fps: int, ttfs: Sequence[float]
 ) -> np.ndarray:
     """``(len(ttfs), k)`` bool: which failures the faithful rule finds undetectable at each
     TTF when the off-track runs have the given lengths (``onsets`` sorted and distinct)."""
-    runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), onsets.shape)
-    return undetectable_many(onsets, runs[None, :], fps, ttfs)[0]
+    per_failure = np.broadcast_to(np.asarray(runs, dtype=np.int64), onsets.shape)
+    return undetectable_many(onsets, per_failure[None, :], fps, ttfs)[0]
 
 
 def undetectable_many(
@@ -165,12 +165,12 @@ class PublishedSets:
         return cls(onsets, ttfs, marks.reshape(len(ttfs), onsets.size))
 
     def disagreements(
-        self, runs: int | Sequence[int], fps: int, upto: int | None = None
+        self, runs: int | Sequence[int] | np.ndarray, fps: int, upto: int | None = None
     ) -> np.ndarray:
         """``(k,)`` int (the first ``upto`` failures): per failure, at how many TTFs the
         faithful rule with these runs and the published sets disagree on its undetectability."""
-        runs = np.broadcast_to(np.asarray(runs, dtype=np.int64), self.onsets.shape)
-        return self.disagreements_many(runs[None, :], fps, upto)[0]
+        per_failure = np.broadcast_to(np.asarray(runs, dtype=np.int64), self.onsets.shape)
+        return self.disagreements_many(per_failure[None, :], fps, upto)[0]
 
     def costs(self, lengths: np.ndarray, fps: int) -> np.ndarray:
         """Total disagreements with each constant run length (lengths that decide alike are

@@ -139,7 +139,7 @@ def compare(monitor: dict[str, Any], reference: dict[str, Any]) -> str:
     (within :data:`EQUAL_SHARE`) the one preventing more wins; at different shares only an
     arm that prevents at least as much for no more handover beats the other."""
     (share_m, prevented_m), (share_r, prevented_r) = _point(monitor), _point(reference)
-    if None in (share_m, prevented_m, share_r, prevented_r):
+    if share_m is None or prevented_m is None or share_r is None or prevented_r is None:
         return "not comparable (a share or a prevented fraction is undefined)"
     at = (
         f"{_pct(prevented_m)} against {_pct(prevented_r)} prevented at {_pct(share_m)} "
