@@ -31,6 +31,7 @@ from workbench.scoring.base import (
     check_frames,
     sample_statistics,
 )
+from workbench.scoring.layout import frozen_channels_last
 
 DEFAULT_MODELS = "sample_logs/models/dave2-de5"
 TRAIN_HINT = "workbench train dave2 ... --members 5 (see docs/models.md)"
@@ -174,16 +175,9 @@ class DeepEnsembleScorer:
             )
         self.config = config
         # channels_last (NHWC) convolutions are 1.3-2x faster on CPU than NCHW here, fused or not
-        self.members = [
-            m.eval().requires_grad_(False).to(memory_format=torch.channels_last) for m in members
-        ]
+        self.members = [frozen_channels_last(m) for m in members]
         self.fused = (
-            FusedDave2Ensemble(self.members)
-            .eval()
-            .requires_grad_(False)
-            .to(memory_format=torch.channels_last)
-            if config.fused
-            else None
+            frozen_channels_last(FusedDave2Ensemble(self.members)) if config.fused else None
         )
 
     @classmethod

@@ -33,6 +33,7 @@ from workbench.scoring.base import (
     SingleCheckpointScorer,
     check_frames,
 )
+from workbench.scoring.layout import frozen_channels_last
 from workbench.scoring.single_pass import DEFAULT_DRIVER
 
 TRAIN_HINT = "workbench train dave2 ... (see docs/models.md)"
@@ -123,7 +124,7 @@ class MetamorphicScorer(SingleCheckpointScorer):
         if not isinstance(model, Dave2):
             raise ModelError(f"metamorphic needs a DAVE-2, got {type(model).__name__}")
         self.config = config
-        self.model = model.eval().requires_grad_(False).to(memory_format=torch.channels_last)
+        self.model = frozen_channels_last(model)
 
     @classmethod
     def with_random_weights(cls, config: MetamorphicConfig) -> MetamorphicScorer:

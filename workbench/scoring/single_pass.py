@@ -20,6 +20,7 @@ from torch import nn
 from workbench.errors import ModelError
 from workbench.resources import SINGLE_PASS_DRIVER
 from workbench.scoring.base import MAIN_OUTPUT, FrameScores, check_frames, model_file
+from workbench.scoring.layout import frozen_channels_last
 
 DEFAULT_DRIVER = SINGLE_PASS_DRIVER  # the shipped DE5's first member
 
@@ -70,7 +71,7 @@ class FittedHeadScorer:
             raise ModelError(f"{self.architecture} needs a DAVE-2, got {type(driver).__name__}")
         self.layer = check_layer(layer, self.architecture)
         # channels_last convolutions are faster on CPU (as deep_ensemble measured)
-        self.driver = driver.eval().requires_grad_(False).to(memory_format=torch.channels_last)
+        self.driver = frozen_channels_last(driver)
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -128,7 +129,7 @@ class Dave2Forward:
 
     def __init__(self, config: Dave2ForwardConfig, model: nn.Module) -> None:
         self.config = config
-        self.model = model.eval().requires_grad_(False).to(memory_format=torch.channels_last)
+        self.model = frozen_channels_last(model)
 
     @classmethod
     def with_random_weights(cls, config: Dave2ForwardConfig) -> Dave2Forward:

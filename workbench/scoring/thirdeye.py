@@ -47,6 +47,7 @@ from torch import nn
 
 from workbench.errors import ConfigError, ModelError
 from workbench.scoring.base import BenchCase, FrameScores, SingleCheckpointScorer, check_frames
+from workbench.scoring.layout import frozen_channels_last
 from workbench.scoring.seeding import frame_generator
 
 DEFAULT_MODEL = "sample_logs/models/dave2-de5/member_00.safetensors"
@@ -238,9 +239,7 @@ class ThirdEyeScorer(SingleCheckpointScorer):
         self.config = config
         # eval(): dropout off, the attention of the deterministic network; a channels-last copy
         # (the caller's model keeps its layout)
-        self.model = (
-            copy.deepcopy(model).eval().requires_grad_(False).to(memory_format=torch.channels_last)
-        )
+        self.model = frozen_channels_last(copy.deepcopy(model))
         self.model.conv1 = StrideTwoConv(self.model.conv1)
         self._previous: np.ndarray | None = None
         self._next_frame = 0
