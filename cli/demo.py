@@ -29,7 +29,9 @@ def demo(
         help="Confidence level of the printed summary.",
     ),
     selforacle_epochs: int = typer.Option(
-        8, "--selforacle-epochs", help="Training epochs of the SelfOracle VAE."
+        defaults.DEMO_SELFORACLE_EPOCHS,
+        "--selforacle-epochs",
+        help="Training epochs of the SelfOracle VAE.",
     ),
     scorers: list[str] | None = typer.Option(
         None,

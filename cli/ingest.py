@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, failure_count, guarded
 
 ingest_app = typer.Typer(
@@ -29,7 +31,9 @@ def udacity(
         "or --split-sessions.",
     ),
     name: str | None = typer.Option(None, help="Simulation name (default: the folder name)."),
-    benchmark: str = typer.Option("udacity", help="Benchmark the simulation belongs to."),
+    benchmark: str = typer.Option(
+        defaults.UDACITY_BENCHMARK, help="Benchmark the simulation belongs to."
+    ),
     role: str | None = typer.Option(
         None, help="nominal or anomalous (default: nominal when the name says nominal/Normal)."
     ),

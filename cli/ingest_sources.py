@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, failure_count, guarded
 from .ingest import ingest_app
 
@@ -20,7 +22,7 @@ OUT = typer.Option(
     help="The .mcap log to write; with --split-sessions a folder (NAME-1.mcap, NAME-2.mcap, ...).",
 )
 NAME = typer.Option(None, help="Simulation name (default: the recording's folder name).")
-BENCHMARK = typer.Option("ingested", help="Benchmark the simulation belongs to.")
+BENCHMARK = typer.Option(defaults.INGESTED_BENCHMARK, help="Benchmark the simulation belongs to.")
 ROLE = typer.Option(
     None, help="nominal or anomalous (default: nominal when the name says nominal/normal)."
 )

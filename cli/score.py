@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
 from workbench.scoring.registry import scorer_help
 
 from ._common import QUIET_OPTION, console, guarded
@@ -27,9 +28,11 @@ def score(
         help="Write a small OUT/<log>.scores.mcap sidecar (scores and a reference to the source) "
         "instead of a full derived log.",
     ),
-    batch_size: int = typer.Option(64, "--batch-size", help="Frames decoded and scored at once."),
+    batch_size: int = typer.Option(
+        defaults.SCORE_BATCH_SIZE, "--batch-size", help="Frames decoded and scored at once."
+    ),
     executor: str = typer.Option(
-        "local",
+        defaults.SCORE_EXECUTOR,
         "--executor",
         help="local (in-process), processes (a pool of one-thread workers on this machine) or "
         "ray (one task per log and scorer).",

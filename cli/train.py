@@ -9,6 +9,8 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
+
 from ._common import QUIET_OPTION, console, guarded
 
 train_app = typer.Typer(
@@ -42,18 +44,28 @@ def dave2(
         help="Dropout rate after every hidden layer (> 0: the MC-Dropout variant).",
     ),
     epochs: int = typer.Option(
-        50, "--epochs", help="Maximum epochs (early stopping usually ends sooner)."
+        defaults.DAVE2_EPOCHS,
+        "--epochs",
+        help="Maximum epochs (early stopping usually ends sooner).",
     ),
     patience: int = typer.Option(
-        5, "--patience", help="Epochs without validation improvement before stopping."
+        defaults.DAVE2_PATIENCE,
+        "--patience",
+        help="Epochs without validation improvement before stopping.",
     ),
     min_delta: float = typer.Option(
-        1e-4, "--min-delta", help="Smallest validation-loss decrease that counts as improvement."
+        defaults.DAVE2_MIN_DELTA,
+        "--min-delta",
+        help="Smallest validation-loss decrease that counts as improvement.",
     ),
-    batch_size: int = typer.Option(128, "--batch-size"),
-    learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
+    batch_size: int = typer.Option(defaults.DAVE2_BATCH_SIZE, "--batch-size"),
+    learning_rate: float = typer.Option(
+        defaults.DAVE2_LEARNING_RATE, "--lr", help="Adam learning rate."
+    ),
     augment: float = typer.Option(
-        0.6, "--augment", help="Fraction of training samples augmented (0 = none)."
+        defaults.AUGMENT_PROBABILITY,
+        "--augment",
+        help="Fraction of training samples augmented (0 = none).",
     ),
     every: int = typer.Option(1, "--every", help="Use every k-th frame of each log."),
     seed: int = typer.Option(

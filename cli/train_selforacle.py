@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from workbench import defaults
 from workbench.resources import SELFORACLE_MODEL
 
 from ._common import QUIET_OPTION, console, guarded
@@ -24,14 +25,16 @@ def selforacle(
         help="Checkpoint to write (.safetensors + .json card; 157 MB); by default where the "
         "`selforacle` scorer looks.",
     ),
-    epochs: int = typer.Option(10, "--epochs", help="Training epochs."),
+    epochs: int = typer.Option(defaults.SELFORACLE_EPOCHS, "--epochs", help="Training epochs."),
     seed: int = typer.Option(
         0, "--seed", help="Seed of the initial weights, the shuffling and the latent noise."
     ),
-    batch_size: int = typer.Option(64, "--batch-size"),
-    learning_rate: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
+    batch_size: int = typer.Option(defaults.SELFORACLE_BATCH_SIZE, "--batch-size"),
+    learning_rate: float = typer.Option(
+        defaults.SELFORACLE_LEARNING_RATE, "--lr", help="Adam learning rate."
+    ),
     kl_weight: float = typer.Option(
-        0.0,
+        defaults.SELFORACLE_KL_WEIGHT,
         "--kl-weight",
         help="Weight of the KL term of the loss (0 = upstream's track1-MSE-latent2; 1 = its VAE).",
     ),

@@ -36,6 +36,27 @@ FALLBACK = "lanekeeper"  # handover mode: who steers
 # engage threshold releases too)
 RELEASE_CONFIDENCE = 0.95
 
+# -- scoring and ingest (`score`, `ingest udacity`, `ingest` of other sources)
+
+SCORE_BATCH_SIZE = 64  # frames decoded and scored at once
+SCORE_EXECUTOR = "local"
+UDACITY_BENCHMARK = "udacity"
+INGESTED_BENCHMARK = "ingested"
+
+# -- training recipes (workbench.models.training.TrainConfig, SelfOracleTraining, `train`)
+
+DAVE2_EPOCHS = 50  # the most; early stopping usually ends sooner
+DAVE2_BATCH_SIZE = 128
+DAVE2_LEARNING_RATE = 1e-4
+DAVE2_PATIENCE = 5
+DAVE2_MIN_DELTA = 1e-4
+AUGMENT_PROBABILITY = 0.6
+SELFORACLE_EPOCHS = 10
+SELFORACLE_BATCH_SIZE = 64
+SELFORACLE_LEARNING_RATE = 1e-4
+SELFORACLE_KL_WEIGHT = 0.0  # upstream's track1-MSE-latent2: no KL term
+DEMO_SELFORACLE_EPOCHS = 8  # the demo's short VAE training
+
 
 def csv(values: tuple[float, ...]) -> str:
     """The comma-separated text of a flag that takes a list (``0.95,0.99`` and ``1,2,3``)."""

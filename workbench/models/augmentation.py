@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
+from workbench import defaults
 from workbench.errors import ConfigError
 
 
@@ -30,7 +31,7 @@ from workbench.errors import ConfigError
 class AugmentConfig:
     """Which augmentation, how strong. ``probability`` 0 turns augmentation off."""
 
-    probability: float = 0.6
+    probability: float = defaults.AUGMENT_PROBABILITY
     translate_x: float = 50.0  # full range in px (shift drawn in [-range/2, range/2])
     translate_y: float = 5.0
     steering_per_px: float = 0.004

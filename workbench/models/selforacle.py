@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from workbench import defaults
 from workbench.errors import ConfigError
 from workbench.models.preprocessing import resize_whole_frame
 
@@ -100,10 +101,10 @@ def preprocess_selforacle(frames: np.ndarray) -> torch.Tensor:
 class SelfOracleTraining:
     """How the VAE is trained (seeded; the defaults are short enough for the demo)."""
 
-    epochs: int = 10
-    batch_size: int = 64
-    learning_rate: float = 1e-4
-    kl_weight: float = 0.0  # upstream's track1-MSE-latent2: no KL term; 1.0 = its "VAE" loss
+    epochs: int = defaults.SELFORACLE_EPOCHS
+    batch_size: int = defaults.SELFORACLE_BATCH_SIZE
+    learning_rate: float = defaults.SELFORACLE_LEARNING_RATE
+    kl_weight: float = defaults.SELFORACLE_KL_WEIGHT  # 1.0 = upstream's "VAE" loss
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from workbench import defaults
 from workbench.errors import ConfigError
 from workbench.models.augmentation import AugmentConfig, augment_batch
 from workbench.models.dave2 import Dave2, Dave2Config
@@ -33,15 +34,15 @@ LOSSES = ("mse", "mae")
 class TrainConfig:
     """How one DAVE-2 is trained. The defaults are the paper's recipe."""
 
-    epochs: int = 50
-    batch_size: int = 128
-    learning_rate: float = 1e-4
+    epochs: int = defaults.DAVE2_EPOCHS
+    batch_size: int = defaults.DAVE2_BATCH_SIZE
+    learning_rate: float = defaults.DAVE2_LEARNING_RATE
     loss: str = "mse"
     # Keras-style kernel regulariser: loss += l2 * sum(w ** 2) over conv/dense weights
     l2: float = 1e-6
     l1: float = 0.0  # loss += l1 * sum(|w|) (the add-weights-regularisation mutant)
-    patience: int = 5
-    min_delta: float = 1e-4
+    patience: int = defaults.DAVE2_PATIENCE
+    min_delta: float = defaults.DAVE2_MIN_DELTA
     validation_fraction: float = 0.2
     split_seed: int = 0  # the split is fixed, so members of an ensemble see the same training data
     seed: int = 0  # initialisation, shuffling, augmentation and dropout

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import polars as pl
 
+from workbench import defaults
 from workbench.defaults import OPERATING_CONFIDENCE
 from workbench.errors import UsageError
 from workbench.io.log_reader import LogReader
@@ -50,7 +51,7 @@ class DemoConfig:
     out_dir: Path = Path("demo_out")
     logs: tuple[Path, ...] = ()
     scorers: tuple[str, ...] = DEMO_SCORERS
-    selforacle_epochs: int = 8
+    selforacle_epochs: int = defaults.DEMO_SELFORACLE_EPOCHS
     confidence: float = OPERATING_CONFIDENCE
     force: bool = False
     executor: str = "processes"

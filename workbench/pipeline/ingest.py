@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench import defaults
 from workbench.contract import ROLES, default_role, onset_frames, repeated
 from workbench.errors import ConfigError, UsageError
 from workbench.io import channels, udacity
@@ -46,7 +47,7 @@ class UdacityIngestConfig:
     """
 
     name: str | None = None
-    benchmark: str = "udacity"
+    benchmark: str = defaults.UDACITY_BENCHMARK
     role: str | None = None
     fps: float | None = None
     skip_missing_images: bool = False

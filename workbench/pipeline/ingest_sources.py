@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from workbench import defaults
 from workbench.contract import ROLES, default_role, onset_frames
 from workbench.errors import ConfigError, LogFormatError, UsageError
 from workbench.io import channels
@@ -55,7 +56,7 @@ class SourceIngestConfig:
     """
 
     name: str | None = None
-    benchmark: str = "ingested"
+    benchmark: str = defaults.INGESTED_BENCHMARK
     role: str | None = None
     force: bool = False
     split_sessions: bool = False

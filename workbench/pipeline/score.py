@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench import __version__
+from workbench import __version__, defaults
 from workbench.contract import repeated
 from workbench.errors import (
     LogFormatError,
@@ -63,8 +63,8 @@ class ScoreOptions:
     out_dir: Path
     force: bool = False
     scores_only: bool = False
-    batch_size: int = 64
-    executor: str = "local"
+    batch_size: int = defaults.SCORE_BATCH_SIZE
+    executor: str = defaults.SCORE_EXECUTOR
     address: str | None = None
     jobs: int | None = None
     root: Path | None = None

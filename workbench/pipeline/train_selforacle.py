@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench import __version__
+from workbench import __version__, defaults
 from workbench.errors import ConfigError, InputError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
@@ -30,11 +30,11 @@ def train_selforacle_from_logs(
     logs: Sequence[str | Path],
     out: str | Path,
     *,
-    epochs: int = 10,
+    epochs: int = defaults.SELFORACLE_EPOCHS,
     seed: int = 0,
-    batch_size: int = 64,
-    learning_rate: float = 1e-4,
-    kl_weight: float = 0.0,
+    batch_size: int = defaults.SELFORACLE_BATCH_SIZE,
+    learning_rate: float = defaults.SELFORACLE_LEARNING_RATE,
+    kl_weight: float = defaults.SELFORACLE_KL_WEIGHT,
     every: int = 1,
     threads: int = 1,
     quiet: bool = True,
