@@ -36,8 +36,8 @@ import cv2
 
 cv2.setNumThreads(1)
 
-from workbench.pipeline.campaign import RunSpec  # noqa: E402
 from workbench.pipeline.simulate import simulate  # noqa: E402
+from workbench.sim.campaign import RunSpec  # noqa: E402
 from workbench.sim.conditions import parse_condition  # noqa: E402
 from workbench.sim.drivers import ExpertDriver  # noqa: E402
 from workbench.sim.episode import EpisodeSpec, build_simulator, run_episode  # noqa: E402

@@ -1,5 +1,5 @@
 """The online-monitor options that `simulate` and `study failsafe` share (their declarations;
-the values go into ``workbench.pipeline.monitor.MonitorOptions``)."""
+the values go into ``workbench.monitoring.build.MonitorOptions``)."""
 
 from __future__ import annotations
 

@@ -92,8 +92,8 @@ def _record_campaign(
     address: str | None,
     threads: int,
 ) -> None:
-    from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
+    from workbench.sim.campaign import load_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
@@ -174,10 +174,10 @@ def simulate(
     """Drive the built-in simulator in closed loop and record the run as an MCAP log
     (`simulate campaign FILE` records the runs of a campaign)."""
     from workbench.errors import UsageError
-    from workbench.pipeline.campaign import parse_campaign
-    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.monitoring.build import MonitorOptions
     from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
+    from workbench.sim.campaign import parse_campaign
 
     per_run = {
         "driver": driver, "track": track, "condition": condition, "laps": laps,

@@ -159,9 +159,9 @@ def failsafe(
     """Record every run of a campaign with the monitor watching and with its fail-safe acting,
     and tabulate what changed."""
     from workbench.errors import UsageError
-    from workbench.pipeline.campaign import load_campaign
-    from workbench.pipeline.failsafe_study import failsafe_study
-    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.monitoring.build import MonitorOptions
+    from workbench.pipeline.study_failsafe import failsafe_study
+    from workbench.sim.campaign import load_campaign
 
     options = MonitorOptions(
         monitor, calibration, confidence, calibration_benchmark, mode, safe_speed, quiet_period,

@@ -247,7 +247,7 @@ def stage_calibrate(layout: Layout, jobs: int) -> None:
 
 
 def failsafe_runs() -> list[str]:
-    from workbench.pipeline.campaign import load_campaign
+    from workbench.sim.campaign import load_campaign
 
     return [run.name for run in load_campaign(FAILSAFE_CAMPAIGN)]
 

@@ -6,7 +6,7 @@ RESULTS_DIR is a `workbench evaluate` folder (its thresholds table: both methods
 confidence); BASELINE_DIR the baseline arm of a `workbench study failsafe` (its per-run records
 hold the watched score traces). A nominal run is held out when its name is not among the
 threshold's calibration simulations; a false alarm is a one-second window maximum above the
-threshold (workbench.pipeline.failsafe_metrics.false_alarm_windows).
+threshold (workbench.monitoring.failsafe_metrics.false_alarm_windows).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from workbench.evaluation.calibration import METHODS
 from workbench.io.tables import load_thresholds
-from workbench.pipeline.failsafe_metrics import false_alarm_windows
+from workbench.monitoring.failsafe_metrics import false_alarm_windows
 
 
 def main(argv: list[str] | None = None) -> int:

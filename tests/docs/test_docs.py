@@ -143,7 +143,7 @@ def _campaign_block_problem(block: Block) -> str | None:
     """A TOML block is a campaign: valid TOML whose keys, at the top and in every ``[[runs]]``
     table, are keys the parser takes (the expansion of the README's example is
     tests/sim/test_simulate.py's)."""
-    from workbench.pipeline.campaign import CAMPAIGN_KEYS
+    from workbench.sim.campaign import CAMPAIGN_KEYS
 
     try:
         data = tomllib.loads(block.text)
@@ -334,7 +334,7 @@ def test_links_and_quoted_paths_exist(doc):
 
 
 def test_the_campaign_keys_table_lists_every_key_the_parser_takes():
-    from workbench.pipeline.campaign import CAMPAIGN_KEYS
+    from workbench.sim.campaign import CAMPAIGN_KEYS
 
     text = (REPO / "campaigns" / "README.md").read_text()
     documented = set(re.findall(r"^\| `(\w+)` \|", text, flags=re.MULTILINE))
@@ -342,7 +342,7 @@ def test_the_campaign_keys_table_lists_every_key_the_parser_takes():
 
 
 def test_the_shipped_campaigns_parse():
-    from workbench.pipeline.campaign import load_campaign
+    from workbench.sim.campaign import load_campaign
 
     for path in sorted((REPO / "campaigns").glob("*.toml")):
         assert load_campaign(path), path

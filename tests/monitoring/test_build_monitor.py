@@ -10,7 +10,7 @@ from workbench.errors import CalibrationError
 from workbench.io.tables import write_results
 from workbench.models.checkpoints import save_checkpoint
 from workbench.models.dave2 import Dave2, Dave2Config
-from workbench.pipeline.monitor import build_monitor
+from workbench.monitoring.build import build_monitor
 
 
 def _thresholds(tmp_path, rows):
@@ -188,7 +188,7 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
 
 def test_monitor_options_check_what_goes_together_and_build_fresh_monitors(tmp_path, mcd_model):
     from workbench.errors import UsageError
-    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.monitoring.build import MonitorOptions
 
     assert not MonitorOptions().enabled
     with pytest.raises(UsageError, match="--monitor needs --calibration"):
@@ -336,7 +336,7 @@ def test_study_failsafe_rejects_trigger_settings_that_do_not_go_together(tmp_pat
 
 
 def test_the_worst_run_has_the_most_failures_left_then_the_longest_handover(tmp_path):
-    from workbench.pipeline.failsafe_study import FailSafeStudy
+    from workbench.pipeline.study_failsafe import FailSafeStudy
 
     def row(name, failures_with, seconds, driven=True):
         return {

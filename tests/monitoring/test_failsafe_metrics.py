@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.pipeline.failsafe_metrics import (
+from workbench.monitoring.failsafe_metrics import (
     alarm_to_failure,
     false_alarm_windows,
     lead_times,

@@ -9,8 +9,8 @@ from tests.monitoring.test_online_monitor import BrightnessScorer, LateExpert
 from workbench.errors import UsageError
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
-from workbench.pipeline.campaign import parse_campaign
-from workbench.pipeline.failsafe_study import failsafe_study
+from workbench.pipeline.study_failsafe import failsafe_study
+from workbench.sim.campaign import parse_campaign
 
 
 @pytest.mark.slow
@@ -68,7 +68,7 @@ def test_study_counts_prevented_failures_and_nominal_interventions(tmp_path):
 
 
 def test_study_folder_layout(tmp_path):
-    from workbench.pipeline.failsafe_study import arm_dir, study_log_path, study_table_path
+    from workbench.pipeline.study_failsafe import arm_dir, study_log_path, study_table_path
 
     assert study_log_path(tmp_path, "baseline", "r1") == tmp_path / "baseline" / "r1.mcap"
     assert study_log_path(tmp_path, "failsafe", "r1") == arm_dir(tmp_path, "failsafe") / "r1.mcap"

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from tests.monitoring.test_online_monitor import BrightnessScorer
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
-from workbench.pipeline.campaign import parse_campaign
-from workbench.pipeline.failsafe_study import _key
+from workbench.pipeline.study_failsafe import _key
+from workbench.sim.campaign import parse_campaign
 
 
 def _monitor(scorer_text: str | None = None) -> OnlineMonitor:
@@ -42,7 +42,7 @@ def test_a_study_drives_again_a_run_whose_log_has_a_damaged_chunk(tmp_path):
     """N3: the study's resume checks the log's chunks, not only that the record matches."""
     from tests.sim.test_simulate_round3 import _damage_a_chunk_crc
     from workbench.monitoring.failsafe import FailSafeConfig
-    from workbench.pipeline.failsafe_study import failsafe_study
+    from workbench.pipeline.study_failsafe import failsafe_study
 
     runs = parse_campaign({"duration_s": 0.3, "runs": [{"name": "r", "track": "oval"}]}, tmp_path)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from workbench.pipeline.campaign import load_campaign
+from workbench.sim.campaign import load_campaign
 from workbench.sim.weather import EFFECTS
 
 CAMPAIGNS = Path(__file__).resolve().parents[2] / "campaigns"

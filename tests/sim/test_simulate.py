@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from workbench.cli.main import app
 from workbench.io import LogReader, channels, read_frame_table
-from workbench.pipeline.campaign import RunSpec, load_campaign
 from workbench.pipeline.simulate import simulate, simulate_campaign
+from workbench.sim.campaign import RunSpec, load_campaign
 from workbench.sim.drivers import ConstantDriver
 from workbench.sim.episode import EpisodeSpec
 from workbench.sim.observation import Observation

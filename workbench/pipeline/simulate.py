@@ -1,7 +1,7 @@
 """``simulate``: record closed-loop runs of the built-in simulator as simulation logs.
 
 One run (:func:`simulate`) or a campaign of many (:func:`simulate_campaign`; the runs come from
-:func:`workbench.pipeline.campaign.load_campaign`). Campaigns are resumable: a run whose log
+:func:`workbench.sim.campaign.load_campaign`). Campaigns are resumable: a run whose log
 exists and carries the same spec hash is skipped.
 """
 
@@ -21,8 +21,8 @@ from workbench.io.episode_log import McapRecorder
 from workbench.io.log_checks import describe_log
 from workbench.io.mcap_log import LogReader, LogWriter
 from workbench.io.metadata import SimulationInfo
-from workbench.pipeline.campaign import EXPERT, RunSpec
 from workbench.progress import progress_bar
+from workbench.sim.campaign import EXPERT, RunSpec
 from workbench.sim.drivers import Driver, ExpertDriver
 from workbench.sim.episode import (
     SIMULATOR_NAME,
@@ -331,7 +331,7 @@ def simulate_campaign(
     resumes where it stopped.
 
     Args:
-        runs: the campaign's runs (:func:`workbench.pipeline.campaign.load_campaign`).
+        runs: the campaign's runs (:func:`workbench.sim.campaign.load_campaign`).
         out_dir: folder of the logs.
         quiet: no progress bar.
         force: record every run again.

@@ -6,7 +6,7 @@ alarms give the lead times and, on nominal runs, the false-alarm rate) and the *
 with the monitor's fail-safe acting. The per-run table says the failures without and with, the
 interventions (in nominal runs: false alarms that cost time or distance), distances, stranded
 stops, lead times, the time each intervention needed to make the car safe, and the monitor's
-per-frame latency against the frame period; :mod:`workbench.pipeline.failsafe_metrics`
+per-frame latency against the frame period; :mod:`workbench.monitoring.failsafe_metrics`
 summarises it.
 
 Layout of a study folder (:func:`arm_dir`, :func:`study_log_path`, :func:`study_table_path`):
@@ -44,17 +44,17 @@ from workbench.io.atomic import atomic_output, prepare_target, sha256_file
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
 from workbench.monitoring.failsafe import FailSafeConfig
-from workbench.monitoring.online import OnlineMonitor
-from workbench.pipeline.campaign import RunSpec
-from workbench.pipeline.failsafe_metrics import (
+from workbench.monitoring.failsafe_metrics import (
     alarm_to_failure,
     false_alarm_windows,
     lead_times,
     summarise,
 )
+from workbench.monitoring.online import OnlineMonitor
 from workbench.pipeline.simulate import _DriverCache, campaign_log_path, recorded_as, simulate
 from workbench.progress import progress_bar
 from workbench.scoring.registry import parse_scorer_spec
+from workbench.sim.campaign import RunSpec
 from workbench.sim.drivers import Driver
 from workbench.sim.episode import SIMULATOR_VERSION
 from workbench.threads import ONLINE_THREADS as DEFAULT_THREADS
@@ -280,7 +280,7 @@ def default_condition_level(
 
 def _warnings(record: dict[str, Any], config: Any) -> tuple[list[float | None], int, int]:
     """(lead time per failure, nominal windows, false alarms) of a record under ``config``'s
-    threshold and window (:mod:`workbench.pipeline.failsafe_metrics`)."""
+    threshold and window (:mod:`workbench.monitoring.failsafe_metrics`)."""
     t_ns, alarm = _alarm(record, config)
     scores = np.asarray(record["score"])
     windows, false_alarms = false_alarm_windows(t_ns, scores, config.threshold, config.window_s)
@@ -434,7 +434,7 @@ def failsafe_study(
     summarise what changed.
 
     Args:
-        runs: the campaign's runs (``workbench.pipeline.campaign.load_campaign``).
+        runs: the campaign's runs (``workbench.sim.campaign.load_campaign``).
         make_monitor: builds a fresh :class:`OnlineMonitor` for one run with the fail-safe
             given, or watching only for None (``MonitorOptions.build_with``).
         failsafe: the fail-safe under study.
