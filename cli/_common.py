@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import traceback
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import PurePath
 from typing import Any
@@ -11,7 +12,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from workbench.errors import WorkbenchError
+from workbench.errors import SettingError, WorkbenchError
 
 
 @dataclass
@@ -41,11 +42,31 @@ def plain(value: object) -> str:
     return escape(str(value))
 
 
-def fail(error: WorkbenchError) -> None:
+# The flag of a library setting whose name is not the flag's (``--`` + the name with dashes);
+# a command whose flag for a setting differs from these passes its own (``guarded(flags=...)``).
+FLAGS: dict[str, str] = {"out_dir": "--out", "grpc_port": "--port"}
+MONITOR_FLAGS = {"scorer": "--monitor", "method": "--calibration-method"}
+
+
+def flag(setting: str, flags: Mapping[str, str] | None = None) -> str:
+    """The flag that sets the library setting ``setting`` (``jobs`` -> ``--jobs``)."""
+    found = (flags or {}).get(setting) or FLAGS.get(setting)
+    return found or "--" + setting.replace("_", "-")
+
+
+def message(error: WorkbenchError, flags: Mapping[str, str] | None = None) -> str:
+    """The text of a library error for the command line: settings named by their flags."""
+    if isinstance(error, SettingError):
+        return error.render(lambda setting: flag(setting, flags))
+    return str(error)
+
+
+def fail(error: WorkbenchError, flags: Mapping[str, str] | None = None) -> None:
     """Print a library error the way the CLI promises: one message, no traceback unless --debug."""
     if STATE.debug:
         traceback.print_exception(error)
-    err_console.print(f"[bold red]error:[/] {plain(error)}", markup=True, soft_wrap=True)
+    text = plain(message(error, flags))
+    err_console.print(f"[bold red]error:[/] {text}", markup=True, soft_wrap=True)
     raise typer.Exit(code=error.exit_code)
 
 
@@ -58,7 +79,7 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
     except WorkbenchError as error:
         if STATE.debug:
             traceback.print_exception(error)
-        err_console.print(f"error: {error}", soft_wrap=True)
+        err_console.print(f"error: {message(error)}", soft_wrap=True)
         return error.exit_code
     except typer.Exit as exit_:
         return exit_.exit_code
@@ -78,22 +99,24 @@ def run(app: typer.Typer, args: list[str] | None = None) -> int:
         return 1
 
 
-def guarded(func: Any) -> Any:
-    """Decorator for command bodies: WorkbenchError -> message + exit code.
-
-    (Also under CliRunner.)
+def guarded(func: Any = None, *, flags: Mapping[str, str] | None = None) -> Any:
+    """Decorator for command bodies: WorkbenchError -> message + exit code (also under
+    CliRunner); ``@guarded(flags={setting: flag})`` names the command's own flags of settings.
     """
     import functools
 
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            _check_path_names([*args, *kwargs.values()])
-            return func(*args, **kwargs)
-        except WorkbenchError as error:
-            fail(error)
+    def decorate(body: Any) -> Any:
+        @functools.wraps(body)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            try:
+                _check_path_names([*args, *kwargs.values()])
+                return body(*args, **kwargs)
+            except WorkbenchError as error:
+                fail(error, flags)
 
-    return wrapper
+        return wrapper
+
+    return decorate if func is None else decorate(func)
 
 
 def _check_path_names(values: list[Any]) -> None:

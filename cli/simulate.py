@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
+from ._common import MONITOR_FLAGS, ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CALIBRATION_METHOD_OPTION,
@@ -138,7 +138,7 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
 
 
 @simulate_app.callback(invoke_without_command=True)
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 def simulate(
     ctx: typer.Context,
     out: Path | None = OUT,
@@ -208,7 +208,7 @@ def simulate(
 
 
 @simulate_app.command("campaign")
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 def campaign(
     file: Path = typer.Argument(..., help="A campaign TOML (see campaigns/README.md)."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder of the runs' logs."),

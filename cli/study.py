@@ -8,7 +8,15 @@ from pathlib import Path
 
 import typer
 
-from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, err_console, guarded
+from ._common import (
+    MONITOR_FLAGS,
+    ONLINE_THREADS_OPTION,
+    QUIET_OPTION,
+    console,
+    err_console,
+    guarded,
+    message,
+)
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CALIBRATION_METHOD_OPTION,
@@ -105,7 +113,7 @@ def _json_errors(func):
             return func(*args, **kwargs)
         except WorkbenchError as error:
             if kwargs.get("as_json"):
-                payload = {"type": type(error).__name__, "message": str(error)}
+                payload = {"type": type(error).__name__, "message": message(error, MONITOR_FLAGS)}
                 typer.echo(json.dumps({"error": {**payload, "exit_code": error.exit_code}}))
             raise
 
@@ -113,7 +121,7 @@ def _json_errors(func):
 
 
 @study_app.command("failsafe")
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 @_json_errors
 def failsafe(
     campaign: Path = typer.Option(..., "--campaign", help="Campaign TOML (campaigns/README.md)."),

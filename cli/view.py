@@ -75,7 +75,7 @@ WEB_PORT = typer.Option(
 )
 
 
-@guarded
+@guarded(flags={"out": "--save"})
 def view(
     logs: list[Path] = LOGS,
     save: Path | None = SAVE,

@@ -11,6 +11,9 @@ frame).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 
 class WorkbenchError(Exception):
     """Base class of every error the workbench raises on purpose."""
@@ -90,6 +93,37 @@ class ConfigError(WorkbenchError):
     files and configuration objects are what the user asked for)."""
 
     exit_code = 2
+
+
+class SettingError(ConfigError):
+    """A setting of a request (a field of an options object, a parameter of a verb) is out of
+    range, missing, or contradicts another one (a usage error).
+
+    The library speaks in settings, the CLI in flags: ``message`` writes each setting it names
+    as ``{name}`` (its name in the library, e.g. ``{jobs}``), and ``settings`` lists them, the
+    one at fault first. ``str(error)`` says the names (``jobs must be >= 1``); the CLI renders
+    them as its flags (``--jobs must be >= 1``) through :meth:`render`.
+    """
+
+    def __init__(self, settings: str | tuple[str, ...], message: str):
+        self.settings = (settings,) if isinstance(settings, str) else tuple(settings)
+        self.template = message
+        super().__init__(self.render(str))
+
+    @property
+    def setting(self) -> str:
+        """The setting at fault."""
+        return self.settings[0]
+
+    def render(self, name: Callable[[str], str]) -> str:
+        """The message with each setting written as ``name(setting)`` (the CLI: its flag)."""
+        text = self.template
+        for setting in self.settings:
+            text = text.replace("{" + setting + "}", name(setting))
+        return text
+
+    def __reduce__(self) -> tuple[Any, ...]:  # rebuilt from a worker process as it was raised
+        return (type(self), (self.settings, self.template))
 
 
 class PackageDataError(WorkbenchError):

@@ -36,11 +36,11 @@ def configure_openmp(environ: MutableMapping[str, str] | None = None) -> bool:
 
 
 def check_threads(threads: int) -> None:
-    """Refuse a thread count below one (a usage error naming ``--threads``)."""
-    from workbench.errors import UsageError
+    """Refuse a thread count below one (a :class:`SettingError` naming ``threads``)."""
+    from workbench.errors import SettingError
 
     if threads < 1:
-        raise UsageError(f"--threads must be at least 1, got {threads}")
+        raise SettingError("threads", f"{{threads}} must be at least 1, got {threads}")
 
 
 @contextmanager

@@ -8,7 +8,7 @@ import pytest
 from tests.factories import make_simulation, write_log
 from tests.scoring.scoring_factories import tiny_specs, write_models
 from workbench.distributed import ProcessExecutor, make_executor
-from workbench.errors import ModelError, UsageError
+from workbench.errors import ModelError, SettingError
 from workbench.io import read_frame_table
 from workbench.pipeline.score import ScoreOptions, score_logs
 from workbench.scoring import parse_scorer_spec
@@ -27,9 +27,9 @@ def _logs(folder, n=2):
 def test_jobs_are_checked_and_only_for_processes():
     assert make_executor("processes", jobs=3).jobs == 3
     assert ProcessExecutor().jobs >= 1
-    with pytest.raises(UsageError, match="--jobs must be >= 1"):
+    with pytest.raises(SettingError, match="jobs must be >= 1"):
         make_executor("processes", jobs=0)
-    with pytest.raises(UsageError, match="--jobs is only for --executor processes"):
+    with pytest.raises(SettingError, match="jobs is only for executor processes"):
         make_executor("local", jobs=2)
 
 

@@ -7,7 +7,7 @@ import pytest
 from tests.factories import make_simulation, write_log
 from tests.scoring.scoring_factories import tiny_specs, write_models
 from workbench.distributed import LocalExecutor, RayExecutor, make_executor
-from workbench.errors import UsageError
+from workbench.errors import SettingError
 from workbench.io import read_frame_table
 from workbench.pipeline.score import ScoreOptions, score_logs
 
@@ -15,9 +15,9 @@ from workbench.pipeline.score import ScoreOptions, score_logs
 def test_make_executor_names_the_choices():
     assert isinstance(make_executor("local"), LocalExecutor)
     assert isinstance(make_executor("ray", "auto"), RayExecutor)
-    with pytest.raises(UsageError, match="local, processes, ray"):
+    with pytest.raises(SettingError, match="local, processes, ray"):
         make_executor("dask")
-    with pytest.raises(UsageError, match="--address is only for --executor ray"):
+    with pytest.raises(SettingError, match="address is only for executor ray"):
         make_executor("local", "auto")
 
 

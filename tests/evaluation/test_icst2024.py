@@ -204,10 +204,10 @@ def test_a_published_table_without_the_package_columns_is_named(tmp_path):
 
 
 def test_replicate_says_when_the_published_folder_holds_no_table(tmp_path):
-    from workbench.errors import UsageError
+    from workbench.errors import SettingError
     from workbench.pipeline.replicate import ReplicateOptions, replicate_icst2024
 
     root = write_layout(tmp_path / "pkg")
     options = ReplicateOptions(confidences=(0.95,), published=tmp_path / "empty")
-    with pytest.raises(UsageError, match="--published .*empty: no published table"):
+    with pytest.raises(SettingError, match="published .*empty: no published table"):
         replicate_icst2024(root, tmp_path / "out", options)

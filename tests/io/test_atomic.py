@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 
 from tests.factories import REPO, write_udacity_log
 from workbench.cli.main import app
-from workbench.errors import UsageError, WorkbenchError
+from workbench.errors import ConfigError, WorkbenchError
 from workbench.io.atomic import atomic_output
 
 runner = CliRunner()
@@ -171,7 +171,7 @@ def test_the_lock_makes_a_second_process_wait_and_leaves_no_file(tmp_path):
 def test_a_file_where_a_folder_is_expected(tmp_path):
     (tmp_path / "plain").write_text("x")
     with (
-        pytest.raises(UsageError, match="plain is a file, not a folder"),
+        pytest.raises(ConfigError, match="plain is a file, not a folder"),
         atomic_output(tmp_path / "plain" / "out.mcap"),
     ):
         pass

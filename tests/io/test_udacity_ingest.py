@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tests.factories import image_name, make_jpeg, rerun_mcap_check, write_udacity_log
-from workbench.errors import LogFormatError, UsageError
+from workbench.errors import LogFormatError, SettingError
 from workbench.io import LogReader, read_frame_table
 from workbench.io.udacity import SCALAR_TOPICS, VARIANTS, normalise_column, timestamp_from_name
 from workbench.pipeline.ingest import UdacityIngestConfig, ingest_udacity
@@ -90,7 +90,7 @@ def test_uq21_variant_time_column_spreads_frames_of_a_second(tmp_path):
 
 def test_fps_is_required_without_timestamps_and_used_when_given(tmp_path):
     folder = write_udacity_log(tmp_path / "sim", "original", 5, names="plain")
-    with pytest.raises(UsageError, match="give the frame rate with --fps"):
+    with pytest.raises(SettingError, match="give the frame rate with fps"):
         _ingest(folder, tmp_path / "o.mcap")
     assert not (tmp_path / "o.mcap").exists()
     _ingest(folder, tmp_path / "o.mcap", fps=10)

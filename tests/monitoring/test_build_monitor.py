@@ -187,14 +187,14 @@ def test_study_failsafe_cli_runs_a_campaign_with_and_without(tmp_path, mcd_model
 
 
 def test_monitor_options_check_what_goes_together_and_build_fresh_monitors(tmp_path, mcd_model):
-    from workbench.errors import UsageError
+    from workbench.errors import SettingError
     from workbench.monitoring.build import MonitorOptions
 
     assert not MonitorOptions().enabled
-    with pytest.raises(UsageError, match="--monitor needs --calibration"):
+    with pytest.raises(SettingError, match="scorer needs calibration"):
         MonitorOptions("mc_dropout")
     for lonely in ({"calibration": tmp_path}, {"failsafe": "slow"}):
-        with pytest.raises(UsageError, match="go with --monitor SCORER"):
+        with pytest.raises(SettingError, match="go with scorer SCORER"):
             MonitorOptions(**lonely)
     results = _thresholds(
         tmp_path,

@@ -6,7 +6,7 @@ import polars as pl
 import pytest
 
 from tests.monitoring.test_online_monitor import BrightnessScorer, LateExpert
-from workbench.errors import UsageError
+from workbench.errors import SettingError
 from workbench.monitoring.failsafe import FailSafeConfig
 from workbench.monitoring.online import MonitorConfig, OnlineMonitor
 from workbench.pipeline.study_failsafe import failsafe_study
@@ -113,7 +113,7 @@ def test_study_runs_on_the_threads_asked_for(tmp_path):
         quiet=True,
     )
     assert seen == {2} and torch.get_num_threads() == before  # restored after each run
-    with pytest.raises(UsageError, match="--threads must be at least 1"):
+    with pytest.raises(SettingError, match="threads must be at least 1"):
         failsafe_study(runs, monitor, FailSafeConfig("slow"), tmp_path / "x", threads=0)
 
 

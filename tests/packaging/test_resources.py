@@ -19,7 +19,7 @@ import pytest
 from typer.testing import CliRunner
 
 from workbench import resources
-from workbench.errors import ModelError, UsageError
+from workbench.errors import ModelError, SettingError
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = (REPO / "sample_logs" / "models" / "dave2-de5").is_dir()
@@ -173,10 +173,10 @@ def test_samples_copies_once_and_never_overwrites(tmp_path):
     again = copy_samples(out, source)
     assert again.copied == [] and len(again.up_to_date) == 2
     (out / "a.mcap").write_bytes(b"edited by the user")
-    with pytest.raises(UsageError, match="a.mcap: already there with other content"):
+    with pytest.raises(SettingError, match="a.mcap: already there with other content"):
         copy_samples(out, source)
     assert (out / "a.mcap").read_bytes() == b"edited by the user"
-    with pytest.raises(UsageError, match="shipped sample data itself"):
+    with pytest.raises(SettingError, match="shipped sample data itself"):
         copy_samples(source, source)
     if SHIPPED:
         result = CliRunner().invoke(app, ["samples", "--out", str(tmp_path / "samples")])

@@ -272,9 +272,9 @@ def test_an_interrupted_run_keeps_the_logs_finished_before_it(specs, tiny_log, t
 
 
 def test_output_over_the_input_is_refused(specs, tiny_log):
-    from workbench.errors import UsageError
+    from workbench.errors import SettingError
 
-    with pytest.raises(UsageError, match="overwrite the input"):
+    with pytest.raises(SettingError, match="overwrite the input"):
         score_logs([tiny_log], [specs["deep_ensemble"]], ScoreOptions(out_dir=tiny_log.parent))
 
 

@@ -29,7 +29,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
-from workbench.errors import UsageError, WorkbenchError
+from workbench.errors import SettingError, WorkbenchError
 
 EXECUTORS = ("local", "processes", "ray")
 Advance = Callable[[int], None]
@@ -85,7 +85,7 @@ class ProcessExecutor:
 
     def __init__(self, jobs: int | None = None) -> None:
         if jobs is not None and jobs < 1:
-            raise UsageError(f"--jobs must be >= 1, got {jobs}")
+            raise SettingError("jobs", f"{{jobs}} must be >= 1, got {jobs}")
         self.jobs = jobs or os.cpu_count() or 1
 
     def map(
@@ -233,16 +233,17 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise UsageError(
-                "--executor ray needs Ray: pip install 'misbehaviour-workbench[ray]' "
-                "(or .[ray] in a clone)"
+            raise SettingError(
+                "executor",
+                "{executor} ray needs Ray: pip install 'misbehaviour-workbench[ray]' "
+                "(or .[ray] in a clone)",
             ) from None
         if not ray.is_initialized():
             try:
                 ray.init(address=self.address, logging_level="ERROR", log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as error:
-                raise UsageError(
-                    f"cannot connect to the Ray cluster at {self.address!r}: {error}"
+                raise SettingError(
+                    "address", f"cannot connect to the Ray cluster at {self.address!r}: {error}"
                 ) from None
         return ray
 
@@ -304,13 +305,15 @@ def _call_without_progress(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any
 def make_executor(name: str, address: str | None = None, jobs: int | None = None) -> Executor:
     """``local``, ``processes`` (``jobs`` workers) or ``ray`` (``address`` only for ray)."""
     if address is not None and name != "ray":
-        raise UsageError("--address is only for --executor ray")
+        raise SettingError(("address", "executor"), "{address} is only for {executor} ray")
     if jobs is not None and name != "processes":
-        raise UsageError("--jobs is only for --executor processes")
+        raise SettingError(("jobs", "executor"), "{jobs} is only for {executor} processes")
     if name == "local":
         return LocalExecutor()
     if name == "processes":
         return ProcessExecutor(jobs)
     if name == "ray":
         return RayExecutor(address)
-    raise UsageError(f"unknown executor '{name}'. Available executors: {', '.join(EXECUTORS)}")
+    raise SettingError(
+        "executor", f"unknown executor '{name}'. Available executors: {', '.join(EXECUTORS)}"
+    )

@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
-from workbench.errors import OutputError, UsageError, link_loop, no_such
+from workbench.errors import ConfigError, OutputError, SettingError, link_loop, no_such
 
 _TEMPORARY = re.compile(r"\.(?P<pid>\d+)\.tmp(\..*)?")
 
@@ -101,7 +101,7 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
     """Check that ``target`` can be written as a file (or a ``folder``) and create its parent.
 
     Raises:
-        UsageError: ``target`` is an existing folder where a file is expected (or a file where a
+        ConfigError: ``target`` is an existing folder where a file is expected (or a file where a
             folder is expected), or its parent is a file.
         OutputError: the parent folder cannot be created or written, or a symbolic link on the
             way leads back to itself.
@@ -109,14 +109,16 @@ def prepare_target(target: Path, *, folder: bool = False) -> None:
     if link_loop(target) is not None:
         raise OutputError(no_such(target, "folder to write into" if folder else "file to write"))
     if not folder and target.is_dir():
-        raise UsageError(f"{target}: is a folder, expected the path of a file to write")
+        raise ConfigError(f"{target}: is a folder, expected the path of a file to write")
     if folder and target.exists() and not target.is_dir():
-        raise UsageError(f"{target}: is a file, expected a folder to write into")
+        raise ConfigError(f"{target}: is a file, expected a folder to write into")
     parent = target.parent
     for ancestor in (parent, *parent.parents):
         if ancestor.exists():
             if not ancestor.is_dir():
-                raise UsageError(f"{target}: cannot write here, {ancestor} is a file, not a folder")
+                raise ConfigError(
+                    f"{target}: cannot write here, {ancestor} is a file, not a folder"
+                )
             break
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -139,7 +141,7 @@ def write_failure(target: Path, error: BaseException) -> OutputError | None:
     space left on device (os error 28)", as polars reports it), or any error of a library
     writer once the folder has no free byte left (rerun's "File-writer thread shut down");
     None for any other error (it propagates as it is)."""
-    if isinstance(error, OutputError | UsageError) or not isinstance(error, Exception):
+    if isinstance(error, OutputError | ConfigError) or not isinstance(error, Exception):
         return None
     code = error.errno if isinstance(error, OSError) else None
     if code is None:
@@ -173,7 +175,7 @@ def atomic_output(path: str | Path, mode: str = "wb") -> Iterator[IO]:
     a half-written output and never replaces a good one.
 
     Raises:
-        UsageError: ``path`` is a folder.
+        ConfigError: ``path`` is a folder.
         OutputError: the folder of ``path`` cannot be written.
     """
     target = Path(path)
@@ -223,7 +225,7 @@ def _replace(tmp: Path, target: Path) -> None:
     try:
         os.replace(tmp, target)
     except IsADirectoryError:
-        raise UsageError(f"{target}: is a folder, expected the path of a file to write") from None
+        raise ConfigError(f"{target}: is a folder, expected the path of a file to write") from None
     except OSError as error:
         raise write_error(target, error) from None
 
@@ -249,7 +251,7 @@ def guard_overwrite(
         True when ``target`` exists and will be replaced.
 
     Raises:
-        UsageError: ``target`` is a folder, an input, or exists without ``force``.
+        ConfigError: ``target`` is a folder; SettingError: an input, or exists without ``force``.
     """
     target = Path(target)
     prepare_target(target)
@@ -260,18 +262,20 @@ def guard_overwrite(
         with contextlib.suppress(OSError):
             mine = os.stat(path)
             if (mine.st_dev, mine.st_ino) == (found.st_dev, found.st_ino):
-                raise UsageError(
+                raise SettingError(
+                    "out",
                     f"{target}: is the input {path}; writing there would destroy it "
-                    "(choose another --out)"
+                    "(choose another {out})",
                 )
     if force:
         return True
     kind = describe(target) if describe is not None else None
     if kind:
-        raise UsageError(f"{target}: exists ({kind}); pass --force to replace it")
-    raise UsageError(
+        raise SettingError("force", f"{target}: exists ({kind}); pass {{force}} to replace it")
+    raise SettingError(
+        "force",
         f"{target}: exists and is not a workbench log; refusing to replace it "
-        "(pass --force to replace it anyway)"
+        "(pass {force} to replace it anyway)",
     )
 
 

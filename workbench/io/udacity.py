@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 from pathlib import Path
 
-from workbench.errors import LogFormatError, UsageError, no_such
+from workbench.errors import LogFormatError, SettingError, no_such
 from workbench.io import channels
 from workbench.io.images import check_image_bytes, image_size, missing_image
 
@@ -324,11 +324,12 @@ def absolute_timestamps(log: UdacityLog, fps: float | None) -> tuple[list[int], 
         return absolute, "time column"
     if fps is not None:
         if not math.isfinite(fps) or fps <= 0:
-            raise UsageError(f"--fps must be a finite positive number, got {fps}")
+            raise SettingError("fps", f"{{fps}} must be a finite positive number, got {fps}")
         return [int(round(i * 1e9 / fps)) for i in range(len(log.rows))], f"--fps {fps:g}"
-    raise UsageError(
+    raise SettingError(
+        "fps",
         f"{log.csv_path}: the image names carry no timestamp and there is no 'time' column; "
-        "give the frame rate with --fps"
+        "give the frame rate with {fps}",
     )
 
 

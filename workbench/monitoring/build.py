@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.errors import CalibrationError, UsageError
+from workbench.errors import CalibrationError, SettingError
 from workbench.evaluation.calibration import METHODS, windows_needed
 from workbench.evaluation.calibration import calibrated_threshold as lookup_threshold
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL
@@ -91,7 +91,7 @@ class MonitorOptions:
         handover_share: ``random`` trigger: the share of the time it is to be engaged.
 
     Raises:
-        UsageError: a scorer without a calibration folder, calibration or fail-safe options
+        SettingError: a scorer without a calibration folder, calibration or fail-safe options
             without a scorer, or a release confidence above the engage confidence.
     """
 
@@ -112,27 +112,34 @@ class MonitorOptions:
     handover_share: float | None = None
 
     def __post_init__(self) -> None:
-        for option, level in (
-            ("--confidence", self.confidence),
-            ("--release-confidence", self.release_confidence),
+        for setting, level in (
+            ("confidence", self.confidence),
+            ("release_confidence", self.release_confidence),
         ):
             if level is not None and not 0 < level < 1:
-                raise UsageError(f"{option} must be between 0 and 1 (exclusive), got {level:g}")
+                raise SettingError(
+                    setting, f"{{{setting}}} must be between 0 and 1 (exclusive), got {level:g}"
+                )
         if self.scorer is None:
             if self.calibration is not None or self.failsafe is not None:
-                raise UsageError("--calibration and --failsafe go with --monitor SCORER")
+                raise SettingError(
+                    ("calibration", "failsafe", "scorer"),
+                    "{calibration} and {failsafe} go with {scorer} SCORER",
+                )
         elif self.calibration is None:
-            raise UsageError(
-                "--monitor needs --calibration RESULTS_DIR (thresholds from `workbench evaluate`)"
+            raise SettingError(
+                ("calibration", "scorer"),
+                "{scorer} needs {calibration} RESULTS_DIR (thresholds from `workbench evaluate`)",
             )
         if self.method not in METHODS:
-            raise UsageError(
-                f"--calibration-method must be one of {', '.join(METHODS)}, got '{self.method}'"
+            raise SettingError(
+                "method", f"{{method}} must be one of {', '.join(METHODS)}, got '{self.method}'"
             )
         if self.release_confidence is not None and self.release_confidence > self.confidence:
-            raise UsageError(
-                f"--release-confidence {self.release_confidence} must not exceed --confidence "
-                f"{self.confidence} (the release threshold is the lower one)"
+            raise SettingError(
+                ("release_confidence", "confidence"),
+                f"{{release_confidence}} {self.release_confidence} must not exceed {{confidence}} "
+                f"{self.confidence} (the release threshold is the lower one)",
             )
         if self.failsafe is not None:
             self.failsafe_config()  # validates the mode and its settings now
@@ -146,12 +153,13 @@ class MonitorOptions:
         run's cruise speed: at or above it, engaging would change nothing.
 
         Raises:
-            UsageError: ``safe_speed`` at or above ``speed``.
+            SettingError: ``safe_speed`` at or above ``speed``.
         """
         if self.failsafe in ("slow", "handover") and self.safe_speed >= speed:
-            raise UsageError(
-                f"--safe-speed {self.safe_speed:g} must be below the cruise speed {speed:g} m/s "
-                f"of the run (the {self.failsafe} fail-safe would not slow the car down)"
+            raise SettingError(
+                "safe_speed",
+                f"{{safe_speed}} {self.safe_speed:g} must be below the cruise speed {speed:g} m/s "
+                f"of the run (the {self.failsafe} fail-safe would not slow the car down)",
             )
 
     def failsafe_config(self) -> FailSafeConfig | None:
@@ -178,7 +186,10 @@ class MonitorOptions:
         """A fresh monitor with these thresholds and the fail-safe given (None: only monitor,
         as the study's baseline runs are)."""
         if self.scorer is None or self.calibration is None:
-            raise UsageError("no monitor: give --monitor SCORER and --calibration RESULTS_DIR")
+            raise SettingError(
+                ("scorer", "calibration"),
+                "no monitor: give {scorer} SCORER and {calibration} RESULTS_DIR",
+            )
         spec = parse_scorer_spec(self.scorer)
         label = spec.output_labels()[spec.outputs[0]]
         where = self.calibration

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import polars as pl
 
-from workbench.errors import UsageError
+from workbench.errors import ConfigError, SettingError
 from workbench.io.mcap_log import LogReader
 from workbench.resources import sample_logs_dir
 
@@ -56,7 +56,10 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         if self.selforacle_epochs < 1:
-            raise UsageError(f"selforacle_epochs must be >= 1, got {self.selforacle_epochs}")
+            raise SettingError(
+                "selforacle_epochs",
+                f"{{selforacle_epochs}} must be >= 1, got {self.selforacle_epochs}",
+            )
 
 
 @dataclass
@@ -77,7 +80,7 @@ def sample_logs(folder: Path | None = None) -> tuple[Path, ...]:
     folder = folder or sample_logs_dir()
     logs = tuple(sorted(folder.glob("*.mcap")))
     if not logs:
-        raise UsageError(
+        raise ConfigError(
             f"{folder}: no .mcap sample logs; regenerate them with scripts/make_sample_logs.sh"
         )
     return logs
@@ -129,7 +132,7 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
     nominal = [p for p in logs if roles[p] == "nominal"]
     anomalous = [p for p in logs if roles[p] == "anomalous"]
     if not nominal or not anomalous:
-        raise UsageError("the demo needs at least one nominal and one anomalous log")
+        raise ConfigError("the demo needs at least one nominal and one anomalous log")
     seconds: dict[str, float] = {}
 
     started = time.perf_counter()

@@ -11,7 +11,7 @@ from typing import Any
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import CalibrationError, ConfigError, UsageError
+from workbench.errors import CalibrationError, ConfigError, SettingError
 from workbench.evaluation import (
     DEFAULT_PROTOCOL,
     EvaluationConfig,
@@ -32,13 +32,15 @@ def protocols_of(choice: str) -> tuple[str, ...]:
     named (an older name is accepted: ``workbench`` = ``corrected``).
 
     Raises:
-        UsageError: not a protocol name.
+        SettingError: not a protocol name.
     """
     try:
         return resolve_protocols(choice)
     except ConfigError:
         names = ", ".join((*protocol_names(), EVERY_PROTOCOL))
-        raise UsageError(f"--protocol must be one of {names}, got '{choice}'") from None
+        raise SettingError(
+            "protocol", f"{{protocol}} must be one of {names}, got '{choice}'"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -147,10 +149,11 @@ def _read_log(
 
     source = sidecar_source(path)
     if source:
-        raise UsageError(
+        raise SettingError(
+            "scores_only",
             f"{path} is a scores-only sidecar of {source}: it holds the scores, not the frames "
             "and off-track flags that evaluation needs; evaluate a full derived log "
-            "(`workbench score` without --scores-only)"
+            "(`workbench score` without {scores_only})",
         )
     table = read_frame_table(path)
     info = table.simulation
@@ -237,7 +240,7 @@ def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None)
     names = [i["simulation"] for i in inputs]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
+        raise ConfigError(f"simulation(s) given more than once: {', '.join(dupes)}")
     if scorers:
         missing_logs = [i["path"] for i in inputs if not set(scorers) <= set(i["scorers"])]
         if missing_logs:
@@ -254,9 +257,10 @@ def _check_nominal(inputs: list[dict[str, Any]], nominal: tuple[str, ...] | None
     unknown = [name for name in nominal or () if name not in known]
     if unknown:
         simulations = ", ".join(i["simulation"] for i in inputs)
-        raise UsageError(
-            f"--nominal {', '.join(unknown)} matches no input (simulation names or file "
-            f"stems; the inputs are the simulations {simulations})"
+        raise SettingError(
+            "nominal",
+            f"{{nominal}} {', '.join(unknown)} matches no input (simulation names or file "
+            f"stems; the inputs are the simulations {simulations})",
         )
 
 
@@ -271,7 +275,7 @@ def evaluate_logs(
     """Read derived logs, evaluate them and write the result tables into ``out_dir``.
 
     Raises:
-        UsageError: no log, or the same simulation twice.
+        ConfigError: no log, or the same simulation twice.
         CalibrationError: see :func:`workbench.evaluation.evaluate_frames`.
     """
     from workbench.io.tables import write_results
@@ -280,7 +284,7 @@ def evaluate_logs(
     config = config or EvaluationConfig()
     options = options or EvaluateOptions()
     if not logs:
-        raise UsageError("evaluate needs at least one log")
+        raise ConfigError("evaluate needs at least one log")
     started = time.perf_counter()
     parts, inputs, warnings = [], [], []
     with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
@@ -359,8 +363,9 @@ def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None
         benchmark, sep, sims = item.partition("=")
         names = tuple(s.strip() for s in sims.split(",") if s.strip())
         if not sep or not benchmark.strip() or not names:
-            raise UsageError(
-                f"--calibrate expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'"
+            raise SettingError(
+                "calibrate",
+                f"{{calibrate}} expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'",
             )
         mapping[benchmark.strip()] = names
     return mapping

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.errors import ModelError, UsageError, no_such
+from workbench.errors import ConfigError, ModelError, no_such
 from workbench.io.atomic import guard_overwrite, prepare_target, sha256_file
 from workbench.progress import progress_bar
 
@@ -29,7 +29,7 @@ def export_onnx(
 
     Raises:
         ModelError: no such model, not a DAVE-2, or an export that differs from torch.
-        UsageError: an output exists without ``force``, or would replace an input (a model card
+        SettingError: an output exists without ``force``, or would replace an input (a model card
             of the same name when ``out_dir`` is the ensemble's own folder).
     """
     from workbench.models.checkpoints import card_path, ensemble_members, load_checkpoint
@@ -55,7 +55,7 @@ def export_onnx(
         for member, onnx in plans:
             network, _card = load_checkpoint(member, expect="dave2")
             if not isinstance(network, Dave2):
-                raise UsageError(f"{member}: not a DAVE-2 network")
+                raise ConfigError(f"{member}: not a DAVE-2 network")
             sidecar = dave2_sidecar(portable_model_name(member, None), sha256_file(member))
             exported.append(ExportedMember(member, onnx, export_dave2(network, onnx, sidecar)))
             advance(1)

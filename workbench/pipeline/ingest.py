@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.errors import ConfigError, UsageError
+from workbench.errors import ConfigError, SettingError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels, udacity
 from workbench.io.atomic import guard_overwrite, prepare_target
@@ -186,13 +186,16 @@ def ingest_udacity(
     ``/track/cte`` when the variant has it. Nothing is written unless the whole log is good.
 
     Raises:
-        UsageError: ``out`` is an input, a folder, or exists without ``config.force``;
+        SettingError: ``out`` is an input, a folder, or exists without ``config.force``;
             ``config.split_sessions`` (that writes a folder: :func:`ingest_recordings`).
         LogFormatError: a bad CSV, image or timestamp; a second recording session.
     """
     config = config or UdacityIngestConfig()
     if config.split_sessions:
-        raise UsageError("--split-sessions writes one log per session: --out must be a folder")
+        raise SettingError(
+            ("split_sessions", "out"),
+            "{split_sessions} writes one log per session: {out} must be a folder",
+        )
     started = time.perf_counter()
     log = read_udacity_log(source, skip_missing_images=config.skip_missing_images)
     t_ns, timestamp_source = frame_timestamps(log, config.fps, config.session_gap_s)
@@ -254,16 +257,16 @@ def ingest_recordings(
     Every recording is read and every output checked before the first log is written.
 
     Raises:
-        UsageError: ``--name`` with several recordings, two recordings of the same name, an
+        SettingError: ``name`` with several recordings, two recordings of the same name, an
             output that is an input or exists without ``config.force``.
         LogFormatError: as :func:`ingest_udacity`.
     """
     config = config or UdacityIngestConfig()
     if not sources:
-        raise UsageError("ingest needs at least one recording (a folder or a driving_log.csv)")
+        raise ConfigError("ingest needs at least one recording (a folder or a driving_log.csv)")
     if config.name is not None and len(sources) > 1:
-        raise UsageError(
-            "--name names one log; several recordings are each named after their folder"
+        raise SettingError(
+            "name", "{name} names one log; several recordings are each named after their folder"
         )
     out = Path(out_dir)
     prepare_target(out, folder=True)
@@ -281,9 +284,10 @@ def ingest_recordings(
             plans.append(_Planned(log, t_ns, _with_measured_fps(info, t_ns), out / f"{name}.mcap"))
     clashes = repeated([p.out.name for p in plans])
     if clashes:
-        raise UsageError(
+        raise SettingError(
+            "out_dir",
             f"recordings with the same name would write the same log: {', '.join(clashes)} "
-            "(ingest them into separate --out folders)"
+            "(ingest them into separate {out_dir} folders)",
         )
     plans = [_guard(plan, inputs, config.force) for plan in plans]
     if len(plans) > 1:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.errors import ConfigError, LogFormatError, UsageError
+from workbench.errors import ConfigError, LogFormatError, SettingError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
@@ -213,7 +213,7 @@ def ingest_recording(
     is written; a log is renamed into place only when complete.
 
     Raises:
-        UsageError: an output that is an input, or exists without ``config.force``.
+        SettingError: an output that is an input, or exists without ``config.force``.
         LogFormatError: a second session without ``split_sessions``, timestamps that do not
             increase, a bad image (each naming where in the source).
     """
@@ -222,7 +222,7 @@ def ingest_recording(
     if config.split_sessions:
         prepare_target(target, folder=True)
     elif target.is_dir():
-        raise UsageError(f"--out {target} is a folder; give the .mcap file to write")
+        raise SettingError("out", f"{{out}} {target} is a folder; give the .mcap file to write")
     plans = _plans(recording, sessions, config, target)
     inputs = recording.inputs
     plans = [

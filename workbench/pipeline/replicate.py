@@ -18,7 +18,7 @@ import numpy as np
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import LogFormatError, UsageError, link_loop, no_such
+from workbench.errors import LogFormatError, SettingError, link_loop, no_such
 from workbench.evaluation import EvaluationConfig, get_protocol, offtrack, protocol_names
 from workbench.evaluation.conformance import conformance
 from workbench.evaluation.evaluate import comparison_kind
@@ -66,7 +66,7 @@ class ReplicateOptions:
         """(mode of ``workbench.evaluation.offtrack.rebuild_runs``, frames of a fixed run).
 
         Raises:
-            UsageError: neither a mode nor a number of seconds >= 0.
+            SettingError: neither a mode nor a number of seconds >= 0.
         """
         if self.off_track in ("published", "fitted"):
             return self.off_track, 1
@@ -75,9 +75,10 @@ class ReplicateOptions:
         except ValueError:
             seconds = -1.0
         if not seconds >= 0:
-            raise UsageError(
-                "--off-track must be published, fitted or a run length in seconds >= 0,"
-                f" got '{self.off_track}'"
+            raise SettingError(
+                "off_track",
+                "{off_track} must be published, fitted or a run length in seconds >= 0,"
+                f" got '{self.off_track}'",
             )
         return "fixed", max(1, int(round(seconds * self.fps)))
 
@@ -190,9 +191,10 @@ def _check_folders(data_dir: Path, out_dir: Path) -> None:
         what = "is a file" if data_dir.exists() else "no such folder"
         raise LogFormatError(f"{data_dir}: {what}; expected a replication-package folder")
     if out_dir.resolve().is_relative_to(data_dir.resolve()):
-        raise UsageError(
-            f"--out {out_dir}: inside the replication package {data_dir}, an input that is "
-            "never modified; choose a folder outside it"
+        raise SettingError(
+            "out_dir",
+            f"{{out_dir}} {out_dir}: inside the replication package {data_dir}, an input that is "
+            "never modified; choose a folder outside it",
         )
 
 
@@ -247,7 +249,9 @@ def _package_costs(data_dir: Path, bench: Path | None) -> pl.DataFrame:
         return package_costs_beside(costs, None)
     folder, name = (bench, BENCH_TABLE) if bench.is_dir() else (bench.parent, bench.stem)
     if not has_table(folder, name):
-        raise UsageError(f"--bench {bench}: no {BENCH_TABLE}.parquet (workbench bench scorers)")
+        raise SettingError(
+            "bench", f"{{bench}} {bench}: no {BENCH_TABLE}.parquet (workbench bench scorers)"
+        )
     return package_costs_beside(costs, read_table(folder, name))
 
 
@@ -296,9 +300,10 @@ def replicate_icst2024(
     folder = icst2024_published.published_folder(options.published or data_dir, options.fps)
     published = icst2024_published.read_published_results(folder)
     if options.published is not None and published.height == 0:
-        raise UsageError(
-            f"--published {options.published}: no published table (t<conf>/<model>.csv, or"
-            f" results/{options.fps}_fps/t<conf>/<model>.csv) in it"
+        raise SettingError(
+            "published",
+            f"{{published}} {options.published}: no published table (t<conf>/<model>.csv, or"
+            f" results/{options.fps}_fps/t<conf>/<model>.csv) in it",
         )
     files = icst2024.find_score_files(data_dir)
     onsets, published = _qualified(

@@ -11,7 +11,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from workbench.errors import UsageError
+from workbench.errors import SettingError
 from workbench.io.atomic import atomic_output, sha256_file
 from workbench.resources import sample_logs_dir
 
@@ -39,12 +39,14 @@ def copy_samples(out: Path, source: Path | None = None) -> SamplesCopy:
     """Copy the shipped sample data into ``out`` (each file atomically).
 
     A file already in ``out`` with the same bytes is left alone (a rerun copies nothing); one
-    with other bytes is never overwritten: that is a :class:`UsageError` naming it.
+    with other bytes is never overwritten: that is a :class:`SettingError` naming it.
     """
     source = source or sample_logs_dir()
     out = Path(out)
     if out.resolve() == source.resolve():
-        raise UsageError(f"{out}: that is the shipped sample data itself; choose another --out")
+        raise SettingError(
+            "out", f"{out}: that is the shipped sample data itself; choose another {{out}}"
+        )
     files = shipped_files(source)
     differing = [
         rel
@@ -53,9 +55,10 @@ def copy_samples(out: Path, source: Path | None = None) -> SamplesCopy:
     ]
     if differing:
         listed = ", ".join(str(out / rel) for rel in differing[:5])
-        raise UsageError(
+        raise SettingError(
+            "out",
             f"{listed}{' ...' if len(differing) > 5 else ''}: already there with other content; "
-            "nothing copied (remove them or choose another --out)"
+            "nothing copied (remove them or choose another {out})",
         )
     result = SamplesCopy(source=source, out=out)
     for rel in files:

@@ -25,9 +25,10 @@ import numpy as np
 
 from workbench import __version__
 from workbench.errors import (
+    ConfigError,
     LogFormatError,
     OutputError,
-    UsageError,
+    SettingError,
     WorkbenchError,
     link_loop,
     no_such,
@@ -70,7 +71,7 @@ class ScoreOptions:
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
-            raise UsageError(f"--batch-size must be >= 1, got {self.batch_size}")
+            raise SettingError("batch_size", f"{{batch_size}} must be >= 1, got {self.batch_size}")
 
 
 @dataclass
@@ -233,8 +234,9 @@ def _plan(
     source = source.resolve()
     output = output_path(source, options).resolve()
     if output == source:
-        raise UsageError(
-            f"{source}: the output would overwrite the input; choose another --out folder"
+        raise SettingError(
+            "out_dir",
+            f"{source}: the output would overwrite the input; choose another {{out_dir}} folder",
         )
     with LogReader(source) as log:
         # frames out of time order would give a derived log that no reader accepts: refuse
@@ -319,15 +321,15 @@ def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> list[
 
 
 def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> list[Path]:
-    """The inputs as paths, or a :class:`UsageError` when they or the scorers clash."""
+    """The inputs as paths, or a :class:`ConfigError` when they or the scorers clash."""
     if not logs:
-        raise UsageError("no input logs given")
+        raise ConfigError("no input logs given")
     if not specs:
-        raise UsageError("no --scorer given")
+        raise SettingError("scorer", "no {scorer} given")
     labels = [label for spec in specs for label in spec.output_labels().values()]
     duplicates = sorted({label for label in labels if labels.count(label) > 1})
     if duplicates:
-        raise UsageError(
+        raise ConfigError(
             f"two scorers write the same channel label(s) {', '.join(duplicates)}; "
             "set label=... on one of them"
         )
@@ -335,7 +337,7 @@ def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> l
     names = [p.name for p in sources]
     clashes = sorted({n for n in names if names.count(n) > 1})
     if clashes:
-        raise UsageError(
+        raise ConfigError(
             f"inputs with the same file name would write the same output: {', '.join(clashes)}"
         )
     return sources

@@ -213,7 +213,7 @@ def guard_run_output(out: Path, *, force: bool) -> None:
     scored log, a foreign file): one run's ``--out`` is named by hand, unlike a campaign's.
 
     Raises:
-        UsageError: ``out`` is a folder, or exists without ``force``.
+        ConfigError: ``out`` is a folder, or exists without ``force``.
     """
     guard_overwrite(out, [], force=force, describe=describe_log)
 

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import ConfigError, UsageError
+from workbench.errors import ConfigError, SettingError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
 from workbench.io.derived import sidecar_source
@@ -80,15 +80,20 @@ class ViewRequest:
         from workbench.viz.viewer import MODES
 
         if not self.logs:
-            raise UsageError("view: give at least one .mcap log")
+            raise ConfigError("view: give at least one .mcap log")
         if self.pair and len(self.logs) != 2:
-            raise UsageError(f"view --pair: give exactly two logs, got {len(self.logs)}")
+            raise SettingError(
+                "pair", f"view {{pair}}: give exactly two logs, got {len(self.logs)}"
+            )
         if self.align not in ALIGNMENTS:
-            raise UsageError(
-                f"view: --align must be one of {', '.join(ALIGNMENTS)}, got '{self.align}'"
+            raise SettingError(
+                "align",
+                f"view: {{align}} must be one of {', '.join(ALIGNMENTS)}, got '{self.align}'",
             )
         if self.mode not in MODES:
-            raise UsageError(f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'")
+            raise SettingError(
+                "mode", f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'"
+            )
         if self.mode == "save":
             if (
                 self.out is not None
@@ -96,18 +101,22 @@ class ViewRequest:
                 and len(self.logs) > 1
                 and not self.pair
             ):
-                raise UsageError(
+                raise SettingError(
+                    "out",
                     f"view: {len(self.logs)} logs make one .rrd each; "
-                    f"--save takes a folder, got '{self.out}'"
+                    f"{{out}} takes a folder, got '{self.out}'",
                 )
             if self.out is not None and self.out.suffix and self.out.suffix != ".rrd":
-                raise UsageError(f"view: --save takes an .rrd file or a folder, got '{self.out}'")
+                raise SettingError(
+                    "out", f"view: {{out}} takes an .rrd file or a folder, got '{self.out}'"
+                )
         elif self.out is not None:
-            raise UsageError("view: --save, --spawn and --serve exclude each other")
+            raise SettingError(("out", "mode"), "view: {out} goes with mode save only")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
-            raise UsageError(
-                f"view: --results {self.results}: no thresholds.parquet in it "
-                "(run `workbench evaluate` first)"
+            raise SettingError(
+                "results",
+                f"view: {{results}} {self.results}: no thresholds.parquet in it "
+                "(run `workbench evaluate` first)",
             )
 
 
@@ -273,9 +282,10 @@ def _check_viewable(path: Path) -> None:
     """A scores-only sidecar has no camera: say so, and what to view instead."""
     source = sidecar_source(path)
     if source:
-        raise UsageError(
+        raise SettingError(
+            "scores_only",
             f"view: {path} has no camera frames: it is a scores-only sidecar of {source}; "
-            "view a full derived log (`workbench score` without --scores-only)"
+            "view a full derived log (`workbench score` without {scores_only})",
         )
 
 
@@ -294,9 +304,10 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
     present = sorted({label for t in tables for label in t.score_labels})
     unknown = [label for label in selected if label not in present]
     if unknown:
-        raise UsageError(
-            f"view: --scorers {', '.join(unknown)}: not in the logs given "
-            f"(scorers present: {', '.join(present) or 'none'})"
+        raise SettingError(
+            "scorers",
+            f"view: {{scorers}} {', '.join(unknown)}: not in the logs given "
+            f"(scorers present: {', '.join(present) or 'none'})",
         )
     result = []
     for table in tables:
@@ -388,9 +399,10 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates and not request.pair:
-        raise UsageError(
+        raise SettingError(
+            "pair",
             f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "
-            "one recording per simulation (or two of one spec side by side: --pair)"
+            "one recording per simulation (or two of one spec side by side: {pair})",
         )
     per_table, notes = resolve_thresholds(tables, request)
     plans = _plan_recordings(request, paths, tables)
@@ -458,7 +470,9 @@ def _plan_recordings(
     try:
         layout = pair_layout(tables, [p.parent.name for p in paths], labels, request.align)
     except ConfigError as error:
-        raise UsageError(f"view --pair: {error}; use --align time") from None
+        raise SettingError(
+            ("pair", "align"), f"view {{pair}}: {error}; use {{align}} time"
+        ) from None
     output = _output_path(request, paths[0], "--".join(r for r, _t in layout.sides), ".pair.rrd")
     return [_RecordingPlan(layout.name, output, layout.blueprint, list(enumerate(layout.sinks)))]
 

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.errors import ExternalToolError, UsageError
+from workbench.errors import ExternalToolError, SettingError
 
 LOCALHOST = "127.0.0.1"
 MODES = ("save", "spawn", "serve")
@@ -52,23 +52,25 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def require_free_port(port: int, option: str) -> None:
-    """Refuse a port that something already listens on, naming it and the option that chose it
+def require_free_port(port: int, setting: str) -> None:
+    """Refuse a port that something already listens on, naming it and the setting that chose it
     (the viewer would otherwise exit with nothing but its exit code).
 
     Raises:
-        UsageError: ``port`` is taken on 127.0.0.1.
+        SettingError: ``port`` is taken on 127.0.0.1.
     """
+    option = "{" + setting + "}"
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         # as a server binds: a port in TIME_WAIT is free, one with a listener is not
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((LOCALHOST, port))
         except OSError as error:
-            raise UsageError(
+            raise SettingError(
+                setting,
                 f"port {port} on {LOCALHOST} is already in use ({option} {port}: "
                 f"{error.strerror}); choose another with {option} N, or leave {option} out to "
-                "use a free one"
+                "use a free one",
             ) from None
 
 
@@ -132,11 +134,11 @@ def start_viewer(
         web_port: ``serve`` only: port of the web viewer (default: a free one).
     """
     if mode not in ("spawn", "serve"):
-        raise UsageError(f"viewer mode must be 'spawn' or 'serve', got '{mode}'")
+        raise SettingError("mode", f"viewer mode must be 'spawn' or 'serve', got '{mode}'")
     if grpc_port:
-        require_free_port(grpc_port, "--port")
+        require_free_port(grpc_port, "grpc_port")
     if mode == "serve" and web_port:
-        require_free_port(web_port, "--web-port")
+        require_free_port(web_port, "web_port")
     grpc_port = grpc_port or free_port()
     args = [rerun_executable(), "--bind", LOCALHOST, "--port", str(grpc_port)]
     web_url = None
