@@ -33,8 +33,8 @@ CASES = ("dave2", "de5", "laplace", "feature_knn", "feature_mahalanobis", "metam
 def main() -> None:
     import torch
 
+    from workbench.benchmarking import FRAME_SHAPE, BenchScorersConfig, build_case
     from workbench.io.atomic import atomic_output
-    from workbench.pipeline.bench import FRAME_SHAPE, BenchScorersConfig, build_case
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=15)

@@ -38,12 +38,8 @@ def scorers(
 
     from rich.table import Table
 
-    from workbench.pipeline.bench import (
-        BenchScorersConfig,
-        bench_scorers,
-        fused_speedups,
-        unit_ratios,
-    )
+    from workbench.benchmarking import BenchScorersConfig, fused_speedups, unit_ratios
+    from workbench.pipeline.bench import bench_scorers
 
     config = BenchScorersConfig.quick_config() if quick else BenchScorersConfig()
     if threads is not None:
@@ -78,7 +74,7 @@ def scorers(
     for row in result.iter_rows(named=True):
         table.add_row(row["case"], *(cell(row) for cell in columns.values()))
     print_wide(table)
-    for case, batch, speedup in fused_speedups(result):
+    for case, batch, speedup in fused_speedups(result, config.selected_cases()):
         console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
     console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
 

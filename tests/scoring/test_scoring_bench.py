@@ -50,7 +50,7 @@ def test_quick_bench_writes_the_table(tmp_path):
 
 
 def test_layer_output_bytes_counts_every_weighted_layer_once(tmp_path):
-    from workbench.pipeline.bench import layer_output_bytes
+    from workbench.benchmarking import layer_output_bytes
     from workbench.scoring.deep_ensemble import DeepEnsembleConfig, DeepEnsembleScorer
     from workbench.scoring.selforacle import SelfOracleScorer, SelfOracleScorerConfig
 
@@ -71,7 +71,8 @@ def test_flop_counts_of_dave2():
 
 
 def test_an_isolated_case_runs_in_a_fresh_interpreter(tmp_path):
-    from workbench.pipeline.bench import BenchScorersConfig, bench_scorers
+    from workbench.benchmarking import BenchScorersConfig
+    from workbench.pipeline.bench import bench_scorers
 
     [case] = [c for c in QUICK_CASES if c.name == "de5_loop"]
     config = BenchScorersConfig(
@@ -91,10 +92,26 @@ def test_an_isolated_case_runs_in_a_fresh_interpreter(tmp_path):
 
 
 def test_cases_can_be_chosen_by_name():
+    from workbench.benchmarking import BenchScorersConfig
     from workbench.errors import ConfigError
-    from workbench.pipeline.bench import BenchScorersConfig
 
     config = BenchScorersConfig.quick_config()
     assert [c.name for c in config.only_cases(["de5_loop", "de5"])] == ["de5", "de5_loop"]
     with pytest.raises(ConfigError, match="no case de7"):
         config.only_cases(["de7"])
+
+
+def test_a_speedup_is_over_the_baseline_the_case_names_whatever_the_names():
+    import polars as pl
+
+    from workbench.benchmarking import fused_speedups
+    from workbench.scoring.base import BenchCase
+
+    cases = [BenchCase("fast", None, baseline="slow"), BenchCase("slow", None)]
+    table = pl.DataFrame(
+        {"case": ["fast", "slow", "fast", "other_loop"], "batch": [1, 1, 8, 8],
+         "ms_per_frame": [2.0, 6.0, 1.0, 4.0]}
+    )  # fmt: skip
+    # batch 8 has no 'slow' row; a '_loop' name is nothing without the field
+    assert fused_speedups(table, cases) == [("fast", 1, 3.0)]
+    assert fused_speedups(table, [BenchCase("fast", None), cases[1]]) == []

@@ -14,8 +14,9 @@ from typer.testing import CliRunner
 from tests.factories import REPO
 from tests.scoring.scoring_factories import random_weight_scorer
 from tests.scoring.test_scoring_shared import check_module_shape, check_shared_behaviour, frames_of
+from workbench.benchmarking import BenchScorersConfig
 from workbench.io import read_frame_table
-from workbench.pipeline.bench import BenchScorersConfig, bench_scorers
+from workbench.pipeline.bench import bench_scorers
 from workbench.pipeline.score import ScoreOptions, score_logs
 from workbench.scoring import (
     REGISTRY,

@@ -405,7 +405,7 @@ def test_unit_ratios_compare_costs_at_one_machine_speed():
     # bounds at the run's median rates 10 and 30 ms -> x costs 3 dave2 whatever the drift
     import polars as pl
 
-    from workbench.pipeline.bench import unit_ratios, with_unit_costs
+    from workbench.benchmarking import unit_ratios, with_unit_costs
 
     rows = [
         # case, batch, ratio_to_bound, FLOPs, bytes, matmul GFLOP/s, copy GB/s

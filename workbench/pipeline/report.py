@@ -116,9 +116,9 @@ def write_report(
     Raises:
         LogFormatError: a required table is missing or unreadable.
     """
+    from workbench.benchmarking import with_unit_costs
     from workbench.evaluation.protocols import canonical_protocols
     from workbench.io.tables import has_table, read_run, read_table
-    from workbench.pipeline.bench import with_unit_costs
     from workbench.progress import progress_bar
     from workbench.report.render import build_report
 

@@ -144,6 +144,9 @@ class BenchCase:
         size: what the cost scales with, for the table: members, samples or noisy copies.
         full: part of the full benchmark.
         quick: part of the quick benchmark (``--quick``: CI and the tests).
+        baseline: the name of the case this one is a faster way of computing (the reference
+            loop ``de5_loop`` of ``de5`` and ``de5_fused``); the benchmark reports the speedup
+            over it when both were measured. None: no baseline.
     """
 
     name: str
@@ -151,6 +154,7 @@ class BenchCase:
     size: int = 0
     full: bool = True
     quick: bool = False
+    baseline: str | None = None
 
     @property
     def fused(self) -> bool:

@@ -290,7 +290,8 @@ _BENCH_VARIANTS = {  # name suffix -> (fused, fused_max_frames)
 def _bench_case(members: int, suffix: str, quick: bool) -> BenchCase:
     fused, max_frames = _BENCH_VARIANTS[suffix]
     config = DeepEnsembleConfig(members=members, fused=fused, fused_max_frames=max_frames)
-    return BenchCase(f"de{members}{suffix}", config, size=members, quick=quick)
+    baseline = None if suffix == "_loop" else f"de{members}_loop"
+    return BenchCase(f"de{members}{suffix}", config, size=members, quick=quick, baseline=baseline)
 
 
 # the default, the fused network everywhere and the plain loop, at 5, 10 and 50 members
