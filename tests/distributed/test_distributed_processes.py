@@ -102,3 +102,21 @@ def test_an_interrupted_distributed_run_keeps_the_logs_it_finished(tmp_path, mon
     again = score_logs(logs, chosen, ScoreOptions(out_dir=out))
     assert again[0].computed == [] and again[0].skipped == ["de3", "mcd_s4"]
     assert again[1].computed == ["de3", "mcd_s4"]
+
+
+def _square(x, progress=None):
+    return x * x
+
+
+def test_results_handed_to_on_result_are_not_also_kept():
+    # the executor, not the caller, decides how many results are held: in-process one at a
+    # time (score writes a log's output as its last task finishes and frees its maps)
+    from workbench.distributed import LocalExecutor
+
+    seen = []
+    kept = LocalExecutor().map(
+        _square, [(2,), (3,)], [1, 1], on_result=lambda i, r: seen.append((i, r))
+    )
+    assert seen == [(0, 4), (1, 9)] and kept == [None, None]
+    assert LocalExecutor().map(_square, [(2,), (3,)], [1, 1]) == [4, 9]
+    assert ProcessExecutor(jobs=1).map(_square, [(3,)], [1], on_result=lambda i, r: None) == [None]

@@ -52,7 +52,9 @@ class Executor(Protocol):
         """Results in task order. ``weights[i]`` is task i's share of the progress total (its
         frames); ``advance(n)`` is called as the work is done; ``on_result(i, result)`` as
         each task finishes, in this process (so that what is finished can be written before
-        the rest is done: an interrupted run keeps it)."""
+        the rest is done: an interrupted run keeps it). With ``on_result`` the results are
+        handed over, not kept (the list holds None): how many are held at once is then the
+        executor's matter (one task's in-process, where they run one after the other)."""
         ...
 
 
@@ -287,10 +289,12 @@ def _in_task_order(
     on_result: OnResult | None = None,
 ) -> list[Any]:
     """Results of tasks that finish in any order, put back in task order; ``advance`` gets each
-    task's weight and ``on_result`` its index and result as it finishes."""
+    task's weight and ``on_result`` its index and result as it finishes (then the result is
+    not kept: the caller holds what it needs, and a finished log's maps can be freed)."""
     results: list[Any] = [None] * len(weights)
     for i, value in finished:
-        results[i] = value
+        if on_result is None:
+            results[i] = value
         if advance is not None:
             advance(int(weights[i]))
         if on_result is not None:

@@ -370,24 +370,18 @@ def score_logs(
     plans = [_plan(source, specs, hashes, options) for source in sources]
 
     # Each log's output is written as soon as its last scorer is done, whichever executor runs
-    # it, so an interrupted run keeps (and a rerun skips) the logs finished so far. A
-    # distributed executor gets every task at once to run them side by side; in-process, one
-    # log's tasks at a time, so that only one log's results (attention maps) are held.
-    indexes = list(range(len(plans)))
-    groups = [[k] for k in indexes] if executor.name == "local" else [indexes]
+    # it, so an interrupted run keeps (and a rerun skips) the logs finished so far. Every task
+    # goes to the executor at once, in log order; the results come back one by one (not kept
+    # by the executor), so in-process only one log's results (attention maps) are held.
     total = sum(plan.n_frames * len(plan.compute) for plan in plans)
     results: dict[int, LogScoreResult] = {}
     with progress_bar(total, f"score ({executor.name})", quiet=quiet or total == 0) as advance:
-        for group in groups:
-            _score_group(
-                [plans[k] for k in group], group, executor, options, advance, started, results
-            )
-    return [results[k] for k in indexes]
+        _score_plans(plans, executor, options, advance, started, results)
+    return [results[k] for k in range(len(plans))]
 
 
-def _score_group(
+def _score_plans(
     group: list[_Plan],
-    indexes: list[int],
     executor: Any,
     options: ScoreOptions,
     advance: Any,
@@ -395,7 +389,7 @@ def _score_group(
     results: dict[int, LogScoreResult],
 ) -> None:
     """Run the tasks of ``group``; write each log's output when its last task finishes and
-    put its :class:`LogScoreResult` into ``results`` under the plan's index (``indexes``)."""
+    put its :class:`LogScoreResult` into ``results`` under the plan's index."""
     root = None if options.root is None else str(options.root)
     tasks = [
         (str(p.source), spec, options.batch_size, root, p.source_sha256)
@@ -408,7 +402,7 @@ def _score_group(
 
     def done(k: int, runs: list[Any], kept: list[str]) -> None:
         plan = group[k]
-        results[indexes[k]] = LogScoreResult(
+        results[k] = LogScoreResult(
             source=plan.source,
             output=plan.output,
             n_frames=plan.n_frames,
