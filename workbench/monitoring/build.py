@@ -7,8 +7,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from workbench.errors import CalibrationError, SettingError
-from workbench.evaluation.calibration import METHODS, windows_needed
-from workbench.evaluation.calibration import calibrated_threshold as lookup_threshold
+from workbench.evaluation.calibration import (
+    METHODS,
+    CalibratedThreshold,
+    calibrated_threshold,
+    windows_needed,
+)
 from workbench.evaluation.protocols import DEFAULT_PROTOCOL
 from workbench.io.tables import load_thresholds
 from workbench.monitoring.failsafe import FailSafeConfig
@@ -20,15 +24,16 @@ from workbench.scoring.registry import parse_scorer_spec
 CALIBRATION_PROTOCOL = DEFAULT_PROTOCOL
 
 
-def calibrated_threshold(
+def results_threshold(
     results_dir: str | Path,
     label: str,
     confidence: float,
     benchmark: str | None = None,
     method: str = "gamma",
-) -> tuple[float, str]:
-    """(threshold, benchmark) of scorer ``label`` at ``confidence`` from an evaluation folder,
-    chosen as the viewer chooses (:func:`workbench.evaluation.calibration.calibrated_threshold`).
+) -> CalibratedThreshold:
+    """The threshold of scorer ``label`` at ``confidence`` in an evaluation results folder,
+    chosen as the viewer chooses (:func:`workbench.evaluation.calibration.calibrated_threshold`,
+    the one lookup), and usable online (a defined value).
 
     Without ``benchmark`` the table must hold exactly one benchmark for this scorer.
 
@@ -37,7 +42,7 @@ def calibrated_threshold(
             nominal windows for ``confidence``).
     """
     table = load_thresholds(results_dir)
-    found = lookup_threshold(
+    found = calibrated_threshold(
         table, label, confidence, benchmark=benchmark, where=str(results_dir), method=method
     )
     if found.value == float("inf"):
@@ -47,7 +52,7 @@ def calibrated_threshold(
             "windows the rank ceil((n+1)(1-alpha)) needs; record more nominal driving or choose "
             "a lower --confidence"
         )
-    return found.value, found.benchmark
+    return found
 
 
 def nominal_simulations(
@@ -193,14 +198,13 @@ class MonitorOptions:
         spec = parse_scorer_spec(self.scorer)
         label = spec.output_labels()[spec.outputs[0]]
         where = self.calibration
-        threshold, chosen = calibrated_threshold(
-            where, label, self.confidence, self.benchmark, self.method
-        )
+        found = results_threshold(where, label, self.confidence, self.benchmark, self.method)
+        threshold, chosen = found.value, found.benchmark
         release = None
         if self.release_confidence is not None:
-            release, _ = calibrated_threshold(
+            release = results_threshold(
                 where, label, self.release_confidence, chosen, self.method
-            )
+            ).value
         config = MonitorConfig(
             threshold=threshold,
             confidence=self.confidence,
