@@ -203,3 +203,58 @@ def anomalous_onsets(df: pl.DataFrame, sims: pl.DataFrame) -> pl.DataFrame:
         .join(sims.select("simulation", "fps", "t_first_ns", "n_frames"), on="simulation")
         .with_columns(pl.int_range(pl.len()).over("simulation").alias("failure"))
     )
+
+
+# --------------------------------------------------------------------------------------------
+# the input policy of an evaluation: what a log without failures or with NaN scores means
+
+
+def check_off_track(
+    where: object, simulation: str, role: str, *, topic: str, topics: list[str]
+) -> list[str]:
+    """A log recorded without its off-track ``topic`` (its ``topics`` are those it has): an
+    anomalous one cannot be evaluated (its recall would silently read 0), so that is an error;
+    a nominal one has no failures by definition, so that is a warning (returned).
+
+    Raises:
+        MissingChannelError: ``role`` is anomalous.
+    """
+    from workbench.errors import MissingChannelError
+
+    if role == "anomalous":
+        raise MissingChannelError(
+            where,
+            topic,
+            topics,
+            why=f"anomalous simulation '{simulation}' records no failures, so its recall cannot "
+            "be measured (ingest it from a CSV with a 'crashed' column, or pass "
+            f"--nominal {simulation} if it is nominal driving)",
+        )
+    return [
+        f"{where}: nominal simulation '{simulation}' has no {topic} channel; evaluated "
+        "as failure-free (nominal driving has no failures by definition)"
+    ]
+
+
+def nan_scores(
+    where: object, df: pl.DataFrame, *, drop: bool
+) -> tuple[pl.DataFrame, dict[str, int]]:
+    """Refuse a NaN score naming the log (``where``), scorer and first frame, or (``drop``)
+    turn NaN scores into missing ones (a frame without a score) and count them per scorer."""
+    from workbench.errors import LogFormatError
+
+    dropped: dict[str, int] = {}
+    for label in score_labels(df.columns):
+        column = pl.col(SCORE_PREFIX + label)
+        bad = df.filter(column.is_nan())
+        if not bad.height:
+            continue
+        if not drop:
+            raise LogFormatError(
+                f"{where}: scorer '{label}': frame {bad['frame'][0]} has a NaN score "
+                f"({bad.height} frame(s) in all); expected a number for every scored frame "
+                "(pass --drop-nan to evaluate without them)"
+            )
+        dropped[label] = bad.height
+        df = df.with_columns(pl.when(column.is_nan()).then(None).otherwise(column).name.keep())
+    return df, dropped

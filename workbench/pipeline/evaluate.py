@@ -19,7 +19,14 @@ from workbench.evaluation import (
     evaluate_frames,
     resolve_protocols,
 )
-from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_labels
+from workbench.evaluation.frames import (
+    OPTIONAL,
+    REQUIRED,
+    SCORE_PREFIX,
+    check_off_track,
+    nan_scores,
+    score_labels,
+)
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
 from workbench.evaluation.references import REFERENCE_NAMES
@@ -144,7 +151,7 @@ def _read_log(
         LogFormatError: a NaN score (unless ``options.drop_nan``).
         CalibrationError: no ``/uncertainty/<scorer>`` channel.
     """
-    from workbench.io import read_frame_table
+    from workbench.io import channels, read_frame_table
     from workbench.io.derived import sidecar_source
 
     source = sidecar_source(path)
@@ -165,13 +172,18 @@ def _read_log(
         changes["role"] = "nominal" if listed else "anomalous"
     if changes:
         table.simulation = info.replace(**changes)
-    warnings = _check_off_track(path, table)
+    warnings: list[str] = []
+    if not table.has_off_track:
+        role = table.simulation.role
+        warnings = check_off_track(
+            path, info.name, role, topic=channels.OFF_TRACK, topics=table.topics
+        )
     df = select_frame_columns(table.with_identity())
     if not score_labels(df.columns):
         raise CalibrationError(
             f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
         )
-    df, dropped = _nan_scores(path, df, drop=options.drop_nan)
+    df, dropped = nan_scores(path, df, drop=options.drop_nan)
     warnings += [
         f"{path}: scorer '{label}': dropped {n} frame(s) with a NaN score (--drop-nan)"
         for label, n in dropped.items()
@@ -186,54 +198,6 @@ def _read_log(
     if dropped:
         entry["dropped_nan"] = dropped
     return df, entry, warnings
-
-
-def _check_off_track(path: str | Path, table: Any) -> list[str]:
-    """Without ``/track/off_track`` the failures of a log are unknown: an anomalous log cannot
-    be evaluated (its recall would silently read 0); a nominal one has none by definition."""
-    from workbench.errors import MissingChannelError
-    from workbench.io import channels
-
-    if table.has_off_track:
-        return []
-    name = table.simulation.name
-    if table.simulation.role == "anomalous":
-        raise MissingChannelError(
-            path,
-            channels.OFF_TRACK,
-            table.topics,
-            why=f"anomalous simulation '{name}' records no failures, so its recall cannot be "
-            "measured (ingest it from a CSV with a 'crashed' column, or pass "
-            f"--nominal {name} if it is nominal driving)",
-        )
-    return [
-        f"{path}: nominal simulation '{name}' has no {channels.OFF_TRACK} channel; evaluated "
-        "as failure-free (nominal driving has no failures by definition)"
-    ]
-
-
-def _nan_scores(
-    path: str | Path, df: pl.DataFrame, *, drop: bool
-) -> tuple[pl.DataFrame, dict[str, int]]:
-    """Refuse a NaN score naming the log, scorer and first frame, or (``drop``) turn NaN scores
-    into missing ones (a frame without a score) and count them per scorer."""
-    from workbench.errors import LogFormatError
-
-    dropped: dict[str, int] = {}
-    for label in score_labels(df.columns):
-        column = pl.col(SCORE_PREFIX + label)
-        bad = df.filter(column.is_nan())
-        if not bad.height:
-            continue
-        if not drop:
-            raise LogFormatError(
-                f"{path}: scorer '{label}': frame {bad['frame'][0]} has a NaN score "
-                f"({bad.height} frame(s) in all); expected a number for every scored frame "
-                "(pass --drop-nan to evaluate without them)"
-            )
-        dropped[label] = bad.height
-        df = df.with_columns(pl.when(column.is_nan()).then(None).otherwise(column).name.keep())
-    return df, dropped
 
 
 def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None) -> None:
