@@ -378,3 +378,20 @@ def test_calibrated_threshold_by_method():
     for method, column in (("gamma", "threshold"), ("conformal", "conformal_threshold")):
         chosen = calibrated_threshold(table, "s", 0.95, method=method)
         assert chosen.value == row[column]
+
+
+def test_nominal_thresholds_pool_the_runs_that_carry_each_scorer():
+    from workbench.evaluation.calibration import fit_nominal_threshold, fit_nominal_thresholds
+
+    rng = np.random.default_rng(3)
+    t_ns = np.arange(100, dtype=np.int64) * 50_000_000  # 5 s at 20 fps
+    a, b = rng.gamma(2.0, 0.1, 100), rng.gamma(2.0, 0.1, 100)
+    runs = [
+        ("n1", pl.DataFrame({"t_ns": t_ns, "score:s": a, "score:only1": b})),
+        ("n2", pl.DataFrame({"t_ns": t_ns, "score:s": b})),
+    ]
+    fits = fit_nominal_thresholds(runs, ["s", "only1", "absent"], 0.99, benchmark="x")
+    assert set(fits) == {"s", "only1"}  # a scorer no run carries gets no threshold
+    pooled = fit_nominal_threshold([(t_ns, a), (t_ns, b)], 0.99)
+    assert (fits["s"].threshold, fits["s"].runs, fits["s"].windows) == (pooled.threshold, 2, 10)
+    assert fits["only1"].runs == 1 and fits["only1"].windows == 5

@@ -470,3 +470,19 @@ def test_scorers_option_keeps_only_the_chosen_channels(tmp_path: Path, write_log
     )
     done = CliRunner().invoke(app, ["view", str(log), "--save", str(out), "--scorers", "nope"])
     assert done.exit_code == 2 and "scorers present: de5, mcd" in done.output
+
+
+def test_view_opens_each_log_once(tmp_path: Path, anomalous: Path, nominal: Path, monkeypatch):
+    # one reader per log for its table, attention maps, monitor states and frames: a log on
+    # slow shared storage is read once, not once per use (it was opened six times)
+    opened: Counter[Path] = Counter()
+    init = LogReader.__init__
+
+    def counting(self, path, *args, **kwargs):
+        opened[Path(path)] += 1
+        init(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(LogReader, "__init__", counting)
+    result = view(ViewRequest(logs=(anomalous, nominal), out=tmp_path / "rrd"), quiet=True)
+    assert [r.images for r in result.recordings] == [60, 100]
+    assert opened == {anomalous: 1, nominal: 1}

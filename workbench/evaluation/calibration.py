@@ -396,3 +396,51 @@ def calibrated_threshold(
     benchmark = benchmark if benchmark is not None else _only_benchmark(table, scorer, where)
     value = threshold_for(table, scorer, benchmark, confidence, protocol=chosen, method=method)
     return CalibratedThreshold(value, benchmark, chosen)
+
+
+# --------------------------------------------------------------------------------------------
+# thresholds without an evaluation (the viewer's): fitted on nominal frame tables
+
+
+@dataclass(frozen=True)
+class NominalFit:
+    """A scorer's threshold fitted on nominal runs without an evaluation."""
+
+    threshold: float  # the Gamma threshold at the confidence asked for
+    runs: int  # nominal runs that carry the scorer (pooled)
+    windows: int  # window aggregates fitted
+
+
+def fit_nominal_thresholds(
+    nominal: Sequence[tuple[str, pl.DataFrame]],
+    labels: Sequence[str],
+    confidence: float,
+    *,
+    benchmark: str,
+) -> dict[str, NominalFit]:
+    """Every scorer's threshold fitted on the nominal runs of one benchmark, as calibration does.
+
+    ``nominal`` holds ``(simulation name, frames)`` pairs, frames with ``t_ns`` and
+    ``score:<label>`` columns (a missing score is NaN). The window maxima over one second of
+    each run are pooled and Gamma-fitted (:func:`fit_nominal_threshold`, whose errors it
+    raises); a scorer that none of the runs carries gets none."""
+    from workbench.evaluation.frames import SCORE_PREFIX
+
+    result = {}
+    for label in labels:
+        column = SCORE_PREFIX + label
+        carrying = [(name, df) for name, df in nominal if column in df.columns]
+        if not carrying:
+            continue
+        runs = [
+            (df["t_ns"].to_numpy(), df[column].cast(pl.Float64).fill_null(np.nan).to_numpy())
+            for _name, df in carrying
+        ]
+        names = ", ".join(name for name, _df in carrying)
+        fit = fit_nominal_threshold(
+            runs,
+            confidence,
+            where=f"scorer '{label}', benchmark '{benchmark}', nominal logs {names}",
+        )
+        result[label] = NominalFit(fit.threshold, len(carrying), fit.n)
+    return result

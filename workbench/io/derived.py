@@ -182,16 +182,19 @@ def _image_writer(label: str, t: int, png: bytes) -> _WriteMessage:
     return lambda writer: writer.image(channels.attention_topic(label), t, png, fmt="png")
 
 
-def sidecar_source(path: str | Path) -> str | None:
+def sidecar_source(path: str | Path, *, log: Any = None) -> str | None:
     """The source log that ``path`` is a scores-only sidecar of (its ``source`` record), or
-    None when ``path`` has camera frames (a simulation or derived log).
+    None when ``path`` has camera frames (a simulation or derived log); ``log``: an open
+    :class:`~workbench.io.mcap_log.LogReader` of ``path`` to read instead (it stays open).
 
     Raises:
         LogFormatError: ``path`` is not a readable log.
     """
+    from contextlib import nullcontext
+
     from workbench.io.mcap_log import LogReader
 
-    with LogReader(path) as log:
+    with LogReader(path) if log is None else nullcontext(log) as log:
         if channels.CAMERA in log.topics():
             return None
         return log.metadata().get(channels.SOURCE_METADATA, {}).get("path")

@@ -15,6 +15,7 @@ base schema.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,10 +114,16 @@ def align_to_frames(
     return result.scatter(owner[last], vals.gather(last))
 
 
-def read_frame_table(path: str | Path) -> FrameTable:
-    """Read a simulation (or derived) log into a :class:`FrameTable`."""
+def _reader(path: Path, log: LogReader | None) -> AbstractContextManager[LogReader]:
+    """``log`` as it is (the caller closes it), or ``path`` opened for the block."""
+    return LogReader(path) if log is None else nullcontext(log)
+
+
+def read_frame_table(path: str | Path, *, log: LogReader | None = None) -> FrameTable:
+    """Read a simulation (or derived) log into a :class:`FrameTable` (from ``log``, an open
+    reader of ``path`` that stays open, when given: a caller reading more opens it once)."""
     path = Path(path)
-    with LogReader(path) as log:
+    with _reader(path, log) as log:
         simulation = log.simulation()
         topics = log.topics()
         wanted = [
@@ -230,12 +237,14 @@ def read_frame_table_cached(path: str | Path, cache_dir: str | Path | None = Non
     return table
 
 
-def read_monitor_states(path: str | Path, n_frames: int) -> dict[str, np.ndarray]:
+def read_monitor_states(
+    path: str | Path, n_frames: int, *, log: LogReader | None = None
+) -> dict[str, np.ndarray]:
     """What the online monitor of a monitored run recorded (``/monitor/alarm``,
     ``/monitor/failsafe``): state -> ``(n_frames,)`` bool, each flag holding until the next
-    sample; empty for a log without a monitor."""
+    sample; empty for a log without a monitor (``log``: as :func:`read_frame_table`'s)."""
     path = Path(path)
-    with LogReader(path) as log:
+    with _reader(path, log) as log:
         topics = [
             channels.MONITOR_PREFIX + flag
             for flag in channels.MONITOR_FLAGS

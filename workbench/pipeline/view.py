@@ -8,7 +8,7 @@ holds several); ``spawn`` and ``serve`` stream them to a viewer bound to 127.0.0
 Thresholds come from an evaluation results folder (``thresholds.parquet``, chosen as the online
 monitor chooses) or, without one, are fitted on the fly on the nominal logs given, per
 benchmark, exactly as calibration does (one-second ``max`` windows and the Gamma fit:
-:func:`workbench.evaluation.calibration.fit_nominal_threshold`).
+:func:`workbench.evaluation.calibration.fit_nominal_thresholds`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -184,44 +184,18 @@ def thresholds_from_results(
     return result
 
 
-def fit_thresholds(
+def _fitted(
     nominal: list[FrameTable], labels: list[str], confidence: float
 ) -> dict[str, Threshold]:
-    """Fit every scorer's threshold on nominal frame tables of one benchmark.
+    """The lines of the thresholds fitted on nominal frame tables of one benchmark
+    (:func:`workbench.evaluation.calibration.fit_nominal_thresholds`)."""
+    from workbench.evaluation.calibration import fit_nominal_thresholds
 
-    Window aggregates (max over one-second windows) of each nominal simulation are pooled and
-    Gamma-fitted, as calibration does; a scorer none of the nominal logs carries gets none.
-
-    Raises:
-        CalibrationError: the fit is impossible (all-zero or constant nominal scores, ...).
-    """
-    from workbench.evaluation.calibration import fit_nominal_threshold
-
-    result = {}
-    for label in labels:
-        column = channels.score_column(label)
-        carrying = [t for t in nominal if column in t.df.columns]
-        if not carrying:
-            continue
-        runs = [
-            (
-                t.df[channels.T_NS].to_numpy(),
-                t.df[column].cast(pl.Float64).fill_null(np.nan).to_numpy(),
-            )
-            for t in carrying
-        ]
-        names = ", ".join(t.simulation.name for t in carrying)
-        benchmark = carrying[0].simulation.benchmark
-        fit = fit_nominal_threshold(
-            runs,
-            confidence,
-            where=f"scorer '{label}', benchmark '{benchmark}', nominal logs {names}",
-        )
-        result[label] = Threshold(
-            fit.threshold,
-            f"Gamma fit on {len(carrying)} nominal log(s), {fit.n} one-second max windows",
-        )
-    return result
+    runs = [(t.simulation.name, t.df) for t in nominal]
+    benchmark = nominal[0].simulation.benchmark
+    fits = fit_nominal_thresholds(runs, labels, confidence, benchmark=benchmark)
+    about = "Gamma fit on {} nominal log(s), {} one-second max windows"
+    return {k: Threshold(f.threshold, about.format(f.runs, f.windows)) for k, f in fits.items()}
 
 
 def resolve_thresholds(
@@ -257,7 +231,7 @@ def resolve_thresholds(
                     )
                 by_benchmark[benchmark] = {}
                 continue
-            by_benchmark[benchmark] = fit_thresholds(nominal, labels, confidence)
+            by_benchmark[benchmark] = _fitted(nominal, labels, confidence)
         # A monitored run carries the threshold its online monitor used: the line to draw when
         # nothing calibrates its benchmark here (the fail-safe study's runs, viewed as a pair).
         per_table = [
@@ -278,9 +252,9 @@ def resolve_thresholds(
 # Recording
 
 
-def _check_viewable(path: Path) -> None:
+def _check_viewable(path: Path, log: LogReader) -> None:
     """A scores-only sidecar has no camera: say so, and what to view instead."""
-    source = sidecar_source(path)
+    source = sidecar_source(path, log=log)
     if source:
         raise SettingError(
             "scores_only",
@@ -289,13 +263,12 @@ def _check_viewable(path: Path) -> None:
         )
 
 
-def _attention_labels(path: Path, selected: tuple[str, ...] | None = None) -> list[str]:
-    with LogReader(path) as log:
-        labels = [
-            t[len(channels.ATTENTION_PREFIX) :]
-            for t in log.topics()
-            if t.startswith(channels.ATTENTION_PREFIX)
-        ]
+def _attention_labels(log: LogReader, selected: tuple[str, ...] | None = None) -> list[str]:
+    labels = [
+        t[len(channels.ATTENTION_PREFIX) :]
+        for t in log.topics()
+        if t.startswith(channels.ATTENTION_PREFIX)
+    ]
     return [label for label in labels if selected is None or label in selected]
 
 
@@ -334,31 +307,31 @@ def _counted(batches: Iterator[Any], advance: Any) -> Iterator[tuple[np.ndarray,
 def _log_one(
     rec: Any,
     path: Path,
+    log: LogReader,
     table: FrameTable,
+    attention: list[str],
     thresholds: dict[str, Threshold],
     config: ViewConfig,
     advance: Any,
-    selected: tuple[str, ...] | None,
 ) -> RecordingSummary:
+    """Log one run (``path``: its open ``log``, read table and ``attention`` labels) into
+    ``rec``."""
     from workbench.viz.recording import ImageStream, SimulationView, log_simulation
 
-    with LogReader(path) as log:
-        attention_topics = [
-            channels.ATTENTION_PREFIX + label for label in _attention_labels(path, selected)
-        ]
-        view = SimulationView(
-            table=table,
-            camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
-            attention={
-                topic[len(channels.ATTENTION_PREFIX) :]: ImageStream(
-                    (b.t_ns, b.jpeg) for b in log.iter_camera(config.batch_frames, topic=topic)
-                )
-                for topic in attention_topics
-            },
-            thresholds=thresholds,
-            monitor_states=read_monitor_states(path, table.n_frames),
-        )
-        logged = log_simulation(rec, view, config)
+    attention_topics = [channels.ATTENTION_PREFIX + label for label in attention]
+    view = SimulationView(
+        table=table,
+        camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
+        attention={
+            topic[len(channels.ATTENTION_PREFIX) :]: ImageStream(
+                (b.t_ns, b.jpeg) for b in log.iter_camera(config.batch_frames, topic=topic)
+            )
+            for topic in attention_topics
+        },
+        thresholds=thresholds,
+        monitor_states=read_monitor_states(path, table.n_frames, log=log),
+    )
+    logged = log_simulation(rec, view, config)
     info = table.simulation
     return RecordingSummary(
         path=path,
@@ -386,14 +359,26 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
         request: logs, mode and options.
         quiet: no progress bar.
     """
-    from workbench.viz.recording import new_stream
-    from workbench.viz.viewer import start_viewer
 
     started = time.perf_counter()
     paths = [Path(p) for p in request.logs]
-    for path in paths:
-        _check_viewable(path)
-    tables = [read_frame_table(p) for p in paths]
+    with ExitStack() as stack:  # each log opened once, read for its table, then its frames
+        logs = []
+        for path in paths:
+            logs.append(stack.enter_context(LogReader(path)))
+            _check_viewable(path, logs[-1])
+        return _view_logs(request, paths, logs, started, quiet)
+
+
+def _view_logs(
+    request: ViewRequest, paths: list[Path], logs: list[LogReader], started: float, quiet: bool
+) -> ViewResult:
+    """:func:`view` of the open ``logs`` (of ``paths``)."""
+    from workbench.viz.recording import new_stream
+    from workbench.viz.viewer import start_viewer
+
+    tables = [read_frame_table(p, log=log) for p, log in zip(paths, logs, strict=True)]
+    attention = [_attention_labels(log, request.scorers) for log in logs]
     if request.scorers is not None:
         tables = _select_scorers(tables, request.scorers)
     names = [t.simulation.name for t in tables]
@@ -405,7 +390,7 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
             "one recording per simulation (or two of one spec side by side: {pair})",
         )
     per_table, notes = resolve_thresholds(tables, request)
-    plans = _plan_recordings(request, paths, tables)
+    plans = _plan_recordings(request, paths, tables, attention)
     viewer = (
         start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port)
         if request.mode != "save"
@@ -421,11 +406,12 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
                         _log_one(
                             sink(rec),
                             paths[i],
+                            logs[i],
                             tables[i],
+                            attention[i],
                             per_table[i],
                             request.config,
                             advance,
-                            request.scorers,
                         )
                     )
     return ViewResult(
@@ -451,7 +437,10 @@ class _RecordingPlan:
 
 
 def _plan_recordings(
-    request: ViewRequest, paths: list[Path], tables: list[FrameTable]
+    request: ViewRequest,
+    paths: list[Path],
+    tables: list[FrameTable],
+    attention: list[list[str]],
 ) -> list[_RecordingPlan]:
     """One recording per log, or with ``pair`` one recording holding both, each run under its
     own entity root (:func:`workbench.viz.pair.pair_layout`)."""
@@ -460,8 +449,7 @@ def _plan_recordings(
 
     labels = sorted({label for t in tables for label in t.score_labels})
     if not request.pair:
-        attention = sorted({x for p in paths for x in _attention_labels(p, request.scorers)})
-        blueprint = build_blueprint(labels, attention)
+        blueprint = build_blueprint(labels, sorted({x for run in attention for x in run}))
         return [
             _RecordingPlan(t.simulation.name, _output_path(request, p, t.simulation.name),
                            blueprint, [(i, lambda rec: rec)])
