@@ -37,7 +37,7 @@ def laplace(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Fit a last-layer Laplace approximation (GGN of fc4; prior precision and noise by marginal likelihood) on the recorded steering."""  # noqa: E501 - command help; typer keeps line breaks
-    from workbench.pipeline.train_single_pass import fit_laplace_from_logs
+    from workbench.pipeline.train_laplace import fit_laplace_from_logs
 
     result = fit_laplace_from_logs(logs, out, driver=model, every=every, quiet=quiet)
     fit = result.details
@@ -66,7 +66,7 @@ def feature_knn(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Store the driving model's features of nominal frames: the reference of feature_knn and feature_mahalanobis."""  # noqa: E501 - command help; typer keeps line breaks
-    from workbench.pipeline.train_single_pass import fit_feature_knn_from_logs
+    from workbench.pipeline.train_feature_knn import fit_feature_knn_from_logs
 
     result = fit_feature_knn_from_logs(
         logs, out, driver=model, layer=layer, every=every, quiet=quiet

@@ -383,7 +383,7 @@ def test_train_refuses_anomalous_logs_and_unknown_layers(tmp_path):
     result = CliRunner().invoke(app, ["train", "laplace", str(anomalous), "-o", "x", "-q"])
     assert result.exit_code == 1 and "nominal logs only" in result.output
     with pytest.raises(InputError):
-        from workbench.pipeline.train_single_pass import fit_laplace_from_logs
+        from workbench.pipeline.train_laplace import fit_laplace_from_logs
 
         fit_laplace_from_logs([anomalous], tmp_path / "x", driver="sample:dave2-de5/member_00")
     result = CliRunner().invoke(

@@ -3,7 +3,9 @@
 Reads camera frames and the expert's steering from simulation logs, trains with
 :func:`workbench.models.training.train_dave2`, and writes checkpoints in the format of
 :mod:`workbench.models.checkpoints`: one ``.safetensors`` + ``.json`` card for one model, or a
-folder ``member_00 .. member_{N-1}`` plus ``ensemble.json`` for ``members > 1``.
+folder ``member_00 .. member_{N-1}`` plus ``ensemble.json`` for ``members > 1``. Also what the
+other ``train`` verbs read through it: the training data, and the nominal features the
+single-pass fits (``train laplace``, ``train feature-knn``) start from.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import ConfigError, LogFormatError
+from workbench.errors import ConfigError, InputError, LogFormatError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
 from workbench.io.frame_table import read_frame_table
@@ -359,3 +361,93 @@ def drive_check(
         max_abs_cte=result.max_abs_cte,
         seconds=time.perf_counter() - started,
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# What the single-pass fits (train laplace, train feature-knn) share
+
+
+@dataclass
+class SinglePassFitResult:
+    """What a fit wrote: the file, the frames it saw, the fitted numbers for the message."""
+
+    out: Path
+    n_frames: int
+    seconds: float
+    details: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class NominalFeatures:
+    """The driving model and the features of nominal frames a single-pass fit starts from."""
+
+    driver: Any
+    driver_card: dict[str, Any]
+    steering: np.ndarray  # (N,) recorded steering, the targets
+    features: np.ndarray  # (N, D) float32
+    sources: list[dict[str, Any]]
+
+
+def nominal_features(
+    logs: Sequence[str | Path], driver: str, layer: str, every: int, what: str, quiet: bool
+) -> NominalFeatures:
+    """The driving model and the ``layer`` features of every ``every``-th on-track frame of the
+    nominal ``logs`` (an anomalous log is an :class:`InputError`)."""
+    import torch
+
+    from workbench.models.checkpoints import checkpoint_sha256, load_checkpoint
+    from workbench.models.features import forward_with_features
+    from workbench.models.preprocessing import small_batch_to_tensor
+    from workbench.progress import progress_bar
+    from workbench.resources import portable_model_name
+    from workbench.scoring.base import model_file
+
+    if every < 1:
+        raise ConfigError(f"--every must be >= 1, got {every}")
+    for path in map(Path, logs):
+        with LogReader(path) as log:
+            role = log.simulation().role
+        if role != "nominal":
+            raise InputError(f"{path}: role '{role}'; {what} fits on nominal logs only")
+    weights = model_file(driver, None, "DAVE-2 checkpoint", "workbench train dave2 ...")
+    weights = weights.with_suffix(".safetensors")
+    model, card = load_checkpoint(weights, expect="dave2")
+    data = load_training_data(logs, every=every)
+    model.eval()
+    batches = range(0, len(data.images), 256)
+    parts = []
+    with (
+        progress_bar(
+            len(batches), f"{what} features ({len(data.images)} frames)", quiet=quiet
+        ) as advance,
+        torch.inference_mode(),
+    ):
+        for start in batches:
+            x = small_batch_to_tensor(data.images[start : start + 256])
+            parts.append(forward_with_features(model, x, layer)[1].numpy())
+            advance(1)
+    driver_card = {
+        "model": portable_model_name(weights),
+        "sha256": checkpoint_sha256(weights),
+        "config": card.get("config", {}),
+    }
+    return NominalFeatures(
+        model, driver_card, data.steering.astype(np.float64), np.concatenate(parts), data.sources
+    )
+
+
+def single_pass_card(
+    architecture: str, found: NominalFeatures, layer: str, every: int
+) -> dict[str, Any]:
+    """The card of a fitted head: what it was fitted on, with which model and preprocessing."""
+    from workbench.models.preprocessing import DESCRIPTION
+
+    return {
+        "architecture": architecture,
+        "driver": found.driver_card,
+        "layer": layer,
+        "every": every,
+        "preprocessing": DESCRIPTION,
+        "training_data": found.sources,
+        "workbench_version": __version__,
+    }
