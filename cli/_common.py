@@ -45,7 +45,7 @@ def plain(value: object) -> str:
 # The flag of a library setting whose name is not the flag's (``--`` + the name with dashes);
 # a command whose flag for a setting differs from these passes its own (``guarded(flags=...)``).
 FLAGS: dict[str, str] = {"out_dir": "--out", "grpc_port": "--port"}
-MONITOR_FLAGS = {"scorer": "--monitor", "method": "--calibration-method"}
+MONITOR_FLAGS = {"scorer": "--monitor", "method": "--calibration-method", "mode": "--failsafe"}
 
 
 def flag(setting: str, flags: Mapping[str, str] | None = None) -> str:

@@ -93,13 +93,13 @@ def test_random_trigger_times_are_seeded_by_the_run():
 
 
 def test_trigger_settings_are_checked():
-    with pytest.raises(ConfigError, match="--trigger must be one of monitor, condition, random"):
+    with pytest.raises(ConfigError, match="^trigger must be one of monitor, condition, random"):
         FailSafeConfig("handover", trigger="weather")
-    with pytest.raises(ConfigError, match="--trigger random needs --handover-share"):
+    with pytest.raises(ConfigError, match="^trigger random needs handover_share"):
         FailSafeConfig("handover", trigger="random")
-    with pytest.raises(ConfigError, match=r"--handover-share .* must be in \(0, 1\), got 1.0"):
+    with pytest.raises(ConfigError, match=r"^handover_share .* must be in \(0, 1\), got 1.0"):
         FailSafeConfig("handover", trigger="random", handover_share=1.0)
-    with pytest.raises(ConfigError, match="--condition-level goes with --trigger condition"):
+    with pytest.raises(ConfigError, match="^condition_level goes with trigger condition"):
         FailSafeConfig("handover", condition_level=0.5)
     with pytest.raises(ConfigError, match=r"must be in \(0, 1\], got 0.0"):
         FailSafeConfig("handover", trigger="condition", condition_level=0.0)

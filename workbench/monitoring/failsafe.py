@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, SettingError
 
 MODES = ("slow", "stop", "handover")
 TRIGGERS = ("monitor", "condition", "random")  # what engages it (workbench.monitoring.trigger)
@@ -66,10 +66,13 @@ class FailSafeConfig:
         from workbench.monitoring.fallback import FALLBACKS
 
         if self.mode not in MODES:
-            raise ConfigError(f"--failsafe must be one of {', '.join(MODES)}, got '{self.mode}'")
+            raise SettingError(
+                "mode", f"{{mode}} must be one of {', '.join(MODES)}, got '{self.mode}'"
+            )
         if self.fallback not in FALLBACKS:
-            raise ConfigError(
-                f"--fallback must be one of {', '.join(FALLBACKS)}, got '{self.fallback}'"
+            raise SettingError(
+                "fallback",
+                f"{{fallback}} must be one of {', '.join(FALLBACKS)}, got '{self.fallback}'",
             )
         if not (self.safe_speed >= 0 and self.quiet_s >= 0 and self.min_hold_s >= 0):
             raise ConfigError(
@@ -82,21 +85,26 @@ class FailSafeConfig:
 
     def _check_trigger(self) -> None:
         if self.trigger not in TRIGGERS:
-            raise ConfigError(
-                f"--trigger must be one of {', '.join(TRIGGERS)}, got '{self.trigger}'"
+            raise SettingError(
+                "trigger", f"{{trigger}} must be one of {', '.join(TRIGGERS)}, got '{self.trigger}'"
             )
         level, share = self.condition_level, self.handover_share
         if level is not None and not (self.trigger == "condition" and 0.0 < level <= 1.0):
-            raise ConfigError(
-                "--condition-level goes with --trigger condition and must be in (0, 1], "
-                f"got {level}"
+            raise SettingError(
+                ("condition_level", "trigger"),
+                "{condition_level} goes with {trigger} condition and must be in (0, 1], "
+                f"got {level}",
             )
         if share is not None and not (self.trigger == "random" and 0.0 < share < 1.0):
-            raise ConfigError(
-                f"--handover-share goes with --trigger random and must be in (0, 1), got {share}"
+            raise SettingError(
+                ("handover_share", "trigger"),
+                "{handover_share} goes with {trigger} random and must be in (0, 1), "
+                f"got {share}",
             )
         if self.trigger == "random" and share is None:
-            raise ConfigError("--trigger random needs --handover-share S")
+            raise SettingError(
+                ("handover_share", "trigger"), "{trigger} random needs {handover_share} S"
+            )
 
     @property
     def target_speed(self) -> float:

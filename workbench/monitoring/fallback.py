@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, SettingError
 from workbench.sim.observation import Observation
 from workbench.sim.vehicle import VehicleParams
 
@@ -146,4 +146,6 @@ def make_fallback(name: str, spec: Any, vehicle: VehicleParams | None = None) ->
         return ExpertDriver(track, noise=0.0, vehicle=vehicle, fps=spec.fps)
     if name == "lanekeeper":
         return LaneKeeper(vehicle=vehicle)
-    raise ConfigError(f"--fallback must be one of {', '.join(FALLBACKS)}, got '{name}'")
+    raise SettingError(
+        "fallback", f"{{fallback}} must be one of {', '.join(FALLBACKS)}, got '{name}'"
+    )

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import ConfigError
+from workbench.errors import ConfigError, SettingError
 from workbench.monitoring.alarm import WindowMaxAlarm
 from workbench.monitoring.failsafe import FailSafe, FailSafeConfig
 
@@ -63,10 +63,11 @@ class MonitorConfig:
             raise ConfigError(f"monitor threshold must be finite and >= 0, got {self.threshold}")
         release = self.release_threshold
         if release is not None and not (np.isfinite(release) and 0 <= release <= self.threshold):
-            raise ConfigError(
+            raise SettingError(
+                ("release_confidence", "confidence"),
                 f"monitor release threshold must be finite, >= 0 and at most the engage "
                 f"threshold {self.threshold:.6g}, got {release}"
-                " (give a --release-confidence lower than --confidence)"
+                " (give a {release_confidence} lower than {confidence})",
             )
 
     @property

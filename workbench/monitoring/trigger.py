@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import ConfigError
+from workbench.errors import SettingError
 from workbench.evaluation.calibration import raises_alarm
 from workbench.monitoring.failsafe import TRIGGERS, FailSafe, FailSafeConfig
 
@@ -92,7 +92,9 @@ class RandomTrigger:
 
     def __init__(self, share: float, config: FailSafeConfig) -> None:
         if not 0.0 < share < 1.0:
-            raise ConfigError(f"--handover-share must be in (0, 1), got {share}")
+            raise SettingError(
+                "handover_share", f"{{handover_share}} must be in (0, 1), got {share}"
+            )
         self.share = share
         self.config = config
         self._rng = np.random.default_rng(0)
@@ -136,11 +138,12 @@ def make_trigger(config: FailSafeConfig, release: float) -> Any:
         return MonitorTrigger(release)
     if config.trigger == "condition":
         if config.condition_level is None:
-            raise ConfigError(
-                "the condition trigger needs a condition level (--condition-level; the study "
-                "sets its default from the baseline runs)"
+            raise SettingError(
+                "condition_level",
+                "the condition trigger needs a condition level ({condition_level}; the study "
+                "sets its default from the baseline runs)",
             )
         return ConditionTrigger(config.condition_level)
     if config.handover_share is None:
-        raise ConfigError("the random trigger needs --handover-share")
+        raise SettingError("handover_share", "the random trigger needs {handover_share}")
     return RandomTrigger(config.handover_share, config)
