@@ -210,7 +210,7 @@ def anomalous_onsets(df: pl.DataFrame, sims: pl.DataFrame) -> pl.DataFrame:
 
 
 def check_off_track(
-    where: object, simulation: str, role: str, *, topic: str, topics: list[str]
+    where: object, simulation: str, role: str, *, topic: str, topics: list[str] | tuple[str, ...]
 ) -> list[str]:
     """A log recorded without its off-track ``topic`` (its ``topics`` are those it has): an
     anomalous one cannot be evaluated (its recall would silently read 0), so that is an error;
