@@ -44,7 +44,11 @@ def plain(value: object) -> str:
 
 # The flag of a library setting whose name is not the flag's (``--`` + the name with dashes);
 # a command whose flag for a setting differs from these passes its own (``guarded(flags=...)``).
-FLAGS: dict[str, str] = {"out_dir": "--out", "grpc_port": "--port"}
+FLAGS: dict[str, str] = {
+    "out_dir": "--out",
+    "grpc_port": "--port",
+    "session_gap_s": "--session-gap",
+}
 MONITOR_FLAGS = {"scorer": "--monitor", "method": "--calibration-method", "mode": "--failsafe"}
 
 

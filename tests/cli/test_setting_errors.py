@@ -30,6 +30,7 @@ def test_the_cli_names_a_setting_by_its_flag_default_mapped_or_the_commands_own(
     assert _common.message(error) == "--out --safe-speed --scorer"
     assert _common.message(error, _common.MONITOR_FLAGS) == "--out --safe-speed --monitor"
     assert _common.message(ConfigError("{jobs}")) == "{jobs}"  # only a SettingError is rendered
+    assert _common.message(SettingError("session_gap_s", "{session_gap_s} 0")) == "--session-gap 0"
 
 
 def test_the_library_error_has_no_flag_and_the_command_line_has_it(tmp_path):

@@ -57,13 +57,16 @@ class UdacityIngestConfig:
 
     def __post_init__(self) -> None:
         if self.role is not None and self.role not in ROLES:
-            raise ConfigError(f"--role must be one of {', '.join(ROLES)}, got '{self.role}'")
+            raise SettingError(
+                "role", f"{{role}} must be one of {', '.join(ROLES)}, got '{self.role}'"
+            )
         if self.fps is not None and not (math.isfinite(self.fps) and self.fps > 0):
-            raise ConfigError(f"--fps must be a finite positive number, got {self.fps}")
+            raise SettingError("fps", f"{{fps}} must be a finite positive number, got {self.fps}")
         if not (math.isfinite(self.session_gap_s) and self.session_gap_s > 0):
-            raise ConfigError(
-                f"--session-gap must be a finite positive number of seconds, got "
-                f"{self.session_gap_s}"
+            raise SettingError(
+                "session_gap_s",
+                "{session_gap_s} must be a finite positive number of seconds, got "
+                f"{self.session_gap_s}",
             )
 
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.errors import ConfigError, LogFormatError, SettingError
+from workbench.errors import LogFormatError, SettingError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
@@ -64,17 +64,21 @@ class SourceIngestConfig:
 
     def __post_init__(self) -> None:
         if self.role is not None and self.role not in ROLES:
-            raise ConfigError(f"--role must be one of {', '.join(ROLES)}, got '{self.role}'")
+            raise SettingError(
+                "role", f"{{role}} must be one of {', '.join(ROLES)}, got '{self.role}'"
+            )
         if not (math.isfinite(self.session_gap_s) and self.session_gap_s > 0):
-            raise ConfigError(
-                f"--session-gap must be a finite positive number of seconds, got "
-                f"{self.session_gap_s}"
+            raise SettingError(
+                "session_gap_s",
+                "{session_gap_s} must be a finite positive number of seconds, got "
+                f"{self.session_gap_s}",
             )
         if self.off_track_cte is not None and not (
             math.isfinite(self.off_track_cte) and self.off_track_cte > 0
         ):
-            raise ConfigError(
-                f"--off-track-cte must be a positive number of metres, got {self.off_track_cte}"
+            raise SettingError(
+                "off_track_cte",
+                f"{{off_track_cte}} must be a positive number of metres, got {self.off_track_cte}",
             )
 
 

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import ConfigError
+from workbench.errors import SettingError
 from workbench.io.atomic import atomic_output, prepare_target, sha256_file
 from workbench.io.tables import write_table
 from workbench.monitoring.alarm import alarm_series
@@ -270,10 +270,11 @@ def default_condition_level(
         if (level := _first_alarm_intensity(base, config)) is not None
     ]
     if not levels or float(np.median(levels)) <= 0.0:
-        raise ConfigError(
-            f"--trigger condition: the median intensity at the monitor's first alarm over the "
+        raise SettingError(
+            ("condition_level", "trigger"),
+            "{trigger} condition: the median intensity at the monitor's first alarm over the "
             f"{len(levels)} anomalous baseline runs with a condition that alarm is "
-            f"{float(np.median(levels)) if levels else 'undefined'}; give --condition-level"
+            f"{float(np.median(levels)) if levels else 'undefined'}; give {{condition_level}}",
         )
     return float(np.median(levels)), len(levels)
 

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import ConfigError, InputError, LogFormatError
+from workbench.errors import ConfigError, InputError, LogFormatError, SettingError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path, sha256_file
 from workbench.io.frame_table import read_frame_table
@@ -63,11 +63,11 @@ class Dave2TrainOptions:
 
     def __post_init__(self) -> None:
         if self.members < 1:
-            raise ConfigError(f"--members must be at least 1, got {self.members}")
+            raise SettingError("members", f"{{members}} must be at least 1, got {self.members}")
         if self.every < 1:
-            raise ConfigError(f"--every must be at least 1, got {self.every}")
+            raise SettingError("every", f"{{every}} must be at least 1, got {self.every}")
         if self.threads < 1:
-            raise ConfigError(f"--threads must be at least 1, got {self.threads}")
+            raise SettingError("threads", f"{{threads}} must be at least 1, got {self.threads}")
 
 
 @dataclass
@@ -277,8 +277,9 @@ def train_dave2_models(
     out = Path(out)
     ensemble = options.members > 1
     if ensemble and out.suffix == ".safetensors":
-        raise ConfigError(
-            f"--out {out}: an ensemble of {options.members} is a folder, not a .safetensors file"
+        raise SettingError(
+            "out",
+            f"{{out}} {out}: an ensemble of {options.members} is a folder, not a .safetensors file",
         )
     checkpoints: list[Path] = []
     val_losses: list[float] = []
@@ -403,7 +404,7 @@ def nominal_features(
     from workbench.scoring.base import model_file
 
     if every < 1:
-        raise ConfigError(f"--every must be >= 1, got {every}")
+        raise SettingError("every", f"{{every}} must be >= 1, got {every}")
     for path in map(Path, logs):
         with LogReader(path) as log:
             role = log.simulation().role

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from workbench import __version__
-from workbench.errors import ConfigError, InputError
+from workbench.errors import ConfigError, InputError, SettingError
 from workbench.io import channels
 from workbench.io.atomic import sha256_file
 from workbench.io.mcap_log import LogReader
@@ -58,7 +58,7 @@ def train_selforacle_from_logs(
     if not logs:
         raise ConfigError("no training logs given")
     if every < 1:
-        raise ConfigError(f"--every must be >= 1, got {every}")
+        raise SettingError("every", f"{{every}} must be >= 1, got {every}")
     training = SelfOracleTraining(
         epochs=epochs,
         batch_size=batch_size,
