@@ -11,7 +11,12 @@ import numpy as np
 import polars as pl
 import pytest
 
-from tests.evaluation.evaluation_factories import make_frames, nominal_scores, where
+from tests.evaluation.evaluation_factories import (
+    make_frames,
+    nominal_scores,
+    two_benchmark_campaign,
+    where,
+)
 from workbench.errors import ConfigError, SchemaError
 from workbench.evaluation import EvaluationConfig, evaluate_frames
 from workbench.evaluation.hard_negatives import matched_auc, positive_windows
@@ -412,3 +417,54 @@ def test_a_positive_windows_intensity_is_the_mean_over_its_own_frames_by_hand():
     assert rows["intensity"].to_list() == pytest.approx([0.5, 0.145])
     plain = positive_windows(df.drop("condition_intensity"), failures, config)
     assert plain.height == 2 and plain["intensity"].is_null().all()  # no channel: no level
+
+
+def test_run_level_shares_and_times_on_one_window_runs_and_a_late_first_frame():
+    # "one": failure-free, a single window, alarming, its first frame at 7 s (window 7);
+    # "none": onset at 1.5 s, so its window 0 is in the guard and window 1 off track
+    one = make_frames("one", scores=np.full(10, ALARM)).with_columns(pl.col("t_ns") + 7_000_000_000)
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=nominal_scores(300, seed=1), role="nominal"),
+            one,
+            make_frames("none", scores=np.zeros(20), onsets=[15]),
+        ]
+    )
+    config = EvaluationConfig(confidences=(TOP,), ttfs=(1,), warmup_s=0.0)
+    alarms = evaluate_frames(frames, config).alarms
+    row = _one(alarms, simulation="one")
+    assert (row["alarm_windows"], row["alarmed"], row["eligible_windows"]) == (1, True, 1)
+    assert row["alarmed_window_share"] == 1.0
+    # from the run's own first frame: its last frame at 7.9 s, 0.9 s after the first
+    assert (row["first_alarm_s"], row["first_alarm_frame"]) == (pytest.approx(0.9), 9)
+    row = _one(alarms, simulation="none")
+    assert (row["eligible_windows"], row["alarmed_window_share"]) == (0, None)
+
+
+def test_alarm_and_anomalous_auc_rows_come_in_key_order():
+    config = EvaluationConfig(confidences=(TOP, 0.99), ttfs=(1, 2))
+    result = evaluate_frames(two_benchmark_campaign(), config, references=(ALWAYS_ANOMALOUS,))
+    keys = ["scorer", "benchmark", "simulation", "confidence"]
+    alarms = result.alarms.select(keys)
+    assert alarms.height == 2 * 5 * 2  # scorers, runs (each judged for its benchmark), levels
+    assert alarms.equals(alarms.sort(keys))
+    hard = result.auc.filter(pl.col("level") == "window_anomalous")
+    keys = ["scorer", "benchmark", "ttf"]
+    assert hard.height == 2 * 2 * 2 and hard.select(keys).equals(hard.select(keys).sort(keys))
+
+
+def test_a_benchmark_whose_anomalous_runs_have_no_eligible_window_keeps_its_auc_row():
+    # z1 (4 s): onset at 3.5 s, off track to the end: windows 0-2 lie in the 3 s guard and
+    # window 3 is off track, so no negative; its TTF 1 window [2.5, 3.5) s is a positive
+    z1 = np.zeros(40)
+    z1[25:35] = ALARM
+    frames = pl.concat(
+        [
+            make_frames("nom", scores=nominal_scores(300, seed=1), benchmark="z", role="nominal"),
+            make_frames("z1", scores=z1, benchmark="z", onsets=[35], run=5),
+        ]
+    )
+    auc = evaluate_frames(frames, EvaluationConfig(confidences=(TOP,), ttfs=(1,))).auc
+    row = _one(auc, level="window_anomalous", scorer="s", benchmark="z", ttf=1.0)
+    assert (row["n_positive"], row["n_negative"]) == (1, 0)
+    assert math.isnan(row["auc_roc"])
