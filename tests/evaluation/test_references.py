@@ -130,6 +130,7 @@ def test_rule_references_carry_every_level_with_one_threshold_and_no_fit():
         assert rows["n_fitted"].to_list() == [0, 0]
         assert rows["n_windows"].to_list() == [30, 30]  # the nominal run's windows
         assert rows["nominal_simulations"].to_list() == [["nom"], ["nom"]]
+        assert rows["aggregation"].to_list() == ["max", "max"]  # the config's, as a fit's
     # intensity > 0 alarms; the smallest positive float is the rule's threshold
     assert 0.0 < RULE_THRESHOLDS[CONDITION_INTENSITY] < 1e-300
     # drift_cte is fitted on its nominal windows, like a method
