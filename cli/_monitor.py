@@ -1,5 +1,5 @@
 """The online-monitor options that `simulate` and `study failsafe` share: their declarations, the
-one helper that builds ``workbench.pipeline.monitor.MonitorOptions`` from their values (by
+one helper that builds ``workbench.monitoring.build.MonitorOptions`` from their values (by
 keyword), and the decorator that gives `simulate` its monitor flags as one parameter."""
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ _FIELDS = {
 def monitor_options(**flags: Any) -> Any:
     """``MonitorOptions`` from the values of a command's monitor flags, named as its
     parameters are (:data:`SIMULATE_FLAGS`, and `study failsafe`'s trigger flags)."""
-    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.monitoring.build import MonitorOptions
 
     return MonitorOptions(**{_FIELDS[name]: value for name, value in flags.items()})
 

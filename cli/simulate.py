@@ -12,7 +12,7 @@ from typing import Any
 
 import typer
 
-from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
+from ._common import MONITOR_FLAGS, ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import monitor_options, with_monitor_flags
 
 simulate_app = typer.Typer(no_args_is_help=False)
@@ -70,8 +70,8 @@ def _record_campaign(
     address: str | None,
     threads: int,
 ) -> None:
-    from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
+    from workbench.sim.campaign import load_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
@@ -116,7 +116,7 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
 
 
 @simulate_app.callback(invoke_without_command=True)
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 @with_monitor_flags
 def simulate(
     ctx: typer.Context,
@@ -142,9 +142,9 @@ def simulate(
     """Drive the built-in simulator in closed loop and record the run as an MCAP log
     (`simulate campaign FILE` records the runs of a campaign)."""
     from workbench.errors import UsageError
-    from workbench.pipeline.campaign import parse_campaign
     from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
+    from workbench.sim.campaign import parse_campaign
 
     per_run = {
         "driver": driver, "track": track, "condition": condition, "laps": laps,
@@ -174,7 +174,7 @@ def simulate(
 
 
 @simulate_app.command("campaign")
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 def campaign(
     file: Path = typer.Argument(..., help="A campaign TOML (see campaigns/README.md)."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder of the runs' logs."),

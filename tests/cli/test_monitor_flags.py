@@ -13,8 +13,8 @@ from workbench import defaults
 from workbench.cli import _monitor
 from workbench.cli.main import app
 from workbench.errors import ConfigError
+from workbench.monitoring.build import MonitorOptions
 from workbench.monitoring.failsafe import FailSafeConfig
-from workbench.pipeline.monitor import MonitorOptions
 
 runner = CliRunner()
 

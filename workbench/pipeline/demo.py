@@ -21,7 +21,7 @@ import polars as pl
 
 from workbench import defaults
 from workbench.defaults import OPERATING_CONFIDENCE
-from workbench.errors import UsageError
+from workbench.errors import ConfigError, SettingError
 from workbench.io.log_reader import LogReader
 from workbench.resources import sample_logs_dir
 
@@ -58,7 +58,10 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         if self.selforacle_epochs < 1:
-            raise UsageError(f"selforacle_epochs must be >= 1, got {self.selforacle_epochs}")
+            raise SettingError(
+                "selforacle_epochs",
+                f"{{selforacle_epochs}} must be >= 1, got {self.selforacle_epochs}",
+            )
 
 
 @dataclass
@@ -79,7 +82,7 @@ def sample_logs(folder: Path | None = None) -> tuple[Path, ...]:
     folder = folder or sample_logs_dir()
     logs = tuple(sorted(folder.glob("*.mcap")))
     if not logs:
-        raise UsageError(
+        raise ConfigError(
             f"{folder}: no .mcap sample logs; regenerate them with scripts/make_sample_logs.sh"
         )
     return logs
@@ -131,7 +134,7 @@ def run_demo(config: DemoConfig | None = None, *, quiet: bool = False) -> DemoRe
     nominal = [p for p in logs if roles[p] == "nominal"]
     anomalous = [p for p in logs if roles[p] == "anomalous"]
     if not nominal or not anomalous:
-        raise UsageError("the demo needs at least one nominal and one anomalous log")
+        raise ConfigError("the demo needs at least one nominal and one anomalous log")
     seconds: dict[str, float] = {}
 
     started = time.perf_counter()

@@ -26,9 +26,10 @@ import numpy as np
 from workbench import __version__, defaults
 from workbench.contract import repeated
 from workbench.errors import (
+    ConfigError,
     LogFormatError,
     OutputError,
-    UsageError,
+    SettingError,
     WorkbenchError,
     link_loop,
     no_such,
@@ -71,7 +72,7 @@ class ScoreOptions:
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
-            raise UsageError(f"--batch-size must be >= 1, got {self.batch_size}")
+            raise SettingError("batch_size", f"{{batch_size}} must be >= 1, got {self.batch_size}")
 
 
 @dataclass
@@ -234,8 +235,9 @@ def _plan(
     source = source.resolve()
     output = output_path(source, options).resolve()
     if output == source:
-        raise UsageError(
-            f"{source}: the output would overwrite the input; choose another --out folder"
+        raise SettingError(
+            "out_dir",
+            f"{source}: the output would overwrite the input; choose another {{out_dir}} folder",
         )
     with LogReader(source) as log:
         # frames out of time order would give a derived log that no reader accepts: refuse
@@ -320,15 +322,15 @@ def write_output(plan: _Plan, runs: list[ScorerRun], scores_only: bool) -> list[
 
 
 def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> list[Path]:
-    """The inputs as paths, or a :class:`UsageError` when they or the scorers clash."""
+    """The inputs as paths, or a :class:`ConfigError` when they or the scorers clash."""
     if not logs:
-        raise UsageError("no input logs given")
+        raise ConfigError("no input logs given")
     if not specs:
-        raise UsageError("no --scorer given")
+        raise SettingError("scorer", "no {scorer} given")
     labels = [label for spec in specs for label in spec.output_labels().values()]
     duplicates = repeated(labels)
     if duplicates:
-        raise UsageError(
+        raise ConfigError(
             f"two scorers write the same channel label(s) {', '.join(duplicates)}; "
             "set label=... on one of them"
         )
@@ -336,7 +338,7 @@ def _check_request(logs: Sequence[str | Path], specs: Sequence[ScorerSpec]) -> l
     names = [p.name for p in sources]
     clashes = repeated(names)
     if clashes:
-        raise UsageError(
+        raise ConfigError(
             f"inputs with the same file name would write the same output: {', '.join(clashes)}"
         )
     return sources
@@ -369,24 +371,18 @@ def score_logs(
     plans = [_plan(source, specs, hashes, options) for source in sources]
 
     # Each log's output is written as soon as its last scorer is done, whichever executor runs
-    # it, so an interrupted run keeps (and a rerun skips) the logs finished so far. A
-    # distributed executor gets every task at once to run them side by side; in-process, one
-    # log's tasks at a time, so that only one log's results (attention maps) are held.
-    indexes = list(range(len(plans)))
-    groups = [[k] for k in indexes] if executor.name == "local" else [indexes]
+    # it, so an interrupted run keeps (and a rerun skips) the logs finished so far. Every task
+    # goes to the executor at once, in log order; the results come back one by one (not kept
+    # by the executor), so in-process only one log's results (attention maps) are held.
     total = sum(plan.n_frames * len(plan.compute) for plan in plans)
     results: dict[int, LogScoreResult] = {}
     with progress_bar(total, f"score ({executor.name})", quiet=quiet or total == 0) as advance:
-        for group in groups:
-            _score_group(
-                [plans[k] for k in group], group, executor, options, advance, started, results
-            )
-    return [results[k] for k in indexes]
+        _score_plans(plans, executor, options, advance, started, results)
+    return [results[k] for k in range(len(plans))]
 
 
-def _score_group(
+def _score_plans(
     group: list[_Plan],
-    indexes: list[int],
     executor: Any,
     options: ScoreOptions,
     advance: Any,
@@ -394,7 +390,7 @@ def _score_group(
     results: dict[int, LogScoreResult],
 ) -> None:
     """Run the tasks of ``group``; write each log's output when its last task finishes and
-    put its :class:`LogScoreResult` into ``results`` under the plan's index (``indexes``)."""
+    put its :class:`LogScoreResult` into ``results`` under the plan's index."""
     root = None if options.root is None else str(options.root)
     tasks = [
         (str(p.source), spec, options.batch_size, root, p.source_sha256)
@@ -407,7 +403,7 @@ def _score_group(
 
     def done(k: int, runs: list[Any], kept: list[str]) -> None:
         plan = group[k]
-        results[indexes[k]] = LogScoreResult(
+        results[k] = LogScoreResult(
             source=plan.source,
             output=plan.output,
             n_frames=plan.n_frames,
