@@ -25,7 +25,7 @@ import resource
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import polars as pl
@@ -219,7 +219,9 @@ def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, 
         scorer.reset()
         scorer.score(frames)  # warm-up (allocations, lazy initialisation)
         moved = weights / batch + activations  # bytes per frame
-        times, gflops, gbs = [], [], []
+        times: list[float] = []
+        gflops: list[float] = []
+        gbs: list[float] = []
         spent = 0.0
         while len(times) < config.min_calls or spent < config.min_seconds:
             start = time.perf_counter()
@@ -305,8 +307,9 @@ def unit_ratios(table: pl.DataFrame) -> dict[tuple[str, int], float]:
     run's median rates: what the case would take on one machine speed."""
     if table.is_empty():
         return {}
-    flop_rate = float(table["matmul_peak_gflops"].median()) * 1e9
-    byte_rate = float(table["memory_bandwidth_gbs"].median()) * 1e9
+    # a median of a non-empty float column is a float (polars types it as any literal)
+    flop_rate = float(cast(float, table["matmul_peak_gflops"].median())) * 1e9
+    byte_rate = float(cast(float, table["memory_bandwidth_gbs"].median())) * 1e9
     cost = {
         (r["case"], r["batch"]): r["ratio_to_bound"]
         * max(r["flop_per_frame"] / flop_rate, r["bytes_per_frame"] / byte_rate)

@@ -39,7 +39,9 @@ MODES = ("published", "fitted", "fixed")
 UndetectableSets = Mapping[tuple[str, float], frozenset[int]]
 
 
-def off_track_series(n_frames: int, onsets: Sequence[int], runs: int | Sequence[int]) -> np.ndarray:
+def off_track_series(
+    n_frames: int, onsets: Sequence[int], runs: int | Sequence[int] | np.ndarray
+) -> np.ndarray:
     """An off-track series: ``runs`` frames from each onset (one length, or one per onset in
     sorted order), cut one frame before the next onset and at the end of the simulation.
 

@@ -18,7 +18,7 @@ the published undetectable sets); by default every onset is one off-track frame.
 from __future__ import annotations
 
 import ast
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -363,7 +363,7 @@ def model_frames(
     *,
     fps: float,
     off_track: OffTrackOf | None = None,
-    calibration: dict[str, tuple[str, ...]] | None = None,
+    calibration: Mapping[str, tuple[str, ...]] | None = None,
 ) -> ModelFrames:
     """The frame table of one model, restricted to the benchmarks it can be calibrated for.
 

@@ -189,7 +189,7 @@ def _read_log(
         f"{path}: scorer '{label}': dropped {n} frame(s) with a NaN score (--drop-nan)"
         for label, n in dropped.items()
     ]
-    entry = {
+    entry: dict[str, Any] = {
         "path": str(path),
         "simulation": table.simulation.name,
         "benchmark": table.simulation.benchmark,
@@ -254,10 +254,10 @@ def evaluate_logs(
     parts, inputs, warnings = [], [], []
     with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
         for path in logs:
-            df, entry, notes = _read_log(path, options)
+            df, entry, read_warnings = _read_log(path, options)
             parts.append(df)
             inputs.append(entry)
-            warnings += notes
+            warnings += read_warnings
             advance(1)
     _check_inputs(inputs, options.scorers)
     _check_nominal(inputs, options.nominal)

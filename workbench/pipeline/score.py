@@ -179,8 +179,8 @@ def run_scorer(
     from workbench.scoring.base import FrameScores
 
     outputs: dict[str, dict[str, Any]] = {}
-    for output, results in parts.items():
-        joined = FrameScores.concat(results)
+    for output, chunks in parts.items():
+        joined = FrameScores.concat(chunks)
         outputs[output] = {"score": joined.score, **joined.fields(), "n_samples": joined.n_samples}
     return ScorerRun(
         spec=spec,
