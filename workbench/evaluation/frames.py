@@ -8,6 +8,8 @@ Input: one polars frame of many simulations, one row per camera frame, with the 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import polars as pl
 
@@ -155,7 +157,7 @@ def simulation_table(df: pl.DataFrame, frame_rate: pl.Expr) -> pl.DataFrame:
     return sims
 
 
-def per_simulation(sims: pl.DataFrame, column: str) -> dict[str, object]:
+def per_simulation(sims: pl.DataFrame, column: str) -> dict[str, Any]:
     """``simulation -> value`` of one column of the simulation table."""
     return dict(zip(sims["simulation"].to_list(), sims[column].to_list(), strict=True))
 
