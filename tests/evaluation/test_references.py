@@ -175,6 +175,7 @@ def test_a_reference_without_its_channel_is_left_out_and_said_once():
         "reference 'drift_cte' left out: no /track/cte channel in r0, r1, r2, r3, r4 and 2 more"
     ]
     assert add_references(many.head(100), [DRIFT_CTE])[2][0].endswith("in r0, r1, r2, r3, r4")
+    assert add_references(many.head(120), [DRIFT_CTE])[2][0].endswith("r4 and 1 more")
     lacking = campaign().with_columns(
         pl.when(pl.col("simulation") == "free")
         .then(None)
