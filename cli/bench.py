@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -31,19 +32,37 @@ def scorers(
     case: list[str] | None = typer.Option(
         None, "--case", help="Only this case (repeatable: de5, de5_loop, mcd_s32, ...)."
     ),
+    rounds: int | None = typer.Option(
+        None, "--rounds", help="Interleaved rounds per run (default 5, quick 2)."
+    ),
+    repeat: int = typer.Option(
+        1, "--repeat", help="Runs one after the other; prints each run's ratios against the last."
+    ),
+    compare: Path | None = typer.Option(
+        None,
+        "--compare",
+        help="The bench_scorers.parquet of an earlier run: compare each ratio with it.",
+    ),
+    tolerance: float = typer.Option(
+        0.15, "--tolerance", help="Largest relative change of a ratio that counts as the same."
+    ),
+    clock: str = typer.Option("cpu", "--clock", help="cpu (process CPU time) or wall."),
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Median ms/frame at batch 1 and 64, peak memory, model size, and the roofline bound (FLOPs at the matmul rate or bytes at the copy bandwidth, the larger) measured in the same run."""  # noqa: E501 - command help; typer keeps line breaks
     from dataclasses import replace
 
+    import polars as pl
     from rich.table import Table
 
+    from workbench.io.tables import read_table
     from workbench.pipeline.bench import (
         BenchScorersConfig,
         bench_scorers,
         fused_speedups,
         unit_ratios,
     )
+    from workbench.pipeline.bench_rounds import compare_runs
 
     config = BenchScorersConfig.quick_config() if quick else BenchScorersConfig()
     if threads is not None:
@@ -52,9 +71,15 @@ def scorers(
         config = replace(config, min_calls=min_calls)
     if case:
         config = replace(config, cases=config.only_cases(case))
-    result = bench_scorers(config, out, quiet=quiet)
+    config = replace(config, clock=clock, rounds=rounds or config.rounds)
+    before = (
+        read_table(compare.parent, compare.stem) if compare else None
+    )  # fail before the long run
+    runs = bench_scorers(config, out, quiet=quiet, repeat=repeat)
+    result = runs.filter(pl.col("run") == repeat)
     ratios = unit_ratios(result)  # cost over one DAVE-2 pass (same run, batch, machine speed)
-    table = Table(title=f"scorer cost ({config.threads} threads, torch {result['torch'][0]})")
+    title = f"scorer cost ({config.threads} threads, {config.clock} time, {config.rounds} rounds"
+    table = Table(title=f"{title}, torch {result['torch'][0]})")
     table.add_column("case", no_wrap=True, min_width=10)
     columns = {
         "batch": lambda r: str(r["batch"]),
@@ -66,6 +91,8 @@ def scorers(
         "memory bound ms": lambda r: f"{r['memory_bound_ms_per_frame']:.2f}",
         "binds": lambda r: r["binding"],
         "ratio": lambda r: f"{r['ratio_to_bound']:.2f}",
+        "IQR": lambda r: f"{r['ratio_q25']:.2f}-{r['ratio_q75']:.2f}",
+        "min-max": lambda r: f"{r['ratio_min']:.2f}-{r['ratio_max']:.2f}",
         "GFLOP/frame": lambda r: f"{r['flop_per_frame'] / 1e9:.3f}",
         "MB/frame": lambda r: f"{r['bytes_per_frame'] / 1e6:.2f}",
         "GFLOP/s": lambda r: f"{r['matmul_peak_gflops']:.0f}",
@@ -80,7 +107,27 @@ def scorers(
     print_wide(table)
     for case, batch, speedup in fused_speedups(result):
         console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
+    for run in range(2, repeat + 1):
+        previous, this = (runs.filter(pl.col("run") == k) for k in (run - 1, run))
+        _print_comparison(compare_runs(previous, this, tolerance), f"run {run} against {run - 1}")
+    if before is not None:
+        _print_comparison(compare_runs(before, result, tolerance), f"this run against {compare}")
     console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
+
+
+def _print_comparison(comparison: Any, title: str) -> None:
+    """Each case's ratio in two runs, the change, and whether it is within the tolerance."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    for column in ("case", "batch", "ratio before", "ratio after", "change", "within"):
+        table.add_column(column, justify="left" if column == "case" else "right")
+    for r in comparison.iter_rows(named=True):
+        cells = (r["case"], str(r["batch"]), f"{r['ratio_before']:.2f}", f"{r['ratio_after']:.2f}")
+        table.add_row(*cells, f"{r['change']:+.1%}", "yes" if r["within"] else "NO")
+    print_wide(table)
+    outside = comparison.height - int(comparison["within"].sum())
+    console.print(f"{title}: {comparison.height - outside} of {comparison.height} within tolerance")
 
 
 def register(app: typer.Typer) -> None:

@@ -11,10 +11,11 @@ FLOPs at the fp32 matrix-multiply rate (the FLOP bound), nor than the bytes it m
 memory bandwidth of a large copy (the memory bound: its weights once per call, so
 weights / batch per frame, plus the camera frame and the output of every layer once). Its bound
 is the larger of the two, and the table says which binds: SelfOracle at batch 1 reads 157 MB of
-weights per frame, so memory binds there. The ratio is measured time / bound. The machine is
-shared and its speed drifts, so every timed call is paired with a matrix product and a copy timed
-right after it, and the ratio is the median over calls. Models are randomly initialised (the cost
-does not depend on the weights); frames are random 160x320 RGB images (the simulator's camera).
+weights per frame, so memory binds there. The ratio is measured time / bound. The cases are
+timed in interleaved rounds, by CPU time, with the bound probed beside every case in every round
+(:mod:`workbench.pipeline.bench_rounds`); the ratio is the median over rounds, with its spread.
+Models are randomly initialised (the cost does not depend on the weights); frames are random
+160x320 RGB images (the simulator's camera).
 """
 
 from __future__ import annotations
@@ -46,8 +47,11 @@ class BenchScorersConfig:
     Attributes:
         quick: small configurations, batch sizes 1 and 8, few repeats, in-process (CI, tests).
         batch_sizes: frames per call (1 = online, 64 = offline).
-        min_calls: calls timed per case and batch size (at least).
-        min_seconds: keep timing until this much time was spent (batch 1 needs many calls).
+        min_calls: calls timed per case and batch size over all rounds (at least; spread evenly).
+        min_seconds: in every round, keep timing a case until this much time was spent.
+        rounds: interleaved rounds (each times every case and batch size once, then the probes).
+        probe_seconds: time each roofline probe for this long beside every case and round.
+        clock: ``cpu`` (the process's CPU time, all threads) or ``wall``.
         threads: torch CPU threads.
         isolate: one fresh process per case, so that peak memory is that case's alone.
         cases: what to measure (default: the full or the quick set).
@@ -56,8 +60,11 @@ class BenchScorersConfig:
 
     quick: bool = False
     batch_sizes: tuple[int, ...] = (1, 64)
-    min_calls: int = 3
+    min_calls: int = 10
     min_seconds: float = 1.0
+    rounds: int = 5
+    probe_seconds: float = 0.2
+    clock: str = "cpu"
     threads: int = 2
     isolate: bool = True
     cases: tuple[BenchCase, ...] = field(default=())
@@ -65,8 +72,10 @@ class BenchScorersConfig:
 
     def __post_init__(self) -> None:
         sizes_ok = bool(self.batch_sizes) and min(self.batch_sizes) >= 1
-        if self.min_calls < 1 or self.threads < 1 or not sizes_ok:
-            raise ConfigError("bench: min_calls, threads and batch sizes must be >= 1")
+        if min(self.min_calls, self.threads, self.rounds) < 1 or not sizes_ok:
+            raise ConfigError("bench: min_calls, rounds, threads and batch sizes must be >= 1")
+        if self.clock not in ("cpu", "wall"):
+            raise ConfigError(f"bench: clock must be cpu or wall, got {self.clock!r}")
 
     @classmethod
     def quick_config(cls, threads: int = 1) -> BenchScorersConfig:
@@ -75,6 +84,8 @@ class BenchScorersConfig:
             batch_sizes=(1, 8),
             min_calls=2,
             min_seconds=0.0,
+            rounds=2,
+            probe_seconds=0.0,
             threads=threads,
             isolate=False,
         )
@@ -194,78 +205,9 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def measure_case(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
-    """Time one case at every batch size; one row per batch size.
-
-    The machine is shared, so its speed drifts: every timed call of the scorer is paired with a
-    768x768 fp32 matrix product and a 64 MB copy timed right after it, and the ratio to the
-    bound is the median over calls of (call time) / max(FLOPs / the paired matmul rate,
-    bytes / the paired copy rate).
-    """
-    import torch
-
-    torch.set_num_threads(config.threads)
-    rss_start = _rss_mb()
-    peak_before = matmul_peak_gflops()
-    scorer = build_case(case, config.seed)
-    flops = int(scorer.flops_per_frame())
-    weights = int(scorer.model_bytes())
-    rng = np.random.default_rng(config.seed)
-    probes = Probes()
-    one = rng.integers(0, 256, (1, *FRAME_SHAPE), dtype=np.uint8)
-    activations = one.nbytes + layer_output_bytes(scorer, one)
-    rows = []
-    for batch in config.batch_sizes:
-        frames = rng.integers(0, 256, (batch, *FRAME_SHAPE), dtype=np.uint8)
-        scorer.reset()
-        scorer.score(frames)  # warm-up (allocations, lazy initialisation)
-        moved = weights / batch + activations  # bytes per frame
-        times, gflops, gbs = [], [], []
-        spent = 0.0
-        while len(times) < config.min_calls or spent < config.min_seconds:
-            start = time.perf_counter()
-            scorer.score(frames)
-            elapsed = time.perf_counter() - start
-            gflops.append(probes.matmul_gflops())
-            gbs.append(probes.copy_gbs())
-            times.append(elapsed / batch * 1e3)
-            spent += elapsed
-        ms, peak, bandwidth = np.asarray(times), np.asarray(gflops), np.asarray(gbs)
-        bounds = np.maximum(flops / (peak * 1e9), moved / (bandwidth * 1e9)) * 1e3
-        flop_bound = flops / (np.median(peak) * 1e9) * 1e3
-        memory_bound = moved / (np.median(bandwidth) * 1e9) * 1e3
-        rows.append(
-            {
-                "case": case.name,
-                "scorer": scorer.name,
-                "size": case.size,
-                "fused": case.fused,
-                "batch": batch,
-                "ms_per_frame": float(np.median(ms)),
-                "best_ms_per_frame": float(ms.min()),
-                "calls": len(times),
-                "flop_per_frame": flops,
-                "bytes_per_frame": float(moved),
-                "matmul_peak_gflops": float(np.median(peak)),
-                "matmul_peak_before_gflops": peak_before,
-                "memory_bandwidth_gbs": float(np.median(bandwidth)),
-                "flop_bound_ms_per_frame": float(flop_bound),
-                "memory_bound_ms_per_frame": float(memory_bound),
-                "bound_ms_per_frame": float(max(flop_bound, memory_bound)),
-                "binding": "memory" if memory_bound > flop_bound else "flop",
-                "ratio_to_bound": float(np.median(ms / bounds)),
-                "model_mb": weights / 1e6,
-            }
-        )
-    rss_peak = _rss_mb()
-    for row in rows:
-        row["peak_rss_mb"] = rss_peak
-        row["rss_before_mb"] = rss_start
-    return rows
-
-
-def _isolated(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any]]:
-    """``measure_case`` in a fresh interpreter (``python -m workbench.pipeline.bench``)."""
+def _isolated(case: BenchCase, config: BenchScorersConfig) -> dict[str, float]:
+    """:func:`~workbench.pipeline.bench_rounds.case_memory` in a fresh interpreter
+    (``python -m workbench.pipeline.bench``)."""
     import json
     import pickle
     import subprocess
@@ -285,29 +227,46 @@ def _isolated(case: BenchCase, config: BenchScorersConfig) -> list[dict[str, Any
 
 
 def bench_scorers(
-    config: BenchScorersConfig, out_dir: str | Path, *, quiet: bool = True
+    config: BenchScorersConfig, out_dir: str | Path, *, quiet: bool = True, repeat: int = 1
 ) -> pl.DataFrame:
-    """Run the benchmark and write ``OUT/bench_scorers.parquet``; returns the table."""
+    """Run the benchmark ``repeat`` times; returns every run's rows (column ``run``, from 1).
+
+    Writes ``OUT/bench_scorers.parquet`` (the last run) and, with ``repeat`` > 1,
+    ``OUT/bench_scorers_runs.parquet`` (all runs). Peak memory is measured once per case."""
     import torch
 
+    from workbench.pipeline.bench_rounds import interleaved_rounds
     from workbench.progress import progress_bar
 
+    if repeat < 1:
+        raise ConfigError(f"bench: --repeat must be >= 1, got {repeat}")
     cases = config.selected_cases()
-    rows: list[dict[str, Any]] = []
-    with progress_bar(len(cases), "bench scorers", quiet=quiet) as advance:
+    memory: dict[str, dict[str, float]] = {}
+    tables = []
+    with progress_bar(len(cases) + repeat * config.rounds, "bench scorers", quiet=quiet) as advance:
         for case in cases:
-            rows.extend(_isolated(case, config) if config.isolate else measure_case(case, config))
+            memory[case.name] = _isolated(case, config) if config.isolate else {}
             advance(1)
-    table = pl.DataFrame(rows).with_columns(
+        for run in range(1, repeat + 1):
+            rows = interleaved_rounds(cases, config, advance)
+            for row in rows:
+                row.update(memory[row["case"]] or {"peak_rss_mb": _rss_mb(), "rss_before_mb": 0.0})
+                row["run"] = run
+            tables.append(pl.DataFrame(rows))
+    table = pl.concat(tables).with_columns(
         pl.lit(config.threads).alias("threads"),
+        pl.lit(config.clock).alias("clock"),
         pl.lit(torch.__version__).alias("torch"),
         pl.lit(platform.processor() or platform.machine()).alias("machine"),
         pl.lit(__version__).alias("workbench_version"),
         pl.lit(str(asdict(config)["quick"])).alias("quick"),
     )
-    out = Path(out_dir) / "bench_scorers.parquet"
-    with atomic_path(out) as tmp:
-        table.write_parquet(tmp)
+    out = Path(out_dir)
+    with atomic_path(out / "bench_scorers.parquet") as tmp:
+        table.filter(pl.col("run") == repeat).write_parquet(tmp)
+    if repeat > 1:
+        with atomic_path(out / "bench_scorers_runs.parquet") as tmp:
+            table.write_parquet(tmp)
     return table
 
 
@@ -367,8 +326,10 @@ def _main() -> None:
     import pickle
     import sys
 
+    from workbench.pipeline.bench_rounds import case_memory
+
     case, config = pickle.loads(sys.stdin.buffer.read())
-    print(json.dumps(measure_case(case, config)))
+    print(json.dumps(case_memory(case, config)))
 
 
 if __name__ == "__main__":
