@@ -43,7 +43,7 @@ def score(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Score every camera frame of each log and write derived logs with /uncertainty/<label> channels."""  # noqa: E501 - command help; typer keeps line breaks
-    from workbench.pipeline.score import ScoreOptions, score_logs
+    from workbench.pipeline.score import ScoreOptions, score_logs, stage_rates
     from workbench.scoring import parse_scorer_spec
 
     specs = [parse_scorer_spec(text) for text in scorer]
@@ -56,11 +56,16 @@ def score(
         address=address,
         jobs=jobs,
     )
-    for result in score_logs(logs, specs, options, quiet=quiet):
+    results = score_logs(logs, specs, options, quiet=quiet)
+    for result in results:
         done = ", ".join(result.computed) or "nothing new"
         extra = f"; up to date: {', '.join(result.skipped)}" if result.skipped else ""
         kept = f"; kept: {', '.join(result.kept)}" if result.kept else ""
         console.print(f"{result.output}: {result.n_frames} frames, scored {done}{extra}{kept}")
+    rates = stage_rates(results)
+    if rates:  # wall time; read and decode once per log for all scorers in-process
+        stages = ", ".join(f"{stage} {rate:.0f}" for stage, rate in rates.items())
+        console.print(f"frames/s per stage: {stages}")
 
 
 def register(app: typer.Typer) -> None:

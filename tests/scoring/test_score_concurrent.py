@@ -34,15 +34,15 @@ def test_a_run_that_finishes_second_keeps_the_scorer_the_other_wrote_meanwhile(
     first = parse_scorer_spec("brightness:label=first")
     second = parse_scorer_spec("brightness:label=second,scale=2")
     second_written = threading.Event()
-    real_run = score_pipeline.run_scorer
+    real_run = score_pipeline.run_scorers
 
-    def slow_first(log_path, spec, *args, **kwargs):
-        result = real_run(log_path, spec, *args, **kwargs)
-        if spec.label == "first":  # the other run plans, scores and writes meanwhile
+    def slow_first(log_path, specs, *args, **kwargs):
+        result = real_run(log_path, specs, *args, **kwargs)
+        if specs[0].label == "first":  # the other run plans, scores and writes meanwhile
             assert second_written.wait(60)
         return result
 
-    monkeypatch.setattr(score_pipeline, "run_scorer", slow_first)
+    monkeypatch.setattr(score_pipeline, "run_scorers", slow_first)
     errors = []
 
     def run(spec, done=None):

@@ -12,7 +12,7 @@ from workbench.errors import LogFormatError, MissingChannelError
 from workbench.io import LogReader, LogWriter, SimulationInfo, read_frame_table, sha256_file
 from workbench.io import channels as ch
 from workbench.io.metadata import decode_record
-from workbench.pipeline.score import ScoreOptions, score_logs
+from workbench.pipeline.score import ScoreOptions, score_logs, stage_rates
 from workbench.scoring import parse_scorer_spec
 
 
@@ -322,3 +322,42 @@ def test_two_inputs_one_output_each(specs, tmp_path):
     results = score_logs(logs, [specs["selforacle"]], ScoreOptions(out_dir=tmp_path / "out"))
     assert [r.output.name for r in results] == ["s0.mcap", "s1.mcap"]
     assert [read_frame_table(r.output).simulation.name for r in results] == ["s0", "s1"]
+
+
+def test_scorers_sharing_one_decode_give_the_scores_each_gives_alone(specs, tiny_log, tmp_path):
+    chosen = [specs[name] for name in ("deep_ensemble", "mc_dropout", "thirdeye", "selforacle")]
+    [together] = score_logs(
+        [tiny_log], chosen, ScoreOptions(out_dir=tmp_path / "all", batch_size=3)
+    )
+    joint = read_frame_table(together.output).df
+    for spec in chosen:
+        [alone] = score_logs([tiny_log], [spec], ScoreOptions(tmp_path / spec.label, batch_size=3))
+        single = read_frame_table(alone.output).df
+        columns = [c for c in single.columns if c.startswith("score:")]
+        assert columns and joint.select(columns).equals(single.select(columns)), spec.label
+    # wall seconds of every stage: read and decode once, each scorer, the write
+    labels = [spec.label for spec in chosen]
+    assert list(together.stage_seconds) == ["read", "decode", *labels, "write"]
+    assert all(seconds > 0 for seconds in together.stage_seconds.values())
+    rates = stage_rates([together])
+    assert rates["decode"] == together.n_frames / together.stage_seconds["decode"]
+
+
+def test_a_scorer_cannot_change_the_frames_the_next_one_sees(tiny_log, tmp_path, monkeypatch):
+    from tests.scoring.test_score_concurrent import BRIGHTNESS
+    from workbench.scoring import REGISTRY
+
+    monkeypatch.setitem(REGISTRY, BRIGHTNESS.name, BRIGHTNESS)
+    seen = []
+    spec = parse_scorer_spec("brightness")
+    built = spec.build(None)
+    real_score = built.score
+
+    def recording_score(frames):
+        seen.append(frames.flags.writeable)
+        return real_score(frames)
+
+    monkeypatch.setattr(type(spec), "build", lambda self, root=None: built)
+    monkeypatch.setattr(built, "score", recording_score)
+    score_logs([tiny_log], [spec], ScoreOptions(out_dir=tmp_path))
+    assert seen and not any(seen)  # read-only: writing into them raises

@@ -16,27 +16,23 @@ kept. ``force`` recomputes everything requested.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from workbench import __version__
 from workbench.errors import (
     LogFormatError,
     OutputError,
     UsageError,
-    WorkbenchError,
     link_loop,
     no_such,
 )
-from workbench.io import channels
 from workbench.io.atomic import locked, sha256_file
 from workbench.io.derived import ScoreChannel, read_scorer_records, write_derived_log
+from workbench.pipeline.score_task import LogTaskResult, ScorerRun, model_hashes, run_scorers
 from workbench.progress import progress_bar
-from workbench.resources import portable_model_name
 from workbench.scoring.registry import ScorerSpec
 
 SIDECAR_SUFFIX = ".scores.mcap"
@@ -74,20 +70,6 @@ class ScoreOptions:
 
 
 @dataclass
-class ScorerRun:
-    """The result of one (log, scorer) task: what goes into the derived log."""
-
-    spec: ScorerSpec
-    t_ns: np.ndarray  # (n,) camera timestamps
-    # output -> {"score": (n,), "mean": (n,), ..., "n_samples": int}
-    outputs: dict[str, dict[str, Any]]
-    images: dict[str, list[bytes]]  # output -> n PNG attention maps (ThirdEye with maps=1)
-    model_sha256: dict[str, str]
-    source_sha256: str
-    seconds: float
-
-
-@dataclass
 class LogScoreResult:
     """What ``score_logs`` did with one input."""
 
@@ -98,15 +80,12 @@ class LogScoreResult:
     kept: list[str] = field(default_factory=list)  # channel labels kept from the existing output
     skipped: list[str] = field(default_factory=list)  # up to date, not recomputed
     seconds: float = 0.0
+    # wall seconds per stage: read, decode (once per task), each scorer's label, write
+    stage_seconds: dict[str, float] = field(default_factory=dict)
 
     @property
     def status(self) -> str:
         return "written" if self.computed else "up to date"
-
-
-def model_hashes(spec: ScorerSpec, root: Path | None) -> dict[str, str]:
-    """Model file (``sample:NAME`` for a shipped one, else relative where possible) -> sha256."""
-    return {portable_model_name(path, root): sha256_file(path) for path in spec.model_paths(root)}
 
 
 def scorer_record(
@@ -124,71 +103,6 @@ def scorer_record(
         "source_sha256": source_sha256,
         "workbench_version": __version__,
     }
-
-
-def run_scorer(
-    log_path: str,
-    spec: ScorerSpec,
-    batch_size: int,
-    root: str | None,
-    source_sha256: str,
-    progress: Callable[[int], None] | None = None,
-) -> ScorerRun:
-    """Score every camera frame of one log with one scorer (the unit of work of an executor).
-
-    Raises:
-        MissingChannelError: the log has no ``/camera/front``.
-        LogFormatError: a frame is not a decodable image (names the frame).
-        ModelError: a model file is missing or of the wrong architecture.
-    """
-    from workbench.io.derived import encode_attention_map
-    from workbench.io.mcap_log import LogReader
-
-    started = time.perf_counter()
-    root_path = None if root is None else Path(root)
-    hashes = model_hashes(spec, root_path)
-    scorer = spec.build(root_path)
-    scorer.reset()
-    times: list[np.ndarray] = []
-    parts: dict[str, list[Any]] = {o: [] for o in spec.outputs}
-    images: dict[str, list[bytes]] = {}
-    like: tuple[int, tuple[int, ...]] | None = None  # the log's first frame, for its size
-    with LogReader(log_path) as log:
-        for batch in log.iter_camera(batch_size=batch_size):
-            frames = batch.decode(f"{log_path}: {channels.CAMERA}", like)
-            like = like or (int(batch.frame[0]), frames.shape[1:])
-            results = scorer.score(frames)
-            for output in spec.outputs:
-                result = results[output]
-                bad = np.flatnonzero(~np.isfinite(result.score) | (result.score < 0))
-                if bad.size:
-                    frame = int(batch.frame[bad[0]])
-                    raise WorkbenchError(
-                        f"{log_path}: scorer '{spec.label}' gave frame {frame} the score "
-                        f"{result.score[bad[0]]}; expected a finite, non-negative number"
-                    )
-                parts[output].append(result)
-                if result.maps is not None:
-                    pngs = images.setdefault(output, [])
-                    pngs.extend(encode_attention_map(m) for m in result.maps)
-            times.append(batch.t_ns)
-            if progress is not None:
-                progress(len(frames))
-    from workbench.scoring.base import FrameScores
-
-    outputs: dict[str, dict[str, Any]] = {}
-    for output, results in parts.items():
-        joined = FrameScores.concat(results)
-        outputs[output] = {"score": joined.score, **joined.fields(), "n_samples": joined.n_samples}
-    return ScorerRun(
-        spec=spec,
-        t_ns=np.concatenate(times) if times else np.zeros(0, np.int64),
-        outputs=outputs,
-        images=images,
-        model_sha256=hashes,
-        source_sha256=source_sha256,
-        seconds=time.perf_counter() - started,
-    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -393,18 +307,27 @@ def _score_group(
     results: dict[int, LogScoreResult],
 ) -> None:
     """Run the tasks of ``group``; write each log's output when its last task finishes and
-    put its :class:`LogScoreResult` into ``results`` under the plan's index (``indexes``)."""
-    root = None if options.root is None else str(options.root)
-    tasks = [
-        (str(p.source), spec, options.batch_size, root, p.source_sha256)
-        for p in group
-        for spec in p.compute
-    ]
-    owner = [k for k, plan in enumerate(group) for _spec in plan.compute]
-    left = [len(plan.compute) for plan in group]
-    finished: dict[int, Any] = {}
+    put its :class:`LogScoreResult` into ``results`` under the plan's index (``indexes``).
 
-    def done(k: int, runs: list[Any], kept: list[str]) -> None:
+    In-process, one task per log runs all its scorers, so that its frames are decoded once; a
+    distributed executor gets one task per (log, scorer), to run them side by side."""
+    root = None if options.root is None else str(options.root)
+    shared = executor.name == "local"
+    parts = [
+        (k, chunk)
+        for k, plan in enumerate(group)
+        for chunk in ([plan.compute] if shared else [[spec] for spec in plan.compute])
+        if chunk
+    ]
+    tasks = [
+        (str(group[k].source), chunk, options.batch_size, root, group[k].source_sha256)
+        for k, chunk in parts
+    ]
+    owner = [k for k, _chunk in parts]
+    left = [owner.count(k) for k in range(len(group))]
+    finished: dict[int, LogTaskResult] = {}
+
+    def done(k: int, runs: list[Any], kept: list[str], stages: dict[str, float]) -> None:
         plan = group[k]
         results[indexes[k]] = LogScoreResult(
             source=plan.source,
@@ -414,18 +337,45 @@ def _score_group(
             kept=[label for label in kept if label not in plan.skipped],
             skipped=plan.skipped,
             seconds=time.perf_counter() - started,
+            stage_seconds=stages,
         )
 
-    def write_when_complete(i: int, run: Any) -> None:
-        finished[i] = run
+    def write_when_complete(i: int, task: LogTaskResult) -> None:
+        finished[i] = task
         k = owner[i]
         left[k] -= 1
         if left[k] == 0:
             mine = [finished.pop(j) for j in range(len(tasks)) if owner[j] == k]
-            done(k, mine, write_output(group[k], mine, options.scores_only))
+            stages = _summed([task.stage_seconds for task in mine])
+            writing = time.perf_counter()
+            runs = [run for task in mine for run in task.runs]
+            kept = write_output(group[k], runs, options.scores_only)
+            stages["write"] = time.perf_counter() - writing
+            done(k, runs, kept, stages)
 
     for k, plan in enumerate(group):
         if not plan.compute:
-            done(k, [], plan.kept)
-    weights = [group[k].n_frames for k in owner]
-    executor.map(run_scorer, tasks, weights, advance, on_result=write_when_complete)
+            done(k, [], plan.kept, {})
+    weights = [group[k].n_frames * len(chunk) for k, chunk in parts]
+    executor.map(run_scorers, tasks, weights, advance, on_result=write_when_complete)
+
+
+def _summed(stages: list[dict[str, float]]) -> dict[str, float]:
+    """Seconds per stage added over tasks (read and decode once per task)."""
+    total: dict[str, float] = {}
+    for one in stages:
+        for stage, seconds in one.items():
+            total[stage] = total.get(stage, 0.0) + seconds
+    return total
+
+
+def stage_rates(results: Sequence[LogScoreResult]) -> dict[str, float]:
+    """Frames per second of each stage (``read``, ``decode``, each scorer's label, ``write``)
+    over the logs of one ``score`` call; a stage that took no time is left out."""
+    seconds: dict[str, float] = {}
+    frames: dict[str, int] = {}
+    for result in results:
+        for stage, spent in result.stage_seconds.items():
+            seconds[stage] = seconds.get(stage, 0.0) + spent
+            frames[stage] = frames.get(stage, 0) + result.n_frames
+    return {stage: frames[stage] / spent for stage, spent in seconds.items() if spent > 0}
