@@ -361,3 +361,43 @@ def test_a_scorer_cannot_change_the_frames_the_next_one_sees(tiny_log, tmp_path,
     monkeypatch.setattr(built, "score", recording_score)
     score_logs([tiny_log], [spec], ScoreOptions(out_dir=tmp_path))
     assert seen and not any(seen)  # read-only: writing into them raises
+
+
+class RecordingPool:
+    """A distributed executor's interface, run in order here, recording the task order."""
+
+    name = "processes"
+
+    def __init__(self):
+        self.order = []
+
+    def map(self, fn, tasks, weights, advance=None, on_result=None):
+        results = []
+        for i, args in enumerate(tasks):
+            self.order.append((args[0].rsplit("/", 1)[-1], [spec.label for spec in args[1]]))
+            results.append(fn(*args))
+            on_result(i, results[-1])
+        return results
+
+
+def test_a_distributed_executor_gets_the_longest_tasks_first(specs, tmp_path, monkeypatch):
+    import workbench.distributed
+
+    logs = [
+        write_log(tmp_path / f"in/{name}.mcap", make_simulation(n_frames=n, image_shape=(40, 80)))
+        for name, n in (("short", 4), ("long", 6))
+    ]
+    pool = RecordingPool()
+    monkeypatch.setattr(workbench.distributed, "make_executor", lambda *args: pool)
+    chosen = [specs["deep_ensemble"], specs["thirdeye"]]  # 3 passes a frame; 3 x (fwd + bwd)
+    results = score_logs(logs, chosen, ScoreOptions(out_dir=tmp_path / "out"))
+    assert pool.order == [
+        ("long.mcap", ["thirdeye"]),
+        ("short.mcap", ["thirdeye"]),
+        ("long.mcap", ["de3"]),
+        ("short.mcap", ["de3"]),
+    ]  # one scorer a task, so that workers run them side by side
+    assert [r.computed for r in results] == [["de3", "thirdeye_avg", "thirdeye_avg_grad"]] * 2
+    [alone] = score_logs(logs[:1], chosen, ScoreOptions(out_dir=tmp_path / "local"))
+    local, pooled = (read_frame_table(r.output).df for r in (alone, results[0]))
+    assert local.equals(pooled)

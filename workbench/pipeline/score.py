@@ -319,6 +319,9 @@ def _score_group(
         for chunk in ([plan.compute] if shared else [[spec] for spec in plan.compute])
         if chunk
     ]
+    if not shared:  # longest first: a long task started last would run alone at the end
+        cost = _flops_per_frame([spec for _k, chunk in parts for spec in chunk], options.root)
+        parts.sort(key=lambda part: -group[part[0]].n_frames * cost[part[1][0].label])
     tasks = [
         (str(group[k].source), chunk, options.batch_size, root, group[k].source_sha256)
         for k, chunk in parts
@@ -348,7 +351,11 @@ def _score_group(
             mine = [finished.pop(j) for j in range(len(tasks)) if owner[j] == k]
             stages = _summed([task.stage_seconds for task in mine])
             writing = time.perf_counter()
-            runs = [run for task in mine for run in task.runs]
+            order = [spec.label for spec in group[k].compute]  # the request's, not the tasks'
+            runs = sorted(
+                (run for task in mine for run in task.runs),
+                key=lambda run: order.index(run.spec.label),
+            )
             kept = write_output(group[k], runs, options.scores_only)
             stages["write"] = time.perf_counter() - writing
             done(k, runs, kept, stages)
@@ -358,6 +365,17 @@ def _score_group(
             done(k, [], plan.kept, {})
     weights = [group[k].n_frames * len(chunk) for k, chunk in parts]
     executor.map(run_scorers, tasks, weights, advance, on_result=write_when_complete)
+
+
+def _flops_per_frame(specs: Sequence[ScorerSpec], root: Path | None) -> dict[str, float]:
+    """Label -> the scorer's FLOPs per frame (1 for a scorer that does not say), the estimate
+    of its cost that orders the tasks; each scorer is built once here, in this process."""
+    cost: dict[str, float] = {}
+    for spec in specs:
+        if spec.label not in cost:
+            flops = getattr(spec.build(root), "flops_per_frame", None)
+            cost[spec.label] = float(flops()) if flops is not None else 1.0
+    return cost
 
 
 def _summed(stages: list[dict[str, float]]) -> dict[str, float]:
