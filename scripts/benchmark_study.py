@@ -34,7 +34,9 @@ Stages (``--only STAGE`` runs one; ``--list`` prints them):
 12. ``study``: DOCS/study.json (:func:`study_record`).
 
 Wall seconds of each stage are summed over the invocations that ran it (OUT/study/stages.json),
-so a resumed study reports what it cost in all.
+so a resumed study reports what it cost in all; study.json adds the frames per second of the
+stages that pass over every campaign frame (each ``workbench score`` also prints its frames per
+second per stage: read, decode, each scorer, write).
 """
 
 from __future__ import annotations
@@ -428,8 +430,22 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
         "failsafe": failsafe_rows(layout),
         "cost": cost_rows(layout),
         "jobs": jobs,
-        "stages": json.loads(layout.stages.read_text()) if layout.stages.exists() else {},
+        "stages": stage_rates(layout, sum(r.frames for r in runs)),
     }
+
+
+# the stages that pass over every frame of the campaign once (score: through all its scorers)
+FRAME_STAGES = ("campaign", "score", "sweep", "evaluate")
+
+
+def stage_rates(layout: Layout, frames: int) -> dict[str, Any]:
+    """OUT/study/stages.json, with ``frames_per_s`` (the campaign's frames over the stage's wall
+    seconds) beside each stage of :data:`FRAME_STAGES` that ran."""
+    stages = json.loads(layout.stages.read_text()) if layout.stages.exists() else {}
+    for name, entry in stages.items():
+        if name in FRAME_STAGES and entry["wall_s"] > 0:
+            entry["frames_per_s"] = round(frames / entry["wall_s"], 1)
+    return stages
 
 
 # ---------------------------------------------------------------------------------------------

@@ -105,5 +105,5 @@ def test_study_record(study, tmp_path):
     assert record["protocol_aliases"] == {"workbench": "corrected"}
     assert record["evaluation"] == config
     assert record["failsafe"] == [{"arm": arm.name, "mode": arm.mode, "prevented": 2}]
-    assert record["stages"]["score"]["wall_s"] == 3.0
+    assert record["stages"]["score"] == {"wall_s": 3.0, "invocations": 1, "frames_per_s": 40.0}
     assert record["jobs"] == 2
