@@ -115,6 +115,26 @@ def scorers(
     console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
 
 
+@bench_app.command("compare")
+@guarded
+def compare_tables(
+    before: Path = typer.Argument(..., help="bench_scorers.parquet of the earlier run."),
+    after: Path = typer.Argument(..., help="bench_scorers.parquet of the later run."),
+    tolerance: float = typer.Option(
+        0.15, "--tolerance", help="Largest relative change of a ratio that counts as the same."
+    ),
+) -> None:
+    """Each case's median ratio to the bound in two bench scorers runs, the change, and whether it is within the tolerance; exit 1 when one is not."""  # noqa: E501 - command help; typer keeps line breaks
+    from workbench.io.tables import read_table
+    from workbench.pipeline.bench_rounds import compare_runs
+
+    tables = [read_table(path.parent, path.stem) for path in (before, after)]
+    comparison = compare_runs(*tables, tolerance)
+    _print_comparison(comparison, f"{after} against {before}")
+    if not comparison["within"].all():
+        raise typer.Exit(1)
+
+
 def _print_comparison(comparison: Any, title: str) -> None:
     """Each case's ratio in two runs, the change, and whether it is within the tolerance."""
     from rich.table import Table

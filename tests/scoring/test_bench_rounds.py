@@ -83,3 +83,15 @@ def test_a_missing_earlier_run_fails_before_the_bench(tmp_path):
     result = CliRunner().invoke(app, [*args, "--compare", str(tmp_path / "none.parquet")])
     assert result.exit_code != 0 and "none" in result.output
     assert not (tmp_path / "bench_scorers.parquet").exists()
+
+
+def test_two_written_runs_are_compared_and_a_change_beyond_the_tolerance_fails(tmp_path):
+    rows = {"case": ["dave2", "de5"], "batch": [64, 64]}
+    pl.DataFrame({**rows, "ratio_to_bound": [2.0, 3.0]}).write_parquet(tmp_path / "a.parquet")
+    pl.DataFrame({**rows, "ratio_to_bound": [2.2, 3.0]}).write_parquet(tmp_path / "b.parquet")
+    files = [str(tmp_path / "a.parquet"), str(tmp_path / "b.parquet")]
+    result = CliRunner().invoke(app, ["bench", "compare", *files], terminal_width=200)
+    assert result.exit_code == 0 and "+10.0%" in result.output, result.output
+    assert "2 of 2 within tolerance" in result.output
+    strict = CliRunner().invoke(app, ["bench", "compare", *files, "--tolerance", "0.05"])
+    assert strict.exit_code == 1 and "1 of 2 within tolerance" in strict.output
