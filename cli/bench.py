@@ -53,14 +53,12 @@ def scorers(
     from dataclasses import replace
 
     import polars as pl
-    from rich.table import Table
 
     from workbench.io.tables import read_table
     from workbench.pipeline.bench import (
         BenchScorersConfig,
         bench_scorers,
         fused_speedups,
-        unit_ratios,
     )
     from workbench.pipeline.bench_rounds import compare_runs
 
@@ -77,6 +75,23 @@ def scorers(
     )  # fail before the long run
     runs = bench_scorers(config, out, quiet=quiet, repeat=repeat)
     result = runs.filter(pl.col("run") == repeat)
+    _print_cost_table(result, config)
+    for case, batch, speedup in fused_speedups(result):
+        console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
+    for run in range(2, repeat + 1):
+        previous, this = (runs.filter(pl.col("run") == k) for k in (run - 1, run))
+        _print_comparison(compare_runs(previous, this, tolerance), f"run {run} against {run - 1}")
+    if before is not None:
+        _print_comparison(compare_runs(before, result, tolerance), f"this run against {compare}")
+    console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
+
+
+def _print_cost_table(result: Any, config: Any) -> None:
+    """The table of one run: cost, bounds, the ratio with its spread, memory."""
+    from rich.table import Table
+
+    from workbench.pipeline.bench import unit_ratios
+
     ratios = unit_ratios(result)  # cost over one DAVE-2 pass (same run, batch, machine speed)
     title = f"scorer cost ({config.threads} threads, {config.clock} time, {config.rounds} rounds"
     table = Table(title=f"{title}, torch {result['torch'][0]})")
@@ -105,14 +120,6 @@ def scorers(
     for row in result.iter_rows(named=True):
         table.add_row(row["case"], *(cell(row) for cell in columns.values()))
     print_wide(table)
-    for case, batch, speedup in fused_speedups(result):
-        console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
-    for run in range(2, repeat + 1):
-        previous, this = (runs.filter(pl.col("run") == k) for k in (run - 1, run))
-        _print_comparison(compare_runs(previous, this, tolerance), f"run {run} against {run - 1}")
-    if before is not None:
-        _print_comparison(compare_runs(before, result, tolerance), f"this run against {compare}")
-    console.print(f"wrote {Path(out) / 'bench_scorers.parquet'}")
 
 
 @bench_app.command("compare")
