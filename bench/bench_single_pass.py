@@ -2,16 +2,15 @@
 
     .venv/bin/python bench/bench_single_pass.py [--rounds 15] [--batch 64] [--out FILE.json]
 
-`workbench bench scorers` times each case in its own process, one after the other, and corrects
-for the machine's speed with probes; on a shared machine whose load changes within seconds the
-probes themselves are noisy and a case's "x dave2" can move by 2-3x between runs. Here every
-round scores one batch with each case in turn (the order rotated each round), on one torch
-thread, and measures the process's CPU time: work that others' processes do not add to, though
-they still slow it by sharing caches and memory bandwidth, alike for cases timed a second
-apart. The ratio of a case is the median over rounds of its CPU time over the ``dave2`` pass's
-of the same round (with the 25th and 75th percentiles). The cases and their random-weight
-models are those of `bench scorers` (the registry's bench cases; ``feature_knn`` and
-``feature_mahalanobis`` with 10,000 reference frames).
+Every round scores one batch with each case in turn (the order rotated each round), on one
+torch thread, and measures the process's CPU time: work that others' processes do not add to,
+though they still slow it by sharing caches and memory bandwidth, alike for cases timed a second
+apart. (`workbench bench scorers` now times its cases the same way, in rounds by CPU time,
+against the roofline bound: workbench/pipeline/bench_rounds.py; this script gives the cost over
+one DAVE-2 pass instead.) The ratio of a case is the median over rounds of its CPU time over
+the ``dave2`` pass's of the same round (with the 25th and 75th percentiles). The cases and
+their random-weight models are those of `bench scorers` (the registry's bench cases;
+``feature_knn`` and ``feature_mahalanobis`` with 10,000 reference frames).
 """
 
 from __future__ import annotations
