@@ -9,7 +9,7 @@ of all members as one convolution, grouped convolutions after it; channels-last)
 under ``torch.compile`` (inductor, CPU), and each exported to ONNX and run by onnxruntime. Every
 variant's predictions are compared with the eager fp32 loop's (largest relative difference);
 a round times every variant in turn (rotated) for ``--seconds`` and at least 2 calls, each with
-the matmul probe of :mod:`workbench.pipeline.bench_rounds` right after it, and a variant's ratio
+the matmul probe of :mod:`workbench.benchmark_rounds` right after it, and a variant's ratio
 is the median over rounds of its CPU time over 5 DAVE-2 passes' FLOPs at the probed rate.
 """
 
@@ -86,10 +86,10 @@ def variants(members, x, threads, compile_too):
 def main() -> None:
     import torch
 
+    from workbench.benchmark_rounds import probe_rates, timed
+    from workbench.benchmarking import FRAME_SHAPE, Probes
     from workbench.models.dave2 import Dave2
     from workbench.models.preprocessing import preprocess_batch
-    from workbench.pipeline.bench import FRAME_SHAPE, Probes
-    from workbench.pipeline.bench_rounds import probe_rates, timed
     from workbench.scoring.cost import dave2_flops
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -6,7 +6,7 @@ Every round scores one batch with each case in turn (the order rotated each roun
 torch thread, and measures the process's CPU time: work that others' processes do not add to,
 though they still slow it by sharing caches and memory bandwidth, alike for cases timed a second
 apart. (`workbench bench scorers` now times its cases the same way, in rounds by CPU time,
-against the roofline bound: workbench/pipeline/bench_rounds.py; this script gives the cost over
+against the roofline bound: workbench/benchmark_rounds.py; this script gives the cost over
 one DAVE-2 pass instead.) The ratio of a case is the median over rounds of its CPU time over
 the ``dave2`` pass's of the same round (with the 25th and 75th percentiles). The cases and
 their random-weight models are those of `bench scorers` (the registry's bench cases;
@@ -32,8 +32,8 @@ CASES = ("dave2", "de5", "laplace", "feature_knn", "feature_mahalanobis", "metam
 def main() -> None:
     import torch
 
+    from workbench.benchmarking import FRAME_SHAPE, BenchScorersConfig, build_case
     from workbench.io.atomic import atomic_output
-    from workbench.pipeline.bench import FRAME_SHAPE, BenchScorersConfig, build_case
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=15)

@@ -54,13 +54,10 @@ def scorers(
 
     import polars as pl
 
+    from workbench.benchmark_rounds import compare_runs
+    from workbench.benchmarking import BenchScorersConfig, fused_speedups
     from workbench.io.tables import read_table
-    from workbench.pipeline.bench import (
-        BenchScorersConfig,
-        bench_scorers,
-        fused_speedups,
-    )
-    from workbench.pipeline.bench_rounds import compare_runs
+    from workbench.pipeline.bench import bench_scorers
 
     config = BenchScorersConfig.quick_config() if quick else BenchScorersConfig()
     if threads is not None:
@@ -76,7 +73,7 @@ def scorers(
     runs = bench_scorers(config, out, quiet=quiet, repeat=repeat)
     result = runs.filter(pl.col("run") == repeat)
     _print_cost_table(result, config)
-    for case, batch, speedup in fused_speedups(result):
+    for case, batch, speedup in fused_speedups(result, config.selected_cases()):
         console.print(f"{case} at batch {batch}: {speedup:.2f}x the speed of the loop over members")
     for run in range(2, repeat + 1):
         previous, this = (runs.filter(pl.col("run") == k) for k in (run - 1, run))
@@ -90,7 +87,7 @@ def _print_cost_table(result: Any, config: Any) -> None:
     """The table of one run: cost, bounds, the ratio with its spread, memory."""
     from rich.table import Table
 
-    from workbench.pipeline.bench import unit_ratios
+    from workbench.benchmarking import unit_ratios
 
     ratios = unit_ratios(result)  # cost over one DAVE-2 pass (same run, batch, machine speed)
     title = f"scorer cost ({config.threads} threads, {config.clock} time, {config.rounds} rounds"
@@ -132,8 +129,8 @@ def compare_tables(
     ),
 ) -> None:
     """Each case's median ratio to the bound in two bench scorers runs, the change, and whether it is within the tolerance; exit 1 when one is not."""  # noqa: E501 - command help; typer keeps line breaks
+    from workbench.benchmark_rounds import compare_runs
     from workbench.io.tables import read_table
-    from workbench.pipeline.bench_rounds import compare_runs
 
     tables = [read_table(path.parent, path.stem) for path in (before, after)]
     comparison = compare_runs(*tables, tolerance)

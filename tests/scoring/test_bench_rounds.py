@@ -6,9 +6,9 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
+from workbench.benchmark_rounds import compare_runs, interleaved_rounds, timed
+from workbench.benchmarking import BenchScorersConfig
 from workbench.cli.main import app
-from workbench.pipeline.bench import BenchScorersConfig
-from workbench.pipeline.bench_rounds import compare_runs, interleaved_rounds, timed
 from workbench.scoring import registered_bench_cases
 
 

@@ -383,7 +383,7 @@ def test_train_refuses_anomalous_logs_and_unknown_layers(tmp_path):
     result = CliRunner().invoke(app, ["train", "laplace", str(anomalous), "-o", "x", "-q"])
     assert result.exit_code == 1 and "nominal logs only" in result.output
     with pytest.raises(InputError):
-        from workbench.pipeline.train_single_pass import fit_laplace_from_logs
+        from workbench.pipeline.train_laplace import fit_laplace_from_logs
 
         fit_laplace_from_logs([anomalous], tmp_path / "x", driver="sample:dave2-de5/member_00")
     result = CliRunner().invoke(
@@ -405,7 +405,7 @@ def test_unit_ratios_compare_costs_at_one_machine_speed():
     # bounds at the run's median rates 10 and 30 ms -> x costs 3 dave2 whatever the drift
     import polars as pl
 
-    from workbench.pipeline.bench import unit_ratios, with_unit_costs
+    from workbench.benchmarking import unit_ratios, with_unit_costs
 
     rows = [
         # case, batch, ratio_to_bound, FLOPs, bytes, matmul GFLOP/s, copy GB/s

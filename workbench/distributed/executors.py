@@ -29,7 +29,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any, Protocol
 
-from workbench.errors import UsageError, WorkbenchError
+from workbench.errors import SettingError, WorkbenchError
 
 EXECUTORS = ("local", "processes", "ray")
 Advance = Callable[[int], None]
@@ -52,7 +52,9 @@ class Executor(Protocol):
         """Results in task order. ``weights[i]`` is task i's share of the progress total (its
         frames); ``advance(n)`` is called as the work is done; ``on_result(i, result)`` as
         each task finishes, in this process (so that what is finished can be written before
-        the rest is done: an interrupted run keeps it)."""
+        the rest is done: an interrupted run keeps it). With ``on_result`` the results are
+        handed over, not kept (the list holds None): how many are held at once is then the
+        executor's matter (one task's in-process, where they run one after the other)."""
         ...
 
 
@@ -85,7 +87,7 @@ class ProcessExecutor:
 
     def __init__(self, jobs: int | None = None) -> None:
         if jobs is not None and jobs < 1:
-            raise UsageError(f"--jobs must be >= 1, got {jobs}")
+            raise SettingError("jobs", f"{{jobs}} must be >= 1, got {jobs}")
         self.jobs = jobs or os.cpu_count() or 1
 
     def map(
@@ -233,16 +235,17 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise UsageError(
-                "--executor ray needs Ray: pip install 'misbehaviour-workbench[ray]' "
-                "(or .[ray] in a clone)"
+            raise SettingError(
+                "executor",
+                "{executor} ray needs Ray: pip install 'misbehaviour-workbench[ray]' "
+                "(or .[ray] in a clone)",
             ) from None
         if not ray.is_initialized():
             try:
                 ray.init(address=self.address, logging_level="ERROR", log_to_driver=False)
             except (ConnectionError, RuntimeError, ValueError) as error:
-                raise UsageError(
-                    f"cannot connect to the Ray cluster at {self.address!r}: {error}"
+                raise SettingError(
+                    "address", f"cannot connect to the Ray cluster at {self.address!r}: {error}"
                 ) from None
         return ray
 
@@ -286,10 +289,12 @@ def _in_task_order(
     on_result: OnResult | None = None,
 ) -> list[Any]:
     """Results of tasks that finish in any order, put back in task order; ``advance`` gets each
-    task's weight and ``on_result`` its index and result as it finishes."""
+    task's weight and ``on_result`` its index and result as it finishes (then the result is
+    not kept: the caller holds what it needs, and a finished log's maps can be freed)."""
     results: list[Any] = [None] * len(weights)
     for i, value in finished:
-        results[i] = value
+        if on_result is None:
+            results[i] = value
         if advance is not None:
             advance(int(weights[i]))
         if on_result is not None:
@@ -304,13 +309,15 @@ def _call_without_progress(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any
 def make_executor(name: str, address: str | None = None, jobs: int | None = None) -> Executor:
     """``local``, ``processes`` (``jobs`` workers) or ``ray`` (``address`` only for ray)."""
     if address is not None and name != "ray":
-        raise UsageError("--address is only for --executor ray")
+        raise SettingError(("address", "executor"), "{address} is only for {executor} ray")
     if jobs is not None and name != "processes":
-        raise UsageError("--jobs is only for --executor processes")
+        raise SettingError(("jobs", "executor"), "{jobs} is only for {executor} processes")
     if name == "local":
         return LocalExecutor()
     if name == "processes":
         return ProcessExecutor(jobs)
     if name == "ray":
         return RayExecutor(address)
-    raise UsageError(f"unknown executor '{name}'. Available executors: {', '.join(EXECUTORS)}")
+    raise SettingError(
+        "executor", f"unknown executor '{name}'. Available executors: {', '.join(EXECUTORS)}"
+    )

@@ -11,7 +11,7 @@ from typing import Any
 import polars as pl
 
 from workbench import __version__
-from workbench.errors import CalibrationError, ConfigError, UsageError
+from workbench.errors import CalibrationError, ConfigError, SettingError
 from workbench.evaluation import (
     DEFAULT_PROTOCOL,
     EvaluationConfig,
@@ -19,7 +19,14 @@ from workbench.evaluation import (
     evaluate_frames,
     resolve_protocols,
 )
-from workbench.evaluation.frames import OPTIONAL, REQUIRED, SCORE_PREFIX, score_labels
+from workbench.evaluation.frames import (
+    OPTIONAL,
+    REQUIRED,
+    SCORE_PREFIX,
+    check_off_track,
+    nan_scores,
+    score_labels,
+)
 from workbench.evaluation.headlines import headline
 from workbench.evaluation.protocols import EVERY_PROTOCOL, protocol_names
 from workbench.evaluation.references import REFERENCE_NAMES
@@ -32,13 +39,15 @@ def protocols_of(choice: str) -> tuple[str, ...]:
     named (an older name is accepted: ``workbench`` = ``corrected``).
 
     Raises:
-        UsageError: not a protocol name.
+        SettingError: not a protocol name.
     """
     try:
         return resolve_protocols(choice)
     except ConfigError:
         names = ", ".join((*protocol_names(), EVERY_PROTOCOL))
-        raise UsageError(f"--protocol must be one of {names}, got '{choice}'") from None
+        raise SettingError(
+            "protocol", f"{{protocol}} must be one of {names}, got '{choice}'"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -142,15 +151,16 @@ def _read_log(
         LogFormatError: a NaN score (unless ``options.drop_nan``).
         CalibrationError: no ``/uncertainty/<scorer>`` channel.
     """
-    from workbench.io import read_frame_table
+    from workbench.io import channels, read_frame_table
     from workbench.io.derived import sidecar_source
 
     source = sidecar_source(path)
     if source:
-        raise UsageError(
+        raise SettingError(
+            "scores_only",
             f"{path} is a scores-only sidecar of {source}: it holds the scores, not the frames "
             "and off-track flags that evaluation needs; evaluate a full derived log "
-            "(`workbench score` without --scores-only)"
+            "(`workbench score` without {scores_only})",
         )
     table = read_frame_table(path)
     info = table.simulation
@@ -162,13 +172,18 @@ def _read_log(
         changes["role"] = "nominal" if listed else "anomalous"
     if changes:
         table.simulation = info.replace(**changes)
-    warnings = _check_off_track(path, table)
+    warnings: list[str] = []
+    if not table.has_off_track:
+        role = table.simulation.role
+        warnings = check_off_track(
+            path, info.name, role, topic=channels.OFF_TRACK, topics=table.topics
+        )
     df = select_frame_columns(table.with_identity())
     if not score_labels(df.columns):
         raise CalibrationError(
             f"{path}: no /uncertainty/<scorer> channel; score the log first (workbench score)"
         )
-    df, dropped = _nan_scores(path, df, drop=options.drop_nan)
+    df, dropped = nan_scores(path, df, drop=options.drop_nan)
     warnings += [
         f"{path}: scorer '{label}': dropped {n} frame(s) with a NaN score (--drop-nan)"
         for label, n in dropped.items()
@@ -185,59 +200,11 @@ def _read_log(
     return df, entry, warnings
 
 
-def _check_off_track(path: str | Path, table: Any) -> list[str]:
-    """Without ``/track/off_track`` the failures of a log are unknown: an anomalous log cannot
-    be evaluated (its recall would silently read 0); a nominal one has none by definition."""
-    from workbench.errors import MissingChannelError
-    from workbench.io import channels
-
-    if table.has_off_track:
-        return []
-    name = table.simulation.name
-    if table.simulation.role == "anomalous":
-        raise MissingChannelError(
-            path,
-            channels.OFF_TRACK,
-            table.topics,
-            why=f"anomalous simulation '{name}' records no failures, so its recall cannot be "
-            "measured (ingest it from a CSV with a 'crashed' column, or pass "
-            f"--nominal {name} if it is nominal driving)",
-        )
-    return [
-        f"{path}: nominal simulation '{name}' has no {channels.OFF_TRACK} channel; evaluated "
-        "as failure-free (nominal driving has no failures by definition)"
-    ]
-
-
-def _nan_scores(
-    path: str | Path, df: pl.DataFrame, *, drop: bool
-) -> tuple[pl.DataFrame, dict[str, int]]:
-    """Refuse a NaN score naming the log, scorer and first frame, or (``drop``) turn NaN scores
-    into missing ones (a frame without a score) and count them per scorer."""
-    from workbench.errors import LogFormatError
-
-    dropped: dict[str, int] = {}
-    for label in score_labels(df.columns):
-        column = pl.col(SCORE_PREFIX + label)
-        bad = df.filter(column.is_nan())
-        if not bad.height:
-            continue
-        if not drop:
-            raise LogFormatError(
-                f"{path}: scorer '{label}': frame {bad['frame'][0]} has a NaN score "
-                f"({bad.height} frame(s) in all); expected a number for every scored frame "
-                "(pass --drop-nan to evaluate without them)"
-            )
-        dropped[label] = bad.height
-        df = df.with_columns(pl.when(column.is_nan()).then(None).otherwise(column).name.keep())
-    return df, dropped
-
-
 def _check_inputs(inputs: list[dict[str, Any]], scorers: tuple[str, ...] | None) -> None:
     names = [i["simulation"] for i in inputs]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise UsageError(f"simulation(s) given more than once: {', '.join(dupes)}")
+        raise ConfigError(f"simulation(s) given more than once: {', '.join(dupes)}")
     if scorers:
         missing_logs = [i["path"] for i in inputs if not set(scorers) <= set(i["scorers"])]
         if missing_logs:
@@ -254,9 +221,10 @@ def _check_nominal(inputs: list[dict[str, Any]], nominal: tuple[str, ...] | None
     unknown = [name for name in nominal or () if name not in known]
     if unknown:
         simulations = ", ".join(i["simulation"] for i in inputs)
-        raise UsageError(
-            f"--nominal {', '.join(unknown)} matches no input (simulation names or file "
-            f"stems; the inputs are the simulations {simulations})"
+        raise SettingError(
+            "nominal",
+            f"{{nominal}} {', '.join(unknown)} matches no input (simulation names or file "
+            f"stems; the inputs are the simulations {simulations})",
         )
 
 
@@ -271,7 +239,7 @@ def evaluate_logs(
     """Read derived logs, evaluate them and write the result tables into ``out_dir``.
 
     Raises:
-        UsageError: no log, or the same simulation twice.
+        ConfigError: no log, or the same simulation twice.
         CalibrationError: see :func:`workbench.evaluation.evaluate_frames`.
     """
     from workbench.io.tables import write_results
@@ -280,7 +248,7 @@ def evaluate_logs(
     config = config or EvaluationConfig()
     options = options or EvaluateOptions()
     if not logs:
-        raise UsageError("evaluate needs at least one log")
+        raise ConfigError("evaluate needs at least one log")
     started = time.perf_counter()
     parts, inputs, warnings = [], [], []
     with progress_bar(len(logs), "read logs", quiet=quiet) as advance:
@@ -359,8 +327,9 @@ def parse_calibration(items: Sequence[str]) -> dict[str, tuple[str, ...]] | None
         benchmark, sep, sims = item.partition("=")
         names = tuple(s.strip() for s in sims.split(",") if s.strip())
         if not sep or not benchmark.strip() or not names:
-            raise UsageError(
-                f"--calibrate expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'"
+            raise SettingError(
+                "calibrate",
+                f"{{calibrate}} expects BENCHMARK=NOMINAL_SIM[,NOMINAL_SIM...], got '{item}'",
             )
         mapping[benchmark.strip()] = names
     return mapping

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.errors import ConfigError, LogFormatError, UsageError
+from workbench.errors import LogFormatError, SettingError
 from workbench.evaluation.events import onset_frames
 from workbench.io import channels
 from workbench.io.atomic import guard_overwrite, prepare_target
@@ -64,17 +64,21 @@ class SourceIngestConfig:
 
     def __post_init__(self) -> None:
         if self.role is not None and self.role not in ROLES:
-            raise ConfigError(f"--role must be one of {', '.join(ROLES)}, got '{self.role}'")
+            raise SettingError(
+                "role", f"{{role}} must be one of {', '.join(ROLES)}, got '{self.role}'"
+            )
         if not (math.isfinite(self.session_gap_s) and self.session_gap_s > 0):
-            raise ConfigError(
-                f"--session-gap must be a finite positive number of seconds, got "
-                f"{self.session_gap_s}"
+            raise SettingError(
+                "session_gap_s",
+                "{session_gap_s} must be a finite positive number of seconds, got "
+                f"{self.session_gap_s}",
             )
         if self.off_track_cte is not None and not (
             math.isfinite(self.off_track_cte) and self.off_track_cte > 0
         ):
-            raise ConfigError(
-                f"--off-track-cte must be a positive number of metres, got {self.off_track_cte}"
+            raise SettingError(
+                "off_track_cte",
+                f"{{off_track_cte}} must be a positive number of metres, got {self.off_track_cte}",
             )
 
 
@@ -213,7 +217,7 @@ def ingest_recording(
     is written; a log is renamed into place only when complete.
 
     Raises:
-        UsageError: an output that is an input, or exists without ``config.force``.
+        SettingError: an output that is an input, or exists without ``config.force``.
         LogFormatError: a second session without ``split_sessions``, timestamps that do not
             increase, a bad image (each naming where in the source).
     """
@@ -222,7 +226,7 @@ def ingest_recording(
     if config.split_sessions:
         prepare_target(target, folder=True)
     elif target.is_dir():
-        raise UsageError(f"--out {target} is a folder; give the .mcap file to write")
+        raise SettingError("out", f"{{out}} {target} is a folder; give the .mcap file to write")
     plans = _plans(recording, sessions, config, target)
     inputs = recording.inputs
     plans = [

@@ -8,7 +8,7 @@ holds several); ``spawn`` and ``serve`` stream them to a viewer bound to 127.0.0
 Thresholds come from an evaluation results folder (``thresholds.parquet``, chosen as the online
 monitor chooses) or, without one, are fitted on the fly on the nominal logs given, per
 benchmark, exactly as calibration does (one-second ``max`` windows and the Gamma fit:
-:func:`workbench.evaluation.calibration.fit_nominal_threshold`).
+:func:`workbench.evaluation.calibration.fit_nominal_thresholds`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import polars as pl
 
-from workbench.errors import ConfigError, UsageError
+from workbench.errors import ConfigError, SettingError
 from workbench.io import channels
 from workbench.io.atomic import atomic_path
 from workbench.io.derived import sidecar_source
@@ -80,15 +80,20 @@ class ViewRequest:
         from workbench.viz.viewer import MODES
 
         if not self.logs:
-            raise UsageError("view: give at least one .mcap log")
+            raise ConfigError("view: give at least one .mcap log")
         if self.pair and len(self.logs) != 2:
-            raise UsageError(f"view --pair: give exactly two logs, got {len(self.logs)}")
+            raise SettingError(
+                "pair", f"view {{pair}}: give exactly two logs, got {len(self.logs)}"
+            )
         if self.align not in ALIGNMENTS:
-            raise UsageError(
-                f"view: --align must be one of {', '.join(ALIGNMENTS)}, got '{self.align}'"
+            raise SettingError(
+                "align",
+                f"view: {{align}} must be one of {', '.join(ALIGNMENTS)}, got '{self.align}'",
             )
         if self.mode not in MODES:
-            raise UsageError(f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'")
+            raise SettingError(
+                "mode", f"view: mode must be one of {', '.join(MODES)}, got '{self.mode}'"
+            )
         if self.mode == "save":
             if (
                 self.out is not None
@@ -96,18 +101,22 @@ class ViewRequest:
                 and len(self.logs) > 1
                 and not self.pair
             ):
-                raise UsageError(
+                raise SettingError(
+                    "out",
                     f"view: {len(self.logs)} logs make one .rrd each; "
-                    f"--save takes a folder, got '{self.out}'"
+                    f"{{out}} takes a folder, got '{self.out}'",
                 )
             if self.out is not None and self.out.suffix and self.out.suffix != ".rrd":
-                raise UsageError(f"view: --save takes an .rrd file or a folder, got '{self.out}'")
+                raise SettingError(
+                    "out", f"view: {{out}} takes an .rrd file or a folder, got '{self.out}'"
+                )
         elif self.out is not None:
-            raise UsageError("view: --save, --spawn and --serve exclude each other")
+            raise SettingError(("out", "mode"), "view: {out} goes with mode save only")
         if self.results is not None and not (self.results / "thresholds.parquet").is_file():
-            raise UsageError(
-                f"view: --results {self.results}: no thresholds.parquet in it "
-                "(run `workbench evaluate` first)"
+            raise SettingError(
+                "results",
+                f"view: {{results}} {self.results}: no thresholds.parquet in it "
+                "(run `workbench evaluate` first)",
             )
 
 
@@ -175,44 +184,18 @@ def thresholds_from_results(
     return result
 
 
-def fit_thresholds(
+def _fitted(
     nominal: list[FrameTable], labels: list[str], confidence: float
 ) -> dict[str, Threshold]:
-    """Fit every scorer's threshold on nominal frame tables of one benchmark.
+    """The lines of the thresholds fitted on nominal frame tables of one benchmark
+    (:func:`workbench.evaluation.calibration.fit_nominal_thresholds`)."""
+    from workbench.evaluation.calibration import fit_nominal_thresholds
 
-    Window aggregates (max over one-second windows) of each nominal simulation are pooled and
-    Gamma-fitted, as calibration does; a scorer none of the nominal logs carries gets none.
-
-    Raises:
-        CalibrationError: the fit is impossible (all-zero or constant nominal scores, ...).
-    """
-    from workbench.evaluation.calibration import fit_nominal_threshold
-
-    result = {}
-    for label in labels:
-        column = channels.score_column(label)
-        carrying = [t for t in nominal if column in t.df.columns]
-        if not carrying:
-            continue
-        runs = [
-            (
-                t.df[channels.T_NS].to_numpy(),
-                t.df[column].cast(pl.Float64).fill_null(np.nan).to_numpy(),
-            )
-            for t in carrying
-        ]
-        names = ", ".join(t.simulation.name for t in carrying)
-        benchmark = carrying[0].simulation.benchmark
-        fit = fit_nominal_threshold(
-            runs,
-            confidence,
-            where=f"scorer '{label}', benchmark '{benchmark}', nominal logs {names}",
-        )
-        result[label] = Threshold(
-            fit.threshold,
-            f"Gamma fit on {len(carrying)} nominal log(s), {fit.n} one-second max windows",
-        )
-    return result
+    runs = [(t.simulation.name, t.df) for t in nominal]
+    benchmark = nominal[0].simulation.benchmark
+    fits = fit_nominal_thresholds(runs, labels, confidence, benchmark=benchmark)
+    about = "Gamma fit on {} nominal log(s), {} one-second max windows"
+    return {k: Threshold(f.threshold, about.format(f.runs, f.windows)) for k, f in fits.items()}
 
 
 def resolve_thresholds(
@@ -248,7 +231,7 @@ def resolve_thresholds(
                     )
                 by_benchmark[benchmark] = {}
                 continue
-            by_benchmark[benchmark] = fit_thresholds(nominal, labels, confidence)
+            by_benchmark[benchmark] = _fitted(nominal, labels, confidence)
         # A monitored run carries the threshold its online monitor used: the line to draw when
         # nothing calibrates its benchmark here (the fail-safe study's runs, viewed as a pair).
         per_table = [
@@ -269,23 +252,23 @@ def resolve_thresholds(
 # Recording
 
 
-def _check_viewable(path: Path) -> None:
+def _check_viewable(path: Path, log: LogReader) -> None:
     """A scores-only sidecar has no camera: say so, and what to view instead."""
-    source = sidecar_source(path)
+    source = sidecar_source(path, log=log)
     if source:
-        raise UsageError(
+        raise SettingError(
+            "scores_only",
             f"view: {path} has no camera frames: it is a scores-only sidecar of {source}; "
-            "view a full derived log (`workbench score` without --scores-only)"
+            "view a full derived log (`workbench score` without {scores_only})",
         )
 
 
-def _attention_labels(path: Path, selected: tuple[str, ...] | None = None) -> list[str]:
-    with LogReader(path) as log:
-        labels = [
-            t[len(channels.ATTENTION_PREFIX) :]
-            for t in log.topics()
-            if t.startswith(channels.ATTENTION_PREFIX)
-        ]
+def _attention_labels(log: LogReader, selected: tuple[str, ...] | None = None) -> list[str]:
+    labels = [
+        t[len(channels.ATTENTION_PREFIX) :]
+        for t in log.topics()
+        if t.startswith(channels.ATTENTION_PREFIX)
+    ]
     return [label for label in labels if selected is None or label in selected]
 
 
@@ -294,9 +277,10 @@ def _select_scorers(tables: list[FrameTable], selected: tuple[str, ...]) -> list
     present = sorted({label for t in tables for label in t.score_labels})
     unknown = [label for label in selected if label not in present]
     if unknown:
-        raise UsageError(
-            f"view: --scorers {', '.join(unknown)}: not in the logs given "
-            f"(scorers present: {', '.join(present) or 'none'})"
+        raise SettingError(
+            "scorers",
+            f"view: {{scorers}} {', '.join(unknown)}: not in the logs given "
+            f"(scorers present: {', '.join(present) or 'none'})",
         )
     result = []
     for table in tables:
@@ -323,31 +307,31 @@ def _counted(batches: Iterator[Any], advance: Any) -> Iterator[tuple[np.ndarray,
 def _log_one(
     rec: Any,
     path: Path,
+    log: LogReader,
     table: FrameTable,
+    attention: list[str],
     thresholds: dict[str, Threshold],
     config: ViewConfig,
     advance: Any,
-    selected: tuple[str, ...] | None,
 ) -> RecordingSummary:
+    """Log one run (``path``: its open ``log``, read table and ``attention`` labels) into
+    ``rec``."""
     from workbench.viz.recording import ImageStream, SimulationView, log_simulation
 
-    with LogReader(path) as log:
-        attention_topics = [
-            channels.ATTENTION_PREFIX + label for label in _attention_labels(path, selected)
-        ]
-        view = SimulationView(
-            table=table,
-            camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
-            attention={
-                topic[len(channels.ATTENTION_PREFIX) :]: ImageStream(
-                    (b.t_ns, b.jpeg) for b in log.iter_camera(config.batch_frames, topic=topic)
-                )
-                for topic in attention_topics
-            },
-            thresholds=thresholds,
-            monitor_states=read_monitor_states(path, table.n_frames),
-        )
-        logged = log_simulation(rec, view, config)
+    attention_topics = [channels.ATTENTION_PREFIX + label for label in attention]
+    view = SimulationView(
+        table=table,
+        camera=ImageStream(_counted(log.iter_camera(config.batch_frames), advance)),
+        attention={
+            topic[len(channels.ATTENTION_PREFIX) :]: ImageStream(
+                (b.t_ns, b.jpeg) for b in log.iter_camera(config.batch_frames, topic=topic)
+            )
+            for topic in attention_topics
+        },
+        thresholds=thresholds,
+        monitor_states=read_monitor_states(path, table.n_frames, log=log),
+    )
+    logged = log_simulation(rec, view, config)
     info = table.simulation
     return RecordingSummary(
         path=path,
@@ -375,25 +359,38 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
         request: logs, mode and options.
         quiet: no progress bar.
     """
-    from workbench.viz.recording import new_stream
-    from workbench.viz.viewer import start_viewer
 
     started = time.perf_counter()
     paths = [Path(p) for p in request.logs]
-    for path in paths:
-        _check_viewable(path)
-    tables = [read_frame_table(p) for p in paths]
+    with ExitStack() as stack:  # each log opened once, read for its table, then its frames
+        logs = []
+        for path in paths:
+            logs.append(stack.enter_context(LogReader(path)))
+            _check_viewable(path, logs[-1])
+        return _view_logs(request, paths, logs, started, quiet)
+
+
+def _view_logs(
+    request: ViewRequest, paths: list[Path], logs: list[LogReader], started: float, quiet: bool
+) -> ViewResult:
+    """:func:`view` of the open ``logs`` (of ``paths``)."""
+    from workbench.viz.recording import new_stream
+    from workbench.viz.viewer import start_viewer
+
+    tables = [read_frame_table(p, log=log) for p, log in zip(paths, logs, strict=True)]
+    attention = [_attention_labels(log, request.scorers) for log in logs]
     if request.scorers is not None:
         tables = _select_scorers(tables, request.scorers)
     names = [t.simulation.name for t in tables]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates and not request.pair:
-        raise UsageError(
+        raise SettingError(
+            "pair",
             f"view: several logs hold the same simulation name ({', '.join(duplicates)}); "
-            "one recording per simulation (or two of one spec side by side: --pair)"
+            "one recording per simulation (or two of one spec side by side: {pair})",
         )
     per_table, notes = resolve_thresholds(tables, request)
-    plans = _plan_recordings(request, paths, tables)
+    plans = _plan_recordings(request, paths, tables, attention)
     viewer = (
         start_viewer(request.mode, grpc_port=request.grpc_port, web_port=request.web_port)
         if request.mode != "save"
@@ -409,11 +406,12 @@ def view(request: ViewRequest, *, quiet: bool = False) -> ViewResult:
                         _log_one(
                             sink(rec),
                             paths[i],
+                            logs[i],
                             tables[i],
+                            attention[i],
                             per_table[i],
                             request.config,
                             advance,
-                            request.scorers,
                         )
                     )
     return ViewResult(
@@ -439,7 +437,10 @@ class _RecordingPlan:
 
 
 def _plan_recordings(
-    request: ViewRequest, paths: list[Path], tables: list[FrameTable]
+    request: ViewRequest,
+    paths: list[Path],
+    tables: list[FrameTable],
+    attention: list[list[str]],
 ) -> list[_RecordingPlan]:
     """One recording per log, or with ``pair`` one recording holding both, each run under its
     own entity root (:func:`workbench.viz.pair.pair_layout`)."""
@@ -448,8 +449,7 @@ def _plan_recordings(
 
     labels = sorted({label for t in tables for label in t.score_labels})
     if not request.pair:
-        attention = sorted({x for p in paths for x in _attention_labels(p, request.scorers)})
-        blueprint = build_blueprint(labels, attention)
+        blueprint = build_blueprint(labels, sorted({x for run in attention for x in run}))
         return [
             _RecordingPlan(t.simulation.name, _output_path(request, p, t.simulation.name),
                            blueprint, [(i, lambda rec: rec)])
@@ -458,7 +458,9 @@ def _plan_recordings(
     try:
         layout = pair_layout(tables, [p.parent.name for p in paths], labels, request.align)
     except ConfigError as error:
-        raise UsageError(f"view --pair: {error}; use --align time") from None
+        raise SettingError(
+            ("pair", "align"), f"view {{pair}}: {error}; use {{align}} time"
+        ) from None
     output = _output_path(request, paths[0], "--".join(r for r, _t in layout.sides), ".pair.rrd")
     return [_RecordingPlan(layout.name, output, layout.blueprint, list(enumerate(layout.sinks)))]
 

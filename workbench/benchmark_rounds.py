@@ -1,4 +1,5 @@
-"""The timing of `workbench bench scorers`: cases interleaved in rounds, by CPU time.
+"""The timing of `workbench bench scorers` (:mod:`workbench.benchmarking`): cases interleaved in
+rounds, by CPU time.
 
 A shared machine's speed changes within seconds, so a case timed once, for a few calls, a minute
 after another case, gives a ratio that does not reproduce. Here every case is built once, in one
@@ -26,7 +27,7 @@ import numpy as np
 import polars as pl
 
 if TYPE_CHECKING:
-    from workbench.pipeline.bench import BenchScorersConfig, Probes
+    from workbench.benchmarking import BenchScorersConfig, Probes
     from workbench.scoring.base import BenchCase
 
 CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
@@ -59,7 +60,7 @@ class _Subject:
     """One case built once: its scorer, FLOPs and bytes per frame, and a batch per size."""
 
     def __init__(self, case: BenchCase, config: BenchScorersConfig) -> None:
-        from workbench.pipeline.bench import FRAME_SHAPE, build_case, layer_output_bytes
+        from workbench.benchmarking import FRAME_SHAPE, build_case, layer_output_bytes
 
         self.case = case
         self.scorer = build_case(case, config.seed)
@@ -89,7 +90,7 @@ def interleaved_rounds(
     round."""
     import torch
 
-    from workbench.pipeline.bench import Probes
+    from workbench.benchmarking import Probes
 
     torch.set_num_threads(config.threads)
     clock = CLOCKS[config.clock]
@@ -169,7 +170,7 @@ def case_memory(case: BenchCase, config: BenchScorersConfig) -> dict[str, float]
     interpreter, so that the peak is this case's alone), and the MB before it was built."""
     import torch
 
-    from workbench.pipeline.bench import _rss_mb
+    from workbench.benchmarking import _rss_mb
 
     torch.set_num_threads(config.threads)
     before = _rss_mb()
