@@ -383,3 +383,17 @@ def test_cli_bootstrap_options_and_run_record(tmp_path):
     assert pl.read_parquet(out / "summary.parquet")["f3_ci_low"].null_count() > 0
     bad = runner.invoke(app, [*args, "--cluster-by", "track"])
     assert bad.exit_code == 2 and "cluster_by" in bad.output
+
+
+def test_sign_patterns_are_the_product_order_and_the_seeded_sample():
+    from itertools import product
+
+    from workbench.evaluation.inference import _sign_patterns
+
+    for n in (1, 2, 5, 16):
+        assert np.array_equal(_sign_patterns(n, 0), np.array(list(product((1.0, -1.0), repeat=n))))
+    sample = np.random.default_rng(7).choice((1.0, -1.0), size=(20_000, 17))
+    assert np.array_equal(_sign_patterns(17, 7), sample)
+    # made once and shared: a caller cannot change it
+    assert _sign_patterns(17, 7) is _sign_patterns(17, 7)
+    assert not _sign_patterns(17, 7).flags.writeable

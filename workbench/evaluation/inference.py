@@ -5,7 +5,7 @@ interval of a proportion (PROTOCOL.md, "Uncertainty and tests")."""
 from __future__ import annotations
 
 import math
-from itertools import product
+from functools import lru_cache
 
 import numpy as np
 
@@ -64,17 +64,27 @@ def sign_flip_test(differences: np.ndarray, seed: int = 0) -> tuple[float, float
     if d.size == 0:
         return float("nan"), float("nan")
     observed = float(d.mean())
-    if d.size <= EXACT_SIGN_FLIP_UNITS:
-        signs = np.array(list(product((1.0, -1.0), repeat=d.size)))
-        extra = 0
-    else:
-        rng = np.random.default_rng(seed)
-        signs = rng.choice((1.0, -1.0), size=(SIGN_FLIP_SAMPLES, d.size))
-        extra = 1
+    signs = _sign_patterns(d.size, seed if d.size > EXACT_SIGN_FLIP_UNITS else 0)
+    extra = 0 if d.size <= EXACT_SIGN_FLIP_UNITS else 1
     means = signs @ d / d.size
     # a tolerance: the pattern of the observation must count as "at least as far"
     hits = np.count_nonzero(np.abs(means) >= abs(observed) - 1e-12)
     return observed, float((hits + extra) / (signs.shape[0] + extra))
+
+
+@lru_cache(maxsize=16)
+def _sign_patterns(n: int, seed: int) -> np.ndarray:
+    """The sign patterns of :func:`sign_flip_test` for ``n`` units, made once per ``n`` (a
+    comparison table tests hundreds of pairs over a few sample sizes): every pattern in
+    ``itertools.product((1, -1), repeat=n)`` order (pattern ``i`` negates unit ``j`` where bit
+    ``n - 1 - j`` of ``i`` is set), or the seeded sample. Read-only: it is shared."""
+    if n <= EXACT_SIGN_FLIP_UNITS:
+        bits = (np.arange(2**n)[:, None] >> np.arange(n - 1, -1, -1)) & 1
+        signs = 1.0 - 2.0 * bits
+    else:
+        signs = np.random.default_rng(seed).choice((1.0, -1.0), size=(SIGN_FLIP_SAMPLES, n))
+    signs.setflags(write=False)
+    return signs
 
 
 def wilson_interval(successes: int, trials: int) -> tuple[float | None, float | None]:

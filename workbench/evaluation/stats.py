@@ -189,28 +189,42 @@ def _per_simulation(summary: pl.DataFrame, key: str) -> pl.DataFrame:
     return rows.select([c for c in keep if c in rows.columns])
 
 
-def _pair_rows(
-    a: pl.DataFrame, b: pl.DataFrame, keys: dict[str, object], clusters: pl.DataFrame, unit: str
-) -> list[dict[str, object]]:
-    """The tests of one pair: paired (Wilcoxon, sign flip) on the same simulations, else
-    Mann-Whitney."""
-    fa, fb = a.sort("simulation")["f3"].to_numpy(), b.sort("simulation")["f3"].to_numpy()
-    if set(a["simulation"].to_list()) != set(b["simulation"].to_list()):
-        result = mann_whitney(fa, fb)
-        return [_row({**keys, "test": MANN_WHITNEY}, fa, fb, result, ("simulation", 0))]
-    pairs = a.join(b, on="simulation", suffix="_b").sort("simulation")
-    x, y = pairs["f3"].to_numpy(), pairs["f3_b"].to_numpy()
-    per_family = (
-        pairs.join(clusters, on="simulation", how="left")
+def _family_differences(
+    sims: np.ndarray, x: np.ndarray, y: np.ndarray, clusters: pl.DataFrame
+) -> np.ndarray:
+    """The mean paired difference of each family (sorted by family; a simulation outside
+    ``clusters`` is its own family). Without clusters that is ``x - y`` itself."""
+    if clusters.height == 0:
+        return x - y  # one simulation a family, in simulation order: the mean of one value
+    return (
+        pl.DataFrame({"simulation": sims, "f3": x, "f3_b": y})
+        .join(clusters, on="simulation", how="left")
         .with_columns(pl.coalesce("cluster", "simulation").alias("cluster"))
         .group_by("cluster")
         .agg((pl.col("f3") - pl.col("f3_b")).mean().alias("d"))
-        .sort("cluster")
+        .sort("cluster")["d"]
+        .to_numpy()
     )
-    flips = sign_flip_test(per_family["d"].to_numpy())
+
+
+def _pair_rows(
+    a: tuple[np.ndarray, np.ndarray],
+    b: tuple[np.ndarray, np.ndarray],
+    keys: dict[str, object],
+    clusters: pl.DataFrame,
+    unit: str,
+) -> list[dict[str, object]]:
+    """The tests of one pair of (simulations, F3) sorted by simulation: paired (Wilcoxon, sign
+    flip) on the same simulations, else Mann-Whitney."""
+    (sims_a, x), (sims_b, y) = a, b
+    if sims_a.size != sims_b.size or not np.array_equal(sims_a, sims_b):
+        result = mann_whitney(x, y)
+        return [_row({**keys, "test": MANN_WHITNEY}, x, y, result, ("simulation", 0))]
+    per_family = _family_differences(sims_a, x, y, clusters)
+    flips = sign_flip_test(per_family)
     return [
         _row({**keys, "test": WILCOXON}, x, y, wilcoxon_signed_rank(x, y), ("simulation", 0)),
-        _row({**keys, "test": SIGN_FLIP}, x, y, flips, (unit, per_family.height)),
+        _row({**keys, "test": SIGN_FLIP}, x, y, flips, (unit, per_family.size)),
     ]
 
 
@@ -221,7 +235,12 @@ def _test_rows(
     for (protocol, benchmark, confidence), group in _with_all(per_sim).group_by(
         ["protocol", "benchmark", "confidence"], maintain_order=True
     ):
-        for a, b in combinations(sorted(group[key].unique().to_list()), 2):
+        # each method's (simulations, F3) sorted by simulation, split once per group
+        samples = {
+            part[key][0]: (part["simulation"].to_numpy(), part["f3"].to_numpy())
+            for part in group.sort("simulation").partition_by(key, maintain_order=True)
+        }
+        for a, b in combinations(sorted(samples), 2):
             keys = {
                 "protocol": protocol,
                 "benchmark": benchmark,
@@ -231,9 +250,7 @@ def _test_rows(
                 "method_a": a,
                 "method_b": b,
             }
-            sample_a = group.filter(pl.col(key) == a).select("simulation", "f3")
-            sample_b = group.filter(pl.col(key) == b).select("simulation", "f3")
-            rows += _pair_rows(sample_a, sample_b, keys, clusters, unit)
+            rows += _pair_rows(samples[a], samples[b], keys, clusters, unit)
     return rows
 
 
