@@ -302,7 +302,13 @@ def compare_methods(
     if clusters is None:
         clusters = pl.DataFrame(schema={"simulation": pl.String, "cluster": pl.String})
         unit = "simulation"
-    rows = _test_rows(per_sim, key, clusters.select("simulation", "cluster"), unit)
+    # the sign-flip tests are hundreds of small matrix-vector products: OpenBLAS's threads
+    # cost 5x the CPU of one thread there and give the same values (each output is one row's
+    # dot product, computed by the same kernel whichever thread runs it)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, user_api="blas"):
+        rows = _test_rows(per_sim, key, clusters.select("simulation", "cluster"), unit)
     table = pl.DataFrame(rows, schema={k: v for k, v in COMPARISON_SCHEMA.items() if k in rows[0]})
     return (
         with_holm(table, ["protocol", "test", "benchmark"])
