@@ -34,6 +34,7 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation import offtrack
+from workbench.evaluation.references import ALWAYS_ANOMALOUS
 from workbench.io import icst2024, icst2024_published
 from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track, replicate_icst2024
 
@@ -153,10 +154,12 @@ def time_before(checkout: Path, data_dir: Path, fps: int) -> tuple[float, float]
 
 
 def replicated(out: dict[str, pl.DataFrame]) -> dict:
-    """The same two mappings from `replicate`'s tables."""
+    """The same two mappings from `replicate`'s tables, of the package's models (replicate
+    also evaluates the reference ``always_anomalous``, which the loop does not)."""
     counts = {}
     failures = (
         out["failures"]
+        .filter(pl.col("model") != ALWAYS_ANOMALOUS)
         .group_by("model", "simulation", "confidence", "ttf")
         .agg(
             (pl.col("outcome") == o).sum().alias(o) for o in ("detected", "missed", "undetectable")
