@@ -17,7 +17,12 @@ from workbench.evaluation import (
     mann_whitney,
 )
 from workbench.evaluation.metrics import package_ratio
-from workbench.evaluation.stats import effect_size_label, mann_whitney_many, wilcoxon_signed_rank
+from workbench.evaluation.stats import (
+    effect_size_label,
+    mann_whitney_many,
+    wilcoxon_many,
+    wilcoxon_signed_rank,
+)
 
 
 def test_auc_roc_by_hand():
@@ -113,6 +118,27 @@ def test_mann_whitney_matches_scipy_and_handles_constants():
     ref = mannwhitneyu(a, b, alternative="two-sided")
     assert (u, p) == (pytest.approx(ref.statistic), pytest.approx(ref.pvalue))
     assert mann_whitney(np.ones(3), np.ones(3))[1] == 1.0
+
+
+def test_wilcoxon_many_gives_each_pair_its_own_answer():
+    rng = np.random.default_rng(11)
+    # F3-like pairs: ties and zero differences (the asymptotic test), none (exact up to 50
+    # pairs, asymptotic beyond), one size holding both kinds, different zero counts per size
+    pairs = []
+    for n in (7, 7, 7, 18, 18, 28, 53, 53):
+        a = rng.integers(0, 6, n) / 5.0
+        pairs.append((a, np.where(rng.random(n) < 0.3, a, rng.integers(0, 6, n) / 5.0)))
+    for n in (7, 7, 12, 53, 60):
+        pairs.append((rng.random(n), rng.random(n)))
+    pairs.append((np.full(5, 0.5), np.full(5, 0.5)))  # every difference zero: p = 1
+    pairs.append((np.array([]), np.array([])))
+    pairs.append((np.array([0.2, np.nan, 0.4]), np.array([0.1, 0.3, 0.2])))
+    many = wilcoxon_many(pairs)
+    own = [wilcoxon_signed_rank(a, b) for a, b in pairs]
+    assert many[:-3] == own[:-3] and many[-3] == (0.0, 1.0)
+    assert all(math.isnan(v) for v in many[-2]) and all(math.isnan(v) for v in own[-2])
+    assert [math.isnan(v) for v in many[-1]] == [math.isnan(v) for v in own[-1]]
+    assert wilcoxon_many([]) == []
 
 
 def test_mann_whitney_many_gives_each_pair_its_own_answer():

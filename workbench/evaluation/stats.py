@@ -141,11 +141,44 @@ def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         return float("nan"), float("nan")
     if np.all(a == b):
         return 0.0, 1.0
+    result = wilcoxon(a, b, method=_wilcoxon_method(a, b))
+    return float(result.statistic), float(result.pvalue)
+
+
+def _wilcoxon_method(a: np.ndarray, b: np.ndarray) -> str | None:
+    """The scipy method :func:`wilcoxon_signed_rank` asks for, None where it answers itself."""
+    if a.size == 0 or np.all(a == b):
+        return None
     d = a - b
     nonzero = np.abs(d[d != 0])
     tied = nonzero.size < d.size or np.unique(nonzero).size < nonzero.size
-    result = wilcoxon(a, b, method="approx" if tied else "auto")
-    return float(result.statistic), float(result.pvalue)
+    return "approx" if tied else "auto"
+
+
+def wilcoxon_many(pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[float, float]]:
+    """:func:`wilcoxon_signed_rank` of each pair, the pairs of one size and one scipy method
+    tested in one scipy call: its arithmetic is row by row (zero differences are set aside per
+    row, ``auto`` is the exact test only where no row has a tie or zero, and such rows are all
+    ``auto`` rows), so each row gets the value of its own call (scipy's per-call overhead was
+    most of the comparisons' time)."""
+    from scipy.stats import wilcoxon
+
+    out: list[tuple[float, float] | None] = [None] * len(pairs)
+    batches: dict[tuple[int, str], list[int]] = {}
+    arrays = [(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)) for a, b in pairs]
+    for i, (a, b) in enumerate(arrays):
+        method = _wilcoxon_method(a, b)
+        if method is None:
+            out[i] = wilcoxon_signed_rank(a, b)
+        else:
+            batches.setdefault((a.size, method), []).append(i)
+    for (_, method), rows in batches.items():
+        x = np.stack([arrays[i][0] for i in rows])
+        y = np.stack([arrays[i][1] for i in rows])
+        result = wilcoxon(x, y, method=method, axis=1)
+        for i, w, p in zip(rows, result.statistic, result.pvalue, strict=True):
+            out[i] = (float(w), float(p))
+    return out  # type: ignore[return-value]
 
 
 def _row(
@@ -207,35 +240,32 @@ def _family_differences(
     )
 
 
-def _pair_rows(
-    a: tuple[np.ndarray, np.ndarray],
-    b: tuple[np.ndarray, np.ndarray],
+def _paired_rows(
     keys: dict[str, object],
+    sample: tuple[np.ndarray, np.ndarray, np.ndarray],
+    wilcoxon: tuple[float, float],
     clusters: pl.DataFrame,
     unit: str,
 ) -> list[dict[str, object]]:
-    """The tests of one pair of (simulations, F3) sorted by simulation: paired (Wilcoxon, sign
-    flip) on the same simulations, else Mann-Whitney."""
-    (sims_a, x), (sims_b, y) = a, b
-    if sims_a.size != sims_b.size or not np.array_equal(sims_a, sims_b):
-        result = mann_whitney(x, y)
-        return [_row({**keys, "test": MANN_WHITNEY}, x, y, result, ("simulation", 0))]
-    per_family = _family_differences(sims_a, x, y, clusters)
+    """The paired tests (Wilcoxon, sign flip) of one pair on the same ``sample`` (simulations
+    sorted, F3 of either method)."""
+    sims, x, y = sample
+    per_family = _family_differences(sims, x, y, clusters)
     flips = sign_flip_test(per_family)
     return [
-        _row({**keys, "test": WILCOXON}, x, y, wilcoxon_signed_rank(x, y), ("simulation", 0)),
+        _row({**keys, "test": WILCOXON}, x, y, wilcoxon, ("simulation", 0)),
         _row({**keys, "test": SIGN_FLIP}, x, y, flips, (unit, per_family.size)),
     ]
 
 
-def _test_rows(
-    per_sim: pl.DataFrame, key: str, clusters: pl.DataFrame, unit: str
-) -> list[dict[str, object]]:
-    rows: list[dict[str, object]] = []
+def _pairs(per_sim: pl.DataFrame, key: str) -> list[tuple[dict[str, object], tuple, tuple]]:
+    """Every (keys, (simulations, F3) of method a, the same of method b) to compare, each
+    method's sample sorted by simulation."""
+    out = []
     for (protocol, benchmark, confidence), group in _with_all(per_sim).group_by(
         ["protocol", "benchmark", "confidence"], maintain_order=True
     ):
-        # each method's (simulations, F3) sorted by simulation, split once per group
+        # each method's sample split once per group
         samples = {
             part[key][0]: (part["simulation"].to_numpy(), part["f3"].to_numpy())
             for part in group.sort("simulation").partition_by(key, maintain_order=True)
@@ -250,7 +280,27 @@ def _test_rows(
                 "method_a": a,
                 "method_b": b,
             }
-            rows += _pair_rows(samples[a], samples[b], keys, clusters, unit)
+            out.append((keys, samples[a], samples[b]))
+    return out
+
+
+def _test_rows(
+    per_sim: pl.DataFrame, key: str, clusters: pl.DataFrame, unit: str
+) -> list[dict[str, object]]:
+    """The rows of every pair, in pair order: paired tests on the same simulations, else
+    Mann-Whitney; each test's scipy calls batched over the pairs."""
+    pairs = _pairs(per_sim, key)
+    same = [a[0].size == b[0].size and np.array_equal(a[0], b[0]) for _, a, b in pairs]
+    tested = [(a[1], b[1]) for (_, a, b), s in zip(pairs, same, strict=True) if s]
+    untested = [(a[1], b[1]) for (_, a, b), s in zip(pairs, same, strict=True) if not s]
+    paired, unpaired = iter(wilcoxon_many(tested)), iter(mann_whitney_many(untested))
+    rows: list[dict[str, object]] = []
+    for (keys, (sims, x), (_, y)), s in zip(pairs, same, strict=True):
+        if s:
+            rows += _paired_rows(keys, (sims, x, y), next(paired), clusters, unit)
+        else:
+            test = {**keys, "test": MANN_WHITNEY}
+            rows.append(_row(test, x, y, next(unpaired), ("simulation", 0)))
     return rows
 
 
