@@ -178,19 +178,22 @@ def ranked_aucs(scores: np.ndarray, positives: np.ndarray) -> list[tuple[float, 
         return [(float("nan"), float("nan"))] * rows.shape[0]
     # true positives above each distinct score, every labelling at once
     tps = np.cumsum(rows[:, order], axis=1, dtype=np.int64)[:, last_of_value]
+    fps = (last_of_value + 1) - tps
+    tp_tied, fp_tied = np.diff(tps, prepend=0, axis=1), np.diff(fps, prepend=0, axis=1)
+    # each negative beats no positive above its value and ties with those of its value; the
+    # terms are halves of integers, so their sum is exact in any order
+    wins = np.sum(fp_tied * ((tps - tp_tied) + tp_tied / 2.0), axis=1)
     out = []
-    for tp in tps:
+    for tp, fp, u in zip(tps, fps, wins, strict=True):
         p = int(tp[-1])
         q = values.size - p
         if p == 0 or q == 0:
             out.append((float("nan"), float("nan")))
             continue
-        fp = (last_of_value + 1) - tp
-        tp_tied, fp_tied = np.diff(tp, prepend=0), np.diff(fp, prepend=0)
-        # each negative beats no positive above its value and ties with those of its value
-        u = float(np.sum(fp_tied * ((tp - tp_tied) + tp_tied / 2.0)))
+        # the curve up to full recall: the same values as over every point, then cut
         stop = int(np.searchsorted(tp, p)) + 1
-        precision = np.concatenate([[1.0], (tp / (tp + fp))[:stop]])
-        recall = np.concatenate([[0.0], (tp / p)[:stop]])
-        out.append((u / (p * q), float(np.trapezoid(precision, recall))))
+        tp, fp = tp[:stop], fp[:stop]
+        precision = np.concatenate([[1.0], tp / (tp + fp)])
+        recall = np.concatenate([[0.0], tp / p])
+        out.append((float(u) / (p * q), float(np.trapezoid(precision, recall))))
     return out
