@@ -8,11 +8,13 @@ The reference is the faithful protocol written as the replication package writes
 Python loops over windows and failures, one Gamma fit per model and calibration run: it reads the
 score CSVs and returns the thresholds and the detected / missed / undetectable counts of every
 (model, simulation, confidence, TTF). It is given the off-track runs that `replicate` rebuilds
-(rebuilt once, outside its timing), while `replicate` rebuilds them itself and also writes every
-table (windows, failures, summary, AUCs, comparisons, conformance) as Parquet, without the
-report. Both run in this process after one warm-up each (imports, scipy), alternating, and the
-counts and thresholds of the two are checked to be equal before anything is printed. Wall time
-and the process's CPU time are printed: on a shared machine the CPU time drifts less.
+(rebuilt once, outside its timing), while `replicate` rebuilds them itself, evaluates the
+reference ``always_anomalous`` beside the six models and writes every table (frames, windows,
+failures, summary, AUCs, alarms, operating points, comparisons, conformance) as Parquet, without
+the report. Both run in this process after one warm-up each (imports, scipy), so neither side
+counts the start-up of a process; they alternate, and the counts and thresholds of the package's
+models are checked to be equal before anything is printed. Wall time and the process's CPU time
+are printed: on a shared machine the CPU time drifts less.
 
 ``--before CHECKOUT`` (a worktree of another commit, e.g. ``git worktree add --detach
 /tmp/before COMMIT``) also times that commit's ``replicate`` with the same options, in a child
