@@ -135,12 +135,15 @@ def _judged_windows(
             groups.select("benchmark", "simulation"),
         ]
     ).unique()
-    times = df.select("simulation", pl.col("frame").alias("last_frame"), "t_ns")
-    return (
-        pl.concat([nominal, anomalous.select(nominal.columns)])
-        .join(pairs, on="simulation")
-        .join(times, on=["simulation", "last_frame"], how="left")
-        .rename({"t_ns": "last_t_ns"})
+    judged = pl.concat([nominal, anomalous.select(nominal.columns)]).join(pairs, on="simulation")
+    # only the frames that end a window: a join against every frame of the table (over a
+    # million rows) was most of the alarm table's time; the rows kept are those it matched
+    last = judged["last_frame"].unique()
+    times = df.select("simulation", pl.col("frame").alias("last_frame"), "t_ns").filter(
+        pl.col("last_frame").is_in(last.implode())
+    )
+    return judged.join(times, on=["simulation", "last_frame"], how="left").rename(
+        {"t_ns": "last_t_ns"}
     )
 
 
