@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from ._common import ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
+from ._common import MONITOR_FLAGS, ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
 from ._monitor import (
     CALIBRATION_BENCHMARK_OPTION,
     CALIBRATION_METHOD_OPTION,
@@ -92,8 +92,8 @@ def _record_campaign(
     address: str | None,
     threads: int,
 ) -> None:
-    from workbench.pipeline.campaign import load_campaign
     from workbench.pipeline.simulate import simulate_campaign
+    from workbench.sim.campaign import load_campaign
 
     runs = load_campaign(file)
     done = simulate_campaign(
@@ -138,7 +138,7 @@ def _print_run(out: Path | None, result, monitors: list, confidence: float) -> N
 
 
 @simulate_app.callback(invoke_without_command=True)
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 def simulate(
     ctx: typer.Context,
     out: Path | None = OUT,
@@ -174,10 +174,10 @@ def simulate(
     """Drive the built-in simulator in closed loop and record the run as an MCAP log
     (`simulate campaign FILE` records the runs of a campaign)."""
     from workbench.errors import UsageError
-    from workbench.pipeline.campaign import parse_campaign
-    from workbench.pipeline.monitor import MonitorOptions
+    from workbench.monitoring.build import MonitorOptions
     from workbench.pipeline.simulate import guard_run_output
     from workbench.pipeline.simulate import simulate as record
+    from workbench.sim.campaign import parse_campaign
 
     per_run = {
         "driver": driver, "track": track, "condition": condition, "laps": laps,
@@ -208,7 +208,7 @@ def simulate(
 
 
 @simulate_app.command("campaign")
-@guarded
+@guarded(flags=MONITOR_FLAGS)
 def campaign(
     file: Path = typer.Argument(..., help="A campaign TOML (see campaigns/README.md)."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder of the runs' logs."),
