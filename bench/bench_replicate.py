@@ -8,11 +8,13 @@ The reference is the faithful protocol written as the replication package writes
 Python loops over windows and failures, one Gamma fit per model and calibration run: it reads the
 score CSVs and returns the thresholds and the detected / missed / undetectable counts of every
 (model, simulation, confidence, TTF). It is given the off-track runs that `replicate` rebuilds
-(rebuilt once, outside its timing), while `replicate` rebuilds them itself and also writes every
-table (windows, failures, summary, AUCs, comparisons, conformance) as Parquet, without the
-report. Both run in this process after one warm-up each (imports, scipy), alternating, and the
-counts and thresholds of the two are checked to be equal before anything is printed. Wall time
-and the process's CPU time are printed: on a shared machine the CPU time drifts less.
+(rebuilt once, outside its timing), while `replicate` rebuilds them itself, evaluates the
+reference ``always_anomalous`` beside the six models and writes every table (frames, windows,
+failures, summary, AUCs, alarms, operating points, comparisons, conformance) as Parquet, without
+the report. Both run in this process after one warm-up each (imports, scipy), so neither side
+counts the start-up of a process; they alternate, and the counts and thresholds of the package's
+models are checked to be equal before anything is printed. Wall time and the process's CPU time
+are printed: on a shared machine the CPU time drifts less.
 
 ``--before CHECKOUT`` (a worktree of another commit, e.g. ``git worktree add --detach
 /tmp/before COMMIT``) also times that commit's ``replicate`` with the same options, in a child
@@ -34,6 +36,7 @@ import numpy as np
 import polars as pl
 
 from workbench.evaluation import offtrack
+from workbench.evaluation.references import ALWAYS_ANOMALOUS
 from workbench.io import icst2024, icst2024_published
 from workbench.pipeline.replicate import ReplicateOptions, rebuilt_off_track, replicate_icst2024
 
@@ -153,10 +156,12 @@ def time_before(checkout: Path, data_dir: Path, fps: int) -> tuple[float, float]
 
 
 def replicated(out: dict[str, pl.DataFrame]) -> dict:
-    """The same two mappings from `replicate`'s tables."""
+    """The same two mappings from `replicate`'s tables, of the package's models (replicate
+    also evaluates the reference ``always_anomalous``, which the loop does not)."""
     counts = {}
     failures = (
         out["failures"]
+        .filter(pl.col("model") != ALWAYS_ANOMALOUS)
         .group_by("model", "simulation", "confidence", "ttf")
         .agg(
             (pl.col("outcome") == o).sum().alias(o) for o in ("detected", "missed", "undetectable")
