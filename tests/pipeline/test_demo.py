@@ -71,6 +71,11 @@ def test_demo_scores_evaluates_reports_and_records(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fog.mcap", "nominal.mcap", "work"]
     assert [p.name for p in Path().iterdir()] == ["demo"]
     assert sorted(MODELS.parent.rglob("*")) == shipped
-    # a second run resumes: nothing is trained or scored again
+    # a second run resumes: nothing is trained or scored again (the trained model and the
+    # scored logs are not rewritten; their modification times tell, not a wall-clock figure)
+    made = sorted((out / "models").rglob("*")) + sorted((out / "scored").glob("*.mcap"))
+    stamps = {p: p.stat().st_mtime_ns for p in made if p.is_file()}
+    assert len(stamps) >= 3
     again = CliRunner().invoke(app, args)
-    assert again.exit_code == 0 and "train selforacle 0 s, score 0 s" in again.output
+    assert again.exit_code == 0, again.output
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
