@@ -35,8 +35,7 @@ def _offenders(folder: str, forbidden: str) -> list[str]:
     [
         ("sim", "workbench.evaluation"),  # onsets, roles: workbench.contract
         ("evaluation", "workbench.io"),
-        # scoring/ is not checked: scoring/log_task.py (score's unit of work, on main since
-        # eb23164) reads and decodes the log itself
+        ("scoring", "workbench.io"),  # score's unit of work reads the log: pipeline/score/
         ("io", "workbench.evaluation"),
     ],
 )

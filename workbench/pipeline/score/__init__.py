@@ -33,8 +33,8 @@ from workbench.errors import (
 )
 from workbench.io.atomic import locked, sha256_file
 from workbench.io.derived import ScoreChannel, read_scorer_records, write_derived_log
+from workbench.pipeline.score.task import LogTaskResult, ScorerRun, model_hashes, run_scorers
 from workbench.progress import progress_bar
-from workbench.scoring.log_task import LogTaskResult, ScorerRun, model_hashes, run_scorers
 from workbench.scoring.registry import ScorerSpec
 
 SIDECAR_SUFFIX = ".scores.mcap"
