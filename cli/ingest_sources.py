@@ -13,7 +13,7 @@ from ._common import QUIET_OPTION, console, failure_count, guarded
 from .ingest import ingest_app
 
 if TYPE_CHECKING:
-    from workbench.pipeline.ingest_sources import SourceIngestConfig, SourceIngestResult
+    from workbench.pipeline.ingest.sources import SourceIngestConfig, SourceIngestResult
 
 OUT = typer.Option(
     ...,
@@ -38,7 +38,7 @@ FORCE = typer.Option(False, "--force", help="Replace existing output files (neve
 
 
 def _config(**options: Any) -> SourceIngestConfig:
-    from workbench.pipeline.ingest_sources import SourceIngestConfig
+    from workbench.pipeline.ingest.sources import SourceIngestConfig
 
     return SourceIngestConfig(**options)
 
@@ -70,7 +70,7 @@ def udacity_gym(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest the log.csv and frames of udacity-gym's LogObservationCallback."""
-    from workbench.pipeline.ingest_sources import ingest_udacity_gym
+    from workbench.pipeline.ingest.sources import ingest_udacity_gym
 
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, split_sessions=split_sessions,
@@ -93,7 +93,7 @@ def donkey(
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Ingest a Donkey Car tub (v2); deleted records are skipped, each _session_id is a session."""
-    from workbench.pipeline.ingest_sources import ingest_donkey
+    from workbench.pipeline.ingest.sources import ingest_donkey
 
     config = _config(
         name=name, benchmark=benchmark, role=role, force=force, split_sessions=split_sessions,
@@ -135,7 +135,7 @@ def ros2(
 ) -> None:
     """Ingest a ROS 2 bag: the camera's frames with the latest value of each other topic."""
     from workbench.io.ros2 import read_topic_map
-    from workbench.pipeline.ingest_sources import ingest_ros2
+    from workbench.pipeline.ingest.sources import ingest_ros2
 
     topics = read_topic_map(
         topic_map, camera=camera, steering=steering, speed=speed, cte=cte, off_track=off_track,
