@@ -76,6 +76,7 @@ class _InterruptedExecutor:
     """A distributed executor (every task at once) that is interrupted after ``tasks`` tasks."""
 
     name = "interrupted"
+    parallel = True
 
     def __init__(self, tasks: int) -> None:
         self.tasks = tasks

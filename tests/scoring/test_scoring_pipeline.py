@@ -367,6 +367,7 @@ class RecordingPool:
     """A distributed executor's interface, run in order here, recording the task order."""
 
     name = "processes"
+    parallel = True
 
     def __init__(self):
         self.order = []

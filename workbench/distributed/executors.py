@@ -40,6 +40,10 @@ class Executor(Protocol):
     """Runs ``fn(*args, progress=...)`` for every ``args`` in ``tasks``."""
 
     name: str
+    # whether tasks run side by side (worker processes, a cluster) or one after the other in
+    # this process: a caller groups its work by it (score: one task per log in-process, so
+    # that its frames are decoded once; one per (log, scorer) otherwise)
+    parallel: bool
 
     def map(
         self,
@@ -62,6 +66,7 @@ class LocalExecutor:
     """In-process, sequential; the task itself reports progress frame by frame."""
 
     name = "local"
+    parallel = False
 
     def map(
         self,
@@ -84,6 +89,7 @@ class ProcessExecutor:
     """
 
     name = "processes"
+    parallel = True
 
     def __init__(self, jobs: int | None = None) -> None:
         if jobs is not None and jobs < 1:
@@ -226,6 +232,7 @@ class RayExecutor:
     """
 
     name = "ray"
+    parallel = True
 
     def __init__(self, address: str | None = None, num_cpus: float = 1.0) -> None:
         self.address = address

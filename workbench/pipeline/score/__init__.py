@@ -309,14 +309,13 @@ def _score_plans(
     In-process, one task per log runs all its scorers, so that its frames are decoded once; a
     distributed executor gets one task per (log, scorer), to run them side by side."""
     root = None if options.root is None else str(options.root)
-    shared = executor.name == "local"
     parts = [
         (k, chunk)
         for k, plan in enumerate(group)
-        for chunk in ([plan.compute] if shared else [[spec] for spec in plan.compute])
+        for chunk in ([[spec] for spec in plan.compute] if executor.parallel else [plan.compute])
         if chunk
     ]
-    if not shared:  # longest first: a long task started last would run alone at the end
+    if executor.parallel:  # longest first: a long task started last would run alone at the end
         cost = _flops_per_frame([spec for _k, chunk in parts for spec in chunk], options.root)
         parts.sort(key=lambda part: -group[part[0]].n_frames * cost[part[1][0].label])
     tasks = [
