@@ -140,9 +140,14 @@ def layer_output_bytes(scorer: Any, frames: np.ndarray) -> int:
     """Bytes of the outputs of every layer with weights that one ``score(frames)`` computes.
 
     Counted with a global forward hook, so it needs nothing of the scorer; per frame it is the
-    activation traffic a layer-by-layer computation cannot avoid (each output written once)."""
+    activation traffic a layer-by-layer computation cannot avoid (each output written once).
+    A scorer whose networks run outside torch (onnxruntime) is counted on the same networks in
+    torch, its ``torch_equivalent()``: the layers, and so their outputs, are the same."""
     import torch
 
+    equivalent = getattr(scorer, "torch_equivalent", None)
+    if equivalent is not None:
+        scorer = equivalent()
     total = 0
 
     def count(module: Any, _inputs: Any, output: Any) -> None:

@@ -104,6 +104,56 @@ def test_fused_max_frames_below_zero_is_refused():
         DeepEnsembleConfig(fused_max_frames=-1)
 
 
+def test_the_onnxruntime_engine_scores_as_the_torch_engine(models):
+    # through the real scorer: checkpoints on disk, chunks of 2, 2 and 1 frames (3 members)
+    torch_spec = parse_scorer_spec(f"deep_ensemble:model={models['ensemble']},max_rows=6")
+    onnx_spec = parse_scorer_spec(
+        f"deep_ensemble:model={models['ensemble']},max_rows=6,engine=onnxruntime"
+    )
+    scorer = onnx_spec.build()
+    assert scorer.onnx is not None and scorer.fused is None
+    [expected] = torch_spec.build().score(frames(5)).values()
+    [found] = scorer.score(frames(5)).values()
+    assert found.n_samples == expected.n_samples == 3
+    np.testing.assert_allclose(found.score, expected.score, rtol=1e-5, atol=0)
+    np.testing.assert_allclose(found.mean, expected.mean, rtol=1e-5, atol=1e-9)
+    # a single frame, and another activation
+    from workbench.models.dave2 import Dave2, Dave2Config
+
+    torch.manual_seed(1)
+    members = [Dave2(Dave2Config(activation="elu")) for _ in range(2)]
+    onnx = DeepEnsembleScorer(DeepEnsembleConfig(engine="onnxruntime"), members)
+    reference = loop_predictions(members, preprocess_batch(frames(1))).double().numpy()
+    np.testing.assert_allclose(onnx.predictions(frames(1)), reference, rtol=1e-5, atol=1e-9)
+
+
+def test_the_onnxruntime_session_follows_torchs_thread_count():
+    scorer = DeepEnsembleScorer(
+        DeepEnsembleConfig(engine="onnxruntime"), [dave2(seed) for seed in range(2)]
+    )
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        first = scorer.onnx._ready()
+        assert scorer.onnx._ready() is first
+        torch.set_num_threads(2)
+        assert scorer.onnx._ready() is not first and scorer.onnx._threads == 2
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_the_engine_is_recorded_only_when_it_is_not_the_default(models):
+    folder = models["ensemble"]
+    default = parse_scorer_spec(f"deep_ensemble:model={folder}").config_dict()
+    # the record of every derived log written before the option existed
+    assert set(default) == {"model", "members", "ddof", "fused", "fused_max_frames", "max_rows"}
+    assert parse_scorer_spec(f"deep_ensemble:model={folder},engine=torch").config_dict() == default
+    onnx = parse_scorer_spec(f"deep_ensemble:model={folder},engine=onnxruntime").config_dict()
+    assert onnx == {**default, "engine": "onnxruntime"}
+    with pytest.raises(ConfigError, match="engine must be one of torch, onnxruntime"):
+        parse_scorer_spec(f"deep_ensemble:model={folder},engine=tensorrt")
+
+
 def test_identical_members_give_zero_variance():
     member = dave2(1)
     clones = [dave2(1) for _ in range(3)]

@@ -11,6 +11,7 @@ NCHW. Every export is checked: onnxruntime's predictions on test frames must equ
 
 from __future__ import annotations
 
+import io
 import json
 import warnings
 from pathlib import Path
@@ -63,14 +64,8 @@ def export_dave2(model: Dave2, out: Path, sidecar: dict[str, Any]) -> float:
     """
     model = model.eval()
     Sidecar.parse(sidecar, f"{out.with_suffix('.json')}")
-    example = torch.zeros(1, 3, preprocessing.INPUT_HEIGHT, preprocessing.INPUT_WIDTH)
-    with atomic_path(out) as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript exporter announces its deprecation
-        torch.onnx.export(
-            model, (example,), str(tmp), dynamo=False, opset_version=OPSET,
-            input_names=["input"], output_names=["steering"],
-            dynamic_axes={"input": {0: "batch"}, "steering": {0: "batch"}},
-        )  # fmt: skip
+    with atomic_path(out) as tmp:
+        _torch_export(model, str(tmp))
         text = json.dumps(sidecar, indent=2) + "\n"
         tmp.with_suffix(".json").write_text(text)
         try:
@@ -85,6 +80,26 @@ def export_dave2(model: Dave2, out: Path, sidecar: dict[str, Any]) -> float:
         with atomic_path(out.with_suffix(".json")) as card:  # the sidecar first, then the model
             card.write_text(text)
     return difference
+
+
+def onnx_graph(model: torch.nn.Module) -> bytes:
+    """``model`` (DAVE-2's ``(B, 3, 80, 160)`` input, any outputs per frame) as an ONNX model
+    in memory, exported as :func:`export_dave2` exports (input ``input``, output ``steering``,
+    a dynamic batch dimension)."""
+    buffer = io.BytesIO()
+    _torch_export(model.eval(), buffer)
+    return buffer.getvalue()
+
+
+def _torch_export(model: torch.nn.Module, target: str | io.BytesIO) -> None:
+    example = torch.zeros(1, 3, preprocessing.INPUT_HEIGHT, preprocessing.INPUT_WIDTH)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter announces its deprecation
+        torch.onnx.export(
+            model, (example,), target, dynamo=False, opset_version=OPSET,
+            input_names=["input"], output_names=["steering"],
+            dynamic_axes={"input": {0: "batch"}, "steering": {0: "batch"}},
+        )  # fmt: skip
 
 
 def _difference(model: Dave2, onnx_file: Path) -> float:

@@ -10,14 +10,16 @@ The members run as one fused network: the first convolution of all members is on
 with N x 24 filters on the shared input, the other convolutions are grouped convolutions with one
 group per member, and the dense layers are batched matrix products over stacked member weights.
 :func:`loop_predictions` is the plain loop over members that the fused network must equal.
+With ``engine=onnxruntime`` the loop (:class:`MemberLoop`) is exported to one ONNX graph in
+memory and onnxruntime runs it (:class:`~workbench.scoring.onnx_ensemble.OnnxRuntimeNetwork`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -34,6 +36,7 @@ from workbench.scoring.base import (
 from workbench.scoring.layout import frozen_channels_last
 
 DEFAULT_MODELS = "sample_logs/models/dave2-de5"
+ENGINES = ("torch", "onnxruntime")
 TRAIN_HINT = "workbench train dave2 ... --members 5 (see docs/models.md)"
 
 
@@ -57,7 +60,16 @@ class DeepEnsembleConfig:
             every run favoured it.
         max_rows: frames x members computed at once (bounds memory and keeps the
             activations in cache: small chunks measured fastest; does not change results).
+        engine: what runs the members of ``member_*.safetensors`` checkpoints: ``torch``
+            (default; fused or a loop as ``fused`` says) or ``onnxruntime`` (the loop over
+            members exported to one ONNX graph in memory; ``fused`` does not apply). The
+            scores agree to float rounding (tested to 1e-5 relative). ``.onnx`` members
+            always run with onnxruntime, each as its sidecar says.
     """
+
+    # Left out of the scorer record while at their default, so that adding them did not
+    # change the records of derived logs written before (which resume would recompute).
+    RECORD_OMITS_DEFAULTS: ClassVar[tuple[str, ...]] = ("engine",)
 
     model: str = DEFAULT_MODELS
     members: int = 0
@@ -65,8 +77,13 @@ class DeepEnsembleConfig:
     fused: bool = True
     fused_max_frames: int = 1
     max_rows: int = 100
+    engine: str = "torch"
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ConfigError(
+                f"deep_ensemble: engine must be one of {', '.join(ENGINES)}, got {self.engine!r}"
+            )
         if self.members < 0:
             raise ConfigError(f"deep_ensemble: members must be >= 0 (0 = all), got {self.members}")
         if self.ddof not in (0, 1):
@@ -142,6 +159,18 @@ class FusedDave2Ensemble(nn.Module):
         return h[:, :, 0].t()
 
 
+class MemberLoop(nn.Module):
+    """The loop over members as one module, ``(B, 3, 80, 160)`` -> ``(B, N)`` (so that it
+    exports as one ONNX graph)."""
+
+    def __init__(self, members: list[nn.Module]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([m(x) for m in self.members], dim=1)
+
+
 def loop_predictions(members: list[nn.Module], x: torch.Tensor) -> torch.Tensor:
     """The reference: ``(B, 3, 80, 160)`` -> ``(B, N)`` by running each member in turn."""
     with torch.inference_mode():
@@ -176,9 +205,14 @@ class DeepEnsembleScorer:
         self.config = config
         # channels_last (NHWC) convolutions are 1.3-2x faster on CPU than NCHW here, fused or not
         self.members = [frozen_channels_last(m) for m in members]
-        self.fused = (
-            frozen_channels_last(FusedDave2Ensemble(self.members)) if config.fused else None
-        )
+        self.onnx = None
+        self.fused = None
+        if config.engine == "onnxruntime":
+            from workbench.scoring.onnx_ensemble import OnnxRuntimeNetwork
+
+            self.onnx = OnnxRuntimeNetwork(MemberLoop(self.members))
+        elif config.fused:
+            self.fused = frozen_channels_last(FusedDave2Ensemble(self.members))
 
     @classmethod
     def from_files(cls, config: DeepEnsembleConfig, root: Path | None) -> Any:
@@ -212,6 +246,12 @@ class DeepEnsembleScorer:
             raise ConfigError("deep_ensemble: random weights need members >= 1")
         return cls(config, [Dave2() for _ in range(config.members)])
 
+    def torch_equivalent(self) -> DeepEnsembleScorer:
+        """The same members run by torch (the benchmark counts layer outputs on it)."""
+        if self.onnx is None:
+            return self
+        return DeepEnsembleScorer(replace(self.config, engine="torch"), self.members)
+
     def model_bytes(self) -> int:
         """fp32 bytes of the member checkpoints (not of the fused copy)."""
         return sum(p.numel() * p.element_size() for m in self.members for p in m.parameters())
@@ -233,7 +273,11 @@ class DeepEnsembleScorer:
         with torch.inference_mode():
             x = preprocess_batch(frames)
             for start in range(0, len(frames), per_chunk):
-                chunk = x[start : start + per_chunk].contiguous(memory_format=torch.channels_last)
+                chunk = x[start : start + per_chunk]
+                if self.onnx is not None:  # onnxruntime takes NCHW
+                    out[start : start + len(chunk)] = self.onnx(chunk)
+                    continue
+                chunk = chunk.contiguous(memory_format=torch.channels_last)
                 y = (
                     self.fused(chunk)
                     if self._runs_fused(len(chunk))
@@ -274,23 +318,26 @@ def member_paths(config: DeepEnsembleConfig, root: Path | None) -> list[Path]:
     return paths
 
 
-_BENCH_VARIANTS = {  # name suffix -> (fused, fused_max_frames)
-    "": (True, DeepEnsembleConfig.fused_max_frames),  # the default: fused for single frames
-    "_fused": (True, 0),  # the fused network at every batch size
-    "_loop": (False, 0),  # the plain loop over members
+_BENCH_VARIANTS: dict[str, dict[str, Any]] = {  # name suffix -> config options
+    "": {},  # the default: fused for single frames
+    "_fused": {"fused_max_frames": 0},  # the fused network at every batch size
+    "_loop": {"fused": False, "fused_max_frames": 0},  # the plain loop over members
+    "_onnx": {"engine": "onnxruntime", "fused": False},  # the loop, run by onnxruntime
 }
 
 
 def _bench_case(members: int, suffix: str, quick: bool) -> BenchCase:
-    fused, max_frames = _BENCH_VARIANTS[suffix]
-    config = DeepEnsembleConfig(members=members, fused=fused, fused_max_frames=max_frames)
+    config = DeepEnsembleConfig(members=members, **_BENCH_VARIANTS[suffix])
     baseline = None if suffix == "_loop" else f"de{members}_loop"
     return BenchCase(f"de{members}{suffix}", config, size=members, quick=quick, baseline=baseline)
 
 
-# the default, the fused network everywhere and the plain loop, at 5, 10 and 50 members
+# the default, the fused network everywhere, the plain loop and onnxruntime's loop, at 5, 10
+# and 50 members; the quick set (CI, tests) has DE5's torch cases
 BENCH_CASES = tuple(
-    _bench_case(n, suffix, quick=n == 5) for n in (5, 10, 50) for suffix in _BENCH_VARIANTS
+    _bench_case(n, suffix, quick=n == 5 and suffix != "_onnx")
+    for n in (5, 10, 50)
+    for suffix in _BENCH_VARIANTS
 )
 
 

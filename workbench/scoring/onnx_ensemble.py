@@ -5,6 +5,9 @@ The score is the same as the torch ensemble's: the variance across members of th
 steering (:func:`~workbench.scoring.base.sample_statistics`, ``ddof`` as configured). Each
 member prepares its own input as its sidecar says, so members of different input sizes can
 form one ensemble.
+
+:class:`OnnxRuntimeNetwork` is the other use of onnxruntime here: ``deep_ensemble:engine=
+onnxruntime`` on ``member_*.safetensors`` checkpoints, the torch members exported in memory.
 """
 
 from __future__ import annotations
@@ -64,3 +67,40 @@ class OnnxDeepEnsembleScorer:
     def model_bytes(self) -> int:
         """Bytes of the member files."""
         return sum(member.file_bytes() for member in self.members)
+
+
+class OnnxRuntimeNetwork:
+    """A torch network exported to ONNX in memory and run by onnxruntime: the
+    ``engine=onnxruntime`` of the torch ensemble, whose members' loop
+    (:class:`~workbench.scoring.deep_ensemble.MemberLoop`) is exported as one graph.
+
+    Nothing is written to disk: the export takes about a second for five members, and a cache
+    would have to follow every change of a checkpoint. The session is made on first use and
+    again whenever torch's thread count changed, so that it runs with the threads in force
+    where the scorer runs (as :class:`~workbench.models.onnx_models.OnnxSteeringModel`).
+    """
+
+    def __init__(self, network: Any) -> None:
+        from workbench.models.onnx_export import onnx_graph
+
+        self.graph = onnx_graph(network)
+        self._session: Any = None
+        self._threads = 0
+
+    def _ready(self) -> Any:
+        import onnxruntime as ort
+        import torch
+
+        from workbench.models.onnx_models import session_options
+
+        if self._session is None or self._threads != torch.get_num_threads():
+            self._session = ort.InferenceSession(
+                self.graph, sess_options=session_options(), providers=["CPUExecutionProvider"]
+            )
+            self._threads = torch.get_num_threads()
+        return self._session
+
+    def __call__(self, x: Any) -> np.ndarray:
+        """A float32 NCHW input tensor -> the network's output as a float32 array."""
+        (y,) = self._ready().run(None, {"input": np.ascontiguousarray(x.numpy())})
+        return y

@@ -167,7 +167,15 @@ class ScorerSpec:
         return {o: self.label if o == MAIN_OUTPUT else f"{self.label}_{o}" for o in self.outputs}
 
     def config_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self.config)
+        """The config as the scorer record holds it: every field, except those the config
+        class lists in ``RECORD_OMITS_DEFAULTS`` while they hold their default (options added
+        later, so that records written before them stay the same)."""
+        config = dataclasses.asdict(self.config)
+        omitted = getattr(type(self.config), "RECORD_OMITS_DEFAULTS", ())
+        for f in dataclasses.fields(self.config):
+            if f.name in omitted and config[f.name] == f.default:
+                del config[f.name]
+        return config
 
     def build(self, root: Path | None = None) -> Scorer:
         """Load the model files and build the scorer."""
