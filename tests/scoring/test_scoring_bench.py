@@ -91,6 +91,26 @@ def test_an_isolated_case_runs_in_a_fresh_interpreter(tmp_path):
     )
 
 
+def test_the_onnxruntime_case_is_timed_against_the_loop_on_the_same_traffic(tmp_path):
+    from workbench.benchmarking import BenchScorersConfig
+    from workbench.pipeline.bench import bench_scorers
+
+    full = {case.name: case for case in registered_bench_cases()}
+    assert "de5_onnx" not in {case.name for case in QUICK_CASES}  # the export is not for CI
+    chosen = (full["de5_loop"], full["de5_onnx"])
+    assert chosen[1].baseline == "de5_loop" and chosen[1].config.engine == "onnxruntime"
+    config = BenchScorersConfig(
+        batch_sizes=(1,), min_calls=1, min_seconds=0.0, rounds=1, probe_seconds=0.0,
+        threads=1, isolate=False, cases=chosen,
+    )  # fmt: skip
+    rows = {row["case"]: row for row in bench_scorers(config, tmp_path).iter_rows(named=True)}
+    loop, onnx = rows["de5_loop"], rows["de5_onnx"]
+    assert onnx["flop_per_frame"] == loop["flop_per_frame"] == 5 * dave2_flops()
+    # the layer outputs are counted on the same members in torch: onnxruntime's are the same
+    assert onnx["bytes_per_frame"] == loop["bytes_per_frame"] > 160 * 320 * 3
+    assert onnx["fused"] is False and onnx["ms_per_frame"] > 0
+
+
 def test_cases_can_be_chosen_by_name():
     from workbench.benchmarking import BenchScorersConfig
     from workbench.errors import ConfigError
