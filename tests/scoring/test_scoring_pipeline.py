@@ -383,6 +383,7 @@ class RecordingPool:
 
 def test_a_distributed_executor_gets_the_longest_tasks_first(specs, tmp_path, monkeypatch):
     import workbench.distributed
+    from workbench.scoring import ScorerSpec
 
     logs = [
         write_log(tmp_path / f"in/{name}.mcap", make_simulation(n_frames=n, image_shape=(40, 80)))
@@ -390,8 +391,13 @@ def test_a_distributed_executor_gets_the_longest_tasks_first(specs, tmp_path, mo
     ]
     pool = RecordingPool()
     monkeypatch.setattr(workbench.distributed, "make_executor", lambda *args: pool)
+    built, build = [], ScorerSpec.build
+    monkeypatch.setattr(ScorerSpec, "build", lambda spec, root=None: built.append(
+        (len(pool.order), spec.label)) or build(spec, root))  # fmt: skip
     chosen = [specs["deep_ensemble"], specs["thirdeye"]]  # 3 passes a frame; 3 x (fwd + bwd)
     results = score_logs(logs, chosen, ScoreOptions(out_dir=tmp_path / "out"))
+    # the order comes from the specs: no scorer is built before the first task runs
+    assert built and min(tasks_started for tasks_started, _label in built) == 1
     assert pool.order == [
         ("long.mcap", ["thirdeye"]),
         ("short.mcap", ["thirdeye"]),
@@ -402,3 +408,32 @@ def test_a_distributed_executor_gets_the_longest_tasks_first(specs, tmp_path, mo
     [alone] = score_logs(logs[:1], chosen, ScoreOptions(out_dir=tmp_path / "local"))
     local, pooled = (read_frame_table(r.output).df for r in (alone, results[0]))
     assert local.equals(pooled)
+
+
+def test_the_cost_estimate_of_every_scorer_equals_its_built_flops(specs, tmp_path):
+    from tests.scoring.scoring_factories import dave2
+    from workbench.models.dave2 import Dave2Config
+    from workbench.models.fitted_heads import save_fitted_head
+
+    driver = {"driver": {"config": Dave2Config().to_dict()}}
+    laplace = save_fitted_head(
+        tmp_path / "laplace", dave2(0), {"covariance": np.eye(11)},
+        {"architecture": "laplace", **driver},
+    )  # fmt: skip
+    knn = save_fitted_head(
+        tmp_path / "knn", dave2(0), {"features": np.random.default_rng(0).random((7, 10))},
+        {"architecture": "feature_knn", **driver},
+    )  # fmt: skip
+    chosen = [
+        *specs.values(),
+        parse_scorer_spec(f"laplace:model={laplace}"),
+        parse_scorer_spec(f"feature_knn:model={knn},k=2"),
+        parse_scorer_spec(f"feature_mahalanobis:model={knn}"),
+        parse_scorer_spec("metamorphic"),
+        parse_scorer_spec(f"deep_ensemble:model={specs['deep_ensemble'].config.model},members=2"),
+    ]
+    for spec in chosen:
+        built = spec.build().flops_per_frame()
+        assert spec.estimated_flops() == built > 0, spec.label
+    # the ensemble's from the member files it selects: 2 of the folder's 3
+    assert 3 * chosen[-1].estimated_flops() == 2 * chosen[0].estimated_flops()

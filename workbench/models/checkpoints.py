@@ -105,6 +105,19 @@ def load_checkpoint(
     return model, card
 
 
+def tensor_shapes(path: str | Path) -> dict[str, tuple[int, ...]]:
+    """Name -> shape of every tensor of a safetensors file, read from its header (no weights
+    are loaded: what a cost estimate needs of a model that is not built)."""
+    from safetensors import safe_open
+
+    path = Path(path).with_suffix(WEIGHTS_SUFFIX)
+    try:
+        with safe_open(str(path), framework="numpy") as tensors:
+            return {name: tuple(tensors.get_slice(name).get_shape()) for name in tensors.keys()}  # noqa: SIM118
+    except Exception as error:
+        raise ModelError(f"{path}: unreadable safetensors file ({error})") from None
+
+
 def checkpoint_sha256(path: str | Path) -> str:
     """sha256 of the weights file (what logs record as the driving model hash)."""
     return sha256_file(Path(path).with_suffix(WEIGHTS_SUFFIX))

@@ -294,6 +294,14 @@ class DeepEnsembleScorer:
         """Per frame: variance across members (score), mean, std; n_samples = N."""
         return {MAIN_OUTPUT: sample_statistics(self.predictions(frames), ddof=self.config.ddof)}
 
+    @classmethod
+    def estimated_flops(cls, config: DeepEnsembleConfig, root: Path | None) -> int:
+        """FLOPs per frame from the member files the config selects, none of them loaded: a
+        DAVE-2 pass per member (for ``.onnx`` members a stand-in: their graphs are not read)."""
+        from workbench.scoring.cost import dave2_flops
+
+        return len(member_paths(config, root)) * dave2_flops()
+
     def flops_per_frame(self) -> int:
         from workbench.scoring.cost import dave2_flops
 

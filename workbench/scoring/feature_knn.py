@@ -22,7 +22,8 @@ rather than to one moment of one run (which matters most when the reference run 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -170,9 +171,10 @@ class FeatureKnnScorer(ReferenceFeatureScorer):
         )
         return {MAIN_OUTPUT: FrameScores(score=distance, mean=steering)}
 
-    def head_flops(self) -> int:
+    @classmethod
+    def head_flops_of(cls, shapes: Mapping[str, Sequence[int]]) -> int:
         # a subtraction, a multiply and an add per reference frame and feature
-        return 3 * int(self.reference.numel())
+        return 3 * math.prod(shapes[FEATURES])
 
 
 # a campaign's nominal frames: 10 runs of 1,000 frames (50 s at 20 fps)

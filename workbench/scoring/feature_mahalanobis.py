@@ -11,7 +11,7 @@ supports makes it invertible without a tuned constant.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +19,7 @@ import torch
 
 from workbench.errors import ConfigError
 from workbench.scoring.base import MAIN_OUTPUT, BenchCase, FrameScores
-from workbench.scoring.feature_knn import DEFAULT_MODEL, ReferenceFeatureScorer
+from workbench.scoring.feature_knn import DEFAULT_MODEL, FEATURES, ReferenceFeatureScorer
 
 
 @dataclass(frozen=True)
@@ -80,8 +80,9 @@ class FeatureMahalanobisScorer(ReferenceFeatureScorer):
         squared = np.einsum("bi,ij,bj->b", centred, self.precision, centred)
         return {MAIN_OUTPUT: FrameScores(score=np.sqrt(np.maximum(squared, 0.0)), mean=steering)}
 
-    def head_flops(self) -> int:
-        size = len(self.mean)
+    @classmethod
+    def head_flops_of(cls, shapes: Mapping[str, Sequence[int]]) -> int:
+        size = shapes[FEATURES][1]  # the features' dimension
         return 2 * size * size + 3 * size
 
 

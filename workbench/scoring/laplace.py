@@ -11,7 +11,7 @@ driving model (the shipped DE5's first member by default) and the covariance.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,8 +103,9 @@ class LaplaceScorer(FittedHeadScorer):
             )
         }
 
-    def head_flops(self) -> int:
-        size = len(self.covariance)
+    @classmethod
+    def head_flops_of(cls, shapes: Mapping[str, Sequence[int]]) -> int:
+        size = shapes[COVARIANCE][0]
         return 2 * size * size + 2 * size
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -251,10 +252,15 @@ class MCDropoutScorer(SingleCheckpointScorer):
         """Per frame: variance (score), mean, std of the S predictions; n_samples = S."""
         return {MAIN_OUTPUT: sample_statistics(self.predictions(frames), ddof=self.config.ddof)}
 
-    def flops_per_frame(self) -> int:
+    @classmethod
+    def estimated_flops(cls, config: MCDropoutConfig, root: Path | None = None) -> int:
+        """FLOPs per frame from the config alone: conv1 once, the rest once per sample."""
         from workbench.scoring.cost import dave2_flops, dave2_layer_flops
 
-        return dave2_layer_flops()["conv1"] + self.config.samples * dave2_flops(skip=("conv1",))
+        return dave2_layer_flops()["conv1"] + config.samples * dave2_flops(skip=("conv1",))
+
+    def flops_per_frame(self) -> int:
+        return self.estimated_flops(self.config)
 
 
 BENCH_CASES = (

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -155,10 +156,15 @@ class MetamorphicScorer(SingleCheckpointScorer):
                 steering[start:end] = y[0].numpy()
         return {MAIN_OUTPUT: FrameScores(score=score, mean=steering)}
 
-    def flops_per_frame(self) -> int:
+    @classmethod
+    def estimated_flops(cls, config: MetamorphicConfig, root: Path | None = None) -> int:
+        """FLOPs per frame from the config alone: the frame and each relation's copy."""
         from workbench.scoring.cost import dave2_flops
 
-        return (1 + self.config.relations) * dave2_flops()
+        return (1 + config.relations) * dave2_flops()
+
+    def flops_per_frame(self) -> int:
+        return self.estimated_flops(self.config)
 
 
 BENCH_CASES = (BenchCase("metamorphic", MetamorphicConfig(), size=3, quick=True),)

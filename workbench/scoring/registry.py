@@ -7,7 +7,9 @@ tests take every registered scorer from here. A scorer module has one shape:
 - ``CONFIG``: its frozen config dataclass (the options of ``--scorer NAME:key=value``), with a
   ``default_label()`` method, or a module function ``default_label(config, root)``;
 - ``SCORER``: its class (``outputs``, ``from_files``, ``model_paths``, ``with_random_weights``,
-  ``flops_per_frame``, ``model_bytes``; see :class:`workbench.scoring.base.BenchableScorer`);
+  ``flops_per_frame``, ``model_bytes``; see :class:`workbench.scoring.base.BenchableScorer`),
+  optionally the class method ``estimated_flops(config, root)``: ``flops_per_frame`` without
+  building the scorer, which orders the tasks of a distributed ``score``;
 - ``BENCH_CASES``: the :class:`~workbench.scoring.base.BenchCase` s ``bench scorers`` times.
 
 The modules are imported on first use, so that listing the scorers (the CLI help) does not
@@ -184,6 +186,13 @@ class ScorerSpec:
     def model_paths(self, root: Path | None = None) -> list[Path]:
         """The model files this scorer reads (without loading them)."""
         return get_scorer(self.name).scorer_cls.model_paths(self.config, root)
+
+    def estimated_flops(self, root: Path | None = None) -> float:
+        """The scorer's FLOPs per frame from its config and the headers of its model files,
+        no model loaded (what orders distributed tasks); 1 for a scorer class without an
+        ``estimated_flops(config, root)`` class method."""
+        estimate = getattr(get_scorer(self.name).scorer_cls, "estimated_flops", None)
+        return float(estimate(self.config, root)) if estimate is not None else 1.0
 
 
 def validate_label(label: str) -> str:

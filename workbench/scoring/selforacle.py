@@ -7,8 +7,10 @@ reconstruction of it; higher = less like the nominal frames the VAE was trained 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -95,10 +97,20 @@ class SelfOracleScorer(SingleCheckpointScorer):
                 out[start : start + len(x)] = self.model.reconstruction_error(x).double().numpy()
         return {MAIN_OUTPUT: FrameScores(score=out)}
 
+    @classmethod
+    def estimated_flops(cls, config: SelfOracleScorerConfig, root: Path | None) -> int:
+        """FLOPs per frame from the checkpoint's tensor shapes (its header; nothing loaded)."""
+        from workbench.models.checkpoints import tensor_shapes
+
+        return weight_flops(tensor_shapes(cls.checkpoint(config, root)))
+
     def flops_per_frame(self) -> int:
-        return 2 * sum(
-            p.numel() for name, p in self.model.named_parameters() if name.endswith("weight")
-        )
+        return weight_flops({name: p.shape for name, p in self.model.named_parameters()})
+
+
+def weight_flops(shapes: Mapping[str, Sequence[int]]) -> int:
+    """A dense network's FLOPs per input: a multiply-add per weight (its biases left out)."""
+    return 2 * sum(math.prod(shape) for name, shape in shapes.items() if name.endswith("weight"))
 
 
 BENCH_CASES = (BenchCase("selforacle", SelfOracleScorerConfig(), quick=True),)

@@ -8,7 +8,7 @@ each scorer turns the features into its score.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -96,13 +96,26 @@ class FittedHeadScorer:
             return np.zeros(0), torch.zeros(0, 0)
         return torch.cat(steering).double().numpy(), torch.cat(features)
 
+    @classmethod
+    def estimated_flops(cls, config: Any, root: Path | None) -> int:
+        """:meth:`flops_per_frame` from the file's tensor shapes (its header; nothing loaded)."""
+        from workbench.models.checkpoints import tensor_shapes
+        from workbench.models.fitted_heads import HEAD_PREFIX
+        from workbench.scoring.cost import dave2_flops
+
+        shapes = tensor_shapes(cls.checkpoint(config, root))
+        head = {k[len(HEAD_PREFIX) :]: v for k, v in shapes.items() if k.startswith(HEAD_PREFIX)}
+        return dave2_flops() + cls.head_flops_of(head)
+
     def flops_per_frame(self) -> int:
         """One DAVE-2 pass plus the scorer's own arithmetic on the features."""
         from workbench.scoring.cost import dave2_flops
 
-        return dave2_flops() + self.head_flops()
+        return dave2_flops() + self.head_flops_of({k: v.shape for k, v in self.head.items()})
 
-    def head_flops(self) -> int:
+    @classmethod
+    def head_flops_of(cls, shapes: Mapping[str, Sequence[int]]) -> int:
+        """The scorer's own FLOPs per frame, from the shapes of its head tensors."""
         raise NotImplementedError
 
     def model_bytes(self) -> int:

@@ -39,6 +39,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -293,11 +294,16 @@ class ThirdEyeScorer(SingleCheckpointScorer):
             AVG_GRAD: FrameScores(score=avg_grad),
         }
 
-    def flops_per_frame(self) -> int:
+    @classmethod
+    def estimated_flops(cls, config: ThirdEyeConfig, root: Path | None = None) -> int:
+        """FLOPs per frame from the config alone."""
         from workbench.scoring.cost import dave2_flops
 
         # forward + backward to the input (no weight gradients) of each noisy copy
-        return 2 * self.config.smooth_samples * dave2_flops()
+        return 2 * config.smooth_samples * dave2_flops()
+
+    def flops_per_frame(self) -> int:
+        return self.estimated_flops(self.config)
 
 
 BENCH_CASES = (

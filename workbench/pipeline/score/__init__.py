@@ -316,7 +316,10 @@ def _score_plans(
         if chunk
     ]
     if executor.parallel:  # longest first: a long task started last would run alone at the end
-        cost = _flops_per_frame([spec for _k, chunk in parts for spec in chunk], options.root)
+        # each scorer's cost from its spec: building the scorers here would load every model
+        # in this process only to read one number, and the workers load them again
+        specs = {spec.label: spec for _k, chunk in parts for spec in chunk}
+        cost = {label: spec.estimated_flops(options.root) for label, spec in specs.items()}
         parts.sort(key=lambda part: -group[part[0]].n_frames * cost[part[1][0].label])
     tasks = [
         (str(group[k].source), chunk, options.batch_size, root, group[k].source_sha256)
@@ -361,17 +364,6 @@ def _score_plans(
             done(k, [], plan.kept, {})
     weights = [group[k].n_frames * len(chunk) for k, chunk in parts]
     executor.map(run_scorers, tasks, weights, advance, on_result=write_when_complete)
-
-
-def _flops_per_frame(specs: Sequence[ScorerSpec], root: Path | None) -> dict[str, float]:
-    """Label -> the scorer's FLOPs per frame (1 for a scorer that does not say), the estimate
-    of its cost that orders the tasks; each scorer is built once here, in this process."""
-    cost: dict[str, float] = {}
-    for spec in specs:
-        if spec.label not in cost:
-            flops = getattr(spec.build(root), "flops_per_frame", None)
-            cost[spec.label] = float(flops()) if flops is not None else 1.0
-    return cost
 
 
 def _summed(stages: list[dict[str, float]]) -> dict[str, float]:
