@@ -6,7 +6,8 @@ The variants run the same five random-weight DAVE-2 members on the same preproce
 (preprocessing, the same for all, is timed once and reported apart): the loop over members
 (NCHW and channels-last, eager, as the scorer runs beyond one frame), the fused network (conv1
 of all members as one convolution, grouped convolutions after it; channels-last), each of those
-under ``torch.compile`` (inductor, CPU), and each exported to ONNX and run by onnxruntime. Every
+under ``torch.compile`` (inductor, CPU), and each exported to ONNX and run by onnxruntime
+(the loop as ``deep_ensemble:engine=onnxruntime`` runs it, its threads following torch's). Every
 variant's predictions are compared with the eager fp32 loop's (largest relative difference);
 a round times every variant in turn (rotated) for ``--seconds`` and at least 2 calls, each with
 the matmul probe of :mod:`workbench.benchmark_rounds` right after it, and a variant's ratio
@@ -16,7 +17,7 @@ is the median over rounds of its CPU time over 5 DAVE-2 passes' FLOPs at the pro
 from __future__ import annotations
 
 import argparse
-import io
+import copy
 import sys
 import time
 from pathlib import Path
@@ -27,53 +28,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def onnx_session(model, example, threads):
-    import onnxruntime as ort
+def variants(members, x, compile_too):
     import torch
 
-    buffer = io.BytesIO()
-    torch.onnx.export(
-        model, (example,), buffer, dynamo=False, opset_version=17,
-        input_names=["input"], output_names=["out"],
-        dynamic_axes={"input": {0: "b"}, "out": {0: "b"}},
-    )  # fmt: skip
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
-    return lambda x: session.run(None, {"input": x.numpy()})[0]
+    from workbench.scoring.deep_ensemble import FusedDave2Ensemble, MemberLoop
+    from workbench.scoring.onnx_ensemble import OnnxRuntimeNetwork
 
-
-class Stack(__import__("torch").nn.Module):
-    """The loop over members as one module (so that it compiles and exports as one graph)."""
-
-    def __init__(self, members):
-        super().__init__()
-        import torch
-
-        self.members = torch.nn.ModuleList(members)
-
-    def forward(self, x):
-        import torch
-
-        return torch.cat([m(x) for m in self.members], dim=1)
-
-
-def variants(members, x, threads, compile_too):
-    import torch
-
-    from workbench.scoring.deep_ensemble import FusedDave2Ensemble
-
-    nchw = Stack(members).eval()
-    cl = Stack([m.to(memory_format=torch.channels_last) for m in members]).eval()
+    nchw = MemberLoop(members).eval()
+    ort_loop = OnnxRuntimeNetwork(nchw)  # the scorer's engine=onnxruntime
+    # copies: Module.to converts in place, which would leave the NCHW loop channels-last
+    cl = MemberLoop([copy.deepcopy(m).to(memory_format=torch.channels_last) for m in members])
     fused = FusedDave2Ensemble(list(cl.members)).eval().to(memory_format=torch.channels_last)
     xc = x.contiguous(memory_format=torch.channels_last)
     out = {
         "loop_nchw": lambda: nchw(x),
         "loop_cl": lambda: cl(xc),
         "fused_cl": lambda: fused(xc),
-        "ort_loop": (lambda f: lambda: f(x))(onnx_session(nchw, x[:1], threads)),
-        "ort_fused": (lambda f: lambda: f(x))(onnx_session(fused, x[:1], threads)),
+        "ort_loop": lambda: ort_loop(x),
+        "ort_fused": (lambda f: lambda: f(x))(OnnxRuntimeNetwork(fused)),
     }
     if compile_too:
         compiled_loop = torch.compile(cl, dynamic=False)
@@ -91,6 +63,7 @@ def main() -> None:
     from workbench.models.dave2 import Dave2
     from workbench.models.preprocessing import preprocess_batch
     from workbench.scoring.cost import dave2_flops
+    from workbench.scoring.deep_ensemble import MemberLoop
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=64)
@@ -107,9 +80,9 @@ def main() -> None:
     prep = timed(lambda: preprocess_batch(frames), clock, args.seconds, 2) / args.batch * 1e3
     x = preprocess_batch(frames)
     with torch.inference_mode():
-        reference = Stack(members).eval()(x).double().numpy()
+        reference = MemberLoop(members).eval()(x).double().numpy()
     started = time.perf_counter()
-    runs = variants(members, x, args.threads, not args.no_compile)
+    runs = variants(members, x, not args.no_compile)
     scale = np.abs(reference).max()
     with torch.inference_mode():
         differences = {}
