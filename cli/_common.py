@@ -27,6 +27,13 @@ console = Console(stderr=False, highlight=False, soft_wrap=True, markup=False)
 err_console = Console(stderr=True, highlight=False, markup=False)
 
 QUIET_OPTION = typer.Option(False, "--quiet", "-q", help="No progress bars, only the summary.")
+CAMPAIGN_DRIVER_OPTION = typer.Option(
+    None,
+    "--driver",
+    help="The system under test: drives every run whose [[runs]] table names no driver of its "
+    "own, instead of the campaign's top-level driver ('expert' or a model path, resolved like "
+    "the file's).",
+)
 ONLINE_THREADS_OPTION = typer.Option(
     1,
     "--threads",

@@ -12,7 +12,14 @@ from typing import Any
 
 import typer
 
-from ._common import MONITOR_FLAGS, ONLINE_THREADS_OPTION, QUIET_OPTION, console, guarded
+from ._common import (
+    CAMPAIGN_DRIVER_OPTION,
+    MONITOR_FLAGS,
+    ONLINE_THREADS_OPTION,
+    QUIET_OPTION,
+    console,
+    guarded,
+)
 from ._monitor import monitor_options, with_monitor_flags
 
 simulate_app = typer.Typer(no_args_is_help=False)
@@ -69,11 +76,12 @@ def _record_campaign(
     executor: str,
     address: str | None,
     threads: int,
+    driver: str | None = None,
 ) -> None:
     from workbench.pipeline.simulate import simulate_campaign
     from workbench.sim.campaign import load_campaign
 
-    runs = load_campaign(file)
+    runs = load_campaign(file, driver=driver)
     done = simulate_campaign(
         runs, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
     )
@@ -182,12 +190,20 @@ def campaign(
     executor: str = EXECUTOR,
     address: str | None = ADDRESS,
     threads: int = ONLINE_THREADS_OPTION,
+    driver: str | None = CAMPAIGN_DRIVER_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign into the --out folder, skipping those already recorded
     with the same spec (an interrupted campaign resumes where it stopped)."""
     _record_campaign(
-        file, out, quiet=quiet, force=force, executor=executor, address=address, threads=threads
+        file,
+        out,
+        quiet=quiet,
+        force=force,
+        executor=executor,
+        address=address,
+        threads=threads,
+        driver=driver,
     )
 
 

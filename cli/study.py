@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 
 from ._common import (
+    CAMPAIGN_DRIVER_OPTION,
     MONITOR_FLAGS,
     ONLINE_THREADS_OPTION,
     QUIET_OPTION,
@@ -163,6 +164,7 @@ def failsafe(
         False, "--json", help="Print one JSON object {summary, runs} on stdout (tables: stderr)."
     ),
     threads: int = ONLINE_THREADS_OPTION,
+    driver: str | None = CAMPAIGN_DRIVER_OPTION,
     quiet: bool = QUIET_OPTION,
 ) -> None:
     """Record every run of a campaign with the monitor watching and with its fail-safe acting,
@@ -188,7 +190,11 @@ def failsafe(
         condition_level=condition_level,
         handover_share=handover_share,
     )
-    runs = [r for r in load_campaign(campaign) if not only or any(text in r.name for text in only)]
+    runs = [
+        r
+        for r in load_campaign(campaign, driver=driver)
+        if not only or any(text in r.name for text in only)
+    ]
     if not runs:
         raise UsageError(f"{campaign}: no run matches --only {' '.join(only or [])}")
     for run in runs:

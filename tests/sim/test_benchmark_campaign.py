@@ -53,3 +53,37 @@ def test_the_sensor_set_ramps_faults_on_two_tracks_beside_low_intensity_controls
     # controls: fixed and low, on the same tracks
     assert all(run.episode.parsed_condition.intensity(0.0) <= 0.3 for run in controls)
     assert {run.episode.track for run in controls} <= set().union(*tracks.values())
+
+
+def test_a_driver_override_drives_the_runs_that_name_no_driver_of_their_own(tmp_path) -> None:
+    # the study v3 records the campaign with a DAVE-2 that no monitor contains: the mutants keep
+    # theirs, every other run takes the override
+    override = tmp_path / "driver.safetensors"
+    override.write_bytes(b"")  # resolution only checks that the model is there
+    default = _v3()
+    swapped = {
+        r.name: r for r in load_campaign(CAMPAIGNS / "benchmark-v3.toml", driver=str(override))
+    }
+    assert swapped.keys() == default.keys()
+    for name, run in swapped.items():
+        if name.startswith("mutant-"):
+            assert run.driver_path == default[name].driver_path
+        else:
+            assert run.driver_path == override.resolve(), name
+            assert run.episode == default[name].episode
+
+
+def test_simulate_campaign_refuses_a_driver_override_that_is_not_there(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from workbench.cli.main import app
+
+    missing = tmp_path / "nope.safetensors"
+    result = CliRunner().invoke(
+        app,
+        ["simulate", "campaign", str(CAMPAIGNS / "benchmark-v3.toml"), "--out",
+         str(tmp_path / "out"), "--driver", str(missing)],
+    )  # fmt: skip
+    assert result.exit_code != 0
+    assert "nope.safetensors" in result.output and "neither 'expert'" in result.output
+    assert not (tmp_path / "out").exists()

@@ -203,6 +203,7 @@ def parse_campaign(
     where: str = "campaign",
     cwd: Path | None = None,
     name_groups: bool = True,
+    driver: str | None = None,
 ) -> list[RunSpec]:
     """Expand a parsed campaign (the TOML as a dict) into runs, in file order.
 
@@ -215,6 +216,8 @@ def parse_campaign(
         where: name of the source in error messages.
         cwd: second folder for relative driver paths (default: the current directory).
         name_groups: say which ``[[runs]]`` table an error is in (off for the one-run CLI).
+        driver: replaces the top-level ``driver``: it drives every run whose ``[[runs]]`` table
+            names no driver of its own (a campaign recorded with another system under test).
 
     Raises:
         ConfigError: unknown keys, bad values, missing models, duplicate run names.
@@ -223,6 +226,8 @@ def parse_campaign(
     groups = data.get("runs")
     defaults = {k: v for k, v in data.items() if k != "runs"}
     _check_keys(defaults, where, "top-level key(s)", extra="runs, ")
+    if driver is not None:
+        defaults["driver"] = driver
     if not isinstance(groups, list) or not groups:
         raise ConfigError(f"{where}: expected at least one [[runs]] table")
     runs: list[RunSpec] = []
@@ -243,8 +248,9 @@ def parse_campaign(
     return runs
 
 
-def load_campaign(path: Path) -> list[RunSpec]:
-    """Read and expand a campaign TOML file (format: ``campaigns/README.md``)."""
+def load_campaign(path: Path, driver: str | None = None) -> list[RunSpec]:
+    """Read and expand a campaign TOML file (format: ``campaigns/README.md``); ``driver``
+    replaces its top-level driver (see :func:`parse_campaign`)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -263,4 +269,4 @@ def load_campaign(path: Path) -> list[RunSpec]:
         ) from None
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: not valid TOML ({error})") from None
-    return parse_campaign(data, path.resolve().parent, where=str(path))
+    return parse_campaign(data, path.resolve().parent, where=str(path), driver=driver)
