@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from benchmark_study import _environment, _workbench, write_text  # noqa: E402
+from benchmark_study import _environment, _workbench, split, write_text  # noqa: E402
 
 CAMPAIGN = Path("campaigns/benchmark-v3.toml")
 TRAINING_CAMPAIGN = Path("campaigns/training.toml")
@@ -159,6 +159,12 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Path) -> None:
         list(pool.map(lambda job: run(job.args, log), todo))
 
 
+def each_variant(work: Callable[[str], None], jobs: int) -> None:
+    """``work(variant)`` for both variants, side by side when there are two jobs."""
+    with ThreadPoolExecutor(max_workers=max(1, min(jobs, len(VARIANTS)))) as pool:
+        list(pool.map(work, VARIANTS))
+
+
 # ---------------------------------------------------------------------------------------------
 # stages: data and models
 
@@ -251,8 +257,7 @@ def stage_campaign(layout: Layout, jobs: int) -> None:
     def record(variant: str) -> None:
         run(campaign_command(layout, variant), layout.variant(variant) / "campaign.log")
 
-    with ThreadPoolExecutor(max_workers=max(1, min(jobs, len(VARIANTS)))) as pool:
-        list(pool.map(record, VARIANTS))
+    each_variant(record, jobs)
 
 
 def campaign_logs(layout: Layout, variant: str) -> list[Path]:
@@ -354,6 +359,167 @@ def stage_score(layout: Layout, jobs: int) -> None:
             layout.variant(variant) / "score.log")  # fmt: skip
 
 
+def scored_logs(layout: Layout, variant: str) -> list[Path]:
+    return [layout.scored(variant) / log.name for log in campaign_logs(layout, variant)]
+
+
+# ---------------------------------------------------------------------------------------------
+# stages: evaluation, cost, the paper's rows, the report
+
+
+def stage_evaluate(layout: Layout, jobs: int) -> None:
+    """Every scorer of each variant, both protocols (references, intervals and paired tests
+    come with every ``workbench evaluate``); the variants side by side."""
+
+    def evaluate(variant: str) -> None:
+        if (layout.results(variant) / "run.json").exists():
+            print(f"= {layout.results(variant)} exists")
+            return
+        command = ["evaluate", *scored_logs(layout, variant), "--protocol", "both", "--out",
+                   layout.results(variant), "--quiet"]  # fmt: skip
+        run(command, layout.variant(variant) / "evaluate.log")
+
+    each_variant(evaluate, jobs)
+
+
+# RQ4: the study's scorers at their bench cases (DE10 too: ensemble size costs linearly)
+COST_CASES = ("de5", "de10", "mcd_s32", "mcd_s8", "selforacle", "thirdeye", "laplace",
+              "feature_knn", "metamorphic")  # fmt: skip
+
+
+def stage_cost(layout: Layout, jobs: int) -> None:
+    from workbench.scoring.registry import registered_bench_cases
+
+    known = {case.name for case in registered_bench_cases(quick=False)}
+    cases = [a for case in COST_CASES if case in known for a in ("--case", case)]
+    out = layout.out / "cost"
+    run(["bench", "scorers", *cases, "--threads", "1", "--out", out, "--quiet"])
+    for variant in VARIANTS:  # where the report of each variant finds it
+        shutil.copy2(out / "bench_scorers.parquet", layout.results(variant))
+
+
+def stage_paper(layout: Layout, jobs: int) -> None:
+    """The paper's own models on its published traces, beside the study (when present)."""
+    from benchmark_study import PAPER_TRACES
+
+    if not (PAPER_TRACES / "results").is_dir():
+        print(f"= {PAPER_TRACES} absent: the paper's rows are left out")
+        return
+    run(["replicate", "icst2024", PAPER_TRACES, "--out", layout.out / "paper", "--no-report",
+         "--quiet"])  # fmt: skip
+
+
+def stage_report(layout: Layout, jobs: int) -> None:
+    """One report per variant into DOCS/<variant>, with its per-set tables."""
+    for variant in VARIANTS:
+        docs = layout.docs / variant
+        run(["report", layout.results(variant), "--out", docs, "--quiet"])
+        tables = subprocess.run(
+            [sys.executable, str(ROOT / "scripts" / "study_tables.py"),
+             str(layout.results(variant))],
+            check=True, capture_output=True, text=True,
+        ).stdout  # fmt: skip
+        write_text(docs / "tables.md", tables)
+
+
+# ---------------------------------------------------------------------------------------------
+# stage: the fail-safe, under the independent driver
+
+
+FAILSAFE_CAMPAIGN = Path("campaigns/failsafe-v3.toml")
+FAILSAFE_BENCHMARK = "workbench-v3"
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One fail-safe study: its name, options beyond the common ones, and which runs (all, or
+    the anomalous ones only: the held-out nominal driving is two laps a run)."""
+
+    name: str
+    options: tuple[str, ...]
+    nominal: bool = False
+
+
+def failsafe_arms(monitor_share: float | None) -> list[Arm]:
+    """The monitor at the paper's 0.999 (every run, the held-out nominal driving included),
+    then the references on the anomalous runs: a random trigger that hands over as often as
+    the monitor did on failure-free anomalous driving, the condition trigger (the simulator's
+    own intensity: it knows the weather, not the failure), the cost curve at 0.99 and 0.9999,
+    and the privileged expert fallback. The random arm needs the monitor's share: it is left
+    out until the monitor's arm is done."""
+    arms = [Arm("monitor-0.999", ("--confidence", "0.999"), nominal=True)]
+    if monitor_share is not None:
+        share = f"{monitor_share:g}"
+        arms.append(Arm(f"random-{share}", ("--trigger", "random", "--handover-share", share)))
+    return arms + [
+        Arm("condition", ("--trigger", "condition")),
+        Arm("monitor-0.99", ("--confidence", "0.99")),
+        Arm("monitor-0.9999", ("--confidence", "0.9999")),
+        Arm("expert-monitor-0.999", ("--confidence", "0.999", "--fallback", "expert")),
+    ]
+
+
+def failsafe_json(layout: Layout, arm: Arm) -> Path:
+    return layout.out / "failsafe" / f"{arm.name}.json"
+
+
+def failsafe_share(layout: Layout) -> float | None:
+    """The monitor's handover share on failure-free anomalous runs (3 decimals), once known."""
+    path = failsafe_json(layout, failsafe_arms(None)[0])
+    if not path.exists():
+        return None
+    summary = json.loads(path.read_text())["summary"]
+    return round(float(summary["anomalous_failure_free"]["handover_share"]), 3)
+
+
+def stage_failsafe(layout: Layout, jobs: int) -> None:
+    """The arms of :func:`failsafe_arms` one after the other (``handover`` to the lane keeper
+    unless the arm says otherwise), sharing one baseline; each arm's runs split over JOBS
+    processes, then its JSON from the runs' records. Resumes per arm and per run."""
+    from workbench.sim.campaign import load_campaign
+
+    folder = layout.out / "failsafe"
+    common = ["study", "failsafe", "--campaign", FAILSAFE_CAMPAIGN, "--driver", layout.driver,
+              "--monitor", "deep_ensemble", "--calibration", layout.results("independent"),
+              "--calibration-benchmark", FAILSAFE_BENCHMARK, "--baseline", folder / "baseline",
+              "--failsafe", "handover", "--quiet"]  # fmt: skip
+    names = [r.name for r in load_campaign(FAILSAFE_CAMPAIGN)]
+    for index in range(len(failsafe_arms(None)) + 1):  # the random arm appears after the first
+        arms = failsafe_arms(failsafe_share(layout))
+        if index >= len(arms):
+            break
+        arm = arms[index]
+        if failsafe_json(layout, arm).exists():
+            print(f"= {failsafe_json(layout, arm)} exists")
+            continue
+        runs = names if arm.nominal else [n for n in names if not n.startswith("heldout-")]
+        run_arm(layout, arm, [*common, *arm.options, "--out", folder / arm.name], runs, jobs)
+
+
+def run_arm(
+    layout: Layout, arm: Arm, command: list[str | Path], runs: list[str], jobs: int
+) -> None:
+    """The arm's runs side by side, then all of them at once, every run from its record: the
+    arm's JSON (written only when that command succeeds)."""
+    from workbench.io.atomic import atomic_output
+
+    log = layout.out / "failsafe" / f"{arm.name}.log"
+    parts = [only_all(part) for part in split(runs, jobs)]
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        list(pool.map(lambda part: run([*command, *part], log), parts))
+    with atomic_output(failsafe_json(layout, arm), "w") as out:  # a failure leaves none
+        code = subprocess.run(
+            command_line([*command, *only_all(runs), "--json"]), env=_environment(), stdout=out,
+            check=False,
+        ).returncode  # fmt: skip
+        if code:
+            sys.exit(f"study v3: the fail-safe arm {arm.name} exited with {code}")
+
+
+def only_all(runs: Sequence[str]) -> list[str]:
+    return [a for n in runs for a in ("--only", n)]
+
+
 # ---------------------------------------------------------------------------------------------
 # stage bookkeeping
 
@@ -364,6 +530,11 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "campaign": stage_campaign,
     "fits": stage_fits,
     "score": stage_score,
+    "evaluate": stage_evaluate,
+    "failsafe": stage_failsafe,
+    "cost": stage_cost,
+    "paper": stage_paper,
+    "report": stage_report,
 }
 
 

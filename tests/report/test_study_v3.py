@@ -112,3 +112,37 @@ def test_an_ensemble_is_assembled_from_members_trained_one_by_one(study, layout)
     assert (folder / "member_03.safetensors").read_bytes() == b"weights 8"
     summary = json.loads((folder / "ensemble.json").read_text())
     assert summary["seeds"] == [5, 6, 7, 8, 9] and summary["val_losses"][0] == 0.005
+
+
+def test_the_random_arm_waits_for_the_monitors_share_and_then_matches_it(study, layout):
+    first = study.failsafe_arms(None)
+    assert first[0].name == "monitor-0.999" and first[0].nominal
+    assert not any("random" in a.options for a in first)
+    assert study.failsafe_share(layout) is None
+    path = study.failsafe_json(layout, first[0])
+    path.parent.mkdir(parents=True)
+    path.write_text(
+        json.dumps({"summary": {"anomalous_failure_free": {"handover_share": 0.61149}}})
+    )
+    share = study.failsafe_share(layout)
+    assert share == 0.611
+    random = [a for a in study.failsafe_arms(share) if "random" in a.options]
+    assert len(random) == 1 and random[0].options[-1] == "0.611"
+    # only the monitor's own arm drives the held-out nominal runs (two laps each)
+    assert [a.name for a in study.failsafe_arms(share) if a.nominal] == ["monitor-0.999"]
+    triggers = {a.options[a.options.index("--trigger") + 1] for a in study.failsafe_arms(share)
+                if "--trigger" in a.options}  # fmt: skip
+    assert triggers == {"random", "condition"}
+
+
+def test_the_failsafe_campaign_v3_runs_are_runs_of_campaign_v3(study):
+    from workbench.sim.campaign import load_campaign
+
+    benchmark = {r.name: r for r in load_campaign(ROOT / "campaigns" / "benchmark-v3.toml")}
+    failsafe = load_campaign(ROOT / study.FAILSAFE_CAMPAIGN)
+    assert {r.benchmark for r in failsafe} == {study.FAILSAFE_BENCHMARK}
+    anomalous = [r for r in failsafe if r.role == "anomalous"]
+    assert anomalous and any(r.name.startswith("sensor-") for r in anomalous)
+    for r in anomalous:
+        assert r.episode == benchmark[r.name].episode, r.name
+    assert all(r.name.startswith("heldout-") for r in failsafe if r.role == "nominal")
