@@ -24,6 +24,7 @@ BENCHMARKS = [
     ("bench_thirdeye.py", ["--batch", "8", "--rounds", "1"]),
     ("bench_ensemble.py", ["--batches", "1,64", "--rounds", "2"]),
     ("bench_levers.py", ["--batch", "8", "--rounds", "1", "--seconds", "0", "--no-compile"]),
+    ("bench_engine_start.py", ["--members", "5"]),
     ("bench_decode.py", ["--scorer", "deep_ensemble:members=2,label=de2"]),
     ("bench_evaluation.py", ["--repeat", "1"]),
     ("bench_replicate.py", ["--repeat", "1"]),

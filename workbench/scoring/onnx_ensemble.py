@@ -74,8 +74,9 @@ class OnnxRuntimeNetwork:
     ``engine=onnxruntime`` of the torch ensemble, whose members' loop
     (:class:`~workbench.scoring.deep_ensemble.MemberLoop`) is exported as one graph.
 
-    Nothing is written to disk: the export takes about a second for five members, and a cache
-    would have to follow every change of a checkpoint. The session is made on first use and
+    Nothing is written to disk: the export takes 0.5 s for ten members and 3.2 s for fifty
+    here (``bench/bench_engine_start.py``), and a cache would have to follow every change of
+    a checkpoint. The session is made on first use and
     again whenever torch's thread count changed, so that it runs with the threads in force
     where the scorer runs (as :class:`~workbench.models.onnx_models.OnnxSteeringModel`).
     """
