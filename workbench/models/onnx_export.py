@@ -95,8 +95,8 @@ def _torch_export(model: torch.nn.Module, target: str | io.BytesIO) -> None:
     example = torch.zeros(1, 3, preprocessing.INPUT_HEIGHT, preprocessing.INPUT_WIDTH)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter announces its deprecation
-        torch.onnx.export(
-            model, (example,), target, dynamo=False, opset_version=OPSET,
+        torch.onnx.export(  # a file object is documented too; the stubs lack it
+            model, (example,), target, dynamo=False, opset_version=OPSET,  # type: ignore[arg-type]
             input_names=["input"], output_names=["steering"],
             dynamic_axes={"input": {0: "batch"}, "steering": {0: "batch"}},
         )  # fmt: skip

@@ -205,8 +205,8 @@ class DeepEnsembleScorer:
         self.config = config
         # channels_last (NHWC) convolutions are 1.3-2x faster on CPU than NCHW here, fused or not
         self.members = [frozen_channels_last(m) for m in members]
-        self.onnx = None
-        self.fused = None
+        self.onnx: Any = None  # an OnnxRuntimeNetwork with engine=onnxruntime
+        self.fused: nn.Module | None = None
         if config.engine == "onnxruntime":
             from workbench.scoring.onnx_ensemble import OnnxRuntimeNetwork
 
@@ -278,11 +278,8 @@ class DeepEnsembleScorer:
                     out[start : start + len(chunk)] = self.onnx(chunk)
                     continue
                 chunk = chunk.contiguous(memory_format=torch.channels_last)
-                y = (
-                    self.fused(chunk)
-                    if self._runs_fused(len(chunk))
-                    else loop_predictions(self.members, chunk)
-                )
+                fused = self.fused if self._runs_fused(len(chunk)) else None
+                y = fused(chunk) if fused is not None else loop_predictions(self.members, chunk)
                 out[start : start + len(chunk)] = y.double().numpy()
         return out
 
