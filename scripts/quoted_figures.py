@@ -206,15 +206,23 @@ def study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
     return lines
 
 
-# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml (v2)
+# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml (v2) and
+# campaigns/benchmark-v3.toml (v3 adds `sensor`); a table lists the sets its results have, so
+# that v2 results print as they did
 STUDY_SETS = (
     ("ramp-", "ramped OOD"),
     ("fixed-", "fixed moderate OOD"),
     ("grip-", "grip"),
     ("mutant-", "mutants"),
+    ("sensor-", "camera, lens, road and timing faults"),
 )
-# the paper's four methods, compared with each other (the sweep's scorers are not)
-STUDY_METHODS = ("de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad")
+# the paper's four methods, compared with each other (the sweep's scorers and the other seeds'
+# labels are not), then v3's single-pass predictors under their default labels (and scorer
+# names): the comparisons list the pairs present in the results only
+STUDY_METHODS = (
+    "de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad",
+    "laplace", "knn20", "feature_knn", "mahalanobis", "feature_mahalanobis", "metamorphic",
+)  # fmt: skip
 
 
 def _num(value: float | None, digits: int) -> str:
@@ -226,8 +234,17 @@ def _row(*cells: object) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
-def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
-    """Rows: per set, the detectable failures at TTF 1 s and those each scorer detects."""
+def present_sets(simulations: pl.Series) -> list[tuple[str, str]]:
+    """The (prefix, name) of each of :data:`STUDY_SETS` that some simulation belongs to."""
+    names = simulations.drop_nulls().unique()
+    return [(p, n) for p, n in STUDY_SETS if names.str.starts_with(p).any()]
+
+
+def _detected_per_set(
+    failures: pl.DataFrame, confidence: float, sets: list[tuple[str, str]]
+) -> list[str]:
+    """Rows: per set of ``sets``, the detectable failures at TTF 1 s and those each scorer
+    detects."""
     rows = failures.filter(
         (pl.col("protocol") == CORRECTED)
         & (pl.col("confidence") == confidence)
@@ -236,7 +253,7 @@ def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
     )
     scorers = sorted(rows["scorer"].unique().to_list())
     lines = [_row("set", "detectable", *scorers), "|---" * (len(scorers) + 2) + "|"]
-    for prefix, name in STUDY_SETS:
+    for prefix, name in sets:
         part = rows.filter(pl.col("simulation").str.starts_with(prefix))
         found = dict(
             part.group_by("scorer").agg((pl.col("outcome") == "detected").sum()).iter_rows()
@@ -274,7 +291,8 @@ def _auc_figures(auc: pl.DataFrame) -> list[str]:
 def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
     """The benchmark study's figures (docs/results/README.md), as Markdown table rows."""
     summary, failures = _read(folder, "summary"), _read(folder, "failures")
-    lines = study_rows(summary, confidence) + _detected_per_set(failures, confidence)
+    sets = present_sets(summary["simulation"])
+    lines = study_rows(summary, confidence) + _detected_per_set(failures, confidence, sets)
     lines += _best_figures(summary) + _auc_figures(_read(folder, "auc"))
     lines += _comparison_figures(_read(folder, "comparisons"), confidence)
     lines += _intensity_figures(folder, summary)

@@ -4,7 +4,9 @@ configuration, from an evaluation's Parquet tables (docs/results/tables.md).
     .venv/bin/python scripts/study_tables.py out/study/results [--confidence 0.999]
 
 A run's set is its name up to the first ``-`` (``campaigns/benchmark.toml`` names its runs
-``ramp-...``, ``fixed-...``, ``grip-...``, ``mutant-...``). Tables:
+``ramp-...``, ``fixed-...``, ``grip-...``, ``mutant-...``; ``campaigns/benchmark-v3.toml`` adds
+``sensor-...``). Every table lists the sets and scorers the results hold, so v2 results print as
+before. Tables:
 
 - per set: each method at its best confidence level, counts pooled over the set's runs (micro),
   mean over TTF, both protocols;

@@ -167,3 +167,22 @@ def test_the_study_readme_quotes_every_figure_the_study_printed():
     lines = (results / "figures.txt").read_text().splitlines()
     assert len(lines) > 100
     assert _script().missing_from(lines, [results / "README.md"]) == []
+
+
+def test_a_v3_study_gets_its_sensor_set_and_single_pass_methods(tmp_path):
+    from tests.report.study_factories import study_frames, write_study
+
+    script = _script()
+    v3 = script.study_figures(
+        write_study(tmp_path / "v3", study_frames(single_pass=True), bootstrap=0)
+    )
+    names = [name for _, name in script.STUDY_SETS]
+    sets = [c for c in (line.split(" | ")[0].lstrip("| ") for line in v3) if c in names]
+    assert sets == names and names[-1] == "camera, lens, road and timing faults"
+    # the single-pass predictor is compared with the paper's methods; other seeds' labels are not
+    pairs = {line.split(" | ")[2] for line in v3 if line.startswith("| Wilcoxon 0.999 | corrected")}
+    assert {"de5 vs laplace", "de5 vs mcd_s32"} <= pairs
+    assert not any("seed1" in pair for pair in pairs)
+    # a v2 study has no sensor run: no row for the set
+    v2 = script.study_figures(_study(tmp_path))
+    assert not any("camera, lens" in line for line in v2)
