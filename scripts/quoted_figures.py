@@ -23,6 +23,14 @@ words of the text:
 ``--check FILE ...`` exits 1, naming each printed figure that none of the files holds (case,
 line breaks and repeated spaces ignored), so that a change of the code that moves a quoted figure
 shows up (tests/scripts/test_quoted_figures.py runs it on the shared ICST 2024 traces).
+With ``--study``, ``--check`` also applies the claims rule (issue 35; ``workbench/report/
+claims.py``): it exits 1 naming each clause of the files that calls a method a predictor
+without the verdict of :func:`~workbench.report.claims.predictor_verdicts` on the study's tables
+(F3 margin over ``always_anomalous`` with a 95 % interval above 0 at the method's headline level,
+or at ``--claims-confidence``, and an anomalous-negative AUC lower bound above 0.5 at every TTF).
+Convention: a table row or sentence that holds the word "predictor" and a method's label in
+backquotes (```de5```), and no negation ("not", "no", ...), calls that method a predictor; name
+methods by their label in backquotes and write a denial in a clause of its own.
 """
 
 from __future__ import annotations
@@ -446,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--failsafe-json", type=Path, nargs="+", default=[])
     parser.add_argument("--paper", type=Path)
     parser.add_argument("--check", type=Path, nargs="+", default=[])
+    parser.add_argument("--claims-confidence", type=float, default=None)
     args = parser.parse_args(argv)
     lines: list[str] = []
     if args.replication:
@@ -464,7 +473,20 @@ def main(argv: list[str] | None = None) -> int:
     missing = missing_from(lines, args.check) if args.check else []
     for line in missing:
         print(f"not quoted in {', '.join(map(str, args.check))}: {line}", file=sys.stderr)
-    return 1 if missing else 0
+    claims = unsupported(args.study, args.check, args.claims_confidence) if args.study else []
+    for line in claims:
+        print(f"unsupported claim: {line}", file=sys.stderr)
+    return 1 if missing or claims else 0
+
+
+def unsupported(study: Path, files: list[Path], confidence: float | None) -> list[str]:
+    """The clauses of ``files`` that call a method a predictor without the study's verdict."""
+    from workbench.report.claims import predictor_verdicts, unsupported_claims
+
+    if not files:
+        return []
+    verdicts = predictor_verdicts(study, confidence=confidence)
+    return [m for f in files for m in unsupported_claims(f.read_text(), verdicts, str(f))]
 
 
 if __name__ == "__main__":

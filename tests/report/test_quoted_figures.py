@@ -186,3 +186,20 @@ def test_a_v3_study_gets_its_sensor_set_and_single_pass_methods(tmp_path):
     # a v2 study has no sensor run: no row for the set
     v2 = script.study_figures(_study(tmp_path))
     assert not any("camera, lens" in line for line in v2)
+
+
+def test_check_fails_on_a_method_called_a_predictor_without_the_verdict(tmp_path, capsys):
+    from tests.report.study_factories import write_study
+
+    script = _script()
+    study = write_study(tmp_path / "study", bootstrap=100)
+    figures = "\n".join(script.study_figures(study))
+    text = tmp_path / "README.md"
+    text.write_text(f"{figures}\n\n`de5` is a failure predictor. `mcd_s32` is not a predictor.\n")
+    assert script.main(["--study", str(study), "--check", str(text)]) == 0
+    capsys.readouterr()
+    text.write_text(f"{figures}\n\nBoth `de5` and `mcd_s32` are failure predictors.\n")
+    assert script.main(["--study", str(study), "--check", str(text)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("unsupported claim: ")
+    assert "`mcd_s32` called a predictor, but ΔF3 0.00 pp" in err[0]
