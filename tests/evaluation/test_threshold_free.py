@@ -88,8 +88,9 @@ def _auc_schema() -> dict[str, pl.DataType]:
 def test_auc_table_has_one_row_per_level_benchmark_ttf_and_simulation(auc):
     assert auc.columns == list(_auc_schema())
     assert auc["protocol"].unique().to_list() == ["corrected"]
-    assert auc.filter(pl.col("level") == "window").height == 2 * 2  # benchmarks x TTFs
-    assert auc.filter(pl.col("level") == "window_anomalous").height == 2 * 2
+    # (benchmarks + the pooled "all") x TTFs
+    assert auc.filter(pl.col("level") == "window").height == 3 * 2
+    assert auc.filter(pl.col("level") == "window_anomalous").height == 3 * 2
     assert auc.filter(pl.col("level") == "frame").height == 3 * 2  # anomalous runs x TTFs
     assert auc["scorer"].unique().to_list() == ["s"]
 
@@ -121,4 +122,49 @@ def test_window_rows_are_ordered_by_scorer_benchmark_and_ttf():
     config = EvaluationConfig(confidences=(0.99999,), ttfs=(1, 2))
     auc = evaluate_frames(frames, config, compare=False).auc
     rows = auc.filter(pl.col("level") == "window").select("scorer", "benchmark", "ttf").rows()
-    assert rows == [(s, b, t) for s in ("r", "s") for b in ("x", "y") for t in (1.0, 2.0)]
+    assert rows == [(s, b, t) for s in ("r", "s") for b in ("all", "x", "y") for t in (1.0, 2.0)]
+
+
+def test_pooled_rows_by_hand(auc):
+    # every benchmark pooled. window, TTF 1: positives 1000, 0 (x1) and 1000 (y1) against the
+    # 60 nominal windows of nom-x and nom-y, all in (0, 1000): (60 + 0 + 60) / (3 * 60)
+    row = _row(auc, "window", "all", 1.0)
+    assert (row["n_positive"], row["n_negative"]) == (3, 60)
+    assert row["auc_roc"] == pytest.approx(2 / 3)
+    # TTF 2: x1's two positives are 0, y1's 1000 (detected at TTF 2 too)
+    assert _row(auc, "window", "all", 2.0)["auc_roc"] == pytest.approx(1 / 3)
+    # window_anomalous, TTF 1: the same positives against the 28 eligible anomalous windows
+    # (x1: 12, one at 1000; x2: 10 and y1: 6, all 0). A positive at 1000 wins 27 and ties 1,
+    # the one at 0 ties 27: (2 * 27.5 + 13.5) / (3 * 28)
+    row = _row(auc, "window_anomalous", "all", 1.0)
+    assert (row["n_positive"], row["n_negative"]) == (3, 28)
+    assert row["auc_roc"] == pytest.approx((2 * 27.5 + 13.5) / 84)
+
+
+def test_pooled_rows_get_the_bootstrap_interval_of_their_simulations():
+    from workbench.evaluation.uncertainty import BootstrapConfig
+
+    config = EvaluationConfig(confidences=(0.99999,), ttfs=(1, 2))
+    draws = BootstrapConfig(n=400, seed=0, cluster_by="simulation")
+    auc = evaluate_frames(two_benchmark_campaign(), config, compare=False, bootstrap=draws).auc
+    # window, TTF 1: with weights w of the drawn runs, AUC = (w_x1 + w_y1) / (2 w_x1 + w_y1):
+    # 1/2 when y1 is not drawn, 1 when x1 is not, each in 7 of 27 draws of three runs
+    row = _row(auc, "window", "all", 1.0)
+    assert (row["auc_roc_ci_low"], row["auc_roc_ci_high"]) == (0.5, 1.0)
+    # TTF 2: AUC = w_y1 / (2 w_x1 + w_y1), from 0 (no y1) to 1 (no x1)
+    row = _row(auc, "window", "all", 2.0)
+    assert (row["auc_roc_ci_low"], row["auc_roc_ci_high"]) == (0.0, 1.0)
+
+
+def test_one_benchmark_has_no_pooled_row():
+    frames = two_benchmark_campaign().filter(pl.col("benchmark") == "x")
+    auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1, 2)), compare=False).auc
+    assert auc["benchmark"].unique().to_list() == ["x"]
+
+
+def test_a_benchmark_named_all_is_not_pooled_over():
+    frames = two_benchmark_campaign().with_columns(pl.col("benchmark").replace({"y": "all"}))
+    auc = evaluate_frames(frames, EvaluationConfig(ttfs=(1,)), compare=False).auc
+    window = auc.filter(pl.col("level") == "window")
+    assert sorted(window["benchmark"].to_list()) == ["all", "x"]
+    assert window.filter(pl.col("benchmark") == "all")["n_positive"].to_list() == [1]  # y1's

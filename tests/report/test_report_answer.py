@@ -234,3 +234,26 @@ def test_a_broken_page_fails_the_check(tmp_path):
                     "<table><p>no</p></table></h3></body></html>")  # fmt: skip
     with pytest.raises(Exception):  # noqa: B017 - either checker's own failure type
         _validate_html(path)
+
+
+def test_the_answers_auc_over_several_benchmarks_is_the_pooled_row_with_its_interval():
+    from tests.evaluation.evaluation_factories import two_benchmark_campaign
+
+    config = EvaluationConfig(confidences=(0.99999,), ttfs=(1, 2))
+    draws = BootstrapConfig(n=200, seed=0, cluster_by="simulation")
+    result = evaluate_frames(
+        two_benchmark_campaign(), config, references=("always_anomalous",), bootstrap=draws
+    )
+    tables = result.tables()
+    _, rows = answer.answer_rows(tables)
+    cell = rows.filter(pl.col("method") == "s")["auc_anomalous"][0]
+    pooled = tables["auc"].filter(
+        (pl.col("level") == "window_anomalous") & (pl.col("benchmark") == "all")
+        & (pl.col("scorer") == "s") & (pl.col("ttf") == 1.0)
+    ).row(0, named=True)  # fmt: skip
+    low, high = pooled["auc_roc_ci_low"], pooled["auc_roc_ci_high"]
+    assert cell.startswith(f"1 s: {pooled['auc_roc']:.2f} [{low:.2f}, {high:.2f}]; 2 s: ")
+    # results without the pooled rows fall back to the benchmarks' range
+    per_benchmark = {**tables, "auc": tables["auc"].filter(pl.col("benchmark") != "all")}
+    _, rows = answer.answer_rows(per_benchmark)
+    assert "over 2 benchmarks" in rows.filter(pl.col("method") == "s")["auc_anomalous"][0]

@@ -13,7 +13,7 @@ protocols asks it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import polars as pl
@@ -44,7 +44,11 @@ from workbench.evaluation.operating import (
 from workbench.evaluation.protocols import get_protocol
 from workbench.evaluation.stats import compare_methods
 from workbench.evaluation.summary import summarise
-from workbench.evaluation.threshold_free import AUC_SCHEMA, threshold_free
+from workbench.evaluation.threshold_free import (
+    AUC_SCHEMA,
+    threshold_free,
+    with_pooled_benchmark,
+)
 from workbench.evaluation.uncertainty import (
     BootstrapConfig,
     reference_margins,
@@ -148,7 +152,6 @@ def evaluate_frames(
     inputs = EvaluationInputs(df, sims, groups, labels, protocol, config)
     summary = summarise(inputs, failures=failures, windows=windows, thresholds=thresholds)
     anomalous = anomalous_windows(df, sims, labels, config)
-    auc = _auc_table(inputs, failures, windows, anomalous)
     bootstrap = bootstrap or BootstrapConfig(n=0)
     clusters = simulation_clusters(df, bootstrap.cluster_by)
     comparisons = compare_methods(
@@ -158,7 +161,7 @@ def evaluate_frames(
         unit=bootstrap.cluster_by,
     )
     replicates = replicate_summary(summary, clusters, protocol, bootstrap)
-    auc = _with_auc_intervals(inputs, auc, failures, windows, anomalous, clusters, bootstrap)
+    auc = _aucs(inputs, failures, windows, anomalous, clusters, bootstrap)
     return EvaluationResult(
         frames=df.drop("pos"),
         windows=windows,
@@ -192,6 +195,22 @@ def _thresholds(
     )
     heldout = heldout_false_alarms(windows, groups, config, rules=refs.RULE_THRESHOLDS)
     return with_heldout_rates(thresholds, heldout)
+
+
+def _aucs(
+    inputs: EvaluationInputs,
+    failures: pl.DataFrame,
+    windows: pl.DataFrame,
+    anomalous: pl.DataFrame,
+    clusters: pl.DataFrame,
+    bootstrap: BootstrapConfig,
+) -> pl.DataFrame:
+    """The ``auc`` table with its intervals; with several benchmarks, the window levels pool
+    them too (benchmark ``all``: :func:`.threshold_free.with_pooled_benchmark`)."""
+    failures, anomalous, groups = with_pooled_benchmark(failures, anomalous, inputs.groups)
+    inputs = replace(inputs, groups=groups)
+    auc = _auc_table(inputs, failures, windows, anomalous)
+    return _with_auc_intervals(inputs, auc, failures, windows, anomalous, clusters, bootstrap)
 
 
 def _auc_table(

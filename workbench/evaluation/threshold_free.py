@@ -1,4 +1,11 @@
-"""Threshold-free metrics of an evaluation: AUC-ROC and AUC-PR per window and per frame."""
+"""Threshold-free metrics of an evaluation: AUC-ROC and AUC-PR per window and per frame.
+
+With anomalous runs of more than one benchmark, every window level also gets a pooled row per
+(scorer, TTF) with ``benchmark == "all"`` (:func:`with_pooled_benchmark`), as the summary and
+the comparisons pool: every benchmark's positives against every benchmark's negatives (a nominal
+window once, even where it calibrates several benchmarks), its interval from the same cluster
+bootstrap draws as the per-benchmark rows.
+"""
 
 from __future__ import annotations
 
@@ -64,6 +71,29 @@ def _row(
         "auc_roc": aucs[0],
         "auc_pr": aucs[1],
     }
+
+
+POOLED_BENCHMARK = "all"
+
+
+def with_pooled_benchmark(
+    failures: pl.DataFrame, anomalous: pl.DataFrame, groups: pl.DataFrame
+) -> tuple[pl.DataFrame, pl.DataFrame, pl.DataFrame]:
+    """``failures``, the anomalous windows and the calibration groups, each with a copy of its
+    rows under :data:`POOLED_BENCHMARK` when the anomalous runs belong to more than one
+    benchmark (the groups' copy: each calibrating nominal simulation once); unchanged with one
+    benchmark, or when a benchmark is itself named ``all`` (its rows would be mistaken for the
+    pooled ones)."""
+    benchmarks = set(anomalous["benchmark"].unique().to_list())
+    if len(benchmarks) < 2 or POOLED_BENCHMARK in benchmarks:
+        return failures, anomalous, groups
+    pooled = pl.lit(POOLED_BENCHMARK).alias("benchmark")
+    nominal = groups.select(pooled, "simulation").unique("simulation", maintain_order=True)
+    return (
+        pl.concat([failures, failures.with_columns(pooled)]),
+        pl.concat([anomalous, anomalous.with_columns(pooled)]),
+        pl.concat([groups, nominal]),
+    )
 
 
 def window_aucs(

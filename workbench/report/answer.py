@@ -16,6 +16,7 @@ import polars as pl
 
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND, REFERENCE_KIND
+from workbench.evaluation.threshold_free import POOLED_BENCHMARK
 from workbench.report import tables as rt
 
 if TYPE_CHECKING:
@@ -45,6 +46,9 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
     )
     if "auc_roc_ci_low" not in rows.columns:
         rows = rows.with_columns(pl.lit(None, pl.Float64).alias(c) for c in _AUC_CI)
+    # the evaluation pools several benchmarks into benchmark "all" (with its interval)
+    pooled = rows.filter(pl.col("benchmark") == POOLED_BENCHMARK)
+    rows = pooled if pooled.height else rows
     out: dict[str, str] = {}
     benchmarks = rows["benchmark"].n_unique()
     for method in rows["method"].unique().to_list():
@@ -54,7 +58,7 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
                 f"{r['ttf']:g} s: " + _interval(r["auc_roc"], *(r[c] for c in _AUC_CI), 1)
                 for r in mine.iter_rows(named=True)
             ]
-        else:  # per-benchmark AUCs do not pool: their range, without an interval
+        else:  # results written before the pooled rows: the benchmarks' range, no interval
             per_ttf = mine.group_by("ttf", maintain_order=True).agg(
                 pl.col("auc_roc").min().alias("lo"), pl.col("auc_roc").max().alias("hi")
             )

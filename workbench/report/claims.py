@@ -32,10 +32,10 @@ import polars as pl
 
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import REFERENCE_NAMES
+from workbench.evaluation.threshold_free import POOLED_BENCHMARK as POOLED
 from workbench.report import tables as rt
 
 CORRECTED = "corrected"
-POOLED = "all"
 NEGATIONS = (
     "not", "no", "never", "none", "neither", "nor", "without", "cannot", "fails", "isn't",
     "aren't", "doesn't", "don't", "unsupported",
