@@ -101,7 +101,7 @@ def predictor_verdicts(
         )
     levels = levels.filter(~pl.col("method").is_in(REFERENCE_NAMES))
     margin = rt.with_method(margins).filter(
-        (pl.col("protocol") == protocol) & (pl.col("level") == POOLED) & pl.col("ttf").is_null()
+        (pl.col("protocol") == protocol) & (pl.col("level") == "all") & pl.col("ttf").is_null()
     )
     keys = ["f3_margin", "f3_margin_ci_low", "f3_margin_ci_high"]
     verdicts = levels.join(
