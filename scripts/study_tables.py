@@ -14,7 +14,9 @@ before. Tables:
   and F3 of every scorer pooled over every anomalous run, for each TTF and their mean, both
   protocols (RQ1, RQ2 and RQ3 read from it);
 - per ramped run: the condition's intensity at the first failure and at each method's first
-  alarm (corrected protocol, best confidence).
+  alarm (corrected protocol, best confidence);
+- when some label carries a training seed (``de5_seed1``: study v3), each method's spread over
+  its seeds at ``--confidence`` (``scripts/seed_spread.py``).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from quoted_figures import study_rows
+from seed_spread import TABLES as SEED_TABLES
+from seed_spread import has_seeds, seed_spread_lines
 
 from workbench.io.tables import read_table
 from workbench.report import sections
@@ -119,6 +123,17 @@ def main(argv: list[str] | None = None) -> int:
         markdown(per_ramped_run(tables, best)),
         "",
     ]
+    if has_seeds(summary["scorer"].unique().to_list()):
+        seeds = {name: read_table(args.results, name) for name in SEED_TABLES}
+        out += [
+            f"## Spread over training seeds at confidence {args.confidence:g}",
+            "",
+            "Corrected protocol; labels grouped by method by stripping `_seed<K>`; intervals:"
+            " the evaluation's 95 % cluster bootstrap; predictor: the claims rule at this level.",
+            "",
+            *seed_spread_lines(seeds, args.confidence),
+            "",
+        ]
     print("\n".join(out))
     return 0
 
