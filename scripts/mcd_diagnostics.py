@@ -124,9 +124,8 @@ def condition_mask(frames: pl.DataFrame, condition: str, min_intensity: float) -
 
 @dataclass
 class Runs:
-    """Per-frame arrays and the frame indices of each nominal and anomalous run."""
+    """The frame indices of each nominal and of each anomalous run."""
 
-    run_of: np.ndarray
     nominal: list[np.ndarray]
     anomalous: list[np.ndarray]
 
@@ -138,22 +137,22 @@ class Runs:
         for name in dict.fromkeys(names.tolist()):
             rows = np.flatnonzero(names == name)
             (nominal if roles[rows[0]] == "nominal" else anomalous).append(rows)
-        return cls(names, nominal, anomalous)
+        return cls(nominal, anomalous)
 
     def draws(self, n: int, seed: int) -> list[np.ndarray]:
-        """``n`` replicates: frame indices of nominal and anomalous runs drawn with replacement
-        apart (the observed frames first)."""
+        """``n`` replicates, each the positions (in nominal + anomalous order) of the runs drawn:
+        nominal and anomalous runs with replacement apart. Positions, not frames: a thousand
+        replicates of a campaign's frames would not fit in memory."""
         rng = np.random.default_rng(seed)
-        out = []
-        for _ in range(n):
-            picked = [
-                runs[i]
-                for runs in (self.nominal, self.anomalous)
-                if runs
-                for i in rng.integers(0, len(runs), len(runs))
-            ]
-            out.append(np.concatenate(picked))
-        return out
+        k, m = len(self.nominal), len(self.anomalous)
+        return [
+            np.concatenate([rng.integers(0, k, k), k + rng.integers(0, m, m)]) for _ in range(n)
+        ]
+
+    def frames(self, picked: np.ndarray) -> np.ndarray:
+        """The frame indices of the runs at ``picked``."""
+        runs = self.nominal + self.anomalous
+        return np.concatenate([runs[i] for i in picked])
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -180,7 +179,7 @@ def _with_interval(point: float, values: list[float]) -> tuple[float, float | No
 
 
 def label_row(
-    frames: pl.DataFrame, label: str, condition: np.ndarray, draws: list[np.ndarray]
+    frames: pl.DataFrame, label: str, condition: np.ndarray, runs: Runs, draws: list[np.ndarray]
 ) -> dict:
     """One label's figures (points and intervals, see the module docstring)."""
     score = frames[channels.score_column(label)].cast(pl.Float64).fill_null(np.nan).to_numpy()
@@ -204,7 +203,7 @@ def label_row(
         return _spearman(s, m), _spearman(s[nom], m[nom]), auc
 
     point = figures(np.arange(frames.height))
-    replicates = [figures(rows) for rows in draws]
+    replicates = [figures(runs.frames(picked)) for picked in draws]
     rho_all, rho_nominal, auc = (
         _with_interval(point[k], [r[k] for r in replicates]) for k in range(3)
     )
@@ -267,10 +266,11 @@ def diagnostics(
             f" (their labels: {', '.join(present) or 'none'})"
         )
     mask = condition_mask(frames, condition, min_intensity)
-    draws = Runs.of(frames).draws(bootstrap, seed)
+    runs = Runs.of(frames)
+    draws = runs.draws(bootstrap, seed)
     rows = []
     for label in labels:
-        row = label_row(frames, label, mask, draws)
+        row = label_row(frames, label, mask, runs, draws)
         row["rate"], row["seed"] = rate_and_seed(label, records.get(label), default_rate)
         rows.append(row)
     return rows
