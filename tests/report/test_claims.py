@@ -99,3 +99,13 @@ def test_a_v3_study_with_a_single_pass_label_gets_its_verdict(tmp_path):
     results = write_study(tmp_path / "r", study_frames(single_pass=True), bootstrap=50)
     verdicts = predictor_verdicts(results, confidence=0.999)
     assert verdicts.filter(pl.col("method") == "laplace")["predictor"].to_list() == [True]
+
+
+def test_results_without_operating_points_use_the_in_sample_level(results, tmp_path):
+    import shutil
+
+    older = tmp_path / "older"
+    shutil.copytree(results, older)
+    (older / "operating_points.parquet").unlink()
+    verdicts = predictor_verdicts(older)
+    assert verdicts.filter(pl.col("method") == "de5")["predictor"].to_list() == [True]

@@ -58,7 +58,11 @@ def _tables(results: Path | Mapping[str, pl.DataFrame]) -> Mapping[str, pl.DataF
         return results
     from workbench.io.tables import read_table
 
-    return {n: read_table(results, n) for n in ("summary", "margins", "auc", "operating_points")}
+    tables = {n: read_table(results, n) for n in ("summary", "margins", "auc")}
+    # results without operating points: the headline level is the in-sample best one
+    if (results / "operating_points.parquet").is_file():
+        tables["operating_points"] = read_table(results, "operating_points")
+    return tables
 
 
 def anomalous_auc_bounds(auc: pl.DataFrame, protocol: str = CORRECTED) -> pl.DataFrame:
