@@ -7,7 +7,8 @@
 Per label (default: every MC-Dropout channel of the logs: scorer record ``mc_dropout``, or a
 label starting with ``mcd`` in a log without records), one Markdown row:
 
-- rate and seed: the seed from the ``_seed<K>`` suffix (none: 0), the dropout rate from the
+- rate and seed: the seed from the ``_seed<K>`` suffix (none: 0), the dropout rate (``-`` for
+  a label of another scorer, e.g. ``--labels mcd_s32 de5`` to set DE5 beside it) from the
   scorer record's ``rate``, else a ``_r<rate>`` suffix of the label, else ``-r<rate>`` in the
   model file's name, else ``--default-rate`` (study v3's default MC-Dropout is rate 0.05), else
   "as trained";
@@ -268,10 +269,13 @@ def diagnostics(
     mask = condition_mask(frames, condition, min_intensity)
     runs = Runs.of(frames)
     draws = runs.draws(bootstrap, seed)
+    dropout = set(mcd_labels(frames, records))
     rows = []
     for label in labels:
         row = label_row(frames, label, mask, runs, draws)
         row["rate"], row["seed"] = rate_and_seed(label, records.get(label), default_rate)
+        if label not in dropout:  # another scorer beside them (de5): no dropout rate
+            row["rate"] = "-"
         rows.append(row)
     return rows
 

@@ -45,6 +45,7 @@ def _log(path, name, role, mean, variance, condition=None):
                 log.condition(t, *condition[i])
             log.score(MCD, t, float(v), mean=float(m), variance=float(v), std=float(np.sqrt(v)))
             log.score(UNRECORDED, t, float(v))
+            log.score("de5", t, 1.0, mean=float(m), variance=1.0)
         log.metadata(
             f"scorer:{MCD}",
             {
@@ -105,6 +106,10 @@ def test_diagnostics_by_hand(script, logs):
     other = rows[UNRECORDED]
     assert not other["has_mean"] and (other["rate"], other["seed"]) == ("0.1", 1)
     assert other["auc"][0] == 0.0
+    # another scorer set beside them: no rate; a constant score has no rank correlation
+    (de5,) = script.diagnostics(frames, records, ["de5"], bootstrap=0, default_rate=0.05)
+    assert de5["rate"] == "-" and de5["has_mean"] and np.isnan(de5["rho_all"][0])
+    assert de5["auc"][0] == 0.5  # every frame ties
 
 
 def test_a_higher_intensity_bar_and_another_condition(script, logs):
@@ -124,7 +129,7 @@ def test_the_table_and_its_errors(script, logs, capsys, tmp_path):
     assert lines[3].startswith(
         f"| `{UNRECORDED}` | 0.1 | 1 | no mean recorded | no mean recorded | 0.00 [0.00, 0.00] | "
     )
-    assert script.main([str(logs), "--labels", "de5"]) == 1
-    assert "no /uncertainty/<label> channel for de5" in capsys.readouterr().err
+    assert script.main([str(logs), "--labels", "thirdeye"]) == 1
+    assert "no /uncertainty/<label> channel for thirdeye" in capsys.readouterr().err
     assert script.main([str(tmp_path / "none")]) == 1
     assert "no such log or folder" in capsys.readouterr().err
