@@ -65,12 +65,15 @@ def test_clauses_split_sentences_and_rows_and_skip_code():
     text = (
         "# Title with predictor `x`\n\nFirst `a` is fine. Then 0.999 stays; a predictor `b`\n"
         "continues here.\n\n```\n`c` is a predictor\n```\n| `d` | predictor |\n"
+        "- `e` is a predictor\n- `f`\n  is not\n"
     )
     assert clauses(text) == [
         (3, "First `a` is fine."),
         (3, "Then 0.999 stays;"),
         (3, "a predictor `b` continues here."),
         (9, "| `d` | predictor |"),
+        (10, "- `e` is a predictor"),
+        (11, "- `f` is not"),
     ]
 
 

@@ -15,7 +15,8 @@ sample where the evaluation has operating points, :func:`workbench.report.tables
 or at a fixed ``confidence``. No interval (``--bootstrap 0``), no row: not a predictor.
 
 Textual convention (:func:`unsupported_claims`): a *clause* is a table row, or a sentence of a
-paragraph (split after ``.``, ``!``, ``?`` or ``;`` followed by a space); fenced code is skipped.
+paragraph or list item (split after ``.``, ``!``, ``?`` or ``;`` followed by a space); fenced
+code is skipped.
 A clause calls a method a predictor when it holds the word ``predictor`` (or ``predictors``, any
 case) and the method's label in backquotes (```de5```), and no negation (:data:`NEGATIONS`).
 Every label so named that is not a reference must have the verdict. So: name methods by their
@@ -125,11 +126,12 @@ def predictor_verdicts(
 _WORD = re.compile(r"\bpredictors?\b", re.IGNORECASE)
 _LABEL = re.compile(r"`([A-Za-z0-9_.\-]+)`")
 _SENTENCE_END = re.compile(r"(?<=[.!?;])\s+")
+_ITEM = re.compile(r"^([-*+]|\d+\.)\s")
 
 
 def clauses(text: str) -> list[tuple[int, str]]:
     """(line number, clause) of a Markdown text: each table row, each sentence of a paragraph
-    (numbered by its paragraph's first line); fenced code blocks left out."""
+    or list item (numbered by its first line); fenced code blocks left out."""
     out: list[tuple[int, str]] = []
     paragraph: list[str] = []
     start, fenced = 0, False
@@ -152,6 +154,8 @@ def clauses(text: str) -> list[tuple[int, str]]:
         elif not stripped or stripped.startswith("#"):
             flush()
         else:
+            if _ITEM.match(stripped):  # a list item starts a paragraph of its own
+                flush()
             if not paragraph:
                 start = number
             paragraph.append(stripped)
