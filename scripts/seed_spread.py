@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from quoted_figures import STUDY_METHODS
 
+from workbench.errors import ConfigError
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, REFERENCE_NAMES
 from workbench.evaluation.threshold_free import POOLED_BENCHMARK
@@ -88,6 +89,12 @@ def seed_rows(
     """(one row per method label: method, seed, label, F3, margin and their intervals, the
     verdict; label x TTF: the anomalous-negative AUCs with their intervals)."""
     f3 = _f3(tables["summary"], protocol, confidence)
+    if f3.height == 0:
+        levels = tables["summary"].filter(pl.col("protocol") == protocol)["confidence"]
+        raise ConfigError(
+            f"no {protocol} summary row at confidence {confidence:g} (the results have"
+            f" {', '.join(f'{c:g}' for c in levels.drop_nulls().unique().sort()) or 'none'})"
+        )
     labels = f3.filter(~pl.col("label").is_in(REFERENCE_NAMES))["label"].to_list()
     split = pl.DataFrame(
         [(label, *method_and_seed(label)) for label in labels],
@@ -205,7 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--protocol", default=CORRECTED)
     args = parser.parse_args(argv)
     tables = {name: read_table(args.results, name) for name in TABLES}
-    print("\n".join(seed_spread_lines(tables, args.confidence, args.protocol)))
+    try:
+        print("\n".join(seed_spread_lines(tables, args.confidence, args.protocol)))
+    except ConfigError as error:
+        print(f"seed_spread: {args.results}: {error}", file=sys.stderr)
+        return 1
     return 0
 
 

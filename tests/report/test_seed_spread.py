@@ -98,3 +98,13 @@ def test_study_tables_add_the_seed_section_only_for_seeded_labels(tmp_path, scri
     frames = study_frames().drop("score:de5_seed1")
     assert tables_script.main([str(write_study(tmp_path / "v2", frames, bootstrap=0))]) == 0
     assert "training seeds" not in capsys.readouterr().out
+
+
+def test_a_level_the_results_lack_is_an_error(script, tables, tmp_path, capsys):
+    from workbench.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"confidence 0.9 \(the results have 0.95, 0.999\)"):
+        script.seed_rows(tables, confidence=0.9)
+    results = write_study(tmp_path / "r", bootstrap=0)
+    assert script.main([str(results), "--confidence", "0.9"]) == 1
+    assert "no corrected summary row at confidence 0.9" in capsys.readouterr().err
