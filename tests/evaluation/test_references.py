@@ -452,7 +452,8 @@ def test_alarm_and_anomalous_auc_rows_come_in_key_order():
     assert alarms.equals(alarms.sort(keys))
     hard = result.auc.filter(pl.col("level") == "window_anomalous")
     keys = ["scorer", "benchmark", "ttf"]
-    assert hard.height == 2 * 2 * 2 and hard.select(keys).equals(hard.select(keys).sort(keys))
+    # scorers, benchmarks and their pooled "all", TTFs
+    assert hard.height == 2 * 3 * 2 and hard.select(keys).equals(hard.select(keys).sort(keys))
 
 
 def test_a_benchmark_whose_anomalous_runs_have_no_eligible_window_keeps_its_auc_row():

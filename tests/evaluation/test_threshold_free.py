@@ -168,3 +168,20 @@ def test_a_benchmark_named_all_is_not_pooled_over():
     window = auc.filter(pl.col("level") == "window")
     assert sorted(window["benchmark"].to_list()) == ["all", "x"]
     assert window.filter(pl.col("benchmark") == "all")["n_positive"].to_list() == [1]  # y1's
+
+
+def test_pooled_matched_rows_pair_across_benchmarks():
+    from workbench.evaluation.uncertainty import BootstrapConfig
+
+    # one intensity everywhere: every (positive, negative) pair matches, so the matched AUC is
+    # the anomalous-negative one, (2 * 27.5 + 13.5) / 84 at TTF 1 (test_pooled_rows_by_hand)
+    frames = two_benchmark_campaign().with_columns(
+        pl.when(pl.col("role") == "nominal").then(0.0).otherwise(0.5).alias("condition_intensity")
+    )
+    draws = BootstrapConfig(n=50, seed=0, cluster_by="simulation")
+    config = EvaluationConfig(confidences=(0.99999,), ttfs=(1,))
+    auc = evaluate_frames(frames, config, compare=False, bootstrap=draws).auc
+    row = _row(auc, "window_matched", "all", 1.0)
+    assert (row["n_positive"], row["n_negative"]) == (3, 28)
+    assert row["auc_roc"] == pytest.approx((2 * 27.5 + 13.5) / 84)
+    assert row["auc_roc_ci_low"] <= row["auc_roc"] <= row["auc_roc_ci_high"]
