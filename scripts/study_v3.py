@@ -520,6 +520,16 @@ def only_all(runs: Sequence[str]) -> list[str]:
     return [a for n in runs for a in ("--only", n)]
 
 
+def stage_study(layout: Layout, jobs: int) -> None:
+    """DOCS/study.json (scripts/study_v3_record.py)."""
+    from study_v3_record import study_record
+
+    record = study_record(sys.modules[__name__], layout, jobs)
+    path = layout.docs / "study.json"
+    write_text(path, json.dumps(record, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
 # ---------------------------------------------------------------------------------------------
 # stage bookkeeping
 
@@ -535,6 +545,7 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "cost": stage_cost,
     "paper": stage_paper,
     "report": stage_report,
+    "study": stage_study,
 }
 
 

@@ -146,3 +146,14 @@ def test_the_failsafe_campaign_v3_runs_are_runs_of_campaign_v3(study):
     for r in anomalous:
         assert r.episode == benchmark[r.name].episode, r.name
     assert all(r.name.startswith("heldout-") for r in failsafe if r.role == "nominal")
+
+
+def test_seed_counts_group_labels_by_method_and_count_mc_dropout_at_its_seeded_setting():
+    record = _load("study_v3_record")
+    labels = ["de5", "de5_seed1", "de5_seed2", "de2", "mcd_s32", "mcd_s8", "mcd_s8_seed1",
+              "mcd_s8_seed2", "mcd_s8_r0.1", "thirdeye", "selforacle_seed2"]  # fmt: skip
+    counts = record.seed_counts(labels)
+    assert counts["de5"] == 3 and counts["de2"] == 1 and counts["thirdeye"] == 1
+    assert counts["mcd_s8"] == 3 and counts["mcd_s32"] == 1 and counts["mcd"] == 3
+    assert counts["mcd_s8_r0.1"] == 1 and counts["selforacle"] == 1
+    assert record.method_of("feature_knn_seed12") == "feature_knn"
