@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import sys
 
-from workbench.threads import configure_openmp
+from workbench.threads import configure_openmp, keep_freed_memory
 
 configure_openmp()  # before anything imports torch: OpenMP threads that sleep when they wait
+keep_freed_memory()  # reuse freed tensor memory instead of faulting fresh pages in per batch
 
 import typer  # noqa: E402
 

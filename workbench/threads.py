@@ -35,6 +35,41 @@ def configure_openmp(environ: MutableMapping[str, str] | None = None) -> bool:
     return True
 
 
+# glibc's mallopt parameters (<malloc.h>)
+M_TRIM_THRESHOLD = -1
+M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD_MAX = 32 << 20  # glibc's ceiling on 64-bit (4 MiB x sizeof(long))
+TRIM_THRESHOLD = 1 << 30
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc's allocator to keep freed memory for reuse (a fixed 32 MiB mmap threshold, a
+    1 GiB trim threshold) instead of handing it back to the kernel. Returns whether it could
+    (glibc only; elsewhere nothing changes).
+
+    torch frees a batch's activations (megabytes each) and allocates the next batch's: above
+    glibc's default thresholds every such block is a fresh ``mmap`` whose pages the kernel
+    faults in and zeroes again. Scoring a sample log with DE5, MC-Dropout S = 32 and ThirdEye
+    spent 4.5-4.7 of 45 CPU seconds in the kernel that way, and 0.5 with these settings (same
+    scores: the allocator's policy changes where memory comes from, not what is computed). The
+    cost is memory the process keeps until it exits, at most its own peak.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if not sys.platform.startswith("linux") or name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX)) and bool(
+        mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+    )
+
+
 def check_threads(threads: int) -> None:
     """Refuse a thread count below one (a :class:`SettingError` naming ``threads``)."""
     from workbench.errors import SettingError

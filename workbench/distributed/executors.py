@@ -194,6 +194,9 @@ def _one_thread() -> None:
     before torch loads, which this runs before)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    from workbench.threads import keep_freed_memory
+
+    keep_freed_memory()  # as the CLI does: reuse freed tensor memory (workbench/threads.py)
     import torch
 
     torch.set_num_threads(1)
