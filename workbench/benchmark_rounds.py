@@ -94,14 +94,19 @@ def interleaved_rounds(
 
     torch.set_num_threads(config.threads)
     clock = CLOCKS[config.clock]
-    subjects = [_Subject(case, config) for case in cases]
-    for subject in subjects:
-        subject.warm_up()
     probes = Probes()
-    slots = [(s, b) for s in subjects for b in config.batch_sizes]
     samples: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
     calls_per_round = max(1, math.ceil(config.min_calls / config.rounds))
+    subjects: list[_Subject] = []
     for r in range(config.rounds):
+        # every round builds its cases anew: a case built once kept, for all rounds of a run,
+        # whatever speed its allocations happened to get (laplace at batch 64: 1.59 in two
+        # runs on a quiet machine, 1.83 in every round of a third), so its rounds were one
+        # sample; built per round, they are as many
+        subjects = [_Subject(case, config) for case in cases]
+        for subject in subjects:
+            subject.warm_up()
+        slots = [(s, b) for s in subjects for b in config.batch_sizes]
         shift = r % len(slots)
         for subject, batch in slots[shift:] + slots[:shift]:
             call = functools.partial(subject.scorer.score, subject.frames[batch])
@@ -111,9 +116,10 @@ def interleaved_rounds(
                 (seconds / batch * 1e3, gflops, gbs)
             )
         advance(1)
-    return [
+    return [  # the last round's builds say what a row reports besides its times
         _row(subject, batch, np.asarray(samples[subject.case.name, batch]), calls_per_round)
-        for subject, batch in slots
+        for subject in subjects
+        for batch in config.batch_sizes
     ]
 
 

@@ -49,6 +49,25 @@ def test_every_case_has_one_ratio_per_round_and_its_spread():
         )
 
 
+def test_every_round_builds_its_cases_anew(monkeypatch):
+    # a build fixes where a case's tensors live for as long as it is kept: one build for all
+    # rounds made the rounds one sample of that, not several
+    import workbench.benchmarking as benchmarking
+
+    built = []
+    real = benchmarking.build_case
+    monkeypatch.setattr(
+        benchmarking, "build_case", lambda case, seed: built.append(case.name) or real(case, seed)
+    )
+    [case] = [c for c in registered_bench_cases(quick=True) if c.name == "de5_loop"]
+    config = BenchScorersConfig(
+        batch_sizes=(1,), min_calls=1, min_seconds=0.0, rounds=4, probe_seconds=0.0,
+        threads=1, isolate=False, cases=(case,),
+    )  # fmt: skip
+    rows = interleaved_rounds((case,), config, lambda _: None)
+    assert built == ["de5_loop"] * 4 and rows[0]["rounds"] == 4
+
+
 def test_two_runs_are_compared_case_by_case():
     before = pl.DataFrame(
         {"case": ["a", "a", "b"], "batch": [1, 64, 1], "ratio_to_bound": [2.0, 1.0, 4.0]}
