@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install lint bench mutation study clean
+.PHONY: demo test install lint bench mutation study study-v3 clean
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -39,6 +39,12 @@ mutation: $(STAMP)
 # STUDY_ARGS: e.g. --jobs 4, --only report.
 study: $(STAMP)
 	$(PY) scripts/benchmark_study.py $(STUDY_ARGS)
+
+# The benchmark study v3 (scripts/study_v3.py): campaign v3 driven by an independent DAVE-2 and by
+# the DE5 monitor, three training seeds per method; into out/v3 and docs/results/v3, resumable.
+# `make study` moves to it once its results are in docs/results (see the script's docstring).
+study-v3: $(STAMP)
+	$(PY) scripts/study_v3.py $(STUDY_ARGS)
 
 clean:
 	rm -rf $(VENV) demo_out mutants

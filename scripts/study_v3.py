@@ -55,6 +55,18 @@ MCD_RATE = 0.05  # the rate of the paper's published traces
 MCD_SWEEP_RATES = (0.1, 0.2)
 SELFORACLE_TRAINING = ("--epochs", "5", "--every", "2")
 VARIANTS = ("independent", "self")
+# where the campaign and the scoring run (main's --executor/--address): local processes, or Ray
+EXECUTION = {"executor": "local", "address": None}
+
+
+def executor_options(local: str, jobs: int | None = None) -> list[str]:
+    """``--executor`` (and ``--address``, or ``--jobs`` for local processes) for a campaign or
+    score command: ``local`` is the command's own choice for this machine, Ray when the study
+    was asked for it."""
+    if EXECUTION["executor"] != "ray":
+        return ["--executor", local, *(["--jobs", str(jobs)] if jobs else [])]
+    address = ["--address", str(EXECUTION["address"])] if EXECUTION["address"] else []
+    return ["--executor", "ray", *address]
 
 
 def member_seeds(seed: int) -> range:
@@ -246,7 +258,8 @@ def stage_models(layout: Layout, jobs: int) -> None:
 
 def campaign_command(layout: Layout, variant: str) -> list[str | Path]:
     driver = ["--driver", layout.driver] if variant == "independent" else []
-    return ["simulate", "campaign", CAMPAIGN, *driver, "--out", layout.campaign(variant), "--quiet"]
+    return ["simulate", "campaign", CAMPAIGN, *driver, "--out", layout.campaign(variant),
+            *executor_options("local"), "--quiet"]  # fmt: skip
 
 
 def stage_campaign(layout: Layout, jobs: int) -> None:
@@ -355,7 +368,7 @@ def stage_score(layout: Layout, jobs: int) -> None:
     for variant in VARIANTS:
         options = [arg for spec in scorers(layout, variant) for arg in ("--scorer", spec)]
         run(["score", *campaign_logs(layout, variant), *options, "--out", layout.scored(variant),
-             "--executor", "processes", "--jobs", str(jobs), "--quiet"],
+             *executor_options("processes", jobs), "--quiet"],
             layout.variant(variant) / "score.log")  # fmt: skip
 
 
@@ -565,7 +578,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes")
     parser.add_argument("--only", choices=list(STAGES), action="append", help="these stages")
     parser.add_argument("--list", action="store_true", help="print the stages and exit")
+    parser.add_argument("--executor", choices=("local", "ray"), default="local",
+                        help="ray: the campaign and the scoring run as Ray tasks")  # fmt: skip
+    parser.add_argument("--address", help="with --executor ray: the cluster (default: local Ray)")
     args = parser.parse_args(argv)
+    EXECUTION.update(executor=args.executor, address=args.address)
     if args.list:
         print("\n".join(STAGES))
         return 0

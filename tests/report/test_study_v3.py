@@ -157,3 +157,14 @@ def test_seed_counts_group_labels_by_method_and_count_mc_dropout_at_its_seeded_s
     assert counts["mcd_s8"] == 3 and counts["mcd_s32"] == 1 and counts["mcd"] == 3
     assert counts["mcd_s8_r0.1"] == 1 and counts["selforacle"] == 1
     assert record.method_of("feature_knn_seed12") == "feature_knn"
+
+
+def test_ray_runs_the_campaign_and_the_scoring_when_asked(study, layout, monkeypatch):
+    assert study.executor_options("processes", 2) == ["--executor", "processes", "--jobs", "2"]
+    assert study.campaign_command(layout, "self")[-3:] == ["--executor", "local", "--quiet"]
+    monkeypatch.setitem(study.EXECUTION, "executor", "ray")
+    monkeypatch.setitem(study.EXECUTION, "address", "ray://head:10001")
+    assert study.executor_options("processes", 2) == [
+        "--executor", "ray", "--address", "ray://head:10001",
+    ]  # fmt: skip
+    assert "ray" in study.campaign_command(layout, "independent")
