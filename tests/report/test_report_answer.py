@@ -150,6 +150,13 @@ def test_verdict_words_follow_the_interval():
         {**row, "f3_margin": -0.3, "f3_margin_ci_low": -0.4, "f3_margin_ci_high": -0.1,
          "failure_predictor": False}
     )  # fmt: skip
+    # the claims rule's second half: an AUC against anomalous negatives whose interval reaches
+    # 0.5 keeps a method that beats the reference on F3 from being called a predictor
+    held = answer._verdict({**row, "failure_predictor": True, "auc_above_chance": False})
+    assert "not called a failure predictor" in held and ": a failure predictor" not in held
+    assert "a failure predictor" in answer._verdict(
+        {**row, "failure_predictor": True, "auc_above_chance": True}
+    )
 
 
 def test_paper_methods_by_label():

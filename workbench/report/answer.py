@@ -150,6 +150,9 @@ def answer_rows(
         .replace_strict(_anomalous_aucs(tables.get("auc"), protocol), default=None)
         .alias("auc_anomalous"),
         pl.col("method")
+        .replace_strict(_auc_above_chance(tables.get("auc"), protocol), default=None)
+        .alias("auc_above_chance"),
+        pl.col("method")
         .replace_strict(_failure_free_alarms(tables.get("alarms"), levels, protocol), default=None)
         .alias("failure_free_alarmed"),
         pl.col("method")
@@ -184,10 +187,28 @@ def answer_table(rows: pl.DataFrame) -> pl.DataFrame:
     return pl.DataFrame(cells)
 
 
+def _auc_above_chance(auc: pl.DataFrame | None, protocol: str) -> dict[str, bool]:
+    """Per method: whether its AUC against anomalous negatives has a 95 % lower bound above 0.5
+    at every TTF (the claims rule's second half, :mod:`workbench.report.claims`)."""
+    from workbench.report.claims import anomalous_auc_bounds
+
+    if auc is None or auc.height == 0:
+        return {}
+    bounds = anomalous_auc_bounds(auc, protocol).drop_nulls("auc_ci_low_min")
+    return {m: low > 0.5 for m, low in bounds.iter_rows()}
+
+
 def _verdict(r: dict[str, Any]) -> str:
     margin = _interval(r["f3_margin"], r["f3_margin_ci_low"], r["f3_margin_ci_high"], 100)
     if r["f3_margin"] is None:
         return f"{r['method']}: no margin over always_anomalous (no reference rows)"
+    if r["failure_predictor"] and r.get("auc_above_chance") is False:
+        # the claims rule: beating the reference on F3 is not enough when the windows before a
+        # failure rank no higher than anomalous driving that does not fail
+        return (
+            f"{r['method']} beats always_anomalous (ΔF3 {margin} pp), but its AUC against "
+            "anomalous negatives is not above 0.5 at every TTF: not called a failure predictor"
+        )
     if r["failure_predictor"]:
         return f"{r['method']} beats always_anomalous (ΔF3 {margin} pp): a failure predictor"
     if r["f3_margin_ci_high"] is not None and r["f3_margin_ci_high"] < 0:
