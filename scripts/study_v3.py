@@ -533,6 +533,35 @@ def only_all(runs: Sequence[str]) -> list[str]:
     return [a for n in runs for a in ("--only", n)]
 
 
+def script_output(script: str, *args: str | Path) -> str:
+    """The standard output of one of scripts/ (exit when it fails)."""
+    command = [sys.executable, str(ROOT / "scripts" / script), *map(str, args)]
+    done = subprocess.run(command, capture_output=True, text=True, env=_environment(), check=False)
+    if done.returncode:
+        sys.exit(f"study v3: scripts/{script} exited {done.returncode}: {done.stderr[-2000:]}")
+    return done.stdout
+
+
+def stage_analysis(layout: Layout, jobs: int) -> None:
+    """DOCS/answer.md (the report's answer of both variants side by side, with the claims
+    verdict), DOCS/seed_spread.md (every method over its seeds, independent driver) and
+    DOCS/mcd_diagnostics.md (MC-Dropout's variance against its |prediction|, fog against
+    nominal, per rate and seed: docs/scoring.md quotes it)."""
+    from workbench.scoring.registry import parse_scorer_spec
+
+    results = [layout.results(v) for v in VARIANTS]
+    names = ("independent driver", "self-monitoring")
+    answer = script_output("answer_side_by_side.py", *results, "--names", *names)
+    write_text(layout.docs / "answer.md", answer)
+    spread = script_output("seed_spread.py", layout.results("independent"), "--confidence", "0.999")
+    write_text(layout.docs / "seed_spread.md", spread)
+    specs = map(parse_scorer_spec, scorers(layout, "independent"))
+    labels = [spec.label for spec in specs if spec.name == "mc_dropout"] + ["de5"]
+    logs = scored_logs(layout, "independent")
+    diagnostics = script_output("mcd_diagnostics.py", *logs, "--labels", *labels)
+    write_text(layout.docs / "mcd_diagnostics.md", diagnostics)
+
+
 def stage_study(layout: Layout, jobs: int) -> None:
     """DOCS/study.json (scripts/study_v3_record.py)."""
     from study_v3_record import study_record
@@ -558,6 +587,7 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "cost": stage_cost,
     "paper": stage_paper,
     "report": stage_report,
+    "analysis": stage_analysis,
     "study": stage_study,
 }
 
