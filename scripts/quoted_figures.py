@@ -23,6 +23,14 @@ words of the text:
 ``--check FILE ...`` exits 1, naming each printed figure that none of the files holds (case,
 line breaks and repeated spaces ignored), so that a change of the code that moves a quoted figure
 shows up (tests/scripts/test_quoted_figures.py runs it on the shared ICST 2024 traces).
+With ``--study``, ``--check`` also applies the claims rule (issue 35; ``workbench/report/
+claims.py``): it exits 1 naming each clause of the files that calls a method a predictor
+without the verdict of :func:`~workbench.report.claims.predictor_verdicts` on the study's tables
+(F3 margin over ``always_anomalous`` with a 95 % interval above 0 at the method's headline level,
+or at ``--claims-confidence``, and an anomalous-negative AUC lower bound above 0.5 at every TTF).
+Convention: a table row or sentence that holds the word "predictor" and a method's label in
+backquotes (```de5```), and no negation ("not", "no", ...), calls that method a predictor; name
+methods by their label in backquotes and write a denial in a clause of its own.
 """
 
 from __future__ import annotations
@@ -206,15 +214,23 @@ def study_rows(summary: pl.DataFrame, confidence: float) -> list[str]:
     return lines
 
 
-# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml (v2)
+# the benchmark study's sets, from the simulation names of campaigns/benchmark.toml (v2) and
+# campaigns/benchmark-v3.toml (v3 adds `sensor`); a table lists the sets its results have, so
+# that v2 results print as they did
 STUDY_SETS = (
     ("ramp-", "ramped OOD"),
     ("fixed-", "fixed moderate OOD"),
     ("grip-", "grip"),
     ("mutant-", "mutants"),
+    ("sensor-", "camera, lens, road and timing faults"),
 )
-# the paper's four methods, compared with each other (the sweep's scorers are not)
-STUDY_METHODS = ("de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad")
+# the paper's four methods, compared with each other (the sweep's scorers and the other seeds'
+# labels are not), then v3's single-pass predictors under their default labels (and scorer
+# names): the comparisons list the pairs present in the results only
+STUDY_METHODS = (
+    "de5", "mcd_s32", "selforacle", "thirdeye_avg", "thirdeye_avg_grad",
+    "laplace", "knn20", "feature_knn", "mahalanobis", "feature_mahalanobis", "metamorphic",
+)  # fmt: skip
 
 
 def _num(value: float | None, digits: int) -> str:
@@ -226,8 +242,17 @@ def _row(*cells: object) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
-def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
-    """Rows: per set, the detectable failures at TTF 1 s and those each scorer detects."""
+def present_sets(simulations: pl.Series) -> list[tuple[str, str]]:
+    """The (prefix, name) of each of :data:`STUDY_SETS` that some simulation belongs to."""
+    names = simulations.drop_nulls().unique()
+    return [(p, n) for p, n in STUDY_SETS if names.str.starts_with(p).any()]
+
+
+def _detected_per_set(
+    failures: pl.DataFrame, confidence: float, sets: list[tuple[str, str]]
+) -> list[str]:
+    """Rows: per set of ``sets``, the detectable failures at TTF 1 s and those each scorer
+    detects."""
     rows = failures.filter(
         (pl.col("protocol") == CORRECTED)
         & (pl.col("confidence") == confidence)
@@ -236,7 +261,7 @@ def _detected_per_set(failures: pl.DataFrame, confidence: float) -> list[str]:
     )
     scorers = sorted(rows["scorer"].unique().to_list())
     lines = [_row("set", "detectable", *scorers), "|---" * (len(scorers) + 2) + "|"]
-    for prefix, name in STUDY_SETS:
+    for prefix, name in sets:
         part = rows.filter(pl.col("simulation").str.starts_with(prefix))
         found = dict(
             part.group_by("scorer").agg((pl.col("outcome") == "detected").sum()).iter_rows()
@@ -274,7 +299,8 @@ def _auc_figures(auc: pl.DataFrame) -> list[str]:
 def study_figures(folder: Path, confidence: float = 0.999) -> list[str]:
     """The benchmark study's figures (docs/results/README.md), as Markdown table rows."""
     summary, failures = _read(folder, "summary"), _read(folder, "failures")
-    lines = study_rows(summary, confidence) + _detected_per_set(failures, confidence)
+    sets = present_sets(summary["simulation"])
+    lines = study_rows(summary, confidence) + _detected_per_set(failures, confidence, sets)
     lines += _best_figures(summary) + _auc_figures(_read(folder, "auc"))
     lines += _comparison_figures(_read(folder, "comparisons"), confidence)
     lines += _intensity_figures(folder, summary)
@@ -428,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--failsafe-json", type=Path, nargs="+", default=[])
     parser.add_argument("--paper", type=Path)
     parser.add_argument("--check", type=Path, nargs="+", default=[])
+    parser.add_argument("--claims-confidence", type=float, default=None)
     args = parser.parse_args(argv)
     lines: list[str] = []
     if args.replication:
@@ -446,7 +473,20 @@ def main(argv: list[str] | None = None) -> int:
     missing = missing_from(lines, args.check) if args.check else []
     for line in missing:
         print(f"not quoted in {', '.join(map(str, args.check))}: {line}", file=sys.stderr)
-    return 1 if missing else 0
+    claims = unsupported(args.study, args.check, args.claims_confidence) if args.study else []
+    for line in claims:
+        print(f"unsupported claim: {line}", file=sys.stderr)
+    return 1 if missing or claims else 0
+
+
+def unsupported(study: Path, files: list[Path], confidence: float | None) -> list[str]:
+    """The clauses of ``files`` that call a method a predictor without the study's verdict."""
+    from workbench.report.claims import predictor_verdicts, unsupported_claims
+
+    if not files:
+        return []
+    verdicts = predictor_verdicts(study, confidence=confidence)
+    return [m for f in files for m in unsupported_claims(f.read_text(), verdicts, str(f))]
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ configuration, from an evaluation's Parquet tables (docs/results/tables.md).
     .venv/bin/python scripts/study_tables.py out/study/results [--confidence 0.999]
 
 A run's set is its name up to the first ``-`` (``campaigns/benchmark.toml`` names its runs
-``ramp-...``, ``fixed-...``, ``grip-...``, ``mutant-...``). Tables:
+``ramp-...``, ``fixed-...``, ``grip-...``, ``mutant-...``; ``campaigns/benchmark-v3.toml`` adds
+``sensor-...``). Every table lists the sets and scorers the results hold, so v2 results print as
+before. Tables:
 
 - per set: each method at its best confidence level, counts pooled over the set's runs (micro),
   mean over TTF, both protocols;
@@ -12,7 +14,9 @@ A run's set is its name up to the first ``-`` (``campaigns/benchmark.toml`` name
   and F3 of every scorer pooled over every anomalous run, for each TTF and their mean, both
   protocols (RQ1, RQ2 and RQ3 read from it);
 - per ramped run: the condition's intensity at the first failure and at each method's first
-  alarm (corrected protocol, best confidence).
+  alarm (corrected protocol, best confidence);
+- when some label carries a training seed (``de5_seed1``: study v3), each method's spread over
+  its seeds at ``--confidence`` (``scripts/seed_spread.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from quoted_figures import study_rows
+from seed_spread import TABLES as SEED_TABLES
+from seed_spread import has_seeds, seed_spread_lines
 
 from workbench.io.tables import read_table
 from workbench.report import sections
@@ -117,6 +123,17 @@ def main(argv: list[str] | None = None) -> int:
         markdown(per_ramped_run(tables, best)),
         "",
     ]
+    if has_seeds(summary["scorer"].unique().to_list()):
+        seeds = {name: read_table(args.results, name) for name in SEED_TABLES}
+        out += [
+            f"## Spread over training seeds at confidence {args.confidence:g}",
+            "",
+            "Corrected protocol; labels grouped by method by stripping `_seed<K>`; intervals:"
+            " the evaluation's 95 % cluster bootstrap; predictor: the claims rule at this level.",
+            "",
+            *seed_spread_lines(seeds, args.confidence),
+            "",
+        ]
     print("\n".join(out))
     return 0
 

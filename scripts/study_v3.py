@@ -55,6 +55,18 @@ MCD_RATE = 0.05  # the rate of the paper's published traces
 MCD_SWEEP_RATES = (0.1, 0.2)
 SELFORACLE_TRAINING = ("--epochs", "5", "--every", "2")
 VARIANTS = ("independent", "self")
+# where the campaign and the scoring run (main's --executor/--address): local processes, or Ray
+EXECUTION = {"executor": "local", "address": None}
+
+
+def executor_options(local: str, jobs: int | None = None) -> list[str]:
+    """``--executor`` (and ``--address``, or ``--jobs`` for local processes) for a campaign or
+    score command: ``local`` is the command's own choice for this machine, Ray when the study
+    was asked for it."""
+    if EXECUTION["executor"] != "ray":
+        return ["--executor", local, *(["--jobs", str(jobs)] if jobs else [])]
+    address = ["--address", str(EXECUTION["address"])] if EXECUTION["address"] else []
+    return ["--executor", "ray", *address]
 
 
 def member_seeds(seed: int) -> range:
@@ -246,7 +258,8 @@ def stage_models(layout: Layout, jobs: int) -> None:
 
 def campaign_command(layout: Layout, variant: str) -> list[str | Path]:
     driver = ["--driver", layout.driver] if variant == "independent" else []
-    return ["simulate", "campaign", CAMPAIGN, *driver, "--out", layout.campaign(variant), "--quiet"]
+    return ["simulate", "campaign", CAMPAIGN, *driver, "--out", layout.campaign(variant),
+            *executor_options("local"), "--quiet"]  # fmt: skip
 
 
 def stage_campaign(layout: Layout, jobs: int) -> None:
@@ -355,7 +368,7 @@ def stage_score(layout: Layout, jobs: int) -> None:
     for variant in VARIANTS:
         options = [arg for spec in scorers(layout, variant) for arg in ("--scorer", spec)]
         run(["score", *campaign_logs(layout, variant), *options, "--out", layout.scored(variant),
-             "--executor", "processes", "--jobs", str(jobs), "--quiet"],
+             *executor_options("processes", jobs), "--quiet"],
             layout.variant(variant) / "score.log")  # fmt: skip
 
 
@@ -520,6 +533,45 @@ def only_all(runs: Sequence[str]) -> list[str]:
     return [a for n in runs for a in ("--only", n)]
 
 
+def script_output(script: str, *args: str | Path) -> str:
+    """The standard output of one of scripts/ (exit when it fails)."""
+    command = [sys.executable, str(ROOT / "scripts" / script), *map(str, args)]
+    done = subprocess.run(command, capture_output=True, text=True, env=_environment(), check=False)
+    if done.returncode:
+        sys.exit(f"study v3: scripts/{script} exited {done.returncode}: {done.stderr[-2000:]}")
+    return done.stdout
+
+
+def stage_analysis(layout: Layout, jobs: int) -> None:
+    """DOCS/answer.md (the report's answer of both variants side by side, with the claims
+    verdict), DOCS/seed_spread.md (every method over its seeds, independent driver) and
+    DOCS/mcd_diagnostics.md (MC-Dropout's variance against its |prediction|, fog against
+    nominal, per rate and seed: docs/scoring.md quotes it)."""
+    from workbench.scoring.registry import parse_scorer_spec
+
+    results = [layout.results(v) for v in VARIANTS]
+    names = ("independent driver", "self-monitoring")
+    answer = script_output("answer_side_by_side.py", *results, "--names", *names)
+    write_text(layout.docs / "answer.md", answer)
+    spread = script_output("seed_spread.py", layout.results("independent"), "--confidence", "0.999")
+    write_text(layout.docs / "seed_spread.md", spread)
+    specs = map(parse_scorer_spec, scorers(layout, "independent"))
+    labels = [spec.label for spec in specs if spec.name == "mc_dropout"] + ["de5"]
+    logs = scored_logs(layout, "independent")
+    diagnostics = script_output("mcd_diagnostics.py", *logs, "--labels", *labels)
+    write_text(layout.docs / "mcd_diagnostics.md", diagnostics)
+
+
+def stage_study(layout: Layout, jobs: int) -> None:
+    """DOCS/study.json (scripts/study_v3_record.py)."""
+    from study_v3_record import study_record
+
+    record = study_record(sys.modules[__name__], layout, jobs)
+    path = layout.docs / "study.json"
+    write_text(path, json.dumps(record, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
 # ---------------------------------------------------------------------------------------------
 # stage bookkeeping
 
@@ -535,6 +587,8 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "cost": stage_cost,
     "paper": stage_paper,
     "report": stage_report,
+    "analysis": stage_analysis,
+    "study": stage_study,
 }
 
 
@@ -554,7 +608,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="parallel processes")
     parser.add_argument("--only", choices=list(STAGES), action="append", help="these stages")
     parser.add_argument("--list", action="store_true", help="print the stages and exit")
+    parser.add_argument("--executor", choices=("local", "ray"), default="local",
+                        help="ray: the campaign and the scoring run as Ray tasks")  # fmt: skip
+    parser.add_argument("--address", help="with --executor ray: the cluster (default: local Ray)")
     args = parser.parse_args(argv)
+    EXECUTION.update(executor=args.executor, address=args.address)
     if args.list:
         print("\n".join(STAGES))
         return 0

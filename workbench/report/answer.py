@@ -16,6 +16,7 @@ import polars as pl
 
 from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND, REFERENCE_KIND
+from workbench.evaluation.threshold_free import POOLED_BENCHMARK
 from workbench.report import tables as rt
 
 if TYPE_CHECKING:
@@ -45,6 +46,9 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
     )
     if "auc_roc_ci_low" not in rows.columns:
         rows = rows.with_columns(pl.lit(None, pl.Float64).alias(c) for c in _AUC_CI)
+    # the evaluation pools several benchmarks into benchmark "all" (with its interval)
+    pooled = rows.filter(pl.col("benchmark") == POOLED_BENCHMARK)
+    rows = pooled if pooled.height else rows
     out: dict[str, str] = {}
     benchmarks = rows["benchmark"].n_unique()
     for method in rows["method"].unique().to_list():
@@ -54,7 +58,7 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
                 f"{r['ttf']:g} s: " + _interval(r["auc_roc"], *(r[c] for c in _AUC_CI), 1)
                 for r in mine.iter_rows(named=True)
             ]
-        else:  # per-benchmark AUCs do not pool: their range, without an interval
+        else:  # results written before the pooled rows: the benchmarks' range, no interval
             per_ttf = mine.group_by("ttf", maintain_order=True).agg(
                 pl.col("auc_roc").min().alias("lo"), pl.col("auc_roc").max().alias("hi")
             )
@@ -146,6 +150,9 @@ def answer_rows(
         .replace_strict(_anomalous_aucs(tables.get("auc"), protocol), default=None)
         .alias("auc_anomalous"),
         pl.col("method")
+        .replace_strict(_auc_above_chance(tables.get("auc"), protocol), default=None)
+        .alias("auc_above_chance"),
+        pl.col("method")
         .replace_strict(_failure_free_alarms(tables.get("alarms"), levels, protocol), default=None)
         .alias("failure_free_alarmed"),
         pl.col("method")
@@ -180,10 +187,28 @@ def answer_table(rows: pl.DataFrame) -> pl.DataFrame:
     return pl.DataFrame(cells)
 
 
+def _auc_above_chance(auc: pl.DataFrame | None, protocol: str) -> dict[str, bool]:
+    """Per method: whether its AUC against anomalous negatives has a 95 % lower bound above 0.5
+    at every TTF (the claims rule's second half, :mod:`workbench.report.claims`)."""
+    from workbench.report.claims import anomalous_auc_bounds
+
+    if auc is None or auc.height == 0:
+        return {}
+    bounds = anomalous_auc_bounds(auc, protocol).drop_nulls("auc_ci_low_min")
+    return {m: low > 0.5 for m, low in bounds.iter_rows()}
+
+
 def _verdict(r: dict[str, Any]) -> str:
     margin = _interval(r["f3_margin"], r["f3_margin_ci_low"], r["f3_margin_ci_high"], 100)
     if r["f3_margin"] is None:
         return f"{r['method']}: no margin over always_anomalous (no reference rows)"
+    if r["failure_predictor"] and r.get("auc_above_chance") is False:
+        # the claims rule: beating the reference on F3 is not enough when the windows before a
+        # failure rank no higher than anomalous driving that does not fail
+        return (
+            f"{r['method']} beats always_anomalous (ΔF3 {margin} pp), but its AUC against "
+            "anomalous negatives is not above 0.5 at every TTF: not called a failure predictor"
+        )
     if r["failure_predictor"]:
         return f"{r['method']} beats always_anomalous (ΔF3 {margin} pp): a failure predictor"
     if r["f3_margin_ci_high"] is not None and r["f3_margin_ci_high"] < 0:
