@@ -39,7 +39,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from benchmark_study import _environment, _workbench, split, write_text  # noqa: E402
+from benchmark_study import (  # noqa: E402
+    _environment,
+    _workbench,
+    record_stage,  # OUT/stages.json: the wall seconds of each stage, summed over invocations
+    split,
+    write_text,
+)
 
 CAMPAIGN = Path("campaigns/benchmark-v3.toml")
 TRAINING_CAMPAIGN = Path("campaigns/training.toml")
@@ -590,15 +596,6 @@ STAGES: dict[str, Callable[[Layout, int], None]] = {
     "analysis": stage_analysis,
     "study": stage_study,
 }
-
-
-def record_stage(layout: Layout, stage: str, seconds: float) -> None:
-    """Add ``seconds`` to the stage's wall time in OUT/stages.json (atomically)."""
-    stages = json.loads(layout.stages.read_text()) if layout.stages.exists() else {}
-    entry = stages.setdefault(stage, {"wall_s": 0.0, "invocations": 0})
-    entry["wall_s"] = round(entry["wall_s"] + seconds, 1)
-    entry["invocations"] += 1
-    write_text(layout.stages, json.dumps(stages, indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
