@@ -30,7 +30,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,10 +41,17 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from benchmark_study import (  # noqa: E402
     _environment,
-    _workbench,
     record_stage,  # OUT/stages.json: the wall seconds of each stage, summed over invocations
-    split,
     write_text,
+)
+from study_commands import Job, run, run_jobs  # noqa: E402
+from study_v3_failsafe import (  # noqa: E402, F401 (the record and the tests read these here)
+    FAILSAFE_BENCHMARK,
+    FAILSAFE_CAMPAIGN,
+    failsafe_arms,
+    failsafe_json,
+    failsafe_share,
+    stage_failsafe,
 )
 
 CAMPAIGN = Path("campaigns/benchmark-v3.toml")
@@ -133,48 +140,6 @@ class Layout:
     @property
     def stages(self) -> Path:
         return self.out / "stages.json"
-
-
-# ---------------------------------------------------------------------------------------------
-# running commands
-
-
-def command_line(args: Sequence[str | Path]) -> list[str]:
-    return [_workbench(), *map(str, args)]
-
-
-def run(args: Sequence[str | Path], log: Path | None = None) -> None:
-    """Run one ``workbench`` command (output to ``log`` when given); exit when it fails."""
-    print("+ workbench " + " ".join(map(str, args)), flush=True)
-    if log is not None:
-        log.parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "a") if log else open(os.devnull, "w") as sink:
-        code = subprocess.run(
-            command_line(args), env=_environment(), stdout=sink if log else None,
-            stderr=subprocess.STDOUT if log else None, check=False,
-        ).returncode  # fmt: skip
-    if code:
-        sys.exit(f"study v3: `workbench {' '.join(map(str, args))}` exited with {code}")
-
-
-@dataclass(frozen=True)
-class Job:
-    """A ``workbench`` command that makes ``output``; skipped when ``output`` exists (every
-    command the study runs writes its output atomically, so present means complete)."""
-
-    output: Path
-    args: tuple[str | Path, ...]
-
-
-def run_jobs(jobs: Sequence[Job], workers: int, log: Path) -> None:
-    """Run the jobs whose output is missing, ``workers`` at a time, in the given order (put the
-    longest first), each one's output appended to ``log``."""
-    todo = [job for job in jobs if not job.output.exists()]
-    for job in jobs:
-        if job.output.exists():
-            print(f"= {job.output} exists")
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        list(pool.map(lambda job: run(job.args, log), todo))
 
 
 def each_variant(work: Callable[[str], None], jobs: int) -> None:
@@ -439,104 +404,6 @@ def stage_report(layout: Layout, jobs: int) -> None:
             check=True, capture_output=True, text=True,
         ).stdout  # fmt: skip
         write_text(docs / "tables.md", tables)
-
-
-# ---------------------------------------------------------------------------------------------
-# stage: the fail-safe, under the independent driver
-
-
-FAILSAFE_CAMPAIGN = Path("campaigns/failsafe-v3.toml")
-FAILSAFE_BENCHMARK = "workbench-v3"
-
-
-@dataclass(frozen=True)
-class Arm:
-    """One fail-safe study: its name, options beyond the common ones, and which runs (all, or
-    the anomalous ones only: the held-out nominal driving is two laps a run)."""
-
-    name: str
-    options: tuple[str, ...]
-    nominal: bool = False
-
-
-def failsafe_arms(monitor_share: float | None) -> list[Arm]:
-    """The monitor at the paper's 0.999 (every run, the held-out nominal driving included),
-    then the references on the anomalous runs: a random trigger that hands over as often as
-    the monitor did on failure-free anomalous driving, the condition trigger (the simulator's
-    own intensity: it knows the weather, not the failure), the cost curve at 0.99 and 0.9999,
-    and the privileged expert fallback. The random arm needs the monitor's share: it is left
-    out until the monitor's arm is done."""
-    arms = [Arm("monitor-0.999", ("--confidence", "0.999"), nominal=True)]
-    if monitor_share is not None:
-        share = f"{monitor_share:g}"
-        arms.append(Arm(f"random-{share}", ("--trigger", "random", "--handover-share", share)))
-    return arms + [
-        Arm("condition", ("--trigger", "condition")),
-        Arm("monitor-0.99", ("--confidence", "0.99")),
-        Arm("monitor-0.9999", ("--confidence", "0.9999")),
-        Arm("expert-monitor-0.999", ("--confidence", "0.999", "--fallback", "expert")),
-    ]
-
-
-def failsafe_json(layout: Layout, arm: Arm) -> Path:
-    return layout.out / "failsafe" / f"{arm.name}.json"
-
-
-def failsafe_share(layout: Layout) -> float | None:
-    """The monitor's handover share on failure-free anomalous runs (3 decimals), once known."""
-    path = failsafe_json(layout, failsafe_arms(None)[0])
-    if not path.exists():
-        return None
-    summary = json.loads(path.read_text())["summary"]
-    return round(float(summary["anomalous_failure_free"]["handover_share"]), 3)
-
-
-def stage_failsafe(layout: Layout, jobs: int) -> None:
-    """The arms of :func:`failsafe_arms` one after the other (``handover`` to the lane keeper
-    unless the arm says otherwise), sharing one baseline; each arm's runs split over JOBS
-    processes, then its JSON from the runs' records. Resumes per arm and per run."""
-    from workbench.sim.campaign import load_campaign
-
-    folder = layout.out / "failsafe"
-    common = ["study", "failsafe", "--campaign", FAILSAFE_CAMPAIGN, "--driver", layout.driver,
-              "--monitor", "deep_ensemble", "--calibration", layout.results("independent"),
-              "--calibration-benchmark", FAILSAFE_BENCHMARK, "--baseline", folder / "baseline",
-              "--failsafe", "handover", "--quiet"]  # fmt: skip
-    names = [r.name for r in load_campaign(FAILSAFE_CAMPAIGN)]
-    for index in range(len(failsafe_arms(None)) + 1):  # the random arm appears after the first
-        arms = failsafe_arms(failsafe_share(layout))
-        if index >= len(arms):
-            break
-        arm = arms[index]
-        if failsafe_json(layout, arm).exists():
-            print(f"= {failsafe_json(layout, arm)} exists")
-            continue
-        runs = names if arm.nominal else [n for n in names if not n.startswith("heldout-")]
-        run_arm(layout, arm, [*common, *arm.options, "--out", folder / arm.name], runs, jobs)
-
-
-def run_arm(
-    layout: Layout, arm: Arm, command: list[str | Path], runs: list[str], jobs: int
-) -> None:
-    """The arm's runs side by side, then all of them at once, every run from its record: the
-    arm's JSON (written only when that command succeeds)."""
-    from workbench.io.atomic import atomic_output
-
-    log = layout.out / "failsafe" / f"{arm.name}.log"
-    parts = [only_all(part) for part in split(runs, jobs)]
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        list(pool.map(lambda part: run([*command, *part], log), parts))
-    with atomic_output(failsafe_json(layout, arm), "w") as out:  # a failure leaves none
-        code = subprocess.run(
-            command_line([*command, *only_all(runs), "--json"]), env=_environment(), stdout=out,
-            check=False,
-        ).returncode  # fmt: skip
-        if code:
-            sys.exit(f"study v3: the fail-safe arm {arm.name} exited with {code}")
-
-
-def only_all(runs: Sequence[str]) -> list[str]:
-    return [a for n in runs for a in ("--only", n)]
 
 
 def script_output(script: str, *args: str | Path) -> str:

@@ -68,7 +68,8 @@ def test_model_jobs_train_every_member_the_driver_and_the_mc_dropout_models(stud
 
 def test_run_jobs_skips_the_jobs_whose_output_exists(study, layout, monkeypatch):
     ran = []
-    monkeypatch.setattr(study, "run", lambda args, log=None: ran.append(args))
+    commands = sys.modules["study_commands"]  # where run_jobs finds run
+    monkeypatch.setattr(commands, "run", lambda args, log=None: ran.append(args))
     done, todo = layout.out / "a.safetensors", layout.out / "b.safetensors"
     done.write_bytes(b"x")
     study.run_jobs([study.Job(done, ("x",)), study.Job(todo, ("y",))], 2, layout.out / "log")
