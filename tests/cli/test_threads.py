@@ -31,7 +31,6 @@ def test_the_entry_module_sets_it_before_torch_loads():
 
 def test_keep_freed_memory_sets_glibcs_thresholds_or_reports_that_it_cannot(monkeypatch):
     import ctypes
-    import ctypes.util
 
     from workbench import threads
 
@@ -43,7 +42,6 @@ def test_keep_freed_memory_sets_glibcs_thresholds_or_reports_that_it_cannot(monk
             return 1
 
     monkeypatch.setattr(ctypes, "CDLL", lambda name: FakeLibc())
-    monkeypatch.setattr(ctypes.util, "find_library", lambda name: "libc.so.6")
     monkeypatch.setattr(threads.sys, "platform", "linux")
     assert threads.keep_freed_memory() is True
     assert calls == [(threads.M_MMAP_THRESHOLD, 32 << 20), (threads.M_TRIM_THRESHOLD, 1 << 30)]
