@@ -30,10 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from quoted_figures import STUDY_METHODS
 
 from workbench.errors import ConfigError
-from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, REFERENCE_NAMES
-from workbench.evaluation.threshold_free import POOLED_BENCHMARK
-from workbench.report.claims import predictor_verdicts
+from workbench.report.claims import anomalous_auc_rows, predictor_verdicts
 
 CORRECTED = "corrected"
 TABLES = ("summary", "margins", "auc", "operating_points")
@@ -72,11 +70,8 @@ def _margins(margins: pl.DataFrame, protocol: str, confidence: float) -> pl.Data
 def _aucs(auc: pl.DataFrame, protocol: str) -> pl.DataFrame:
     """label x TTF: the anomalous-negative AUC with its interval (the pooled row where there is
     one; with several benchmarks and none, no row: per-benchmark AUCs do not pool)."""
-    rows = auc.filter((pl.col("level") == ANOMALOUS_LEVEL) & (pl.col("protocol") == protocol))
-    pooled = rows.filter(pl.col("benchmark") == POOLED_BENCHMARK)
-    if pooled.height:
-        rows = pooled
-    elif rows["benchmark"].n_unique() > 1:
+    rows = anomalous_auc_rows(auc, protocol)
+    if rows["benchmark"].n_unique() > 1:  # no pooled row (it is the only benchmark, "all")
         rows = rows.head(0)
     return rows.select(
         pl.col("scorer").alias("label"), "ttf", "auc_roc", "auc_roc_ci_low", "auc_roc_ci_high"

@@ -14,10 +14,9 @@ from typing import TYPE_CHECKING, Any
 
 import polars as pl
 
-from workbench.evaluation.hard_negatives import ANOMALOUS_LEVEL
 from workbench.evaluation.references import ALWAYS_ANOMALOUS, METHOD_KIND, REFERENCE_KIND
-from workbench.evaluation.threshold_free import POOLED_BENCHMARK
 from workbench.report import tables as rt
+from workbench.report.claims import AUC_CI, anomalous_auc_bounds, anomalous_auc_rows
 
 if TYPE_CHECKING:
     from workbench.report.document import Report
@@ -41,21 +40,14 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
     """method -> the window AUC-ROC against anomalous negatives per TTF, as text."""
     if auc is None or auc.height == 0:
         return {}
-    rows = rt.with_method(auc).filter(
-        (pl.col("level") == ANOMALOUS_LEVEL) & (pl.col("protocol") == protocol)
-    )
-    if "auc_roc_ci_low" not in rows.columns:
-        rows = rows.with_columns(pl.lit(None, pl.Float64).alias(c) for c in _AUC_CI)
-    # the evaluation pools several benchmarks into benchmark "all" (with its interval)
-    pooled = rows.filter(pl.col("benchmark") == POOLED_BENCHMARK)
-    rows = pooled if pooled.height else rows
+    rows = anomalous_auc_rows(auc, protocol)  # the pooled "all" rows where there are some
     out: dict[str, str] = {}
     benchmarks = rows["benchmark"].n_unique()
     for method in rows["method"].unique().to_list():
         mine = rows.filter(pl.col("method") == method).sort("ttf", "benchmark")
         if benchmarks == 1:
             cells = [
-                f"{r['ttf']:g} s: " + _interval(r["auc_roc"], *(r[c] for c in _AUC_CI), 1)
+                f"{r['ttf']:g} s: " + _interval(r["auc_roc"], *(r[c] for c in AUC_CI), 1)
                 for r in mine.iter_rows(named=True)
             ]
         else:  # results written before the pooled rows: the benchmarks' range, no interval
@@ -68,9 +60,6 @@ def _anomalous_aucs(auc: pl.DataFrame | None, protocol: str) -> dict[str, str]:
             ]
         out[method] = "; ".join(cells)
     return out
-
-
-_AUC_CI = ("auc_roc_ci_low", "auc_roc_ci_high")
 
 
 def _failure_free_alarms(
@@ -190,8 +179,6 @@ def answer_table(rows: pl.DataFrame) -> pl.DataFrame:
 def _auc_above_chance(auc: pl.DataFrame | None, protocol: str) -> dict[str, bool]:
     """Per method: whether its AUC against anomalous negatives has a 95 % lower bound above 0.5
     at every TTF (the claims rule's second half, :mod:`workbench.report.claims`)."""
-    from workbench.report.claims import anomalous_auc_bounds
-
     if auc is None or auc.height == 0:
         return {}
     bounds = anomalous_auc_bounds(auc, protocol).drop_nulls("auc_ci_low_min")

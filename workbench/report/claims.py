@@ -66,17 +66,27 @@ def _tables(results: Path | Mapping[str, pl.DataFrame]) -> Mapping[str, pl.DataF
     return tables
 
 
+AUC_CI = ("auc_roc_ci_low", "auc_roc_ci_high")
+
+
+def anomalous_auc_rows(auc: pl.DataFrame, protocol: str = CORRECTED) -> pl.DataFrame:
+    """The window AUC-ROC rows against anomalous negatives of ``protocol``, with a ``method``
+    column and the interval columns (null in results without intervals): the pooled ``all``
+    rows where the evaluation pooled several benchmarks, else every benchmark's."""
+    rows = rt.with_method(auc).filter(
+        (pl.col("level") == ANOMALOUS_LEVEL) & (pl.col("protocol") == protocol)
+    )
+    missing = [c for c in AUC_CI if c not in rows.columns]
+    rows = rows.with_columns(pl.lit(None, dtype=pl.Float64).alias(c) for c in missing)
+    pooled = rows.filter(pl.col("benchmark") == POOLED)
+    return pooled if pooled.height else rows
+
+
 def anomalous_auc_bounds(auc: pl.DataFrame, protocol: str = CORRECTED) -> pl.DataFrame:
     """Per method: the smallest 95 % lower bound of its window AUC-ROC against anomalous
     negatives over TTFs (and benchmarks, unless the pooled ``all`` row is there), ``auc_ci_low_min``
     (null when some row has no interval)."""
-    rows = rt.with_method(auc).filter(
-        (pl.col("level") == ANOMALOUS_LEVEL) & (pl.col("protocol") == protocol)
-    )
-    if "auc_roc_ci_low" not in rows.columns:
-        rows = rows.with_columns(pl.lit(None, dtype=pl.Float64).alias("auc_roc_ci_low"))
-    pooled = rows.filter(pl.col("benchmark") == POOLED)
-    rows = pooled if pooled.height else rows
+    rows = anomalous_auc_rows(auc, protocol)
     return rows.group_by("method").agg(
         pl.when(pl.col("auc_roc_ci_low").null_count() == 0)
         .then(pl.col("auc_roc_ci_low").min())
