@@ -438,12 +438,14 @@ def study_record(layout: Layout, jobs: int) -> dict[str, Any]:
 FRAME_STAGES = ("campaign", "score", "sweep", "evaluate")
 
 
-def stage_rates(layout: Layout, frames: int) -> dict[str, Any]:
-    """OUT/study/stages.json, with ``frames_per_s`` (the campaign's frames over the stage's wall
-    seconds) beside each stage of :data:`FRAME_STAGES` that ran."""
+def stage_rates(
+    layout: Any, frames: int, frame_stages: Sequence[str] = FRAME_STAGES
+) -> dict[str, Any]:
+    """The layout's stages.json, with ``frames_per_s`` (the campaign's frames over the stage's
+    wall seconds) beside each stage of ``frame_stages`` that ran."""
     stages = json.loads(layout.stages.read_text()) if layout.stages.exists() else {}
     for name, entry in stages.items():
-        if name in FRAME_STAGES and entry["wall_s"] > 0:
+        if name in frame_stages and entry["wall_s"] > 0:
             entry["frames_per_s"] = round(frames / entry["wall_s"], 1)
     return stages
 

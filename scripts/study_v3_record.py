@@ -16,6 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
+from benchmark_study import scorer_configs, stage_rates  # noqa: E402
+
 SEED_SUFFIX = re.compile(r"_seed\d+$")
 # the stages that pass over every frame of both variants once
 FRAME_STAGES = ("campaign", "score", "evaluate")
@@ -92,12 +94,6 @@ def models_record(study: Any, layout: Any) -> dict[str, Any]:
     return {"members": members, "members_worst_val_mse": worst_member, "mc_dropout": mcd}
 
 
-def scorer_records(scored_log: Path) -> dict[str, dict[str, Any]]:
-    from benchmark_study import scorer_configs
-
-    return scorer_configs(scored_log)
-
-
 def failsafe_rows(study: Any, layout: Any) -> list[dict[str, Any]]:
     """One row per fail-safe arm that ran: its summary (``trigger``, ``anomalous_failure_free``
     and the rest of ``study failsafe --json``)."""
@@ -113,7 +109,7 @@ def failsafe_rows(study: Any, layout: Any) -> list[dict[str, Any]]:
 
 def variant_record(study: Any, layout: Any, variant: str) -> dict[str, Any]:
     scored = study.scored_logs(layout, variant)
-    scorers = scorer_records(scored[0]) if scored and scored[0].exists() else {}
+    scorers = scorer_configs(scored[0]) if scored and scored[0].exists() else {}
     results = layout.results(variant) / "run.json"
     references = json.loads(results.read_text())["references"] if results.exists() else None
     return {
@@ -135,10 +131,7 @@ def study_record(study: Any, layout: Any, jobs: int) -> dict[str, Any]:
     )
     driver_sha = sha256_file(layout.driver)
     frames = sum(v["frames"] for v in variants.values())
-    stages = json.loads(layout.stages.read_text()) if layout.stages.exists() else {}
-    for name, entry in stages.items():
-        if name in FRAME_STAGES and entry["wall_s"] > 0:
-            entry["frames_per_s"] = round(frames / entry["wall_s"], 1)
+    stages = stage_rates(layout, frames, FRAME_STAGES)
     return {
         "study": "benchmark study v3 (scripts/study_v3.py)",
         "campaign": {"file": str(study.CAMPAIGN), "sha256": sha256_file(ROOT / study.CAMPAIGN)},
